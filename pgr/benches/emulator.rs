@@ -378,6 +378,19 @@ fn bench(
             block: block(),
         }));
     });
+    if std::env::var("PGR_BENCH_ONLY").is_ok() {
+        // Profiling aid: the fast evaluator on one thread only.
+        return Row {
+            name: name.to_string(),
+            fast1,
+            fast_all: f64::NAN,
+            reference: f64::NAN,
+            plain: f64::NAN,
+            plain_name: "f64",
+            err: f64::NAN,
+            extra: None,
+        };
+    }
     let fast_all = rate_wall(work, || {
         black_box(run(Evaluator::Fast {
             threads: 0,

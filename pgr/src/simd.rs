@@ -213,6 +213,110 @@ pub(crate) fn lookup<T: Copy + Into<u64>>(table: &[T], z: &mut [u64]) {
     }
 }
 
+/// A loop over slices with two inputs, for [`slices2`]; `run` must be `#[inline(always)]`
+/// so that it is compiled into the level's frame.
+pub(crate) trait Kernel2<T, U, V> {
+    /// `z[k] = f(x[k], y[k])` over the common length.
+    fn run(&self, x: &[T], y: &[U], z: &mut [V]);
+}
+
+/// A loop over slices with one input, for [`slices1`] (see [`Kernel2`]).
+pub(crate) trait Kernel1<T, V> {
+    /// `z[k] = f(x[k])` over the common length.
+    fn run(&self, x: &[T], z: &mut [V]);
+}
+
+/// `k.run(x, y, z)` compiled for the level of `tok` (from [`tokens`]), inside a function
+/// of which `x`, `y` and `z` are the parameters: so the compiler knows that the output does
+/// not overlap the inputs or anything else the loop reads (such as a lookup table), and
+/// can vectorise table loads as gathers. Inlined into [`dispatch!`](crate::simd::dispatch)
+/// frames, such a loop loses that knowledge and stays scalar.
+#[inline(always)]
+pub(crate) fn slices2<T, U, V, K: Kernel2<T, U, V>>(
+    tok: Tokens,
+    k: &K,
+    x: &[T],
+    y: &[U],
+    z: &mut [V],
+) {
+    match tok {
+        #[cfg(target_arch = "x86_64")]
+        Tokens::Avx512(t) => {
+            let _ = t;
+            // SAFETY: an `Avx512Token` is made only by `tokens` when `level` is `Avx512`,
+            // and `detect` reports that level only when every feature enabled on
+            // `slices2_avx512` was detected.
+            unsafe { slices2_avx512(k, x, y, z) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Tokens::Avx2(t) => {
+            let _ = t;
+            // SAFETY: an `Avx2Token` is made only by `tokens` when `level` is `Avx2`, and
+            // `detect` reports that level only when avx2, bmi1, bmi2 and lzcnt were detected.
+            unsafe { slices2_avx2(k, x, y, z) }
+        }
+        _ => slices2_plain(k, x, y, z),
+    }
+}
+
+/// `k.run(x, z)` as [`slices2`] for one input.
+#[inline(always)]
+pub(crate) fn slices1<T, V, K: Kernel1<T, V>>(tok: Tokens, k: &K, x: &[T], z: &mut [V]) {
+    match tok {
+        #[cfg(target_arch = "x86_64")]
+        Tokens::Avx512(t) => {
+            let _ = t;
+            // SAFETY: as in `slices2`, for the features of `slices1_avx512`.
+            unsafe { slices1_avx512(k, x, z) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Tokens::Avx2(t) => {
+            let _ = t;
+            // SAFETY: as in `slices2`, for the features of `slices1_avx2`.
+            unsafe { slices1_avx2(k, x, z) }
+        }
+        _ => slices1_plain(k, x, z),
+    }
+}
+
+#[inline(never)]
+fn slices2_plain<T, U, V, K: Kernel2<T, U, V>>(k: &K, x: &[T], y: &[U], z: &mut [V]) {
+    k.run(x, y, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt")]
+#[inline(never)]
+fn slices2_avx2<T, U, V, K: Kernel2<T, U, V>>(k: &K, x: &[T], y: &[U], z: &mut [V]) {
+    k.run(x, y, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx512cd,avx2,bmi1,bmi2,lzcnt")]
+#[inline(never)]
+fn slices2_avx512<T, U, V, K: Kernel2<T, U, V>>(k: &K, x: &[T], y: &[U], z: &mut [V]) {
+    k.run(x, y, z)
+}
+
+#[inline(never)]
+fn slices1_plain<T, V, K: Kernel1<T, V>>(k: &K, x: &[T], z: &mut [V]) {
+    k.run(x, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt")]
+#[inline(never)]
+fn slices1_avx2<T, V, K: Kernel1<T, V>>(k: &K, x: &[T], z: &mut [V]) {
+    k.run(x, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx512cd,avx2,bmi1,bmi2,lzcnt")]
+#[inline(never)]
+fn slices1_avx512<T, V, K: Kernel1<T, V>>(k: &K, x: &[T], z: &mut [V]) {
+    k.run(x, z)
+}
+
 /// Runs `f` in a frame compiled with AVX2 (see [`dispatch!`](crate::simd::dispatch)).
 #[inline(always)]
 pub(crate) fn with_avx2<R, F: FnOnce() -> R>(t: Avx2Token, f: F) -> R {

@@ -3,7 +3,7 @@
 use std::mem::take;
 
 use super::bind::{Rep, Unit, compz_fast, kernel_fast, mask_fast, rep_of};
-use super::{DeviceWords, EmuError, Emulator};
+use super::{DeviceWords, EmuError, Emulator, narrow};
 use crate::format::Format;
 use crate::prim::float::fast::{self, K};
 
@@ -615,7 +615,8 @@ fn one_iblock(
     Ok(())
 }
 
-/// The fast evaluator.
+/// The fast evaluator: the narrow one ([`super::narrow`]) for the integer pipelines that
+/// qualify, else the general one over `u64` and `f64` buffers.
 pub(super) fn run_fast(
     em: &Emulator,
     i: &DeviceWords,
@@ -623,58 +624,84 @@ pub(super) fn run_fast(
     threads: usize,
     block: usize,
 ) -> Result<Vec<u128>, EmuError> {
-    let plan = plan(em, j);
     let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
     if i.n == 0 || nres == 0 {
         return Ok(out);
     }
-    // `block` j per block, but no more than `block` buffer elements over the lanes.
-    let ni = plan.ni;
-    let jb = (block / ni).max(1);
-    let threads = threads.clamp(1, i.n);
-    let per_thread = i.n.div_ceil(threads);
-    let run_range = |first: usize, out: &mut [u128]| -> R {
-        let mut ws = Workspace::new(&plan, jb * ni);
-        let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
-        let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
-        for (k, o) in out.chunks_mut(nres * ni).enumerate() {
-            let ip0 = first + k * ni;
-            let real = o.len() / nres;
-            iws.clear();
-            iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
-            one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o)?;
-        }
-        Ok(())
-    };
-    let result: R = if threads == 1 {
-        run_range(0, &mut out)
-    } else {
-        std::thread::scope(|s| {
-            let handles: Vec<_> = out
-                .chunks_mut(per_thread * nres)
-                .enumerate()
-                .map(|(t, o)| {
-                    let run_range = &run_range;
-                    s.spawn(move || run_range(t * per_thread, o))
-                })
-                .collect();
-            let mut r = Ok(());
-            for h in handles {
-                match h.join() {
-                    Ok(Ok(())) => {}
-                    Ok(Err(e)) => r = Err(e),
-                    Err(_) => {
-                        r = Err(crate::Error::InvalidParameter {
-                            primitive: "emulator",
-                            reason: "a worker thread panicked".into(),
-                        })
-                    }
-                }
+    let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
+    let result = if let Some(nar) = narrow::Narrow::new(em, j) {
+        over_threads(i.n, nres, threads, &mut out, |first, out| {
+            let mut ws = narrow::Ws::new(&nar, em, block);
+            for (k, o) in out.chunks_mut(nres).enumerate() {
+                narrow::one_i(&nar, em, &mut ws, row(first + k), j.n, o);
             }
-            r
+            Ok(())
+        })
+    } else {
+        let plan = plan(em, j);
+        // `block` j per block, but no more than `block` buffer elements over the lanes.
+        let ni = plan.ni;
+        let jb = (block / ni).max(1);
+        over_threads(i.n, nres * ni, threads, &mut out, |first, out| {
+            let mut ws = Workspace::new(&plan, jb * ni);
+            let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
+            for (k, o) in out.chunks_mut(nres * ni).enumerate() {
+                let ip0 = first + k * ni;
+                let real = o.len() / nres;
+                iws.clear();
+                iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
+                one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o)?;
+            }
+            Ok(())
         })
     };
     result.map_err(|e| EmuError::Internal(e.to_string()))?;
     Ok(out)
+}
+
+/// Runs `run_range(first, out)` over contiguous ranges of the `n` i-particles on up to
+/// `threads` threads (`out`: the result words of all of them, the same number per
+/// particle). `group` result words are one unit of work (one i-particle, or one block of
+/// lanes): every range starts at a multiple of it.
+fn over_threads(
+    n: usize,
+    group: usize,
+    threads: usize,
+    out: &mut [u128],
+    run_range: impl Fn(usize, &mut [u128]) -> R + Sync,
+) -> R {
+    let nres = out.len() / n.max(1);
+    let per_group = (group / nres.max(1)).max(1);
+    // Ranges of whole groups, so that lanes never straddle two threads.
+    let groups = n.div_ceil(per_group);
+    let threads = threads.clamp(1, groups);
+    if threads == 1 {
+        return run_range(0, out);
+    }
+    let per_thread = groups.div_ceil(threads) * per_group;
+    std::thread::scope(|s| {
+        let handles: Vec<_> = out
+            .chunks_mut(per_thread * nres)
+            .enumerate()
+            .map(|(t, o)| {
+                let run_range = &run_range;
+                s.spawn(move || run_range(t * per_thread, o))
+            })
+            .collect();
+        let mut r = Ok(());
+        for h in handles {
+            match h.join() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => r = Err(e),
+                Err(_) => {
+                    r = Err(crate::Error::InvalidParameter {
+                        primitive: "emulator",
+                        reason: "a worker thread panicked".into(),
+                    })
+                }
+            }
+        }
+        r
+    })
 }

@@ -99,6 +99,7 @@
 mod bind;
 mod eval;
 mod guard;
+mod narrow;
 
 use std::collections::BTreeMap;
 

@@ -79,6 +79,24 @@ impl PgFixAddSub {
         });
         Ok(())
     }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.nbit <= 32
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^width`):
+    /// `z[i] = eval_ref(x[i], y[i])` over the common length. Not dispatched: the caller
+    /// runs it inside [`crate::simd`]'s dispatch, with its neighbours.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], y: &[u32], z: &mut [u32]) {
+        let m = mask(self.nbit) as u32;
+        let it = z.iter_mut().zip(x.iter().zip(y));
+        match self.op {
+            AddSub::Add => it.for_each(|(zi, (&a, &b))| *zi = a.wrapping_add(b) & m),
+            AddSub::Sub => it.for_each(|(zi, (&a, &b))| *zi = a.wrapping_sub(b) & m),
+        }
+    }
 }
 
 /// `pg_fix_mult(x, y, z, NX, NY, NZ, latency)`: the signed product of `fix(NX)` and
@@ -136,6 +154,23 @@ impl PgFixMult {
             }
         });
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: all widths at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.nx <= 32 && self.ny <= 32 && self.nz <= 32
+    }
+
+    /// The fast path on 32-bit lanes (widths at most 32, inputs below `2^width`): the low
+    /// `NZ <= 32` bits of the product are those of the 32-bit wrapping product.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], y: &[u32], z: &mut [u32]) {
+        let (sx, sy, m) = (32 - self.nx, 32 - self.ny, mask(self.nz) as u32);
+        for (zi, (&a, &b)) in z.iter_mut().zip(x.iter().zip(y)) {
+            let a = (((a << sx) as i32) >> sx) as u32;
+            let b = (((b << sy) as i32) >> sy) as u32;
+            *zi = a.wrapping_mul(b) & m;
+        }
     }
 }
 
@@ -202,6 +237,20 @@ impl PgFixAccum {
                 let neg = ((v >> shift) & 1).wrapping_neg();
                 acc.wrapping_add(((v & fmask) ^ neg).wrapping_sub(neg))
             })
+        });
+        s.wrapping_add(sum) & mask(self.nacc)
+    }
+
+    /// [`eval_fast`](Self::eval_fast) on inputs of any unsigned lane type, not dispatched
+    /// (the caller runs it inside [`crate::simd`]'s dispatch).
+    #[inline(always)]
+    pub(crate) fn eval_narrow<T: Copy + Into<u64>>(&self, x: &[T], s: u64) -> u64 {
+        let fmask = mask(self.nfor - 1);
+        let shift = self.nfor - 1;
+        let sum = x.iter().fold(0u64, |acc, &v| {
+            let v: u64 = v.into();
+            let neg = ((v >> shift) & 1).wrapping_neg();
+            acc.wrapping_add(((v & fmask) ^ neg).wrapping_sub(neg))
         });
         s.wrapping_add(sum) & mask(self.nacc)
     }

@@ -126,6 +126,37 @@ fn add_finish(n: u32, tin: u32, x: &[u64], y: &[u64], z: &mut [u64]) {
     }
 }
 
+/// [`add_fast`] on 32-bit lanes (`n <= 32`, inputs below `2^n`): the same steps, the
+/// larger-operand test on bit 31 (both fields are below `2^31`). Not dispatched: the
+/// emulator's narrow evaluator runs it inside [`crate::simd`]'s dispatch, where the table
+/// loads compile to vector gathers on 32-bit indices.
+#[inline(always)]
+pub(crate) fn add_narrow(n: u32, tin: u32, table: &[u32], x: &[u32], y: &[u32], z: &mut [u32]) {
+    let vmask = mask(n - 1) as u32;
+    let lmask = mask(tin) as u32;
+    // Exactly 2^TIN entries (`narrow_ok` checks the length): the masked index is then
+    // provably in bounds, so the loop has no panic path and vectorises, gathers included.
+    let Some(table) = table.get(..=lmask as usize) else {
+        z.fill(0);
+        return;
+    };
+    for (zi, (&a, &b)) in z.iter_mut().zip(x.iter().zip(y)) {
+        let sa = (a >> (n - 1)) & 1;
+        let sb = (b >> (n - 1)) & 1;
+        let ma = ((a >> (n - 2)) & 1).wrapping_neg();
+        let mb = ((b >> (n - 2)) & 1).wrapping_neg();
+        let signz = (sa & ma) | (sb & mb & !ma);
+        let x1 = a & vmask & ma;
+        let y1 = b & vmask & mb;
+        let diff = x1.wrapping_sub(y1);
+        let m = (diff >> 31).wrapping_neg();
+        let big = (y1 & m) | (x1 & !m);
+        let d = (diff ^ m).wrapping_sub(m);
+        let t = table[(d & lmask) as usize] & u32::from(d >> tin == 0).wrapping_neg();
+        *zi = (signz << (n - 1)) | ((big + t) & vmask);
+    }
+}
+
 /// Both adders over slices: the single pass on the portable level, the split passes with
 /// scalar table loads on the AVX levels ([`crate::simd`]).
 fn add_slices(n: u32, tin: u32, table: &[u32], x: &[u64], y: &[u64], z: &mut [u64]) {
@@ -246,6 +277,18 @@ impl PgLogUnsignedAdd {
         let (n, tin, t) = (self.log.bits(), self.tin, &self.table[..]);
         add_slices(n, tin, t, x, y, z);
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.log.bits() <= 32 && self.table.len() == 1 << self.tin
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`):
+    /// `z[i] = eval_ref(x[i], y[i])` over the common length, not dispatched.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], y: &[u32], z: &mut [u32]) {
+        add_narrow(self.log.bits(), self.tin, &self.table, x, y, z);
     }
 }
 
@@ -466,5 +509,17 @@ impl PgLogUnsignedAddItp {
         let (n, tin, t) = (self.log.bits(), self.tin, &self.table[..]);
         add_slices(n, tin, t, x, y, z);
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.log.bits() <= 32 && self.table.len() == 1 << self.tin
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`):
+    /// `z[i] = eval_ref(x[i], y[i])` over the common length, not dispatched.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], y: &[u32], z: &mut [u32]) {
+        add_narrow(self.log.bits(), self.tin, &self.table, x, y, z);
     }
 }

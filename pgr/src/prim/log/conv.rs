@@ -209,6 +209,46 @@ impl PgConvFtoL {
         crate::simd::with_lookup!(index(z), last(z), table, z, whole(z));
         Ok(())
     }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a log width of at most 32 bits
+    /// (the fixed-point input always has at most 32).
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.log.bits() <= 32 && self.nfix <= 32 && self.table.len() == 1 << (self.log.frac() + 2)
+    }
+
+    /// The fast path on 32-bit lanes (inputs below `2^NFIX`): `z[i] = eval_ref(x[i])` over
+    /// the common length, in one pass (the table loads compile to vector gathers on 32-bit
+    /// indices). Not dispatched: the caller runs it inside [`crate::simd`]'s dispatch.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], z: &mut [u32]) {
+        let (nfix, nman, nlog) = (self.nfix, self.log.frac(), self.log.bits());
+        let body_mask = mask(nfix - 1) as u32;
+        let ta = nman + 2;
+        let amask = mask(ta) as u32;
+        let emask = mask(self.penc_bits) as u32;
+        let mmask = mask(nman) as u32;
+        // Exactly 2^(NMAN + 2) entries (`narrow_ok` checks the length): the masked index is
+        // provably in bounds, so the loop has no panic path and vectorises.
+        let Some(table) = self.table.get(..=amask as usize) else {
+            z.fill(0);
+            return;
+        };
+        for (zi, &xi) in z.iter_mut().zip(x) {
+            let sign = (xi >> (nfix - 1)) & 1;
+            let m = sign.wrapping_neg() & body_mask;
+            let abs = ((xi & body_mask ^ m).wrapping_add(sign)) & body_mask;
+            let penc = 31 - (abs | 1).leading_zeros();
+            // `(abs << ta) >> penc` without leaving 32 bits: one of the two shifts is 0,
+            // and abs < 2^(penc + 1) keeps the left one below 2^(ta + 1).
+            let adr = ((abs >> penc.saturating_sub(ta)) << ta.saturating_sub(penc)) & amask;
+            let t = table[adr as usize];
+            let nonzero = u32::from(abs != 0);
+            let carry = (t >> nman) & 1;
+            let mantissa = t & mmask & carry.wrapping_sub(1);
+            let exponent = (penc + carry) & emask;
+            *zi = (sign << (nlog - 1)) | (nonzero << (nlog - 2)) | (exponent << nman) | mantissa;
+        }
+    }
 }
 
 /// `pg_conv_ltof(x, z, NLOG, NMAN, NFIX, latency)`: `log(NLOG, NMAN)` to sign-magnitude
@@ -353,5 +393,37 @@ impl PgConvLtoF {
             crate::simd::Tokens::Portable => whole(z),
         }
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a log width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.log.bits() <= 32 && self.table.len() == 1 << self.log.frac()
+    }
+
+    /// The fast path from 32-bit lanes (inputs below `2^NLOG`) to 64-bit results:
+    /// `z[i] = eval_ref(x[i])` over the common length, in one pass. Not dispatched: the
+    /// caller runs it inside [`crate::simd`]'s dispatch.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], z: &mut [u64]) {
+        let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
+        let emask = mask(self.log.int_bits());
+        let mmask = mask(nman) as u32;
+        let fmask = mask(nfix - 1);
+        // Exactly 2^NMAN entries (`narrow_ok` checks the length): see `PgConvFtoL`.
+        let Some(table) = self.table.get(..=mmask as usize) else {
+            z.fill(0);
+            return;
+        };
+        for (zi, &xi) in z.iter_mut().zip(x) {
+            let t = table[(xi & mmask) as usize];
+            let xi = u64::from(xi);
+            let sign = (xi >> (nlog - 1)) & 1;
+            let nonzero = (xi >> (nlog - 2)) & 1;
+            let e = (xi >> nman) & emask;
+            let s = t & nonzero.wrapping_neg();
+            let keep = u64::from(e < 64).wrapping_neg();
+            let seed = (s << (e & 63)) & keep;
+            *zi = (sign << (nfix - 1)) | ((seed >> nman) & fmask);
+        }
     }
 }

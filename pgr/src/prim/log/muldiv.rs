@@ -107,6 +107,45 @@ impl PgLogMulDiv {
         });
         Ok(())
     }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.nlog <= 32
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`):
+    /// `z[i] = eval_ref(x[i], y[i])` over the common length. Not dispatched: the caller
+    /// runs it inside [`crate::simd`]'s dispatch, with its neighbours.
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], y: &[u32], z: &mut [u32]) {
+        let n = self.nlog;
+        let lmask = mask(n - 2) as u32;
+        let sbit = 1u32 << (n - 1);
+        let nbit = 1u32 << (n - 2);
+        let it = z.iter_mut().zip(x.iter().zip(y));
+        match self.op {
+            MulDiv::Mul => {
+                for (zi, (&a, &b)) in it {
+                    let flags = ((a ^ b) & sbit) | (a & b & nbit);
+                    *zi = flags | ((a & lmask).wrapping_add(b & lmask) & lmask);
+                }
+            }
+            MulDiv::Div => {
+                for (zi, (&a, &b)) in it {
+                    let flags = ((a ^ b) & sbit) | (a & b & nbit);
+                    *zi = flags | ((a & lmask).wrapping_sub(b & lmask) & lmask);
+                }
+            }
+            MulDiv::Sdiv => {
+                for (zi, (&a, &b)) in it {
+                    let flags = ((a ^ b) & sbit) | (a & b & nbit);
+                    // Both fields are below 2^30: the difference's top bit says lb > la.
+                    let diff = (a & lmask).wrapping_sub(b & lmask);
+                    *zi = flags | (diff & (diff >> 31).wrapping_sub(1));
+                }
+            }
+        }
+    }
 }
 
 /// `pg_log_shift(NSHIFT, x, z, NLOG)`: `x^(2^NSHIFT)`, that is square (+1), fourth power
@@ -193,6 +232,31 @@ impl PgLogShift {
             }
         });
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.nlog <= 32
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`), not
+    /// dispatched (see [`PgLogMulDiv::eval_narrow`]).
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], z: &mut [u32]) {
+        let n = self.nlog;
+        let lmask = mask(n - 2) as u32;
+        let nbit = 1u32 << (n - 2);
+        if self.nshift > 0 {
+            let s = self.nshift as u32;
+            for (zi, &a) in z.iter_mut().zip(x) {
+                *zi = (a & nbit) | ((a << s) & lmask);
+            }
+        } else {
+            let s = (-self.nshift) as u32;
+            for (zi, &a) in z.iter_mut().zip(x) {
+                *zi = (a & nbit) | ((a & lmask) >> s);
+            }
+        }
     }
 }
 
@@ -282,5 +346,29 @@ impl PgLogExpAdd {
             }
         });
         Ok(())
+    }
+
+    /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
+    pub(crate) fn narrow_ok(&self) -> bool {
+        self.nlog <= 32
+    }
+
+    /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`), not
+    /// dispatched (see [`PgLogMulDiv::eval_narrow`]); the steps of
+    /// [`eval_fast`](Self::eval_fast).
+    #[inline(always)]
+    pub(crate) fn eval_narrow(&self, x: &[u32], z: &mut [u32]) {
+        let (n, m) = (self.nlog, self.nman);
+        let e = n - 2 - m;
+        let eadd = (((i64::from(self.nexad) as u64) & mask(e + 1)) << m) as u32;
+        let keep = ((1u64 << (n - 1)) | mask(m)) as u32;
+        let field = (mask(e + 1) << m) as u32;
+        let ifield = (mask(e) << m) as u32;
+        let flag = 1u32 << (n - 2);
+        for (zi, &a) in z.iter_mut().zip(x) {
+            let sum = ((a & ifield) + eadd) & field;
+            let nz = a & flag & !sum;
+            *zi = (a & keep) | (sum & !flag) | nz;
+        }
     }
 }
