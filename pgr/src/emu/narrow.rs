@@ -245,6 +245,7 @@ impl Narrow {
         if em.acc_nodes.iter().any(|id| !acc_ids.contains(id)) {
             return None;
         }
+        let (nw, nd) = share_buffers(&mut ops, &mut per_i, nw, nd);
         Some(Narrow {
             ops,
             per_i,
@@ -256,10 +257,97 @@ impl Narrow {
     }
 }
 
+/// The input slots of an op and its output slot.
+fn slots(op: &Op) -> ([Slot; 2], Slot) {
+    match *op {
+        Op::Bin { a, b, z, .. } => ([a, b], Slot::W(z)),
+        Op::Un { a, z, .. } => ([a, Slot::None], Slot::W(z)),
+        Op::Wide { a, z, .. } => ([a, Slot::None], Slot::D(z)),
+        Op::Acc { a, .. } => ([a, Slot::None], Slot::None),
+    }
+}
+
+/// Buffer sharing: the ops come with one buffer per node (`nw` and `nd` of them); give
+/// every output the buffer of a node no later op reads (never one of its own inputs), so
+/// that few buffers are live and long blocks stay in the L1 cache. The broadcast i-only
+/// buffers keep theirs. Returns the buffers now needed in each arena.
+fn share_buffers(
+    ops: &mut [Op],
+    per_i: &mut [(usize, Option<usize>)],
+    nw: usize,
+    nd: usize,
+) -> (usize, usize) {
+    // Index 0: the 32-bit arena, 1: the 64-bit one.
+    let key = |s: Slot| match s {
+        Slot::W(k) => Some((0, k)),
+        Slot::D(k) => Some((1, k)),
+        _ => None,
+    };
+    let mut last = [vec![None; nw], vec![None; nd]];
+    for (t, op) in ops.iter().enumerate() {
+        for s in slots(op).0 {
+            if let Some((r, k)) = key(s) {
+                last[r][k] = Some(t);
+            }
+        }
+    }
+    let mut phys: [Vec<Option<usize>>; 2] = [vec![None; nw], vec![None; nd]];
+    let mut count = [0usize; 2];
+    let mut free: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for e in per_i.iter_mut() {
+        if let Some(k) = e.1 {
+            phys[0][k] = Some(count[0]);
+            e.1 = Some(count[0]);
+            count[0] += 1;
+        }
+    }
+    let permanent = phys[0].clone();
+    let map = |s: Slot, phys: &[Vec<Option<usize>>; 2]| match s {
+        Slot::W(k) => Slot::W(phys[0][k].unwrap_or(usize::MAX)),
+        Slot::D(k) => Slot::D(phys[1][k].unwrap_or(usize::MAX)),
+        other => other,
+    };
+    for (t, op) in ops.iter_mut().enumerate() {
+        let (ins, out) = slots(op);
+        if let Some((r, k)) = key(out) {
+            let b = free[r].pop().unwrap_or_else(|| {
+                count[r] += 1;
+                count[r] - 1
+            });
+            phys[r][k] = Some(b);
+        }
+        let (a, b) = (map(ins[0], &phys), map(ins[1], &phys));
+        let z = map(out, &phys);
+        *op = match (*op, z) {
+            (Op::Bin { id, .. }, Slot::W(z)) => Op::Bin { id, a, b, z },
+            (Op::Un { id, .. }, Slot::W(z)) => Op::Un { id, a, z },
+            (Op::Wide { id, .. }, Slot::D(z)) => Op::Wide { id, a, z },
+            (Op::Acc { id, acc, .. }, _) => Op::Acc { id, a, acc },
+            (o, _) => o,
+        };
+        // Inputs read for the last time, and an output nobody reads, free their buffers
+        // (each once, even when both inputs are the same node).
+        let mut done: Vec<(usize, usize)> = Vec::new();
+        for s in ins.into_iter().chain([out]) {
+            if let Some((r, k)) = key(s) {
+                let dead = last[r][k].is_none_or(|l| l == t);
+                let perm = r == 0 && permanent[k].is_some();
+                if dead && !perm && !done.contains(&(r, k)) {
+                    if let Some(b) = phys[r][k] {
+                        free[r].push(b);
+                    }
+                    done.push((r, k));
+                }
+            }
+        }
+    }
+    (count[0], count[1])
+}
+
 /// One thread's buffers.
 pub(super) struct Ws {
-    w: Vec<u32>,
-    d: Vec<u64>,
+    w: Vec<Vec<u32>>,
+    d: Vec<Vec<u64>>,
     acc: Vec<u64>,
     ival: Vec<u128>,
     block: usize,
@@ -269,8 +357,8 @@ impl Ws {
     /// Buffers of `block` elements for `plan`.
     pub(super) fn new(plan: &Narrow, em: &Emulator, block: usize) -> Ws {
         Ws {
-            w: vec![0; plan.nw * block],
-            d: vec![0; plan.nd * block],
+            w: vec![vec![0; block]; plan.nw],
+            d: vec![vec![0; block]; plan.nd],
             acc: vec![0; plan.acc_ids.len()],
             ival: vec![0; em.pipeline.nodes.len()],
             block,
@@ -278,26 +366,18 @@ impl Ws {
     }
 }
 
-/// The 32-bit values of slot `s` for the block at `j0` of `len` j: `lo` holds the 32-bit
-/// buffers before the output's.
+/// The 32-bit values of slot `s` for the block at `j0` of `len` j.
 #[inline(always)]
-fn src<'a>(
-    s: Slot,
-    lo: &'a [u32],
-    cols: &'a [Vec<u32>],
-    blk: usize,
-    j0: usize,
-    len: usize,
-) -> &'a [u32] {
-    match s {
-        Slot::W(k) => lo.get(k * blk..k * blk + len).unwrap_or(&[]),
-        Slot::Col(k) => cols.get(k).and_then(|c| c.get(j0..j0 + len)).unwrap_or(&[]),
-        Slot::None | Slot::D(_) => &[],
-    }
+fn src<'a>(s: Slot, w: &'a [Vec<u32>], cols: &'a [Vec<u32>], j0: usize, len: usize) -> &'a [u32] {
+    let v = match s {
+        Slot::W(k) => w.get(k).and_then(|b| b.get(..len)),
+        Slot::Col(k) => cols.get(k).and_then(|c| c.get(j0..j0 + len)),
+        Slot::None | Slot::D(_) => None,
+    };
+    v.unwrap_or(&[])
 }
 
-/// Every op over every j block of one i-particle (inlined into one dispatched frame).
-#[inline(always)]
+/// Every op over every j block of one i-particle.
 fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
     let tok = crate::simd::tokens();
     let blk = ws.block;
@@ -308,49 +388,51 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
         for op in &plan.ops {
             match *op {
                 Op::Bin { id, a, b, z } => {
-                    let (lo, hi) = ws.w.split_at_mut(z * blk);
-                    let (x, y) = (
-                        src(a, lo, cols, blk, j0, len),
-                        src(b, lo, cols, blk, j0, len),
-                    );
-                    let out = &mut hi[..len];
+                    let Some(buf) = ws.w.get_mut(z) else { continue };
+                    let mut out = std::mem::take(buf);
+                    let (x, y) = (src(a, &ws.w, cols, j0, len), src(b, &ws.w, cols, j0, len));
+                    let o = &mut out[..len];
                     match &em.units[id] {
-                        Unit::FixAddSub(p) => slices2(tok, p, x, y, out),
-                        Unit::FixMult(p) => slices2(tok, p, x, y, out),
-                        Unit::LogMulDiv(p) => slices2(tok, p, x, y, out),
-                        Unit::LogAdd(p) => slices2(tok, p, x, y, out),
-                        Unit::LogAddItp(p) => slices2(tok, &**p, x, y, out),
+                        Unit::FixAddSub(p) => slices2(tok, p, x, y, o),
+                        Unit::FixMult(p) => slices2(tok, p, x, y, o),
+                        Unit::LogMulDiv(p) => slices2(tok, p, x, y, o),
+                        Unit::LogAdd(p) => slices2(tok, p, x, y, o),
+                        Unit::LogAddItp(p) => slices2(tok, &**p, x, y, o),
                         _ => {}
                     }
+                    ws.w[z] = out;
                 }
                 Op::Un { id, a, z } => {
-                    let (lo, hi) = ws.w.split_at_mut(z * blk);
-                    let x = src(a, lo, cols, blk, j0, len);
-                    let out = &mut hi[..len];
+                    let Some(buf) = ws.w.get_mut(z) else { continue };
+                    let mut out = std::mem::take(buf);
+                    let x = src(a, &ws.w, cols, j0, len);
+                    let o = &mut out[..len];
                     match &em.units[id] {
-                        Unit::LogShift(p) => slices1(tok, p, x, out),
-                        Unit::LogExpAdd(p) => slices1(tok, p, x, out),
-                        Unit::FtoL(p) => slices1(tok, p, x, out),
+                        Unit::LogShift(p) => slices1(tok, p, x, o),
+                        Unit::LogExpAdd(p) => slices1(tok, p, x, o),
+                        Unit::FtoL(p) => slices1(tok, p, x, o),
                         _ => {}
                     }
+                    ws.w[z] = out;
                 }
                 Op::Wide { id, a, z } => {
-                    let x = src(a, &ws.w, cols, blk, j0, len);
-                    let out = &mut ws.d[z * blk..z * blk + len];
-                    if let Unit::LtoF(p) = &em.units[id] {
-                        slices1(tok, p, x, out);
+                    let x = src(a, &ws.w, cols, j0, len);
+                    if let (Some(out), Unit::LtoF(p)) = (ws.d.get_mut(z), &em.units[id]) {
+                        slices1(tok, p, x, &mut out[..len]);
                     }
                 }
                 Op::Acc { id, a, acc } => {
                     if let Unit::FixAccum(p) = &em.units[id] {
                         let s = ws.acc[acc];
                         ws.acc[acc] = match a {
-                            Slot::D(k) => crate::simd::dispatch!(
-                                p.eval_narrow(&ws.d[k * blk..k * blk + len], s)
-                            ),
-                            _ => crate::simd::dispatch!(
-                                p.eval_narrow(src(a, &ws.w, cols, blk, j0, len), s)
-                            ),
+                            Slot::D(k) => {
+                                let x = ws.d.get(k).map_or(&[][..], |b| &b[..len]);
+                                crate::simd::dispatch!(p.eval_narrow(x, s))
+                            }
+                            _ => {
+                                let x = src(a, &ws.w, cols, j0, len);
+                                crate::simd::dispatch!(p.eval_narrow(x, s))
+                            }
                         };
                     }
                 }
@@ -371,7 +453,6 @@ pub(super) fn one_i(
     out: &mut [u128],
 ) {
     let nodes = &em.pipeline.nodes;
-    let blk = ws.block;
     for &(id, buf) in &plan.per_i {
         let node = &nodes[id];
         let u = &em.units[id];
@@ -383,8 +464,8 @@ pub(super) fn one_i(
             _ => u.eval_ref(a, b),
         };
         ws.ival[id] = v;
-        if let Some(k) = buf {
-            ws.w[k * blk..(k + 1) * blk].fill(v as u32);
+        if let Some(b) = buf.and_then(|k| ws.w.get_mut(k)) {
+            b.fill(v as u32);
         }
     }
     ws.acc.fill(0);

@@ -133,7 +133,9 @@ fn add_finish(n: u32, tin: u32, x: &[u64], y: &[u64], z: &mut [u64]) {
 #[inline(always)]
 pub(crate) fn add_narrow(n: u32, tin: u32, table: &[u32], x: &[u32], y: &[u32], z: &mut [u32]) {
     let vmask = mask(n - 1) as u32;
-    let lmask = mask(tin) as u32;
+    // Below 2^31 as well (a constant bound), so that the compiler may use gathers on 32-bit
+    // signed indices.
+    let lmask = mask(tin) as u32 & (u32::MAX >> 1);
     // Exactly 2^TIN entries (`narrow_ok` checks the length): the masked index is then
     // provably in bounds, so the loop has no panic path and vectorises, gathers included.
     let Some(table) = table.get(..=lmask as usize) else {

@@ -224,7 +224,9 @@ impl PgConvFtoL {
         let (nfix, nman, nlog) = (self.nfix, self.log.frac(), self.log.bits());
         let body_mask = mask(nfix - 1) as u32;
         let ta = nman + 2;
-        let amask = mask(ta) as u32;
+        // Below 2^31 as well (a constant bound), so that the compiler may use gathers on
+        // 32-bit signed indices.
+        let amask = mask(ta) as u32 & (u32::MAX >> 1);
         let emask = mask(self.penc_bits) as u32;
         let mmask = mask(nman) as u32;
         // Exactly 2^(NMAN + 2) entries (`narrow_ok` checks the length): the masked index is
@@ -277,7 +279,9 @@ pub struct PgConvLtoF {
     /// The pipeline latency (PGDL's last argument).
     pub latency: u32,
     /// `1 << NMAN | T(m)` for every fraction `m`.
-    table: Vec<u64>,
+    /// `2^NMAN | T(m)` (at most 21 bits): 32-bit entries, so that the narrow path loads
+    /// them with 16-lane gathers.
+    table: Vec<u32>,
 }
 
 /// PGR's ltof table entry (before the hidden one).
@@ -309,7 +313,7 @@ impl PgConvLtoF {
             });
         }
         let table = (0..1u64 << nman)
-            .map(|m| (1u64 << nman) | ltof_table(m, nman))
+            .map(|m| ((1u64 << nman) | ltof_table(m, nman)) as u32)
             .collect();
         Ok(PgConvLtoF {
             log,
@@ -371,7 +375,7 @@ impl PgConvLtoF {
         };
         let whole = |z: &mut [u64]| {
             for (zi, &xi) in z.iter_mut().zip(x) {
-                *zi = finish(xi, table[(xi & mmask) as usize & tmask]);
+                *zi = finish(xi, u64::from(table[(xi & mmask) as usize & tmask]));
             }
         };
         let last = |z: &mut [u64]| {
@@ -407,7 +411,8 @@ impl PgConvLtoF {
     pub(crate) fn eval_narrow(&self, x: &[u32], z: &mut [u64]) {
         let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
         let emask = mask(self.log.int_bits());
-        let mmask = mask(nman) as u32;
+        // Below 2^31 as well: see `PgConvFtoL::eval_narrow`.
+        let mmask = mask(nman) as u32 & (u32::MAX >> 1);
         let fmask = mask(nfix - 1);
         // Exactly 2^NMAN entries (`narrow_ok` checks the length): see `PgConvFtoL`.
         let Some(table) = self.table.get(..=mmask as usize) else {
@@ -415,7 +420,7 @@ impl PgConvLtoF {
             return;
         };
         for (zi, &xi) in z.iter_mut().zip(x) {
-            let t = table[(xi & mmask) as usize];
+            let t = u64::from(table[(xi & mmask) as usize]);
             let xi = u64::from(xi);
             let sign = (xi >> (nlog - 1)) & 1;
             let nonzero = (xi >> (nlog - 2)) & 1;
