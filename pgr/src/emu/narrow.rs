@@ -475,3 +475,285 @@ pub(super) fn one_i(
         *o = r.map_or(0, |r| u128::from(ws.acc[r]));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! Every narrow kernel against its primitive's `eval_ref`, through the dispatch the
+    //! evaluator uses, on every instruction-set level, on lengths with vector tails.
+
+    use super::*;
+    use crate::prim::fix::{AddSub, PgFixAccum};
+    use crate::prim::log::MulDiv;
+    use crate::simd::{Level, force, tokens};
+
+    const LEVELS: [Level; 3] = [Level::Portable, Level::Avx2, Level::Avx512];
+
+    /// A splitmix64 stream.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        }
+    }
+
+    /// Values of `n` bits: all of them up to 2^20, else the edges of every field
+    /// (zero, the top bits, all ones, a single bit) and random ones.
+    fn values(n: u32, rng: &mut Rng) -> Vec<u32> {
+        let m = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
+        if n <= 20 {
+            return (0..=m).collect();
+        }
+        let mut v = vec![0, 1, 2, m, m - 1, m >> 1, (m >> 1) + 1, (m >> 2) + 1];
+        for b in 0..n {
+            v.extend([1u32 << b, (1u32 << b) - 1, m ^ (1u32 << b)]);
+        }
+        v.extend((0..200_003).map(|_| rng.next() as u32 & m));
+        v
+    }
+
+    /// Pairs of `n`-bit values: every pair for `n <= 10`, else edge values against each
+    /// other and random pairs, with close values (differences around the tables' ends).
+    fn pairs(n: u32, rng: &mut Rng) -> (Vec<u32>, Vec<u32>) {
+        let m = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
+        if n <= 10 {
+            let all: Vec<u32> = (0..=m).collect();
+            let x = all
+                .iter()
+                .flat_map(|&a| std::iter::repeat_n(a, all.len()))
+                .collect();
+            let y = all
+                .iter()
+                .cycle()
+                .take(all.len() * all.len())
+                .copied()
+                .collect();
+            return (x, y);
+        }
+        let top = 3u32 << (n - 2);
+        let edges = [
+            0,
+            1,
+            m,
+            m >> 1,
+            m >> 2,
+            (m >> 2) + 1,
+            top,
+            top | 1,
+            m ^ top,
+            1 << (n - 1),
+        ];
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for &a in &edges {
+            for &b in &edges {
+                x.push(a);
+                y.push(b);
+            }
+        }
+        for _ in 0..300_001 {
+            let a = rng.next() as u32 & m;
+            let d = (rng.next() as u32) & 0x1fff;
+            let b = if rng.next() & 1 == 0 {
+                a ^ (rng.next() as u32 & m)
+            } else {
+                a.wrapping_add(d) & m
+            };
+            x.push(a);
+            y.push(b);
+        }
+        (x, y)
+    }
+
+    fn check2<K: Kernel2<u32, u32, u32>>(
+        what: &str,
+        k: &K,
+        x: &[u32],
+        y: &[u32],
+        r: impl Fn(u64, u64) -> u64,
+    ) {
+        let want: Vec<u32> = x
+            .iter()
+            .zip(y)
+            .map(|(&a, &b)| r(a.into(), b.into()) as u32)
+            .collect();
+        assert!(want.iter().any(|&w| w != 0), "{what}: all zero");
+        for l in LEVELS {
+            force(Some(l));
+            let mut z = vec![0xdead_beef; x.len()];
+            slices2(tokens(), k, x, y, &mut z);
+            force(None);
+            for (e, (&g, &w)) in z.iter().zip(&want).enumerate() {
+                assert_eq!(g, w, "{what} at {l:?}: x {:#x} y {:#x}", x[e], y[e]);
+            }
+        }
+    }
+
+    fn check1<V: Copy + PartialEq + std::fmt::Debug + Default, K: Kernel1<u32, V>>(
+        what: &str,
+        k: &K,
+        x: &[u32],
+        r: impl Fn(u64) -> V,
+    ) {
+        let want: Vec<V> = x.iter().map(|&a| r(a.into())).collect();
+        assert!(want.iter().any(|&w| w != V::default()), "{what}: all zero");
+        for l in LEVELS {
+            force(Some(l));
+            let mut z = vec![V::default(); x.len()];
+            slices1(tokens(), k, x, &mut z);
+            force(None);
+            for (e, (&g, &w)) in z.iter().zip(&want).enumerate() {
+                assert_eq!(g, w, "{what} at {l:?}: x {:#x}", x[e]);
+            }
+        }
+    }
+
+    #[test]
+    fn fix_kernels_equal_reference() {
+        let mut rng = Rng(11);
+        for n in [32, 17, 8] {
+            let (x, y) = pairs(n, &mut rng);
+            for op in [AddSub::Add, AddSub::Sub] {
+                let p = PgFixAddSub::new(op, n, 1).unwrap();
+                assert!(p.narrow_ok());
+                check2(&format!("addsub {op:?} {n}"), &p, &x, &y, |a, b| {
+                    p.eval_ref(a, b)
+                });
+            }
+        }
+        for (nx, ny, nz) in [(32, 32, 32), (16, 16, 32), (8, 12, 20), (32, 5, 7)] {
+            let mut rng = Rng(u64::from(nx * ny));
+            let (x, y) = pairs(32, &mut rng);
+            let (mx, my) = ((1u64 << nx) - 1, (1u64 << ny) - 1);
+            let (x, y): (Vec<u32>, Vec<u32>) = x
+                .iter()
+                .zip(&y)
+                .map(|(&a, &b)| ((u64::from(a) & mx) as u32, (u64::from(b) & my) as u32))
+                .unzip();
+            let p = PgFixMult::new(nx, ny, nz, 1).unwrap();
+            assert!(p.narrow_ok());
+            check2(&format!("mult {nx} {ny} {nz}"), &p, &x, &y, |a, b| {
+                p.eval_ref(a, b)
+            });
+        }
+        assert!(!PgFixAddSub::new(AddSub::Add, 33, 1).unwrap().narrow_ok());
+    }
+
+    #[test]
+    fn log_arith_kernels_equal_reference() {
+        let mut rng = Rng(12);
+        for n in [17, 10, 32] {
+            let (x, y) = pairs(n, &mut rng);
+            for op in [MulDiv::Mul, MulDiv::Div, MulDiv::Sdiv] {
+                let p = PgLogMulDiv::new(op, n, 1).unwrap();
+                assert!(p.narrow_ok());
+                check2(&format!("muldiv {op:?} {n}"), &p, &x, &y, |a, b| {
+                    p.eval_ref(a, b)
+                });
+            }
+            let xs = values(n, &mut rng);
+            for s in [-2, -1, 1, 2] {
+                let p = PgLogShift::new(s, n).unwrap();
+                assert!(p.narrow_ok());
+                check1(&format!("shift {s} {n}"), &p, &xs, |a| p.eval_ref(a) as u32);
+            }
+        }
+        for (nexad, n, m) in [
+            (-31, 17, 8),
+            (5, 17, 8),
+            (-1, 10, 3),
+            (-100, 32, 20),
+            (3, 32, 23),
+        ] {
+            let xs = values(n, &mut rng);
+            let p = PgLogExpAdd::new(nexad, n, m, 1).unwrap();
+            assert!(p.narrow_ok());
+            check1(&format!("expadd {nexad} {n} {m}"), &p, &xs, |a| {
+                p.eval_ref(a) as u32
+            });
+        }
+    }
+
+    #[test]
+    fn log_add_kernels_equal_reference() {
+        let mut rng = Rng(13);
+        for (n, m) in [(17, 8), (10, 2), (32, 8), (20, 10)] {
+            let (x, y) = pairs(n, &mut rng);
+            let p = PgLogUnsignedAdd::new(n, m, 1).unwrap();
+            assert!(p.narrow_ok());
+            check2(&format!("add {n} {m}"), &p, &x, &y, |a, b| p.eval_ref(a, b));
+        }
+        for (n, m, cut) in [(17, 8, 6), (17, 8, 3), (32, 8, 6), (10, 3, 2)] {
+            let (x, y) = pairs(n, &mut rng);
+            let p = PgLogUnsignedAddItp::new(n, m, 1, cut).unwrap();
+            assert!(p.narrow_ok());
+            check2(&format!("add itp {n} {m} {cut}"), &p, &x, &y, |a, b| {
+                p.eval_ref(a, b)
+            });
+        }
+    }
+
+    #[test]
+    fn conversion_kernels_equal_reference() {
+        let mut rng = Rng(14);
+        for (nfix, nlog, nman) in [
+            (32, 17, 8),
+            (16, 12, 4),
+            (20, 20, 12),
+            (32, 32, 18),
+            (2, 8, 2),
+        ] {
+            let xs = values(nfix, &mut rng);
+            let p = PgConvFtoL::new(nfix, nlog, nman, 1).unwrap();
+            assert!(p.narrow_ok());
+            check1(&format!("ftol {nfix} {nlog} {nman}"), &p, &xs, |a| {
+                p.eval_ref(a) as u32
+            });
+        }
+        for (nlog, nman, nfix) in [
+            (17, 8, 57),
+            (17, 8, 32),
+            (12, 4, 64),
+            (32, 20, 64),
+            (10, 3, 5),
+        ] {
+            let xs = values(nlog, &mut rng);
+            let p = PgConvLtoF::new(nlog, nman, nfix, 1).unwrap();
+            assert!(p.narrow_ok());
+            check1(&format!("ltof {nlog} {nman} {nfix}"), &p, &xs, |a| {
+                p.eval_ref(a)
+            });
+        }
+    }
+
+    #[test]
+    fn fix_accum_narrow_equals_reference() {
+        let mut rng = Rng(15);
+        for (nfor, nacc) in [(57, 64), (32, 40), (20, 24), (64, 64)] {
+            let p = PgFixAccum::new(nfor, nacc, 1).unwrap();
+            let m = if nfor == 64 {
+                u64::MAX
+            } else {
+                (1u64 << nfor) - 1
+            };
+            let x: Vec<u64> = (0..10_007).map(|_| rng.next() & m).collect();
+            let want = x.iter().fold(0x1234, |s, &v| p.eval_ref(v, s));
+            for l in LEVELS {
+                force(Some(l));
+                let got = crate::simd::dispatch!(p.eval_narrow(&x, 0x1234));
+                force(None);
+                assert_eq!(got, want, "accum {nfor} {nacc} at {l:?}");
+            }
+            if nfor <= 32 {
+                let x32: Vec<u32> = x.iter().map(|&v| v as u32).collect();
+                assert_eq!(
+                    p.eval_narrow(&x32, 0x1234),
+                    want,
+                    "accum {nfor} {nacc} on u32"
+                );
+            }
+        }
+    }
+}

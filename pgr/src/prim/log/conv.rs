@@ -235,20 +235,23 @@ impl PgConvFtoL {
             z.fill(0);
             return;
         };
+        let sh = 32 - nfix;
         for (zi, &xi) in z.iter_mut().zip(x) {
-            let sign = (xi >> (nfix - 1)) & 1;
-            let m = sign.wrapping_neg() & body_mask;
-            let abs = ((xi & body_mask ^ m).wrapping_add(sign)) & body_mask;
-            let penc = 31 - (abs | 1).leading_zeros();
-            // `(abs << ta) >> penc` without leaving 32 bits: one of the two shifts is 0,
-            // and abs < 2^(penc + 1) keeps the left one below 2^(ta + 1).
-            let adr = ((abs >> penc.saturating_sub(ta)) << ta.saturating_sub(penc)) & amask;
+            // The signed value; its magnitude modulo 2^(NFIX-1) is PGR's two's-complement
+            // negation of the body (the most negative value has magnitude 0).
+            let v = ((xi << sh) as i32) >> sh;
+            let abs = v.unsigned_abs() & body_mask;
+            let lz = (abs | 1).leading_zeros();
+            let penc = 31 - lz;
+            // `(abs << ta) >> penc` in 32 bits: the leading one moved to bit 31, then down
+            // to bit `ta`, where the mask drops it (abs = 0 gives 0 either way).
+            let adr = ((abs << lz) >> (31 - ta)) & amask;
             let t = table[adr as usize];
-            let nonzero = u32::from(abs != 0);
             let carry = (t >> nman) & 1;
             let mantissa = t & mmask & carry.wrapping_sub(1);
             let exponent = (penc + carry) & emask;
-            *zi = (sign << (nlog - 1)) | (nonzero << (nlog - 2)) | (exponent << nman) | mantissa;
+            let sign = (v as u32) >> 31;
+            *zi = (sign << (nlog - 1)) | (abs.min(1) << (nlog - 2)) | (exponent << nman) | mantissa;
         }
     }
 }
