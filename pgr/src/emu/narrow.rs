@@ -84,6 +84,14 @@ enum Op {
     Wide { id: usize, a: Slot, z: usize },
     /// A fixed-point accumulator: input `a`, running sum `acc`.
     Acc { id: usize, a: Slot, acc: usize },
+    /// A `pg_conv_ltof` (node `ltof`, input `a`) whose only reader is the fixed-point
+    /// accumulator `id` (running sum `acc`), fused: the conversions are not stored.
+    LtoFAcc {
+        ltof: usize,
+        id: usize,
+        a: Slot,
+        acc: usize,
+    },
 }
 
 /// The plan of a qualifying pipeline.
@@ -245,6 +253,7 @@ impl Narrow {
         if em.acc_nodes.iter().any(|id| !acc_ids.contains(id)) {
             return None;
         }
+        fuse_ltof_accum(em, &mut ops);
         let (nw, nd) = share_buffers(&mut ops, &mut per_i, nw, nd);
         Some(Narrow {
             ops,
@@ -257,13 +266,48 @@ impl Narrow {
     }
 }
 
+/// Fuses every `pg_conv_ltof` whose only reader is a fixed-point accumulator into it
+/// ([`Op::LtoFAcc`]).
+fn fuse_ltof_accum(em: &Emulator, ops: &mut Vec<Op>) {
+    let nodes = &em.pipeline.nodes;
+    let readers = |id: usize| nodes.iter().filter(|n| n.inputs.contains(&id)).count();
+    let mut t = 0;
+    while t < ops.len() {
+        if let Op::Acc {
+            id,
+            a: Slot::D(k),
+            acc,
+        } = ops[t]
+        {
+            // The ltof writing the accumulator's input, when the two can be fused.
+            let fusable = |(w, o): (usize, &Op)| match *o {
+                Op::Wide { id: ltof, a, z } if z == k => match (&em.units[ltof], &em.units[id]) {
+                    (Unit::LtoF(l), Unit::FixAccum(f))
+                        if l.narrow_accum_ok(f) && readers(ltof) == 1 =>
+                    {
+                        Some((w, ltof, a))
+                    }
+                    _ => None,
+                },
+                _ => None,
+            };
+            if let Some((w, ltof, a)) = ops[..t].iter().enumerate().find_map(fusable) {
+                ops[t] = Op::LtoFAcc { ltof, id, a, acc };
+                ops.remove(w);
+                continue;
+            }
+        }
+        t += 1;
+    }
+}
+
 /// The input slots of an op and its output slot.
 fn slots(op: &Op) -> ([Slot; 2], Slot) {
     match *op {
         Op::Bin { a, b, z, .. } => ([a, b], Slot::W(z)),
         Op::Un { a, z, .. } => ([a, Slot::None], Slot::W(z)),
         Op::Wide { a, z, .. } => ([a, Slot::None], Slot::D(z)),
-        Op::Acc { a, .. } => ([a, Slot::None], Slot::None),
+        Op::Acc { a, .. } | Op::LtoFAcc { a, .. } => ([a, Slot::None], Slot::None),
     }
 }
 
@@ -323,6 +367,7 @@ fn share_buffers(
             (Op::Un { id, .. }, Slot::W(z)) => Op::Un { id, a, z },
             (Op::Wide { id, .. }, Slot::D(z)) => Op::Wide { id, a, z },
             (Op::Acc { id, acc, .. }, _) => Op::Acc { id, a, acc },
+            (Op::LtoFAcc { ltof, id, acc, .. }, _) => Op::LtoFAcc { ltof, id, a, acc },
             (o, _) => o,
         };
         // Inputs read for the last time, and an output nobody reads, free their buffers
@@ -419,6 +464,13 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
                     let x = src(a, &ws.w, cols, j0, len);
                     if let (Some(out), Unit::LtoF(p)) = (ws.d.get_mut(z), &em.units[id]) {
                         slices1(tok, p, x, &mut out[..len]);
+                    }
+                }
+                Op::LtoFAcc { ltof, id, a, acc } => {
+                    if let (Unit::LtoF(l), Unit::FixAccum(p)) = (&em.units[ltof], &em.units[id]) {
+                        let x = src(a, &ws.w, cols, j0, len);
+                        let s = ws.acc[acc];
+                        ws.acc[acc] = crate::simd::dispatch!(l.eval_narrow_accum(p, x, s));
                     }
                 }
                 Op::Acc { id, a, acc } => {
@@ -726,6 +778,31 @@ mod tests {
                 p.eval_ref(a)
             });
         }
+    }
+
+    #[test]
+    fn fused_ltof_accum_equals_reference() {
+        let mut rng = Rng(16);
+        for (nlog, nman, nfix, nacc) in [(17, 8, 57, 64), (17, 8, 32, 40), (12, 4, 64, 64)] {
+            let l = PgConvLtoF::new(nlog, nman, nfix, 1).unwrap();
+            let p = PgFixAccum::new(nfix, nacc, 1).unwrap();
+            assert!(l.narrow_accum_ok(&p));
+            let x = values(nlog, &mut rng);
+            let want = x
+                .iter()
+                .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
+            for lv in LEVELS {
+                force(Some(lv));
+                let got = crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678));
+                force(None);
+                assert_eq!(
+                    got, want,
+                    "ltof+accum {nlog} {nman} {nfix} {nacc} at {lv:?}"
+                );
+            }
+        }
+        let l = PgConvLtoF::new(17, 8, 57, 1).unwrap();
+        assert!(!l.narrow_accum_ok(&PgFixAccum::new(56, 64, 1).unwrap()));
     }
 
     #[test]

@@ -434,4 +434,44 @@ impl PgConvLtoF {
             *zi = (sign << (nfix - 1)) | ((seed >> nman) & fmask);
         }
     }
+
+    /// Whether [`eval_narrow_accum`](Self::eval_narrow_accum) applies with `acc`: the
+    /// narrow path applies and the accumulator reads `NFIX`-bit sign-magnitude inputs.
+    pub(crate) fn narrow_accum_ok(&self, acc: &crate::prim::fix::PgFixAccum) -> bool {
+        self.narrow_ok() && acc.nfor() == self.nfix
+    }
+
+    /// [`eval_narrow`](Self::eval_narrow) followed by `acc`'s accumulation of its results
+    /// onto `s`, without storing them: the narrow evaluator's fusion of a `pg_conv_ltof`
+    /// whose only reader is a `pg_fix_accum` ([`narrow_accum_ok`](Self::narrow_accum_ok)).
+    /// The sign and magnitude go straight into the signed term; the wrapping sum is
+    /// associative, so the order of the terms does not matter. Not dispatched.
+    #[inline(always)]
+    pub(crate) fn eval_narrow_accum(
+        &self,
+        acc: &crate::prim::fix::PgFixAccum,
+        x: &[u32],
+        s: u64,
+    ) -> u64 {
+        let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
+        let emask = mask(self.log.int_bits());
+        // Below 2^31 as well: see `PgConvFtoL::eval_narrow`.
+        let mmask = mask(nman) as u32 & (u32::MAX >> 1);
+        let fmask = mask(nfix - 1);
+        let Some(table) = self.table.get(..=mmask as usize) else {
+            return s;
+        };
+        let sum = x.iter().fold(0u64, |sum, &xi| {
+            let t = u64::from(table[(xi & mmask) as usize]);
+            let xi = u64::from(xi);
+            let neg = ((xi >> (nlog - 1)) & 1).wrapping_neg();
+            let nonzero = (xi >> (nlog - 2)) & 1;
+            let e = (xi >> nman) & emask;
+            let keep = u64::from(e < 64).wrapping_neg();
+            let seed = ((t & nonzero.wrapping_neg()) << (e & 63)) & keep;
+            let mag = (seed >> nman) & fmask;
+            sum.wrapping_add((mag ^ neg).wrapping_sub(neg))
+        });
+        s.wrapping_add(sum) & mask(acc.nacc())
+    }
 }
