@@ -7,7 +7,8 @@
 //! `PGR_SIMD=portable|avx2|avx512` caps the instruction set of the fast paths
 //! ([`pgr::simd`]); single-thread rates are per processor second of the measuring thread
 //! (`/proc/thread-self/schedstat`), so that time preempted on a shared machine is not
-//! counted; the all-cores rate is per wall second.
+//! counted, and the best of five slices of the time budget; the all-cores rate is per wall
+//! second.
 //!
 //! Targets (issue 3): fast `gravity_g5` / vectorised f32 gravity >= 0.1 (0.25 wanted);
 //! fast `sph_density` at mantissa 16 / plain f64 density >= 0.3 (0.5 wanted); one thread.
@@ -58,25 +59,35 @@ fn rate_wall(work: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// As [`rate_wall`] for single-thread work, timed by this thread's processor time when
-/// available (see [`thread_cpu`]).
+/// available (see [`thread_cpu`]): the best of [`SLICES`] slices of the budget, so that a
+/// slice slowed by another process on a shared machine (cache, memory bandwidth, a
+/// preemption the processor time does not see) does not set the figure.
 fn rate(work: usize, mut f: impl FnMut()) -> f64 {
     let Some(c0) = thread_cpu() else {
         return rate_wall(work, f);
     };
     f();
-    let c0 = thread_cpu().unwrap_or(c0);
-    let mut calls = 0usize;
-    let mut used = 0.0;
-    while used < budget() || calls == 0 {
-        f();
-        calls += 1;
-        used = thread_cpu().map_or(f64::NAN, |c| c - c0);
-        if used.is_nan() {
-            return rate_wall(work, f);
+    let mut best = 0.0f64;
+    let mut c0 = thread_cpu().unwrap_or(c0);
+    for _ in 0..SLICES {
+        let mut calls = 0usize;
+        let mut used = 0.0;
+        while used < budget() / SLICES as f64 || calls == 0 {
+            f();
+            calls += 1;
+            used = thread_cpu().map_or(f64::NAN, |c| c - c0);
+            if used.is_nan() {
+                return rate_wall(work, f);
+            }
         }
+        best = best.max((work * calls) as f64 / used);
+        c0 = thread_cpu().unwrap_or(c0);
     }
-    (work * calls) as f64 / used
+    best
 }
+
+/// Slices of a single-thread measurement (see [`rate`]).
+const SLICES: usize = 5;
 
 struct Rng(u64);
 

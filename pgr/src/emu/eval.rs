@@ -631,6 +631,8 @@ pub(super) fn run_fast(
     }
     let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
     let result = if let Some(nar) = narrow::Narrow::new(em, j) {
+        // `u32` buffers: twice the elements of a `u64` block in the same bytes.
+        let block = 2 * block;
         over_threads(i.n, nres, threads, &mut out, |first, out| {
             let mut ws = narrow::Ws::new(&nar, em, block);
             for (k, o) in out.chunks_mut(nres).enumerate() {
