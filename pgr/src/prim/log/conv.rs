@@ -213,7 +213,11 @@ impl PgConvFtoL {
     /// Whether [`eval_narrow`](Self::eval_narrow) applies: a log width of at most 32 bits
     /// (the fixed-point input always has at most 32).
     pub(crate) fn narrow_ok(&self) -> bool {
-        self.log.bits() <= 32 && self.nfix <= 32 && self.table.len() == 1 << (self.log.frac() + 2)
+        let nman = self.log.frac();
+        self.log.bits() <= 32
+            && self.nfix <= 32
+            && self.table.len() == 1 << (nman + 2)
+            && self.table.iter().all(|&t| t <= 1 << nman)
     }
 
     /// The fast path on 32-bit lanes (inputs below `2^NFIX`): `z[i] = eval_ref(x[i])` over
@@ -227,8 +231,6 @@ impl PgConvFtoL {
         // Below 2^31 as well (a constant bound), so that the compiler may use gathers on
         // 32-bit signed indices.
         let amask = mask(ta) as u32 & (u32::MAX >> 1);
-        let emask = mask(self.penc_bits) as u32;
-        let mmask = mask(nman) as u32;
         // Exactly 2^(NMAN + 2) entries (`narrow_ok` checks the length): the masked index is
         // provably in bounds, so the loop has no panic path and vectorises.
         let Some(table) = self.table.get(..=amask as usize) else {
@@ -236,10 +238,13 @@ impl PgConvFtoL {
             return;
         };
         let sh = 32 - nfix;
-        for (zi, &xi) in z.iter_mut().zip(x) {
-            // The signed value; its magnitude modulo 2^(NFIX-1) is PGR's two's-complement
-            // negation of the body (the most negative value has magnitude 0).
-            let v = ((xi << sh) as i32) >> sh;
+        // Every entry is at most 2^NMAN (`narrow_ok` checks it), so that the entry added
+        // to `penc << NMAN` is PGR's carry into the exponent and masked mantissa; and
+        // `penc + carry <= NFIX - 1` always fits the exponent field.
+        let sbit = 1u32 << (nlog - 1);
+        let nz_shift = 33 - nlog;
+        let nz_bit = 1u32 << (nlog - 2);
+        let body = |v: i32| {
             let abs = v.unsigned_abs() & body_mask;
             let lz = (abs | 1).leading_zeros();
             let penc = 31 - lz;
@@ -247,11 +252,21 @@ impl PgConvFtoL {
             // to bit `ta`, where the mask drops it (abs = 0 gives 0 either way).
             let adr = ((abs << lz) >> (31 - ta)) & amask;
             let t = table[adr as usize];
-            let carry = (t >> nman) & 1;
-            let mantissa = t & mmask & carry.wrapping_sub(1);
-            let exponent = (penc + carry) & emask;
-            let sign = (v as u32) >> 31;
-            *zi = (sign << (nlog - 1)) | (abs.min(1) << (nlog - 2)) | (exponent << nman) | mantissa;
+            // The non-zero flag: abs + (2^31 - 1) reaches bit 31 exactly when abs >= 1.
+            let nz = (abs.wrapping_add(u32::MAX >> 1) >> nz_shift) & nz_bit;
+            let sign = ((v as u32) >> (32 - nlog)) & sbit;
+            sign | nz | ((penc << nman) + t)
+        };
+        if sh == 0 {
+            for (zi, &xi) in z.iter_mut().zip(x) {
+                *zi = body(xi as i32);
+            }
+        } else {
+            for (zi, &xi) in z.iter_mut().zip(x) {
+                // The signed value; its magnitude modulo 2^(NFIX-1) is PGR's
+                // two's-complement negation of the body (the most negative value: 0).
+                *zi = body(((xi << sh) as i32) >> sh);
+            }
         }
     }
 }
