@@ -453,7 +453,7 @@ impl PgConvLtoF {
     /// Whether [`eval_narrow_accum`](Self::eval_narrow_accum) applies with `acc`: the
     /// narrow path applies and the accumulator reads `NFIX`-bit sign-magnitude inputs.
     pub(crate) fn narrow_accum_ok(&self, acc: &crate::prim::fix::PgFixAccum) -> bool {
-        self.narrow_ok() && acc.nfor() == self.nfix
+        self.narrow_ok() && acc.nfor() == self.nfix && self.log.int_bits() >= 1
     }
 
     /// [`eval_narrow`](Self::eval_narrow) followed by `acc`'s accumulation of its results
@@ -469,24 +469,34 @@ impl PgConvLtoF {
         s: u64,
     ) -> u64 {
         let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
-        let emask = mask(self.log.int_bits());
         // Below 2^31 as well: see `PgConvFtoL::eval_narrow`.
         let mmask = mask(nman) as u32 & (u32::MAX >> 1);
         let fmask = mask(nfix - 1);
         let Some(table) = self.table.get(..=mmask as usize) else {
             return s;
         };
-        let sum = x.iter().fold(0u64, |sum, &xi| {
+        // The input's fields at the top of a 64-bit word: sign at bit 63, non-zero flag at
+        // 62, the exponent (`int_bits >= 1`, `narrow_accum_ok`) below.
+        let up = 64 - nlog;
+        let down = 64 - self.log.int_bits();
+        let term = |xi: u32, fmask: u64| {
             let t = u64::from(table[(xi & mmask) as usize]);
-            let xi = u64::from(xi);
-            let neg = ((xi >> (nlog - 1)) & 1).wrapping_neg();
-            let nonzero = (xi >> (nlog - 2)) & 1;
-            let e = (xi >> nman) & emask;
-            let keep = u64::from(e < 64).wrapping_neg();
-            let seed = ((t & nonzero.wrapping_neg()) << (e & 63)) & keep;
+            let xs = u64::from(xi) << up;
+            let neg = ((xs as i64) >> 63) as u64;
+            let nonzero = (((xs << 1) as i64) >> 63) as u64;
+            let e = (xs << 2) >> down;
+            let seed = if e < 64 { (t & nonzero) << e } else { 0 };
             let mag = (seed >> nman) & fmask;
-            sum.wrapping_add((mag ^ neg).wrapping_sub(neg))
-        });
+            (mag ^ neg).wrapping_sub(neg)
+        };
+        // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits.
+        let sum = if 64 - nman <= nfix - 1 {
+            x.iter()
+                .fold(0u64, |sum, &xi| sum.wrapping_add(term(xi, u64::MAX)))
+        } else {
+            x.iter()
+                .fold(0u64, |sum, &xi| sum.wrapping_add(term(xi, fmask)))
+        };
         s.wrapping_add(sum) & mask(acc.nacc())
     }
 }
