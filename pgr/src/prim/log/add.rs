@@ -126,8 +126,9 @@ fn add_finish(n: u32, tin: u32, x: &[u64], y: &[u64], z: &mut [u64]) {
     }
 }
 
-/// [`add_fast`] on 32-bit lanes (`n <= 32`, inputs below `2^n`): the same steps, the
-/// larger-operand test on bit 31 (both fields are below `2^31`). Not dispatched: the
+/// [`add_fast`] on 32-bit lanes (`n <= 32`, inputs below `2^n`): the same datapath with
+/// fewer vector operations (both fields are below `2^31`, so the larger is an unsigned
+/// maximum and the difference a signed one; the sign a bitwise select). Not dispatched: the
 /// emulator's narrow evaluator runs it inside [`crate::simd`]'s dispatch, where the table
 /// loads compile to vector gathers on 32-bit indices.
 #[inline(always)]
@@ -142,20 +143,26 @@ pub(crate) fn add_narrow(n: u32, tin: u32, table: &[u32], x: &[u32], y: &[u32], 
         z.fill(0);
         return;
     };
+    // The non-zero flag (bit n-2) moved to bit 31, and the sign bit.
+    let up = 33 - n;
+    let sbit = 1u32 << (n - 1);
+    let tlen = 1u32 << tin;
     for (zi, (&a, &b)) in z.iter_mut().zip(x.iter().zip(y)) {
-        let sa = (a >> (n - 1)) & 1;
-        let sb = (b >> (n - 1)) & 1;
-        let ma = ((a >> (n - 2)) & 1).wrapping_neg();
-        let mb = ((b >> (n - 2)) & 1).wrapping_neg();
-        let signz = (sa & ma) | (sb & mb & !ma);
+        let ma = ((a << up) as i32 >> 31) as u32;
+        let mb = ((b << up) as i32 >> 31) as u32;
         let x1 = a & vmask & ma;
         let y1 = b & vmask & mb;
-        let diff = x1.wrapping_sub(y1);
-        let m = (diff >> 31).wrapping_neg();
-        let big = (y1 & m) | (x1 & !m);
-        let d = (diff ^ m).wrapping_sub(m);
-        let t = table[(d & lmask) as usize] & u32::from(d >> tin == 0).wrapping_neg();
-        *zi = (signz << (n - 1)) | ((big + t) & vmask);
+        // PGR's sign: x's if x is non-zero, else y's if y is non-zero, else 0 (bit n-1).
+        let sign = (ma & a) | (!ma & mb & b);
+        // Both below 2^31: the larger, and the difference's magnitude without overflow.
+        let big = x1.max(y1);
+        let d = (x1 as i32).wrapping_sub(y1 as i32).unsigned_abs();
+        let t = if d < tlen {
+            table[(d & lmask) as usize]
+        } else {
+            0
+        };
+        *zi = (sign & sbit) | ((big + t) & vmask);
     }
 }
 
