@@ -490,7 +490,7 @@ impl PgConvLtoF {
             (mag ^ neg).wrapping_sub(neg)
         };
         // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits.
-        let sum = if 64 - nman <= nfix - 1 {
+        let sum = if 64 - nman < nfix {
             x.iter()
                 .fold(0u64, |sum, &xi| sum.wrapping_add(term(xi, u64::MAX)))
         } else {
