@@ -10,8 +10,10 @@
 //! on x86-64). The binary64 loops use AVX-512 or the portable code only (`dispatch512!`:
 //! AVX2 measured slower there). Table-driven loops (log adders, `ftol`, `ltof`) are split
 //! on the AVX levels into a vector pass forming the table addresses, scalar table loads,
-//! and a vector pass for the rest (`with_lookup!`): vector gathers measured slower than
-//! scalar loads on the benchmark machine.
+//! and a vector pass for the rest (`with_lookup!`). The emulator's narrow evaluator runs
+//! its 32-bit loops, table loads included, through `slices1` / `slices2` instead: a frame
+//! per level whose parameters are the slices, so that the compiler may vectorise the loads
+//! as 16-lane gathers on 32-bit indices (measured faster than the split passes there).
 //!
 //! Every level gives the same bits: only integer operations and separately rounded
 //! binary64 `+ - * / sqrt` are used (no FMA is enabled, and Rust never contracts

@@ -63,7 +63,10 @@
 //!   independent chains of every accumulator and lane side by side in one vectorised loop
 //!   (each chain in j order, with the very steps of `FloatAccum::eval_fast`); i-particles split over threads (`std::thread::scope`, one
 //!   contiguous range of i and one set of buffers per thread, nothing allocated inside the
-//!   loops). Tests prove it equal to the reference bit for bit on every shipped pipeline.
+//!   loops). Integer pipelines whose units all fit 32 bits (`gravity_g5`, `gravity_lns17`)
+//!   take the narrow variant instead (`emu/narrow.rs`): 32-bit lanes, table loads as
+//!   vector gathers, an ltof fused into its accumulator, buffers shared by liveness.
+//!   Tests prove both equal to the reference bit for bit on every shipped pipeline.
 //!
 //! # Limits
 //!

@@ -3,25 +3,35 @@
 //!
 //! A pipeline qualifies when every node evaluated per j block is an input, a fixed-point
 //! or log primitive of at most 32 bits, a `pg_conv_ltof` (32-bit log in, fixed point of up
-//! to 64 bits out), or a fixed-point accumulator. Its block values then live in `u32`
-//! buffers (16 lanes of an AVX-512 vector instead of 8), the `ltof` outputs in `u64`
-//! buffers, and every table lookup is a load on a 32-bit index, which the compiler turns
-//! into a vector gather inside a single pass (measured on the benchmark machine, a Xeon
-//! with AVX-512: a 16-lane gather beats the split passes with scalar loads of the wide
-//! evaluator). One instruction-set dispatch ([`crate::simd`]) covers all the j blocks of
-//! one i-particle, so no node pays a call or a dispatch of its own: the loops of the
-//! primitives' `eval_narrow` are inlined into that one frame.
+//! to 64 bits out), or a fixed-point accumulator ([`Narrow::new`] says `None` otherwise,
+//! and the general evaluator runs). Its block values then live in `u32` buffers (16 lanes
+//! of an AVX-512 vector instead of 8), the `ltof` outputs in `u64` buffers, and every table
+//! lookup is a load on a 32-bit index below `2^31` from a table sliced to its exact
+//! power-of-two length, which the compiler turns into a 16-lane vector gather inside the
+//! single pass of the unit (on the benchmark machine, a Xeon with AVX-512, that beats the
+//! wide evaluator's split passes with scalar loads; `gravity_g5` went from 64 to about 190
+//! million interactions per second on one thread).
 //!
-//! Layout: one arena of `u32` buffers and one of `u64` buffers, `block` elements each,
-//! numbered in topological order, so that a node's inputs in its own arena are always in
-//! buffers before its output (split borrows, no copies). j inputs are read in place from
+//! Each unit's loop (`eval_narrow` of its primitive) runs through
+//! [`crate::simd::slices1`] / [`crate::simd::slices2`]: compiled for the instruction set,
+//! in a function whose parameters are the slices, so that the compiler knows the output
+//! overlaps nothing else (without that a loop with table loads stays scalar). A
+//! `pg_conv_ltof` read only by a `pg_fix_accum` is fused into it ([`Op::LtoFAcc`]): the
+//! conversions are summed as they are made, never stored.
+//!
+//! Layout: per-thread `u32` and `u64` buffers of `block` elements, shared by liveness (a
+//! node's output takes the buffer of a node no later op reads, never one of its inputs),
+//! so that few are live and blocks stay in the L1 cache; j inputs are read in place from
 //! their columns (converted to `u32` once per run); i-only nodes and constants are
-//! evaluated by the reference once per i-particle and broadcast into their buffers.
+//! evaluated by the reference once per i-particle and broadcast into buffers of their own.
+//! After each op, the op's output buffer holds the node's values over the block.
 //!
-//! Bit-exactness: each `eval_narrow` takes the steps of the primitive's `eval_fast` on
-//! 32-bit words; the tests below compare every kernel with `eval_ref`, and the pipeline
-//! tests (`tests/emu_exact.rs`, `tests/simd_levels.rs`) the whole evaluator with the
-//! reference interpreter.
+//! Bit-exactness: each `eval_narrow` is the primitive's datapath on 32-bit words (the
+//! transformations are argued at each one); the tests below compare every kernel with
+//! `eval_ref` on every instruction-set level, exhaustively where the inputs have up to 20
+//! bits (pairs up to 10) and on edge and random values beyond, and the pipeline tests
+//! (`tests/emu_exact.rs`, `tests/simd_levels.rs`) the whole evaluator with the reference
+//! interpreter.
 
 use super::bind::Unit;
 use super::{DeviceWords, Emulator};
