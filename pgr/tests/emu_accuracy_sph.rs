@@ -46,6 +46,7 @@ mod emu_common;
 
 use emu_common::*;
 use pgr::emu::{Emulator, Evaluator, HostArrays};
+use std::collections::HashMap;
 
 /// Round to `p` significant bits, nearest even (the host conversion of `float(8, p - 1)`
 /// for normal values).
@@ -234,52 +235,6 @@ fn reference_density(s: &Set, u: f64) -> Ref {
         ],
         nnb,
         ambiguous: amb,
-    }
-}
-
-fn reference_force(s: &Set) -> Ref {
-    let n = s.n;
-    let pi = std::f64::consts::PI;
-    let (alpha, beta) = (1.0, 2.0);
-    let mut acc = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
-    let mut dudt = (vec![0.0; n], vec![0.0; n]);
-    for i in 0..n {
-        for j in 0..n {
-            let dx: Vec<f64> = (0..3).map(|c| s.x[3 * i + c] - s.x[3 * j + c]).collect();
-            let dv: Vec<f64> = (0..3).map(|c| s.v[3 * i + c] - s.v[3 * j + c]).collect();
-            let r2: f64 = dx.iter().map(|a| a * a).sum();
-            let h = 0.5 * (s.h[i] + s.h[j]);
-            let q = (r2 / (h * h)).sqrt();
-            let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
-            let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
-            let mu = if vr < 0.0 {
-                h * vr / (r2 + 0.01 * h * h)
-            } else {
-                0.0
-            };
-            let muabs = if vr < 0.0 {
-                h * vra / (r2 + 0.01 * h * h)
-            } else {
-                0.0
-            };
-            let cij = 0.5 * (s.c[i] + s.c[j]);
-            let rij = 0.5 * (s.rho[i] + s.rho[j]);
-            let fij = 0.5 * (s.f[i] + s.f[j]);
-            let pij = fij * (-alpha * cij * mu + beta * mu * mu) / rij;
-            let pija = fij * (alpha * cij * muabs + beta * muabs * muabs) / rij;
-            let g = s.m[j] * dw(q) / (pi * h.powi(5));
-            for c in 0..3 {
-                acc.0[3 * i + c] -= g * (s.pr[i] + s.pr[j] + pij) * dx[c];
-                acc.1[3 * i + c] += (g * (s.pr[i] + s.pr[j] + pija) * dx[c]).abs();
-            }
-            dudt.0[i] += g * (s.pr[i] + 0.5 * pij) * vr;
-            dudt.1[i] += (g * (s.pr[i] + 0.5 * pija) * vra).abs();
-        }
-    }
-    Ref {
-        out: vec![("a", acc.0, acc.1), ("dudt", dudt.0, dudt.1)],
-        nnb: Vec::new(),
-        ambiguous: Vec::new(),
     }
 }
 
@@ -472,28 +427,877 @@ fn sph_density_cloud() {
     }
 }
 
-#[test]
-fn sph_force_lattice_and_cloud() {
-    for man in [16, 23] {
-        for label in ["lattice", "cloud"] {
-            let mut rng = Rng(13);
-            let mut s = if label == "lattice" {
-                lattice(&mut rng)
-            } else {
-                cloud(&mut rng)
-            };
-            if label == "lattice" {
-                // A converging flow so that the viscosity acts: v = -0.5 (x - 0.5).
-                s.v = s.x.iter().map(|&x| -0.5 * (x - 0.5)).collect();
+// ---------------------------------------------------------------------------------------
+// The chained stages: stage 1 on the emulator, the EOS and the switch on the host, stage 2
+// on the emulator fed with them; against the same chain in float64.
+
+/// Adiabatic index of the host's ideal-gas EOS `P = (GAMMA - 1) rho u` (monatomic gas).
+const GAMMA: f64 = 5.0 / 3.0;
+/// The floor of the switch of eq. 12, `f = |div v| / (|div v| + |curl v| + 1e-4 c / h)`.
+const SWITCH_FLOOR: f64 = 1e-4;
+/// Accepted band of the rms of `z = (out_emu - out_f64) / sigma` (see the module docs).
+const Z_RMS: (f64, f64) = (0.7, 1.4);
+/// Largest accepted `|z|`.
+const Z_MAX: f64 = 5.0;
+
+/// Unbiased exponent of a non-zero `f64`.
+fn expo(v: f64) -> i32 {
+    ((v.abs().to_bits() >> 52) & 0x7ff) as i32 - 1023
+}
+
+/// The unit in the last place of `v` with `p` significant bits.
+fn ulp(v: f64, p: i32) -> f64 {
+    2f64.powi(expo(v) - (p - 1))
+}
+
+/// The variance of rounding the result `v` of an operation on the inputs `ins` to `p`
+/// bits: its very error squared when every input is a format value (then the binary64
+/// result is the exact one, or within 2^-53 of it, and the pipeline's operand is the same
+/// value), else the uniform model `ulp^2 / 12`. A zero result is exact, and so is an
+/// operation given no inputs (a product by a power of two).
+fn rounding_var(v: f64, ins: &[f64], p: i32) -> f64 {
+    if v == 0.0 || ins.is_empty() {
+        0.0
+    } else if ins.iter().all(|&a| rnd(a, p) == a) {
+        (rnd(v, p) - v).powi(2)
+    } else {
+        ulp(v, p).powi(2) / 12.0
+    }
+}
+
+/// The binary64 twin of a pipeline's pair chain, one call per rounded operation. A pass
+/// either records every operation's value and rounding variance, or adds `bump` to the
+/// result of operation number `target` (to differentiate the outputs by it).
+struct Tape {
+    p: i32,
+    k: usize,
+    target: usize,
+    bump: f64,
+    record: bool,
+    vals: Vec<f64>,
+    vars: Vec<f64>,
+}
+
+impl Tape {
+    fn new(p: i32) -> Tape {
+        Tape {
+            p,
+            k: 0,
+            target: usize::MAX,
+            bump: 0.0,
+            record: false,
+            vals: Vec::new(),
+            vars: Vec::new(),
+        }
+    }
+
+    fn pass(&mut self, target: usize, bump: f64, record: bool) {
+        self.k = 0;
+        self.target = target;
+        self.bump = bump;
+        self.record = record;
+        self.vals.clear();
+        self.vars.clear();
+    }
+
+    fn out(&mut self, v: f64, ins: &[f64]) -> f64 {
+        let k = self.k;
+        self.k += 1;
+        if self.record {
+            self.vals.push(v);
+            self.vars.push(rounding_var(v, ins, self.p));
+        }
+        if k == self.target { v + self.bump } else { v }
+    }
+    fn add(&mut self, a: f64, b: f64) -> f64 {
+        self.out(a + b, &[a, b])
+    }
+    fn sub(&mut self, a: f64, b: f64) -> f64 {
+        self.out(a - b, &[a, b])
+    }
+    fn mul(&mut self, a: f64, b: f64) -> f64 {
+        // A format value times a power of two is exact (the masses of equal-mass sets).
+        let pow2 = |x: f64| x != 0.0 && rnd(x, 1) == x;
+        if self.record && (pow2(a) || pow2(b)) {
+            self.out(a * b, &[])
+        } else {
+            self.out(a * b, &[a, b])
+        }
+    }
+    fn div(&mut self, a: f64, b: f64) -> f64 {
+        self.out(a / b, &[a, b])
+    }
+    fn recip(&mut self, a: f64) -> f64 {
+        self.out(1.0 / a, &[a])
+    }
+    /// A kernel unit: the function of `q = sqrt(q2)`, zero from `q2 = 4` on.
+    fn table(&mut self, f: fn(f64) -> f64, q2: f64) -> f64 {
+        self.out(f(q2.sqrt()), &[q2])
+    }
+}
+
+/// Stage 1's pair chain, operation for operation as `sph_density.pgdl` (unscaled: the
+/// host scales `1/pi`, `-1/pi` come after). Inputs `[xi(3), vi(3), hi, xj(3), vj(3), mj,
+/// hj]`; outputs the terms `[rho, divv, rotx, roty, rotz]` and `q^2`.
+fn density_pair(t: &mut Tape, a: &[f64]) -> [f64; 6] {
+    let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
+    let (xj, vj, mj, hj) = (&a[7..10], &a[10..13], a[13], a[14]);
+    let dx: [f64; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [f64; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [f64; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let xy2 = t.add(x2[0], x2[1]);
+    let r2 = t.add(xy2, x2[2]);
+    let hij = 0.5 * t.add(hi, hj);
+    let hinv = t.recip(hij);
+    let hinv2 = t.mul(hinv, hinv);
+    let hinv3 = t.mul(hinv2, hinv);
+    let hinv5 = t.mul(hinv3, hinv2);
+    let q2 = t.mul(r2, hinv2);
+    let wv = t.table(w, q2);
+    let dwv = t.table(dw, q2);
+    let wh = t.mul(wv, hinv3);
+    let gw = t.mul(dwv, hinv5);
+    let mw = t.mul(mj, wh);
+    let mgw = t.mul(mj, gw);
+    let vx: [f64; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vxy = t.add(vx[0], vx[1]);
+    let vdotr = t.add(vxy, vx[2]);
+    let fdiv = t.mul(mgw, vdotr);
+    let c0a = t.mul(dv[1], dx[2]);
+    let c0b = t.mul(dv[2], dx[1]);
+    let c1a = t.mul(dv[2], dx[0]);
+    let c1b = t.mul(dv[0], dx[2]);
+    let c2a = t.mul(dv[0], dx[1]);
+    let c2b = t.mul(dv[1], dx[0]);
+    let rx = t.sub(c0a, c0b);
+    let ry = t.sub(c1a, c1b);
+    let rz = t.sub(c2a, c2b);
+    let frx = t.mul(rx, mgw);
+    let fry = t.mul(ry, mgw);
+    let frz = t.mul(rz, mgw);
+    [mw, fdiv, frx, fry, frz, q2]
+}
+
+/// The kernels' envelopes for the worst-case bounds: `|k(q)| + |q^2 dk/dq^2|`, the value
+/// plus what a relative error of `q^2` moves it by (per unit relative error). Near `q = 2`
+/// the kernels fall faster than their slopes (`w ~ (2 - q)^3`, `w'/q ~ (2 - q)^2`), so the
+/// relative error of a term there is not bounded, but its error against the envelope is.
+fn w_env(q: f64) -> f64 {
+    w(q).abs() + 0.5 * (q * q * dw(q)).abs()
+}
+
+/// As [`w_env`] for `w'(q)/q`: `|F| + |q F'(q)| / 2`.
+fn dw_env(q: f64) -> f64 {
+    let slope = if q < 1.0 {
+        1.125 * q
+    } else if q < 2.0 {
+        0.375 * (2.0 - q) * (q + 2.0) / q
+    } else {
+        0.0
+    };
+    dw(q).abs() + slope
+}
+
+/// The magnitudes stage 1's worst-case bound scales with, per term (unscaled): the
+/// terms with the kernels replaced by their envelopes and every sum inside them
+/// (`v_ij . r_ij`, the cross product's differences) by the sum of the magnitudes.
+fn density_mags(a: &[f64]) -> [f64; 5] {
+    let dx: [f64; 3] = std::array::from_fn(|c| a[c] - a[7 + c]);
+    let dv: [f64; 3] = std::array::from_fn(|c| a[3 + c] - a[10 + c]);
+    let r2: f64 = dx.iter().map(|d| d * d).sum();
+    let h = 0.5 * (a[6] + a[14]);
+    let q = (r2 / (h * h)).sqrt();
+    let m = a[13].abs();
+    let vr: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
+    let cr = |p: usize, q: usize| (dv[p] * dx[q]).abs() + (dv[q] * dx[p]).abs();
+    let g = m * dw_env(q) / h.powi(5);
+    [
+        m * w_env(q) / h.powi(3),
+        g * vr,
+        g * cr(1, 2),
+        g * cr(2, 0),
+        g * cr(0, 1),
+    ]
+}
+
+/// The magnitudes stage 2's worst-case bound scales with, per term (unscaled): as
+/// [`density_mags`] (kernel envelope, sums of magnitudes), and `|Pi_ij|` with `|v_ij . r_ij|` replaced by the sum of the
+/// magnitudes of its products.
+fn force_mags(a: &[f64], eta: f64) -> [f64; 4] {
+    let dx: [f64; 3] = std::array::from_fn(|c| a[c] - a[11 + c]);
+    let dv: [f64; 3] = std::array::from_fn(|c| a[3 + c] - a[14 + c]);
+    let r2: f64 = dx.iter().map(|d| d * d).sum();
+    let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
+    let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
+    let h = 0.5 * (a[6] + a[18]);
+    let g = a[17].abs() * dw_env((r2 / (h * h)).sqrt()) / h.powi(5);
+    let mu = if vr < 0.0 {
+        h * vra / (r2 + eta * h * h)
+    } else {
+        0.0
+    };
+    let (c, rho, f) = (
+        0.5 * (a[9] + a[21]),
+        0.5 * (a[7] + a[19]),
+        0.5 * (a[10] + a[22]),
+    );
+    let pij = f * (c * mu + 2.0 * mu * mu) / rho;
+    let (pri, prj) = (a[8].abs(), a[20].abs());
+    let ka = g * (pri + prj + pij);
+    [
+        ka * dx[0].abs(),
+        ka * dx[1].abs(),
+        ka * dx[2].abs(),
+        g * (pri + 0.5 * pij) * vra,
+    ]
+}
+
+/// Index of `rho` among stage 2's pair inputs (i side; `+ 12` on the j side), then `pr`,
+/// `c`, `f`.
+const F_RHO_I: usize = 7;
+const F_RHO_J: usize = 19;
+
+/// Stage 2's pair chain, operation for operation as `sph_force.pgdl` (unscaled). Inputs
+/// `[xi(3), vi(3), hi, rhoi, pri, ci, fi, xj(3), vj(3), mj, hj, rhoj, prj, cj, fj]`;
+/// outputs `[ax, ay, az, dudt]`. `eta` is the pipeline's constant 0.01 as the format holds
+/// it; ALPHA = 1 and BETA = 2 are powers of two, their products exact.
+fn force_pair(t: &mut Tape, a: &[f64], eta: f64) -> [f64; 4] {
+    let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
+    let (rhoi, pri, ci, fi) = (a[7], a[8], a[9], a[10]);
+    let (xj, vj, mj, hj) = (&a[11..14], &a[14..17], a[17], a[18]);
+    let (rhoj, prj, cj, fj) = (a[19], a[20], a[21], a[22]);
+    let dx: [f64; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [f64; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [f64; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let xy2 = t.add(x2[0], x2[1]);
+    let r2 = t.add(xy2, x2[2]);
+    let vx: [f64; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vxy = t.add(vx[0], vx[1]);
+    let vdotr = t.add(vxy, vx[2]);
+    let hij = 0.5 * t.add(hi, hj);
+    let hinv = t.recip(hij);
+    let hinv2 = t.mul(hinv, hinv);
+    let hinv3 = t.mul(hinv2, hinv);
+    let hinv5 = t.mul(hinv3, hinv2);
+    let q2 = t.mul(r2, hinv2);
+    let dwv = t.table(dw, q2);
+    let gw = t.mul(dwv, hinv5);
+    let mgw = t.mul(mj, gw);
+    let hij2 = t.mul(hij, hij);
+    let eh2 = t.mul(hij2, eta);
+    let den = t.add(r2, eh2);
+    let num = t.mul(hij, vdotr);
+    let mu0 = t.div(num, den);
+    let mu = if 0.0 > vdotr { mu0 } else { 0.0 };
+    let cij = 0.5 * t.add(ci, cj);
+    let rhoij = 0.5 * t.add(rhoi, rhoj);
+    let fij = 0.5 * t.add(fi, fj);
+    let acmu = t.mul(cij, mu);
+    let mu2 = t.mul(mu, mu);
+    let visc0 = t.sub(2.0 * mu2, acmu);
+    let visc1 = t.mul(visc0, fij);
+    let pij = t.div(visc1, rhoij);
+    let pp = t.add(pri, prj);
+    let ppv = t.add(pp, pij);
+    let k = t.mul(ppv, mgw);
+    let fa: [f64; 3] = std::array::from_fn(|c| t.mul(k, dx[c]));
+    let pu = t.add(pri, 0.5 * pij);
+    let ku = t.mul(pu, mgw);
+    let fu = t.mul(ku, vdotr);
+    [fa[0], fa[1], fa[2], fu]
+}
+
+/// Roundings of one output sum, keyed by operation and value: pairs that round the same
+/// value at the same operation (on a lattice: every pair's `1/h`, every pair of one shell's
+/// kernel value) make the same error, so their sensitivities add before squaring. Value:
+/// the rounding's variance and the summed derivatives of the terms by it.
+type Roundings<const NO: usize> = HashMap<(usize, u64), (f64, [f64; NO])>;
+
+/// One pair through a chain: its terms, its roundings added to `rounds` (the derivative
+/// of each term by each rounded value by a forward difference of relative step 1e-7), and
+/// the derivatives of the terms by the inputs `wrt`.
+fn analyse<const NO: usize>(
+    t: &mut Tape,
+    a: &[f64],
+    chain: &dyn Fn(&mut Tape, &[f64]) -> [f64; NO],
+    wrt: &[usize],
+    rounds: &mut Roundings<NO>,
+) -> ([f64; NO], Vec<[f64; NO]>) {
+    t.pass(usize::MAX, 0.0, true);
+    let base = chain(t, a);
+    let vals = std::mem::take(&mut t.vals);
+    let vars = std::mem::take(&mut t.vars);
+    for k in 0..vals.len() {
+        if vars[k] == 0.0 {
+            continue;
+        }
+        let bump = 1e-7 * vals[k].abs();
+        t.pass(k, bump, false);
+        let o = chain(t, a);
+        let e = rounds
+            .entry((k, vals[k].to_bits()))
+            .or_insert((vars[k], [0.0; NO]));
+        for c in 0..NO {
+            e.1[c] += (o[c] - base[c]) / bump;
+        }
+    }
+    let mut b = a.to_vec();
+    let mut jac = Vec::with_capacity(wrt.len());
+    for &idx in wrt {
+        let step = 1e-7 * a[idx].abs().max(1e-30);
+        b[idx] = a[idx] + step;
+        t.pass(usize::MAX, 0.0, false);
+        let o = chain(t, &b);
+        b[idx] = a[idx];
+        jac.push(std::array::from_fn(|c| (o[c] - base[c]) / step));
+    }
+    (base, jac)
+}
+
+/// The variance of the summed errors of `rounds`, per output.
+fn rounds_var<const NO: usize>(rounds: &Roundings<NO>) -> [f64; NO] {
+    let mut var = [0.0; NO];
+    for (v, s) in rounds.values() {
+        for c in 0..NO {
+            var[c] += s[c] * s[c] * v;
+        }
+    }
+    var
+}
+
+/// The variance of one accumulator step `s + x` (rounded to `p` bits): none for the first
+/// term (`0 + x` is exact) nor for a zero term.
+fn accum_var(s: f64, x: f64, p: i32) -> f64 {
+    if s == 0.0 || x == 0.0 {
+        0.0
+    } else {
+        rounding_var(s + x, &[s, x], p)
+    }
+}
+
+/// A gas in host units: positions, velocities, masses, smoothing lengths, internal
+/// energies, rounded to `p` bits by [`Gas::rounded`].
+#[derive(Clone)]
+struct Gas {
+    n: usize,
+    x: Vec<f64>,
+    v: Vec<f64>,
+    m: Vec<f64>,
+    h: Vec<f64>,
+    ui: Vec<f64>,
+}
+
+impl Gas {
+    fn rounded(mut self, p: i32) -> Gas {
+        for a in [
+            &mut self.x,
+            &mut self.v,
+            &mut self.m,
+            &mut self.h,
+            &mut self.ui,
+        ] {
+            for e in a.iter_mut() {
+                *e = rnd(*e, p);
             }
-            let s = s.rounded(man + 1);
-            let nman = man.to_string();
-            let emu = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
-            let got = run(&emu, &s);
-            let r = reference_force(&s);
-            let u = 2f64.powi(-(man + 1));
-            let nnb: Vec<f64> = reference_density(&s, u).nnb;
-            compare(label, man, &got, &r, &nnb, |_| 40.0);
+        }
+        self
+    }
+}
+
+/// The 8^3 lattice of the stage-1 tests (spacing 1/8, equal masses), u = 1, in a
+/// converging flow `v = -0.5 (x - 0.5)`: every pair approaches, the viscosity acts
+/// everywhere, curl v = 0 (exactly: every curl term is an exact zero) so the switch is
+/// near 1. With `jitter`, h = 1.2 spacings +-5 % per particle; without, h = 1.2 spacings
+/// for all.
+fn gas_lattice(jitter: bool) -> Gas {
+    let s = lattice(&mut Rng(13));
+    let v = s.x.iter().map(|&x| -0.5 * (x - 0.5)).collect();
+    let mut r = Rng(5);
+    let h = if jitter {
+        s.h.iter().map(|&h| h * r.range(0.95, 1.05)).collect()
+    } else {
+        s.h
+    };
+    Gas {
+        n: s.n,
+        x: s.x,
+        v,
+        m: s.m,
+        h,
+        ui: vec![1.0; s.n],
+    }
+}
+
+/// 512 particles uniform in the unit cube, random velocities in [-1, 1), masses in
+/// [0.5, 1.5)/n, h in [0.135, 0.165), u in [0.8, 1.2).
+fn gas_cloud() -> Gas {
+    let mut rng = Rng(17);
+    let n = 512;
+    Gas {
+        n,
+        x: rng.vec(3 * n, 0.0, 1.0),
+        v: rng.vec(3 * n, -1.0, 1.0),
+        m: rng.vec(n, 0.5 / n as f64, 1.5 / n as f64),
+        h: rng.vec(n, 0.135, 0.165),
+        ui: rng.vec(n, 0.8, 1.2),
+    }
+}
+
+/// A contact discontinuity with a colliding shear flow: 384 particles uniform in
+/// `x < 0.5` and 128 in `x > 0.5` (equal masses 1/512: densities 1.5 and 0.5), h scaled
+/// as `rho^(-1/3)` (0.12 and 0.173, +-5 %; about 44 neighbours on both sides), u = 1 and 3
+/// (pressure balance), and `v = (-0.3 t, 0.5 t, 0)` with `t = tanh((x - 0.5) / 0.05)`: the
+/// two sides slide past each other (curl v) and collide (div v < 0) at the interface, so
+/// the switch takes every value from 0 to 1 and the viscosity acts there.
+fn gas_jump() -> Gas {
+    let mut rng = Rng(19);
+    let (nl, nr) = (384, 128);
+    let n = nl + nr;
+    let mut x = Vec::with_capacity(3 * n);
+    let mut h = Vec::with_capacity(n);
+    let mut ui = Vec::with_capacity(n);
+    for p in 0..n {
+        let left = p < nl;
+        x.push(if left {
+            rng.range(0.0, 0.5)
+        } else {
+            rng.range(0.5, 1.0)
+        });
+        x.push(rng.f());
+        x.push(rng.f());
+        let h0 = if left { 0.12 } else { 0.12 * 3f64.cbrt() };
+        h.push(h0 * rng.range(0.95, 1.05));
+        ui.push(if left { 1.0 } else { 3.0 });
+    }
+    let v = (0..n)
+        .flat_map(|p| {
+            let t = ((x[3 * p] - 0.5) / 0.05).tanh();
+            [-0.3 * t, 0.5 * t, 0.0]
+        })
+        .collect();
+    Gas {
+        n,
+        x,
+        v,
+        m: vec![1.0 / n as f64; n],
+        h,
+        ui,
+    }
+}
+
+/// Per output and particle: the float64 value, its modelled standard deviation, the sum
+/// of the terms' magnitudes (all in host units), and a worst-case bound (0 if none).
+struct Model {
+    names: Vec<&'static str>,
+    val: Vec<Vec<f64>>,
+    sd: Vec<Vec<f64>>,
+    mag: Vec<Vec<f64>>,
+    worst: Vec<Vec<f64>>,
+    nnb: Vec<f64>,
+}
+
+/// Stage 1 in float64 with its error model, at `p` bits.
+fn stage1_model(g: &Gas, p: i32) -> Model {
+    let n = g.n;
+    let u = 2f64.powi(-p);
+    let pi = std::f64::consts::PI;
+    let scale = [1.0 / pi, -1.0 / pi, 1.0 / pi, 1.0 / pi, 1.0 / pi];
+    let kk = [20.0, 28.0, 28.0, 28.0, 28.0];
+    let mut m = Model {
+        names: vec!["rho", "divv", "rotx", "roty", "rotz"],
+        val: vec![vec![0.0; n]; 5],
+        sd: vec![vec![0.0; n]; 5],
+        mag: vec![vec![0.0; n]; 5],
+        worst: vec![vec![0.0; n]; 5],
+        nnb: vec![0.0; n],
+    };
+    let mut t = Tape::new(p);
+    let mut a = [0.0; 15];
+    let chain = |t: &mut Tape, a: &[f64]| density_pair(t, a);
+    let mut rounds: Roundings<6> = HashMap::new();
+    for i in 0..n {
+        let (mut sum, mut mag, mut var) = ([0.0; 5], [0.0; 5], [0.0; 5]);
+        rounds.clear();
+        for j in 0..n {
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..10].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[10..13].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[13] = g.m[j];
+            a[14] = g.h[j];
+            t.pass(usize::MAX, 0.0, false);
+            let o = density_pair(&mut t, &a);
+            if o[5] < 4.0 {
+                m.nnb[i] += 1.0;
+            }
+            if o[..5].iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            let (terms, _) = analyse(&mut t, &a, &chain, &[], &mut rounds);
+            let tm = density_mags(&a);
+            for c in 0..5 {
+                var[c] += accum_var(sum[c], terms[c], p);
+                sum[c] += terms[c];
+                mag[c] += tm[c];
+            }
+        }
+        let tv = rounds_var(&rounds);
+        for c in 0..5 {
+            var[c] += tv[c];
+            let s = scale[c].abs();
+            m.val[c][i] = sum[c] * scale[c];
+            m.sd[c][i] = var[c].sqrt() * s;
+            m.mag[c][i] = mag[c] * s;
+            m.worst[c][i] = (kk[c] + m.nnb[i]) * u * mag[c] * s;
+        }
+    }
+    m
+}
+
+/// Stage 2's inputs from stage 1's results, as the host computes them in float64: `[rho,
+/// pr = P / rho^2, c, f]` with `P = (GAMMA - 1) rho u`, `c = sqrt(GAMMA P / rho)` and the
+/// switch of eq. 12 (`div v = divv / rho`, `|curl v| = |rot| / rho`), and their derivatives
+/// by stage 1's outputs `[rho, divv, rotx, roty, rotz]`.
+fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f64; 5]; 4]) {
+    let p = (GAMMA - 1.0) * rho * ui;
+    let pr = p / (rho * rho);
+    let c = (GAMMA * p / rho).sqrt();
+    let d = divv.abs();
+    let cr = (rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2]).sqrt();
+    let e = SWITCH_FLOOR * c / h;
+    // f = |divv| / (|divv| + |rot| + e rho): rho cancels from div v and curl v.
+    let den = d + cr + e * rho;
+    let f = d / den;
+    let mut df = [0.0; 5];
+    df[0] = -d * e / (den * den);
+    df[1] = divv.signum() * (cr + e * rho) / (den * den);
+    if cr > 0.0 {
+        for k in 0..3 {
+            df[2 + k] = -d * rot[k] / (cr * den * den);
+        }
+    }
+    let drho = [1.0, 0.0, 0.0, 0.0, 0.0];
+    let dpr = [-pr / rho, 0.0, 0.0, 0.0, 0.0];
+    ([rho, pr, c, f], [drho, dpr, [0.0; 5], df])
+}
+
+/// Stage 2 in float64 with its error model at `p` bits, from the float64 stage 1 `s1`:
+/// the arithmetic of stage 2 plus the propagation of stage 1's errors (sd and worst-case
+/// bound of `s1`) and of the host conversion of `rho, pr, c, f` into the format.
+fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
+    let n = g.n;
+    let u = 2f64.powi(-p);
+    let pi = std::f64::consts::PI;
+    let scale = [-1.0 / pi, -1.0 / pi, -1.0 / pi, 1.0 / pi];
+    let eta = rnd(0.01, p);
+    // Per particle: the inputs, their derivatives by the 9 error sources (stage 1's five
+    // outputs, then the conversions of rho, pr, c, f), the sources' sd and bound.
+    let mut inp = vec![[0.0; 4]; n];
+    let mut dsrc = vec![[[0.0; 9]; 4]; n];
+    let mut sd_src = vec![[0.0; 9]; n];
+    let mut wc_src = vec![[0.0; 9]; n];
+    for k in 0..n {
+        let o = |c: usize| s1.val[c][k];
+        let (x, d) = derive(o(0), o(1), [o(2), o(3), o(4)], g.ui[k], g.h[k]);
+        inp[k] = x;
+        for a in 0..4 {
+            dsrc[k][a][..5].copy_from_slice(&d[a]);
+            dsrc[k][a][5 + a] = 1.0;
+        }
+        for c in 0..5 {
+            sd_src[k][c] = s1.sd[c][k];
+            wc_src[k][c] = s1.worst[c][k];
+        }
+        for a in 0..4 {
+            sd_src[k][5 + a] = ulp(x[a], p) / 12f64.sqrt();
+            wc_src[k][5 + a] = u * x[a].abs();
+        }
+    }
+    // d out_i / d source_k for one particle k's sources, from d out_i / d inputs_k.
+    let prop = |jac: &[[f64; 4]], k: usize, var: &mut [f64; 4], wc: &mut [f64; 4]| {
+        for s in 0..9 {
+            for o in 0..4 {
+                let d: f64 = (0..4).map(|a| jac[a][o] * dsrc[k][a][s]).sum();
+                var[o] += d * d * sd_src[k][s] * sd_src[k][s];
+                wc[o] += d.abs() * wc_src[k][s];
+            }
+        }
+    };
+    let mut m = Model {
+        names: vec!["ax", "ay", "az", "dudt"],
+        val: vec![vec![0.0; n]; 4],
+        sd: vec![vec![0.0; n]; 4],
+        mag: vec![vec![0.0; n]; 4],
+        worst: vec![vec![0.0; n]; 4],
+        nnb: s1.nnb.clone(),
+    };
+    let mut t = Tape::new(p);
+    let mut a = [0.0; 23];
+    let chain = |t: &mut Tape, a: &[f64]| force_pair(t, a, eta);
+    let wrt = [
+        F_RHO_I,
+        F_RHO_I + 1,
+        F_RHO_I + 2,
+        F_RHO_I + 3,
+        F_RHO_J,
+        F_RHO_J + 1,
+        F_RHO_J + 2,
+        F_RHO_J + 3,
+    ];
+    let mut rounds: Roundings<4> = HashMap::new();
+    for i in 0..n {
+        let (mut sum, mut mag, mut var) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        rounds.clear();
+        let (mut pvar, mut pwc) = ([0.0; 4], [0.0; 4]);
+        let mut jac_i = [[0.0; 4]; 4];
+        for j in 0..n {
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..11].copy_from_slice(&inp[i]);
+            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[17] = g.m[j];
+            a[18] = g.h[j];
+            a[19..23].copy_from_slice(&inp[j]);
+            t.pass(usize::MAX, 0.0, false);
+            let o = force_pair(&mut t, &a, eta);
+            if o.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            let (terms, jac) = analyse(&mut t, &a, &chain, &wrt, &mut rounds);
+            let tm = force_mags(&a, eta);
+            for c in 0..4 {
+                var[c] += accum_var(sum[c], terms[c], p);
+                sum[c] += terms[c];
+                mag[c] += tm[c];
+                for x in 0..4 {
+                    jac_i[x][c] += jac[x][c];
+                }
+            }
+            // j's inputs enter out_i through this pair only (the self pair has no terms).
+            prop(&jac[4..8], j, &mut pvar, &mut pwc);
+        }
+        prop(&jac_i, i, &mut pvar, &mut pwc);
+        let tv = rounds_var(&rounds);
+        for c in 0..4 {
+            var[c] += tv[c];
+            let s = scale[c].abs();
+            m.val[c][i] = sum[c] * scale[c];
+            m.sd[c][i] = (var[c] + pvar[c]).sqrt() * s;
+            m.mag[c][i] = mag[c] * s;
+            m.worst[c][i] = ((40.0 + m.nnb[i]) * u * mag[c] + pwc[c]) * s;
+        }
+    }
+    m
+}
+
+/// One output's figures against float64 in one run.
+struct Row {
+    name: &'static str,
+    /// rms and max of `|z|`, `z = (emu - f64) / sd`.
+    z_rms: f64,
+    z_max: f64,
+    /// max of `|emu - f64| / S` in units of `u`.
+    e_max_u: f64,
+    /// Plain relative error where `|f64| > 1e-3 S`: rms, max.
+    rel_rms: f64,
+    rel_max: f64,
+    /// max of `|emu - f64| / worst-case bound`.
+    worst: f64,
+    /// Outputs whose sd is 0 but whose emulated value differs from float64's.
+    inexact_zeros: usize,
+    /// Outputs with a non-zero sd (the others are exact in both).
+    count: usize,
+}
+
+fn rows(model: &Model, got: &HostArrays, u: f64) -> Vec<Row> {
+    let mut out = Vec::new();
+    for (c, &name) in model.names.iter().enumerate() {
+        let emu: Vec<f64> = match name {
+            "ax" | "ay" | "az" => {
+                let e = ["ax", "ay", "az"]
+                    .iter()
+                    .position(|&s| s == name)
+                    .unwrap_or(0);
+                got.values["a"].iter().skip(e).step_by(3).copied().collect()
+            }
+            _ => got.values[name].clone(),
+        };
+        let (mut z2, mut zmax, mut emax, mut r2, mut rmax, mut worst) =
+            (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut cnt, mut rcnt, mut zeros) = (0usize, 0usize, 0usize);
+        for i in 0..emu.len() {
+            let err = emu[i] - model.val[c][i];
+            let sd = model.sd[c][i];
+            if sd == 0.0 {
+                if err != 0.0 {
+                    zeros += 1;
+                }
+                continue;
+            }
+            let z = err / sd;
+            z2 += z * z;
+            zmax = zmax.max(z.abs());
+            cnt += 1;
+            let mag = model.mag[c][i];
+            emax = emax.max(err.abs() / (mag * u));
+            worst = worst.max(err.abs() / model.worst[c][i]);
+            if model.val[c][i].abs() > 1e-3 * mag {
+                let r = err / model.val[c][i];
+                r2 += r * r;
+                rmax = rmax.max(r.abs());
+                rcnt += 1;
+            }
+        }
+        out.push(Row {
+            name,
+            z_rms: (z2 / cnt.max(1) as f64).sqrt(),
+            z_max: zmax,
+            e_max_u: emax,
+            rel_rms: (r2 / rcnt.max(1) as f64).sqrt(),
+            rel_max: rmax,
+            worst,
+            inexact_zeros: zeros,
+            count: cnt,
+        });
+    }
+    out
+}
+
+fn run_gas(emu: &Emulator, h: &HostArrays) -> HostArrays {
+    let params = match emu.params(&[]) {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    };
+    match emu.run(h, h, &params, Evaluator::fast()) {
+        Ok(o) => o.host,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// The chain on the emulator with `man_pipe` mantissa bits, against float64 with the
+/// error model of `man_model` bits: the rows of stage 1 then of stage 2.
+fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
+    let g = g0.clone().rounded(man_pipe + 1);
+    let p = man_model + 1;
+    let u = 2f64.powi(-p);
+    let nman = man_pipe.to_string();
+    let e1 = emulator(&pipeline("sph_density", &[("NMAN", nman.as_str())]));
+    let e2 = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
+    let h1 = HostArrays::new(g.n)
+        .with("x", g.x.clone())
+        .with("v", g.v.clone())
+        .with("m", g.m.clone())
+        .with("h", g.h.clone());
+    let got1 = run_gas(&e1, &h1);
+    let s1 = stage1_model(&g, p);
+    let r1 = rows(&s1, &got1, u);
+    // The host's step between the stages, on the emulated stage 1.
+    let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
+    for k in 0..g.n {
+        let o = |s: &str| got1.values[s][k];
+        let (x, _) = derive(
+            o("rho"),
+            o("divv"),
+            [o("rotx"), o("roty"), o("rotz")],
+            g.ui[k],
+            g.h[k],
+        );
+        rho.push(x[0]);
+        pr.push(x[1]);
+        c.push(x[2]);
+        f.push(x[3]);
+    }
+    let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
+    let got2 = run_gas(&e2, &h2);
+    let s2 = stage2_model(&g, &s1, p);
+    let r2 = rows(&s2, &got2, u);
+    (r1, r2)
+}
+
+fn print_rows(label: &str, man: i32, rows: &[Row]) {
+    for r in rows {
+        eprintln!(
+            "{label:8} M={man:2} {:5} z rms {:.2} max {:.2}; max e {:.2} u; rel rms {:.2e} max {:.2e}; \
+             err/worst-case {:.3}",
+            r.name, r.z_rms, r.z_max, r.e_max_u, r.rel_rms, r.rel_max, r.worst
+        );
+    }
+}
+
+fn gases() -> [(&'static str, Gas); 4] {
+    [
+        ("lattice", gas_lattice(true)),
+        ("lattice1", gas_lattice(false)),
+        ("cloud", gas_cloud()),
+        ("jump", gas_jump()),
+    ]
+}
+
+/// Check one run's rows against the bounds; `band` also checks the rms of z (not for
+/// the equal-h lattice, whose shared roundings are one draw for all particles).
+fn check(label: &str, man: i32, rows: &[Row], band: bool) {
+    for r in rows {
+        let what = format!("{label} M={man} {}", r.name);
+        assert_eq!(
+            r.inexact_zeros, 0,
+            "{what}: an exact float64 zero is not exact"
+        );
+        if r.count == 0 {
+            continue;
+        }
+        if band {
+            assert!(
+                (Z_RMS.0..=Z_RMS.1).contains(&r.z_rms),
+                "{what}: rms of z {:.3} outside {Z_RMS:?}",
+                r.z_rms
+            );
+        }
+        assert!(r.z_max <= Z_MAX, "{what}: max |z| {:.2} > {Z_MAX}", r.z_max);
+        assert!(
+            r.worst <= 1.0,
+            "{what}: error {:.3} x the worst-case bound",
+            r.worst
+        );
+    }
+}
+
+#[test]
+fn sph_chain_density_then_force() {
+    for (label, g) in gases() {
+        for man in [16, 23] {
+            let (r1, r2) = chain_case(&g, man, man);
+            print_rows(label, man, &r1);
+            print_rows(label, man, &r2);
+            check(label, man, &r1, label != "lattice1");
+            check(label, man, &r2, label != "lattice1");
+        }
+    }
+}
+
+/// The bounds are tight: the pipelines built with 2 mantissa bits fewer (NMAN 14 and 21),
+/// held to the error model of 16 and 23 bits, fail the rms band on every output of both
+/// stages (their errors are 4 times larger, the rms of z near 4).
+#[test]
+fn sph_chain_bounds_fail_two_bits_narrower() {
+    for (label, g) in [("cloud", gas_cloud()), ("jump", gas_jump())] {
+        for man in [16, 23] {
+            let (r1, r2) = chain_case(&g, man - 2, man);
+            print_rows(label, man - 2, &r1);
+            print_rows(label, man - 2, &r2);
+            for r in r1.iter().chain(&r2) {
+                assert!(
+                    r.z_rms > Z_RMS.1 && r.z_max > Z_MAX,
+                    "{label} NMAN={} against the model of {man}: {} rms of z {:.2} or max {:.2} still \
+                     inside the bounds",
+                    man - 2,
+                    r.name,
+                    r.z_rms,
+                    r.z_max
+                );
+            }
         }
     }
 }
