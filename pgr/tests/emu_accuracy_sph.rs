@@ -55,8 +55,13 @@ fn rnd(x: f64, p: i32) -> f64 {
         return 0.0;
     }
     let e = ((x.abs().to_bits() >> 52) & 0x7ff) as i32 - 1023;
-    let s = 2f64.powi(p - 1 - e);
+    let s = pow2(p - 1 - e);
     (x * s).round_ties_even() / s
+}
+
+/// `2^k` for `-1022 <= k <= 1023`, from its bits.
+fn pow2(k: i32) -> f64 {
+    f64::from_bits(((1023 + k) as u64) << 52)
 }
 
 fn w(q: f64) -> f64 {
@@ -447,7 +452,7 @@ fn expo(v: f64) -> i32 {
 
 /// The unit in the last place of `v` with `p` significant bits.
 fn ulp(v: f64, p: i32) -> f64 {
-    2f64.powi(expo(v) - (p - 1))
+    pow2(expo(v) - (p - 1))
 }
 
 /// The variance of rounding the result `v` of an operation on the inputs `ins` to `p`
@@ -500,6 +505,7 @@ impl Tape {
         self.vars.clear();
     }
 
+    #[inline(always)]
     fn out(&mut self, v: f64, ins: &[f64]) -> f64 {
         let k = self.k;
         self.k += 1;
@@ -517,8 +523,8 @@ impl Tape {
     }
     fn mul(&mut self, a: f64, b: f64) -> f64 {
         // A format value times a power of two is exact (the masses of equal-mass sets).
-        let pow2 = |x: f64| x != 0.0 && rnd(x, 1) == x;
-        if self.record && (pow2(a) || pow2(b)) {
+        let is_pow2 = |x: f64| x != 0.0 && rnd(x, 1) == x;
+        if self.record && (is_pow2(a) || is_pow2(b)) {
             self.out(a * b, &[])
         } else {
             self.out(a * b, &[a, b])
@@ -891,6 +897,8 @@ struct Model {
     names: Vec<&'static str>,
     val: Vec<Vec<f64>>,
     sd: Vec<Vec<f64>>,
+    /// The part of `sd` propagated from stage 1 and the conversions (stage 2 only).
+    sd_prop: Vec<Vec<f64>>,
     mag: Vec<Vec<f64>>,
     worst: Vec<Vec<f64>>,
     nnb: Vec<f64>,
@@ -907,6 +915,7 @@ fn stage1_model(g: &Gas, p: i32) -> Model {
         names: vec!["rho", "divv", "rotx", "roty", "rotz"],
         val: vec![vec![0.0; n]; 5],
         sd: vec![vec![0.0; n]; 5],
+        sd_prop: vec![vec![0.0; n]; 5],
         mag: vec![vec![0.0; n]; 5],
         worst: vec![vec![0.0; n]; 5],
         nnb: vec![0.0; n],
@@ -1028,6 +1037,7 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
         names: vec!["ax", "ay", "az", "dudt"],
         val: vec![vec![0.0; n]; 4],
         sd: vec![vec![0.0; n]; 4],
+        sd_prop: vec![vec![0.0; n]; 4],
         mag: vec![vec![0.0; n]; 4],
         worst: vec![vec![0.0; n]; 4],
         nnb: s1.nnb.clone(),
@@ -1086,11 +1096,46 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
             let s = scale[c].abs();
             m.val[c][i] = sum[c] * scale[c];
             m.sd[c][i] = (var[c] + pvar[c]).sqrt() * s;
+            m.sd_prop[c][i] = pvar[c].sqrt() * s;
             m.mag[c][i] = mag[c] * s;
             m.worst[c][i] = ((40.0 + m.nnb[i]) * u * mag[c] + pwc[c]) * s;
         }
     }
     m
+}
+
+/// Stage 2 in float64 alone (no error model) on the given per-particle inputs `[rho, pr,
+/// c, f]`: `[ax, ay, az, dudt]` in host units.
+fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
+    let n = g.n;
+    let pi = std::f64::consts::PI;
+    let scale = [-1.0 / pi, -1.0 / pi, -1.0 / pi, 1.0 / pi];
+    let mut out = vec![vec![0.0; n]; 4];
+    let mut t = Tape::new(53);
+    let mut a = [0.0; 23];
+    for i in 0..n {
+        let mut sum = [0.0; 4];
+        for j in 0..n {
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..11].copy_from_slice(&inp[i]);
+            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[17] = g.m[j];
+            a[18] = g.h[j];
+            a[19..23].copy_from_slice(&inp[j]);
+            t.pass(usize::MAX, 0.0, false);
+            let o = force_pair(&mut t, &a, eta);
+            for c in 0..4 {
+                sum[c] += o[c];
+            }
+        }
+        for c in 0..4 {
+            out[c][i] = sum[c] * scale[c];
+        }
+    }
+    out
 }
 
 /// One output's figures against float64 in one run.
@@ -1110,9 +1155,15 @@ struct Row {
     inexact_zeros: usize,
     /// Outputs with a non-zero sd (the others are exact in both).
     count: usize,
+    /// Stage 2: rms of `z_prop = (f64 on the emulated chain's inputs - f64) / sd_prop`,
+    /// the propagated part alone, and rms(sd_prop) / rms(sd), its share.
+    prop_z_rms: f64,
+    prop_share: f64,
 }
 
-fn rows(model: &Model, got: &HostArrays, u: f64) -> Vec<Row> {
+/// The rows of one stage; `mid` (stage 2) is float64 stage 2 on the emulated chain's
+/// inputs.
+fn rows(model: &Model, got: &HostArrays, mid: Option<&[Vec<f64>]>, u: f64) -> Vec<Row> {
     let mut out = Vec::new();
     for (c, &name) in model.names.iter().enumerate() {
         let emu: Vec<f64> = match name {
@@ -1128,6 +1179,7 @@ fn rows(model: &Model, got: &HostArrays, u: f64) -> Vec<Row> {
         let (mut z2, mut zmax, mut emax, mut r2, mut rmax, mut worst) =
             (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         let (mut cnt, mut rcnt, mut zeros) = (0usize, 0usize, 0usize);
+        let (mut pz2, mut pcnt, mut sp2, mut st2) = (0.0f64, 0usize, 0.0f64, 0.0f64);
         for i in 0..emu.len() {
             let err = emu[i] - model.val[c][i];
             let sd = model.sd[c][i];
@@ -1139,6 +1191,16 @@ fn rows(model: &Model, got: &HostArrays, u: f64) -> Vec<Row> {
             }
             let z = err / sd;
             z2 += z * z;
+            let sp = model.sd_prop[c][i];
+            sp2 += sp * sp;
+            st2 += sd * sd;
+            if let Some(mid) = mid
+                && sp > 0.0
+            {
+                let zp = (mid[c][i] - model.val[c][i]) / sp;
+                pz2 += zp * zp;
+                pcnt += 1;
+            }
             zmax = zmax.max(z.abs());
             cnt += 1;
             let mag = model.mag[c][i];
@@ -1161,6 +1223,8 @@ fn rows(model: &Model, got: &HostArrays, u: f64) -> Vec<Row> {
             worst,
             inexact_zeros: zeros,
             count: cnt,
+            prop_z_rms: (pz2 / pcnt.max(1) as f64).sqrt(),
+            prop_share: (sp2 / st2.max(f64::MIN_POSITIVE)).sqrt(),
         });
     }
     out
@@ -1193,9 +1257,10 @@ fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
         .with("h", g.h.clone());
     let got1 = run_gas(&e1, &h1);
     let s1 = stage1_model(&g, p);
-    let r1 = rows(&s1, &got1, u);
+    let r1 = rows(&s1, &got1, None, u);
     // The host's step between the stages, on the emulated stage 1.
     let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
+    let mut inp_emu = Vec::with_capacity(g.n);
     for k in 0..g.n {
         let o = |s: &str| got1.values[s][k];
         let (x, _) = derive(
@@ -1209,11 +1274,13 @@ fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
         pr.push(x[1]);
         c.push(x[2]);
         f.push(x[3]);
+        inp_emu.push(x.map(|v| rnd(v, man_pipe + 1)));
     }
     let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
     let got2 = run_gas(&e2, &h2);
     let s2 = stage2_model(&g, &s1, p);
-    let r2 = rows(&s2, &got2, u);
+    let mid = stage2_plain(&g, &inp_emu, rnd(0.01, man_pipe + 1));
+    let r2 = rows(&s2, &got2, Some(&mid), u);
     (r1, r2)
 }
 
@@ -1221,8 +1288,16 @@ fn print_rows(label: &str, man: i32, rows: &[Row]) {
     for r in rows {
         eprintln!(
             "{label:8} M={man:2} {:5} z rms {:.2} max {:.2}; max e {:.2} u; rel rms {:.2e} max {:.2e}; \
-             err/worst-case {:.3}",
-            r.name, r.z_rms, r.z_max, r.e_max_u, r.rel_rms, r.rel_max, r.worst
+             err/worst-case {:.3}; propagated: share {:.2}, z rms {:.2}",
+            r.name,
+            r.z_rms,
+            r.z_max,
+            r.e_max_u,
+            r.rel_rms,
+            r.rel_max,
+            r.worst,
+            r.prop_share,
+            r.prop_z_rms
         );
     }
 }
@@ -1253,6 +1328,12 @@ fn check(label: &str, man: i32, rows: &[Row], band: bool) {
                 (Z_RMS.0..=Z_RMS.1).contains(&r.z_rms),
                 "{what}: rms of z {:.3} outside {Z_RMS:?}",
                 r.z_rms
+            );
+            // Stage 2: the propagated part on its own.
+            assert!(
+                r.prop_share == 0.0 || (Z_RMS.0..=Z_RMS.1).contains(&r.prop_z_rms),
+                "{what}: rms of the propagated part's z {:.3} outside {Z_RMS:?}",
+                r.prop_z_rms
             );
         }
         assert!(r.z_max <= Z_MAX, "{what}: max |z| {:.2} > {Z_MAX}", r.z_max);
