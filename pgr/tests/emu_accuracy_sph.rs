@@ -2,37 +2,87 @@
 //! equations (the seed's eqs. 4-13 as the PGDL files state them: cubic spline
 //! `w(q) / (pi h^3)`, `h_ij = (h_i + h_j) / 2`, the viscosity of eqs. 10 and 13 on
 //! approaching pairs only, `(0.1 h_ij)^2` in the denominator, the switch `f_ij` of eq. 11),
-//! on a cubic lattice and on a random cloud. Printed with `--nocapture`; tabulated in
+//! chained as a simulation step chains them. Printed with `--nocapture`; tabulated in
 //! `docs/accuracy.md`.
 //!
-//! # The bounds
+//! # The chain
 //!
-//! Host inputs are first rounded to the pipeline's `M + 1` significant bits, so that the
-//! float64 reference sees the very inputs the pipeline sees; what remains is the
-//! arithmetic. With `u = 2^-(M+1)` (round to nearest), every output of particle i is a sum
-//! `sum_j t_ij` of `n_i` non-zero terms (the neighbours). Each emulated term carries a
-//! relative error of at most about `K u` (`K` the rounding count along its path, weighted
-//! by how the result depends on each rounded value, stated per output below), and the
-//! float accumulator rounds each partial sum, whose magnitude is at most
-//! `S_i = sum_j |t_ij|`: to first order
-//! `|out_emu - out_f64| <= (K + n_i) u S_i`. That is the asserted worst case for the
-//! normalised error `e_i = |out_emu - out_f64| / S_i`; its rms over particles (independent
-//! roundings, each at most `u`, rms `u / sqrt(3)`, so a random walk of `K + n_i` steps)
-//! is asserted below `sqrt(K + n_i) u` (a factor `sqrt(3)` of margin).
+//! Stage 1 (`sph_density`) runs on the emulator and gives rho, `rho div v`, `rho curl v`
+//! (and the neighbour count). The host derives stage 2's inputs from them in float64 with
+//! an ideal-gas EOS, `P = (gamma - 1) rho u`, **gamma = 5/3**: `pr = P / rho^2`,
+//! `c = sqrt(gamma P / rho)` (which depends on u only), and the switch of eq. 12,
+//! `f = |div v| / (|div v| + |curl v| + 1e-4 c / h)`. Stage 2 (`sph_force`) runs on the
+//! emulator with those. The float64 chain does the same from float64 stage 1. Both chains
+//! see the same primary inputs (x, v, m, h, u rounded to the pipeline's `M + 1` bits) and
+//! the same constants (0.01 of eq. 13 as the format holds it); what differs is the
+//! pipelines' arithmetic and, for stage 2, everything stage 1 and the host conversion of
+//! rho, pr, c, f did to its inputs. Sets (512 particles each): an 8^3 lattice in a
+//! converging flow (h +-5 % per particle; and with one h for all), a uniform random cloud
+//! with random velocities, and a contact discontinuity (density 1.5 | 0.5, pressure
+//! balanced) whose sides slide past and into each other (curl v, div v < 0: the switch
+//! spans 0 .. 1, the viscosity acts).
 //!
-//! The kernel units round `w(q)` once, but `w` near `q = 2` is steep relative to itself:
-//! the error a rounded `q^2` makes in `w` is at most `|q^2 dw/dq^2| eps_q2 =
-//! |q w'(q)| / 2 eps_q2 <= 0.375 eps_q2` in absolute terms (the maximum of `|q w'|/2` is
-//! at `q = 1`), that is relative to `w(1) = 0.25`, 1.5 `eps_q2`. `q^2 = r^2 / h^2` has
-//! about 8 roundings (sub, square, two adds, the mean of h, reciprocal, square, product).
-//! Counting the kernel as `2 * 8 = 16` roundings covers it, and `K` below includes that.
+//! # The error model, from the formats
 //!
-//! * `rho`: `K = 16 + 4` (table, the `h^-3` products, `m w`);
-//! * `div v`, `curl v`: `K = 16 + 12` (`w'/q` is as steep as `w`; the `h^-5` products, two
-//!   more products, the dot or cross product with its sums, which are normalised by their
-//!   own magnitude sums: `|v_ij| |r_ij|` bounds each);
-//! * `a`, `du/dt`: `K = 16 + 24` (stage 2's path: the viscosity's quotient, its means, the
-//!   pressure sums, as above).
+//! Every operation of the pipelines rounds to nearest even into `p = M + 1` bits, and
+//! the accumulator rounds every partial sum (`pgr::prim::float` docs). The test carries a
+//! float64 twin of each pipeline's pair chain, operation for operation (`density_pair`,
+//! `force_pair`), and per output of particle i derives a standard deviation:
+//!
+//! * one rounding of a result `y` is an error of variance `ulp(y)^2 / 12` (uniform within
+//!   half an ulp, `ulp(y) = 2^(floor(log2 |y|) - M)`), except where it is known exactly:
+//!   an operation on format values (inputs, constants, exact differences) has its very
+//!   error `rnd(y) - y`; a zero result, a product by a power of two (equal masses), the
+//!   `expadd` halvings and the products by ALPHA = 1 and BETA = 2 are exact;
+//! * it reaches a term `t_ij` with the derivative `dt_ij / dy` (forward difference), which
+//!   carries the kernels' steepness near `q = 2` and every cancellation inside a term
+//!   (`v_ij . r_ij`, the cross product, `BETA mu^2 - ALPHA c mu`);
+//! * roundings of the same value at the same operation are one error (on a lattice every
+//!   pair of a shell rounds the same kernel value): their derivatives add before squaring;
+//!   different roundings are independent, so variances add;
+//! * the accumulator's step `s_k = s_{k-1} + t_k` adds `ulp(s_k)^2 / 12`: the cancellation
+//!   of the sum is in the partial sums' magnitudes (none for the first term, `0 + t`);
+//! * stage 2 adds what propagates from its inputs: with `J = d out_i / d (rho, pr, c, f)_k`
+//!   (all j for k = i, the pair (i, k) otherwise), and the host's derivatives of
+//!   `(rho, pr, c, f)_k` by stage 1's five outputs of particle k (`d pr / d rho = -pr / rho`,
+//!   the switch's by rho, div and curl), the variance of stage 1's outputs (this same model)
+//!   and of the four conversions into the format (`ulp^2 / 12` each) propagate linearly,
+//!   particles independent.
+//!
+//! With `z = (out_emu - out_f64) / sigma`, the test asserts per output, set and mantissa:
+//! rms of z in [0.7, 1.4] and max |z| <= 5; for stage 2, also the propagated part alone
+//! (float64 stage 2 on the emulated chain's inputs against float64, over its own sigma) in
+//! the same band. Measured rms are 0.92 .. 1.09 (stage 2's propagated part 0.92 .. 1.11),
+//! maxima <= 3.7. The band is tight: with two mantissa bits fewer every error is 4 times
+//! larger and `sph_chain_bounds_fail_two_bits_narrower` proves the NMAN 14 and 21
+//! pipelines fail it on every output (rms of z 3.7 .. 5.2). The lattice with one h for all
+//! particles shares its roundings of `1/h, 1/h^2, ...` between all of them: one draw, so
+//! the rms over particles is no average; it gets the max |z| and worst-case checks only.
+//!
+//! # The worst-case bounds
+//!
+//! Each output is a sum `sum_j t_ij` over the `n_i` neighbours. Each emulated term carries
+//! a relative error of at most `K u` (`u = 2^-(M+1)`, `K` the rounding count along its
+//! path, weighted by how the term depends on each rounded value) against its magnitude
+//! with every sum inside it taken in magnitudes, and with the kernels replaced by their
+//! envelopes `|k(q)| + |q^2 dk/dq^2|` (`w_env`): near `q = 2` `w ~ (2 - q)^3` falls
+//! faster than its slope, so a term's relative error there is unbounded (found on the
+//! discontinuity: up to 135 u against the plain magnitudes) but its error against the
+//! envelope is not. `q^2 = r^2 / h^2` carries about 8 roundings. The accumulator rounds
+//! each partial sum, at most `S_i` (the sum of the envelope magnitudes): to first order
+//! `|out_emu - out_f64| <= (K + n_i) u S_i`, with
+//!
+//! * `rho`: `K = 16 + 4` (the kernel's 8 roundings on `q^2`, twice; the `h^-3` products,
+//!   `m w`);
+//! * `div v`, `curl v`: `K = 16 + 12` (the `h^-5` products, two more products, the dot or
+//!   cross product with its sums);
+//! * `a`, `du/dt`: `K = 16 + 24` (the viscosity's quotient, its means, the pressure sums),
+//!   plus what propagates: `sum_k |J| |d(inputs) / d(source)| B_source` over particle k's
+//!   sources, `B` stage 1's bound for its outputs and half an ulp for the conversions.
+//!
+//! Measured errors stay within 0.01 .. 0.11 of these bounds: they are the safety net, the
+//! rms band is the tight check. The stage-1 tests below also assert
+//! `rms(e / (sqrt(K + n) u)) <= 1` with `e = |out_emu - out_f64| / S_i`.
 //!
 //! The neighbour count is an integer: the emulator's count must equal the float64 count
 //! except for pairs so close to `q = 2` that the rounded `q^2` can land on either side
@@ -210,12 +260,14 @@ fn reference_density(s: &Set, u: f64) -> Ref {
             let m = s.m[j];
             let t = m * w(q) / (pi * h.powi(3));
             rho.0[i] += t;
-            rho.1[i] += t.abs();
+            // Magnitudes with the kernels' envelopes (see `w_env`).
+            rho.1[i] += m * w_env(q) / (pi * h.powi(3));
             let g = m * dw(q) / (pi * h.powi(5));
+            let genv = m * dw_env(q) / (pi * h.powi(5));
             let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
             let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
             divv.0[i] -= g * vr;
-            divv.1[i] += (g * vra).abs();
+            divv.1[i] += genv * vra;
             let cr = [
                 dv[1] * dx[2] - dv[2] * dx[1],
                 dv[2] * dx[0] - dv[0] * dx[2],
@@ -228,7 +280,7 @@ fn reference_density(s: &Set, u: f64) -> Ref {
             ];
             for c in 0..3 {
                 rot.0[3 * i + c] += g * cr[c];
-                rot.1[3 * i + c] += (g * cra[c]).abs();
+                rot.1[3 * i + c] += genv * cra[c];
             }
         }
     }
