@@ -20,7 +20,7 @@
 //! converging flow (h +-5 % per particle; and with one h for all), a uniform random cloud
 //! with random velocities, and a contact discontinuity (density 1.5 | 0.5, pressure
 //! balanced) whose sides slide past and into each other (curl v, div v < 0: the switch
-//! spans 0 .. 1, the viscosity acts).
+//! spans 0 .. 0.72, the viscosity acts at the interface).
 //!
 //! # The error model, from the formats
 //!
@@ -34,7 +34,8 @@
 //!   an operation on format values (inputs, constants, exact differences) has its very
 //!   error `rnd(y) - y`; a zero result, a product by a power of two (equal masses), the
 //!   `expadd` halvings and the products by ALPHA = 1 and BETA = 2 are exact;
-//! * it reaches a term `t_ij` with the derivative `dt_ij / dy` (forward difference), which
+//! * it reaches a term `t_ij` with the derivative `dt_ij / dy` (a reverse sweep over the
+//!   chain's exact partial derivatives, the kernels' `dk/dq^2` included), which
 //!   carries the kernels' steepness near `q = 2` and every cancellation inside a term
 //!   (`v_ij . r_ij`, the cross product, `BETA mu^2 - ALPHA c mu`);
 //! * roundings of the same value at the same operation are one error (on a lattice every
@@ -522,102 +523,182 @@ fn rounding_var(v: f64, ins: &[f64], p: i32) -> f64 {
     }
 }
 
-/// The binary64 twin of a pipeline's pair chain, one call per rounded operation. A pass
-/// either records every operation's value and rounding variance, or adds `bump` to the
-/// result of operation number `target` (to differentiate the outputs by it).
+/// A value of the binary64 twin: its node on the tape and the value.
+#[derive(Clone, Copy)]
+struct V {
+    i: usize,
+    v: f64,
+}
+
+/// One operation: its rounding variance (0 for inputs and exact operations) and its
+/// operands with the partial derivatives by them.
+struct Node {
+    v: f64,
+    var: f64,
+    parents: [(usize, f64); 2],
+    n: usize,
+}
+
+/// The binary64 twin of a pipeline's pair chain, one node per operation (a straight-line
+/// chain: every pair gives the same nodes in the same order), differentiated in reverse.
+/// With `record` off the rounding variances are not computed (value passes).
 struct Tape {
     p: i32,
-    k: usize,
-    target: usize,
-    bump: f64,
     record: bool,
-    vals: Vec<f64>,
-    vars: Vec<f64>,
+    nodes: Vec<Node>,
 }
 
 impl Tape {
     fn new(p: i32) -> Tape {
         Tape {
             p,
-            k: 0,
-            target: usize::MAX,
-            bump: 0.0,
             record: false,
-            vals: Vec::new(),
-            vars: Vec::new(),
+            nodes: Vec::new(),
         }
     }
 
-    fn pass(&mut self, target: usize, bump: f64, record: bool) {
-        self.k = 0;
-        self.target = target;
-        self.bump = bump;
+    fn start(&mut self, record: bool) {
         self.record = record;
-        self.vals.clear();
-        self.vars.clear();
+        self.nodes.clear();
     }
 
-    #[inline(always)]
-    fn out(&mut self, v: f64, ins: &[f64]) -> f64 {
-        let k = self.k;
-        self.k += 1;
-        if self.record {
-            self.vals.push(v);
-            self.vars.push(rounding_var(v, ins, self.p));
+    fn node(&mut self, v: f64, var: f64, parents: &[(usize, f64)]) -> V {
+        let mut p = [(0, 0.0); 2];
+        p[..parents.len()].copy_from_slice(parents);
+        self.nodes.push(Node {
+            v,
+            var,
+            parents: p,
+            n: parents.len(),
+        });
+        V {
+            i: self.nodes.len() - 1,
+            v,
         }
-        if k == self.target { v + self.bump } else { v }
     }
-    fn add(&mut self, a: f64, b: f64) -> f64 {
-        self.out(a + b, &[a, b])
+
+    /// A rounded result of the operands `ins`.
+    fn rounded(&mut self, v: f64, ins: &[f64], parents: &[(usize, f64)]) -> V {
+        let var = if self.record {
+            rounding_var(v, ins, self.p)
+        } else {
+            0.0
+        };
+        self.node(v, var, parents)
     }
-    fn sub(&mut self, a: f64, b: f64) -> f64 {
-        self.out(a - b, &[a, b])
+
+    fn input(&mut self, v: f64) -> V {
+        self.node(v, 0.0, &[])
     }
-    fn mul(&mut self, a: f64, b: f64) -> f64 {
+    fn add(&mut self, a: V, b: V) -> V {
+        self.rounded(a.v + b.v, &[a.v, b.v], &[(a.i, 1.0), (b.i, 1.0)])
+    }
+    fn sub(&mut self, a: V, b: V) -> V {
+        self.rounded(a.v - b.v, &[a.v, b.v], &[(a.i, 1.0), (b.i, -1.0)])
+    }
+    fn mul(&mut self, a: V, b: V) -> V {
         // A format value times a power of two is exact (the masses of equal-mass sets).
         let is_pow2 = |x: f64| x != 0.0 && rnd(x, 1) == x;
-        if self.record && (is_pow2(a) || is_pow2(b)) {
-            self.out(a * b, &[])
+        let ins: &[f64] = if self.record && (is_pow2(a.v) || is_pow2(b.v)) {
+            &[]
         } else {
-            self.out(a * b, &[a, b])
+            &[a.v, b.v]
+        };
+        self.rounded(a.v * b.v, ins, &[(a.i, b.v), (b.i, a.v)])
+    }
+    fn div(&mut self, a: V, b: V) -> V {
+        let q = a.v / b.v;
+        self.rounded(q, &[a.v, b.v], &[(a.i, 1.0 / b.v), (b.i, -q / b.v)])
+    }
+    fn recip(&mut self, a: V) -> V {
+        let r = 1.0 / a.v;
+        self.rounded(r, &[a.v], &[(a.i, -r * r)])
+    }
+    /// `x * 2^k`, exact (`pg_float_expadd`, and the products by ALPHA = 1, BETA = 2).
+    fn scale2(&mut self, a: V, f: f64) -> V {
+        self.node(a.v * f, 0.0, &[(a.i, f)])
+    }
+    /// `pg_float_mask`: `a` where `on`, else an exact zero.
+    fn mask(&mut self, a: V, on: bool) -> V {
+        if on {
+            self.node(a.v, 0.0, &[(a.i, 1.0)])
+        } else {
+            self.node(0.0, 0.0, &[])
         }
     }
-    fn div(&mut self, a: f64, b: f64) -> f64 {
-        self.out(a / b, &[a, b])
+    /// A kernel unit: `k(q)`, `q = sqrt(q2)`, zero from `q2 = 4` on; `dk` is
+    /// `dk/dq^2 = k'(q) / (2q)`.
+    fn table(&mut self, k: fn(f64) -> f64, dk: fn(f64) -> f64, q2: V) -> V {
+        let q = q2.v.sqrt();
+        self.rounded(k(q), &[q2.v], &[(q2.i, dk(q))])
     }
-    fn recip(&mut self, a: f64) -> f64 {
-        self.out(1.0 / a, &[a])
+
+    /// Reverse sweep from the outputs `outs`: the derivatives of every output by every
+    /// node, `adj[node][output]`.
+    fn adjoints<const NO: usize>(&self, outs: &[V; NO], adj: &mut Vec<[f64; NO]>) {
+        adj.clear();
+        adj.resize(self.nodes.len(), [0.0; NO]);
+        for (c, o) in outs.iter().enumerate() {
+            adj[o.i][c] += 1.0;
+        }
+        for k in (0..self.nodes.len()).rev() {
+            let g = adj[k];
+            if g.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            let nd = &self.nodes[k];
+            for &(p, d) in &nd.parents[..nd.n] {
+                for c in 0..NO {
+                    adj[p][c] += g[c] * d;
+                }
+            }
+        }
     }
-    /// A kernel unit: the function of `q = sqrt(q2)`, zero from `q2 = 4` on.
-    fn table(&mut self, f: fn(f64) -> f64, q2: f64) -> f64 {
-        self.out(f(q2.sqrt()), &[q2])
-    }
+}
+
+/// `dw/dq^2 = w'(q) / (2q)`, which is `dw(q) / 2`.
+fn w_dq2(q: f64) -> f64 {
+    0.5 * dw(q)
+}
+
+/// `d(w'/q)/dq^2 = (w'/q)'(q) / (2q)`; 0 at `q = 0` (only the self pair, whose terms are
+/// all zero, has it).
+fn dw_dq2(q: f64) -> f64 {
+    let d = if q < 1.0 {
+        2.25
+    } else if q < 2.0 {
+        0.75 * (2.0 - q) * (q + 2.0) / (q * q)
+    } else {
+        0.0
+    };
+    if q > 0.0 { d / (2.0 * q) } else { 0.0 }
 }
 
 /// Stage 1's pair chain, operation for operation as `sph_density.pgdl` (unscaled: the
 /// host scales `1/pi`, `-1/pi` come after). Inputs `[xi(3), vi(3), hi, xj(3), vj(3), mj,
 /// hj]`; outputs the terms `[rho, divv, rotx, roty, rotz]` and `q^2`.
-fn density_pair(t: &mut Tape, a: &[f64]) -> [f64; 6] {
+fn density_pair(t: &mut Tape, a: &[V]) -> [V; 6] {
     let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
     let (xj, vj, mj, hj) = (&a[7..10], &a[10..13], a[13], a[14]);
-    let dx: [f64; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
-    let dv: [f64; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
-    let x2: [f64; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let dx: [V; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [V; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [V; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
     let xy2 = t.add(x2[0], x2[1]);
     let r2 = t.add(xy2, x2[2]);
-    let hij = 0.5 * t.add(hi, hj);
+    let hs = t.add(hi, hj);
+    let hij = t.scale2(hs, 0.5);
     let hinv = t.recip(hij);
     let hinv2 = t.mul(hinv, hinv);
     let hinv3 = t.mul(hinv2, hinv);
     let hinv5 = t.mul(hinv3, hinv2);
     let q2 = t.mul(r2, hinv2);
-    let wv = t.table(w, q2);
-    let dwv = t.table(dw, q2);
+    let wv = t.table(w, w_dq2, q2);
+    let dwv = t.table(dw, dw_dq2, q2);
     let wh = t.mul(wv, hinv3);
     let gw = t.mul(dwv, hinv5);
     let mw = t.mul(mj, wh);
     let mgw = t.mul(mj, gw);
-    let vx: [f64; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vx: [V; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
     let vxy = t.add(vx[0], vx[1]);
     let vdotr = t.add(vxy, vx[2]);
     let fdiv = t.mul(mgw, vdotr);
@@ -719,26 +800,27 @@ const F_RHO_J: usize = 19;
 /// `[xi(3), vi(3), hi, rhoi, pri, ci, fi, xj(3), vj(3), mj, hj, rhoj, prj, cj, fj]`;
 /// outputs `[ax, ay, az, dudt]`. `eta` is the pipeline's constant 0.01 as the format holds
 /// it; ALPHA = 1 and BETA = 2 are powers of two, their products exact.
-fn force_pair(t: &mut Tape, a: &[f64], eta: f64) -> [f64; 4] {
+fn force_pair(t: &mut Tape, a: &[V], eta: V) -> [V; 4] {
     let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
     let (rhoi, pri, ci, fi) = (a[7], a[8], a[9], a[10]);
     let (xj, vj, mj, hj) = (&a[11..14], &a[14..17], a[17], a[18]);
     let (rhoj, prj, cj, fj) = (a[19], a[20], a[21], a[22]);
-    let dx: [f64; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
-    let dv: [f64; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
-    let x2: [f64; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let dx: [V; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [V; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [V; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
     let xy2 = t.add(x2[0], x2[1]);
     let r2 = t.add(xy2, x2[2]);
-    let vx: [f64; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vx: [V; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
     let vxy = t.add(vx[0], vx[1]);
     let vdotr = t.add(vxy, vx[2]);
-    let hij = 0.5 * t.add(hi, hj);
+    let hs = t.add(hi, hj);
+    let hij = t.scale2(hs, 0.5);
     let hinv = t.recip(hij);
     let hinv2 = t.mul(hinv, hinv);
     let hinv3 = t.mul(hinv2, hinv);
     let hinv5 = t.mul(hinv3, hinv2);
     let q2 = t.mul(r2, hinv2);
-    let dwv = t.table(dw, q2);
+    let dwv = t.table(dw, dw_dq2, q2);
     let gw = t.mul(dwv, hinv5);
     let mgw = t.mul(mj, gw);
     let hij2 = t.mul(hij, hij);
@@ -746,20 +828,26 @@ fn force_pair(t: &mut Tape, a: &[f64], eta: f64) -> [f64; 4] {
     let den = t.add(r2, eh2);
     let num = t.mul(hij, vdotr);
     let mu0 = t.div(num, den);
-    let mu = if 0.0 > vdotr { mu0 } else { 0.0 };
-    let cij = 0.5 * t.add(ci, cj);
-    let rhoij = 0.5 * t.add(rhoi, rhoj);
-    let fij = 0.5 * t.add(fi, fj);
-    let acmu = t.mul(cij, mu);
+    let mu = t.mask(mu0, 0.0 > vdotr.v);
+    let cs = t.add(ci, cj);
+    let cij = t.scale2(cs, 0.5);
+    let rs = t.add(rhoi, rhoj);
+    let rhoij = t.scale2(rs, 0.5);
+    let fs = t.add(fi, fj);
+    let fij = t.scale2(fs, 0.5);
+    let cmu = t.mul(cij, mu);
+    let acmu = t.scale2(cmu, 1.0);
     let mu2 = t.mul(mu, mu);
-    let visc0 = t.sub(2.0 * mu2, acmu);
+    let bmu2 = t.scale2(mu2, 2.0);
+    let visc0 = t.sub(bmu2, acmu);
     let visc1 = t.mul(visc0, fij);
     let pij = t.div(visc1, rhoij);
     let pp = t.add(pri, prj);
     let ppv = t.add(pp, pij);
     let k = t.mul(ppv, mgw);
-    let fa: [f64; 3] = std::array::from_fn(|c| t.mul(k, dx[c]));
-    let pu = t.add(pri, 0.5 * pij);
+    let fa: [V; 3] = std::array::from_fn(|c| t.mul(k, dx[c]));
+    let hpij = t.scale2(pij, 0.5);
+    let pu = t.add(pri, hpij);
     let ku = t.mul(pu, mgw);
     let fu = t.mul(ku, vdotr);
     [fa[0], fa[1], fa[2], fu]
@@ -771,45 +859,47 @@ fn force_pair(t: &mut Tape, a: &[f64], eta: f64) -> [f64; 4] {
 /// the rounding's variance and the summed derivatives of the terms by it.
 type Roundings<const NO: usize> = HashMap<(usize, u64), (f64, [f64; NO])>;
 
-/// One pair through a chain: its terms, its roundings added to `rounds` (the derivative
-/// of each term by each rounded value by a forward difference of relative step 1e-7), and
-/// the derivatives of the terms by the inputs `wrt`.
+/// One pair through a chain: its terms, its roundings added to `rounds` (with the
+/// derivatives of the terms by each rounded value, from the reverse sweep), and the
+/// derivatives of the terms by the inputs `wrt`. `adj` is scratch.
 fn analyse<const NO: usize>(
     t: &mut Tape,
     a: &[f64],
-    chain: &dyn Fn(&mut Tape, &[f64]) -> [f64; NO],
+    chain: &dyn Fn(&mut Tape, &[V]) -> [V; NO],
     wrt: &[usize],
     rounds: &mut Roundings<NO>,
+    adj: &mut Vec<[f64; NO]>,
 ) -> ([f64; NO], Vec<[f64; NO]>) {
-    t.pass(usize::MAX, 0.0, true);
-    let base = chain(t, a);
-    let vals = std::mem::take(&mut t.vals);
-    let vars = std::mem::take(&mut t.vars);
-    for k in 0..vals.len() {
-        if vars[k] == 0.0 {
+    t.start(true);
+    let ins: Vec<V> = a.iter().map(|&x| t.input(x)).collect();
+    let outs = chain(t, &ins);
+    t.adjoints(&outs, adj);
+    for (k, nd) in t.nodes.iter().enumerate() {
+        if nd.var == 0.0 {
             continue;
         }
-        let bump = 1e-7 * vals[k].abs();
-        t.pass(k, bump, false);
-        let o = chain(t, a);
         let e = rounds
-            .entry((k, vals[k].to_bits()))
-            .or_insert((vars[k], [0.0; NO]));
+            .entry((k, nd.v.to_bits()))
+            .or_insert((nd.var, [0.0; NO]));
         for c in 0..NO {
-            e.1[c] += (o[c] - base[c]) / bump;
+            e.1[c] += adj[k][c];
         }
     }
-    let mut b = a.to_vec();
-    let mut jac = Vec::with_capacity(wrt.len());
-    for &idx in wrt {
-        let step = 1e-7 * a[idx].abs().max(1e-30);
-        b[idx] = a[idx] + step;
-        t.pass(usize::MAX, 0.0, false);
-        let o = chain(t, &b);
-        b[idx] = a[idx];
-        jac.push(std::array::from_fn(|c| (o[c] - base[c]) / step));
-    }
-    (base, jac)
+    (
+        outs.map(|o| o.v),
+        wrt.iter().map(|&w| adj[ins[w].i]).collect(),
+    )
+}
+
+/// One pair through a chain, values only.
+fn values<const NO: usize>(
+    t: &mut Tape,
+    a: &[f64],
+    chain: &dyn Fn(&mut Tape, &[V]) -> [V; NO],
+) -> [f64; NO] {
+    t.start(false);
+    let ins: Vec<V> = a.iter().map(|&x| t.input(x)).collect();
+    chain(t, &ins).map(|o| o.v)
 }
 
 /// The variance of the summed errors of `rounds`, per output.
@@ -903,10 +993,12 @@ fn gas_cloud() -> Gas {
 
 /// A contact discontinuity with a colliding shear flow: 384 particles uniform in
 /// `x < 0.5` and 128 in `x > 0.5` (equal masses 1/512: densities 1.5 and 0.5), h scaled
-/// as `rho^(-1/3)` (0.12 and 0.173, +-5 %; about 44 neighbours on both sides), u = 1 and 3
-/// (pressure balance), and `v = (-0.3 t, 0.5 t, 0)` with `t = tanh((x - 0.5) / 0.05)`: the
-/// two sides slide past each other (curl v) and collide (div v < 0) at the interface, so
-/// the switch takes every value from 0 to 1 and the viscosity acts there.
+/// as `rho^(-1/3)` (0.12 and 0.173, +-5 %; 33 neighbours on average on both sides, the
+/// cube's faces cutting many), u = 1 and 3 (pressure balance), and `v = (-0.3 t, 0.5 t, 0)`
+/// with `t = tanh((x - 0.5) / 0.05)`: the two sides slide past each other (curl v) and
+/// collide (div v < 0) at the interface, where the switch rises to 0.72 and the viscosity
+/// acts; away from it the flow is uniform and the switch near 0. Measured (M = 16):
+/// densities 1.63 and 0.54 away from the interface.
 fn gas_jump() -> Gas {
     let mut rng = Rng(19);
     let (nl, nr) = (384, 128);
@@ -956,6 +1048,16 @@ struct Model {
     nnb: Vec<f64>,
 }
 
+/// Whether the pair (i, j) is clearly beyond the kernel's reach (`q^2 > 4.0001`): its
+/// terms are exact zeros in both chains, and the twins need not run.
+fn far(g: &Gas, i: usize, j: usize) -> bool {
+    let r2: f64 = (0..3)
+        .map(|c| (g.x[3 * i + c] - g.x[3 * j + c]).powi(2))
+        .sum();
+    let h = 0.5 * (g.h[i] + g.h[j]);
+    r2 > 4.0001 * h * h
+}
+
 /// Stage 1 in float64 with its error model, at `p` bits.
 fn stage1_model(g: &Gas, p: i32) -> Model {
     let n = g.n;
@@ -974,12 +1076,16 @@ fn stage1_model(g: &Gas, p: i32) -> Model {
     };
     let mut t = Tape::new(p);
     let mut a = [0.0; 15];
-    let chain = |t: &mut Tape, a: &[f64]| density_pair(t, a);
+    let chain = |t: &mut Tape, a: &[V]| density_pair(t, a);
+    let mut adj = Vec::new();
     let mut rounds: Roundings<6> = HashMap::new();
     for i in 0..n {
         let (mut sum, mut mag, mut var) = ([0.0; 5], [0.0; 5], [0.0; 5]);
         rounds.clear();
         for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
             a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
             a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
             a[6] = g.h[i];
@@ -987,15 +1093,14 @@ fn stage1_model(g: &Gas, p: i32) -> Model {
             a[10..13].copy_from_slice(&g.v[3 * j..3 * j + 3]);
             a[13] = g.m[j];
             a[14] = g.h[j];
-            t.pass(usize::MAX, 0.0, false);
-            let o = density_pair(&mut t, &a);
+            let o = values(&mut t, &a, &chain);
             if o[5] < 4.0 {
                 m.nnb[i] += 1.0;
             }
             if o[..5].iter().all(|&v| v == 0.0) {
                 continue;
             }
-            let (terms, _) = analyse(&mut t, &a, &chain, &[], &mut rounds);
+            let (terms, _) = analyse(&mut t, &a, &chain, &[], &mut rounds, &mut adj);
             let tm = density_mags(&a);
             for c in 0..5 {
                 var[c] += accum_var(sum[c], terms[c], p);
@@ -1096,7 +1201,11 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
     };
     let mut t = Tape::new(p);
     let mut a = [0.0; 23];
-    let chain = |t: &mut Tape, a: &[f64]| force_pair(t, a, eta);
+    let chain = |t: &mut Tape, a: &[V]| {
+        let e = t.input(eta);
+        force_pair(t, a, e)
+    };
+    let mut adj = Vec::new();
     let wrt = [
         F_RHO_I,
         F_RHO_I + 1,
@@ -1114,6 +1223,9 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
         let (mut pvar, mut pwc) = ([0.0; 4], [0.0; 4]);
         let mut jac_i = [[0.0; 4]; 4];
         for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
             a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
             a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
             a[6] = g.h[i];
@@ -1123,12 +1235,11 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
             a[17] = g.m[j];
             a[18] = g.h[j];
             a[19..23].copy_from_slice(&inp[j]);
-            t.pass(usize::MAX, 0.0, false);
-            let o = force_pair(&mut t, &a, eta);
+            let o = values(&mut t, &a, &chain);
             if o.iter().all(|&v| v == 0.0) {
                 continue;
             }
-            let (terms, jac) = analyse(&mut t, &a, &chain, &wrt, &mut rounds);
+            let (terms, jac) = analyse(&mut t, &a, &chain, &wrt, &mut rounds, &mut adj);
             let tm = force_mags(&a, eta);
             for c in 0..4 {
                 var[c] += accum_var(sum[c], terms[c], p);
@@ -1165,9 +1276,16 @@ fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
     let mut out = vec![vec![0.0; n]; 4];
     let mut t = Tape::new(53);
     let mut a = [0.0; 23];
+    let chain = |t: &mut Tape, a: &[V]| {
+        let e = t.input(eta);
+        force_pair(t, a, e)
+    };
     for i in 0..n {
         let mut sum = [0.0; 4];
         for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
             a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
             a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
             a[6] = g.h[i];
@@ -1177,8 +1295,7 @@ fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
             a[17] = g.m[j];
             a[18] = g.h[j];
             a[19..23].copy_from_slice(&inp[j]);
-            t.pass(usize::MAX, 0.0, false);
-            let o = force_pair(&mut t, &a, eta);
+            let o = values(&mut t, &a, &chain);
             for c in 0..4 {
                 sum[c] += o[c];
             }
