@@ -56,9 +56,10 @@
 //! the same band. Measured rms are 0.92 .. 1.09 (stage 2's propagated part 0.92 .. 1.11),
 //! maxima <= 3.7. The band is tight: with two mantissa bits fewer every error is 4 times
 //! larger and `sph_chain_bounds_fail_two_bits_narrower` proves the NMAN 14 and 21
-//! pipelines fail it on every output (rms of z 3.7 .. 5.2). The lattice with one h for all
-//! particles shares its roundings of `1/h, 1/h^2, ...` between all of them: one draw, so
-//! the rms over particles is no average; it gets the max |z| and worst-case checks only.
+//! pipelines fail it on every output (rms of z 3.7 .. 5.2; one bit fewer gave 2.0 .. 2.6,
+//! measured once, not asserted). The lattice with one h for all particles shares its
+//! roundings of `1/h, 1/h^2, ...` between all of them: one draw, so the rms over particles
+//! is no average; it gets the max |z| and worst-case checks only.
 //!
 //! # The worst-case bounds
 //!
