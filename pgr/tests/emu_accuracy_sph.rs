@@ -136,7 +136,7 @@ fn dw(q: f64) -> f64 {
     }
 }
 
-/// Particle fields in host units, already rounded to the format.
+/// Stage 1's particle fields in host units, rounded to the format by [`Set::rounded`].
 #[derive(Clone)]
 struct Set {
     n: usize,
@@ -144,24 +144,11 @@ struct Set {
     v: Vec<f64>,
     m: Vec<f64>,
     h: Vec<f64>,
-    rho: Vec<f64>,
-    pr: Vec<f64>,
-    c: Vec<f64>,
-    f: Vec<f64>,
 }
 
 impl Set {
     fn rounded(mut self, p: i32) -> Set {
-        for a in [
-            &mut self.x,
-            &mut self.v,
-            &mut self.m,
-            &mut self.h,
-            &mut self.rho,
-            &mut self.pr,
-            &mut self.c,
-            &mut self.f,
-        ] {
+        for a in [&mut self.x, &mut self.v, &mut self.m, &mut self.h] {
             for e in a.iter_mut() {
                 *e = rnd(*e, p);
             }
@@ -175,10 +162,6 @@ impl Set {
             .with("v", self.v.clone())
             .with("m", self.m.clone())
             .with("h", self.h.clone())
-            .with("rho", self.rho.clone())
-            .with("pr", self.pr.clone())
-            .with("c", self.c.clone())
-            .with("f", self.f.clone())
     }
 }
 
@@ -190,10 +173,6 @@ fn fields(rng: &mut Rng, x: Vec<f64>, v: Vec<f64>, h: f64) -> Set {
         v,
         m: rng.vec(n, 0.5 / n as f64, 1.5 / n as f64),
         h: rng.vec(n, 0.9 * h, 1.1 * h),
-        rho: rng.vec(n, 0.5, 2.0),
-        pr: rng.vec(n, 0.1, 1.0),
-        c: rng.vec(n, 0.5, 1.5),
-        f: rng.vec(n, 0.5, 1.0),
     }
 }
 
@@ -298,12 +277,7 @@ fn reference_density(s: &Set, u: f64) -> Ref {
 }
 
 fn run(emu: &Emulator, s: &Set) -> HostArrays {
-    let params = emu.params(&[]).unwrap();
-    let h = s.host();
-    match emu.run(&h, &h, &params, Evaluator::fast()) {
-        Ok(o) => o.host,
-        Err(e) => panic!("{e}"),
-    }
+    run_gas(emu, &s.host())
 }
 
 /// Compare every output; returns (name, rms e, max e) and asserts the bounds.
