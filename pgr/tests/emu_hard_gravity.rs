@@ -1,7 +1,9 @@
 //! Hard cases of the gravity pipelines: each must give a correct result or a clear error,
-//! never silent garbage. Each test states the correct behaviour. Where the current
-//! behaviour is silent garbage the test is `#[ignore = "bug: ..."]` (run them with
-//! `--ignored`); `docs/accuracy.md` lists the outcomes.
+//! never silent garbage. Each test states the correct behaviour; `docs/accuracy.md` lists
+//! the outcomes. What the board computes wrongly without complaint (a conversion that
+//! wraps or clips, an accumulator that overflows, a float that saturates into a result)
+//! `run_words_checked` reports beside the board's words, and `run` refuses with
+//! `EmuError::Range`, naming i-particle, node and what to do.
 //!
 //! Units used below (`gravity_g5` at its demo scaling, xsize and mmin the host
 //! parameters): positions are `fix(32)` of `x * 2^32 / xsize`, so one position unit is
@@ -19,7 +21,7 @@ mod emu_common;
 
 use emu_common::*;
 use pgr::ConvertError;
-use pgr::emu::{EmuError, Emulator, Evaluator, HostArrays, RunOutput};
+use pgr::emu::{EmuError, Emulator, Evaluator, HostArrays, RangeKind, RangeReport, RunOutput};
 use pgr::ir::Role;
 
 const GRAVITY: [&str; 3] = ["gravity_g5", "gravity_lns17", "gravity_f32"];
@@ -44,6 +46,59 @@ fn run_both(
     );
     assert_eq!(r, f, "fast and reference evaluators differ");
     r
+}
+
+/// The board's run with both evaluators (`run_words_checked`): words and range reports
+/// equal; the decoded host values and the report.
+fn board(
+    emu: &Emulator,
+    i: &HostArrays,
+    j: &HostArrays,
+    params: &[(String, f64)],
+) -> (RunOutput, RangeReport) {
+    let params = emu.params(params).unwrap();
+    let iw = emu.encode(Role::I, i, &params).unwrap();
+    let jw = emu.encode(Role::J, j, &params).unwrap();
+    let r = emu
+        .run_words_checked(&iw, &jw, Evaluator::Reference)
+        .unwrap();
+    let f = emu
+        .run_words_checked(
+            &iw,
+            &jw,
+            Evaluator::Fast {
+                threads: 2,
+                block: 3,
+            },
+        )
+        .unwrap();
+    assert_eq!(
+        r, f,
+        "fast and reference evaluators differ (words or report)"
+    );
+    let host = emu.decode(&r.0, &params).unwrap();
+    (RunOutput { host, words: r.0 }, r.1)
+}
+
+/// The names of the nodes of a report's events.
+fn event_nodes(emu: &Emulator, r: &RangeReport) -> Vec<String> {
+    r.events
+        .iter()
+        .map(|e| emu.pipeline().nodes[e.node].name())
+        .collect()
+}
+
+/// A range error of `kind` at a node whose name starts with `node`, for i-particle 0.
+fn assert_range(r: Result<RunOutput, EmuError>, kind: RangeKind, node: &str, what: &str) {
+    match r {
+        Err(EmuError::Range {
+            kind: k,
+            node: n,
+            i_particle: 0,
+            ..
+        }) if k == kind && n.starts_with(node) => {}
+        other => panic!("{what}: expected a {kind:?} error at `{node}`, got {other:?}"),
+    }
 }
 
 fn one(x: [f64; 3]) -> Vec<f64> {
@@ -105,16 +160,26 @@ fn unsoftened_pairs_are_correct_down_to_the_term_limit() {
     // eps = 0 in general: correct to the pair bound (2.5e-2, emu_accuracy.rs) as long as
     // the pair term fits the 57-bit conversion: m/r^2 < 2^56 u_F, that is
     // r > xsize sqrt(m / mmin) 2^-27.81 (g5). With m = mmin and xsize 2: r > 2^-26.81,
-    // about 18.3 position units. Pairs at 19 .. 2^20 units are checked here.
+    // about 18.3 position units. Pairs at 19 .. 2^20 units are checked here, on the
+    // board's words: the potential's term m / r (scaled by 2^-NEXADP = 2^31) has its own
+    // limit, 2^56 u_P, reached below 2^8.38 (m / mmin) position units, so `run` refuses
+    // the pairs at 19, 24 and 64 units for the potential (next test but one).
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
     for n in [19.0, 24.0, 64.0, 1024.0, 16384.0, 1048576.0] {
         let r = n * xsize * 2f64.powi(-32);
         let i = iset(one([0.0, 0.0, 0.0]), 0.0);
         let j = jset(one([r, 0.0, 0.0]), vec![mmin]);
-        let out = run_both(&emu, &i, &j, &[]).unwrap();
+        let (out, report) = board(&emu, &i, &j, &[]);
+        let host = out.host;
+        let nodes = event_nodes(&emu, &report);
+        let expect: &[&str] = if n < 333.0 { &["fp"] } else { &[] };
+        assert_eq!(nodes, expect, "r = {n} units: {report:?}");
+        if n >= 333.0 {
+            run_both(&emu, &i, &j, &[]).unwrap();
+        }
         let exact = mmin / (r * r);
-        let a = out.host.values["a"][0];
+        let a = host.values["a"][0];
         assert!(
             ((a - exact) / exact).abs() < 2.5e-2,
             "r = {n} units: a {a:e} vs {exact:e}"
@@ -123,34 +188,56 @@ fn unsoftened_pairs_are_correct_down_to_the_term_limit() {
 }
 
 #[test]
-#[ignore = "bug: gravity_g5 with eps = 0, a pair closer than ~18 position units (m = mmin) \
-            overflows pg_conv_ltof's 57-bit field, which wraps: the force is silent garbage"]
 fn unsoftened_pair_beyond_the_term_limit_is_refused_or_saturated() {
     // Correct: either an error (the host knows xsize, mmin, eps and could refuse) or a
     // value no smaller than the largest representable term, with the right sign; never a
     // wrapped value. The exact force of mass mmin at one position unit is
     // mmin / (xsize 2^-32)^2 = 2^64 mmin / xsize^2 = 2^64.38 u_F, beyond 2^56 u_F; at n
-    // units 2^64.38 / n^2 u_F, beyond for n < 2^4.19 = 18.3.
+    // units 2^64.38 / n^2 u_F, beyond for n < 2^4.19 = 18.3. The board wraps the term
+    // (its words are garbage); `run` refuses, naming the force conversion `ffx[0]`.
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
-    let mut wrong = Vec::new();
     for units in [1.0, 4.0, 16.0, 18.0] {
         let r = units * xsize * 2f64.powi(-32);
         let i = iset(one([0.0, 0.0, 0.0]), 0.0);
         let j = jset(one([r, 0.0, 0.0]), vec![mmin]);
-        match run_both(&emu, &i, &j, &[]) {
-            Err(e) => eprintln!("refused: {e}"),
-            Ok(out) => {
-                let a = out.host.values["a"][0];
-                let limit = 2f64.powi(56) * 2f64.powf(-0.38) * mmin / (xsize * xsize);
-                eprintln!("{units} units: a {a:e}, exact {:e}", mmin / (r * r));
-                if a < 0.99 * limit {
-                    wrong.push((units, a, mmin / (r * r)));
-                }
-            }
+        let out = run_both(&emu, &i, &j, &[]);
+        if let Err(e) = &out {
+            let msg = e.to_string();
+            assert!(msg.contains("ffx[0]") && msg.contains("eps > 0"), "{msg}");
+        }
+        assert_range(
+            out,
+            RangeKind::FixConversionOverflow,
+            "ffx[0]",
+            &format!("{units} units"),
+        );
+        let (_, report) = board(&emu, &i, &j, &[]);
+        assert_eq!(report.events.len(), 1);
+        assert_eq!(report.events[0].j, Some(0));
+    }
+}
+
+#[test]
+fn g5_potential_term_limit_is_refused() {
+    // The potential term of gravity_g5, m / r 2^31 in device units, passes 2^56 (the
+    // 57-bit conversion) for m = mmin below 2^8.38 = 333 position units: refused, naming
+    // `fp`; at 1024 units it is correct to the pair bound.
+    let emu = emu_of("gravity_g5");
+    let (xsize, mmin) = (2.0, 1e-2);
+    for units in [300.0, 1024.0] {
+        let r = units * xsize * 2f64.powi(-32);
+        let i = iset(one([0.0, 0.0, 0.0]), 0.0);
+        let j = jset(one([r, 0.0, 0.0]), vec![mmin]);
+        let out = run_both(&emu, &i, &j, &[]);
+        if units < 333.0 {
+            assert_range(out, RangeKind::FixConversionOverflow, "fp", "potential");
+        } else {
+            let p = out.unwrap().host.values["p"][0];
+            let exact = mmin / r;
+            assert!(((p - exact) / exact).abs() < 2.5e-2, "p {p:e} vs {exact:e}");
         }
     }
-    assert!(wrong.is_empty(), "(units, a, exact) wrong: {wrong:?}");
 }
 
 #[test]
@@ -210,20 +297,28 @@ fn a_particle_far_outside_the_range_is_refused_by_name() {
 }
 
 #[test]
-#[ignore = "bug: gravity_f32 with |x_i - x_j| above ~1.8e19 (sqrt of float(8,23)'s max): dx^2 \
-            saturates to the format's max, r^-3 becomes 1/max instead of ~0, and the force \
-            comes out 2.9e-9 (1600 accumulator units) instead of 1e-60 -> 0, silently"]
 fn f32_far_particle_gives_no_force() {
     // Correct: a unit mass at 1e30 exerts 1e-60, i.e. 0 in the accumulator (unit 2^-39);
-    // or an error. Positions up to (2 - 2^-23) 2^127 are accepted by the conversion.
+    // or an error. Positions up to (2 - 2^-23) 2^127 are accepted by the conversion. The
+    // board's dx^2 saturates and its force is 2.9e-9; `run` refuses, naming `x2[0]`.
     let emu = emu_of("gravity_f32");
     let mut x = vec![0.0; 3];
     x[0] = 1e30;
-    let out = run_both(&emu, &iset(one([0.0; 3]), 0.0), &jset(x, vec![1.0]), &[]);
-    if let Ok(o) = out {
-        let a = o.host.values["a"][0];
-        assert!(a.abs() <= 2f64.powi(-39), "a = {a:e}, exact 1e-60");
-    }
+    let (i, j) = (iset(one([0.0; 3]), 0.0), jset(x, vec![1.0]));
+    let (out, report) = board(&emu, &i, &j, &[]);
+    assert!(
+        out.host.values["a"][0].abs() > 1e-9,
+        "the board's force changed"
+    );
+    assert_eq!(event_nodes(&emu, &report), ["x2[0]"]);
+    let out = run_both(&emu, &i, &j, &[]);
+    assert_range(out, RangeKind::FloatSaturation, "x2[0]", "far particle");
+    // At 1e18, r^3 = 1e54 saturates too, but the board's term 1/max 2^39 1e18 = 1.6e-9
+    // accumulator units truncates to 0, as the exact 1e-36 does: no event, no error.
+    let mut x = vec![0.0; 3];
+    x[0] = 1e18;
+    let o = run_both(&emu, &i, &jset(x, vec![1.0]), &[]).unwrap();
+    assert_eq!(o.host.values["a"][0], 0.0);
 }
 
 #[test]
@@ -303,16 +398,24 @@ fn mass_ratios_the_log_field_and_the_accumulator() {
             .flat_map(|k| [0.1 + 0.05 * k as f64, 0.02 * k as f64, 0.0])
             .collect();
         let ms: Vec<f64> = ratios.iter().map(|r| r * mmin).collect();
-        let all = run_both(&emu, &i, &jset(xs.clone(), ms.clone()), &p).unwrap();
+        // The potential of the heaviest (m / mmin = 1e9 at r ~ 0.3: m / r 2^31 ~ 2^66 u_P)
+        // overflows its conversion: the board's words are used, and the report must name
+        // only the potential `fp` (lns17 has no potential).
+        let (all, report) = board(&emu, &i, &jset(xs.clone(), ms.clone()), &p);
+        for n in event_nodes(&emu, &report) {
+            assert_eq!(n, "fp", "{name}: {report:?}");
+        }
         let mut sum = [0i128; 3];
         for k in 0..ratios.len() {
-            let o = run_both(
+            let (o, report) = board(
                 &emu,
                 &i,
                 &jset(xs[3 * k..3 * k + 3].to_vec(), vec![ms[k]]),
                 &p,
-            )
-            .unwrap();
+            );
+            for n in event_nodes(&emu, &report) {
+                assert_eq!(n, "fp", "{name}: {report:?}");
+            }
             for c in 0..3 {
                 sum[c] += o.words.words[c] as u64 as i64 as i128;
             }
@@ -426,8 +529,6 @@ fn separations_beyond_half_the_range_are_refused() {
 }
 
 #[test]
-#[ignore = "bug: gravity_f32's force terms above 2^17 (NEXAD 39, NFIX 57) saturate in \
-            pg_float_fixaccum and the 64-bit sum wraps above 2^24, both silently"]
 fn f32_forces_beyond_the_accumulator_range_are_refused() {
     // Correct: an error or a saturated sum flagged as such. A pair of mass 1 at 1e-3
     // exerts 1e6, beyond the largest term 2^56 2^-39 = 2^17 = 131072.
@@ -438,61 +539,96 @@ fn f32_forces_beyond_the_accumulator_range_are_refused() {
         &jset(one([1e-3, 0.0, 0.0]), vec![1.0]),
         &[],
     );
-    match out {
-        Err(e) => eprintln!("refused: {e}"),
-        Ok(o) => {
-            let a = o.host.values["a"][0];
-            assert!((a - 1e6).abs() < 1.0, "a = {a:e}, exact 1e6");
-        }
-    }
+    assert_range(
+        out,
+        RangeKind::ConversionSaturation,
+        "sx[0]",
+        "a term beyond 2^17",
+    );
+    // The sum's range, 2^63 2^-39 = 2^24: 200 pairs of 1e5 each (2e7 > 1.7e7) wrap the
+    // 64-bit sum without clipping any term: an accumulator overflow.
+    let n = 200;
+    let r = 10f64.powf(-2.5);
+    let x: Vec<f64> = (0..n).flat_map(|_| [r, 0.0, 0.0]).collect();
+    let (i, j) = (iset(one([0.0; 3]), 0.0), jset(x, vec![1.0; n]));
+    let out = run_both(&emu, &i, &j, &[]);
+    assert_range(
+        out,
+        RangeKind::AccumulatorOverflow,
+        "sx[0]",
+        "a sum beyond 2^24",
+    );
+    let (_, report) = board(&emu, &i, &j, &[]);
+    assert_eq!(report.events[0].j, None, "an end-of-sum event");
+    // 160 of them (1.6e7 < 2^24 = 1.68e7) are correct.
+    let x: Vec<f64> = (0..160).flat_map(|_| [r, 0.0, 0.0]).collect();
+    let o = run_both(&emu, &i, &jset(x, vec![1.0; 160]), &[]).unwrap();
+    let a = o.host.values["a"][0];
+    assert!(((a - 1.6e7) / 1.6e7).abs() < 1e-5, "{a:e}");
 }
 
 #[test]
 fn f32_term_saturation_is_at_two_to_the_seventeen() {
-    // Pins the current behaviour the ignored test above objects to: the term saturates at
-    // (2^56 - 1) 2^-39, just under 2^17.
+    // The board's words for the test above: the term saturates at (2^56 - 1) 2^-39, just
+    // under 2^17, and the report says so.
     let emu = emu_of("gravity_f32");
-    let out = run_both(
+    let (out, report) = board(
         &emu,
         &iset(one([0.0, 0.0, 0.0]), 0.0),
         &jset(one([1e-3, 0.0, 0.0]), vec![1.0]),
         &[],
-    )
-    .unwrap();
+    );
+    assert_eq!(event_nodes(&emu, &report), ["sx[0]"]);
+    assert_eq!(report.events[0].kind, RangeKind::ConversionSaturation);
     let a = out.host.values["a"][0];
     assert_eq!(a, ((1u64 << 56) - 1) as f64 * 2f64.powi(-39), "{a:e}");
 }
 
 #[test]
-#[ignore = "bug: gravity_g5's 64-bit force accumulator wraps silently when the sum exceeds \
-            2^63 u_F (e.g. 200 terms of 2^55.9 u_F each): the force comes out with the wrong \
-            sign and magnitude, no error"]
 fn g5_accumulator_overflow_is_refused() {
     // 200 j-particles of m = 2^32 mmin (inside the log field) at r = xsize 2^-11.75 from
     // the i-particle: each term 2^0.38 2^32 2^23.5 = 2^55.88 u_F fits the 57-bit
     // conversion, the sum 200 * 2^55.88 = 2^63.5 u_F does not fit 64 bits. Correct: an
-    // error, or the exact 200 m / r^2 to the pair bound.
-    let emu = emu_of("gravity_g5");
+    // error, or the exact 200 m / r^2 to the pair bound. The shipped g5's potential term
+    // overflows its conversion first (m / r 2^31 = 2^76 u_P), so `run` names `fp`; with
+    // the potential shifted further down (NEXADP -60, a pipeline variant) only the force
+    // accumulator overflows, and that is what is refused.
     let (xsize, mmin): (f64, f64) = (2.0, 1e-2);
     let r = xsize * 2f64.powf(-11.75);
     let n = 200;
     let m = 2f64.powi(32) * mmin;
     let x: Vec<f64> = (0..n).flat_map(|_| [r, 0.0, 0.0]).collect();
-    let out = run_both(&emu, &iset(one([0.0; 3]), 0.0), &jset(x, vec![m; n]), &[]);
-    if let Ok(o) = out {
-        let a = o.host.values["a"][0];
-        let exact = n as f64 * m / (r * r);
-        assert!(
-            ((a - exact) / exact).abs() < 2.5e-2,
-            "a = {a:e}, exact {exact:e}"
-        );
+    let (i, j) = (iset(one([0.0; 3]), 0.0), jset(x, vec![m; n]));
+    let emu = emu_of("gravity_g5");
+    assert_range(
+        run_both(&emu, &i, &j, &[]),
+        RangeKind::FixConversionOverflow,
+        "fp",
+        "shipped g5",
+    );
+    let emu = emulator(&pipeline("gravity_g5", &[("NEXADP", "-60")]));
+    let out = run_both(&emu, &i, &j, &[]);
+    if let Err(e) = &out {
+        assert!(e.to_string().contains("sx[0]"), "{e}");
     }
+    assert_range(
+        out,
+        RangeKind::AccumulatorOverflow,
+        "sx[0]",
+        "g5, NEXADP -60",
+    );
+    let (out, report) = board(&emu, &i, &j, &[]);
+    assert_eq!((report.events.len(), report.events[0].j), (1, None));
+    // The board's wrapped sum is indeed wrong (negative).
+    let a = out.host.values["a"][0];
+    assert!(a < 0.0, "{a:e}");
 }
 
 #[test]
 fn g5_accumulator_holds_just_under_its_range() {
-    // The same with 120 terms: 120 * 2^55.88 = 2^62.79 u_F < 2^63: correct.
-    let emu = emu_of("gravity_g5");
+    // The same with 120 terms: 120 * 2^55.88 = 2^62.79 u_F < 2^63: correct (with the
+    // potential shifted out of the way, as above).
+    let emu = emulator(&pipeline("gravity_g5", &[("NEXADP", "-60")]));
     let (xsize, mmin): (f64, f64) = (2.0, 1e-2);
     let r = xsize * 2f64.powf(-11.75);
     let n = 120;

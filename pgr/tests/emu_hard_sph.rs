@@ -1,6 +1,7 @@
 //! Hard cases of the SPH stages (`sph_density`, `sph_force`, mantissa 16 unless stated):
 //! each gives a correct result or a clear error; each test states the correct behaviour.
-//! Silent garbage is a bug and its test is `#[ignore = "bug: ..."]`.
+//! A float that saturates into a result is reported by `run_words_checked` beside the
+//! board's words, and refused by `run` (`EmuError::Range`).
 //!
 //! The float format `float(8, M)` has exponents `-128..=127` (two's complement, no bias):
 //! largest magnitude `max = (2 - 2^-M) 2^127 ~ 3.4e38`, smallest `2^-128 ~ 2.9e-39`. Host
@@ -15,7 +16,8 @@ mod emu_common;
 
 use emu_common::*;
 use pgr::ConvertError;
-use pgr::emu::{EmuError, Emulator, Evaluator, HostArrays, RunOutput};
+use pgr::emu::{EmuError, Emulator, Evaluator, HostArrays, RangeKind, RangeReport, RunOutput};
+use pgr::ir::Role;
 
 fn run_both(emu: &Emulator, p: &HostArrays) -> Result<RunOutput, EmuError> {
     let params = emu.params(&[])?;
@@ -31,6 +33,27 @@ fn run_both(emu: &Emulator, p: &HostArrays) -> Result<RunOutput, EmuError> {
     );
     assert_eq!(r, f, "fast and reference evaluators differ");
     r
+}
+
+/// The board's run with both evaluators (`run_words_checked`, blocks of 2 and 3 on 2
+/// threads): words and reports equal; the decoded results and the report.
+fn board(emu: &Emulator, p: &HostArrays) -> (HostArrays, RangeReport) {
+    let params = emu.params(&[]).unwrap();
+    let iw = emu.encode(Role::I, p, &params).unwrap();
+    let jw = emu.encode(Role::J, p, &params).unwrap();
+    let r = emu
+        .run_words_checked(&iw, &jw, Evaluator::Reference)
+        .unwrap();
+    for block in [2, 3] {
+        let f = emu
+            .run_words_checked(&iw, &jw, Evaluator::Fast { threads: 2, block })
+            .unwrap();
+        assert_eq!(
+            r, f,
+            "fast (block {block}) and reference differ (words or report)"
+        );
+    }
+    (emu.decode(&r.0, &params).unwrap(), r.1)
 }
 
 /// Particles with the fields of both stages: positions, h, m given; v, rho, pr, c, f
@@ -115,36 +138,70 @@ fn coincident_sph_particles() {
 }
 
 #[test]
-#[ignore = "bug: h = 0 is accepted; 1/h saturates to the format's max, the self term \
-            W(0)/h^3 saturates, and sph_density returns rho = max/pi ~ 1.1e38 (and \
-            sph_force finite numbers) with no error"]
 fn zero_smoothing_length_is_refused() {
     // Correct: h = 0 has no kernel (a delta function): an error naming particle and `h`,
-    // or at least no finite-looking density.
+    // or at least no finite-looking density. The density is refused (the self term
+    // W(0) / h^3 saturates). The force stage is correct: its kernel gradient vanishes at
+    // r = 0 and beyond 2h, so every term is an exact 0 (the limit of a delta kernel).
     let p = parts(
         vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.0],
         vec![0.0; 2],
         vec![1.0; 2],
     );
-    let [d, _] = stages();
-    match run_both(&d, &p) {
-        Err(e) => assert!(e.to_string().contains('h'), "{e}"),
-        Ok(out) => panic!("h = 0 accepted: rho {:?}", out.host.values["rho"]),
+    let [d, f] = stages();
+    let out = run_both(&f, &p).unwrap();
+    assert!(out.host.values.values().flatten().all(|&v| v == 0.0));
+    for emu in [d] {
+        match run_both(&emu, &p) {
+            Err(
+                e @ EmuError::Range {
+                    kind: RangeKind::FloatSaturation,
+                    i_particle: 0,
+                    ..
+                },
+            ) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains("`hinv`") && msg.contains("h must be > 0"),
+                    "{msg}"
+                );
+            }
+            Err(e) => panic!("h = 0: unexpected error {e:?}"),
+            Ok(out) => panic!("h = 0 accepted: {:?}", out.host.values),
+        }
     }
+    // One particle with h = 0 among good ones: only its self pair has h_ij = 0 (for the
+    // others h_ij = (h_i + h_j) / 2 > 0), so only its own density is refused.
+    let p = parts(
+        vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 5.0, 0.0, 0.0],
+        vec![0.25, 0.0, 0.25],
+        vec![1.0; 3],
+    );
+    let [d, _] = stages();
+    let (_, report) = board(&d, &p);
+    let is: Vec<usize> = report.events.iter().map(|e| e.i).collect();
+    assert_eq!(is, [1], "{report:?}");
 }
 
 #[test]
 fn zero_smoothing_length_saturates() {
-    // Pins what the ignored test objects to: rho = max / pi exactly (the accumulator
-    // saturates at max; the host scale is 1/pi).
+    // The board's words for the test above: rho = max / pi exactly (the accumulator
+    // saturates at max; the host scale is 1/pi), reported at `hinv` for both particles.
     let p = parts(
         vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.0],
         vec![0.0; 2],
         vec![1.0; 2],
     );
     let [d, _] = stages();
-    let out = run_both(&d, &p).unwrap();
-    let rho = out.host.values["rho"][0];
+    let (host, report) = board(&d, &p);
+    assert_eq!(report.events.len(), 2, "{report:?}");
+    for e in &report.events {
+        assert_eq!(d.pipeline().nodes[e.node].name(), "hinv");
+        // The self pair (r = 0, W(0) / h^3 = max); the other pair's q^2 saturates too, but
+        // the kernel is 0 there, a correct term.
+        assert_eq!((e.kind, e.j), (RangeKind::FloatSaturation, Some(e.i)));
+    }
+    let rho = host.values["rho"][0];
     assert_eq!(rho, fmax16() * std::f64::consts::FRAC_1_PI, "{rho:e}");
 }
 
@@ -159,16 +216,25 @@ fn huge_values_refused_on_input_and_saturated_in_the_sums() {
         "{e:?}"
     );
     // A density beyond max: m = 1e37 in h = 1e-3 gives m W(0) = 1e37 / 1e-9 = 1e46 before
-    // the host's 1/pi. The format has no infinity; the sum saturates at max (documented
-    // in pgr::format::Float). For a sum of positive terms that is a recognisable value:
-    // rho = max / pi exactly, the host can test for it.
+    // the host's 1/pi. The format has no infinity; the board's term m W / h^3 saturates at
+    // max (documented in pgr::format::Float), and so does the sum: rho = max / pi exactly.
+    // `run` refuses it (a saturated term reaches the density sum).
     let p = parts(
         vec![0.0, 0.0, 0.0, 0.0005, 0.0, 0.0],
         vec![1e-3; 2],
         vec![1e37; 2],
     );
-    let out = run_both(&d, &p).unwrap();
-    let rho = &out.host.values["rho"];
+    match run_both(&d, &p) {
+        Err(EmuError::Range {
+            kind: RangeKind::FloatSaturation,
+            node,
+            ..
+        }) => assert_eq!(node, "mw"),
+        other => panic!("a saturated density was not refused: {other:?}"),
+    }
+    let (host, report) = board(&d, &p);
+    assert_eq!(report.events.len(), 2);
+    let rho = &host.values["rho"];
     assert!(
         rho.iter()
             .all(|&r| r == fmax16() * std::f64::consts::FRAC_1_PI),

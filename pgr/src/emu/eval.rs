@@ -3,19 +3,34 @@
 use std::mem::take;
 
 use super::bind::{Rep, Unit, compz_fast, kernel_fast, mask_fast, rep_of};
+use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, EmuError, Emulator};
 use crate::format::Format;
 use crate::prim::float::fast::{self, K};
 
-/// The reference: every pair, every node, `eval_ref` on patterns.
-pub(super) fn run_reference(em: &Emulator, i: &DeviceWords, j: &DeviceWords) -> Vec<u128> {
+/// The reference: every pair, every node, `eval_ref` on patterns; the range checks of
+/// `guard` on every pair, and an exact `i128` shadow of every fixed-point sum.
+pub(super) fn run_reference(
+    em: &Emulator,
+    i: &DeviceWords,
+    j: &DeviceWords,
+) -> (Vec<u128>, Vec<RangeEvent>) {
     let nodes = &em.pipeline.nodes;
     let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
     let mut val = vec![0u128; nodes.len()];
     let mut acc = vec![0u128; nodes.len()];
+    let mut shadow = vec![0i128; nodes.len()];
+    let mut taint = vec![guard::CLEAN; nodes.len()];
+    let mut events = Vec::new();
+    let as_val = |id: usize, w: u128| match nodes[id].format {
+        Format::Float(f) => Val::F(f.pattern_to_value(w)),
+        _ => Val::U(w as u64),
+    };
     for ip in 0..i.n {
         acc.iter_mut().for_each(|a| *a = 0);
+        shadow.iter_mut().for_each(|a| *a = 0);
+        let mut event = None;
         for jp in 0..j.n {
             for (id, node) in nodes.iter().enumerate() {
                 let u = &em.units[id];
@@ -25,6 +40,13 @@ pub(super) fn run_reference(em: &Emulator, i: &DeviceWords, j: &DeviceWords) -> 
                     Unit::InputJ(k) => j.words[jp * j.per_particle + k],
                     Unit::Const(c) => *c,
                     _ if u.is_accumulator() => {
+                        shadow[id] += match u {
+                            Unit::FixAccum(p) => guard::fix_term(p, a as u64),
+                            Unit::FFixAccum(p) => {
+                                guard::ffix_term(p, as_val(node.inputs[0], a).f())
+                            }
+                            _ => 0,
+                        };
                         acc[id] = u.acc_ref(acc[id], a);
                         acc[id]
                     }
@@ -34,12 +56,33 @@ pub(super) fn run_reference(em: &Emulator, i: &DeviceWords, j: &DeviceWords) -> 
                     }
                 };
             }
+            if event.is_none() {
+                event = guard::pair_event(em, |id| as_val(id, val[id]), &mut taint).map(
+                    |(node, kind)| RangeEvent {
+                        i: ip,
+                        j: Some(jp),
+                        node,
+                        kind,
+                    },
+                );
+            }
         }
+        if event.is_none() {
+            event = em.acc_nodes.iter().find_map(|&id| {
+                guard::end_event(em, id, shadow[id], as_val(id, acc[id])).map(|kind| RangeEvent {
+                    i: ip,
+                    j: None,
+                    node: id,
+                    kind,
+                })
+            });
+        }
+        events.extend(event);
         for (r, &id) in em.acc_nodes.iter().enumerate() {
             out[ip * nres + r] = acc[id];
         }
     }
-    out
+    (out, events)
 }
 
 /// Dependency class bits: 1 = depends on i, 2 = depends on j.
@@ -292,6 +335,14 @@ struct Workspace {
     /// The float accumulators of one group over the lanes, and their inputs interleaved.
     lane_acc: Vec<f64>,
     lane_x: Vec<f64>,
+    /// Range checks (`guard`): exact sums of the fixed-point accumulators (`id * ni +
+    /// lane`), per-pair taint scratch, elements of a block to check exactly, the per-i
+    /// nodes whose check fired, and the first event of each lane.
+    shadow: Vec<i128>,
+    taint: Vec<u32>,
+    mark: Vec<bool>,
+    fired_i: Vec<usize>,
+    lane_ev: Vec<Option<RangeEvent>>,
 }
 
 impl Workspace {
@@ -315,6 +366,11 @@ impl Workspace {
             lane_f: vec![0.0; block],
             lane_acc: Vec::new(),
             lane_x: Vec::new(),
+            shadow: vec![0; n * plan.ni],
+            taint: vec![guard::CLEAN; n],
+            mark: vec![false; block],
+            fired_i: Vec::new(),
+            lane_ev: vec![None; plan.ni],
         }
     }
 }
@@ -520,12 +576,16 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             );
             ws.f[id] = z;
         }
-        Unit::FixAccum(p) if ni == 1 => ws.acc_u[id] = p.eval_fast(&ws.u[a][..n], ws.acc_u[id]),
+        Unit::FixAccum(p) if ni == 1 => {
+            ws.acc_u[id] = p.eval_fast(&ws.u[a][..n], ws.acc_u[id]);
+            ws.shadow[id] += guard::fix_sum(p, &ws.u[a][..n]);
+        }
         Unit::FixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.u[a][..n], ni, l, &mut ws.lane_u);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(&ws.lane_u[..n / ni], *s);
+                ws.shadow[id * ni + l] += guard::fix_sum(p, &ws.lane_u[..n / ni]);
             }
         }
         // Stepped by `accumulate` (interleaved); kept here for completeness.
@@ -537,12 +597,16 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
             }
         }
-        Unit::FFixAccum(p) if ni == 1 => ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]),
+        Unit::FFixAccum(p) if ni == 1 => {
+            ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]);
+            ws.shadow[id] += guard::ffix_sum(p, &ws.f[a][..n]);
+        }
         Unit::FFixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.f[a][..n], ni, l, &mut ws.lane_f);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
+                ws.shadow[id * ni + l] += guard::ffix_sum(p, &ws.lane_f[..n / ni]);
             }
         }
     }
@@ -562,6 +626,8 @@ fn one_iblock(
     nj: usize,
     jb: usize,
     out: &mut [u128],
+    ip0: usize,
+    events: &mut Vec<RangeEvent>,
 ) -> R {
     let nodes = &em.pipeline.nodes;
     let ni = plan.ni;
@@ -590,10 +656,18 @@ fn one_iblock(
             }
         }
     }
+    let nres = em.acc_nodes.len();
+    let real = out.len() / nres.max(1);
     for &id in em.acc_nodes.iter() {
         ws.acc_u[id * ni..(id + 1) * ni].fill(0);
         ws.acc_f[id * ni..(id + 1) * ni].fill(0.0);
+        ws.shadow[id * ni..(id + 1) * ni].fill(0);
     }
+    ws.lane_ev.fill(None);
+    let mut fired = take(&mut ws.fired_i);
+    fired.clear();
+    scan_checks(em, plan, ws, &plan.per_i, 0, ws.mark.len(), &mut fired);
+    let n_fired_i = fired.len();
     let mut j0 = 0;
     while j0 < nj {
         let len = jb.min(nj - j0);
@@ -601,9 +675,31 @@ fn one_iblock(
             step(em, plan, ws, id, j0, len)?;
         }
         accumulate(plan, ws, len);
+        fired.truncate(n_fired_i);
+        scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
+        if !fired.is_empty() {
+            exact_checks(em, plan, ws, &fired, j0, len, real);
+        }
         j0 += len;
     }
-    let nres = em.acc_nodes.len();
+    ws.fired_i = fired;
+    for l in 0..real {
+        let ev = ws.lane_ev[l].or_else(|| {
+            em.acc_nodes.iter().find_map(|&id| {
+                let acc = match &em.units[id] {
+                    Unit::FAccum(_) => Val::F(ws.acc_f[id * ni + l]),
+                    _ => Val::U(ws.acc_u[id * ni + l]),
+                };
+                guard::end_event(em, id, ws.shadow[id * ni + l], acc).map(|kind| RangeEvent {
+                    i: 0,
+                    j: None,
+                    node: id,
+                    kind,
+                })
+            })
+        });
+        events.extend(ev.map(|e| RangeEvent { i: ip0 + l, ..e }));
+    }
     for (l, o) in out.chunks_mut(nres).enumerate() {
         for (r, &id) in em.acc_nodes.iter().enumerate() {
             o[r] = match (&em.units[id], nodes[id].format) {
@@ -615,6 +711,95 @@ fn one_iblock(
     Ok(())
 }
 
+/// The range checks of nodes `ids` over `n` elements from element `q0` of the run,
+/// OR-reduced over the block (one pass per checked node); the nodes whose check fired are
+/// appended to `fired`.
+fn scan_checks(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &Workspace,
+    ids: &[usize],
+    q0: usize,
+    n: usize,
+    fired: &mut Vec<usize>,
+) {
+    for &id in ids {
+        let c = &em.checks[id];
+        if *c == guard::Check::None || matches!(em.units[id], Unit::FAccum(_)) {
+            continue;
+        }
+        let t = if c.on_input() {
+            em.pipeline.nodes[id].inputs[0]
+        } else {
+            id
+        };
+        let hit = match plan.rep[t] {
+            Rep::U => c.any_u(src_u(plan, ws, t, q0, n)),
+            Rep::F => c.any_f(src_f(plan, ws, t, q0, n)),
+        };
+        if hit {
+            fired.push(id);
+        }
+    }
+}
+
+/// A block where some check fired (`fired`): the elements where one fired are checked
+/// exactly by `guard::pair_event`, in j order, from the block buffers; the first event of
+/// each of the `real` lanes is kept.
+fn exact_checks(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &mut Workspace,
+    fired: &[usize],
+    j0: usize,
+    len: usize,
+    real: usize,
+) {
+    let ni = plan.ni;
+    let (n, q0) = (len * ni, j0 * ni);
+    let mut mark = take(&mut ws.mark);
+    let mut taint = take(&mut ws.taint);
+    mark[..n].fill(false);
+    for &id in fired {
+        let c = &em.checks[id];
+        let t = if c.on_input() {
+            em.pipeline.nodes[id].inputs[0]
+        } else {
+            id
+        };
+        match plan.rep[t] {
+            Rep::U => {
+                for (m, &x) in mark.iter_mut().zip(src_u(plan, ws, t, q0, n)) {
+                    *m |= c.hit_u(x);
+                }
+            }
+            Rep::F => {
+                for (m, &x) in mark.iter_mut().zip(src_f(plan, ws, t, q0, n)) {
+                    *m |= c.hit_f(x);
+                }
+            }
+        }
+    }
+    for idx in (0..n).filter(|&k| mark[k]) {
+        let (e, l) = (idx / ni, idx % ni);
+        if l >= real || ws.lane_ev[l].is_some() {
+            continue;
+        }
+        let value = |id: usize| match plan.rep[id] {
+            Rep::U => Val::U(src_u(plan, ws, id, q0, n)[idx]),
+            Rep::F => Val::F(src_f(plan, ws, id, q0, n)[idx]),
+        };
+        ws.lane_ev[l] = guard::pair_event(em, value, &mut taint).map(|(node, kind)| RangeEvent {
+            i: 0,
+            j: Some(j0 + e),
+            node,
+            kind,
+        });
+    }
+    ws.mark = mark;
+    ws.taint = taint;
+}
+
 /// The fast evaluator.
 pub(super) fn run_fast(
     em: &Emulator,
@@ -622,19 +807,20 @@ pub(super) fn run_fast(
     j: &DeviceWords,
     threads: usize,
     block: usize,
-) -> Result<Vec<u128>, EmuError> {
+) -> Result<(Vec<u128>, Vec<RangeEvent>), EmuError> {
     let plan = plan(em, j);
     let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
     if i.n == 0 || nres == 0 {
-        return Ok(out);
+        return Ok((out, Vec::new()));
     }
     // `block` j per block, but no more than `block` buffer elements over the lanes.
     let ni = plan.ni;
     let jb = (block / ni).max(1);
     let threads = threads.clamp(1, i.n);
     let per_thread = i.n.div_ceil(threads);
-    let run_range = |first: usize, out: &mut [u128]| -> R {
+    let run_range = |first: usize, out: &mut [u128]| -> crate::Result<Vec<RangeEvent>> {
+        let mut events = Vec::new();
         let mut ws = Workspace::new(&plan, jb * ni);
         let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
         let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
@@ -643,11 +829,11 @@ pub(super) fn run_fast(
             let real = o.len() / nres;
             iws.clear();
             iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
-            one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o)?;
+            one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o, ip0, &mut events)?;
         }
-        Ok(())
+        Ok(events)
     };
-    let result: R = if threads == 1 {
+    let result: crate::Result<Vec<RangeEvent>> = if threads == 1 {
         run_range(0, &mut out)
     } else {
         std::thread::scope(|s| {
@@ -659,10 +845,14 @@ pub(super) fn run_fast(
                     s.spawn(move || run_range(t * per_thread, o))
                 })
                 .collect();
-            let mut r = Ok(());
+            let mut r = Ok(Vec::new());
             for h in handles {
                 match h.join() {
-                    Ok(Ok(())) => {}
+                    Ok(Ok(ev)) => {
+                        if let Ok(all) = &mut r {
+                            all.extend(ev);
+                        }
+                    }
                     Ok(Err(e)) => r = Err(e),
                     Err(_) => {
                         r = Err(crate::Error::InvalidParameter {
@@ -675,6 +865,6 @@ pub(super) fn run_fast(
             r
         })
     };
-    result.map_err(|e| EmuError::Internal(e.to_string()))?;
-    Ok(out)
+    let events = result.map_err(|e| EmuError::Internal(e.to_string()))?;
+    Ok((out, events))
 }

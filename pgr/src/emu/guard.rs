@@ -9,11 +9,39 @@
 //! whose two operands are an i-input and a j-input, and refuses the run when the exact
 //! result for some pair falls outside the output's signed range, naming the pair. It looks
 //! only at the extremes of each operand over its particles, so it costs `O(ni + nj)`.
+//!
+//! Everything else that goes out of range inside the pipeline is found while it runs: the
+//! [`RangeReport`] of [`Emulator::run_words_checked`]. Each node has one [`Check`], a
+//! predicate on its values defined here once for both evaluators:
+//!
+//! * `pg_conv_ltof`: an input whose magnitude is `2^(NFIX-1)` or more (the field wraps);
+//! * `pg_conv_floattofix` and the conversion inside `pg_float_fixaccum`: an input whose
+//!   rounded value is outside the fixed-point range (it is clipped);
+//! * float operations: a result whose magnitude reached the format's largest, `max` (it
+//!   saturated). This one is *soft*: a saturated value is often harmless (a coincident
+//!   pair's `1/r^3` times a zero separation), so it only taints what depends on it, and
+//!   the pair is an event when a tainted non-zero term reaches an accumulator (see
+//!   [`pair_event`]). A float accumulator that ends at `max` is an event too;
+//! * fixed-point accumulators: their sum wraps exactly modulo `2^NACC`, so the result is
+//!   wrong exactly when the true sum of the terms leaves the signed range; each keeps an
+//!   `i128` shadow sum, compared at the end.
+//!
+//! The reference evaluator runs [`pair_event`] on every pair. The fast one OR-reduces each
+//! checked node's predicate over its block buffer (one pass per checked node), and only for
+//! a block where some predicate fired runs [`pair_event`] on each of its pairs, from the
+//! block buffers: both give the same events, which tests prove on the hard cases.
+//!
+//! Not checked: fixed-point multiplies and adds other than the i/j differences above
+//! (none of the shipped pipelines can wrap there), log-format exponent overflow in
+//! `pg_log_muldiv` / `pg_log_expadd`, and a float accumulator that saturates in the middle
+//! of its sum but ends below `max`.
 
+use super::bind::Unit;
 use super::{DeviceWords, EmuError, Emulator, role_idx};
 use crate::format::Format;
 use crate::ir::{NodeKind, PrimOp, Role};
-use crate::prim::fix::AddSub;
+use crate::prim::fix::{AddSub, PgFixAccum};
+use crate::prim::float::FloatFixAccum;
 
 /// One operand: which role and word of a particle it reads, and how to read the word.
 struct Operand {
@@ -129,5 +157,388 @@ impl Emulator {
             }
         }
         Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Range events: what the board computes silently wrong, reported beside its words.
+// ---------------------------------------------------------------------------------------
+
+/// What went out of range in a node (see [`RangeEvent`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RangeKind {
+    /// `pg_conv_ltof`: the value is `2^(NFIX-1)` or more, beyond the sign-magnitude field,
+    /// and wraps (its high bits are lost).
+    FixConversionOverflow,
+    /// A fixed-point accumulator (`pg_fix_accum`, `pg_float_fixaccum`): the exact sum of
+    /// the terms left the accumulator's signed range, so the wrapped sum is wrong.
+    AccumulatorOverflow,
+    /// A float operation's result reached the format's largest magnitude (saturated), and
+    /// a non-zero term of an accumulator depends on it; or a float accumulator ended at
+    /// the largest magnitude.
+    FloatSaturation,
+    /// A float-to-fixed conversion (`pg_conv_floattofix`, the input of
+    /// `pg_float_fixaccum`) was clipped to the fixed-point range.
+    ConversionSaturation,
+}
+
+impl RangeKind {
+    /// A short description.
+    pub fn describe(self) -> &'static str {
+        match self {
+            RangeKind::FixConversionOverflow => "overflowed its fixed-point conversion field",
+            RangeKind::AccumulatorOverflow => "overflowed its fixed-point accumulator",
+            RangeKind::FloatSaturation => "saturated at the float format's largest magnitude",
+            RangeKind::ConversionSaturation => "was clipped by its float-to-fixed conversion",
+        }
+    }
+}
+
+/// One i-particle whose result is wrong: the first out-of-range event found for it (in j
+/// order, and within a pair in the pipeline's node order; the accumulators' end-of-sum
+/// checks come last).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct RangeEvent {
+    /// The i-particle (0-based).
+    pub i: usize,
+    /// The j-particle of the pair, `None` for an accumulator's end-of-sum check.
+    pub j: Option<usize>,
+    /// The node (index into the pipeline's nodes) where it happened: for
+    /// [`RangeKind::FloatSaturation`] of a pair, the first node that saturated.
+    pub node: usize,
+    /// What happened.
+    pub kind: RangeKind,
+}
+
+/// The range events of one run, one per affected i-particle, in i order. Empty when every
+/// result is what the exact arithmetic of the formats gives.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RangeReport {
+    /// The events.
+    pub events: Vec<RangeEvent>,
+}
+
+impl RangeReport {
+    /// Whether no event was found.
+    pub fn is_empty(&self) -> bool {
+        self.events.is_empty()
+    }
+}
+
+/// A node's value as the checks see it: a fix/log/flag pattern or a float value.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Val {
+    U(u64),
+    F(f64),
+}
+
+impl Val {
+    pub(super) fn f(self) -> f64 {
+        match self {
+            Val::F(x) => x,
+            Val::U(_) => 0.0,
+        }
+    }
+    fn u(self) -> u64 {
+        match self {
+            Val::U(x) => x,
+            Val::F(_) => 0,
+        }
+    }
+}
+
+/// The range check of one node, defined once for both evaluators.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Check {
+    /// Nothing to check.
+    None,
+    /// The float result saturates when its magnitude reaches `max` (soft: it matters only
+    /// when it reaches a non-zero accumulator term).
+    FloatMax { max: f64 },
+    /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part at or above
+    /// `NFIX - 1` means a magnitude of `2^(NFIX-1)` or more.
+    LtoF {
+        nz_bit: u32,
+        nman: u32,
+        emask: u64,
+        limit: u64,
+    },
+    /// A float-to-fix input: the rounded value `r` is clipped when `r >= hi` or `r <= -hi`
+    /// (`sym`, sign-magnitude) or `r < -hi` (two's complement); `hi = 2^(NFIX-1)`.
+    ToFix { hi: f64, sym: bool, trunc: bool },
+}
+
+impl Check {
+    /// The node whose values the check reads: the node itself or its first input.
+    pub(super) fn on_input(&self) -> bool {
+        matches!(self, Check::LtoF { .. } | Check::ToFix { .. })
+    }
+
+    /// The predicate on a pattern (fix/log nodes).
+    #[inline(always)]
+    pub(super) fn hit_u(&self, x: u64) -> bool {
+        match *self {
+            Check::LtoF {
+                nz_bit,
+                nman,
+                emask,
+                limit,
+            } => (x >> nz_bit) & 1 == 1 && (x >> nman) & emask >= limit,
+            _ => false,
+        }
+    }
+
+    /// The predicate on a float value.
+    #[inline(always)]
+    pub(super) fn hit_f(&self, x: f64) -> bool {
+        match *self {
+            Check::FloatMax { max } => x.abs() >= max,
+            Check::ToFix { hi, sym, trunc } => {
+                let r = if trunc {
+                    x.trunc()
+                } else {
+                    x.round_ties_even()
+                };
+                r >= hi || r < -hi || (sym && r == -hi)
+            }
+            _ => false,
+        }
+    }
+
+    /// The predicate over a block (OR-reduced, no early exit so that it vectorises).
+    pub(super) fn any_u(&self, xs: &[u64]) -> bool {
+        match self {
+            Check::LtoF { .. } => xs.iter().fold(false, |a, &x| a | self.hit_u(x)),
+            _ => false,
+        }
+    }
+
+    /// The predicate over a block of float values.
+    pub(super) fn any_f(&self, xs: &[f64]) -> bool {
+        match *self {
+            Check::FloatMax { max } => xs.iter().fold(0.0f64, |a, &x| a.max(x.abs())) >= max,
+            Check::ToFix { .. } => xs.iter().fold(false, |a, &x| a | self.hit_f(x)),
+            _ => false,
+        }
+    }
+
+    fn hit(&self, v: Val) -> bool {
+        match v {
+            Val::U(x) => self.hit_u(x),
+            Val::F(x) => self.hit_f(x),
+        }
+    }
+
+    fn kind(&self) -> RangeKind {
+        match self {
+            Check::LtoF { .. } => RangeKind::FixConversionOverflow,
+            Check::ToFix { .. } => RangeKind::ConversionSaturation,
+            _ => RangeKind::FloatSaturation,
+        }
+    }
+}
+
+fn to_fix_check(nfix: u32, sym: bool, round: crate::format::Round) -> Check {
+    Check::ToFix {
+        hi: 2f64.powi(nfix.clamp(2, 64) as i32 - 1),
+        sym,
+        trunc: round == crate::format::Round::Truncate,
+    }
+}
+
+/// The check of every unit.
+pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
+    units
+        .iter()
+        .map(|u| match u {
+            Unit::FBin(p) => Check::FloatMax {
+                max: p.format.max_value(),
+            },
+            Unit::FUn(p) => Check::FloatMax {
+                max: p.format.max_value(),
+            },
+            Unit::FixToFloat(p) => Check::FloatMax {
+                max: p.format.max_value(),
+            },
+            Unit::LogToFloat(p) => Check::FloatMax {
+                max: p.format.max_value(),
+            },
+            Unit::FAccum(p) => Check::FloatMax {
+                max: p.acc.max_value(),
+            },
+            Unit::LtoF(p) => {
+                let log = p.log();
+                Check::LtoF {
+                    nz_bit: log.bits() - 2,
+                    nman: log.frac(),
+                    emask: crate::prim::log::mask(log.int_bits()),
+                    limit: u64::from(p.nfix() - 1),
+                }
+            }
+            Unit::FloatToFix(p) => to_fix_check(p.fix.bits(), false, p.round),
+            Unit::FFixAccum(p) => to_fix_check(p.nfix, true, p.round),
+            _ => Check::None,
+        })
+        .collect()
+}
+
+/// A clean (untainted) node.
+pub(super) const CLEAN: u32 = u32::MAX;
+
+/// The exact check of one pair, the same in both evaluators: `value(id)` gives every
+/// node's value for the pair, `taint` is scratch of one entry per node. Returns the first
+/// event (node, kind).
+///
+/// Hard events (a conversion that wraps or clips) are reported where they happen. A
+/// saturated float is *soft*: it taints what depends on it, and is an event only when a
+/// tainted, non-zero term reaches an accumulator (for `pg_float_fixaccum`: non-zero after
+/// its conversion to an integer). A product with a clean exact zero, or a
+/// mask with a clean zero flag, is clean: so a coincident pair with `eps = 0`, whose
+/// `1/r^3` saturates but whose force term is `max * 0 = 0`, is correct and no event, as
+/// is a kernel evaluated at a saturated `q^2`, which is 0 (beyond the support).
+pub(super) fn pair_event(
+    em: &Emulator,
+    value: impl Fn(usize) -> Val,
+    taint: &mut [u32],
+) -> Option<(usize, RangeKind)> {
+    let nodes = &em.pipeline.nodes;
+    for (id, node) in nodes.iter().enumerate() {
+        let check = &em.checks[id];
+        let u = &em.units[id];
+        let ins = &node.inputs;
+        let mut t = ins
+            .iter()
+            .map(|&x| taint[x])
+            .find(|&t| t != CLEAN)
+            .unwrap_or(CLEAN);
+        if t != CLEAN {
+            let clean_zero = |x: usize| taint[x] == CLEAN && value(x).f() == 0.0;
+            match u {
+                Unit::FBin(p)
+                    if p.op == crate::prim::float::BinaryOp::Mult
+                        && ins.iter().any(|&x| clean_zero(x)) =>
+                {
+                    t = CLEAN
+                }
+                Unit::FMask { .. }
+                    if ins
+                        .get(1)
+                        .is_some_and(|&f| taint[f] == CLEAN && value(f).u() & 1 == 0) =>
+                {
+                    t = CLEAN
+                }
+                _ => {}
+            }
+        }
+        if u.is_accumulator() {
+            let Some(&x) = ins.first() else { continue };
+            let v = value(x);
+            if matches!(u, Unit::FFixAccum(_)) && check.hit(v) {
+                return Some((id, check.kind()));
+            }
+            let nonzero = match (u, v) {
+                (Unit::FixAccum(p), Val::U(w)) => w & crate::prim::log::mask(p.nfor() - 1) != 0,
+                (Unit::FFixAccum(p), Val::F(f)) => ffix_term(p, f) != 0,
+                (_, Val::F(f)) => f != 0.0,
+                (_, Val::U(w)) => w != 0,
+            };
+            if t != CLEAN && nonzero {
+                return Some((t as usize, RangeKind::FloatSaturation));
+            }
+            continue;
+        }
+        if check.on_input() {
+            if let Some(&x) = ins.first() {
+                if check.hit(value(x)) {
+                    return Some((id, check.kind()));
+                }
+            }
+        } else if t == CLEAN && *check != Check::None && check.hit(value(id)) {
+            t = id as u32;
+        }
+        taint[id] = t;
+    }
+    None
+}
+
+/// The exact signed term a fixed-point accumulator adds for input `x`.
+#[inline(always)]
+pub(super) fn fix_term(p: &PgFixAccum, x: u64) -> i128 {
+    let m = (x & crate::prim::log::mask(p.nfor() - 1)) as i128;
+    if (x >> (p.nfor() - 1)) & 1 == 1 {
+        -m
+    } else {
+        m
+    }
+}
+
+/// The exact sum of the terms of a block (the shadow of the wrapping sum).
+pub(super) fn fix_sum(p: &PgFixAccum, xs: &[u64]) -> i128 {
+    xs.iter().map(|&x| fix_term(p, x)).sum()
+}
+
+/// The exact (clipped) term `pg_float_fixaccum` adds for the value `x`.
+#[inline(always)]
+pub(super) fn ffix_term(p: &FloatFixAccum, x: f64) -> i128 {
+    let lim = ((1u64 << (p.nfix.clamp(2, 64) - 1)) - 1) as i64;
+    let r = if p.round == crate::format::Round::Truncate {
+        x.trunc()
+    } else {
+        x.round_ties_even()
+    };
+    i128::from((r as i64).clamp(-lim, lim))
+}
+
+/// The exact sum of the terms of a block.
+pub(super) fn ffix_sum(p: &FloatFixAccum, xs: &[f64]) -> i128 {
+    xs.iter().map(|&x| ffix_term(p, x)).sum()
+}
+
+/// The end-of-sum check of accumulator `id`: `shadow` is the exact sum of its terms (fixed
+/// point), `acc` its final value (float accumulators).
+pub(super) fn end_event(em: &Emulator, id: usize, shadow: i128, acc: Val) -> Option<RangeKind> {
+    let bits = match &em.units[id] {
+        Unit::FixAccum(p) => p.nacc(),
+        Unit::FFixAccum(p) => p.acc.bits(),
+        Unit::FAccum(_) => {
+            return em.checks[id].hit(acc).then_some(RangeKind::FloatSaturation);
+        }
+        _ => return None,
+    };
+    let half = 1i128 << (bits - 1);
+    (shadow >= half || shadow < -half).then_some(RangeKind::AccumulatorOverflow)
+}
+
+/// What to do about an event, in words.
+pub(super) fn advice(em: &Emulator, e: &RangeEvent) -> String {
+    let params: Vec<String> = em.pipeline.interface.param_values().into_keys().collect();
+    let scales = if params.is_empty() {
+        "the pipeline's scales".to_string()
+    } else {
+        format!("the scale parameters ({})", params.join(", "))
+    };
+    let node = em.pipeline.nodes.get(e.node);
+    let what = node.map_or_else(String::new, |n| format!("`{}`", n.name()));
+    match e.kind {
+        RangeKind::FixConversionOverflow | RangeKind::ConversionSaturation => format!(
+            "one pair's term at {what} is beyond the conversion's range: the pair is too \
+             close (or too heavy) for the scaling; soften it (eps > 0) or widen {scales}"
+        ),
+        RangeKind::AccumulatorOverflow => format!(
+            "the sum over the j-particles is beyond the accumulator's range: too many close \
+             or heavy j-particles for the mass ratio at this scaling; widen {scales} or \
+             split the j-particles over runs and add the results"
+        ),
+        RangeKind::FloatSaturation => {
+            let max = match node.map(|n| n.format) {
+                Some(Format::Float(f)) => format!(" ({:e})", f.max_value()),
+                _ => String::new(),
+            };
+            format!(
+                "{what} reached the float format's largest magnitude{max} and a result \
+                 depends on it: a divisor is zero or an input is extreme (a smoothing length \
+                 h must be > 0; separations and masses must stay far inside the format)"
+            )
+        }
     }
 }

@@ -107,6 +107,7 @@ use crate::format::{Format, Round};
 use crate::ir::{IfaceVar, Node, Pipeline, Role};
 
 use bind::Unit;
+pub use guard::{RangeEvent, RangeKind, RangeReport};
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).
 pub const BIAS_NOTE: &str = include_str!("bias.md");
@@ -208,6 +209,31 @@ pub enum EmuError {
         value: i128,
         /// The node's width.
         bits: u32,
+    },
+    /// A run whose result the board would compute wrongly without complaint: a value went
+    /// out of its format's range inside the pipeline (see [`RangeReport`]). The first
+    /// affected i-particle is named.
+    #[error(
+        "i particle {i_particle}{}: `{node}` (line {line}) {}{}; {advice}",
+        j_particle.map_or(String::new(), |j| format!(", j particle {j}")),
+        kind.describe(),
+        if *affected > 1 { format!(" ({affected} i particles affected)") } else { String::new() }
+    )]
+    Range {
+        /// The node, `ffx[0]`.
+        node: String,
+        /// Its source line.
+        line: usize,
+        /// The first affected i-particle (0-based).
+        i_particle: usize,
+        /// The pair's j-particle, `None` for an accumulator's sum.
+        j_particle: Option<usize>,
+        /// What happened.
+        kind: RangeKind,
+        /// How many i-particles have an event.
+        affected: usize,
+        /// What to do about it.
+        advice: String,
     },
     /// Device words of the wrong shape.
     #[error("device words: {0}")]
@@ -311,6 +337,8 @@ pub struct Emulator {
     elems: [Vec<Elem>; 3],
     /// For every result element, its accumulator node.
     acc_nodes: Vec<usize>,
+    /// The range check of every node (`guard`).
+    checks: Vec<guard::Check>,
 }
 
 fn role_idx(r: Role) -> usize {
@@ -379,8 +407,10 @@ impl Emulator {
                 })?;
             acc_nodes.push(id);
         }
+        let checks = guard::checks(&units);
         Ok(Emulator {
             pipeline: pipeline.clone(),
+            checks,
             units,
             elems,
             acc_nodes,
@@ -561,14 +591,30 @@ impl Emulator {
     }
 
     /// Run every interaction on device words: `i` and `j` as [`Emulator::encode`] gives
-    /// them; returns the accumulator words of every i-particle. Words of the wrong count, or
-    /// with bits set above their variable's width, are refused ([`EmuError::Shape`]).
+    /// them; returns the accumulator words of every i-particle, exactly as the board
+    /// computes them (wrapped and saturated where it wraps and saturates). Words of the
+    /// wrong count, or with bits set above their variable's width, are refused
+    /// ([`EmuError::Shape`]). [`Emulator::run_words_checked`] also says which results are
+    /// wrong.
     pub fn run_words(
         &self,
         i: &DeviceWords,
         j: &DeviceWords,
         evaluator: Evaluator,
     ) -> Result<DeviceWords, EmuError> {
+        Ok(self.run_words_checked(i, j, evaluator)?.0)
+    }
+
+    /// As [`Emulator::run_words`], with the [`RangeReport`] of the run beside the words:
+    /// for every i-particle whose result the formats' ranges spoiled (a conversion that
+    /// wrapped or clipped, an accumulator that overflowed, a float that saturated into a
+    /// result), the first such event. Both evaluators give the same report.
+    pub fn run_words_checked(
+        &self,
+        i: &DeviceWords,
+        j: &DeviceWords,
+        evaluator: Evaluator,
+    ) -> Result<(DeviceWords, RangeReport), EmuError> {
         for (w, role) in [(i, Role::I), (j, Role::J)] {
             let per = self.per_particle(role);
             if w.per_particle != per || w.words.len() != w.n * per {
@@ -596,7 +642,7 @@ impl Emulator {
                 }
             }
         }
-        let words = match evaluator {
+        let (words, events) = match evaluator {
             Evaluator::Reference => eval::run_reference(self, i, j),
             Evaluator::Fast { threads, block } => {
                 let threads = if threads == 0 {
@@ -608,14 +654,33 @@ impl Emulator {
                 eval::run_fast(self, i, j, threads, block)?
             }
         };
-        Ok(DeviceWords {
-            n: i.n,
-            per_particle: self.elems[2].len(),
-            words,
+        Ok((
+            DeviceWords {
+                n: i.n,
+                per_particle: self.elems[2].len(),
+                words,
+            },
+            RangeReport { events },
+        ))
+    }
+
+    /// The error of a non-empty report: its first event, with advice.
+    pub fn range_error(&self, report: &RangeReport) -> Option<EmuError> {
+        let e = report.events.first()?;
+        let node = self.pipeline.nodes.get(e.node)?;
+        Some(EmuError::Range {
+            node: node.name(),
+            line: node.line,
+            i_particle: e.i,
+            j_particle: e.j,
+            kind: e.kind,
+            affected: report.events.len(),
+            advice: guard::advice(self, e),
         })
     }
 
-    /// Convert, run and convert back.
+    /// Convert, run and convert back. A run whose result went out of range inside the
+    /// pipeline (a non-empty [`RangeReport`]) is refused with [`EmuError::Range`].
     pub fn run(
         &self,
         i: &HostArrays,
@@ -626,7 +691,10 @@ impl Emulator {
         let iw = self.encode(Role::I, i, params)?;
         let jw = self.encode(Role::J, j, params)?;
         self.check_differences(&iw, &jw)?;
-        let words = self.run_words(&iw, &jw, evaluator)?;
+        let (words, report) = self.run_words_checked(&iw, &jw, evaluator)?;
+        if let Some(e) = self.range_error(&report) {
+            return Err(e);
+        }
         let host = self.decode(&words, params)?;
         Ok(RunOutput { host, words })
     }
