@@ -14,7 +14,8 @@
 //! [`RangeReport`] of [`Emulator::run_words_checked`]. Each node has one [`Check`], a
 //! predicate on its values defined here once for both evaluators:
 //!
-//! * `pg_conv_ltof`: an input whose magnitude is `2^(NFIX-1)` or more (the field wraps);
+//! * `pg_conv_ltof`: an input whose magnitude is `2^(NFIX-1)` or more (the field wraps),
+//!   or whose shift leaves the unit's 64-bit register;
 //! * `pg_conv_floattofix` and the conversion inside `pg_float_fixaccum`: an input whose
 //!   rounded value is outside the fixed-point range (it is clipped);
 //! * float operations: a result whose magnitude reached the format's largest, `max` (it
@@ -255,8 +256,9 @@ pub(super) enum Check {
     /// The float result saturates when its magnitude reaches `max` (soft: it matters only
     /// when it reaches a non-zero accumulator term).
     FloatMax { max: f64 },
-    /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part at or above
-    /// `NFIX - 1` means a magnitude of `2^(NFIX-1)` or more.
+    /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part `e` at or above
+    /// `limit = min(NFIX - 1, 64 - NMAN)`: a magnitude of `2^(NFIX-1)` or more, or a seed
+    /// `1.m 2^NMAN` whose shift by `e` leaves the unit's 64-bit register.
     LtoF {
         nz_bit: u32,
         nman: u32,
@@ -372,7 +374,7 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
                     nz_bit: log.bits() - 2,
                     nman: log.frac(),
                     emask: crate::prim::log::mask(log.int_bits()),
-                    limit: u64::from(p.nfix() - 1),
+                    limit: u64::from((p.nfix() - 1).min(64 - log.frac())),
                 }
             }
             Unit::FloatToFix(p) => to_fix_check(p.fix.bits(), false, p.round),
@@ -540,5 +542,136 @@ pub(super) fn advice(em: &Emulator, e: &RangeEvent) -> String {
                  h must be > 0; separations and masses must stay far inside the format)"
             )
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::{Fix, Float, Round};
+    use crate::prim::float::FloatToFix;
+    use crate::prim::log::PgConvLtoF;
+
+    /// The `pg_conv_ltof` predicate fires exactly when the unit's result differs from the
+    /// exact magnitude (its shift without losing bits): every pattern of `log(17, 8)` at
+    /// three widths (the g5 width 57, a narrow 20 and the widest 64, where the 64-bit
+    /// shift register, not the field, loses the bits).
+    #[test]
+    fn ltof_check_is_exact() {
+        for nfix in [57, 20, 64] {
+            let p = PgConvLtoF::new(17, 8, nfix, 1).unwrap();
+            let units = [Unit::LtoF(p.clone())];
+            let check = checks(&units)[0];
+            let (nman, emask) = (8u32, mask(7));
+            let mut hits = 0;
+            for x in 0..1u64 << 17 {
+                let nonzero = (x >> 15) & 1 == 1;
+                let e = (x >> nman) & emask;
+                // The table entry `1 << NMAN | T(m)`: the unit's magnitude at exponent NMAN.
+                let seed = p.eval_ref((1 << 15) | (u64::from(nman) << nman) | (x & mask(nman)));
+                let seed = u128::from(seed & mask(nfix - 1));
+                // Exponents up to 127 (the 7-bit field): u128 holds the 9-bit seed
+                // shifted by up to 100; beyond, the magnitude is 2^100 or more anyway.
+                let exact = if nonzero {
+                    (seed << e.min(100)) >> nman
+                } else {
+                    0
+                };
+                let wrong = u128::from(p.eval_ref(x) & mask(nfix - 1)) != exact;
+                assert_eq!(check.hit_u(x), wrong, "nfix {nfix} pattern {x:#x}");
+                assert_eq!(check.any_u(&[0, x, 0]), wrong);
+                hits += usize::from(wrong);
+            }
+            assert!(hits > 0 && hits < 1 << 16, "nfix {nfix}: {hits}");
+        }
+    }
+
+    fn mask(n: u32) -> u64 {
+        crate::prim::log::mask(n)
+    }
+
+    /// The float-to-fix predicates fire exactly when the unit clips: `pg_conv_floattofix`
+    /// (two's complement) and `pg_float_fixaccum`'s conversion (sign-magnitude), both
+    /// rounding modes, on values around the limits and spread over the range.
+    #[test]
+    fn to_fix_checks_are_exact() {
+        let f = Float::new(8, 23).unwrap();
+        let mut vals = vec![0.0, 0.4, -0.6, 1.5, -2.5, 1e30, -1e30];
+        for n in [8, 57, 64] {
+            let h = 2f64.powi(n - 1);
+            for d in [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0] {
+                let ulp = (h * 2f64.powi(-23)).max(1.0);
+                vals.extend([h + d * ulp, -h - d * ulp, h - 0.5 + d, -h + 0.5 - d]);
+            }
+        }
+        let vals: Vec<f64> = vals
+            .into_iter()
+            .map(|v| f.pattern_to_value(f.value_to_pattern(v)))
+            .collect();
+        for round in [Round::Truncate, Round::NearestEven] {
+            let rm = if round == Round::Truncate { 0 } else { 6 };
+            for nfix in [8u32, 57, 64] {
+                let tf = FloatToFix::from_pgdl(33, 23, nfix, 1, Some(rm)).unwrap();
+                let fa = FloatFixAccum::from_pgdl(33, 23, nfix, 64, 2, Some(rm)).unwrap();
+                assert_eq!(tf.round, round);
+                let units = [Unit::FloatToFix(tf), Unit::FFixAccum(fa)];
+                let c = checks(&units);
+                let fix = Fix::new(nfix).unwrap();
+                for &v in &vals {
+                    let r = if round == Round::Truncate {
+                        v.trunc()
+                    } else {
+                        v.round_ties_even()
+                    };
+                    let got = i128::from(fix.decode(tf.eval_ref(f.value_to_pattern(v))));
+                    assert_eq!(
+                        c[0].hit_f(v),
+                        got != r as i128,
+                        "floattofix {nfix} {round:?} {v:e}"
+                    );
+                    let lim = 2f64.powi(nfix as i32 - 1);
+                    assert_eq!(
+                        c[1].hit_f(v),
+                        r.abs() >= lim,
+                        "fixaccum {nfix} {round:?} {v:e}"
+                    );
+                    // The term equals the unit's own step from zero.
+                    let step = fa.eval_ref(0, &[f.value_to_pattern(v)]) as i64 as i128;
+                    assert_eq!(
+                        ffix_term(&fa, v),
+                        step,
+                        "fixaccum term {nfix} {round:?} {v:e}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The fixed-point shadow term is the accumulator's own step: `eval_ref(x, s)` is
+    /// `s + fix_term(x)` modulo `2^NACC`, for sign-magnitude inputs over the field.
+    #[test]
+    fn fix_term_is_the_accumulator_step() {
+        let p = PgFixAccum::new(57, 64, 1).unwrap();
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..20000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let (w, s) = (x & mask(57), x.rotate_left(17));
+            let want = p.eval_ref(w, s);
+            assert_eq!((s as i128 + fix_term(&p, w)) as u64, want);
+        }
+        assert_eq!(fix_sum(&p, &[5, (1 << 56) | 3, 1 << 56]), 2);
+    }
+
+    /// The float-saturation check fires at the format's largest magnitude, not below.
+    #[test]
+    fn float_max_check() {
+        let f = Float::new(8, 16).unwrap();
+        let max = f.max_value();
+        let c = Check::FloatMax { max };
+        let below = f.pattern_to_value(f.value_to_pattern(max) - 1);
+        assert!(c.hit_f(max) && c.hit_f(-max) && !c.hit_f(below) && !c.hit_f(0.0));
+        assert!(c.any_f(&[0.0, -max, 1.0]) && !c.any_f(&[below, -below, 0.0]));
     }
 }

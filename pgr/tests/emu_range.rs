@@ -1,0 +1,188 @@
+//! The range report (`Emulator::run_words_checked`): both evaluators give the same words
+//! and the same events, with every thread count and j block, on the shipped pipelines
+//! (where legitimate runs must report nothing) and on sets that mix good and bad
+//! i-particles (where exactly the bad ones must be named).
+
+// EmuError is returned unboxed as pgr::emu does, so that tests can match on it.
+#![allow(clippy::result_large_err)]
+
+mod emu_common;
+
+use emu_common::*;
+use pgr::emu::{EmuError, Emulator, Evaluator, HostArrays, RangeKind, RangeReport};
+use pgr::ir::Role;
+
+/// Fast configurations: one thread, several, blocks of 1 (every element its own block),
+/// blocks that do not divide nj, a block larger than nj.
+const FAST: [(usize, usize); 5] = [(1, 0), (2, 3), (3, 1), (1, 1024), (4, 16)];
+
+/// Run with the reference and every fast configuration; all must agree (words and
+/// report). Returns the reference's report.
+fn reports(emu: &Emulator, i: &HostArrays, j: &HostArrays, what: &str) -> RangeReport {
+    let params = emu.params(&[]).unwrap();
+    let iw = emu.encode(Role::I, i, &params).unwrap();
+    let jw = emu.encode(Role::J, j, &params).unwrap();
+    let r = emu
+        .run_words_checked(&iw, &jw, Evaluator::Reference)
+        .unwrap();
+    for (threads, block) in FAST {
+        let f = emu
+            .run_words_checked(&iw, &jw, Evaluator::Fast { threads, block })
+            .unwrap();
+        assert_eq!(
+            r.0, f.0,
+            "{what}: words differ (threads {threads}, block {block})"
+        );
+        assert_eq!(
+            r.1, f.1,
+            "{what}: reports differ (threads {threads}, block {block})"
+        );
+        // `run_words` returns the same words.
+        assert_eq!(
+            emu.run_words(&iw, &jw, Evaluator::Fast { threads, block })
+                .unwrap(),
+            r.0
+        );
+    }
+    r.1
+}
+
+/// `(i, j, node name, kind)` of every event.
+fn summary(emu: &Emulator, r: &RangeReport) -> Vec<(usize, Option<usize>, String, RangeKind)> {
+    r.events
+        .iter()
+        .map(|e| (e.i, e.j, emu.pipeline().nodes[e.node].name(), e.kind))
+        .collect()
+}
+
+#[test]
+fn shipped_pipelines_report_nothing_on_legitimate_runs() {
+    let mut rng = Rng(11);
+    for (name, half, m0, m1) in [
+        ("gravity_g5", 0.45, 0.01, 0.1),
+        ("gravity_lns17", 1.4, 1.0, 3.0),
+        ("gravity_f32", 1.0, 0.01, 0.1),
+    ] {
+        let emu = emulator(&pipeline(name, &[]));
+        let j = gravity_particles(&mut rng, 37, half, m0, m1);
+        let i = gravity_particles(&mut rng, 11, half, m0, m1).with("eps2", vec![1e-4]);
+        let r = reports(&emu, &i, &j, name);
+        assert!(r.is_empty(), "{name}: {r:?}");
+        // The j set against itself without softening: coincident self pairs (whose
+        // gravity_f32 1/r^3 saturates, times a zero separation) are no event.
+        let i = j.clone().with("eps2", vec![0.0]);
+        let r = reports(&emu, &i, &j, name);
+        assert!(r.is_empty(), "{name}, self pairs: {r:?}");
+    }
+    for name in ["sph_density", "sph_force"] {
+        let emu = emulator(&pipeline(name, &[]));
+        let p = sph_particles(&mut rng, 21);
+        let r = reports(&emu, &p, &p, name);
+        assert!(r.is_empty(), "{name}: {r:?}");
+    }
+}
+
+fn one(x: [f64; 3]) -> Vec<f64> {
+    x.to_vec()
+}
+
+#[test]
+fn f32_mixed_set_names_exactly_the_bad_particles() {
+    // j: unit masses at the origin and at x = 0.5. i: a term beyond 2^17 against j 0
+    // (clipped conversion), a good one, a separation whose square saturates against j 0,
+    // a coincident one (eps = 0, no event), a term beyond 2^17 against j 1 only.
+    let emu = emulator(&pipeline("gravity_f32", &[]));
+    let j = HostArrays::new(2)
+        .with("x", vec![0.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+        .with("m", vec![1.0, 1.0]);
+    let xs = [1e-3, 0.25, 1e30, 0.0, 0.5 + 1e-3];
+    let i = HostArrays::new(xs.len())
+        .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
+        .with("eps2", vec![0.0]);
+    let r = reports(&emu, &i, &j, "f32 mixed");
+    assert_eq!(
+        summary(&emu, &r),
+        [
+            (0, Some(0), "sx[0]".into(), RangeKind::ConversionSaturation),
+            (2, Some(0), "x2[0]".into(), RangeKind::FloatSaturation),
+            (4, Some(1), "sx[0]".into(), RangeKind::ConversionSaturation),
+        ]
+    );
+    // The host level refuses, naming the first and counting all.
+    let params = emu.params(&[]).unwrap();
+    let e = emu
+        .run(&i, &j, &params, Evaluator::fast())
+        .expect_err("must be refused");
+    let msg = e.to_string();
+    assert!(
+        matches!(
+            e,
+            EmuError::Range {
+                i_particle: 0,
+                j_particle: Some(0),
+                affected: 3,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(
+        msg.contains("i particle 0, j particle 0")
+            && msg.contains("`sx[0]`")
+            && msg.contains("3 i particles affected"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn g5_mixed_set_names_exactly_the_bad_particles() {
+    // j: mass mmin at the origin. i at 4 position units (the force term wraps), at 0.25
+    // (good), at 300 units (only the potential term wraps), with eps = 0.
+    let emu = emulator(&pipeline("gravity_g5", &[]));
+    let unit = 2.0 * 2f64.powi(-32);
+    let j = HostArrays::new(1)
+        .with("x", vec![0.0; 3])
+        .with("m", vec![1e-2]);
+    let xs = [4.0 * unit, 0.25, 300.0 * unit];
+    let i = HostArrays::new(xs.len())
+        .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
+        .with("eps2", vec![0.0]);
+    let r = reports(&emu, &i, &j, "g5 mixed");
+    assert_eq!(
+        summary(&emu, &r),
+        [
+            (
+                0,
+                Some(0),
+                "ffx[0]".into(),
+                RangeKind::FixConversionOverflow
+            ),
+            (2, Some(0), "fp".into(), RangeKind::FixConversionOverflow),
+        ]
+    );
+}
+
+#[test]
+fn sph_mixed_set_names_exactly_the_bad_particles() {
+    // 20 particles, so that the fast evaluator's 8 lanes of i end with a short block;
+    // h = 0 for particles 3 and 17: only their own density (self pair, W(0) / h^3) is
+    // refused. A far heavy particle makes no event (its terms are 0 beyond 2h).
+    let emu = emulator(&pipeline("sph_density", &[]));
+    let mut rng = Rng(12);
+    let mut p = sph_particles(&mut rng, 20);
+    let h = p.values.get_mut("h").unwrap();
+    h[3] = 0.0;
+    h[17] = 0.0;
+    p.values.get_mut("x").unwrap()[3 * 9] = 1e30;
+    let r = reports(&emu, &p, &p, "sph mixed");
+    assert_eq!(
+        summary(&emu, &r),
+        [
+            (3, Some(3), "hinv".into(), RangeKind::FloatSaturation),
+            (17, Some(17), "hinv".into(), RangeKind::FloatSaturation),
+        ]
+    );
+    // sph_force takes h = 0 without error: every term of it is an exact 0.
+    let f = emulator(&pipeline("sph_force", &[]));
+    assert!(reports(&f, &p, &p, "sph_force mixed").is_empty());
+}
