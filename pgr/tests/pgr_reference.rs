@@ -129,6 +129,9 @@ struct Tally {
     shifted_sets: usize,
     /// Sets with a separation of half the range, which our host library refuses.
     guarded_sets: usize,
+    /// Sets with a term out of range inside the pipeline (a non-empty range report),
+    /// which our host library refuses.
+    range_sets: usize,
     pairs: usize,
     words: usize,
     nonzero: usize,
@@ -228,15 +231,24 @@ fn check_file(
                 }
             }
         };
-        let reference = emu.run_words(&iw, &jw, Evaluator::Reference).unwrap();
+        // The board's words (PGR's emulator wraps and saturates as the board does), with
+        // the range report beside them: both evaluators must agree on both.
+        let (reference, report) = emu
+            .run_words_checked(&iw, &jw, Evaluator::Reference)
+            .unwrap();
         check_words(&reference, "reference evaluator");
         for (threads, block) in [(1, 0), (2, 3), (3, 1)] {
-            let fast = emu
-                .run_words(&iw, &jw, Evaluator::Fast { threads, block })
+            let (fast, fast_report) = emu
+                .run_words_checked(&iw, &jw, Evaluator::Fast { threads, block })
                 .unwrap();
             check_words(
                 &fast,
                 &format!("fast evaluator, {threads} threads, block {block}"),
+            );
+            assert_eq!(
+                fast_report, report,
+                "{file} set {case}: range reports of the fast ({threads} threads, block \
+                 {block}) and reference evaluators differ"
             );
         }
         let decoded = emu.decode(&reference, &params).unwrap();
@@ -251,6 +263,34 @@ fn check_file(
                 other => panic!("{file} set {case}: expected a wrapped difference, got {other:?}"),
             }
             t.guarded_sets += 1;
+        } else if same_positions && !report.is_empty() {
+            // A term went out of range inside the pipeline (PGR's emulator and the board
+            // return its wrapped or saturated sum without a word): our host library
+            // refuses the run, naming the first event.
+            let first = report.events[0];
+            eprintln!(
+                "{file} set {case} ({}): refused, {} i-particles with a range event, first {first:?} at `{}`",
+                set[0].kind,
+                report.events.len(),
+                emu.pipeline().nodes[first.node].name()
+            );
+            match emu.run(&host, &host, &params, Evaluator::Reference) {
+                Err(EmuError::Range {
+                    i_particle,
+                    j_particle,
+                    kind,
+                    affected,
+                    ..
+                }) => {
+                    assert_eq!(
+                        (i_particle, j_particle, kind, affected),
+                        (first.i, first.j, first.kind, report.events.len()),
+                        "{file} set {case}: the refusal should name the report's first event"
+                    );
+                }
+                other => panic!("{file} set {case}: expected a range error, got {other:?}"),
+            }
+            t.range_sets += 1;
         } else if same_positions {
             // Host units through the whole path (conversion, guard, run, decode).
             let out = match emu.run(
@@ -302,7 +342,10 @@ fn gravity_g5_equals_pgr_grav1_demo_emulator() {
             }
         },
     );
-    assert!(t.host_sets >= 15 && t.shifted_sets == 2, "{t:?}");
+    assert!(
+        t.host_sets + t.range_sets >= 15 && t.host_sets >= 10 && t.shifted_sets == 2,
+        "{t:?}"
+    );
     // Not vacuous: hundreds of pairs, nearly every accumulator word non-zero.
     assert!(t.pairs >= 1000, "{t:?}");
     assert!(t.nonzero * 10 >= t.words * 9, "{t:?}");
@@ -326,7 +369,10 @@ fn gravity_lns17_equals_pgr_fpl05_emulator() {
         "sx",
         |ours, _| ours,
     );
-    assert!(t.host_sets + 1 == t.sets && t.guarded_sets == 1, "{t:?}");
+    assert!(
+        t.host_sets + t.range_sets + 1 == t.sets && t.host_sets >= 10 && t.guarded_sets == 1,
+        "{t:?}"
+    );
     assert!(t.pairs >= 1000, "{t:?}");
     assert!(t.nonzero * 10 >= t.words * 9, "{t:?}");
 }
