@@ -2,37 +2,89 @@
 //! equations (the seed's eqs. 4-13 as the PGDL files state them: cubic spline
 //! `w(q) / (pi h^3)`, `h_ij = (h_i + h_j) / 2`, the viscosity of eqs. 10 and 13 on
 //! approaching pairs only, `(0.1 h_ij)^2` in the denominator, the switch `f_ij` of eq. 11),
-//! on a cubic lattice and on a random cloud. Printed with `--nocapture`; tabulated in
+//! chained as a simulation step chains them. Printed with `--nocapture`; tabulated in
 //! `docs/accuracy.md`.
 //!
-//! # The bounds
+//! # The chain
 //!
-//! Host inputs are first rounded to the pipeline's `M + 1` significant bits, so that the
-//! float64 reference sees the very inputs the pipeline sees; what remains is the
-//! arithmetic. With `u = 2^-(M+1)` (round to nearest), every output of particle i is a sum
-//! `sum_j t_ij` of `n_i` non-zero terms (the neighbours). Each emulated term carries a
-//! relative error of at most about `K u` (`K` the rounding count along its path, weighted
-//! by how the result depends on each rounded value, stated per output below), and the
-//! float accumulator rounds each partial sum, whose magnitude is at most
-//! `S_i = sum_j |t_ij|`: to first order
-//! `|out_emu - out_f64| <= (K + n_i) u S_i`. That is the asserted worst case for the
-//! normalised error `e_i = |out_emu - out_f64| / S_i`; its rms over particles (independent
-//! roundings, each at most `u`, rms `u / sqrt(3)`, so a random walk of `K + n_i` steps)
-//! is asserted below `sqrt(K + n_i) u` (a factor `sqrt(3)` of margin).
+//! Stage 1 (`sph_density`) runs on the emulator and gives rho, `rho div v`, `rho curl v`
+//! (and the neighbour count). The host derives stage 2's inputs from them in float64 with
+//! an ideal-gas EOS, `P = (gamma - 1) rho u`, **gamma = 5/3**: `pr = P / rho^2`,
+//! `c = sqrt(gamma P / rho)` (which depends on u only), and the switch of eq. 12,
+//! `f = |div v| / (|div v| + |curl v| + 1e-4 c / h)`. Stage 2 (`sph_force`) runs on the
+//! emulator with those. The float64 chain does the same from float64 stage 1. Both chains
+//! see the same primary inputs (x, v, m, h, u rounded to the pipeline's `M + 1` bits) and
+//! the same constants (0.01 of eq. 13 as the format holds it); what differs is the
+//! pipelines' arithmetic and, for stage 2, everything stage 1 and the host conversion of
+//! rho, pr, c, f did to its inputs. Sets (512 particles each): an 8^3 lattice in a
+//! converging flow (h +-5 % per particle; and with one h for all), a uniform random cloud
+//! with random velocities, and a contact discontinuity (density 1.5 | 0.5, pressure
+//! balanced) whose sides slide past and into each other (curl v, div v < 0: the switch
+//! spans 0 .. 0.72, the viscosity acts at the interface).
 //!
-//! The kernel units round `w(q)` once, but `w` near `q = 2` is steep relative to itself:
-//! the error a rounded `q^2` makes in `w` is at most `|q^2 dw/dq^2| eps_q2 =
-//! |q w'(q)| / 2 eps_q2 <= 0.375 eps_q2` in absolute terms (the maximum of `|q w'|/2` is
-//! at `q = 1`), that is relative to `w(1) = 0.25`, 1.5 `eps_q2`. `q^2 = r^2 / h^2` has
-//! about 8 roundings (sub, square, two adds, the mean of h, reciprocal, square, product).
-//! Counting the kernel as `2 * 8 = 16` roundings covers it, and `K` below includes that.
+//! # The error model, from the formats
 //!
-//! * `rho`: `K = 16 + 4` (table, the `h^-3` products, `m w`);
-//! * `div v`, `curl v`: `K = 16 + 12` (`w'/q` is as steep as `w`; the `h^-5` products, two
-//!   more products, the dot or cross product with its sums, which are normalised by their
-//!   own magnitude sums: `|v_ij| |r_ij|` bounds each);
-//! * `a`, `du/dt`: `K = 16 + 24` (stage 2's path: the viscosity's quotient, its means, the
-//!   pressure sums, as above).
+//! Every operation of the pipelines rounds to nearest even into `p = M + 1` bits, and
+//! the accumulator rounds every partial sum (`pgr::prim::float` docs). The test carries a
+//! float64 twin of each pipeline's pair chain, operation for operation (`density_pair`,
+//! `force_pair`), and per output of particle i derives a standard deviation:
+//!
+//! * one rounding of a result `y` is an error of variance `ulp(y)^2 / 12` (uniform within
+//!   half an ulp, `ulp(y) = 2^(floor(log2 |y|) - M)`), except where it is known exactly:
+//!   an operation on format values (inputs, constants, exact differences) has its very
+//!   error `rnd(y) - y`; a zero result, a product by a power of two (equal masses), the
+//!   `expadd` halvings and the products by ALPHA = 1 and BETA = 2 are exact;
+//! * it reaches a term `t_ij` with the derivative `dt_ij / dy` (a reverse sweep over the
+//!   chain's exact partial derivatives, the kernels' `dk/dq^2` included), which
+//!   carries the kernels' steepness near `q = 2` and every cancellation inside a term
+//!   (`v_ij . r_ij`, the cross product, `BETA mu^2 - ALPHA c mu`);
+//! * roundings of the same value at the same operation are one error (on a lattice every
+//!   pair of a shell rounds the same kernel value): their derivatives add before squaring;
+//!   different roundings are independent, so variances add;
+//! * the accumulator's step `s_k = s_{k-1} + t_k` adds `ulp(s_k)^2 / 12`: the cancellation
+//!   of the sum is in the partial sums' magnitudes (none for the first term, `0 + t`);
+//! * stage 2 adds what propagates from its inputs: with `J = d out_i / d (rho, pr, c, f)_k`
+//!   (all j for k = i, the pair (i, k) otherwise), and the host's derivatives of
+//!   `(rho, pr, c, f)_k` by stage 1's five outputs of particle k (`d pr / d rho = -pr / rho`,
+//!   the switch's by rho, div and curl), the variance of stage 1's outputs (this same model)
+//!   and of the four conversions into the format (`ulp^2 / 12` each) propagate linearly,
+//!   particles independent.
+//!
+//! With `z = (out_emu - out_f64) / sigma`, the test asserts per output, set and mantissa:
+//! rms of z in [0.7, 1.4] and max |z| <= 5; for stage 2, also the propagated part alone
+//! (float64 stage 2 on the emulated chain's inputs against float64, over its own sigma) in
+//! the same band. Measured rms are 0.92 .. 1.09 (stage 2's propagated part 0.92 .. 1.11),
+//! maxima <= 3.7. The band is tight: with two mantissa bits fewer every error is 4 times
+//! larger and `sph_chain_bounds_fail_two_bits_narrower` proves the NMAN 14 and 21
+//! pipelines fail it on every output (rms of z 3.7 .. 5.2; one bit fewer gave 2.0 .. 2.6,
+//! measured once, not asserted). The lattice with one h for all particles shares its
+//! roundings of `1/h, 1/h^2, ...` between all of them: one draw, so the rms over particles
+//! is no average; it gets the max |z| and worst-case checks only.
+//!
+//! # The worst-case bounds
+//!
+//! Each output is a sum `sum_j t_ij` over the `n_i` neighbours. Each emulated term carries
+//! a relative error of at most `K u` (`u = 2^-(M+1)`, `K` the rounding count along its
+//! path, weighted by how the term depends on each rounded value) against its magnitude
+//! with every sum inside it taken in magnitudes, and with the kernels replaced by their
+//! envelopes `|k(q)| + |q^2 dk/dq^2|` (`w_env`): near `q = 2` `w ~ (2 - q)^3` falls
+//! faster than its slope, so a term's relative error there is unbounded (found on the
+//! discontinuity: up to 135 u against the plain magnitudes) but its error against the
+//! envelope is not. `q^2 = r^2 / h^2` carries about 8 roundings. The accumulator rounds
+//! each partial sum, at most `S_i` (the sum of the envelope magnitudes): to first order
+//! `|out_emu - out_f64| <= (K + n_i) u S_i`, with
+//!
+//! * `rho`: `K = 16 + 4` (the kernel's 8 roundings on `q^2`, twice; the `h^-3` products,
+//!   `m w`);
+//! * `div v`, `curl v`: `K = 16 + 12` (the `h^-5` products, two more products, the dot or
+//!   cross product with its sums);
+//! * `a`, `du/dt`: `K = 16 + 24` (the viscosity's quotient, its means, the pressure sums),
+//!   plus what propagates: `sum_k |J| |d(inputs) / d(source)| B_source` over particle k's
+//!   sources, `B` stage 1's bound for its outputs and half an ulp for the conversions.
+//!
+//! Measured errors stay within 0.01 .. 0.11 of these bounds: they are the safety net, the
+//! rms band is the tight check. The stage-1 tests below also assert
+//! `rms(e / (sqrt(K + n) u)) <= 1` with `e = |out_emu - out_f64| / S_i`.
 //!
 //! The neighbour count is an integer: the emulator's count must equal the float64 count
 //! except for pairs so close to `q = 2` that the rounded `q^2` can land on either side
@@ -46,6 +98,7 @@ mod emu_common;
 
 use emu_common::*;
 use pgr::emu::{Emulator, Evaluator, HostArrays};
+use std::collections::HashMap;
 
 /// Round to `p` significant bits, nearest even (the host conversion of `float(8, p - 1)`
 /// for normal values).
@@ -54,8 +107,13 @@ fn rnd(x: f64, p: i32) -> f64 {
         return 0.0;
     }
     let e = ((x.abs().to_bits() >> 52) & 0x7ff) as i32 - 1023;
-    let s = 2f64.powi(p - 1 - e);
+    let s = pow2(p - 1 - e);
     (x * s).round_ties_even() / s
+}
+
+/// `2^k` for `-1022 <= k <= 1023`, from its bits.
+fn pow2(k: i32) -> f64 {
+    f64::from_bits(((1023 + k) as u64) << 52)
 }
 
 fn w(q: f64) -> f64 {
@@ -78,7 +136,7 @@ fn dw(q: f64) -> f64 {
     }
 }
 
-/// Particle fields in host units, already rounded to the format.
+/// Stage 1's particle fields in host units, rounded to the format by [`Set::rounded`].
 #[derive(Clone)]
 struct Set {
     n: usize,
@@ -86,24 +144,11 @@ struct Set {
     v: Vec<f64>,
     m: Vec<f64>,
     h: Vec<f64>,
-    rho: Vec<f64>,
-    pr: Vec<f64>,
-    c: Vec<f64>,
-    f: Vec<f64>,
 }
 
 impl Set {
     fn rounded(mut self, p: i32) -> Set {
-        for a in [
-            &mut self.x,
-            &mut self.v,
-            &mut self.m,
-            &mut self.h,
-            &mut self.rho,
-            &mut self.pr,
-            &mut self.c,
-            &mut self.f,
-        ] {
+        for a in [&mut self.x, &mut self.v, &mut self.m, &mut self.h] {
             for e in a.iter_mut() {
                 *e = rnd(*e, p);
             }
@@ -117,10 +162,6 @@ impl Set {
             .with("v", self.v.clone())
             .with("m", self.m.clone())
             .with("h", self.h.clone())
-            .with("rho", self.rho.clone())
-            .with("pr", self.pr.clone())
-            .with("c", self.c.clone())
-            .with("f", self.f.clone())
     }
 }
 
@@ -132,10 +173,6 @@ fn fields(rng: &mut Rng, x: Vec<f64>, v: Vec<f64>, h: f64) -> Set {
         v,
         m: rng.vec(n, 0.5 / n as f64, 1.5 / n as f64),
         h: rng.vec(n, 0.9 * h, 1.1 * h),
-        rho: rng.vec(n, 0.5, 2.0),
-        pr: rng.vec(n, 0.1, 1.0),
-        c: rng.vec(n, 0.5, 1.5),
-        f: rng.vec(n, 0.5, 1.0),
     }
 }
 
@@ -204,12 +241,14 @@ fn reference_density(s: &Set, u: f64) -> Ref {
             let m = s.m[j];
             let t = m * w(q) / (pi * h.powi(3));
             rho.0[i] += t;
-            rho.1[i] += t.abs();
+            // Magnitudes with the kernels' envelopes (see `w_env`).
+            rho.1[i] += m * w_env(q) / (pi * h.powi(3));
             let g = m * dw(q) / (pi * h.powi(5));
+            let genv = m * dw_env(q) / (pi * h.powi(5));
             let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
             let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
             divv.0[i] -= g * vr;
-            divv.1[i] += (g * vra).abs();
+            divv.1[i] += genv * vra;
             let cr = [
                 dv[1] * dx[2] - dv[2] * dx[1],
                 dv[2] * dx[0] - dv[0] * dx[2],
@@ -222,7 +261,7 @@ fn reference_density(s: &Set, u: f64) -> Ref {
             ];
             for c in 0..3 {
                 rot.0[3 * i + c] += g * cr[c];
-                rot.1[3 * i + c] += (g * cra[c]).abs();
+                rot.1[3 * i + c] += genv * cra[c];
             }
         }
     }
@@ -237,59 +276,8 @@ fn reference_density(s: &Set, u: f64) -> Ref {
     }
 }
 
-fn reference_force(s: &Set) -> Ref {
-    let n = s.n;
-    let pi = std::f64::consts::PI;
-    let (alpha, beta) = (1.0, 2.0);
-    let mut acc = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
-    let mut dudt = (vec![0.0; n], vec![0.0; n]);
-    for i in 0..n {
-        for j in 0..n {
-            let dx: Vec<f64> = (0..3).map(|c| s.x[3 * i + c] - s.x[3 * j + c]).collect();
-            let dv: Vec<f64> = (0..3).map(|c| s.v[3 * i + c] - s.v[3 * j + c]).collect();
-            let r2: f64 = dx.iter().map(|a| a * a).sum();
-            let h = 0.5 * (s.h[i] + s.h[j]);
-            let q = (r2 / (h * h)).sqrt();
-            let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
-            let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
-            let mu = if vr < 0.0 {
-                h * vr / (r2 + 0.01 * h * h)
-            } else {
-                0.0
-            };
-            let muabs = if vr < 0.0 {
-                h * vra / (r2 + 0.01 * h * h)
-            } else {
-                0.0
-            };
-            let cij = 0.5 * (s.c[i] + s.c[j]);
-            let rij = 0.5 * (s.rho[i] + s.rho[j]);
-            let fij = 0.5 * (s.f[i] + s.f[j]);
-            let pij = fij * (-alpha * cij * mu + beta * mu * mu) / rij;
-            let pija = fij * (alpha * cij * muabs + beta * muabs * muabs) / rij;
-            let g = s.m[j] * dw(q) / (pi * h.powi(5));
-            for c in 0..3 {
-                acc.0[3 * i + c] -= g * (s.pr[i] + s.pr[j] + pij) * dx[c];
-                acc.1[3 * i + c] += (g * (s.pr[i] + s.pr[j] + pija) * dx[c]).abs();
-            }
-            dudt.0[i] += g * (s.pr[i] + 0.5 * pij) * vr;
-            dudt.1[i] += (g * (s.pr[i] + 0.5 * pija) * vra).abs();
-        }
-    }
-    Ref {
-        out: vec![("a", acc.0, acc.1), ("dudt", dudt.0, dudt.1)],
-        nnb: Vec::new(),
-        ambiguous: Vec::new(),
-    }
-}
-
 fn run(emu: &Emulator, s: &Set) -> HostArrays {
-    let params = emu.params(&[]).unwrap();
-    let h = s.host();
-    match emu.run(&h, &h, &params, Evaluator::fast()) {
-        Ok(o) => o.host,
-        Err(e) => panic!("{e}"),
-    }
+    run_gas(emu, &s.host())
 }
 
 /// Compare every output; returns (name, rms e, max e) and asserts the bounds.
@@ -472,28 +460,1069 @@ fn sph_density_cloud() {
     }
 }
 
-#[test]
-fn sph_force_lattice_and_cloud() {
-    for man in [16, 23] {
-        for label in ["lattice", "cloud"] {
-            let mut rng = Rng(13);
-            let mut s = if label == "lattice" {
-                lattice(&mut rng)
-            } else {
-                cloud(&mut rng)
-            };
-            if label == "lattice" {
-                // A converging flow so that the viscosity acts: v = -0.5 (x - 0.5).
-                s.v = s.x.iter().map(|&x| -0.5 * (x - 0.5)).collect();
+// ---------------------------------------------------------------------------------------
+// The chained stages: stage 1 on the emulator, the EOS and the switch on the host, stage 2
+// on the emulator fed with them; against the same chain in float64.
+
+/// Adiabatic index of the host's ideal-gas EOS `P = (GAMMA - 1) rho u` (monatomic gas).
+const GAMMA: f64 = 5.0 / 3.0;
+/// The floor of the switch of eq. 12, `f = |div v| / (|div v| + |curl v| + 1e-4 c / h)`.
+const SWITCH_FLOOR: f64 = 1e-4;
+/// Accepted band of the rms of `z = (out_emu - out_f64) / sigma` (see the module docs).
+const Z_RMS: (f64, f64) = (0.7, 1.4);
+/// Largest accepted `|z|`.
+const Z_MAX: f64 = 5.0;
+
+/// Unbiased exponent of a non-zero `f64`.
+fn expo(v: f64) -> i32 {
+    ((v.abs().to_bits() >> 52) & 0x7ff) as i32 - 1023
+}
+
+/// The unit in the last place of `v` with `p` significant bits.
+fn ulp(v: f64, p: i32) -> f64 {
+    pow2(expo(v) - (p - 1))
+}
+
+/// The variance of rounding the result `v` of an operation on the inputs `ins` to `p`
+/// bits: its very error squared when every input is a format value (then the binary64
+/// result is the exact one, or within 2^-53 of it, and the pipeline's operand is the same
+/// value), else the uniform model `ulp^2 / 12`. A zero result is exact, and so is an
+/// operation given no inputs (a product by a power of two).
+fn rounding_var(v: f64, ins: &[f64], p: i32) -> f64 {
+    if v == 0.0 || ins.is_empty() {
+        0.0
+    } else if ins.iter().all(|&a| rnd(a, p) == a) {
+        (rnd(v, p) - v).powi(2)
+    } else {
+        ulp(v, p).powi(2) / 12.0
+    }
+}
+
+/// A value of the binary64 twin: its node on the tape and the value.
+#[derive(Clone, Copy)]
+struct V {
+    i: usize,
+    v: f64,
+}
+
+/// One operation: its rounding variance (0 for inputs and exact operations) and its
+/// operands with the partial derivatives by them.
+struct Node {
+    v: f64,
+    var: f64,
+    parents: [(usize, f64); 2],
+    n: usize,
+}
+
+/// The binary64 twin of a pipeline's pair chain, one node per operation (a straight-line
+/// chain: every pair gives the same nodes in the same order), differentiated in reverse.
+/// With `record` off the rounding variances are not computed (value passes).
+struct Tape {
+    p: i32,
+    record: bool,
+    nodes: Vec<Node>,
+}
+
+impl Tape {
+    fn new(p: i32) -> Tape {
+        Tape {
+            p,
+            record: false,
+            nodes: Vec::new(),
+        }
+    }
+
+    fn start(&mut self, record: bool) {
+        self.record = record;
+        self.nodes.clear();
+    }
+
+    fn node(&mut self, v: f64, var: f64, parents: &[(usize, f64)]) -> V {
+        let mut p = [(0, 0.0); 2];
+        p[..parents.len()].copy_from_slice(parents);
+        self.nodes.push(Node {
+            v,
+            var,
+            parents: p,
+            n: parents.len(),
+        });
+        V {
+            i: self.nodes.len() - 1,
+            v,
+        }
+    }
+
+    /// A rounded result of the operands `ins`.
+    fn rounded(&mut self, v: f64, ins: &[f64], parents: &[(usize, f64)]) -> V {
+        let var = if self.record {
+            rounding_var(v, ins, self.p)
+        } else {
+            0.0
+        };
+        self.node(v, var, parents)
+    }
+
+    fn input(&mut self, v: f64) -> V {
+        self.node(v, 0.0, &[])
+    }
+    fn add(&mut self, a: V, b: V) -> V {
+        self.rounded(a.v + b.v, &[a.v, b.v], &[(a.i, 1.0), (b.i, 1.0)])
+    }
+    fn sub(&mut self, a: V, b: V) -> V {
+        self.rounded(a.v - b.v, &[a.v, b.v], &[(a.i, 1.0), (b.i, -1.0)])
+    }
+    fn mul(&mut self, a: V, b: V) -> V {
+        // A format value times a power of two is exact (the masses of equal-mass sets).
+        let is_pow2 = |x: f64| x != 0.0 && rnd(x, 1) == x;
+        let ins: &[f64] = if self.record && (is_pow2(a.v) || is_pow2(b.v)) {
+            &[]
+        } else {
+            &[a.v, b.v]
+        };
+        self.rounded(a.v * b.v, ins, &[(a.i, b.v), (b.i, a.v)])
+    }
+    fn div(&mut self, a: V, b: V) -> V {
+        let q = a.v / b.v;
+        self.rounded(q, &[a.v, b.v], &[(a.i, 1.0 / b.v), (b.i, -q / b.v)])
+    }
+    fn recip(&mut self, a: V) -> V {
+        let r = 1.0 / a.v;
+        self.rounded(r, &[a.v], &[(a.i, -r * r)])
+    }
+    /// `x * 2^k`, exact (`pg_float_expadd`, and the products by ALPHA = 1, BETA = 2).
+    fn scale2(&mut self, a: V, f: f64) -> V {
+        self.node(a.v * f, 0.0, &[(a.i, f)])
+    }
+    /// `pg_float_mask`: `a` where `on`, else an exact zero.
+    fn mask(&mut self, a: V, on: bool) -> V {
+        if on {
+            self.node(a.v, 0.0, &[(a.i, 1.0)])
+        } else {
+            self.node(0.0, 0.0, &[])
+        }
+    }
+    /// A kernel unit: `k(q)`, `q = sqrt(q2)`, zero from `q2 = 4` on; `dk` is
+    /// `dk/dq^2 = k'(q) / (2q)`.
+    fn table(&mut self, k: fn(f64) -> f64, dk: fn(f64) -> f64, q2: V) -> V {
+        let q = q2.v.sqrt();
+        self.rounded(k(q), &[q2.v], &[(q2.i, dk(q))])
+    }
+
+    /// Reverse sweep from the outputs `outs`: the derivatives of every output by every
+    /// node, `adj[node][output]`.
+    fn adjoints<const NO: usize>(&self, outs: &[V; NO], adj: &mut Vec<[f64; NO]>) {
+        adj.clear();
+        adj.resize(self.nodes.len(), [0.0; NO]);
+        for (c, o) in outs.iter().enumerate() {
+            adj[o.i][c] += 1.0;
+        }
+        for k in (0..self.nodes.len()).rev() {
+            let g = adj[k];
+            if g.iter().all(|&x| x == 0.0) {
+                continue;
             }
-            let s = s.rounded(man + 1);
-            let nman = man.to_string();
-            let emu = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
-            let got = run(&emu, &s);
-            let r = reference_force(&s);
-            let u = 2f64.powi(-(man + 1));
-            let nnb: Vec<f64> = reference_density(&s, u).nnb;
-            compare(label, man, &got, &r, &nnb, |_| 40.0);
+            let nd = &self.nodes[k];
+            for &(p, d) in &nd.parents[..nd.n] {
+                for c in 0..NO {
+                    adj[p][c] += g[c] * d;
+                }
+            }
+        }
+    }
+}
+
+/// `dw/dq^2 = w'(q) / (2q)`, which is `dw(q) / 2`.
+fn w_dq2(q: f64) -> f64 {
+    0.5 * dw(q)
+}
+
+/// `d(w'/q)/dq^2 = (w'/q)'(q) / (2q)`; 0 at `q = 0` (only the self pair, whose terms are
+/// all zero, has it).
+fn dw_dq2(q: f64) -> f64 {
+    let d = if q < 1.0 {
+        2.25
+    } else if q < 2.0 {
+        0.75 * (2.0 - q) * (q + 2.0) / (q * q)
+    } else {
+        0.0
+    };
+    if q > 0.0 { d / (2.0 * q) } else { 0.0 }
+}
+
+/// Stage 1's pair chain, operation for operation as `sph_density.pgdl` (unscaled: the
+/// host scales `1/pi`, `-1/pi` come after). Inputs `[xi(3), vi(3), hi, xj(3), vj(3), mj,
+/// hj]`; outputs the terms `[rho, divv, rotx, roty, rotz]` and `q^2`.
+fn density_pair(t: &mut Tape, a: &[V]) -> [V; 6] {
+    let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
+    let (xj, vj, mj, hj) = (&a[7..10], &a[10..13], a[13], a[14]);
+    let dx: [V; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [V; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [V; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let xy2 = t.add(x2[0], x2[1]);
+    let r2 = t.add(xy2, x2[2]);
+    let hs = t.add(hi, hj);
+    let hij = t.scale2(hs, 0.5);
+    let hinv = t.recip(hij);
+    let hinv2 = t.mul(hinv, hinv);
+    let hinv3 = t.mul(hinv2, hinv);
+    let hinv5 = t.mul(hinv3, hinv2);
+    let q2 = t.mul(r2, hinv2);
+    let wv = t.table(w, w_dq2, q2);
+    let dwv = t.table(dw, dw_dq2, q2);
+    let wh = t.mul(wv, hinv3);
+    let gw = t.mul(dwv, hinv5);
+    let mw = t.mul(mj, wh);
+    let mgw = t.mul(mj, gw);
+    let vx: [V; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vxy = t.add(vx[0], vx[1]);
+    let vdotr = t.add(vxy, vx[2]);
+    let fdiv = t.mul(mgw, vdotr);
+    let c0a = t.mul(dv[1], dx[2]);
+    let c0b = t.mul(dv[2], dx[1]);
+    let c1a = t.mul(dv[2], dx[0]);
+    let c1b = t.mul(dv[0], dx[2]);
+    let c2a = t.mul(dv[0], dx[1]);
+    let c2b = t.mul(dv[1], dx[0]);
+    let rx = t.sub(c0a, c0b);
+    let ry = t.sub(c1a, c1b);
+    let rz = t.sub(c2a, c2b);
+    let frx = t.mul(rx, mgw);
+    let fry = t.mul(ry, mgw);
+    let frz = t.mul(rz, mgw);
+    [mw, fdiv, frx, fry, frz, q2]
+}
+
+/// The kernels' envelopes for the worst-case bounds: `|k(q)| + |q^2 dk/dq^2|`, the value
+/// plus what a relative error of `q^2` moves it by (per unit relative error). Near `q = 2`
+/// the kernels fall faster than their slopes (`w ~ (2 - q)^3`, `w'/q ~ (2 - q)^2`), so the
+/// relative error of a term there is not bounded, but its error against the envelope is.
+fn w_env(q: f64) -> f64 {
+    w(q).abs() + 0.5 * (q * q * dw(q)).abs()
+}
+
+/// As [`w_env`] for `w'(q)/q`: `|F| + |q F'(q)| / 2`.
+fn dw_env(q: f64) -> f64 {
+    let slope = if q < 1.0 {
+        1.125 * q
+    } else if q < 2.0 {
+        0.375 * (2.0 - q) * (q + 2.0) / q
+    } else {
+        0.0
+    };
+    dw(q).abs() + slope
+}
+
+/// The magnitudes stage 1's worst-case bound scales with, per term (unscaled): the
+/// terms with the kernels replaced by their envelopes and every sum inside them
+/// (`v_ij . r_ij`, the cross product's differences) by the sum of the magnitudes.
+fn density_mags(a: &[f64]) -> [f64; 5] {
+    let dx: [f64; 3] = std::array::from_fn(|c| a[c] - a[7 + c]);
+    let dv: [f64; 3] = std::array::from_fn(|c| a[3 + c] - a[10 + c]);
+    let r2: f64 = dx.iter().map(|d| d * d).sum();
+    let h = 0.5 * (a[6] + a[14]);
+    let q = (r2 / (h * h)).sqrt();
+    let m = a[13].abs();
+    let vr: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
+    let cr = |p: usize, q: usize| (dv[p] * dx[q]).abs() + (dv[q] * dx[p]).abs();
+    let g = m * dw_env(q) / h.powi(5);
+    [
+        m * w_env(q) / h.powi(3),
+        g * vr,
+        g * cr(1, 2),
+        g * cr(2, 0),
+        g * cr(0, 1),
+    ]
+}
+
+/// The magnitudes stage 2's worst-case bound scales with, per term (unscaled): as
+/// [`density_mags`] (kernel envelope, sums of magnitudes), and `|Pi_ij|` with `|v_ij . r_ij|` replaced by the sum of the
+/// magnitudes of its products.
+fn force_mags(a: &[f64], eta: f64) -> [f64; 4] {
+    let dx: [f64; 3] = std::array::from_fn(|c| a[c] - a[11 + c]);
+    let dv: [f64; 3] = std::array::from_fn(|c| a[3 + c] - a[14 + c]);
+    let r2: f64 = dx.iter().map(|d| d * d).sum();
+    let vr: f64 = (0..3).map(|c| dv[c] * dx[c]).sum();
+    let vra: f64 = (0..3).map(|c| (dv[c] * dx[c]).abs()).sum();
+    let h = 0.5 * (a[6] + a[18]);
+    let g = a[17].abs() * dw_env((r2 / (h * h)).sqrt()) / h.powi(5);
+    let mu = if vr < 0.0 {
+        h * vra / (r2 + eta * h * h)
+    } else {
+        0.0
+    };
+    let (c, rho, f) = (
+        0.5 * (a[9] + a[21]),
+        0.5 * (a[7] + a[19]),
+        0.5 * (a[10] + a[22]),
+    );
+    let pij = f * (c * mu + 2.0 * mu * mu) / rho;
+    let (pri, prj) = (a[8].abs(), a[20].abs());
+    let ka = g * (pri + prj + pij);
+    [
+        ka * dx[0].abs(),
+        ka * dx[1].abs(),
+        ka * dx[2].abs(),
+        g * (pri + 0.5 * pij) * vra,
+    ]
+}
+
+/// Index of `rho` among stage 2's pair inputs (i side; `+ 12` on the j side), then `pr`,
+/// `c`, `f`.
+const F_RHO_I: usize = 7;
+const F_RHO_J: usize = 19;
+
+/// Stage 2's pair chain, operation for operation as `sph_force.pgdl` (unscaled). Inputs
+/// `[xi(3), vi(3), hi, rhoi, pri, ci, fi, xj(3), vj(3), mj, hj, rhoj, prj, cj, fj]`;
+/// outputs `[ax, ay, az, dudt]`. `eta` is the pipeline's constant 0.01 as the format holds
+/// it; ALPHA = 1 and BETA = 2 are powers of two, their products exact.
+fn force_pair(t: &mut Tape, a: &[V], eta: V) -> [V; 4] {
+    let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
+    let (rhoi, pri, ci, fi) = (a[7], a[8], a[9], a[10]);
+    let (xj, vj, mj, hj) = (&a[11..14], &a[14..17], a[17], a[18]);
+    let (rhoj, prj, cj, fj) = (a[19], a[20], a[21], a[22]);
+    let dx: [V; 3] = std::array::from_fn(|c| t.sub(xi[c], xj[c]));
+    let dv: [V; 3] = std::array::from_fn(|c| t.sub(vi[c], vj[c]));
+    let x2: [V; 3] = std::array::from_fn(|c| t.mul(dx[c], dx[c]));
+    let xy2 = t.add(x2[0], x2[1]);
+    let r2 = t.add(xy2, x2[2]);
+    let vx: [V; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
+    let vxy = t.add(vx[0], vx[1]);
+    let vdotr = t.add(vxy, vx[2]);
+    let hs = t.add(hi, hj);
+    let hij = t.scale2(hs, 0.5);
+    let hinv = t.recip(hij);
+    let hinv2 = t.mul(hinv, hinv);
+    let hinv3 = t.mul(hinv2, hinv);
+    let hinv5 = t.mul(hinv3, hinv2);
+    let q2 = t.mul(r2, hinv2);
+    let dwv = t.table(dw, dw_dq2, q2);
+    let gw = t.mul(dwv, hinv5);
+    let mgw = t.mul(mj, gw);
+    let hij2 = t.mul(hij, hij);
+    let eh2 = t.mul(hij2, eta);
+    let den = t.add(r2, eh2);
+    let num = t.mul(hij, vdotr);
+    let mu0 = t.div(num, den);
+    let mu = t.mask(mu0, 0.0 > vdotr.v);
+    let cs = t.add(ci, cj);
+    let cij = t.scale2(cs, 0.5);
+    let rs = t.add(rhoi, rhoj);
+    let rhoij = t.scale2(rs, 0.5);
+    let fs = t.add(fi, fj);
+    let fij = t.scale2(fs, 0.5);
+    let cmu = t.mul(cij, mu);
+    let acmu = t.scale2(cmu, 1.0);
+    let mu2 = t.mul(mu, mu);
+    let bmu2 = t.scale2(mu2, 2.0);
+    let visc0 = t.sub(bmu2, acmu);
+    let visc1 = t.mul(visc0, fij);
+    let pij = t.div(visc1, rhoij);
+    let pp = t.add(pri, prj);
+    let ppv = t.add(pp, pij);
+    let k = t.mul(ppv, mgw);
+    let fa: [V; 3] = std::array::from_fn(|c| t.mul(k, dx[c]));
+    let hpij = t.scale2(pij, 0.5);
+    let pu = t.add(pri, hpij);
+    let ku = t.mul(pu, mgw);
+    let fu = t.mul(ku, vdotr);
+    [fa[0], fa[1], fa[2], fu]
+}
+
+/// Roundings of one output sum, keyed by operation and value: pairs that round the same
+/// value at the same operation (on a lattice: every pair's `1/h`, every pair of one shell's
+/// kernel value) make the same error, so their sensitivities add before squaring. Value:
+/// the rounding's variance and the summed derivatives of the terms by it.
+type Roundings<const NO: usize> = HashMap<(usize, u64), (f64, [f64; NO])>;
+
+/// One pair through a chain: its terms, its roundings added to `rounds` (with the
+/// derivatives of the terms by each rounded value, from the reverse sweep), and the
+/// derivatives of the terms by the inputs `wrt`. `adj` is scratch.
+fn analyse<const NO: usize>(
+    t: &mut Tape,
+    a: &[f64],
+    chain: &dyn Fn(&mut Tape, &[V]) -> [V; NO],
+    wrt: &[usize],
+    rounds: &mut Roundings<NO>,
+    adj: &mut Vec<[f64; NO]>,
+) -> ([f64; NO], Vec<[f64; NO]>) {
+    t.start(true);
+    let ins: Vec<V> = a.iter().map(|&x| t.input(x)).collect();
+    let outs = chain(t, &ins);
+    t.adjoints(&outs, adj);
+    for (k, nd) in t.nodes.iter().enumerate() {
+        if nd.var == 0.0 {
+            continue;
+        }
+        let e = rounds
+            .entry((k, nd.v.to_bits()))
+            .or_insert((nd.var, [0.0; NO]));
+        for c in 0..NO {
+            e.1[c] += adj[k][c];
+        }
+    }
+    (
+        outs.map(|o| o.v),
+        wrt.iter().map(|&w| adj[ins[w].i]).collect(),
+    )
+}
+
+/// One pair through a chain, values only.
+fn values<const NO: usize>(
+    t: &mut Tape,
+    a: &[f64],
+    chain: &dyn Fn(&mut Tape, &[V]) -> [V; NO],
+) -> [f64; NO] {
+    t.start(false);
+    let ins: Vec<V> = a.iter().map(|&x| t.input(x)).collect();
+    chain(t, &ins).map(|o| o.v)
+}
+
+/// The variance of the summed errors of `rounds`, per output.
+fn rounds_var<const NO: usize>(rounds: &Roundings<NO>) -> [f64; NO] {
+    let mut var = [0.0; NO];
+    for (v, s) in rounds.values() {
+        for c in 0..NO {
+            var[c] += s[c] * s[c] * v;
+        }
+    }
+    var
+}
+
+/// The variance of one accumulator step `s + x` (rounded to `p` bits): none for the first
+/// term (`0 + x` is exact) nor for a zero term.
+fn accum_var(s: f64, x: f64, p: i32) -> f64 {
+    if s == 0.0 || x == 0.0 {
+        0.0
+    } else {
+        rounding_var(s + x, &[s, x], p)
+    }
+}
+
+/// A gas in host units: positions, velocities, masses, smoothing lengths, internal
+/// energies, rounded to `p` bits by [`Gas::rounded`].
+#[derive(Clone)]
+struct Gas {
+    n: usize,
+    x: Vec<f64>,
+    v: Vec<f64>,
+    m: Vec<f64>,
+    h: Vec<f64>,
+    ui: Vec<f64>,
+}
+
+impl Gas {
+    fn rounded(mut self, p: i32) -> Gas {
+        for a in [
+            &mut self.x,
+            &mut self.v,
+            &mut self.m,
+            &mut self.h,
+            &mut self.ui,
+        ] {
+            for e in a.iter_mut() {
+                *e = rnd(*e, p);
+            }
+        }
+        self
+    }
+}
+
+/// The 8^3 lattice of the stage-1 tests (spacing 1/8, equal masses), u = 1, in a
+/// converging flow `v = -0.5 (x - 0.5)`: every pair approaches, the viscosity acts
+/// everywhere, curl v = 0 (exactly: every curl term is an exact zero) so the switch is
+/// near 1. With `jitter`, h = 1.2 spacings +-5 % per particle; without, h = 1.2 spacings
+/// for all.
+fn gas_lattice(jitter: bool) -> Gas {
+    let s = lattice(&mut Rng(13));
+    let v = s.x.iter().map(|&x| -0.5 * (x - 0.5)).collect();
+    let mut r = Rng(5);
+    let h = if jitter {
+        s.h.iter().map(|&h| h * r.range(0.95, 1.05)).collect()
+    } else {
+        s.h
+    };
+    Gas {
+        n: s.n,
+        x: s.x,
+        v,
+        m: s.m,
+        h,
+        ui: vec![1.0; s.n],
+    }
+}
+
+/// 512 particles uniform in the unit cube, random velocities in [-1, 1), masses in
+/// [0.5, 1.5)/n, h in [0.135, 0.165), u in [0.8, 1.2).
+fn gas_cloud() -> Gas {
+    let mut rng = Rng(17);
+    let n = 512;
+    Gas {
+        n,
+        x: rng.vec(3 * n, 0.0, 1.0),
+        v: rng.vec(3 * n, -1.0, 1.0),
+        m: rng.vec(n, 0.5 / n as f64, 1.5 / n as f64),
+        h: rng.vec(n, 0.135, 0.165),
+        ui: rng.vec(n, 0.8, 1.2),
+    }
+}
+
+/// A contact discontinuity with a colliding shear flow: 384 particles uniform in
+/// `x < 0.5` and 128 in `x > 0.5` (equal masses 1/512: densities 1.5 and 0.5), h scaled
+/// as `rho^(-1/3)` (0.12 and 0.173, +-5 %; 33 neighbours on average on both sides, the
+/// cube's faces cutting many), u = 1 and 3 (pressure balance), and `v = (-0.3 t, 0.5 t, 0)`
+/// with `t = tanh((x - 0.5) / 0.05)`: the two sides slide past each other (curl v) and
+/// collide (div v < 0) at the interface, where the switch rises to 0.72 and the viscosity
+/// acts; away from it the flow is uniform and the switch near 0. Measured (M = 16):
+/// densities 1.63 and 0.54 away from the interface.
+fn gas_jump() -> Gas {
+    let mut rng = Rng(19);
+    let (nl, nr) = (384, 128);
+    let n = nl + nr;
+    let mut x = Vec::with_capacity(3 * n);
+    let mut h = Vec::with_capacity(n);
+    let mut ui = Vec::with_capacity(n);
+    for p in 0..n {
+        let left = p < nl;
+        x.push(if left {
+            rng.range(0.0, 0.5)
+        } else {
+            rng.range(0.5, 1.0)
+        });
+        x.push(rng.f());
+        x.push(rng.f());
+        let h0 = if left { 0.12 } else { 0.12 * 3f64.cbrt() };
+        h.push(h0 * rng.range(0.95, 1.05));
+        ui.push(if left { 1.0 } else { 3.0 });
+    }
+    let v = (0..n)
+        .flat_map(|p| {
+            let t = ((x[3 * p] - 0.5) / 0.05).tanh();
+            [-0.3 * t, 0.5 * t, 0.0]
+        })
+        .collect();
+    Gas {
+        n,
+        x,
+        v,
+        m: vec![1.0 / n as f64; n],
+        h,
+        ui,
+    }
+}
+
+/// Per output and particle: the float64 value, its modelled standard deviation, the sum
+/// of the terms' magnitudes (all in host units), and a worst-case bound (0 if none).
+struct Model {
+    names: Vec<&'static str>,
+    val: Vec<Vec<f64>>,
+    sd: Vec<Vec<f64>>,
+    /// The part of `sd` propagated from stage 1 and the conversions (stage 2 only).
+    sd_prop: Vec<Vec<f64>>,
+    mag: Vec<Vec<f64>>,
+    worst: Vec<Vec<f64>>,
+    nnb: Vec<f64>,
+}
+
+/// Whether the pair (i, j) is clearly beyond the kernel's reach (`q^2 > 4.0001`): its
+/// terms are exact zeros in both chains, and the twins need not run.
+fn far(g: &Gas, i: usize, j: usize) -> bool {
+    let r2: f64 = (0..3)
+        .map(|c| (g.x[3 * i + c] - g.x[3 * j + c]).powi(2))
+        .sum();
+    let h = 0.5 * (g.h[i] + g.h[j]);
+    r2 > 4.0001 * h * h
+}
+
+/// Stage 1 in float64 with its error model, at `p` bits.
+fn stage1_model(g: &Gas, p: i32) -> Model {
+    let n = g.n;
+    let u = 2f64.powi(-p);
+    let pi = std::f64::consts::PI;
+    let scale = [1.0 / pi, -1.0 / pi, 1.0 / pi, 1.0 / pi, 1.0 / pi];
+    let kk = [20.0, 28.0, 28.0, 28.0, 28.0];
+    let mut m = Model {
+        names: vec!["rho", "divv", "rotx", "roty", "rotz"],
+        val: vec![vec![0.0; n]; 5],
+        sd: vec![vec![0.0; n]; 5],
+        sd_prop: vec![vec![0.0; n]; 5],
+        mag: vec![vec![0.0; n]; 5],
+        worst: vec![vec![0.0; n]; 5],
+        nnb: vec![0.0; n],
+    };
+    let mut t = Tape::new(p);
+    let mut a = [0.0; 15];
+    let chain = |t: &mut Tape, a: &[V]| density_pair(t, a);
+    let mut adj = Vec::new();
+    let mut rounds: Roundings<6> = HashMap::new();
+    for i in 0..n {
+        let (mut sum, mut mag, mut var) = ([0.0; 5], [0.0; 5], [0.0; 5]);
+        rounds.clear();
+        for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..10].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[10..13].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[13] = g.m[j];
+            a[14] = g.h[j];
+            let o = values(&mut t, &a, &chain);
+            if o[5] < 4.0 {
+                m.nnb[i] += 1.0;
+            }
+            if o[..5].iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            let (terms, _) = analyse(&mut t, &a, &chain, &[], &mut rounds, &mut adj);
+            let tm = density_mags(&a);
+            for c in 0..5 {
+                var[c] += accum_var(sum[c], terms[c], p);
+                sum[c] += terms[c];
+                mag[c] += tm[c];
+            }
+        }
+        let tv = rounds_var(&rounds);
+        for c in 0..5 {
+            var[c] += tv[c];
+            let s = scale[c].abs();
+            m.val[c][i] = sum[c] * scale[c];
+            m.sd[c][i] = var[c].sqrt() * s;
+            m.mag[c][i] = mag[c] * s;
+            m.worst[c][i] = (kk[c] + m.nnb[i]) * u * mag[c] * s;
+        }
+    }
+    m
+}
+
+/// Stage 2's inputs from stage 1's results, as the host computes them in float64: `[rho,
+/// pr = P / rho^2, c, f]` with `P = (GAMMA - 1) rho u`, `c = sqrt(GAMMA P / rho)` and the
+/// switch of eq. 12 (`div v = divv / rho`, `|curl v| = |rot| / rho`), and their derivatives
+/// by stage 1's outputs `[rho, divv, rotx, roty, rotz]`.
+fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f64; 5]; 4]) {
+    let p = (GAMMA - 1.0) * rho * ui;
+    let pr = p / (rho * rho);
+    let c = (GAMMA * p / rho).sqrt();
+    let d = divv.abs();
+    let cr = (rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2]).sqrt();
+    let e = SWITCH_FLOOR * c / h;
+    // f = |divv| / (|divv| + |rot| + e rho): rho cancels from div v and curl v.
+    let den = d + cr + e * rho;
+    let f = d / den;
+    let mut df = [0.0; 5];
+    df[0] = -d * e / (den * den);
+    df[1] = divv.signum() * (cr + e * rho) / (den * den);
+    if cr > 0.0 {
+        for k in 0..3 {
+            df[2 + k] = -d * rot[k] / (cr * den * den);
+        }
+    }
+    let drho = [1.0, 0.0, 0.0, 0.0, 0.0];
+    let dpr = [-pr / rho, 0.0, 0.0, 0.0, 0.0];
+    ([rho, pr, c, f], [drho, dpr, [0.0; 5], df])
+}
+
+/// Stage 2 in float64 with its error model at `p` bits, from the float64 stage 1 `s1`:
+/// the arithmetic of stage 2 plus the propagation of stage 1's errors (sd and worst-case
+/// bound of `s1`) and of the host conversion of `rho, pr, c, f` into the format.
+fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
+    let n = g.n;
+    let u = 2f64.powi(-p);
+    let pi = std::f64::consts::PI;
+    let scale = [-1.0 / pi, -1.0 / pi, -1.0 / pi, 1.0 / pi];
+    let eta = rnd(0.01, p);
+    // Per particle: the inputs, their derivatives by the 9 error sources (stage 1's five
+    // outputs, then the conversions of rho, pr, c, f), the sources' sd and bound.
+    let mut inp = vec![[0.0; 4]; n];
+    let mut dsrc = vec![[[0.0; 9]; 4]; n];
+    let mut sd_src = vec![[0.0; 9]; n];
+    let mut wc_src = vec![[0.0; 9]; n];
+    for k in 0..n {
+        let o = |c: usize| s1.val[c][k];
+        let (x, d) = derive(o(0), o(1), [o(2), o(3), o(4)], g.ui[k], g.h[k]);
+        inp[k] = x;
+        for a in 0..4 {
+            dsrc[k][a][..5].copy_from_slice(&d[a]);
+            dsrc[k][a][5 + a] = 1.0;
+        }
+        for c in 0..5 {
+            sd_src[k][c] = s1.sd[c][k];
+            wc_src[k][c] = s1.worst[c][k];
+        }
+        for a in 0..4 {
+            sd_src[k][5 + a] = ulp(x[a], p) / 12f64.sqrt();
+            wc_src[k][5 + a] = u * x[a].abs();
+        }
+    }
+    // d out_i / d source_k for one particle k's sources, from d out_i / d inputs_k.
+    let prop = |jac: &[[f64; 4]], k: usize, var: &mut [f64; 4], wc: &mut [f64; 4]| {
+        for s in 0..9 {
+            for o in 0..4 {
+                let d: f64 = (0..4).map(|a| jac[a][o] * dsrc[k][a][s]).sum();
+                var[o] += d * d * sd_src[k][s] * sd_src[k][s];
+                wc[o] += d.abs() * wc_src[k][s];
+            }
+        }
+    };
+    let mut m = Model {
+        names: vec!["ax", "ay", "az", "dudt"],
+        val: vec![vec![0.0; n]; 4],
+        sd: vec![vec![0.0; n]; 4],
+        sd_prop: vec![vec![0.0; n]; 4],
+        mag: vec![vec![0.0; n]; 4],
+        worst: vec![vec![0.0; n]; 4],
+        nnb: s1.nnb.clone(),
+    };
+    let mut t = Tape::new(p);
+    let mut a = [0.0; 23];
+    let chain = |t: &mut Tape, a: &[V]| {
+        let e = t.input(eta);
+        force_pair(t, a, e)
+    };
+    let mut adj = Vec::new();
+    let wrt = [
+        F_RHO_I,
+        F_RHO_I + 1,
+        F_RHO_I + 2,
+        F_RHO_I + 3,
+        F_RHO_J,
+        F_RHO_J + 1,
+        F_RHO_J + 2,
+        F_RHO_J + 3,
+    ];
+    let mut rounds: Roundings<4> = HashMap::new();
+    for i in 0..n {
+        let (mut sum, mut mag, mut var) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        rounds.clear();
+        let (mut pvar, mut pwc) = ([0.0; 4], [0.0; 4]);
+        let mut jac_i = [[0.0; 4]; 4];
+        for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..11].copy_from_slice(&inp[i]);
+            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[17] = g.m[j];
+            a[18] = g.h[j];
+            a[19..23].copy_from_slice(&inp[j]);
+            let o = values(&mut t, &a, &chain);
+            if o.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            let (terms, jac) = analyse(&mut t, &a, &chain, &wrt, &mut rounds, &mut adj);
+            let tm = force_mags(&a, eta);
+            for c in 0..4 {
+                var[c] += accum_var(sum[c], terms[c], p);
+                sum[c] += terms[c];
+                mag[c] += tm[c];
+                for x in 0..4 {
+                    jac_i[x][c] += jac[x][c];
+                }
+            }
+            // j's inputs enter out_i through this pair only (the self pair has no terms).
+            prop(&jac[4..8], j, &mut pvar, &mut pwc);
+        }
+        prop(&jac_i, i, &mut pvar, &mut pwc);
+        let tv = rounds_var(&rounds);
+        for c in 0..4 {
+            var[c] += tv[c];
+            let s = scale[c].abs();
+            m.val[c][i] = sum[c] * scale[c];
+            m.sd[c][i] = (var[c] + pvar[c]).sqrt() * s;
+            m.sd_prop[c][i] = pvar[c].sqrt() * s;
+            m.mag[c][i] = mag[c] * s;
+            m.worst[c][i] = ((40.0 + m.nnb[i]) * u * mag[c] + pwc[c]) * s;
+        }
+    }
+    m
+}
+
+/// Stage 2 in float64 alone (no error model) on the given per-particle inputs `[rho, pr,
+/// c, f]`: `[ax, ay, az, dudt]` in host units.
+fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
+    let n = g.n;
+    let pi = std::f64::consts::PI;
+    let scale = [-1.0 / pi, -1.0 / pi, -1.0 / pi, 1.0 / pi];
+    let mut out = vec![vec![0.0; n]; 4];
+    let mut t = Tape::new(53);
+    let mut a = [0.0; 23];
+    let chain = |t: &mut Tape, a: &[V]| {
+        let e = t.input(eta);
+        force_pair(t, a, e)
+    };
+    for i in 0..n {
+        let mut sum = [0.0; 4];
+        for j in 0..n {
+            if far(g, i, j) {
+                continue;
+            }
+            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+            a[6] = g.h[i];
+            a[7..11].copy_from_slice(&inp[i]);
+            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+            a[17] = g.m[j];
+            a[18] = g.h[j];
+            a[19..23].copy_from_slice(&inp[j]);
+            let o = values(&mut t, &a, &chain);
+            for c in 0..4 {
+                sum[c] += o[c];
+            }
+        }
+        for c in 0..4 {
+            out[c][i] = sum[c] * scale[c];
+        }
+    }
+    out
+}
+
+/// One output's figures against float64 in one run.
+struct Row {
+    name: &'static str,
+    /// rms and max of `|z|`, `z = (emu - f64) / sd`.
+    z_rms: f64,
+    z_max: f64,
+    /// max of `|emu - f64| / S` in units of `u`.
+    e_max_u: f64,
+    /// Plain relative error where `|f64| > 1e-3 S`: rms, max.
+    rel_rms: f64,
+    rel_max: f64,
+    /// max of `|emu - f64| / worst-case bound`.
+    worst: f64,
+    /// Outputs whose sd is 0 but whose emulated value differs from float64's.
+    inexact_zeros: usize,
+    /// Outputs with a non-zero sd (the others are exact in both).
+    count: usize,
+    /// Stage 2: rms of `z_prop = (f64 on the emulated chain's inputs - f64) / sd_prop`,
+    /// the propagated part alone, and rms(sd_prop) / rms(sd), its share.
+    prop_z_rms: f64,
+    prop_share: f64,
+}
+
+/// The rows of one stage; `mid` (stage 2) is float64 stage 2 on the emulated chain's
+/// inputs.
+fn rows(model: &Model, got: &HostArrays, mid: Option<&[Vec<f64>]>, u: f64) -> Vec<Row> {
+    let mut out = Vec::new();
+    for (c, &name) in model.names.iter().enumerate() {
+        let emu: Vec<f64> = match name {
+            "ax" | "ay" | "az" => {
+                let e = ["ax", "ay", "az"]
+                    .iter()
+                    .position(|&s| s == name)
+                    .unwrap_or(0);
+                got.values["a"].iter().skip(e).step_by(3).copied().collect()
+            }
+            _ => got.values[name].clone(),
+        };
+        let (mut z2, mut zmax, mut emax, mut r2, mut rmax, mut worst) =
+            (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut cnt, mut rcnt, mut zeros) = (0usize, 0usize, 0usize);
+        let (mut pz2, mut pcnt, mut sp2, mut st2) = (0.0f64, 0usize, 0.0f64, 0.0f64);
+        for i in 0..emu.len() {
+            let err = emu[i] - model.val[c][i];
+            let sd = model.sd[c][i];
+            if sd == 0.0 {
+                if err != 0.0 {
+                    zeros += 1;
+                }
+                continue;
+            }
+            let z = err / sd;
+            z2 += z * z;
+            let sp = model.sd_prop[c][i];
+            sp2 += sp * sp;
+            st2 += sd * sd;
+            if let Some(mid) = mid
+                && sp > 0.0
+            {
+                let zp = (mid[c][i] - model.val[c][i]) / sp;
+                pz2 += zp * zp;
+                pcnt += 1;
+            }
+            zmax = zmax.max(z.abs());
+            cnt += 1;
+            let mag = model.mag[c][i];
+            emax = emax.max(err.abs() / (mag * u));
+            worst = worst.max(err.abs() / model.worst[c][i]);
+            if model.val[c][i].abs() > 1e-3 * mag {
+                let r = err / model.val[c][i];
+                r2 += r * r;
+                rmax = rmax.max(r.abs());
+                rcnt += 1;
+            }
+        }
+        out.push(Row {
+            name,
+            z_rms: (z2 / cnt.max(1) as f64).sqrt(),
+            z_max: zmax,
+            e_max_u: emax,
+            rel_rms: (r2 / rcnt.max(1) as f64).sqrt(),
+            rel_max: rmax,
+            worst,
+            inexact_zeros: zeros,
+            count: cnt,
+            prop_z_rms: (pz2 / pcnt.max(1) as f64).sqrt(),
+            prop_share: (sp2 / st2.max(f64::MIN_POSITIVE)).sqrt(),
+        });
+    }
+    out
+}
+
+fn run_gas(emu: &Emulator, h: &HostArrays) -> HostArrays {
+    let params = match emu.params(&[]) {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    };
+    match emu.run(h, h, &params, Evaluator::fast()) {
+        Ok(o) => o.host,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// The chain on the emulator with `man_pipe` mantissa bits, against float64 with the
+/// error model of `man_model` bits: the rows of stage 1 then of stage 2.
+fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
+    let g = g0.clone().rounded(man_pipe + 1);
+    let p = man_model + 1;
+    let u = 2f64.powi(-p);
+    let nman = man_pipe.to_string();
+    let e1 = emulator(&pipeline("sph_density", &[("NMAN", nman.as_str())]));
+    let e2 = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
+    let h1 = HostArrays::new(g.n)
+        .with("x", g.x.clone())
+        .with("v", g.v.clone())
+        .with("m", g.m.clone())
+        .with("h", g.h.clone());
+    let got1 = run_gas(&e1, &h1);
+    let s1 = stage1_model(&g, p);
+    let r1 = rows(&s1, &got1, None, u);
+    // The host's step between the stages, on the emulated stage 1.
+    let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
+    let mut inp_emu = Vec::with_capacity(g.n);
+    for k in 0..g.n {
+        let o = |s: &str| got1.values[s][k];
+        let (x, _) = derive(
+            o("rho"),
+            o("divv"),
+            [o("rotx"), o("roty"), o("rotz")],
+            g.ui[k],
+            g.h[k],
+        );
+        rho.push(x[0]);
+        pr.push(x[1]);
+        c.push(x[2]);
+        f.push(x[3]);
+        inp_emu.push(x.map(|v| rnd(v, man_pipe + 1)));
+    }
+    let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
+    let got2 = run_gas(&e2, &h2);
+    let s2 = stage2_model(&g, &s1, p);
+    let mid = stage2_plain(&g, &inp_emu, rnd(0.01, man_pipe + 1));
+    let r2 = rows(&s2, &got2, Some(&mid), u);
+    (r1, r2)
+}
+
+fn print_rows(label: &str, man: i32, rows: &[Row]) {
+    for r in rows {
+        eprintln!(
+            "{label:8} M={man:2} {:5} z rms {:.2} max {:.2}; max e {:.2} u; rel rms {:.2e} max {:.2e}; \
+             err/worst-case {:.3}; propagated: share {:.2}, z rms {:.2}",
+            r.name,
+            r.z_rms,
+            r.z_max,
+            r.e_max_u,
+            r.rel_rms,
+            r.rel_max,
+            r.worst,
+            r.prop_share,
+            r.prop_z_rms
+        );
+    }
+}
+
+fn gases() -> [(&'static str, Gas); 4] {
+    [
+        ("lattice", gas_lattice(true)),
+        ("lattice1", gas_lattice(false)),
+        ("cloud", gas_cloud()),
+        ("jump", gas_jump()),
+    ]
+}
+
+/// Check one run's rows against the bounds; `band` also checks the rms of z (not for
+/// the equal-h lattice, whose shared roundings are one draw for all particles).
+fn check(label: &str, man: i32, rows: &[Row], band: bool) {
+    for r in rows {
+        let what = format!("{label} M={man} {}", r.name);
+        assert_eq!(
+            r.inexact_zeros, 0,
+            "{what}: an exact float64 zero is not exact"
+        );
+        if r.count == 0 {
+            continue;
+        }
+        if band {
+            assert!(
+                (Z_RMS.0..=Z_RMS.1).contains(&r.z_rms),
+                "{what}: rms of z {:.3} outside {Z_RMS:?}",
+                r.z_rms
+            );
+            // Stage 2: the propagated part on its own.
+            assert!(
+                r.prop_share == 0.0 || (Z_RMS.0..=Z_RMS.1).contains(&r.prop_z_rms),
+                "{what}: rms of the propagated part's z {:.3} outside {Z_RMS:?}",
+                r.prop_z_rms
+            );
+        }
+        assert!(r.z_max <= Z_MAX, "{what}: max |z| {:.2} > {Z_MAX}", r.z_max);
+        assert!(
+            r.worst <= 1.0,
+            "{what}: error {:.3} x the worst-case bound",
+            r.worst
+        );
+    }
+}
+
+#[test]
+fn sph_chain_density_then_force() {
+    for (label, g) in gases() {
+        for man in [16, 23] {
+            let (r1, r2) = chain_case(&g, man, man);
+            print_rows(label, man, &r1);
+            print_rows(label, man, &r2);
+            check(label, man, &r1, label != "lattice1");
+            check(label, man, &r2, label != "lattice1");
+        }
+    }
+}
+
+/// The bounds are tight: the pipelines built with 2 mantissa bits fewer (NMAN 14 and 21),
+/// held to the error model of 16 and 23 bits, fail the rms band on every output of both
+/// stages (their errors are 4 times larger, the rms of z near 4).
+#[test]
+fn sph_chain_bounds_fail_two_bits_narrower() {
+    for (label, g) in [("cloud", gas_cloud()), ("jump", gas_jump())] {
+        for man in [16, 23] {
+            let (r1, r2) = chain_case(&g, man - 2, man);
+            print_rows(label, man - 2, &r1);
+            print_rows(label, man - 2, &r2);
+            for r in r1.iter().chain(&r2) {
+                assert!(
+                    r.z_rms > Z_RMS.1 && r.z_max > Z_MAX,
+                    "{label} NMAN={} against the model of {man}: {} rms of z {:.2} or max {:.2} still \
+                     inside the bounds",
+                    man - 2,
+                    r.name,
+                    r.z_rms,
+                    r.z_max
+                );
+            }
         }
     }
 }

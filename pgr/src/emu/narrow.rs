@@ -34,6 +34,7 @@
 //! interpreter.
 
 use super::bind::Unit;
+use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, Emulator};
 use crate::format::Format;
 use crate::prim::fix::{PgFixAddSub, PgFixMult};
@@ -152,6 +153,15 @@ impl Narrow {
             };
             // No node may read an accumulator (its running value is not in a buffer).
             if node.inputs.iter().any(|&x| em.units[x].is_accumulator()) {
+                return None;
+            }
+            // The range checks handled here: those of ltof inputs (`blocks`), per block.
+            let check_ok = match (&em.checks[id], u) {
+                (guard::Check::None, _) => true,
+                (guard::Check::LtoF { .. }, Unit::LtoF(_)) => dep_j[id],
+                _ => false,
+            };
+            if !check_ok {
                 return None;
             }
             if !dep_j[id] {
@@ -404,6 +414,8 @@ pub(super) struct Ws {
     w: Vec<Vec<u32>>,
     d: Vec<Vec<u64>>,
     acc: Vec<u64>,
+    /// Exact sums of the accumulators (`guard`'s overflow shadow).
+    shadow: Vec<i128>,
     ival: Vec<u128>,
     block: usize,
 }
@@ -415,6 +427,7 @@ impl Ws {
             w: vec![vec![0; block]; plan.nw],
             d: vec![vec![0; block]; plan.nd],
             acc: vec![0; plan.acc_ids.len()],
+            shadow: vec![0; plan.acc_ids.len()],
             ival: vec![0; em.pipeline.nodes.len()],
             block,
         }
@@ -432,14 +445,39 @@ fn src<'a>(s: Slot, w: &'a [Vec<u32>], cols: &'a [Vec<u32>], j0: usize, len: usi
     v.unwrap_or(&[])
 }
 
-/// Every op over every j block of one i-particle.
-fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
+/// The earlier of two (j, node) events.
+fn earlier(a: Option<(usize, usize)>, b: Option<(usize, usize)>) -> Option<(usize, usize)> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// The first j of `x` (the block from `j0`) where `check` fires, if any: one vectorised
+/// OR over the block, then a scalar search only when it fired.
+fn first_hit(check: &guard::Check, x: &[u32], j0: usize) -> Option<usize> {
+    let any = crate::simd::dispatch!(x.iter().fold(false, |a, &v| a | check.hit_u(v.into())));
+    if !any {
+        return None;
+    }
+    x.iter()
+        .position(|&v| check.hit_u(v.into()))
+        .map(|k| j0 + k)
+}
+
+/// Every op over every j block of one i-particle; returns the first range event of the
+/// pairs (the smallest j, then the first node), as `guard::pair_event` finds it pair by
+/// pair in the reference: in a qualifying pipeline the only checks are those of the ltof
+/// inputs (`Narrow::new` refuses any other), which are read here before their op.
+fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) -> Option<(usize, usize)> {
     let tok = crate::simd::tokens();
     let blk = ws.block;
     let cols = &plan.cols[..];
+    let mut event: Option<(usize, usize)> = None;
     let mut j0 = 0;
     while j0 < nj {
         let len = blk.min(nj - j0);
+        let mut hit: Option<(usize, usize)> = None;
         for op in &plan.ops {
             match *op {
                 Op::Bin { id, a, b, z } => {
@@ -472,6 +510,9 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
                 }
                 Op::Wide { id, a, z } => {
                     let x = src(a, &ws.w, cols, j0, len);
+                    if event.is_none() {
+                        hit = earlier(hit, first_hit(&em.checks[id], x, j0).map(|j| (j, id)));
+                    }
                     if let (Some(out), Unit::LtoF(p)) = (ws.d.get_mut(z), &em.units[id]) {
                         slices1(tok, p, x, &mut out[..len]);
                     }
@@ -479,33 +520,57 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) {
                 Op::LtoFAcc { ltof, id, a, acc } => {
                     if let (Unit::LtoF(l), Unit::FixAccum(p)) = (&em.units[ltof], &em.units[id]) {
                         let x = src(a, &ws.w, cols, j0, len);
+                        if event.is_none() {
+                            let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
+                            hit = earlier(hit, first);
+                        }
                         let s = ws.acc[acc];
-                        ws.acc[acc] = crate::simd::dispatch!(l.eval_narrow_accum(p, x, s));
+                        let (s, sum, mx) = crate::simd::dispatch!(l.eval_narrow_accum(p, x, s));
+                        ws.acc[acc] = s;
+                        // The block's terms are below 2^63 in total: their wrapping sum
+                        // is the exact one; else (only near an overflow) sum them exactly.
+                        ws.shadow[acc] += if u128::from(mx) * (len as u128) < 1 << 63 {
+                            i128::from(sum as i64)
+                        } else {
+                            x.iter()
+                                .map(|&v| guard::fix_term(p, l.eval_ref(v.into())))
+                                .sum()
+                        };
                     }
                 }
                 Op::Acc { id, a, acc } => {
                     if let Unit::FixAccum(p) = &em.units[id] {
                         let s = ws.acc[acc];
-                        ws.acc[acc] = match a {
+                        let (s, exact) = match a {
                             Slot::D(k) => {
                                 let x = ws.d.get(k).map_or(&[][..], |b| &b[..len]);
-                                crate::simd::dispatch!(p.eval_narrow(x, s))
+                                (
+                                    crate::simd::dispatch!(p.eval_narrow(x, s)),
+                                    guard::fix_sum(p, x),
+                                )
                             }
                             _ => {
                                 let x = src(a, &ws.w, cols, j0, len);
-                                crate::simd::dispatch!(p.eval_narrow(x, s))
+                                let exact: i128 =
+                                    x.iter().map(|&v| guard::fix_term(p, v.into())).sum();
+                                (crate::simd::dispatch!(p.eval_narrow(x, s)), exact)
                             }
                         };
+                        ws.acc[acc] = s;
+                        ws.shadow[acc] += exact;
                     }
                 }
             }
         }
+        event = event.or(hit);
         j0 += len;
     }
+    event
 }
 
-/// The results of i-particle row `iw` (its device words) against all `nj` j-particles
-/// into `out` (one word per result).
+/// The results of i-particle `ip` (device words `iw`) against all `nj` j-particles into
+/// `out` (one word per result), and its first range event (as the reference reports it:
+/// the first pair's, else the first overflowed accumulator's).
 pub(super) fn one_i(
     plan: &Narrow,
     em: &Emulator,
@@ -513,7 +578,8 @@ pub(super) fn one_i(
     iw: &[u128],
     nj: usize,
     out: &mut [u128],
-) {
+    ip: usize,
+) -> Option<RangeEvent> {
     let nodes = &em.pipeline.nodes;
     for &(id, buf) in &plan.per_i {
         let node = &nodes[id];
@@ -531,11 +597,30 @@ pub(super) fn one_i(
         }
     }
     ws.acc.fill(0);
-    blocks(plan, em, ws, nj);
+    ws.shadow.fill(0);
+    let pair = blocks(plan, em, ws, nj);
+    let acc_of = |id: &usize| plan.acc_ids.iter().position(|a| a == id);
     for (o, id) in out.iter_mut().zip(&em.acc_nodes) {
-        let r = plan.acc_ids.iter().position(|a| a == id);
-        *o = r.map_or(0, |r| u128::from(ws.acc[r]));
+        *o = acc_of(id).map_or(0, |r| u128::from(ws.acc[r]));
     }
+    if let Some((j, node)) = pair {
+        return Some(RangeEvent {
+            i: ip,
+            j: Some(j),
+            node,
+            // The only checks a qualifying pipeline has (`Narrow::new`).
+            kind: guard::RangeKind::FixConversionOverflow,
+        });
+    }
+    em.acc_nodes.iter().find_map(|id| {
+        let r = acc_of(id)?;
+        guard::end_event(em, *id, ws.shadow[r], Val::U(ws.acc[r])).map(|kind| RangeEvent {
+            i: ip,
+            j: None,
+            node: *id,
+            kind,
+        })
+    })
 }
 
 #[cfg(test)]
@@ -803,7 +888,7 @@ mod tests {
                 .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
             for lv in LEVELS {
                 force(Some(lv));
-                let got = crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678));
+                let (got, _, _) = crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678));
                 force(None);
                 assert_eq!(
                     got, want,
