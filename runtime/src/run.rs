@@ -1,0 +1,265 @@
+//! One force calculation `F_i = sum_j f(X_i, X_j)` on the board: [`Session::run`].
+//!
+//! The host converts i and j once (the emulator's own conversion, [`HostCodec`]) and
+//! refuses fixed-point differences that would wrap around
+//! ([`pgr::emu::Emulator::check_differences`]). For each j chunk of at most the j-memory's depth the
+//! chunk goes into the j-memory of all four chips (one broadcast), then the i-particles
+//! run in batches of `4 x slots` (slots = pipelines x virtual pipelines per chip): chip
+//! 0's slots first, then chip 1's; each batch's results come back in one DMA block. The
+//! board's accumulators restart with each j-memory load, so the host sums the chunks:
+//! [`accumulate`] adds fixed-point accumulators as the board does, modulo `2^width` on
+//! the words (so that the sum is the one a j-memory of any depth would give), and every
+//! other accumulator in `f64` on the decoded values.
+
+use std::ops::Range;
+
+use pgr::emu::{DeviceWords, Evaluator, HostArrays};
+use pgr::format::Format;
+use pgr::ir::Role;
+use progrape_driver::regs::NCHIP;
+use progrape_mock::pgr_engine::HostCodec;
+
+use crate::error::{Error, Result};
+use crate::session::Session;
+
+/// The results of one force calculation per j chunk: the accumulator words and their
+/// host values for every i-particle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChunkResults {
+    /// Accumulator words, one entry per j chunk.
+    pub words: Vec<DeviceWords>,
+    /// The same decoded to host values.
+    pub host: Vec<HostArrays>,
+}
+
+/// The j chunks of `nj` j-particles at most `chunk` long (`chunk` > 0).
+pub fn chunks(nj: usize, chunk: usize) -> Vec<Range<usize>> {
+    let chunk = chunk.max(1);
+    (0..nj.div_ceil(chunk))
+        .map(|k| k * chunk..((k + 1) * chunk).min(nj))
+        .collect()
+}
+
+/// The host arrays of `role` restricted to particles `range` (one-for-all values such as
+/// `eps2` stay as they are).
+pub fn slice_host(
+    codec: &HostCodec,
+    role: Role,
+    data: &HostArrays,
+    range: Range<usize>,
+) -> Result<HostArrays> {
+    let mut out = HostArrays::new(range.len());
+    for (name, len, per_particle) in codec.emulator().host_vars(role) {
+        let len = len as usize;
+        let vals = data.values.get(&name).ok_or_else(|| Error::BadRequest {
+            reason: format!("the {role:?} arrays have no `{name}`"),
+        })?;
+        let v = if !per_particle && vals.len() == len {
+            vals.clone()
+        } else {
+            vals.get(range.start * len..range.end * len)
+                .ok_or_else(|| Error::BadRequest {
+                    reason: format!(
+                        "`{name}` holds {} values, {} particles of {len} need {}",
+                        vals.len(),
+                        data.n,
+                        data.n * len
+                    ),
+                })?
+                .to_vec()
+        };
+        out.values.insert(name, v);
+    }
+    Ok(out)
+}
+
+/// The per-chunk results summed over the chunks for `n` i-particles, as the host library
+/// does when j does not fit one j-memory (see the module text). No chunk at all (no
+/// j-particle) gives the accumulators' initial value, zero.
+pub fn accumulate(codec: &HostCodec, n: usize, r: &ChunkResults) -> Result<HostArrays> {
+    let emu = codec.emulator();
+    let per = emu.per_particle(Role::Result);
+    let iface = &emu.pipeline().interface;
+    // Per result element: the fixed-point width, or None (summed in f64).
+    let mut fix_width = Vec::with_capacity(per);
+    let mut f64_vars = Vec::new();
+    for v in iface.vars.iter().filter(|v| v.role == Role::Result) {
+        let w = match v.format {
+            Format::Fix(f) => Some(f.bits()),
+            _ => {
+                f64_vars.push(v.host.trim_end_matches("[]").to_string());
+                None
+            }
+        };
+        fix_width.extend(std::iter::repeat_n(w, v.len as usize));
+    }
+    let mut sum = DeviceWords {
+        n,
+        per_particle: per,
+        words: vec![0u128; n * per],
+    };
+    for (k, c) in r.words.iter().enumerate() {
+        if c.n != n || c.per_particle != per || c.words.len() != n * per {
+            return Err(Error::BadRequest {
+                reason: format!(
+                    "chunk {k} has {} particles of {} words, expected {n} of {per}",
+                    c.n, c.per_particle
+                ),
+            });
+        }
+        for (s, (w, width)) in sum
+            .words
+            .iter_mut()
+            .zip(c.words.iter().zip(fix_width.iter().cycle()))
+        {
+            if let Some(b) = width {
+                let mask = if *b >= 128 {
+                    u128::MAX
+                } else {
+                    (1u128 << b) - 1
+                };
+                *s = s.wrapping_add(*w) & mask;
+            }
+        }
+    }
+    let mut out = emu.decode(&sum, codec.params())?;
+    for name in f64_vars {
+        let Some(total) = out.values.get_mut(&name) else {
+            continue;
+        };
+        for h in &r.host {
+            if let Some(v) = h.values.get(&name) {
+                for (t, x) in total.iter_mut().zip(v) {
+                    *t += x;
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The computation of [`Session::run_chunks`] by calling the emulator directly on the
+/// host data, chunk by chunk of j (with its own host conversion), for comparisons.
+pub fn run_direct(
+    codec: &HostCodec,
+    i: &HostArrays,
+    j: &HostArrays,
+    chunk: usize,
+    evaluator: Evaluator,
+) -> Result<ChunkResults> {
+    if chunk == 0 {
+        return Err(Error::BadRequest {
+            reason: "a j chunk of 0 particles".into(),
+        });
+    }
+    let mut out = ChunkResults {
+        words: Vec::new(),
+        host: Vec::new(),
+    };
+    let emu = codec.emulator();
+    for r in chunks(j.n, chunk) {
+        let js = slice_host(codec, Role::J, j, r)?;
+        let o = emu.run(i, &js, codec.params(), evaluator)?;
+        out.words.push(o.words);
+        out.host.push(o.host);
+    }
+    Ok(out)
+}
+
+impl Session {
+    /// `F_i = sum_j f(X_i, X_j)` on the board for the loaded pipeline, j in chunks of
+    /// the j-memory, summed on the host ([`accumulate`]). Results are keyed by their host
+    /// names (`a`, `p`, `rho`, ...).
+    pub fn run(&mut self, i: &HostArrays, j: &HostArrays) -> Result<HostArrays> {
+        let depth = self.geometry()?.jmem_depth();
+        let r = self.run_chunks(i, j, depth)?;
+        accumulate(self.codec()?, i.n, &r)
+    }
+
+    /// As [`Session::run`] with j chunks of at most `chunk` particles (at most the
+    /// j-memory's depth), returning every chunk's results.
+    pub fn run_chunks(
+        &mut self,
+        i: &HostArrays,
+        j: &HostArrays,
+        chunk: usize,
+    ) -> Result<ChunkResults> {
+        let max = self.options().max_particles;
+        for (what, n) in [("i-particles", i.n), ("j-particles", j.n)] {
+            if n > max {
+                return Err(Error::TooManyParticles {
+                    what,
+                    count: n,
+                    max,
+                    hint: "split the run, or raise OpenOptions::max_particles",
+                });
+            }
+        }
+        let g = self.geometry()?;
+        if chunk == 0 {
+            return Err(Error::BadRequest {
+                reason: "a j chunk of 0 particles".into(),
+            });
+        }
+        if chunk > g.jmem_depth() {
+            return Err(Error::TooManyParticles {
+                what: "j-particles per j-memory load",
+                count: chunk,
+                max: g.jmem_depth(),
+                hint: "use chunks of at most the design's j-memory depth",
+            });
+        }
+        let (iw, jw, fw, slots) = (g.iwords(), g.jwords(), g.fwords(), g.slots());
+        let codec = self.codec()?;
+        let (emu, params, layout) = (codec.emulator(), codec.params(), codec.layout());
+        let i_dev = emu.encode(Role::I, i, params)?;
+        let j_dev = emu.encode(Role::J, j, params)?;
+        emu.check_differences(&i_dev, &j_dev)?;
+        let (mut i_words, mut j_words) = (Vec::new(), Vec::new());
+        layout.pack32(Role::I, &i_dev, &mut i_words)?;
+        layout.pack32(Role::J, &j_dev, &mut j_words)?;
+
+        let mut out = ChunkResults {
+            words: Vec::new(),
+            host: Vec::new(),
+        };
+        let mut results = vec![0u64; NCHIP * slots * fw];
+        let mut all = Vec::with_capacity(i.n * fw);
+        for r in chunks(j.n, chunk) {
+            all.clear();
+            if i.n > 0 {
+                self.board
+                    .write_j(0xF, &j_words[r.start * jw..r.end * jw])?;
+                self.board.set_nj(0xF, r.len())?;
+            }
+            let mut first = 0;
+            while first < i.n {
+                let batch = (i.n - first).min(NCHIP * slots);
+                for c in 0..NCHIP {
+                    let lo = (first + c * slots).min(first + batch);
+                    let hi = (lo + slots).min(first + batch);
+                    if hi > lo {
+                        self.board.write_i(c, 0, &i_words[lo * iw..hi * iw])?;
+                    }
+                    self.board.set_ni(c, hi - lo)?;
+                }
+                self.board.run()?;
+                let n = self.board.read_results(&mut results)?;
+                if n != batch * fw {
+                    return Err(Error::BadRequest {
+                        reason: format!(
+                            "the board returned {n} result words for {batch} i-particles of \
+                             {fw} words: a driver bug, please report it"
+                        ),
+                    });
+                }
+                all.extend_from_slice(&results[..n]);
+                first += batch;
+            }
+            let codec = self.codec()?;
+            out.words.push(codec.result_words(&all, i.n)?);
+            out.host.push(codec.decode(&all, i.n)?);
+        }
+        Ok(out)
+    }
+}
