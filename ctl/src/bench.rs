@@ -18,9 +18,22 @@ use progrape::{OpenOptions, Session, accumulate, reference, run_direct};
 
 use crate::{TargetArg, parse_target, pipeline_names};
 
-/// Particles per pipeline by default: i = j = this many; about 10 to 30 s for the
-/// default pipeline on 2 cores in release.
-pub const DEFAULT_N: usize = 8192;
+/// Particles of a gravity pipeline by default (i = j): about 15 s for `gravity_g5` on 2
+/// cores in release (a run's three measurements).
+pub const DEFAULT_N_GRAVITY: usize = 16384;
+
+/// Particles of an SPH pipeline by default: the mock runs them slower (2 slots per chip,
+/// so each chip's emulator call has 2 i-particles), about 10 s each on 2 cores.
+pub const DEFAULT_N_SPH: usize = 4096;
+
+/// The default particle count of pipeline `name`.
+fn default_n(name: &str) -> usize {
+    if name.starts_with("sph") {
+        DEFAULT_N_SPH
+    } else {
+        DEFAULT_N_GRAVITY
+    }
+}
 
 /// Options of `bench`.
 #[derive(Debug, Args)]
@@ -31,9 +44,10 @@ pub struct BenchArgs {
     /// Measure every shipped pipeline.
     #[arg(long)]
     all: bool,
-    /// Particles: i = j = N (every particle feels every other one).
-    #[arg(short = 'n', long, default_value_t = DEFAULT_N)]
-    n: usize,
+    /// Particles: i = j = N (every particle feels every other one); default 16384 for
+    /// gravity, 4096 for SPH.
+    #[arg(short = 'n', long)]
+    n: Option<usize>,
     /// The device: auto (a board if one opens, else the mock), mock, or a PCI address.
     #[arg(long, default_value = "auto", value_parser = parse_target)]
     target: TargetArg,
@@ -300,7 +314,7 @@ fn rate(work: f64, seconds: f64) -> f64 {
 
 fn one(s: &mut Session, name: &str, args: &BenchArgs, threads: usize) -> progrape::Result<Row> {
     s.load_shipped(name)?;
-    let c = case(name, args.n, args.seed, threads)?;
+    let c = case(name, args.n.unwrap_or(default_n(name)), args.seed, threads)?;
     s.set_params(&c.params)?;
     let g = s.geometry()?;
     let (ni, nj) = (c.i.n, c.j.n);
@@ -412,10 +426,9 @@ pub fn bench(args: &BenchArgs) -> progrape::Result<bool> {
         vec![args.pipeline.as_str()]
     };
     println!(
-        "progrape-ctl bench on the {}; {threads} thread{}, n = {}, seed {}",
+        "progrape-ctl bench on the {}; {threads} thread{}, seed {}",
         s.device(),
         if threads == 1 { "" } else { "s" },
-        args.n,
         args.seed
     );
     let mut rows = Vec::new();

@@ -319,6 +319,11 @@ impl Session {
         &mut self.board
     }
 
+    /// What each chip has loaded, as the driver recorded it.
+    pub fn designs(&self) -> &[Option<Design>; NCHIP] {
+        self.board.designs()
+    }
+
     /// The options the session was opened with.
     pub fn options(&self) -> &OpenOptions {
         &self.opts

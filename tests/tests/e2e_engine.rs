@@ -11,7 +11,7 @@ use pgr::ir::Role;
 use progrape_bitstreams::Bitstream;
 use progrape_bitstreams::pgb::BuildOptions;
 use progrape_driver::Error;
-use progrape_driver::board::{Board, BoardOptions, ConfigStep, Recovery};
+use progrape_driver::board::{Board, BoardOptions, ChipLoad, ConfigStep, Recovery};
 use progrape_driver::regs::ChipGeometry;
 use progrape_mock::pgr_engine::PgrEngine;
 use progrape_mock::{Engine, EngineError, Job, MockConfig};
@@ -20,22 +20,22 @@ use progrape_mock::{Engine, EngineError, Job, MockConfig};
 fn every_shipped_container_configures_all_four_chips() {
     for name in SHIPPED {
         let rig = Rig::shipped(name);
-        let design = design_of(&rig.bs);
+        let design = design_of(rig.bs());
         let pipeline = rig.emulator().pipeline();
         for chip in 0..4 {
             assert_eq!(
-                rig.board.designs()[chip],
+                rig.session.designs()[chip],
                 Some(design),
                 "{name}, chip {chip}"
             );
             let id = rig.mock.identity(chip).expect("configured");
-            assert_eq!(id.design_id, rig.bs.design_id(), "{name}");
+            assert_eq!(id.design_id, rig.bs().design_id(), "{name}");
             assert_eq!(id.geometry, design.geometry, "{name}");
             assert_eq!(id.latency_cycles, pipeline.timing().latency, "{name}");
             assert!(id.latency_cycles > 0, "{name}: a pipeline has stages");
         }
         // The geometry is the interface's packing.
-        let l = rig.codec.layout();
+        let l = rig.codec().layout();
         assert_eq!(design.geometry.jwords(), l.words(Role::J), "{name}");
         assert_eq!(design.geometry.iwords(), l.words(Role::I), "{name}");
         assert_eq!(design.geometry.fwords(), l.words(Role::Result), "{name}");
@@ -101,14 +101,25 @@ fn a_corrupt_container_is_a_crc_error_through_the_driver() {
     let mut bytes = shipped("sph_force");
     let k = bytes.len() / 3;
     bytes[k] ^= 1;
+    let good = shipped("sph_force");
     let mock = mock_board(MockConfig::default());
-    let board = Board::open(Box::new(mock.clone()), BoardOptions::default()).expect("open");
+    let mut board = Board::open(Box::new(mock.clone()), BoardOptions::default()).expect("open");
     // The expected design comes from the good container, the payload is the bad one.
-    let mut rig = Rig::unconfigured(mock, board, shipped("sph_force"));
-    rig.image = progrape_mock::config_image(&bytes).expect("framed");
+    let expected = design_of(&Bitstream::parse(&good).expect("the good container"));
+    let loads = |image: &[u8]| -> Vec<u8> { progrape_mock::config_image(image).expect("framed") };
+    let configure = |board: &mut Board, image: &[u8]| {
+        let all: Vec<ChipLoad<'_>> = (0..4)
+            .map(|chip| ChipLoad {
+                chip,
+                payload: image,
+                expected,
+            })
+            .collect();
+        board.configure(&all)
+    };
     // The chip refuses it (CRC_ERROR), the driver tries once more, then resets the board
     // (which also clears the chip's record of why).
-    match rig.configure() {
+    match configure(&mut board, &loads(&bytes)) {
         Err(Error::ConfigFailed {
             step: ConfigStep::Crc,
             recovery: Recovery::Board,
@@ -116,10 +127,21 @@ fn a_corrupt_container_is_a_crc_error_through_the_driver() {
         }) => {}
         other => panic!("a corrupt container: {other:?}"),
     }
-    assert!(rig.board.designs().iter().all(Option::is_none));
+    assert!(board.designs().iter().all(Option::is_none));
     // The good container loads on the same board afterwards.
-    rig.image = progrape_mock::config_image(&rig.bytes).expect("framed");
-    rig.configure().expect("the good container");
+    configure(&mut board, &loads(&good)).expect("the good container");
+    drop(board);
+    // The runtime refuses the corrupt bytes on the host, before the board sees them, and
+    // loads the good ones on the same mock board.
+    let mut s =
+        progrape::Session::on_mock_board(mock, &progrape::OpenOptions::default()).expect("open");
+    match s.load_bytes(bytes, "corrupt") {
+        Err(e @ progrape::Error::BadContainer { .. }) => {
+            assert!(e.to_string().contains("checksum"), "{e}");
+        }
+        other => panic!("a corrupt container through the runtime: {other:?}"),
+    }
+    s.load_bytes(good, "good").expect("the good container");
 }
 
 fn job_for<'a>(g: ChipGeometry, ni: usize, nj: usize, iw: &'a [u32], jw: &'a [u32]) -> Job<'a> {
@@ -181,7 +203,7 @@ fn compute_errors_are_clean() {
 fn engine_equals_the_reference_evaluator() {
     for name in ["gravity_g5", "sph_density"] {
         let rig = Rig::shipped(name);
-        let (emu, codec, g) = (rig.emulator(), &rig.codec, rig.geometry());
+        let (emu, codec, g) = (rig.emulator(), rig.codec(), rig.geometry());
         let n = g.slots();
         let mut rng = Rng::new(21);
         let mut host = |role: Role, count: usize| {

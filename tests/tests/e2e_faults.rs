@@ -9,7 +9,7 @@ mod e2e_common;
 use e2e_common::*;
 use pgr::emu::HostArrays;
 use progrape_driver::Error;
-use progrape_driver::board::{Board, BoardOptions, ConfigStep, DmaFault, Recovery};
+use progrape_driver::board::{BoardOptions, ConfigStep, DmaFault, Recovery};
 use progrape_mock::{Fault, MockConfig, Persistence};
 
 const N: usize = 40;
@@ -32,8 +32,7 @@ fn step(rig: &mut Rig, i: &HostArrays, j: &HostArrays) -> Result<ChunkResults, R
 /// step gives the right answer.
 fn recover_and_check(rig: &mut Rig, i: &HostArrays, j: &HostArrays, direct: &ChunkResults) {
     rig.mock.clear_faults();
-    rig.board = Board::open(Box::new(rig.mock.clone()), BoardOptions::default())
-        .expect("the board opens again once the fault is gone");
+    rig.reopen();
     let again = step(rig, i, j).expect("the step after recovery");
     assert_same("after recovery", &again, direct);
 }
@@ -103,7 +102,7 @@ fn check_outcome(fault: Fault, p: Persistence, r: &Result<ChunkResults, RunError
 fn every_fault_once_and_always_during_a_step() {
     let (i, j) = data();
     let mut rig = Rig::shipped("gravity_g5");
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, N);
+    let direct = run_direct(rig.codec(), &i, &j, N);
     assert_same(
         "no fault",
         &step(&mut rig, &i, &j).expect("clean step"),
@@ -129,20 +128,20 @@ fn every_fault_once_and_always_during_a_step() {
 fn a_refused_read_leaves_the_buffer_alone() {
     let (i, j) = data();
     let mut rig = Rig::shipped("gravity_g5");
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, N);
+    let direct = run_direct(rig.codec(), &i, &j, N);
     let g = rig.geometry();
-    let iw = rig.codec.encode(pgr::ir::Role::I, &i).expect("i words");
-    let jw = rig.codec.encode(pgr::ir::Role::J, &j).expect("j words");
-    rig.board.write_j(0xF, &jw).expect("j");
+    let iw = rig.codec().encode(pgr::ir::Role::I, &i).expect("i words");
+    let jw = rig.codec().encode(pgr::ir::Role::J, &j).expect("j words");
+    rig.board().write_j(0xF, &jw).expect("j");
     let slots = g.slots();
     let set_counts = |rig: &mut Rig| {
-        rig.board.set_nj(0xF, N).expect("nj");
+        rig.board().set_nj(0xF, N).expect("nj");
         for c in 0..4 {
             let (lo, hi) = ((c * slots).min(N), ((c + 1) * slots).min(N));
-            rig.board
+            rig.board()
                 .write_i(c, 0, &iw[lo * g.iwords()..hi * g.iwords()])
                 .expect("i");
-            rig.board.set_ni(c, hi - lo).expect("ni");
+            rig.board().set_ni(c, hi - lo).expect("ni");
         }
     };
     const SENTINEL: u64 = 0xDEAD_BEEF_F00D_CAFE;
@@ -155,10 +154,10 @@ fn a_refused_read_leaves_the_buffer_alone() {
         (Fault::Vanish, Persistence::Once),
     ] {
         set_counts(&mut rig);
-        rig.board.run().expect("run");
+        rig.board().run().expect("run");
         rig.mock.inject(fault, p);
         let mut out = vec![SENTINEL; words];
-        let r = rig.board.read_results(&mut out);
+        let r = rig.board().read_results(&mut out);
         assert!(r.is_err(), "{fault:?} {p:?}: {r:?}");
         assert!(
             out.iter().all(|&w| w == SENTINEL),
@@ -168,10 +167,10 @@ fn a_refused_read_leaves_the_buffer_alone() {
         // Retry: after a pipeline reset the counts are gone, after a vanished read
         // nothing was reset; either way set them and run again.
         set_counts(&mut rig);
-        rig.board.run().expect("run again");
-        let n = rig.board.read_results(&mut out).expect("read again");
+        rig.board().run().expect("run again");
+        let n = rig.board().read_results(&mut out).expect("read again");
         assert_eq!(n, words);
-        let dev = rig.codec.result_words(&out, N).expect("unpack");
+        let dev = rig.codec().result_words(&out, N).expect("unpack");
         assert_eq!(dev, direct.words[0], "{fault:?}: the retried results");
     }
 }
@@ -189,7 +188,7 @@ fn faults_while_polling() {
         ..MockConfig::default()
     };
     let mut rig = Rig::new(shipped("gravity_g5"), cfg, opts);
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, N);
+    let direct = run_direct(rig.codec(), &i, &j, N);
     for fault in [Fault::TornBlock, Fault::StaleBlock, Fault::DmaError] {
         rig.mock.inject(fault, Persistence::Once);
         let r = step(&mut rig, &i, &j);
@@ -200,7 +199,7 @@ fn faults_while_polling() {
     let r = step(&mut rig, &i, &j);
     check_outcome(Fault::StuckRunBusy, Persistence::Once, &r);
     rig.mock.clear_faults();
-    rig.board = Board::open(Box::new(rig.mock.clone()), opts).expect("open");
+    rig.reopen();
     assert_same(
         "polling after recovery",
         &step(&mut rig, &i, &j).expect("step"),

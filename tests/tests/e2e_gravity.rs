@@ -8,6 +8,7 @@ mod e2e_common;
 
 use e2e_common::*;
 use pgr::emu::HostArrays;
+use pgr::ir::Role;
 use progrape_bitstreams::Bitstream;
 use progrape_bitstreams::pgb::BuildOptions;
 use progrape_driver::Error;
@@ -64,12 +65,7 @@ struct Case {
 
 fn gravity_case(case: &Case, n: usize, chunk: usize) {
     let mut rig = Rig::shipped(case.name);
-    let params: Vec<(String, f64)> = case
-        .params
-        .iter()
-        .map(|(k, v)| (k.to_string(), *v))
-        .collect();
-    rig.codec.set_params(&params).expect("host parameters");
+    rig.set_params(case.params);
     let (x, m) = gravity_particles(7, n, case.half, case.m_lo);
     let j = HostArrays::new(n).with("x", x.clone()).with("m", m);
     // i: the same particles, and the softening, one value for all.
@@ -77,13 +73,13 @@ fn gravity_case(case: &Case, n: usize, chunk: usize) {
         .with("x", x)
         .with("eps2", vec![case.eps2]);
     let board = run_on_board(&mut rig, &i, &j, chunk).expect("the run on the board");
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, chunk);
+    let direct = run_direct(rig.codec(), &i, &j, chunk);
     assert_same(case.name, &board, &direct);
     assert_eq!(board.words.len(), n.div_ceil(chunk), "j went in chunks");
 
     // The host's sum over chunks is the same computation for both, and it is gravity.
-    let total = sum_chunks(&board);
-    assert_host_bits(case.name, &total, &sum_chunks(&direct));
+    let total = sum_chunks(rig.codec(), &board);
+    assert_host_bits(case.name, &total, &sum_chunks(rig.codec(), &direct));
     let err = median_rel_error(&total.values["a"], &float64_accel(&i, &j));
     eprintln!(
         "{}: median relative force error {err:.3e} against float64",
@@ -171,14 +167,12 @@ fn host_parameters_reach_both_paths() {
     let j = HostArrays::new(96).with("x", x.clone()).with("m", m);
     let i = HostArrays::new(96).with("x", x).with("eps2", vec![1e-3]);
     assert!(
-        matches!(run_on_board(&mut rig, &i, &j, 96), Err(RunError::Pack(_))),
+        matches!(run_on_board(&mut rig, &i, &j, 96), Err(RunError::Emu(_))),
         "positions beyond xsize / 2 are refused by the host conversion"
     );
-    rig.codec
-        .set_params(&[("xsize".to_string(), 4.0)])
-        .expect("xsize is a parameter");
+    rig.set_params(&[("xsize", 4.0)]);
     let board = run_on_board(&mut rig, &i, &j, 96).expect("the run");
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, 96);
+    let direct = run_direct(rig.codec(), &i, &j, 96);
     assert_same("gravity_g5 at xsize 4", &board, &direct);
 }
 
@@ -217,14 +211,23 @@ fn j_chunks_at_a_small_j_memory() {
     let i = HostArrays::new(80)
         .with("x", x[..240].to_vec())
         .with("eps2", vec![1e-4]);
+    // The runtime refuses a chunk deeper than the j-memory, and so does the board.
     match run_on_board(&mut rig, &i, &j, depth + 1) {
-        Err(RunError::Driver(Error::TooManyParticles { count, max, .. })) => {
+        Err(RunError::TooManyParticles { count, max, .. }) => {
+            assert_eq!((count, max), (101, 100));
+        }
+        other => panic!("chunks of 101 j-particles for a j-memory of 100: {other:?}"),
+    }
+    let words = rig.codec().encode(Role::J, &j).expect("j words");
+    let jw = rig.geometry().jwords();
+    match rig.board().write_j(0xF, &words[..101 * jw]) {
+        Err(Error::TooManyParticles { count, max, .. }) => {
             assert_eq!((count, max), (101, 100));
         }
         other => panic!("101 j-particles into a j-memory of 100: {other:?}"),
     }
     let board = run_on_board(&mut rig, &i, &j, depth).expect("the run");
     assert_eq!(board.words.len(), 3);
-    let direct = run_direct(rig.emulator(), &rig.codec, &i, &j, depth);
+    let direct = run_direct(rig.codec(), &i, &j, depth);
     assert_same("gravity_g5, j-memory of 100", &board, &direct);
 }

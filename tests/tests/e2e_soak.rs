@@ -27,9 +27,9 @@ fn ten_thousand_runs_without_growth() {
 
     let (x, m) = gravity_particles(1, NJ, 0.45, 0.01);
     let j = HostArrays::new(NJ).with("x", x).with("m", m);
-    let jw = rig.codec.encode(Role::J, &j).expect("j words");
-    rig.board.write_j(0xF, &jw).expect("j-particles");
-    rig.board.set_nj(0xF, NJ).expect("nj");
+    let jw = rig.codec().encode(Role::J, &j).expect("j words");
+    rig.board().write_j(0xF, &jw).expect("j-particles");
+    rig.board().set_nj(0xF, NJ).expect("nj");
 
     // Eight i-sets of 2 to 40 particles (so the result block changes size), with their
     // expected accumulator words from the emulator called directly.
@@ -38,14 +38,14 @@ fn ten_thousand_runs_without_growth() {
             let n = [2, 9, 40, 16, 5, 33, 24, 1][k];
             let (x, _) = gravity_particles(100 + k as u64, n, 0.45, 0.01);
             let i = HostArrays::new(n).with("x", x).with("eps2", vec![1e-4]);
-            let words = rig.codec.encode(Role::I, &i).expect("i words");
+            let words = rig.codec().encode(Role::I, &i).expect("i words");
             let eval = Evaluator::Fast {
                 threads: 1,
                 block: 0,
             };
             let direct = rig
                 .emulator()
-                .run(&i, &j, rig.codec.params(), eval)
+                .run(&i, &j, rig.codec().params(), eval)
                 .expect("direct run");
             (words, direct.words)
         })
@@ -60,16 +60,16 @@ fn ten_thousand_runs_without_growth() {
         for c in 0..4 {
             let (lo, hi) = ((c * slots).min(n), ((c + 1) * slots).min(n));
             if hi > lo {
-                rig.board
+                rig.board()
                     .write_i(c, 0, &words[lo * iw..hi * iw])
                     .expect("i-particles");
             }
-            rig.board.set_ni(c, hi - lo).expect("ni");
+            rig.board().set_ni(c, hi - lo).expect("ni");
         }
-        rig.board.run().expect("run");
-        let got = rig.board.read_results(&mut out).expect("results");
+        rig.board().run().expect("run");
+        let got = rig.board().read_results(&mut out).expect("results");
         assert_eq!(got, n * fw);
-        let dev = rig.codec.result_words(&out[..got], n).expect("unpack");
+        let dev = rig.codec().result_words(&out[..got], n).expect("unpack");
         assert_eq!(&dev, expected, "run {run}");
         if run == 99 {
             warm = Some(rig.mock.stats());

@@ -84,9 +84,9 @@ fn density_then_force_bit_for_bit() {
         .with("v", g.v.clone())
         .with("h", g.h.clone());
     let board1 = run_on_board(&mut rig, &i1, &j1, 100).expect("density on the board");
-    let direct1 = run_direct(rig.emulator(), &rig.codec, &i1, &j1, 100);
+    let direct1 = run_direct(rig.codec(), &i1, &j1, 100);
     assert_same("sph_density", &board1, &direct1);
-    let dens = sum_chunks(&board1);
+    let dens = sum_chunks(rig.codec(), &board1);
 
     // The density is a density: mass 1 in the unit cube (less near the faces), every
     // particle sees itself and its neighbours.
@@ -124,7 +124,7 @@ fn density_then_force_bit_for_bit() {
         .with("c", d.c)
         .with("f", d.f);
     let board2 = run_on_board(&mut rig, &i2, &j2, N).expect("force on the board");
-    let direct2 = run_direct(rig.emulator(), &rig.codec, &i2, &j2, N);
+    let direct2 = run_direct(rig.codec(), &i2, &j2, N);
     assert_same("sph_force", &board2, &direct2);
 
     // The forces are pairwise antisymmetric: the total momentum change vanishes up to

@@ -1,54 +1,33 @@
 //! Shared by the end-to-end tests: a mock Bioler-3 whose chips compute with
-//! [`PgrEngine`], driven through the driver's [`Board`] exactly as a simulation would
+//! [`PgrEngine`], driven by the runtime's [`Session`] exactly as a simulation would
 //! (configure from a shipped `.pgb`, j-particles chunked to a j-memory, i-particles over
-//! four chips and their pipeline slots, results by DMA), and the same computation by
-//! calling the emulator directly, for bit-for-bit comparison.
+//! four chips and their pipeline slots, results by DMA: `progrape::run`), and the same
+//! computation by calling the emulator directly (`progrape::run_direct`), for
+//! bit-for-bit comparison. The board-driving code is the runtime's; these are helpers
+//! around it.
 #![allow(dead_code)]
-// The emulator's and the packing's errors are large; these are tests.
+// The runtime's and the driver's errors are large; these are tests.
 #![allow(clippy::result_large_err)]
 
-use std::ops::Range;
-
-use pgr::emu::{DeviceWords, Emulator, Evaluator, HostArrays};
-use pgr::ir::Role;
+use pgr::emu::{Emulator, Evaluator, HostArrays};
+use progrape::{OpenOptions, Session};
 use progrape_bitstreams::Bitstream;
-use progrape_bitstreams::shipped::bitstreams_dir;
-use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
-use progrape_driver::regs::{ChipGeometry, NCHIP};
-use progrape_mock::pgr_engine::{HostCodec, PackError, PgrEngine};
-use progrape_mock::{MockBoard, MockConfig, config_image};
+use progrape_driver::board::{Board, BoardOptions};
+use progrape_driver::regs::ChipGeometry;
+use progrape_mock::pgr_engine::{HostCodec, PgrEngine};
+use progrape_mock::{MockBoard, MockConfig};
 
-/// The shipped containers.
-pub const SHIPPED: [&str; 5] = [
-    "gravity_f32",
-    "gravity_g5",
-    "gravity_lns17",
-    "sph_density",
-    "sph_force",
-];
+#[allow(unused_imports)]
+pub use progrape::{ChunkResults, Error as RunError, SHIPPED};
 
 /// The bytes of `bitstreams/<name>.pgb`.
 pub fn shipped(name: &str) -> Vec<u8> {
-    let path = bitstreams_dir().join(format!("{name}.pgb"));
-    std::fs::read(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+    progrape::shipped_bytes(name).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// What the board must report for a container.
-pub fn design_of(bs: &Bitstream) -> Design {
-    let g = bs.geometry();
-    let geometry = ChipGeometry::new(
-        g.npipe as usize,
-        g.nvmp as usize,
-        g.jmem_depth as usize,
-        g.jwords as usize,
-        g.iwords as usize,
-        g.fwords as usize,
-    )
-    .expect("a container's geometry fits the board");
-    Design {
-        id: bs.design_id(),
-        geometry,
-    }
+pub fn design_of(bs: &Bitstream) -> progrape_driver::board::Design {
+    progrape::design_of(bs).expect("a container's geometry fits the board")
 }
 
 /// The evaluator the engines use in these tests (one thread per call: the mock runs the
@@ -70,39 +49,29 @@ pub fn mock_board(cfg: MockConfig) -> MockBoard {
     MockBoard::new(cfg, |_| Box::new(PgrEngine::with_evaluator(ENGINE_EVAL))).expect("mock board")
 }
 
-/// A container, its host codec and the driver's board on a mock board (whose handle is
-/// kept for faults and counters).
+/// A runtime session on a mock board whose handle is kept for faults and counters.
 pub struct Rig {
     pub mock: MockBoard,
-    pub board: Board,
-    pub bs: Bitstream,
-    pub bytes: Vec<u8>,
-    pub image: Vec<u8>,
-    pub codec: HostCodec,
+    pub session: Session,
 }
 
 impl Rig {
-    /// Opens a fresh mock board and configures all four chips with `bytes` through
-    /// `Board::configure` (the broadcast path: one payload for all).
+    /// Opens a fresh mock board and loads `bytes` into all four chips (the runtime's
+    /// `Session::load_bytes`: `Board::configure` with one payload for all).
     pub fn new(bytes: Vec<u8>, cfg: MockConfig, opts: BoardOptions) -> Rig {
         let mock = mock_board(cfg);
-        let board = Board::open(Box::new(mock.clone()), opts).expect("open the mock board");
-        let mut rig = Rig::unconfigured(mock, board, bytes);
-        rig.configure().expect("configure all four chips");
-        rig
-    }
-
-    /// Records a container for `board` without loading it.
-    pub fn unconfigured(mock: MockBoard, board: Board, bytes: Vec<u8>) -> Rig {
-        let (bs, codec, image) = parts(&bytes);
-        Rig {
-            mock,
-            board,
-            bs,
-            bytes,
-            image,
-            codec,
-        }
+        let mut session = Session::on_mock_board(
+            mock.clone(),
+            &OpenOptions {
+                board: opts,
+                ..OpenOptions::default()
+            },
+        )
+        .expect("open the mock board");
+        session
+            .load_bytes(bytes, "test container")
+            .expect("configure all four chips");
+        Rig { mock, session }
     }
 
     /// A shipped container on a fresh board with default options.
@@ -114,173 +83,64 @@ impl Rig {
         )
     }
 
-    /// Loads this rig's container into all four chips.
-    pub fn configure(&mut self) -> Result<(), progrape_driver::Error> {
-        let expected = design_of(&self.bs);
-        let loads: Vec<ChipLoad<'_>> = (0..NCHIP)
-            .map(|chip| ChipLoad {
-                chip,
-                payload: &self.image,
-                expected,
-            })
-            .collect();
-        self.board.configure(&loads)
+    /// Loads this rig's container into all four chips again.
+    pub fn configure(&mut self) -> Result<(), RunError> {
+        self.session.configure()
     }
 
     /// Switches the board to another container (all four chips), as a simulation does
     /// between the two SPH stages.
-    pub fn reload(&mut self, bytes: Vec<u8>) -> Result<(), progrape_driver::Error> {
-        (self.bs, self.codec, self.image) = parts(&bytes);
-        self.bytes = bytes;
-        self.configure()
+    pub fn reload(&mut self, bytes: Vec<u8>) -> Result<(), RunError> {
+        self.session.load_bytes(bytes, "test container")
+    }
+
+    /// Opens the board again after an error (the loaded container is kept, not loaded).
+    pub fn reopen(&mut self) {
+        self.session
+            .reopen()
+            .expect("the board opens again once the fault is gone");
+    }
+
+    /// Sets host parameters.
+    pub fn set_params(&mut self, params: &[(&str, f64)]) {
+        self.session.set_params(params).expect("host parameters");
+    }
+
+    pub fn board(&mut self) -> &mut Board {
+        self.session.board()
+    }
+
+    pub fn bs(&self) -> &Bitstream {
+        self.session.bitstream().expect("loaded")
+    }
+
+    pub fn codec(&self) -> &HostCodec {
+        self.session.codec().expect("loaded")
     }
 
     pub fn geometry(&self) -> ChipGeometry {
-        design_of(&self.bs).geometry
+        self.session.geometry().expect("loaded")
     }
 
     pub fn emulator(&self) -> &Emulator {
-        self.codec.emulator()
+        self.codec().emulator()
     }
 }
 
-/// The container, its host codec and its configuration image.
-fn parts(bytes: &[u8]) -> (Bitstream, HostCodec, Vec<u8>) {
-    let bs = Bitstream::parse(bytes).expect("a valid container");
-    let pipeline = bs
-        .mock_pipeline()
-        .expect("a mock payload")
-        .expect("the mock program builds");
-    let codec = HostCodec::new(&pipeline).expect("host codec");
-    let image = config_image(bytes).expect("framed");
-    (bs, codec, image)
-}
-
-/// Why a run on the board failed.
-#[derive(Debug)]
-pub enum RunError {
-    Driver(progrape_driver::Error),
-    Pack(Box<PackError>),
-}
-
-impl From<progrape_driver::Error> for RunError {
-    fn from(e: progrape_driver::Error) -> Self {
-        RunError::Driver(e)
-    }
-}
-
-impl From<PackError> for RunError {
-    fn from(e: PackError) -> Self {
-        RunError::Pack(Box::new(e))
-    }
-}
-
-/// The results of one force calculation, per j chunk: the accumulator words and their
-/// host values for every i-particle.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChunkResults {
-    pub words: Vec<DeviceWords>,
-    pub host: Vec<HostArrays>,
-}
-
-/// The host arrays of `role` restricted to particles `range` (one-for-all values such as
-/// `eps2` stay as they are).
-pub fn slice_host(
-    emu: &Emulator,
-    role: Role,
-    data: &HostArrays,
-    range: Range<usize>,
-) -> HostArrays {
-    let mut out = HostArrays::new(range.len());
-    for (name, len, per_particle) in emu.host_vars(role) {
-        let len = len as usize;
-        let vals = &data.values[&name];
-        let keep = !per_particle && vals.len() == len;
-        let v = if keep {
-            vals.clone()
-        } else {
-            vals[range.start * len..range.end * len].to_vec()
-        };
-        out.values.insert(name, v);
-    }
-    out
-}
-
-/// The j chunks of `nj` j-particles at most `chunk` long.
-pub fn chunks(nj: usize, chunk: usize) -> Vec<Range<usize>> {
-    (0..nj.div_ceil(chunk))
-        .map(|k| k * chunk..((k + 1) * chunk).min(nj))
-        .collect()
-}
-
-/// Runs `F_i = sum_j f(X_i, X_j)` on the board: the host converts i and j once; for each
-/// j chunk of at most `chunk` particles, the chunk goes into the j-memory (broadcast to
-/// all four chips), then the i-particles run in batches of `4 * NPIPE * NVMP`, chip 0's
-/// slots first, then chip 1's, and each batch's results come back in one DMA.
+/// The runtime's force calculation with j chunks of at most `chunk`, per chunk.
 pub fn run_on_board(
     rig: &mut Rig,
     i: &HostArrays,
     j: &HostArrays,
     chunk: usize,
 ) -> Result<ChunkResults, RunError> {
-    let g = rig.geometry();
-    let (iw, jw, fw, slots) = (g.iwords(), g.jwords(), g.fwords(), g.slots());
-    let i_words = rig.codec.encode(Role::I, i)?;
-    let j_words = rig.codec.encode(Role::J, j)?;
-    let mut out = ChunkResults {
-        words: Vec::new(),
-        host: Vec::new(),
-    };
-    let mut results = vec![0u64; NCHIP * slots * fw];
-    for r in chunks(j.n, chunk) {
-        rig.board.write_j(0xF, &j_words[r.start * jw..r.end * jw])?;
-        rig.board.set_nj(0xF, r.len())?;
-        let mut all = Vec::with_capacity(i.n * fw);
-        let mut first = 0;
-        while first < i.n {
-            let batch = (i.n - first).min(NCHIP * slots);
-            for c in 0..NCHIP {
-                let lo = (first + c * slots).min(first + batch);
-                let hi = (lo + slots).min(first + batch);
-                if hi > lo {
-                    rig.board.write_i(c, 0, &i_words[lo * iw..hi * iw])?;
-                }
-                rig.board.set_ni(c, hi - lo)?;
-            }
-            rig.board.run()?;
-            let n = rig.board.read_results(&mut results)?;
-            assert_eq!(n, batch * fw, "result words of a batch");
-            all.extend_from_slice(&results[..n]);
-            first += batch;
-        }
-        out.words.push(rig.codec.result_words(&all, i.n)?);
-        out.host.push(rig.codec.decode(&all, i.n)?);
-    }
-    Ok(out)
+    rig.session.run_chunks(i, j, chunk)
 }
 
 /// The same computation by calling the emulator directly on the host data, chunk by
 /// chunk of j (the board's accumulators restart with each j-memory load).
-pub fn run_direct(
-    emu: &Emulator,
-    codec: &HostCodec,
-    i: &HostArrays,
-    j: &HostArrays,
-    chunk: usize,
-) -> ChunkResults {
-    let mut out = ChunkResults {
-        words: Vec::new(),
-        host: Vec::new(),
-    };
-    for r in chunks(j.n, chunk) {
-        let js = slice_host(emu, Role::J, j, r);
-        let o = emu
-            .run(i, &js, codec.params(), DIRECT_EVAL)
-            .expect("the direct emulator run");
-        out.words.push(o.words);
-        out.host.push(o.host);
-    }
-    out
+pub fn run_direct(codec: &HostCodec, i: &HostArrays, j: &HostArrays, chunk: usize) -> ChunkResults {
+    progrape::run_direct(codec, i, j, chunk, DIRECT_EVAL).expect("the direct emulator run")
 }
 
 /// Asserts two host arrays equal bit for bit (`f64::to_bits`).
@@ -327,20 +187,11 @@ pub fn assert_same(what: &str, board: &ChunkResults, direct: &ChunkResults) {
     }
 }
 
-/// Sums the host values over the j chunks, as the host library does when j does not fit
-/// one j-memory.
-pub fn sum_chunks(r: &ChunkResults) -> HostArrays {
-    let mut total = r.host[0].clone();
-    for h in &r.host[1..] {
-        for (k, v) in &h.values {
-            if let Some(t) = total.values.get_mut(k) {
-                for (a, b) in t.iter_mut().zip(v) {
-                    *a += b;
-                }
-            }
-        }
-    }
-    total
+/// Sums the chunks as the runtime does when j does not fit one j-memory
+/// (`progrape::accumulate`).
+pub fn sum_chunks(codec: &HostCodec, r: &ChunkResults) -> HostArrays {
+    let n = r.words.first().map_or(0, |w| w.n);
+    progrape::accumulate(codec, n, r).expect("the sum over chunks")
 }
 
 /// A small deterministic generator (xorshift64*), uniform in [0, 1).
