@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use clap::Args;
 use pgr::emu::{Evaluator, HostArrays};
-use progrape::{OpenOptions, Session, accumulate, reference, run_direct};
+use progrape::{DEFAULT_MAX_PARTICLES, OpenOptions, Session, accumulate, reference, run_direct};
 
 use crate::{TargetArg, parse_target, pipeline_names};
 
@@ -42,11 +42,11 @@ pub struct BenchArgs {
     #[arg(long, default_value = "gravity_g5", value_parser = pipeline_names())]
     pipeline: String,
     /// Measure every shipped pipeline.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "pipeline")]
     all: bool,
     /// Particles: i = j = N (every particle feels every other one); default 16384 for
     /// gravity, 4096 for SPH.
-    #[arg(short = 'n', long)]
+    #[arg(short = 'n', long, value_parser = parse_n)]
     n: Option<usize>,
     /// The device: auto (a board if one opens, else the mock), mock, or a PCI address.
     #[arg(long, default_value = "auto", value_parser = parse_target)]
@@ -60,6 +60,19 @@ pub struct BenchArgs {
     /// Seed of the particle sets.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+}
+
+/// A particle count: 1 to the session's limit.
+fn parse_n(text: &str) -> Result<usize, String> {
+    let n: usize = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a particle count (a whole number such as 4096)"))?;
+    if n == 0 || n > DEFAULT_MAX_PARTICLES {
+        return Err(format!(
+            "{n} particles: give 1 to {DEFAULT_MAX_PARTICLES} (i = j = N, N^2 interactions)"
+        ));
+    }
+    Ok(n)
 }
 
 /// A small deterministic generator (splitmix64), uniform in [0, 1).
