@@ -382,13 +382,16 @@ impl Session {
         let design = design_of(&bs)?;
         let image = match self.backend {
             Backend::Mock(_) => config_image(&bytes)?,
+            // The board takes the `.bit` file's configuration data (field `e`).
             Backend::Vfio(_) => bs
-                .xilinx_bytes()
+                .xilinx()
                 .ok_or_else(|| Error::NoPayload {
                     name: bs.name().to_string(),
                     payload: "Xilinx",
                     device: self.device.to_string(),
                 })?
+                .map_err(|e| bad(format!("its Xilinx payload: {e}")))?
+                .payload
                 .to_vec(),
         };
         self.loaded = Some(Loaded {
