@@ -474,3 +474,60 @@ pub fn bench(args: &BenchArgs) -> progrape::Result<bool> {
     }
     Ok(ok)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_single_bit_is_a_difference() {
+        let a = HostArrays::new(2).with("a", vec![1.0, 2.0]);
+        assert_eq!(first_difference(&a, &a.clone()), None);
+        let b = HostArrays::new(2).with("a", vec![1.0, f64::from_bits(2.0f64.to_bits() + 1)]);
+        let d = first_difference(&a, &b).expect("one ulp");
+        assert!(d.contains("`a`[1]"), "{d}");
+        let z = HostArrays::new(2).with("a", vec![1.0, -0.0]);
+        let zp = HostArrays::new(2).with("a", vec![1.0, 0.0]);
+        assert!(
+            first_difference(&z, &zp).is_some(),
+            "-0 and +0 differ in bits"
+        );
+        let other = HostArrays::new(2).with("b", vec![1.0, 2.0]);
+        assert!(first_difference(&a, &other).is_some());
+    }
+
+    #[test]
+    fn error_measures() {
+        // Particle 0 off by 10%, particle 1 exact, particle 2 skipped (reference 0).
+        let want = [1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0];
+        let got = [1.1, 0.0, 0.0, 0.0, 2.0, 0.0, 5.0, 0.0, 0.0];
+        let (rms, max) = relative(&got, &want, 3);
+        assert!((max - 0.1).abs() < 1e-12, "{max}");
+        assert!((rms - (0.01f64 / 2.0).sqrt()).abs() < 1e-12, "{rms}");
+        let e = normalised(&[3.0, 4.0], &[3.0, 3.0]);
+        assert!((e - 1.0 / 18f64.sqrt()).abs() < 1e-12, "{e}");
+        assert_eq!(normalised(&[1.0], &[0.0]), 0.0);
+    }
+
+    #[test]
+    fn particle_sets_are_within_the_pipelines_ranges() {
+        let c = case("gravity_g5", 500, 3, 1).expect("gravity set");
+        let x = &c.j.values["x"];
+        assert!(
+            x.chunks(3)
+                .all(|p| p.iter().map(|v| v * v).sum::<f64>() < 0.45 * 0.45)
+        );
+        let m: f64 = c.j.values["m"].iter().sum();
+        assert!((m - 1.0).abs() < 0.05, "total mass {m}");
+        let f = case("sph_force", 300, 3, 1).expect("sph set");
+        for k in ["x", "v", "h", "rho", "pr", "c", "f"] {
+            assert!(f.i.values[k].iter().all(|v| v.is_finite()), "{k}");
+        }
+        assert!(f.i.values["f"].iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(f.i.values["rho"].iter().all(|&r| r > 0.0));
+        // Seeded: the same seed gives the same set, another seed another one.
+        let again = case("gravity_g5", 500, 3, 2).expect("again");
+        assert_eq!(again.j, c.j);
+        assert_ne!(case("gravity_g5", 500, 4, 1).expect("other").j, c.j);
+    }
+}
