@@ -80,6 +80,17 @@ fn gravity_case(case: &Case, n: usize, chunk: usize) {
     // The host's sum over chunks is the same computation for both, and it is gravity.
     let total = sum_chunks(rig.codec(), &board);
     assert_host_bits(case.name, &total, &sum_chunks(rig.codec(), &direct));
+    // The gravity accumulators are fixed point, summed over the chunks modulo 2^64 as the
+    // board adds: the total is the one of a j-memory holding every j at once.
+    let one = rig
+        .emulator()
+        .run(&i, &j, rig.codec().params(), DIRECT_EVAL)
+        .expect("one direct run over all j");
+    assert_host_bits(
+        &format!("{} summed vs one run", case.name),
+        &total,
+        &one.host,
+    );
     let err = median_rel_error(&total.values["a"], &float64_accel(&i, &j));
     eprintln!(
         "{}: median relative force error {err:.3e} against float64",
