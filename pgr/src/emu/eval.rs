@@ -343,6 +343,9 @@ struct Workspace {
     mark: Vec<bool>,
     fired_i: Vec<usize>,
     lane_ev: Vec<Option<RangeEvent>>,
+    /// Per node, whether its loop over the current block found a value at the format's
+    /// largest magnitude (`None`: not known, scan the block).
+    maxhit: Vec<Option<bool>>,
 }
 
 impl Workspace {
@@ -371,6 +374,7 @@ impl Workspace {
             mark: vec![false; block],
             fired_i: Vec::new(),
             lane_ev: vec![None; plan.ni],
+            maxhit: vec![None; n],
         }
     }
 }
@@ -551,8 +555,23 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             compz_fast(*abs, x, z);
             Ok(())
         })?,
-        Unit::FBin(p) => fff(ws, plan, q0, id, a, b, len, |x, y, z| p.eval_fast(x, y, z))?,
-        Unit::FUn(p) => ff(ws, plan, q0, id, a, len, |x, z| p.eval_fast(x, z))?,
+        // The saturation check of `guard` made in the same loop (see `scan_checks`).
+        Unit::FBin(p) => {
+            let mut hit = None;
+            fff(ws, plan, q0, id, a, b, len, |x, y, z| {
+                hit = p.eval_fast_max(x, y, z)?;
+                Ok(())
+            })?;
+            ws.maxhit[id] = hit;
+        }
+        Unit::FUn(p) => {
+            let mut hit = None;
+            ff(ws, plan, q0, id, a, len, |x, z| {
+                hit = p.eval_fast_max(x, z)?;
+                Ok(())
+            })?;
+            ws.maxhit[id] = hit;
+        }
         Unit::FKernel { kernel, float } => ff(ws, plan, q0, id, a, len, |x, z| {
             kernel_fast(*kernel, float, x, z);
             Ok(())
@@ -733,13 +752,65 @@ fn scan_checks(
         } else {
             id
         };
-        let hit = match plan.rep[t] {
-            Rep::U => c.any_u(src_u(plan, ws, t, q0, n)),
-            Rep::F => c.any_f(src_f(plan, ws, t, q0, n)),
+        let hit = match (plan.rep[t], c, ws.maxhit[t]) {
+            // Found by the node's own loop over this block (`step`; per-i nodes are not
+            // stepped and keep `None`).
+            (_, guard::Check::FloatMax { .. }, Some(hit)) if t == id => {
+                debug_assert_eq!(hit, c.any_f(src_f(plan, ws, t, q0, n)), "node {id}");
+                hit
+            }
+            (Rep::U, _, _) => {
+                let xs = src_u(plan, ws, t, q0, n);
+                let hit = any_hit_u(c, xs);
+                // Test builds compare with `guard`'s own scan on every block.
+                debug_assert_eq!(hit, c.any_u(xs), "scan of node {id}");
+                hit
+            }
+            (Rep::F, _, _) => {
+                let xs = src_f(plan, ws, t, q0, n);
+                let hit = any_hit_f(c, xs);
+                debug_assert_eq!(hit, c.any_f(xs), "scan of node {id}");
+                hit
+            }
         };
         if hit {
             fired.push(id);
         }
+    }
+}
+
+/// Whether `c.hit_f` holds for some element of `xs` (`guard::Check::any_f`, vectorised):
+/// one OR reduction of the predicate of `Check::hit_f`, written out per check kind with
+/// the kind's constants hoisted, compiled for AVX-512 where available (test builds compare
+/// it with `any_f` on every block). A running maximum of `|x|`, `any_f`'s way, is a serial
+/// chain of dependent operations: it took half the time of the SPH pipelines.
+fn any_hit_f(c: &guard::Check, xs: &[f64]) -> bool {
+    match *c {
+        guard::Check::FloatMax { max } => {
+            crate::simd::dispatch512!(xs.iter().fold(false, |a, &x| a | (x.abs() >= max)))
+        }
+        guard::Check::ToFix { hi, sym, trunc } => {
+            let out = |r: f64| r >= hi || r < -hi || (sym && r == -hi);
+            if trunc {
+                crate::simd::dispatch512!(xs.iter().fold(false, |a, &x| a | out(x.trunc())))
+            } else {
+                crate::simd::dispatch512!(
+                    xs.iter().fold(false, |a, &x| a | out(x.round_ties_even()))
+                )
+            }
+        }
+        guard::Check::None | guard::Check::LtoF { .. } => false,
+    }
+}
+
+/// Whether `c.hit_u` holds for some element of `xs` (`guard::Check::any_u`, as
+/// [`any_hit_f`]).
+fn any_hit_u(c: &guard::Check, xs: &[u64]) -> bool {
+    match c {
+        guard::Check::LtoF { .. } => {
+            crate::simd::dispatch!(xs.iter().fold(false, |a, &x| a | c.hit_u(x)))
+        }
+        _ => false,
     }
 }
 

@@ -240,21 +240,30 @@ pub(crate) fn level(k: &K, limit: u32, cheap_trunc: bool) -> u8 {
 
 /// `z[i] = op(x[i], y[i], k, lvl, rne)`, with the residual level `lvl` and `rne` turned into
 /// compile-time constants (one loop per combination) so that each loop is straight-line code.
+/// With `MAX`, also returns whether some `|z[i]|` reached the format's largest magnitude
+/// (the emulator's saturation check, made while the values are in registers).
 #[inline(always)]
-pub(crate) fn map2(
+pub(crate) fn map2<const MAX: bool>(
     x: &[f64],
     y: &[f64],
     z: &mut [f64],
     k: &K,
     lvl: u8,
     op: impl Fn(f64, f64, &K, u8, bool) -> f64,
-) {
+) -> bool {
+    let max = k.max;
     macro_rules! lp {
-        ($e:expr, $r:expr) => {
+        ($e:expr, $r:expr) => {{
+            let mut hit = false;
             for ((&a, &b), r) in x.iter().zip(y).zip(z.iter_mut()) {
-                *r = op(a, b, k, $e, $r);
+                let v = op(a, b, k, $e, $r);
+                *r = v;
+                if MAX {
+                    hit |= v.abs() >= max;
+                }
             }
-        };
+            hit
+        }};
     }
     crate::simd::dispatch512!(match (lvl, k.rne) {
         (LVL_NONE, false) => lp!(LVL_NONE, false),
@@ -268,19 +277,26 @@ pub(crate) fn map2(
 
 /// `z[i] = op(x[i], k, lvl, rne)`, as [`map2`].
 #[inline(always)]
-pub(crate) fn map1(
+pub(crate) fn map1<const MAX: bool>(
     x: &[f64],
     z: &mut [f64],
     k: &K,
     lvl: u8,
     op: impl Fn(f64, &K, u8, bool) -> f64,
-) {
+) -> bool {
+    let max = k.max;
     macro_rules! lp {
-        ($e:expr, $r:expr) => {
+        ($e:expr, $r:expr) => {{
+            let mut hit = false;
             for (&a, r) in x.iter().zip(z.iter_mut()) {
-                *r = op(a, k, $e, $r);
+                let v = op(a, k, $e, $r);
+                *r = v;
+                if MAX {
+                    hit |= v.abs() >= max;
+                }
             }
-        };
+            hit
+        }};
     }
     crate::simd::dispatch512!(match (lvl, k.rne) {
         (LVL_NONE, false) => lp!(LVL_NONE, false),

@@ -225,28 +225,46 @@ impl FloatBinary {
     /// The fast version over values: `z[i] = x[i] op y[i]`. The slices must have equal
     /// lengths.
     pub fn eval_fast(&self, x: &[f64], y: &[f64], z: &mut [f64]) -> Result<()> {
+        self.fast_impl::<false>(x, y, z).map(|_| ())
+    }
+
+    /// [`eval_fast`](Self::eval_fast), and whether some result's magnitude reached the
+    /// format's largest (the emulator's saturation check), found in the same loop; `None`
+    /// where the loop's results are patched afterwards (`exp = 11` edges), so the caller
+    /// must look at them itself.
+    pub(crate) fn eval_fast_max(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &mut [f64],
+    ) -> Result<Option<bool>> {
+        self.fast_impl::<true>(x, y, z)
+    }
+
+    fn fast_impl<const MAX: bool>(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &mut [f64],
+    ) -> Result<Option<bool>> {
         check_len(self.op.name(), &[x.len(), y.len(), z.len()])?;
         let k = K::new(&self.format, self.round);
         let add_lvl = fast::level(&k, 26, false);
-        match self.op {
-            BinaryOp::Add => {
-                fast::map2(x, y, z, &k, add_lvl, |a, b, k, e, r| {
-                    fast::add1(a, b, k, e, r)
-                });
-            }
-            BinaryOp::Sub => {
-                fast::map2(x, y, z, &k, add_lvl, |a, b, k, e, r| {
-                    fast::add1(a, -b, k, e, r)
-                });
-            }
+        let hit = match self.op {
+            BinaryOp::Add => fast::map2::<MAX>(x, y, z, &k, add_lvl, |a, b, k, e, r| {
+                fast::add1(a, b, k, e, r)
+            }),
+            BinaryOp::Sub => fast::map2::<MAX>(x, y, z, &k, add_lvl, |a, b, k, e, r| {
+                fast::add1(a, -b, k, e, r)
+            }),
             BinaryOp::UnsignedAdd => {
                 // Both rounding modes are symmetric: round the magnitude sum, then give it
                 // the sign of a non-zero x.
-                fast::map2(x, y, z, &k, add_lvl, |a, b, k, e, r| {
+                fast::map2::<MAX>(x, y, z, &k, add_lvl, |a, b, k, e, r| {
                     let s = fast::add1(a.abs(), b.abs(), k, e, r);
                     let neg = if a != 0.0 { a.to_bits() & (1 << 63) } else { 0 };
                     f64::from_bits(s.to_bits() | neg)
-                });
+                })
             }
             BinaryOp::Mult => {
                 // Products of two p <= 26 bit significands are exact in binary64.
@@ -255,20 +273,22 @@ impl FloatBinary {
                 } else {
                     fast::LVL_NONE
                 };
-                fast::map2(x, y, z, &k, lvl, fast::mul1);
+                let hit = fast::map2::<MAX>(x, y, z, &k, lvl, fast::mul1);
                 if k.edge {
                     fixup_binary(&self.format, x, y, z, |a, b| self.eval_ref(a, b));
                 }
+                hit
             }
             BinaryOp::Div => {
                 let lvl = fast::level(&k, 26, true);
-                fast::map2(x, y, z, &k, lvl, fast::div1);
+                let hit = fast::map2::<MAX>(x, y, z, &k, lvl, fast::div1);
                 if k.edge {
                     fixup_binary(&self.format, x, y, z, |a, b| self.eval_ref(a, b));
                 }
+                hit
             }
-        }
-        Ok(())
+        };
+        Ok((!k.edge).then_some(hit))
     }
 }
 
@@ -373,6 +393,17 @@ impl FloatUnary {
 
     /// The fast version over values: `z[i] = op(x[i])`. The slices must have equal lengths.
     pub fn eval_fast(&self, x: &[f64], z: &mut [f64]) -> Result<()> {
+        self.fast_impl::<false>(x, z).map(|_| ())
+    }
+
+    /// [`eval_fast`](Self::eval_fast), and whether some result's magnitude reached the
+    /// format's largest, found in the same loop (as [`FloatBinary::eval_fast_max`]); `None`
+    /// where the results come from another loop or are patched afterwards.
+    pub(crate) fn eval_fast_max(&self, x: &[f64], z: &mut [f64]) -> Result<Option<bool>> {
+        self.fast_impl::<true>(x, z)
+    }
+
+    fn fast_impl<const MAX: bool>(&self, x: &[f64], z: &mut [f64]) -> Result<Option<bool>> {
         check_len(self.op.name(), &[x.len(), z.len()])?;
         let f = &self.format;
         let k = K::new(f, self.round);
@@ -385,11 +416,12 @@ impl FloatUnary {
                 }
             }
         };
-        match self.op {
+        let hit = match self.op {
             UnaryOp::Sqrt => {
                 let lvl = fast::level(&k, 25, true);
-                fast::map1(x, z, &k, lvl, fast::sqrt1);
+                let hit = fast::map1::<MAX>(x, z, &k, lvl, fast::sqrt1);
                 fixup(z);
+                (!k.edge).then_some(hit)
             }
             UnaryOp::Square => {
                 let lvl = if k.p > 26 {
@@ -397,32 +429,37 @@ impl FloatUnary {
                 } else {
                     fast::LVL_NONE
                 };
-                fast::map1(x, z, &k, lvl, |a, k, e, r| fast::mul1(a, a, k, e, r));
+                let hit = fast::map1::<MAX>(x, z, &k, lvl, |a, k, e, r| fast::mul1(a, a, k, e, r));
                 fixup(z);
+                (!k.edge).then_some(hit)
             }
             UnaryOp::Recipro => {
                 let lvl = fast::level(&k, 26, true);
-                fast::map1(x, z, &k, lvl, |a, k, e, r| fast::div1(1.0, a, k, e, r));
+                let hit =
+                    fast::map1::<MAX>(x, z, &k, lvl, |a, k, e, r| fast::div1(1.0, a, k, e, r));
                 fixup(z);
+                (!k.edge).then_some(hit)
             }
             UnaryOp::Abs => {
                 for (&a, r) in x.iter().zip(z.iter_mut()) {
                     *r = a.abs();
                 }
+                None
             }
             UnaryOp::Negate => {
                 for (&a, r) in x.iter().zip(z.iter_mut()) {
                     *r = 0.0 - a;
                 }
+                None
             }
             UnaryOp::ExpAdd(sh) if !k.edge && sh.unsigned_abs() <= 1022 => {
                 // Exponent widths up to 10: multiplying by 2^sh is exact unless the result
                 // leaves binary64's normal range, far outside the format's, where `fin`
                 // saturates or flushes.
                 let scale = f64::from_bits(((sh + 1023) as u64) << 52);
-                fast::map1(x, z, &k, fast::LVL_NONE, |a, k, _, r| {
+                Some(fast::map1::<MAX>(x, z, &k, fast::LVL_NONE, |a, k, _, r| {
                     fast::fin(a * scale, 0.0, k, r)
-                });
+                }))
             }
             UnaryOp::ExpAdd(sh) => {
                 let (emin, emax) = (f.emin() as i64, f.emax() as i64);
@@ -440,9 +477,10 @@ impl FloatUnary {
                     };
                     *r = if e < emin || a == 0.0 { 0.0 } else { v };
                 }
+                None
             }
-        }
-        Ok(())
+        };
+        Ok(hit)
     }
 }
 
