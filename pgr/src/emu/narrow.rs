@@ -454,15 +454,28 @@ fn earlier(a: Option<(usize, usize)>, b: Option<(usize, usize)>) -> Option<(usiz
 }
 
 /// The first j of `x` (the block from `j0`) where `check` fires, if any: one vectorised
-/// OR over the block, then a scalar search only when it fired.
+/// OR over the block of the predicate of `Check::hit_u` for an ltof input, written out on
+/// 32-bit lanes (test builds compare it with `hit_u` itself), then a scalar search only
+/// when it fired.
 fn first_hit(check: &guard::Check, x: &[u32], j0: usize) -> Option<usize> {
-    let any = crate::simd::dispatch!(x.iter().fold(false, |a, &v| a | check.hit_u(v.into())));
+    let guard::Check::LtoF {
+        nz_bit,
+        nman,
+        emask,
+        limit,
+    } = *check
+    else {
+        return None;
+    };
+    // A 32-bit log: the exponent field and the limit (at most 64) fit 32 bits.
+    let (emask, limit) = (emask as u32, limit.min(u64::from(u32::MAX)) as u32);
+    let hit = |v: u32| ((v >> nz_bit) & 1 == 1) & ((v >> nman) & emask >= limit);
+    let any = crate::simd::dispatch!(x.iter().fold(false, |a, &v| a | hit(v)));
+    debug_assert_eq!(any, x.iter().any(|&v| check.hit_u(v.into())));
     if !any {
         return None;
     }
-    x.iter()
-        .position(|&v| check.hit_u(v.into()))
-        .map(|k| j0 + k)
+    x.iter().position(|&v| hit(v)).map(|k| j0 + k)
 }
 
 /// Every op over every j block of one i-particle; returns the first range event of the
@@ -520,12 +533,18 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) -> Option<(usize
                 Op::LtoFAcc { ltof, id, a, acc } => {
                     if let (Unit::LtoF(l), Unit::FixAccum(p)) = (&em.units[ltof], &em.units[id]) {
                         let x = src(a, &ws.w, cols, j0, len);
-                        if event.is_none() {
+                        // The ltof input's range check, made in the same loop.
+                        let limit = match em.checks[ltof] {
+                            guard::Check::LtoF { limit, .. } if event.is_none() => limit,
+                            _ => u64::MAX,
+                        };
+                        let s = ws.acc[acc];
+                        let (s, sum, mx, any) =
+                            crate::simd::dispatch!(l.eval_narrow_accum(p, x, s, limit));
+                        if any && limit != u64::MAX {
                             let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
                             hit = earlier(hit, first);
                         }
-                        let s = ws.acc[acc];
-                        let (s, sum, mx) = crate::simd::dispatch!(l.eval_narrow_accum(p, x, s));
                         ws.acc[acc] = s;
                         // The block's terms are below 2^63 in total: their wrapping sum
                         // is the exact one; else (only near an overflow) sum them exactly.
@@ -888,7 +907,8 @@ mod tests {
                 .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
             for lv in LEVELS {
                 force(Some(lv));
-                let (got, _, _) = crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678));
+                let (got, _, _, _) =
+                    crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678, u64::MAX));
                 force(None);
                 assert_eq!(
                     got, want,

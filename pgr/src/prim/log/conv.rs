@@ -463,20 +463,22 @@ impl PgConvLtoF {
     /// associative, so the order of the terms does not matter. Not dispatched. Returns the
     /// new sum, the wrapping sum of this slice's signed terms and their largest magnitude
     /// (from which the caller knows when that wrapping sum is the exact one: `u64::MAX`
-    /// says never).
+    /// says never), and whether some non-zero input has an exponent of at least `limit`
+    /// (the emulator's conversion-overflow check; `true` also when unsure).
     #[inline(always)]
     pub(crate) fn eval_narrow_accum(
         &self,
         acc: &crate::prim::fix::PgFixAccum,
         x: &[u32],
         s: u64,
-    ) -> (u64, u64, u64) {
+        limit: u64,
+    ) -> (u64, u64, u64, bool) {
         let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
         // Below 2^31 as well: see `PgConvFtoL::eval_narrow`.
         let mmask = mask(nman) as u32 & (u32::MAX >> 1);
         let fmask = mask(nfix - 1);
         let Some(table) = self.table.get(..=mmask as usize) else {
-            return (s, 0, u64::MAX);
+            return (s, 0, u64::MAX, true);
         };
         // The input's fields at the top of a 64-bit word: sign at bit 63, non-zero flag at
         // 62, the exponent (`int_bits >= 1`, `narrow_accum_ok`) below.
@@ -490,15 +492,20 @@ impl PgConvLtoF {
             let e = (xs << 2) >> down;
             let seed = if e < 64 { (t & nonzero) << e } else { 0 };
             let mag = (seed >> nman) & fmask;
-            (mag, (mag ^ neg).wrapping_sub(neg))
+            let over = (nonzero != 0) & (e >= limit);
+            (mag, (mag ^ neg).wrapping_sub(neg), over)
         };
-        let step = |(sum, mx): (u64, u64), (mag, t): (u64, u64)| (sum.wrapping_add(t), mx.max(mag));
+        let step = |(sum, mx, any): (u64, u64, bool), (mag, t, over): (u64, u64, bool)| {
+            (sum.wrapping_add(t), mx.max(mag), any | over)
+        };
         // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits.
-        let (sum, mx) = if 64 - nman < nfix {
-            x.iter().fold((0, 0), |a, &xi| step(a, term(xi, u64::MAX)))
+        let (sum, mx, any) = if 64 - nman < nfix {
+            x.iter()
+                .fold((0, 0, false), |a, &xi| step(a, term(xi, u64::MAX)))
         } else {
-            x.iter().fold((0, 0), |a, &xi| step(a, term(xi, fmask)))
+            x.iter()
+                .fold((0, 0, false), |a, &xi| step(a, term(xi, fmask)))
         };
-        (s.wrapping_add(sum) & mask(acc.nacc()), sum, mx)
+        (s.wrapping_add(sum) & mask(acc.nacc()), sum, mx, any)
     }
 }
