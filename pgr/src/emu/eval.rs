@@ -597,14 +597,14 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(&ws.u[a][..n], ws.acc_u[id]);
-            ws.shadow[id] += guard::fix_sum(p, &ws.u[a][..n]);
+            ws.shadow[id] += fix_sum_fast(p, &ws.u[a][..n]);
         }
         Unit::FixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.u[a][..n], ni, l, &mut ws.lane_u);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(&ws.lane_u[..n / ni], *s);
-                ws.shadow[id * ni + l] += guard::fix_sum(p, &ws.lane_u[..n / ni]);
+                ws.shadow[id * ni + l] += fix_sum_fast(p, &ws.lane_u[..n / ni]);
             }
         }
         // Stepped by `accumulate` (interleaved); kept here for completeness.
@@ -618,14 +618,14 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FFixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]);
-            ws.shadow[id] += guard::ffix_sum(p, &ws.f[a][..n]);
+            ws.shadow[id] += ffix_sum_fast(p, &ws.f[a][..n]);
         }
         Unit::FFixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.f[a][..n], ni, l, &mut ws.lane_f);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
-                ws.shadow[id * ni + l] += guard::ffix_sum(p, &ws.lane_f[..n / ni]);
+                ws.shadow[id * ni + l] += ffix_sum_fast(p, &ws.lane_f[..n / ni]);
             }
         }
     }
@@ -777,6 +777,22 @@ fn scan_checks(
             fired.push(id);
         }
     }
+}
+
+/// `guard::ffix_sum` (the exact sum of a float-to-fixed accumulator's terms), compiled
+/// for AVX-512 where available so that the rounding of every term is one instruction (the
+/// portable build calls the C library's `trunc` per element).
+fn ffix_sum_fast(p: &crate::prim::float::FloatFixAccum, xs: &[f64]) -> i128 {
+    let s = crate::simd::dispatch512!(xs.iter().map(|&x| guard::ffix_term(p, x)).sum::<i128>());
+    debug_assert_eq!(s, guard::ffix_sum(p, xs));
+    s
+}
+
+/// `guard::fix_sum` (the exact sum of a fixed-point accumulator's terms), dispatched.
+fn fix_sum_fast(p: &crate::prim::fix::PgFixAccum, xs: &[u64]) -> i128 {
+    let s = crate::simd::dispatch!(xs.iter().map(|&x| guard::fix_term(p, x)).sum::<i128>());
+    debug_assert_eq!(s, guard::fix_sum(p, xs));
+    s
 }
 
 /// Whether `c.hit_f` holds for some element of `xs` (`guard::Check::any_f`, vectorised):

@@ -646,19 +646,16 @@ impl FloatFixAccum {
     /// The fast version over values.
     pub fn eval_fast(&self, acc: u64, xs: &[f64]) -> u64 {
         let lim = ((1u64 << (self.nfix.clamp(2, 64) - 1)) - 1) as i64;
-        let mut sum = acc;
-        match self.round {
-            Round::Truncate => {
-                for &x in xs {
-                    sum = sum.wrapping_add((x.trunc() as i64).clamp(-lim, lim) as u64);
-                }
-            }
-            Round::NearestEven => {
-                for &x in xs {
-                    sum = sum.wrapping_add((x.round_ties_even() as i64).clamp(-lim, lim) as u64);
-                }
-            }
-        }
+        // Compiled for AVX-512 where available: the rounding is then one instruction (the
+        // portable build calls the C library's `trunc`); the wrapping sum is associative.
+        let sum = crate::simd::dispatch512!(match self.round {
+            Round::Truncate => xs.iter().fold(acc, |sum, &x| {
+                sum.wrapping_add((x.trunc() as i64).clamp(-lim, lim) as u64)
+            }),
+            Round::NearestEven => xs.iter().fold(acc, |sum, &x| {
+                sum.wrapping_add((x.round_ties_even() as i64).clamp(-lim, lim) as u64)
+            }),
+        });
         self.acc.wrap(sum)
     }
 }
