@@ -263,8 +263,10 @@ pub enum Evaluator {
     },
 }
 
-/// The default j block of the fast evaluator.
-pub const DEFAULT_BLOCK: usize = 256;
+/// The default j block of the fast evaluator (measured with the `emulator` benchmark:
+/// 512 is a few per cent faster than 256 for the SPH pipelines, no different for gravity;
+/// the narrow evaluator's 32-bit buffers take twice as many elements).
+pub const DEFAULT_BLOCK: usize = 512;
 
 impl Evaluator {
     /// The fast evaluator on all cores with the default block.
