@@ -9,8 +9,8 @@
 //! lookup is a load on a 32-bit index below `2^31` from a table sliced to its exact
 //! power-of-two length, which the compiler turns into a 16-lane vector gather inside the
 //! single pass of the unit (on the benchmark machine, a Xeon with AVX-512, that beats the
-//! wide evaluator's split passes with scalar loads; `gravity_g5` went from 64 to about 190
-//! million interactions per second on one thread).
+//! wide evaluator's split passes with scalar loads; `gravity_g5` went from 64 to about 180
+//! million interactions per second on one thread, range checks included).
 //!
 //! Each unit's loop (`eval_narrow` of its primitive) runs through
 //! [`crate::simd::slices1`] / [`crate::simd::slices2`]: compiled for the instruction set,
@@ -25,6 +25,13 @@
 //! their columns (converted to `u32` once per run); i-only nodes and constants are
 //! evaluated by the reference once per i-particle and broadcast into buffers of their own.
 //! After each op, the op's output buffer holds the node's values over the block.
+//!
+//! Range checks (`guard`): a qualifying pipeline has only those of the ltof inputs (any
+//! other check sends the pipeline to the general evaluator). They are made on the input
+//! block before the conversion (inside the fused loop, a scalar search only when one
+//! fired), giving the first (j, node) as the reference's pair-by-pair walk does; every
+//! accumulator keeps an exact `i128` shadow, from the block's wrapping sum when its
+//! largest term times its length is below 2^63, else term by term.
 //!
 //! Bit-exactness: each `eval_narrow` is the primitive's datapath on 32-bit words (the
 //! transformations are argued at each one); the tests below compare every kernel with
