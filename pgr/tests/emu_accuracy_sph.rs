@@ -1201,15 +1201,7 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
             if far(g, i, j) {
                 continue;
             }
-            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
-            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
-            a[6] = g.h[i];
-            a[7..11].copy_from_slice(&inp[i]);
-            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
-            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
-            a[17] = g.m[j];
-            a[18] = g.h[j];
-            a[19..23].copy_from_slice(&inp[j]);
+            stage2_pair_inputs(g, &inp, i, j, &mut a);
             let o = values(&mut t, &a, &chain);
             if o.iter().all(|&v| v == 0.0) {
                 continue;
@@ -1242,6 +1234,20 @@ fn stage2_model(g: &Gas, s1: &Model, p: i32) -> Model {
     m
 }
 
+/// The 23 inputs of stage 2's pair chain for pair `(i, j)`: x, v, h and `inp` (`[rho, pr,
+/// c, f]`) of i, then x, v, m, h and `inp` of j.
+fn stage2_pair_inputs(g: &Gas, inp: &[[f64; 4]], i: usize, j: usize, a: &mut [f64; 23]) {
+    a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
+    a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
+    a[6] = g.h[i];
+    a[7..11].copy_from_slice(&inp[i]);
+    a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
+    a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
+    a[17] = g.m[j];
+    a[18] = g.h[j];
+    a[19..23].copy_from_slice(&inp[j]);
+}
+
 /// Stage 2 in float64 alone (no error model) on the given per-particle inputs `[rho, pr,
 /// c, f]`: `[ax, ay, az, dudt]` in host units.
 fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
@@ -1261,15 +1267,7 @@ fn stage2_plain(g: &Gas, inp: &[[f64; 4]], eta: f64) -> Vec<Vec<f64>> {
             if far(g, i, j) {
                 continue;
             }
-            a[0..3].copy_from_slice(&g.x[3 * i..3 * i + 3]);
-            a[3..6].copy_from_slice(&g.v[3 * i..3 * i + 3]);
-            a[6] = g.h[i];
-            a[7..11].copy_from_slice(&inp[i]);
-            a[11..14].copy_from_slice(&g.x[3 * j..3 * j + 3]);
-            a[14..17].copy_from_slice(&g.v[3 * j..3 * j + 3]);
-            a[17] = g.m[j];
-            a[18] = g.h[j];
-            a[19..23].copy_from_slice(&inp[j]);
+            stage2_pair_inputs(g, inp, i, j, &mut a);
             let o = values(&mut t, &a, &chain);
             for c in 0..4 {
                 sum[c] += o[c];
