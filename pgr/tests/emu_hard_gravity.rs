@@ -161,9 +161,10 @@ fn unsoftened_pairs_are_correct_down_to_the_term_limit() {
     // the pair term fits the 57-bit conversion: m/r^2 < 2^56 u_F, that is
     // r > xsize sqrt(m / mmin) 2^-27.81 (g5). With m = mmin and xsize 2: r > 2^-26.81,
     // about 18.3 position units. Pairs at 19 .. 2^20 units are checked here, on the
-    // board's words: the potential's term m / r (scaled by 2^-NEXADP = 2^31) has its own
-    // limit, 2^56 u_P, reached below 2^8.38 (m / mmin) position units, so `run` refuses
-    // the pairs at 19, 24 and 64 units for the potential (next test but one).
+    // board's words: the potential's term, (m/mmin) 2^64.38 / n at n units (device m / r
+    // times 2^NEXADP = 2^-31), has its own limit, 2^56 u_P, reached below 2^8.38 (m / mmin)
+    // position units, so `run` refuses the pairs at 19, 24 and 64 units for the potential
+    // (next test but one).
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
     for n in [19.0, 24.0, 64.0, 1024.0, 16384.0, 1048576.0] {
@@ -220,9 +221,9 @@ fn unsoftened_pair_beyond_the_term_limit_is_refused_or_saturated() {
 
 #[test]
 fn g5_potential_term_limit_is_refused() {
-    // The potential term of gravity_g5, m / r 2^31 in device units, passes 2^56 (the
-    // 57-bit conversion) for m = mmin below 2^8.38 = 333 position units: refused, naming
-    // `fp`; at 1024 units it is correct to the pair bound.
+    // The potential term of gravity_g5, (m/mmin) 2^64.38 / n at n position units, passes
+    // 2^56 (the 57-bit conversion) for m = mmin below 2^8.38 = 333 position units:
+    // refused, naming `fp`; at 1024 units it is correct to the pair bound.
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
     for units in [300.0, 1024.0] {
@@ -398,7 +399,7 @@ fn mass_ratios_the_log_field_and_the_accumulator() {
             .flat_map(|k| [0.1 + 0.05 * k as f64, 0.02 * k as f64, 0.0])
             .collect();
         let ms: Vec<f64> = ratios.iter().map(|r| r * mmin).collect();
-        // The potential of the heaviest (m / mmin = 1e9 at r ~ 0.3: m / r 2^31 ~ 2^66 u_P)
+        // The potential of the heaviest (m / mmin = 1e9 at r ~ 0.3: (m/mmin) 2^64.38 / n ~ 2^65 u_P)
         // overflows its conversion: the board's words are used, and the report must name
         // only the potential `fp` (lns17 has no potential).
         let (all, report) = board(&emu, &i, &jset(xs.clone(), ms.clone()), &p);
@@ -590,7 +591,7 @@ fn g5_accumulator_overflow_is_refused() {
     // the i-particle: each term 2^0.38 2^32 2^23.5 = 2^55.88 u_F fits the 57-bit
     // conversion, the sum 200 * 2^55.88 = 2^63.5 u_F does not fit 64 bits. Correct: an
     // error, or the exact 200 m / r^2 to the pair bound. The shipped g5's potential term
-    // overflows its conversion first (m / r 2^31 = 2^76 u_P), so `run` names `fp`; with
+    // overflows its conversion first (2^32 2^64.38 / 2^20.25 = 2^76 u_P), so `run` names `fp`; with
     // the potential shifted further down (NEXADP -60, a pipeline variant) only the force
     // accumulator overflows, and that is what is refused.
     let (xsize, mmin): (f64, f64) = (2.0, 1e-2);

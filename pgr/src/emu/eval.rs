@@ -339,6 +339,8 @@ struct Workspace {
     /// lane`), per-pair taint scratch, elements of a block to check exactly, the per-i
     /// nodes whose check fired, and the first event of each lane.
     shadow: Vec<i128>,
+    /// Bounds of the float-to-fix accumulators' sums (`guard::abs_sum`), `id * ni + lane`.
+    fbound: Vec<f64>,
     taint: Vec<u32>,
     mark: Vec<bool>,
     fired_i: Vec<usize>,
@@ -367,6 +369,7 @@ impl Workspace {
             lane_acc: Vec::new(),
             lane_x: Vec::new(),
             shadow: vec![0; n * plan.ni],
+            fbound: vec![0.0; n * plan.ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
             fired_i: Vec::new(),
@@ -599,14 +602,14 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FFixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]);
-            ws.shadow[id] += guard::ffix_sum(p, &ws.f[a][..n]);
+            ws.fbound[id] += guard::abs_sum(&ws.f[a][..n]);
         }
         Unit::FFixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.f[a][..n], ni, l, &mut ws.lane_f);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
-                ws.shadow[id * ni + l] += guard::ffix_sum(p, &ws.lane_f[..n / ni]);
+                ws.fbound[id * ni + l] += guard::abs_sum(&ws.lane_f[..n / ni]);
             }
         }
     }
@@ -628,6 +631,7 @@ fn one_iblock(
     out: &mut [u128],
     ip0: usize,
     events: &mut Vec<RangeEvent>,
+    exact: &mut Vec<usize>,
 ) -> R {
     let nodes = &em.pipeline.nodes;
     let ni = plan.ni;
@@ -662,6 +666,7 @@ fn one_iblock(
         ws.acc_u[id * ni..(id + 1) * ni].fill(0);
         ws.acc_f[id * ni..(id + 1) * ni].fill(0.0);
         ws.shadow[id * ni..(id + 1) * ni].fill(0);
+        ws.fbound[id * ni..(id + 1) * ni].fill(0.0);
     }
     ws.lane_ev.fill(None);
     let mut fired = take(&mut ws.fired_i);
@@ -683,22 +688,35 @@ fn one_iblock(
         j0 += len;
     }
     ws.fired_i = fired;
+    // The end-of-sum checks of the lanes without a pair event. A float-to-fix sum whose
+    // bound reaches its range is left to the reference (`exact`).
     for l in 0..real {
-        let ev = ws.lane_ev[l].or_else(|| {
-            em.acc_nodes.iter().find_map(|&id| {
-                let acc = match &em.units[id] {
-                    Unit::FAccum(_) => Val::F(ws.acc_f[id * ni + l]),
-                    _ => Val::U(ws.acc_u[id * ni + l]),
-                };
-                guard::end_event(em, id, ws.shadow[id * ni + l], acc).map(|kind| RangeEvent {
-                    i: 0,
-                    j: None,
-                    node: id,
-                    kind,
-                })
+        if let Some(e) = ws.lane_ev[l] {
+            events.push(RangeEvent { i: ip0 + l, ..e });
+            continue;
+        }
+        let unsure = em.acc_nodes.iter().any(|&id| match &em.units[id] {
+            Unit::FFixAccum(p) => guard::ffix_may_overflow(p, ws.fbound[id * ni + l], nj),
+            _ => false,
+        });
+        if unsure {
+            exact.push(ip0 + l);
+            continue;
+        }
+        let ev = em.acc_nodes.iter().find_map(|&id| {
+            let acc = match &em.units[id] {
+                Unit::FAccum(_) => Val::F(ws.acc_f[id * ni + l]),
+                Unit::FFixAccum(_) => return None,
+                _ => Val::U(ws.acc_u[id * ni + l]),
+            };
+            guard::end_event(em, id, ws.shadow[id * ni + l], acc).map(|kind| RangeEvent {
+                i: ip0 + l,
+                j: None,
+                node: id,
+                kind,
             })
         });
-        events.extend(ev.map(|e| RangeEvent { i: ip0 + l, ..e }));
+        events.extend(ev);
     }
     for (l, o) in out.chunks_mut(nres).enumerate() {
         for (r, &id) in em.acc_nodes.iter().enumerate() {
@@ -821,6 +839,7 @@ pub(super) fn run_fast(
     let per_thread = i.n.div_ceil(threads);
     let run_range = |first: usize, out: &mut [u128]| -> crate::Result<Vec<RangeEvent>> {
         let mut events = Vec::new();
+        let mut exact = Vec::new();
         let mut ws = Workspace::new(&plan, jb * ni);
         let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
         let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
@@ -829,7 +848,32 @@ pub(super) fn run_fast(
             let real = o.len() / nres;
             iws.clear();
             iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
-            one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o, ip0, &mut events)?;
+            one_iblock(
+                em,
+                &plan,
+                &mut ws,
+                &iws,
+                j.n,
+                jb,
+                o,
+                ip0,
+                &mut events,
+                &mut exact,
+            )?;
+        }
+        // The i-particles whose float-to-fix sums may have overflowed: their event from
+        // the reference, on that particle alone (rare: a sum of magnitudes near the range).
+        for &ip in &exact {
+            let one = DeviceWords {
+                n: 1,
+                per_particle: i.per_particle,
+                words: row(ip).to_vec(),
+            };
+            let (_, ev) = run_reference(em, &one, j);
+            events.extend(ev.into_iter().map(|e| RangeEvent { i: ip, ..e }));
+        }
+        if !exact.is_empty() {
+            events.sort_by_key(|e| e.i);
         }
         Ok(events)
     };

@@ -259,12 +259,9 @@ pub(super) enum Check {
     /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part `e` at or above
     /// `limit = min(NFIX - 1, 64 - NMAN)`: a magnitude of `2^(NFIX-1)` or more, or a seed
     /// `1.m 2^NMAN` whose shift by `e` leaves the unit's 64-bit register.
-    LtoF {
-        nz_bit: u32,
-        nman: u32,
-        emask: u64,
-        limit: u64,
-    },
+    /// In one compare: `x & mask >= at`, `mask` the non-zero flag and the integer field,
+    /// `at` the flag with `limit` in the field (never, if `limit` exceeds the field).
+    LtoF { mask: u64, at: u64 },
     /// A float-to-fix input: the rounded value `r` is clipped when `r >= hi` or `r <= -hi`
     /// (`sym`, sign-magnitude) or `r < -hi` (two's complement); `hi = 2^(NFIX-1)`.
     ToFix { hi: f64, sym: bool, trunc: bool },
@@ -280,12 +277,7 @@ impl Check {
     #[inline(always)]
     pub(super) fn hit_u(&self, x: u64) -> bool {
         match *self {
-            Check::LtoF {
-                nz_bit,
-                nman,
-                emask,
-                limit,
-            } => (x >> nz_bit) & 1 == 1 && (x >> nman) & emask >= limit,
+            Check::LtoF { mask, at } => x & mask >= at,
             _ => false,
         }
     }
@@ -310,18 +302,22 @@ impl Check {
     /// The predicate over a block (OR-reduced, no early exit so that it vectorises).
     pub(super) fn any_u(&self, xs: &[u64]) -> bool {
         match self {
-            Check::LtoF { .. } => xs.iter().fold(false, |a, &x| a | self.hit_u(x)),
+            Check::LtoF { mask, at } => crate::simd::dispatch!(or_ge_u(xs, *mask, *at)) != 0,
             _ => false,
         }
     }
 
-    /// The predicate over a block of float values.
+    /// Whether the predicate may hold somewhere in a block of float values: exactly for
+    /// [`Check::FloatMax`], a superset for [`Check::ToFix`] (`|x| >= hi - 1`, no
+    /// rounding: a value that rounds to `hi` or beyond is at least `hi - 1/2`). Integer
+    /// OR-reductions of compares, no early exit, so that they vectorise.
     pub(super) fn any_f(&self, xs: &[f64]) -> bool {
-        match *self {
-            Check::FloatMax { max } => xs.iter().fold(0.0f64, |a, &x| a.max(x.abs())) >= max,
-            Check::ToFix { .. } => xs.iter().fold(false, |a, &x| a | self.hit_f(x)),
-            _ => false,
-        }
+        let thr = match *self {
+            Check::FloatMax { max } => max,
+            Check::ToFix { hi, .. } => hi - 1.0,
+            _ => return false,
+        };
+        crate::simd::dispatch512!(or_ge_f(xs, thr)) != 0
     }
 
     fn hit(&self, v: Val) -> bool {
@@ -338,6 +334,18 @@ impl Check {
             _ => RangeKind::FloatSaturation,
         }
     }
+}
+
+/// `OR (x & m >= t)` over `xs`, as an integer (vectorisable).
+#[inline(always)]
+fn or_ge_u(xs: &[u64], m: u64, t: u64) -> u64 {
+    xs.iter().fold(0, |a, &x| a | u64::from(x & m >= t))
+}
+
+/// `OR (|x| >= t)` over `xs`, as an integer (vectorisable).
+#[inline(always)]
+fn or_ge_f(xs: &[f64], t: f64) -> u64 {
+    xs.iter().fold(0, |a, &x| a | u64::from(x.abs() >= t))
 }
 
 fn to_fix_check(nfix: u32, sym: bool, round: crate::format::Round) -> Check {
@@ -370,11 +378,16 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             },
             Unit::LtoF(p) => {
                 let log = p.log();
+                let emask = crate::prim::log::mask(log.int_bits());
+                let limit = u64::from((p.nfix() - 1).min(64 - log.frac()));
+                let nz = 1u64 << (log.bits() - 2);
                 Check::LtoF {
-                    nz_bit: log.bits() - 2,
-                    nman: log.frac(),
-                    emask: crate::prim::log::mask(log.int_bits()),
-                    limit: u64::from((p.nfix() - 1).min(64 - log.frac())),
+                    mask: nz | (emask << log.frac()),
+                    at: if limit > emask {
+                        u64::MAX
+                    } else {
+                        nz | (limit << log.frac())
+                    },
                 }
             }
             Unit::FloatToFix(p) => to_fix_check(p.fix.bits(), false, p.round),
@@ -474,9 +487,27 @@ pub(super) fn fix_term(p: &PgFixAccum, x: u64) -> i128 {
     }
 }
 
-/// The exact sum of the terms of a block (the shadow of the wrapping sum).
+/// The exact sum of the terms of a block (the shadow of the wrapping sum): `i64` sums
+/// over chunks of `2^(64 - NFOR)` terms (each below `2^(NFOR-1)` in magnitude, so a chunk's
+/// sum cannot leave `i64`), vectorisable, added up in `i128`.
 pub(super) fn fix_sum(p: &PgFixAccum, xs: &[u64]) -> i128 {
-    xs.iter().map(|&x| fix_term(p, x)).sum()
+    let nfor = p.nfor();
+    let (fmask, shift) = (crate::prim::log::mask(nfor - 1), nfor - 1);
+    let chunk = 1usize << (64 - nfor).min(16);
+    crate::simd::dispatch!(fix_chunks(xs, chunk, fmask, shift))
+}
+
+#[inline(always)]
+fn fix_chunks(xs: &[u64], chunk: usize, fmask: u64, shift: u32) -> i128 {
+    xs.chunks(chunk)
+        .map(|c| {
+            let s = c.iter().fold(0i64, |a, &v| {
+                let neg = ((v >> shift) & 1).wrapping_neg();
+                a.wrapping_add(((v & fmask) ^ neg).wrapping_sub(neg) as i64)
+            });
+            i128::from(s)
+        })
+        .sum()
 }
 
 /// The exact (clipped) term `pg_float_fixaccum` adds for the value `x`.
@@ -491,9 +522,34 @@ pub(super) fn ffix_term(p: &FloatFixAccum, x: f64) -> i128 {
     i128::from((r as i64).clamp(-lim, lim))
 }
 
-/// The exact sum of the terms of a block.
-pub(super) fn ffix_sum(p: &FloatFixAccum, xs: &[f64]) -> i128 {
-    xs.iter().map(|&x| ffix_term(p, x)).sum()
+/// `sum |x|` over a block, in eight interleaved partial sums (vectorisable): with the
+/// number of terms, an upper bound of the magnitude of `pg_float_fixaccum`'s exact sum
+/// (each term is `|round(x)| <= |x| + 1/2`, clipped).
+pub(super) fn abs_sum(xs: &[f64]) -> f64 {
+    crate::simd::dispatch512!(abs_sum_loop(xs))
+}
+
+#[inline(always)]
+fn abs_sum_loop(xs: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let mut it = xs.chunks_exact(8);
+    for c in &mut it {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a += x.abs();
+        }
+    }
+    let rest: f64 = it.remainder().iter().map(|x| x.abs()).sum();
+    acc.iter().sum::<f64>() + rest
+}
+
+/// Whether `pg_float_fixaccum`'s sum may have left its range, given `bound`, the sum of
+/// [`abs_sum`] over all its inputs, and `terms`, their number: `bound + terms` (the
+/// rounding's half units, generously) reaches `2^(NACC-1)` less a relative margin far
+/// above the binary64 sum's rounding error. Where it does, the exact sum must be found
+/// (the fast evaluator asks the reference); where it does not, the sum cannot overflow.
+pub(super) fn ffix_may_overflow(p: &FloatFixAccum, bound: f64, terms: usize) -> bool {
+    let half = 2f64.powi(p.acc.bits() as i32 - 1);
+    bound + terms as f64 >= half * (1.0 - 2f64.powi(-30))
 }
 
 /// The end-of-sum check of accumulator `id`: `shadow` is the exact sum of its terms (fixed

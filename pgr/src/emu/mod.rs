@@ -23,12 +23,19 @@
 //!
 //!    Every refusal is an [`EmuError::Convert`] naming the variable, its element and the
 //!    particle index. `/CONST` values are converted the same way when the emulator is built.
-//! 2. **Device run** ([`Emulator::run_words`]): device words in, accumulator words out.
+//! 2. **Device run** ([`Emulator::run_words`]): device words in, accumulator words out,
+//!    exactly the board's (wrapped and saturated where the board wraps and saturates).
+//!    [`Emulator::run_words_checked`] adds a [`RangeReport`]: every i-particle whose result
+//!    a format's range spoiled (a conversion that wrapped or clipped, an accumulator that
+//!    overflowed, a float that saturated into a result), with the pair and the node; the
+//!    checks are described in the `guard` module's source docs and `docs/accuracy.md`.
 //! 3. **Result conversion** ([`Emulator::decode`]): accumulator words decoded (fix as a
 //!    two's-complement integer, float as its value) and multiplied by the result's scale
 //!    (the interface's convention: host = device * scale).
 //!
-//! [`Emulator::run`] does all three. The mock device and the host packing use layers 1 and
+//! [`Emulator::run`] does all three, and refuses a run whose separations would wrap
+//! ([`EmuError::WrappedDifference`], checked before) or whose report is not empty
+//! ([`EmuError::Range`]). The mock device and the host packing use layers 1 and
 //! 3 on their own ([`Emulator::encode`] / [`Emulator::decode`] for whole arrays,
 //! [`host_to_device`] / [`device_to_host`] for one value of one variable), so that every
 //! path converts the same way.
