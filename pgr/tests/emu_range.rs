@@ -25,6 +25,8 @@ fn reports(emu: &Emulator, i: &HostArrays, j: &HostArrays, what: &str) -> RangeR
     let r = emu
         .run_words_checked(&iw, &jw, Evaluator::Reference)
         .unwrap();
+    // `run_words` (no checks) returns the same words.
+    assert_eq!(emu.run_words(&iw, &jw, Evaluator::Reference).unwrap(), r.0);
     for (threads, block) in FAST {
         let f = emu
             .run_words_checked(&iw, &jw, Evaluator::Fast { threads, block })
@@ -37,7 +39,7 @@ fn reports(emu: &Emulator, i: &HostArrays, j: &HostArrays, what: &str) -> RangeR
             r.1, f.1,
             "{what}: reports differ (threads {threads}, block {block})"
         );
-        // `run_words` returns the same words.
+        // `run_words` (no checks) returns the same words.
         assert_eq!(
             emu.run_words(&iw, &jw, Evaluator::Fast { threads, block })
                 .unwrap(),

@@ -14,6 +14,7 @@ pub(super) fn run_reference(
     em: &Emulator,
     i: &DeviceWords,
     j: &DeviceWords,
+    checked: bool,
 ) -> (Vec<u128>, Vec<RangeEvent>) {
     let nodes = &em.pipeline.nodes;
     let nres = em.acc_nodes.len();
@@ -41,6 +42,7 @@ pub(super) fn run_reference(
                     Unit::Const(c) => *c,
                     _ if u.is_accumulator() => {
                         shadow[id] += match u {
+                            _ if !checked => 0,
                             Unit::FixAccum(p) => guard::fix_term(p, a as u64),
                             Unit::FFixAccum(p) => {
                                 guard::ffix_term(p, as_val(node.inputs[0], a).f())
@@ -56,7 +58,7 @@ pub(super) fn run_reference(
                     }
                 };
             }
-            if event.is_none() {
+            if checked && event.is_none() {
                 event = guard::pair_event(em, |id| as_val(id, val[id]), &mut taint).map(
                     |(node, kind)| RangeEvent {
                         i: ip,
@@ -67,7 +69,7 @@ pub(super) fn run_reference(
                 );
             }
         }
-        if event.is_none() {
+        if checked && event.is_none() {
             event = em.acc_nodes.iter().find_map(|&id| {
                 guard::end_event(em, id, shadow[id], as_val(id, acc[id])).map(|kind| RangeEvent {
                     i: ip,
@@ -109,6 +111,8 @@ struct Plan {
     /// after the other nodes of each block: `(nodes, their inputs, constants, needs the
     /// error term)`.
     acc_groups: Vec<AccGroup>,
+    /// Whether the range checks run (`guard`; `run_words_checked`).
+    checked: bool,
 }
 
 /// Float accumulators that share format and rounding.
@@ -200,6 +204,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
         jcol_u,
         jcol_f,
         acc_groups,
+        checked: false,
     }
 }
 
@@ -581,14 +586,18 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(&ws.u[a][..n], ws.acc_u[id]);
-            ws.shadow[id] += guard::fix_sum(p, &ws.u[a][..n]);
+            if plan.checked {
+                ws.shadow[id] += guard::fix_sum(p, &ws.u[a][..n]);
+            }
         }
         Unit::FixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.u[a][..n], ni, l, &mut ws.lane_u);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(&ws.lane_u[..n / ni], *s);
-                ws.shadow[id * ni + l] += guard::fix_sum(p, &ws.lane_u[..n / ni]);
+                if plan.checked {
+                    ws.shadow[id * ni + l] += guard::fix_sum(p, &ws.lane_u[..n / ni]);
+                }
             }
         }
         // Stepped by `accumulate` (interleaved); kept here for completeness.
@@ -602,14 +611,18 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FFixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]);
-            ws.fbound[id] += guard::abs_sum(&ws.f[a][..n]);
+            if plan.checked {
+                ws.fbound[id] += guard::abs_sum(&ws.f[a][..n]);
+            }
         }
         Unit::FFixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.f[a][..n], ni, l, &mut ws.lane_f);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
-                ws.fbound[id * ni + l] += guard::abs_sum(&ws.lane_f[..n / ni]);
+                if plan.checked {
+                    ws.fbound[id * ni + l] += guard::abs_sum(&ws.lane_f[..n / ni]);
+                }
             }
         }
     }
@@ -671,7 +684,9 @@ fn one_iblock(
     ws.lane_ev.fill(None);
     let mut fired = take(&mut ws.fired_i);
     fired.clear();
-    scan_checks(em, plan, ws, &plan.per_i, 0, ws.mark.len(), &mut fired);
+    if plan.checked {
+        scan_checks(em, plan, ws, &plan.per_i, 0, ws.mark.len(), &mut fired);
+    }
     let n_fired_i = fired.len();
     let mut j0 = 0;
     while j0 < nj {
@@ -680,16 +695,44 @@ fn one_iblock(
             step(em, plan, ws, id, j0, len)?;
         }
         accumulate(plan, ws, len);
-        fired.truncate(n_fired_i);
-        scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
-        if !fired.is_empty() {
-            exact_checks(em, plan, ws, &fired, j0, len, real);
+        if plan.checked {
+            fired.truncate(n_fired_i);
+            scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
+            if !fired.is_empty() {
+                exact_checks(em, plan, ws, &fired, j0, len, real);
+            }
         }
         j0 += len;
     }
     ws.fired_i = fired;
-    // The end-of-sum checks of the lanes without a pair event. A float-to-fix sum whose
-    // bound reaches its range is left to the reference (`exact`).
+    if plan.checked {
+        end_checks(em, ws, ni, real, nj, ip0, events, exact);
+    }
+    for (l, o) in out.chunks_mut(nres).enumerate() {
+        for (r, &id) in em.acc_nodes.iter().enumerate() {
+            o[r] = match (&em.units[id], nodes[id].format) {
+                (Unit::FAccum(_), Format::Float(f)) => f.value_to_pattern(ws.acc_f[id * ni + l]),
+                _ => u128::from(ws.acc_u[id * ni + l]),
+            };
+        }
+    }
+    Ok(())
+}
+
+/// The end-of-sum checks of the `real` lanes of an i block (first i `ip0`) without a pair
+/// event, and the lanes' events into `events`. A float-to-fix sum whose bound reaches its
+/// range is left to the reference: its i goes to `exact`.
+#[allow(clippy::too_many_arguments)]
+fn end_checks(
+    em: &Emulator,
+    ws: &Workspace,
+    ni: usize,
+    real: usize,
+    nj: usize,
+    ip0: usize,
+    events: &mut Vec<RangeEvent>,
+    exact: &mut Vec<usize>,
+) {
     for l in 0..real {
         if let Some(e) = ws.lane_ev[l] {
             events.push(RangeEvent { i: ip0 + l, ..e });
@@ -718,21 +761,25 @@ fn one_iblock(
         });
         events.extend(ev);
     }
-    for (l, o) in out.chunks_mut(nres).enumerate() {
-        for (r, &id) in em.acc_nodes.iter().enumerate() {
-            o[r] = match (&em.units[id], nodes[id].format) {
-                (Unit::FAccum(_), Format::Float(f)) => f.value_to_pattern(ws.acc_f[id * ni + l]),
-                _ => u128::from(ws.acc_u[id * ni + l]),
-            };
-        }
-    }
-    Ok(())
 }
 
 /// The range checks of nodes `ids` over `n` elements from element `q0` of the run,
-/// OR-reduced over the block (one pass per checked node); the nodes whose check fired are
-/// appended to `fired`.
+/// OR-reduced over the block (one pass per checked node, all in one frame compiled for
+/// the processor's level); the nodes whose check fired are appended to `fired`.
 fn scan_checks(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &Workspace,
+    ids: &[usize],
+    q0: usize,
+    n: usize,
+    fired: &mut Vec<usize>,
+) {
+    crate::simd::dispatch512!(scan_loop(em, plan, ws, ids, q0, n, fired))
+}
+
+#[inline(always)]
+fn scan_loop(
     em: &Emulator,
     plan: &Plan,
     ws: &Workspace,
@@ -752,8 +799,8 @@ fn scan_checks(
             id
         };
         let hit = match plan.rep[t] {
-            Rep::U => c.any_u(src_u(plan, ws, t, q0, n)),
-            Rep::F => c.any_f(src_f(plan, ws, t, q0, n)),
+            Rep::U => c.any_u_in(src_u(plan, ws, t, q0, n)),
+            Rep::F => c.any_f_in(src_f(plan, ws, t, q0, n)),
         };
         if hit {
             fired.push(id);
@@ -825,8 +872,10 @@ pub(super) fn run_fast(
     j: &DeviceWords,
     threads: usize,
     block: usize,
+    checked: bool,
 ) -> Result<(Vec<u128>, Vec<RangeEvent>), EmuError> {
-    let plan = plan(em, j);
+    let mut plan = plan(em, j);
+    plan.checked = checked;
     let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
     if i.n == 0 || nres == 0 {
@@ -869,7 +918,7 @@ pub(super) fn run_fast(
                 per_particle: i.per_particle,
                 words: row(ip).to_vec(),
             };
-            let (_, ev) = run_reference(em, &one, j);
+            let (_, ev) = run_reference(em, &one, j, true);
             events.extend(ev.into_iter().map(|e| RangeEvent { i: ip, ..e }));
         }
         if !exact.is_empty() {

@@ -30,7 +30,10 @@
 //! The reference evaluator runs [`pair_event`] on every pair. The fast one OR-reduces each
 //! checked node's predicate over its block buffer (one pass per checked node), and only for
 //! a block where some predicate fired runs [`pair_event`] on each of its pairs, from the
-//! block buffers: both give the same events, which tests prove on the hard cases.
+//! block buffers: both give the same events, which tests prove on the hard cases. A
+//! `pg_float_fixaccum` sum is not shadowed exactly in the fast evaluator: it bounds the sum
+//! by `sum |x|` and, for the rare i-particle whose bound reaches the range, takes the event
+//! from the reference on that particle. [`Emulator::run_words`] runs none of the checks.
 //!
 //! Not checked: fixed-point multiplies and adds other than the i/j differences above
 //! (none of the shipped pipelines can wrap there), log-format exponent overflow in
@@ -300,9 +303,16 @@ impl Check {
     }
 
     /// The predicate over a block (OR-reduced, no early exit so that it vectorises).
+    #[cfg(test)]
     pub(super) fn any_u(&self, xs: &[u64]) -> bool {
-        match self {
-            Check::LtoF { mask, at } => crate::simd::dispatch!(or_ge_u(xs, *mask, *at)) != 0,
+        crate::simd::dispatch!(self.any_u_in(xs))
+    }
+
+    /// [`Check::any_u`] for a caller that dispatches (inlined into its frame).
+    #[inline(always)]
+    pub(super) fn any_u_in(&self, xs: &[u64]) -> bool {
+        match *self {
+            Check::LtoF { mask, at } => or_ge_u(xs, mask, at) != 0,
             _ => false,
         }
     }
@@ -311,13 +321,20 @@ impl Check {
     /// [`Check::FloatMax`], a superset for [`Check::ToFix`] (`|x| >= hi - 1`, no
     /// rounding: a value that rounds to `hi` or beyond is at least `hi - 1/2`). Integer
     /// OR-reductions of compares, no early exit, so that they vectorise.
+    #[cfg(test)]
     pub(super) fn any_f(&self, xs: &[f64]) -> bool {
+        crate::simd::dispatch512!(self.any_f_in(xs))
+    }
+
+    /// [`Check::any_f`] for a caller that dispatches (inlined into its frame).
+    #[inline(always)]
+    pub(super) fn any_f_in(&self, xs: &[f64]) -> bool {
         let thr = match *self {
             Check::FloatMax { max } => max,
             Check::ToFix { hi, .. } => hi - 1.0,
             _ => return false,
         };
-        crate::simd::dispatch512!(or_ge_f(xs, thr)) != 0
+        or_ge_f(xs, thr) != 0
     }
 
     fn hit(&self, v: Val) -> bool {

@@ -601,15 +601,15 @@ impl Emulator {
     /// them; returns the accumulator words of every i-particle, exactly as the board
     /// computes them (wrapped and saturated where it wraps and saturates). Words of the
     /// wrong count, or with bits set above their variable's width, are refused
-    /// ([`EmuError::Shape`]). [`Emulator::run_words_checked`] also says which results are
-    /// wrong.
+    /// ([`EmuError::Shape`]). It runs no range checks (and costs nothing for them);
+    /// [`Emulator::run_words_checked`] returns the same words and says which are wrong.
     pub fn run_words(
         &self,
         i: &DeviceWords,
         j: &DeviceWords,
         evaluator: Evaluator,
     ) -> Result<DeviceWords, EmuError> {
-        Ok(self.run_words_checked(i, j, evaluator)?.0)
+        Ok(self.run_words_inner(i, j, evaluator, false)?.0)
     }
 
     /// As [`Emulator::run_words`], with the [`RangeReport`] of the run beside the words:
@@ -621,6 +621,16 @@ impl Emulator {
         i: &DeviceWords,
         j: &DeviceWords,
         evaluator: Evaluator,
+    ) -> Result<(DeviceWords, RangeReport), EmuError> {
+        self.run_words_inner(i, j, evaluator, true)
+    }
+
+    fn run_words_inner(
+        &self,
+        i: &DeviceWords,
+        j: &DeviceWords,
+        evaluator: Evaluator,
+        checked: bool,
     ) -> Result<(DeviceWords, RangeReport), EmuError> {
         for (w, role) in [(i, Role::I), (j, Role::J)] {
             let per = self.per_particle(role);
@@ -650,7 +660,7 @@ impl Emulator {
             }
         }
         let (words, events) = match evaluator {
-            Evaluator::Reference => eval::run_reference(self, i, j),
+            Evaluator::Reference => eval::run_reference(self, i, j, checked),
             Evaluator::Fast { threads, block } => {
                 let threads = if threads == 0 {
                     std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -658,7 +668,7 @@ impl Emulator {
                     threads
                 };
                 let block = if block == 0 { DEFAULT_BLOCK } else { block };
-                eval::run_fast(self, i, j, threads, block)?
+                eval::run_fast(self, i, j, threads, block, checked)?
             }
         };
         Ok((
