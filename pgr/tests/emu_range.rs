@@ -188,3 +188,25 @@ fn sph_mixed_set_names_exactly_the_bad_particles() {
     let f = emulator(&pipeline("sph_force", &[]));
     assert!(reports(&f, &p, &p, "sph_force mixed").is_empty());
 }
+
+#[test]
+fn f32_accumulator_overflow_in_a_mixed_set() {
+    // j: 200 unit masses at x = 10^-2.5 (each term 1e5, 2e7 in all: beyond the 64-bit
+    // sum's 2^24). i at the origin and at 2 x (the same terms, opposite sign) overflow;
+    // i at -1 does not. The fast evaluator bounds these sums and asks the reference for
+    // the particles whose bound reaches the range: the same report, in i order, with any
+    // threads and blocks.
+    let emu = emulator(&pipeline("gravity_f32", &[]));
+    let r = 10f64.powf(-2.5);
+    let n = 200;
+    let j = HostArrays::new(n)
+        .with("x", (0..n).flat_map(|_| one([r, 0.0, 0.0])).collect())
+        .with("m", vec![1.0; n]);
+    let xs = [0.0, -1.0, 2.0 * r, -1.0, 0.0];
+    let i = HostArrays::new(xs.len())
+        .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
+        .with("eps2", vec![0.0]);
+    let rep = reports(&emu, &i, &j, "f32 sums");
+    let sx = |i| (i, None, "sx[0]".to_string(), RangeKind::AccumulatorOverflow);
+    assert_eq!(summary(&emu, &rep), [sx(0), sx(2), sx(4)]);
+}
