@@ -593,26 +593,26 @@ pub(super) fn advice(em: &Emulator, e: &RangeEvent) -> String {
         format!("the scale parameters ({})", params.join(", "))
     };
     let node = em.pipeline.nodes.get(e.node);
-    let what = node.map_or_else(String::new, |n| format!("`{}`", n.name()));
     match e.kind {
         RangeKind::FixConversionOverflow | RangeKind::ConversionSaturation => format!(
-            "one pair's term at {what} is beyond the conversion's range: the pair is too \
-             close (or too heavy) for the scaling; soften it (eps > 0) or widen {scales}"
+            "one pair's term is beyond the conversion's range: the pair is too close (or too \
+             heavy) for the scaling; soften it (eps > 0) or change {scales} so that the terms \
+             are smaller"
         ),
         RangeKind::AccumulatorOverflow => format!(
             "the sum over the j-particles is beyond the accumulator's range: too many close \
-             or heavy j-particles for the mass ratio at this scaling; widen {scales} or \
-             split the j-particles over runs and add the results"
+             or heavy j-particles at this scaling; change {scales} so that the terms are \
+             smaller, or split the j-particles over runs and add the results"
         ),
         RangeKind::FloatSaturation => {
             let max = match node.map(|n| n.format) {
-                Some(Format::Float(f)) => format!(" ({:e})", f.max_value()),
+                Some(Format::Float(f)) => format!(" ({:.3e})", f.max_value()),
                 _ => String::new(),
             };
             format!(
-                "{what} reached the float format's largest magnitude{max} and a result \
-                 depends on it: a divisor is zero or an input is extreme (a smoothing length \
-                 h must be > 0; separations and masses must stay far inside the format)"
+                "a result depends on the saturated value{max}: a divisor is zero or an input \
+                 is extreme (a smoothing length h must be > 0; separations and masses must \
+                 stay far inside the format)"
             )
         }
     }
