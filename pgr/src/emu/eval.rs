@@ -45,7 +45,8 @@ pub(super) fn run_reference(
                             _ if !checked => 0,
                             Unit::FixAccum(p) => guard::fix_term(p, a as u64),
                             Unit::FFixAccum(p) => {
-                                guard::ffix_term(p, as_val(node.inputs[0], a).f())
+                                let x = node.inputs.first().map_or(Val::F(0.0), |&x| as_val(x, a));
+                                guard::ffix_term(p, x.f())
                             }
                             _ => 0,
                         };
@@ -793,11 +794,7 @@ fn scan_loop(
         if *c == guard::Check::None || matches!(em.units[id], Unit::FAccum(_)) {
             continue;
         }
-        let t = if c.on_input() {
-            em.pipeline.nodes[id].inputs[0]
-        } else {
-            id
-        };
+        let t = guard::target(em, id);
         let hit = match plan.rep[t] {
             Rep::U => c.any_u_in(src_u(plan, ws, t, q0, n)),
             Rep::F => c.any_f_in(src_f(plan, ws, t, q0, n)),
@@ -827,11 +824,7 @@ fn exact_checks(
     mark[..n].fill(false);
     for &id in fired {
         let c = &em.checks[id];
-        let t = if c.on_input() {
-            em.pipeline.nodes[id].inputs[0]
-        } else {
-            id
-        };
+        let t = guard::target(em, id);
         match plan.rep[t] {
             Rep::U => {
                 for (m, &x) in mark.iter_mut().zip(src_u(plan, ws, t, q0, n)) {

@@ -414,6 +414,16 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
         .collect()
 }
 
+/// The node whose values the check of node `id` reads: its first input for the checks
+/// on inputs, else the node itself.
+pub(super) fn target(em: &Emulator, id: usize) -> usize {
+    if em.checks[id].on_input() {
+        em.pipeline.nodes[id].inputs.first().copied().unwrap_or(id)
+    } else {
+        id
+    }
+}
+
 /// A clean (untainted) node.
 pub(super) const CLEAN: u32 = u32::MAX;
 
@@ -444,7 +454,8 @@ pub(super) fn pair_event(
             .find(|&t| t != CLEAN)
             .unwrap_or(CLEAN);
         if t != CLEAN {
-            let clean_zero = |x: usize| taint[x] == CLEAN && value(x).f() == 0.0;
+            let clean_zero =
+                |x: usize| taint[x] == CLEAN && matches!(value(x), Val::F(v) if v == 0.0);
             match u {
                 Unit::FBin(p)
                     if p.op == crate::prim::float::BinaryOp::Mult
