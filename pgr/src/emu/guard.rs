@@ -45,7 +45,7 @@ use super::{DeviceWords, EmuError, Emulator, role_idx};
 use crate::format::Format;
 use crate::ir::{NodeKind, PrimOp, Role};
 use crate::prim::fix::{AddSub, PgFixAccum};
-use crate::prim::float::FloatFixAccum;
+use crate::prim::float::{FloatFixAccum, UnaryOp};
 
 /// One operand: which role and word of a particle it reads, and how to read the word.
 struct Operand {
@@ -381,6 +381,20 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             Unit::FBin(p) => Check::FloatMax {
                 max: p.format.max_value(),
             },
+            // Results that cannot reach `max` from inputs below it are not scanned (a
+            // saturated input still taints them): roots, magnitudes, negations, scalings
+            // down, and fixed-point values far inside the float range.
+            Unit::FUn(p)
+                if matches!(
+                    p.op,
+                    UnaryOp::Sqrt | UnaryOp::Abs | UnaryOp::Negate | UnaryOp::ExpAdd(..=0)
+                ) =>
+            {
+                Check::None
+            }
+            Unit::FixToFloat(p) if 2f64.powi(p.fix.bits() as i32 - 1) < p.format.max_value() => {
+                Check::None
+            }
             Unit::FUn(p) => Check::FloatMax {
                 max: p.format.max_value(),
             },
