@@ -25,6 +25,8 @@ fn reports(emu: &Emulator, i: &HostArrays, j: &HostArrays, what: &str) -> RangeR
     let r = emu
         .run_words_checked(&iw, &jw, Evaluator::Reference)
         .unwrap();
+    // `run_words` (no checks) returns the same words.
+    assert_eq!(emu.run_words(&iw, &jw, Evaluator::Reference).unwrap(), r.0);
     for (threads, block) in FAST {
         let f = emu
             .run_words_checked(&iw, &jw, Evaluator::Fast { threads, block })
@@ -37,7 +39,7 @@ fn reports(emu: &Emulator, i: &HostArrays, j: &HostArrays, what: &str) -> RangeR
             r.1, f.1,
             "{what}: reports differ (threads {threads}, block {block})"
         );
-        // `run_words` returns the same words.
+        // `run_words` (no checks) returns the same words.
         assert_eq!(
             emu.run_words(&iw, &jw, Evaluator::Fast { threads, block })
                 .unwrap(),
@@ -185,4 +187,26 @@ fn sph_mixed_set_names_exactly_the_bad_particles() {
     // sph_force takes h = 0 without error: every term of it is an exact 0.
     let f = emulator(&pipeline("sph_force", &[]));
     assert!(reports(&f, &p, &p, "sph_force mixed").is_empty());
+}
+
+#[test]
+fn f32_accumulator_overflow_in_a_mixed_set() {
+    // j: 200 unit masses at x = 10^-2.5 (each term 1e5, 2e7 in all: beyond the 64-bit
+    // sum's 2^24). i at the origin and at 2 x (the same terms, opposite sign) overflow;
+    // i at -1 does not. The fast evaluator bounds these sums and asks the reference for
+    // the particles whose bound reaches the range: the same report, in i order, with any
+    // threads and blocks.
+    let emu = emulator(&pipeline("gravity_f32", &[]));
+    let r = 10f64.powf(-2.5);
+    let n = 200;
+    let j = HostArrays::new(n)
+        .with("x", (0..n).flat_map(|_| one([r, 0.0, 0.0])).collect())
+        .with("m", vec![1.0; n]);
+    let xs = [0.0, -1.0, 2.0 * r, -1.0, 0.0];
+    let i = HostArrays::new(xs.len())
+        .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
+        .with("eps2", vec![0.0]);
+    let rep = reports(&emu, &i, &j, "f32 sums");
+    let sx = |i| (i, None, "sx[0]".to_string(), RangeKind::AccumulatorOverflow);
+    assert_eq!(summary(&emu, &rep), [sx(0), sx(2), sx(4)]);
 }

@@ -30,7 +30,10 @@
 //! The reference evaluator runs [`pair_event`] on every pair. The fast one OR-reduces each
 //! checked node's predicate over its block buffer (one pass per checked node), and only for
 //! a block where some predicate fired runs [`pair_event`] on each of its pairs, from the
-//! block buffers: both give the same events, which tests prove on the hard cases.
+//! block buffers: both give the same events, which tests prove on the hard cases. A
+//! `pg_float_fixaccum` sum is not shadowed exactly in the fast evaluator: it bounds the sum
+//! by `sum |x|` and, for the rare i-particle whose bound reaches the range, takes the event
+//! from the reference on that particle. [`Emulator::run_words`] runs none of the checks.
 //!
 //! Not checked: fixed-point multiplies and adds other than the i/j differences above
 //! (none of the shipped pipelines can wrap there), log-format exponent overflow in
@@ -42,7 +45,7 @@ use super::{DeviceWords, EmuError, Emulator, role_idx};
 use crate::format::Format;
 use crate::ir::{NodeKind, PrimOp, Role};
 use crate::prim::fix::{AddSub, PgFixAccum};
-use crate::prim::float::FloatFixAccum;
+use crate::prim::float::{FloatFixAccum, UnaryOp};
 
 /// One operand: which role and word of a particle it reads, and how to read the word.
 struct Operand {
@@ -259,12 +262,9 @@ pub(super) enum Check {
     /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part `e` at or above
     /// `limit = min(NFIX - 1, 64 - NMAN)`: a magnitude of `2^(NFIX-1)` or more, or a seed
     /// `1.m 2^NMAN` whose shift by `e` leaves the unit's 64-bit register.
-    LtoF {
-        nz_bit: u32,
-        nman: u32,
-        emask: u64,
-        limit: u64,
-    },
+    /// In one compare: `x & mask >= at`, `mask` the non-zero flag and the integer field,
+    /// `at` the flag with `limit` in the field (never, if `limit` exceeds the field).
+    LtoF { mask: u64, at: u64 },
     /// A float-to-fix input: the rounded value `r` is clipped when `r >= hi` or `r <= -hi`
     /// (`sym`, sign-magnitude) or `r < -hi` (two's complement); `hi = 2^(NFIX-1)`.
     ToFix { hi: f64, sym: bool, trunc: bool },
@@ -280,12 +280,7 @@ impl Check {
     #[inline(always)]
     pub(super) fn hit_u(&self, x: u64) -> bool {
         match *self {
-            Check::LtoF {
-                nz_bit,
-                nman,
-                emask,
-                limit,
-            } => (x >> nz_bit) & 1 == 1 && (x >> nman) & emask >= limit,
+            Check::LtoF { mask, at } => x & mask >= at,
             _ => false,
         }
     }
@@ -308,20 +303,38 @@ impl Check {
     }
 
     /// The predicate over a block (OR-reduced, no early exit so that it vectorises).
+    #[cfg(test)]
     pub(super) fn any_u(&self, xs: &[u64]) -> bool {
-        match self {
-            Check::LtoF { .. } => xs.iter().fold(false, |a, &x| a | self.hit_u(x)),
+        crate::simd::dispatch!(self.any_u_in(xs))
+    }
+
+    /// [`Check::any_u`] for a caller that dispatches (inlined into its frame).
+    #[inline(always)]
+    pub(super) fn any_u_in(&self, xs: &[u64]) -> bool {
+        match *self {
+            Check::LtoF { mask, at } => or_ge_u(xs, mask, at) != 0,
             _ => false,
         }
     }
 
-    /// The predicate over a block of float values.
+    /// Whether the predicate may hold somewhere in a block of float values: exactly for
+    /// [`Check::FloatMax`], a superset for [`Check::ToFix`] (`|x| >= hi - 1`, no
+    /// rounding: a value that rounds to `hi` or beyond is at least `hi - 1/2`). Integer
+    /// OR-reductions of compares, no early exit, so that they vectorise.
+    #[cfg(test)]
     pub(super) fn any_f(&self, xs: &[f64]) -> bool {
-        match *self {
-            Check::FloatMax { max } => xs.iter().fold(0.0f64, |a, &x| a.max(x.abs())) >= max,
-            Check::ToFix { .. } => xs.iter().fold(false, |a, &x| a | self.hit_f(x)),
-            _ => false,
-        }
+        crate::simd::dispatch512!(self.any_f_in(xs))
+    }
+
+    /// [`Check::any_f`] for a caller that dispatches (inlined into its frame).
+    #[inline(always)]
+    pub(super) fn any_f_in(&self, xs: &[f64]) -> bool {
+        let thr = match *self {
+            Check::FloatMax { max } => max,
+            Check::ToFix { hi, .. } => hi - 1.0,
+            _ => return false,
+        };
+        or_ge_f(xs, thr) != 0
     }
 
     fn hit(&self, v: Val) -> bool {
@@ -340,6 +353,18 @@ impl Check {
     }
 }
 
+/// `OR (x & m >= t)` over `xs`, as an integer (vectorisable).
+#[inline(always)]
+fn or_ge_u(xs: &[u64], m: u64, t: u64) -> u64 {
+    xs.iter().fold(0, |a, &x| a | u64::from(x & m >= t))
+}
+
+/// `OR (|x| >= t)` over `xs`, as an integer (vectorisable).
+#[inline(always)]
+fn or_ge_f(xs: &[f64], t: f64) -> u64 {
+    xs.iter().fold(0, |a, &x| a | u64::from(x.abs() >= t))
+}
+
 fn to_fix_check(nfix: u32, sym: bool, round: crate::format::Round) -> Check {
     Check::ToFix {
         hi: 2f64.powi(nfix.clamp(2, 64) as i32 - 1),
@@ -356,6 +381,20 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             Unit::FBin(p) => Check::FloatMax {
                 max: p.format.max_value(),
             },
+            // Results that cannot reach `max` from inputs below it are not scanned (a
+            // saturated input still taints them): roots, magnitudes, negations, scalings
+            // down, and fixed-point values far inside the float range.
+            Unit::FUn(p)
+                if matches!(
+                    p.op,
+                    UnaryOp::Sqrt | UnaryOp::Abs | UnaryOp::Negate | UnaryOp::ExpAdd(..=0)
+                ) =>
+            {
+                Check::None
+            }
+            Unit::FixToFloat(p) if 2f64.powi(p.fix.bits() as i32 - 1) < p.format.max_value() => {
+                Check::None
+            }
             Unit::FUn(p) => Check::FloatMax {
                 max: p.format.max_value(),
             },
@@ -370,11 +409,16 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             },
             Unit::LtoF(p) => {
                 let log = p.log();
+                let emask = crate::prim::log::mask(log.int_bits());
+                let limit = u64::from((p.nfix() - 1).min(64 - log.frac()));
+                let nz = 1u64 << (log.bits() - 2);
                 Check::LtoF {
-                    nz_bit: log.bits() - 2,
-                    nman: log.frac(),
-                    emask: crate::prim::log::mask(log.int_bits()),
-                    limit: u64::from((p.nfix() - 1).min(64 - log.frac())),
+                    mask: nz | (emask << log.frac()),
+                    at: if limit > emask {
+                        u64::MAX
+                    } else {
+                        nz | (limit << log.frac())
+                    },
                 }
             }
             Unit::FloatToFix(p) => to_fix_check(p.fix.bits(), false, p.round),
@@ -382,6 +426,16 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             _ => Check::None,
         })
         .collect()
+}
+
+/// The node whose values the check of node `id` reads: its first input for the checks
+/// on inputs, else the node itself.
+pub(super) fn target(em: &Emulator, id: usize) -> usize {
+    if em.checks[id].on_input() {
+        em.pipeline.nodes[id].inputs.first().copied().unwrap_or(id)
+    } else {
+        id
+    }
 }
 
 /// A clean (untainted) node.
@@ -414,7 +468,8 @@ pub(super) fn pair_event(
             .find(|&t| t != CLEAN)
             .unwrap_or(CLEAN);
         if t != CLEAN {
-            let clean_zero = |x: usize| taint[x] == CLEAN && value(x).f() == 0.0;
+            let clean_zero =
+                |x: usize| taint[x] == CLEAN && matches!(value(x), Val::F(v) if v == 0.0);
             match u {
                 Unit::FBin(p)
                     if p.op == crate::prim::float::BinaryOp::Mult
@@ -474,9 +529,27 @@ pub(super) fn fix_term(p: &PgFixAccum, x: u64) -> i128 {
     }
 }
 
-/// The exact sum of the terms of a block (the shadow of the wrapping sum).
+/// The exact sum of the terms of a block (the shadow of the wrapping sum): `i64` sums
+/// over chunks of `2^(64 - NFOR)` terms (each below `2^(NFOR-1)` in magnitude, so a chunk's
+/// sum cannot leave `i64`), vectorisable, added up in `i128`.
 pub(super) fn fix_sum(p: &PgFixAccum, xs: &[u64]) -> i128 {
-    xs.iter().map(|&x| fix_term(p, x)).sum()
+    let nfor = p.nfor();
+    let (fmask, shift) = (crate::prim::log::mask(nfor - 1), nfor - 1);
+    let chunk = 1usize << (64 - nfor).min(16);
+    crate::simd::dispatch!(fix_chunks(xs, chunk, fmask, shift))
+}
+
+#[inline(always)]
+fn fix_chunks(xs: &[u64], chunk: usize, fmask: u64, shift: u32) -> i128 {
+    xs.chunks(chunk)
+        .map(|c| {
+            let s = c.iter().fold(0i64, |a, &v| {
+                let neg = ((v >> shift) & 1).wrapping_neg();
+                a.wrapping_add(((v & fmask) ^ neg).wrapping_sub(neg) as i64)
+            });
+            i128::from(s)
+        })
+        .sum()
 }
 
 /// The exact (clipped) term `pg_float_fixaccum` adds for the value `x`.
@@ -491,9 +564,34 @@ pub(super) fn ffix_term(p: &FloatFixAccum, x: f64) -> i128 {
     i128::from((r as i64).clamp(-lim, lim))
 }
 
-/// The exact sum of the terms of a block.
-pub(super) fn ffix_sum(p: &FloatFixAccum, xs: &[f64]) -> i128 {
-    xs.iter().map(|&x| ffix_term(p, x)).sum()
+/// `sum |x|` over a block, in eight interleaved partial sums (vectorisable): with the
+/// number of terms, an upper bound of the magnitude of `pg_float_fixaccum`'s exact sum
+/// (each term is `|round(x)| <= |x| + 1/2`, clipped).
+pub(super) fn abs_sum(xs: &[f64]) -> f64 {
+    crate::simd::dispatch512!(abs_sum_loop(xs))
+}
+
+#[inline(always)]
+fn abs_sum_loop(xs: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let mut it = xs.chunks_exact(8);
+    for c in &mut it {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a += x.abs();
+        }
+    }
+    let rest: f64 = it.remainder().iter().map(|x| x.abs()).sum();
+    acc.iter().sum::<f64>() + rest
+}
+
+/// Whether `pg_float_fixaccum`'s sum may have left its range, given `bound`, the sum of
+/// [`abs_sum`] over all its inputs, and `terms`, their number: `bound + terms` (the
+/// rounding's half units, generously) reaches `2^(NACC-1)` less a relative margin far
+/// above the binary64 sum's rounding error. Where it does, the exact sum must be found
+/// (the fast evaluator asks the reference); where it does not, the sum cannot overflow.
+pub(super) fn ffix_may_overflow(p: &FloatFixAccum, bound: f64, terms: usize) -> bool {
+    let half = 2f64.powi(p.acc.bits() as i32 - 1);
+    bound + terms as f64 >= half * (1.0 - 2f64.powi(-30))
 }
 
 /// The end-of-sum check of accumulator `id`: `shadow` is the exact sum of its terms (fixed
@@ -520,26 +618,26 @@ pub(super) fn advice(em: &Emulator, e: &RangeEvent) -> String {
         format!("the scale parameters ({})", params.join(", "))
     };
     let node = em.pipeline.nodes.get(e.node);
-    let what = node.map_or_else(String::new, |n| format!("`{}`", n.name()));
     match e.kind {
         RangeKind::FixConversionOverflow | RangeKind::ConversionSaturation => format!(
-            "one pair's term at {what} is beyond the conversion's range: the pair is too \
-             close (or too heavy) for the scaling; soften it (eps > 0) or widen {scales}"
+            "one pair's term is beyond the conversion's range: the pair is too close (or too \
+             heavy) for the scaling; soften it (eps > 0) or change {scales} so that the terms \
+             are smaller"
         ),
         RangeKind::AccumulatorOverflow => format!(
             "the sum over the j-particles is beyond the accumulator's range: too many close \
-             or heavy j-particles for the mass ratio at this scaling; widen {scales} or \
-             split the j-particles over runs and add the results"
+             or heavy j-particles at this scaling; change {scales} so that the terms are \
+             smaller, or split the j-particles over runs and add the results"
         ),
         RangeKind::FloatSaturation => {
             let max = match node.map(|n| n.format) {
-                Some(Format::Float(f)) => format!(" ({:e})", f.max_value()),
+                Some(Format::Float(f)) => format!(" ({:.3e})", f.max_value()),
                 _ => String::new(),
             };
             format!(
-                "{what} reached the float format's largest magnitude{max} and a result \
-                 depends on it: a divisor is zero or an input is extreme (a smoothing length \
-                 h must be > 0; separations and masses must stay far inside the format)"
+                "a result depends on the saturated value{max}: a divisor is zero or an input \
+                 is extreme (a smoothing length h must be > 0; separations and masses must \
+                 stay far inside the format)"
             )
         }
     }
