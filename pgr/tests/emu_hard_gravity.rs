@@ -160,30 +160,29 @@ fn unsoftened_pairs_are_correct_down_to_the_term_limit() {
     // eps = 0 in general: correct to the pair bound (2.5e-2, emu_accuracy.rs) as long as
     // the pair term fits the 57-bit conversion: m/r^2 < 2^56 u_F, that is
     // r > xsize sqrt(m / mmin) 2^-27.81 (g5). With m = mmin and xsize 2: r > 2^-26.81,
-    // about 18.3 position units. Pairs at 19 .. 2^20 units are checked here, on the
-    // board's words: the potential's term, (m/mmin) 2^64.38 / n at n units (device m / r
-    // times 2^NEXADP = 2^-31), has its own limit, 2^56 u_P, reached below 2^8.38 (m / mmin)
-    // position units, so `run` refuses the pairs at 19, 24 and 64 units for the potential
-    // (next test but one).
+    // about 18.3 position units. Pairs at 19 .. 2^20 units are checked here. The
+    // potential's term, (m/mmin) 2^43.38 / n at n units (device m / r times 2^NEXADP =
+    // 2^-52), stays below its limit 2^56 u_P down to (m/mmin) 2^-12.62 units: no event.
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
     for n in [19.0, 24.0, 64.0, 1024.0, 16384.0, 1048576.0] {
         let r = n * xsize * 2f64.powi(-32);
         let i = iset(one([0.0, 0.0, 0.0]), 0.0);
         let j = jset(one([r, 0.0, 0.0]), vec![mmin]);
-        let (out, report) = board(&emu, &i, &j, &[]);
-        let host = out.host;
-        let nodes = event_nodes(&emu, &report);
-        let expect: &[&str] = if n < 333.0 { &["fp"] } else { &[] };
-        assert_eq!(nodes, expect, "r = {n} units: {report:?}");
-        if n >= 333.0 {
-            run_both(&emu, &i, &j, &[]).unwrap();
-        }
+        let host = run_both(&emu, &i, &j, &[])
+            .unwrap_or_else(|e| panic!("r = {n} units: {e}"))
+            .host;
         let exact = mmin / (r * r);
         let a = host.values["a"][0];
         assert!(
             ((a - exact) / exact).abs() < 2.5e-2,
             "r = {n} units: a {a:e} vs {exact:e}"
+        );
+        let exact_p = mmin / r;
+        let p = host.values["p"][0];
+        assert!(
+            ((p - exact_p) / exact_p).abs() < 2.5e-2,
+            "r = {n} units: p {p:e} vs {exact_p:e}"
         );
     }
 }
@@ -221,22 +220,27 @@ fn unsoftened_pair_beyond_the_term_limit_is_refused_or_saturated() {
 
 #[test]
 fn g5_potential_term_limit_is_refused() {
-    // The potential term of gravity_g5, (m/mmin) 2^64.38 / n at n position units, passes
-    // 2^56 (the 57-bit conversion) for m = mmin below 2^8.38 = 333 position units:
-    // refused, naming `fp`; at 1024 units it is correct to the pair bound.
+    // The potential term of gravity_g5, (m/mmin) 2^43.38 / n at n position units (r
+    // including eps), passes 2^56 (the 57-bit conversion) for (m/mmin)/n > 2^12.62. A pair
+    // reaches the force's limit first, but the self term of a particle among the
+    // j-particles has no force: m = 2^30 mmin with eps = 2^16 units gives 2^57.38 u_P:
+    // refused, naming `fp`; with eps = 2^18 units, 2^55.38 u_P: p = m / eps to the pair
+    // bound.
     let emu = emu_of("gravity_g5");
     let (xsize, mmin) = (2.0, 1e-2);
-    for units in [300.0, 1024.0] {
-        let r = units * xsize * 2f64.powi(-32);
-        let i = iset(one([0.0, 0.0, 0.0]), 0.0);
-        let j = jset(one([r, 0.0, 0.0]), vec![mmin]);
+    let m = 2f64.powi(30) * mmin;
+    for units in [2f64.powi(16), 2f64.powi(18)] {
+        let eps = units * xsize * 2f64.powi(-32);
+        let i = iset(one([0.1, 0.0, 0.0]), eps * eps);
+        let j = jset(one([0.1, 0.0, 0.0]), vec![m]);
         let out = run_both(&emu, &i, &j, &[]);
-        if units < 333.0 {
+        if units < 2f64.powi(17) {
             assert_range(out, RangeKind::FixConversionOverflow, "fp", "potential");
         } else {
-            let p = out.unwrap().host.values["p"][0];
-            let exact = mmin / r;
+            let host = out.unwrap().host;
+            let (p, exact) = (host.values["p"][0], m / eps);
             assert!(((p - exact) / exact).abs() < 2.5e-2, "p {p:e} vs {exact:e}");
+            assert_eq!(host.values["a"][..3], [0.0; 3], "self force");
         }
     }
 }
@@ -399,13 +403,10 @@ fn mass_ratios_the_log_field_and_the_accumulator() {
             .flat_map(|k| [0.1 + 0.05 * k as f64, 0.02 * k as f64, 0.0])
             .collect();
         let ms: Vec<f64> = ratios.iter().map(|r| r * mmin).collect();
-        // The potential of the heaviest (m / mmin = 1e9 at r ~ 0.3: (m/mmin) 2^64.38 / n ~ 2^65 u_P)
-        // overflows its conversion: the board's words are used, and the report must name
-        // only the potential `fp` (lns17 has no potential).
+        // Every term within range (g5's potential of the heaviest, m / mmin = 1e9 at r ~
+        // 0.3: (m/mmin) 2^43.38 / n ~ 2^44 u_P): no event.
         let (all, report) = board(&emu, &i, &jset(xs.clone(), ms.clone()), &p);
-        for n in event_nodes(&emu, &report) {
-            assert_eq!(n, "fp", "{name}: {report:?}");
-        }
+        assert!(report.is_empty(), "{name}: {report:?}");
         let mut sum = [0i128; 3];
         for k in 0..ratios.len() {
             let (o, report) = board(
@@ -414,9 +415,7 @@ fn mass_ratios_the_log_field_and_the_accumulator() {
                 &jset(xs[3 * k..3 * k + 3].to_vec(), vec![ms[k]]),
                 &p,
             );
-            for n in event_nodes(&emu, &report) {
-                assert_eq!(n, "fp", "{name}: {report:?}");
-            }
+            assert!(report.is_empty(), "{name}: {report:?}");
             for c in 0..3 {
                 sum[c] += o.words.words[c] as u64 as i64 as i128;
             }
@@ -590,9 +589,8 @@ fn g5_accumulator_overflow_is_refused() {
     // 200 j-particles of m = 2^32 mmin (inside the log field) at r = xsize 2^-11.75 from
     // the i-particle: each term 2^0.38 2^32 2^23.5 = 2^55.88 u_F fits the 57-bit
     // conversion, the sum 200 * 2^55.88 = 2^63.5 u_F does not fit 64 bits. Correct: an
-    // error, or the exact 200 m / r^2 to the pair bound. The shipped g5's potential term
-    // overflows its conversion first (2^32 2^64.38 / 2^20.25 = 2^76 u_P), so `run` names `fp`; with
-    // the potential shifted further down (NEXADP -60, a pipeline variant) only the force
+    // error, or the exact 200 m / r^2 to the pair bound. The potential's terms (2^32
+    // 2^43.38 / 2^20.25 = 2^55.13 u_P) and their sum (2^62.77) fit: only the force
     // accumulator overflows, and that is what is refused.
     let (xsize, mmin): (f64, f64) = (2.0, 1e-2);
     let r = xsize * 2f64.powf(-11.75);
@@ -601,23 +599,11 @@ fn g5_accumulator_overflow_is_refused() {
     let x: Vec<f64> = (0..n).flat_map(|_| [r, 0.0, 0.0]).collect();
     let (i, j) = (iset(one([0.0; 3]), 0.0), jset(x, vec![m; n]));
     let emu = emu_of("gravity_g5");
-    assert_range(
-        run_both(&emu, &i, &j, &[]),
-        RangeKind::FixConversionOverflow,
-        "fp",
-        "shipped g5",
-    );
-    let emu = emulator(&pipeline("gravity_g5", &[("NEXADP", "-60")]));
     let out = run_both(&emu, &i, &j, &[]);
     if let Err(e) = &out {
         assert!(e.to_string().contains("sx[0]"), "{e}");
     }
-    assert_range(
-        out,
-        RangeKind::AccumulatorOverflow,
-        "sx[0]",
-        "g5, NEXADP -60",
-    );
+    assert_range(out, RangeKind::AccumulatorOverflow, "sx[0]", "g5");
     let (out, report) = board(&emu, &i, &j, &[]);
     assert_eq!((report.events.len(), report.events[0].j), (1, None));
     // The board's wrapped sum is indeed wrong (negative).
@@ -627,9 +613,8 @@ fn g5_accumulator_overflow_is_refused() {
 
 #[test]
 fn g5_accumulator_holds_just_under_its_range() {
-    // The same with 120 terms: 120 * 2^55.88 = 2^62.79 u_F < 2^63: correct (with the
-    // potential shifted out of the way, as above).
-    let emu = emulator(&pipeline("gravity_g5", &[("NEXADP", "-60")]));
+    // The same with 120 terms: 120 * 2^55.88 = 2^62.79 u_F < 2^63: correct.
+    let emu = emu_of("gravity_g5");
     let (xsize, mmin): (f64, f64) = (2.0, 1e-2);
     let r = xsize * 2f64.powf(-11.75);
     let n = 120;

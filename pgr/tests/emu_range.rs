@@ -138,17 +138,20 @@ fn f32_mixed_set_names_exactly_the_bad_particles() {
 
 #[test]
 fn g5_mixed_set_names_exactly_the_bad_particles() {
-    // j: mass mmin at the origin. i at 4 position units (the force term wraps), at 0.25
-    // (good), at 300 units (only the potential term wraps), with eps = 0.
+    // j: mass 2^30 mmin at the origin; eps = 2^16 position units. i at 2^15.5 units
+    // (about eps / sqrt 2, where the force term peaks: (m/mmin) 0.385 2^64.38 / eps^2 =
+    // 2^61 u_F wraps), at 0.25 (good), and on the j-particle (no force; the potential's
+    // self term (m/mmin) 2^43.38 / eps = 2^57.38 u_P wraps).
     let emu = emulator(&pipeline("gravity_g5", &[]));
     let unit = 2.0 * 2f64.powi(-32);
+    let eps = 2f64.powi(16) * unit;
     let j = HostArrays::new(1)
         .with("x", vec![0.0; 3])
-        .with("m", vec![1e-2]);
-    let xs = [4.0 * unit, 0.25, 300.0 * unit];
+        .with("m", vec![2f64.powi(30) * 1e-2]);
+    let xs = [2f64.powf(15.5) * unit, 0.25, 0.0];
     let i = HostArrays::new(xs.len())
         .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
-        .with("eps2", vec![0.0]);
+        .with("eps2", vec![eps * eps]);
     let r = reports(&emu, &i, &j, "g5 mixed");
     assert_eq!(
         summary(&emu, &r),
