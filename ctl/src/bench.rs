@@ -274,30 +274,10 @@ fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, Stri
     }
 }
 
-/// Whether two host arrays are equal bit for bit; else the first difference.
+/// Whether two host arrays are equal bit for bit; else the first difference (board first).
 fn first_difference(a: &HostArrays, b: &HostArrays) -> Option<String> {
-    if a.n != b.n {
-        return Some(format!("{} vs {} particles", a.n, b.n));
-    }
-    for (k, va) in &a.values {
-        let Some(vb) = b.values.get(k) else {
-            return Some(format!("`{k}` missing from the emulator's results"));
-        };
-        if va.len() != vb.len() {
-            return Some(format!("`{k}`: {} vs {} values", va.len(), vb.len()));
-        }
-        if let Some(p) = va
-            .iter()
-            .zip(vb)
-            .position(|(x, y)| x.to_bits() != y.to_bits())
-        {
-            return Some(format!(
-                "`{k}`[{p}]: board {:e}, emulator {:e}",
-                va[p], vb[p]
-            ));
-        }
-    }
-    None
+    a.first_bit_difference(b)
+        .map(|d| format!("board vs emulator: {d}"))
 }
 
 /// One pipeline's figures.

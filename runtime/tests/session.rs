@@ -45,22 +45,8 @@ fn gravity_set(seed: u64, ni: usize, nj: usize) -> (HostArrays, HostArrays) {
 }
 
 fn assert_bits(what: &str, a: &HostArrays, b: &HostArrays) {
-    assert_eq!(a.n, b.n, "{what}: counts");
-    assert_eq!(
-        a.values.keys().collect::<Vec<_>>(),
-        b.values.keys().collect::<Vec<_>>(),
-        "{what}: names"
-    );
-    for (k, va) in &a.values {
-        let vb = &b.values[k];
-        assert_eq!(va.len(), vb.len(), "{what}: `{k}` lengths");
-        for (n, (x, y)) in va.iter().zip(vb).enumerate() {
-            assert_eq!(
-                x.to_bits(),
-                y.to_bits(),
-                "{what}: `{k}`[{n}] {x:e} vs {y:e}"
-            );
-        }
+    if let Some(d) = a.first_bit_difference(b) {
+        panic!("{what}: {d}");
     }
 }
 

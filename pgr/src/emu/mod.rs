@@ -306,6 +306,34 @@ impl HostArrays {
         self.values.insert(host.to_string(), values);
         self
     }
+
+    /// `None` when `self` and `other` are equal bit for bit (`f64::to_bits`: `-0.0` and
+    /// `0.0` differ, equal NaN patterns are equal): the same particle count, the same names
+    /// and every value's bits; else the first difference in words, `self`'s value first.
+    pub fn first_bit_difference(&self, other: &HostArrays) -> Option<String> {
+        if self.n != other.n {
+            return Some(format!("{} vs {} particles", self.n, other.n));
+        }
+        let (ka, kb): (Vec<_>, Vec<_>) =
+            (self.values.keys().collect(), other.values.keys().collect());
+        if ka != kb {
+            return Some(format!("names {ka:?} vs {kb:?}"));
+        }
+        for (k, va) in &self.values {
+            let vb = &other.values[k];
+            if va.len() != vb.len() {
+                return Some(format!("`{k}`: {} vs {} values", va.len(), vb.len()));
+            }
+            if let Some(p) = va
+                .iter()
+                .zip(vb)
+                .position(|(x, y)| x.to_bits() != y.to_bits())
+            {
+                return Some(format!("`{k}`[{p}]: {:e} vs {:e}", va[p], vb[p]));
+            }
+        }
+        None
+    }
 }
 
 /// Device words of one role: `per_particle` patterns per particle (see the module docs).

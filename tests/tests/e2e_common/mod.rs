@@ -145,22 +145,8 @@ pub fn run_direct(codec: &HostCodec, i: &HostArrays, j: &HostArrays, chunk: usiz
 
 /// Asserts two host arrays equal bit for bit (`f64::to_bits`).
 pub fn assert_host_bits(what: &str, a: &HostArrays, b: &HostArrays) {
-    assert_eq!(a.n, b.n, "{what}: particle counts");
-    assert_eq!(
-        a.values.keys().collect::<Vec<_>>(),
-        b.values.keys().collect::<Vec<_>>(),
-        "{what}: result names"
-    );
-    for (k, va) in &a.values {
-        let vb = &b.values[k];
-        assert_eq!(va.len(), vb.len(), "{what}: `{k}` lengths");
-        for (n, (x, y)) in va.iter().zip(vb).enumerate() {
-            assert_eq!(
-                x.to_bits(),
-                y.to_bits(),
-                "{what}: `{k}`[{n}] board {x:e}, direct {y:e}"
-            );
-        }
+    if let Some(d) = a.first_bit_difference(b) {
+        panic!("{what}: {d}");
     }
 }
 
