@@ -14,6 +14,7 @@ pub(super) fn run_reference(
     em: &Emulator,
     i: &DeviceWords,
     j: &DeviceWords,
+    checked: bool,
 ) -> (Vec<u128>, Vec<RangeEvent>) {
     let nodes = &em.pipeline.nodes;
     let nres = em.acc_nodes.len();
@@ -41,9 +42,11 @@ pub(super) fn run_reference(
                     Unit::Const(c) => *c,
                     _ if u.is_accumulator() => {
                         shadow[id] += match u {
+                            _ if !checked => 0,
                             Unit::FixAccum(p) => guard::fix_term(p, a as u64),
                             Unit::FFixAccum(p) => {
-                                guard::ffix_term(p, as_val(node.inputs[0], a).f())
+                                let x = node.inputs.first().map_or(Val::F(0.0), |&x| as_val(x, a));
+                                guard::ffix_term(p, x.f())
                             }
                             _ => 0,
                         };
@@ -56,7 +59,7 @@ pub(super) fn run_reference(
                     }
                 };
             }
-            if event.is_none() {
+            if checked && event.is_none() {
                 event = guard::pair_event(em, |id| as_val(id, val[id]), &mut taint).map(
                     |(node, kind)| RangeEvent {
                         i: ip,
@@ -67,7 +70,7 @@ pub(super) fn run_reference(
                 );
             }
         }
-        if event.is_none() {
+        if checked && event.is_none() {
             event = em.acc_nodes.iter().find_map(|&id| {
                 guard::end_event(em, id, shadow[id], as_val(id, acc[id])).map(|kind| RangeEvent {
                     i: ip,
@@ -109,6 +112,8 @@ struct Plan {
     /// after the other nodes of each block: `(nodes, their inputs, constants, needs the
     /// error term)`.
     acc_groups: Vec<AccGroup>,
+    /// Whether the range checks run (`guard`; `run_words_checked`).
+    checked: bool,
 }
 
 /// Float accumulators that share format and rounding.
@@ -200,6 +205,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
         jcol_u,
         jcol_f,
         acc_groups,
+        checked: false,
     }
 }
 
@@ -339,6 +345,8 @@ struct Workspace {
     /// lane`), per-pair taint scratch, elements of a block to check exactly, the per-i
     /// nodes whose check fired, and the first event of each lane.
     shadow: Vec<i128>,
+    /// Bounds of the float-to-fix accumulators' sums (`guard::abs_sum`), `id * ni + lane`.
+    fbound: Vec<f64>,
     taint: Vec<u32>,
     mark: Vec<bool>,
     fired_i: Vec<usize>,
@@ -370,6 +378,7 @@ impl Workspace {
             lane_acc: Vec::new(),
             lane_x: Vec::new(),
             shadow: vec![0; n * plan.ni],
+            fbound: vec![0.0; n * plan.ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
             fired_i: Vec::new(),
@@ -597,14 +606,18 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(&ws.u[a][..n], ws.acc_u[id]);
-            ws.shadow[id] += fix_sum_fast(p, &ws.u[a][..n]);
+            if plan.checked {
+                ws.shadow[id] += guard::fix_sum(p, &ws.u[a][..n]);
+            }
         }
         Unit::FixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.u[a][..n], ni, l, &mut ws.lane_u);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(&ws.lane_u[..n / ni], *s);
-                ws.shadow[id * ni + l] += fix_sum_fast(p, &ws.lane_u[..n / ni]);
+                if plan.checked {
+                    ws.shadow[id * ni + l] += guard::fix_sum(p, &ws.lane_u[..n / ni]);
+                }
             }
         }
         // Stepped by `accumulate` (interleaved); kept here for completeness.
@@ -618,14 +631,18 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
         }
         Unit::FFixAccum(p) if ni == 1 => {
             ws.acc_u[id] = p.eval_fast(ws.acc_u[id], &ws.f[a][..n]);
-            ws.shadow[id] += ffix_sum_fast(p, &ws.f[a][..n]);
+            if plan.checked {
+                ws.fbound[id] += guard::abs_sum(&ws.f[a][..n]);
+            }
         }
         Unit::FFixAccum(p) => {
             for l in 0..ni {
                 gather(&ws.f[a][..n], ni, l, &mut ws.lane_f);
                 let s = &mut ws.acc_u[id * ni + l];
                 *s = p.eval_fast(*s, &ws.lane_f[..n / ni]);
-                ws.shadow[id * ni + l] += ffix_sum_fast(p, &ws.lane_f[..n / ni]);
+                if plan.checked {
+                    ws.fbound[id * ni + l] += guard::abs_sum(&ws.lane_f[..n / ni]);
+                }
             }
         }
     }
@@ -647,6 +664,7 @@ fn one_iblock(
     out: &mut [u128],
     ip0: usize,
     events: &mut Vec<RangeEvent>,
+    exact: &mut Vec<usize>,
 ) -> R {
     let nodes = &em.pipeline.nodes;
     let ni = plan.ni;
@@ -681,11 +699,14 @@ fn one_iblock(
         ws.acc_u[id * ni..(id + 1) * ni].fill(0);
         ws.acc_f[id * ni..(id + 1) * ni].fill(0.0);
         ws.shadow[id * ni..(id + 1) * ni].fill(0);
+        ws.fbound[id * ni..(id + 1) * ni].fill(0.0);
     }
     ws.lane_ev.fill(None);
     let mut fired = take(&mut ws.fired_i);
     fired.clear();
-    scan_checks(em, plan, ws, &plan.per_i, 0, ws.mark.len(), &mut fired);
+    if plan.checked {
+        scan_checks(em, plan, ws, &plan.per_i, 0, ws.mark.len(), &mut fired);
+    }
     let n_fired_i = fired.len();
     let mut j0 = 0;
     while j0 < nj {
@@ -694,30 +715,18 @@ fn one_iblock(
             step(em, plan, ws, id, j0, len)?;
         }
         accumulate(plan, ws, len);
-        fired.truncate(n_fired_i);
-        scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
-        if !fired.is_empty() {
-            exact_checks(em, plan, ws, &fired, j0, len, real);
+        if plan.checked {
+            fired.truncate(n_fired_i);
+            scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
+            if !fired.is_empty() {
+                exact_checks(em, plan, ws, &fired, j0, len, real);
+            }
         }
         j0 += len;
     }
     ws.fired_i = fired;
-    for l in 0..real {
-        let ev = ws.lane_ev[l].or_else(|| {
-            em.acc_nodes.iter().find_map(|&id| {
-                let acc = match &em.units[id] {
-                    Unit::FAccum(_) => Val::F(ws.acc_f[id * ni + l]),
-                    _ => Val::U(ws.acc_u[id * ni + l]),
-                };
-                guard::end_event(em, id, ws.shadow[id * ni + l], acc).map(|kind| RangeEvent {
-                    i: 0,
-                    j: None,
-                    node: id,
-                    kind,
-                })
-            })
-        });
-        events.extend(ev.map(|e| RangeEvent { i: ip0 + l, ..e }));
+    if plan.checked {
+        end_checks(em, ws, ni, real, nj, ip0, events, exact);
     }
     for (l, o) in out.chunks_mut(nres).enumerate() {
         for (r, &id) in em.acc_nodes.iter().enumerate() {
@@ -730,10 +739,67 @@ fn one_iblock(
     Ok(())
 }
 
+/// The end-of-sum checks of the `real` lanes of an i block (first i `ip0`) without a pair
+/// event, and the lanes' events into `events`. A float-to-fix sum whose bound reaches its
+/// range is left to the reference: its i goes to `exact`.
+#[allow(clippy::too_many_arguments)]
+fn end_checks(
+    em: &Emulator,
+    ws: &Workspace,
+    ni: usize,
+    real: usize,
+    nj: usize,
+    ip0: usize,
+    events: &mut Vec<RangeEvent>,
+    exact: &mut Vec<usize>,
+) {
+    for l in 0..real {
+        if let Some(e) = ws.lane_ev[l] {
+            events.push(RangeEvent { i: ip0 + l, ..e });
+            continue;
+        }
+        let unsure = em.acc_nodes.iter().any(|&id| match &em.units[id] {
+            Unit::FFixAccum(p) => guard::ffix_may_overflow(p, ws.fbound[id * ni + l], nj),
+            _ => false,
+        });
+        if unsure {
+            exact.push(ip0 + l);
+            continue;
+        }
+        let ev = em.acc_nodes.iter().find_map(|&id| {
+            let acc = match &em.units[id] {
+                Unit::FAccum(_) => Val::F(ws.acc_f[id * ni + l]),
+                Unit::FFixAccum(_) => return None,
+                _ => Val::U(ws.acc_u[id * ni + l]),
+            };
+            guard::end_event(em, id, ws.shadow[id * ni + l], acc).map(|kind| RangeEvent {
+                i: ip0 + l,
+                j: None,
+                node: id,
+                kind,
+            })
+        });
+        events.extend(ev);
+    }
+}
+
 /// The range checks of nodes `ids` over `n` elements from element `q0` of the run,
-/// OR-reduced over the block (one pass per checked node); the nodes whose check fired are
-/// appended to `fired`.
+/// OR-reduced over the block (one pass per checked node, all in one frame compiled for
+/// the processor's level); the nodes whose check fired are appended to `fired`.
 fn scan_checks(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &Workspace,
+    ids: &[usize],
+    q0: usize,
+    n: usize,
+    fired: &mut Vec<usize>,
+) {
+    crate::simd::dispatch512!(scan_loop(em, plan, ws, ids, q0, n, fired))
+}
+
+#[inline(always)]
+fn scan_loop(
     em: &Emulator,
     plan: &Plan,
     ws: &Workspace,
@@ -747,86 +813,20 @@ fn scan_checks(
         if *c == guard::Check::None || matches!(em.units[id], Unit::FAccum(_)) {
             continue;
         }
-        let t = if c.on_input() {
-            em.pipeline.nodes[id].inputs[0]
-        } else {
-            id
-        };
+        let t = guard::target(em, id);
         let hit = match (plan.rep[t], c, ws.maxhit[t]) {
             // Found by the node's own loop over this block (`step`; per-i nodes are not
-            // stepped and keep `None`).
+            // stepped and keep `None`); test builds compare with the scan.
             (_, guard::Check::FloatMax { .. }, Some(hit)) if t == id => {
-                debug_assert_eq!(hit, c.any_f(src_f(plan, ws, t, q0, n)), "node {id}");
+                debug_assert_eq!(hit, c.any_f_in(src_f(plan, ws, t, q0, n)), "node {id}");
                 hit
             }
-            (Rep::U, _, _) => {
-                let xs = src_u(plan, ws, t, q0, n);
-                let hit = any_hit_u(c, xs);
-                // Test builds compare with `guard`'s own scan on every block.
-                debug_assert_eq!(hit, c.any_u(xs), "scan of node {id}");
-                hit
-            }
-            (Rep::F, _, _) => {
-                let xs = src_f(plan, ws, t, q0, n);
-                let hit = any_hit_f(c, xs);
-                debug_assert_eq!(hit, c.any_f(xs), "scan of node {id}");
-                hit
-            }
+            (Rep::U, _, _) => c.any_u_in(src_u(plan, ws, t, q0, n)),
+            (Rep::F, _, _) => c.any_f_in(src_f(plan, ws, t, q0, n)),
         };
         if hit {
             fired.push(id);
         }
-    }
-}
-
-/// `guard::ffix_sum` (the exact sum of a float-to-fixed accumulator's terms), compiled
-/// for AVX-512 where available so that the rounding of every term is one instruction (the
-/// portable build calls the C library's `trunc` per element).
-fn ffix_sum_fast(p: &crate::prim::float::FloatFixAccum, xs: &[f64]) -> i128 {
-    let s = crate::simd::dispatch512!(xs.iter().map(|&x| guard::ffix_term(p, x)).sum::<i128>());
-    debug_assert_eq!(s, guard::ffix_sum(p, xs));
-    s
-}
-
-/// `guard::fix_sum` (the exact sum of a fixed-point accumulator's terms), dispatched.
-fn fix_sum_fast(p: &crate::prim::fix::PgFixAccum, xs: &[u64]) -> i128 {
-    let s = crate::simd::dispatch!(xs.iter().map(|&x| guard::fix_term(p, x)).sum::<i128>());
-    debug_assert_eq!(s, guard::fix_sum(p, xs));
-    s
-}
-
-/// Whether `c.hit_f` holds for some element of `xs` (`guard::Check::any_f`, vectorised):
-/// one OR reduction of the predicate of `Check::hit_f`, written out per check kind with
-/// the kind's constants hoisted, compiled for AVX-512 where available (test builds compare
-/// it with `any_f` on every block). A running maximum of `|x|`, `any_f`'s way, is a serial
-/// chain of dependent operations: it took half the time of the SPH pipelines.
-fn any_hit_f(c: &guard::Check, xs: &[f64]) -> bool {
-    match *c {
-        guard::Check::FloatMax { max } => {
-            crate::simd::dispatch512!(xs.iter().fold(false, |a, &x| a | (x.abs() >= max)))
-        }
-        guard::Check::ToFix { hi, sym, trunc } => {
-            let out = |r: f64| r >= hi || r < -hi || (sym && r == -hi);
-            if trunc {
-                crate::simd::dispatch512!(xs.iter().fold(false, |a, &x| a | out(x.trunc())))
-            } else {
-                crate::simd::dispatch512!(
-                    xs.iter().fold(false, |a, &x| a | out(x.round_ties_even()))
-                )
-            }
-        }
-        guard::Check::None | guard::Check::LtoF { .. } => false,
-    }
-}
-
-/// Whether `c.hit_u` holds for some element of `xs` (`guard::Check::any_u`, as
-/// [`any_hit_f`]).
-fn any_hit_u(c: &guard::Check, xs: &[u64]) -> bool {
-    match c {
-        guard::Check::LtoF { .. } => {
-            crate::simd::dispatch!(xs.iter().fold(false, |a, &x| a | c.hit_u(x)))
-        }
-        _ => false,
     }
 }
 
@@ -849,11 +849,7 @@ fn exact_checks(
     mark[..n].fill(false);
     for &id in fired {
         let c = &em.checks[id];
-        let t = if c.on_input() {
-            em.pipeline.nodes[id].inputs[0]
-        } else {
-            id
-        };
+        let t = guard::target(em, id);
         match plan.rep[t] {
             Rep::U => {
                 for (m, &x) in mark.iter_mut().zip(src_u(plan, ws, t, q0, n)) {
@@ -895,6 +891,7 @@ pub(super) fn run_fast(
     j: &DeviceWords,
     threads: usize,
     block: usize,
+    checked: bool,
 ) -> Result<(Vec<u128>, Vec<RangeEvent>), EmuError> {
     let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
@@ -907,7 +904,7 @@ pub(super) fn run_fast(
         let block = 2 * block;
         over_threads(i.n, nres, threads, &mut out, |first, out| {
             let mut events = Vec::new();
-            let mut ws = narrow::Ws::new(&nar, em, block);
+            let mut ws = narrow::Ws::new(&nar, em, block, checked);
             for (k, o) in out.chunks_mut(nres).enumerate() {
                 let ip = first + k;
                 events.extend(narrow::one_i(&nar, em, &mut ws, row(ip), j.n, o, ip));
@@ -915,12 +912,14 @@ pub(super) fn run_fast(
             Ok(events)
         })
     } else {
-        let plan = plan(em, j);
+        let mut plan = plan(em, j);
+        plan.checked = checked;
         // `block` j per block, but no more than `block` buffer elements over the lanes.
         let ni = plan.ni;
         let jb = (block / ni).max(1);
         over_threads(i.n, nres * ni, threads, &mut out, |first, out| {
             let mut events = Vec::new();
+            let mut exact = Vec::new();
             let mut ws = Workspace::new(&plan, jb * ni);
             let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
             for (k, o) in out.chunks_mut(nres * ni).enumerate() {
@@ -928,7 +927,33 @@ pub(super) fn run_fast(
                 let real = o.len() / nres;
                 iws.clear();
                 iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
-                one_iblock(em, &plan, &mut ws, &iws, j.n, jb, o, ip0, &mut events)?;
+                one_iblock(
+                    em,
+                    &plan,
+                    &mut ws,
+                    &iws,
+                    j.n,
+                    jb,
+                    o,
+                    ip0,
+                    &mut events,
+                    &mut exact,
+                )?;
+            }
+            // The i-particles whose float-to-fix sums may have overflowed: their event from
+            // the reference, on that particle alone (rare: a sum of magnitudes near the
+            // range).
+            for &ip in &exact {
+                let one = DeviceWords {
+                    n: 1,
+                    per_particle: i.per_particle,
+                    words: row(ip).to_vec(),
+                };
+                let (_, ev) = run_reference(em, &one, j, true);
+                events.extend(ev.into_iter().map(|e| RangeEvent { i: ip, ..e }));
+            }
+            if !exact.is_empty() {
+                events.sort_by_key(|e| e.i);
             }
             Ok(events)
         })

@@ -23,12 +23,19 @@
 //!
 //!    Every refusal is an [`EmuError::Convert`] naming the variable, its element and the
 //!    particle index. `/CONST` values are converted the same way when the emulator is built.
-//! 2. **Device run** ([`Emulator::run_words`]): device words in, accumulator words out.
+//! 2. **Device run** ([`Emulator::run_words`]): device words in, accumulator words out,
+//!    exactly the board's (wrapped and saturated where the board wraps and saturates).
+//!    [`Emulator::run_words_checked`] adds a [`RangeReport`]: every i-particle whose result
+//!    a format's range spoiled (a conversion that wrapped or clipped, an accumulator that
+//!    overflowed, a float that saturated into a result), with the pair and the node; the
+//!    checks are described in the `guard` module's source docs and `docs/accuracy.md`.
 //! 3. **Result conversion** ([`Emulator::decode`]): accumulator words decoded (fix as a
 //!    two's-complement integer, float as its value) and multiplied by the result's scale
 //!    (the interface's convention: host = device * scale).
 //!
-//! [`Emulator::run`] does all three. The mock device and the host packing use layers 1 and
+//! [`Emulator::run`] does all three, and refuses a run whose separations would wrap
+//! ([`EmuError::WrappedDifference`], checked before) or whose report is not empty
+//! ([`EmuError::Range`]). The mock device and the host packing use layers 1 and
 //! 3 on their own ([`Emulator::encode`] / [`Emulator::decode`] for whole arrays,
 //! [`host_to_device`] / [`device_to_host`] for one value of one variable), so that every
 //! path converts the same way.
@@ -304,6 +311,34 @@ impl HostArrays {
     pub fn with(mut self, host: &str, values: Vec<f64>) -> HostArrays {
         self.values.insert(host.to_string(), values);
         self
+    }
+
+    /// `None` when `self` and `other` are equal bit for bit (`f64::to_bits`: `-0.0` and
+    /// `0.0` differ, equal NaN patterns are equal): the same particle count, the same names
+    /// and every value's bits; else the first difference in words, `self`'s value first.
+    pub fn first_bit_difference(&self, other: &HostArrays) -> Option<String> {
+        if self.n != other.n {
+            return Some(format!("{} vs {} particles", self.n, other.n));
+        }
+        let (ka, kb): (Vec<_>, Vec<_>) =
+            (self.values.keys().collect(), other.values.keys().collect());
+        if ka != kb {
+            return Some(format!("names {ka:?} vs {kb:?}"));
+        }
+        for (k, va) in &self.values {
+            let vb = &other.values[k];
+            if va.len() != vb.len() {
+                return Some(format!("`{k}`: {} vs {} values", va.len(), vb.len()));
+            }
+            if let Some(p) = va
+                .iter()
+                .zip(vb)
+                .position(|(x, y)| x.to_bits() != y.to_bits())
+            {
+                return Some(format!("`{k}`[{p}]: {:e} vs {:e}", va[p], vb[p]));
+            }
+        }
+        None
     }
 }
 
@@ -600,15 +635,15 @@ impl Emulator {
     /// them; returns the accumulator words of every i-particle, exactly as the board
     /// computes them (wrapped and saturated where it wraps and saturates). Words of the
     /// wrong count, or with bits set above their variable's width, are refused
-    /// ([`EmuError::Shape`]). [`Emulator::run_words_checked`] also says which results are
-    /// wrong.
+    /// ([`EmuError::Shape`]). It runs no range checks (and costs nothing for them);
+    /// [`Emulator::run_words_checked`] returns the same words and says which are wrong.
     pub fn run_words(
         &self,
         i: &DeviceWords,
         j: &DeviceWords,
         evaluator: Evaluator,
     ) -> Result<DeviceWords, EmuError> {
-        Ok(self.run_words_checked(i, j, evaluator)?.0)
+        Ok(self.run_words_inner(i, j, evaluator, false)?.0)
     }
 
     /// As [`Emulator::run_words`], with the [`RangeReport`] of the run beside the words:
@@ -620,6 +655,16 @@ impl Emulator {
         i: &DeviceWords,
         j: &DeviceWords,
         evaluator: Evaluator,
+    ) -> Result<(DeviceWords, RangeReport), EmuError> {
+        self.run_words_inner(i, j, evaluator, true)
+    }
+
+    fn run_words_inner(
+        &self,
+        i: &DeviceWords,
+        j: &DeviceWords,
+        evaluator: Evaluator,
+        checked: bool,
     ) -> Result<(DeviceWords, RangeReport), EmuError> {
         for (w, role) in [(i, Role::I), (j, Role::J)] {
             let per = self.per_particle(role);
@@ -649,7 +694,7 @@ impl Emulator {
             }
         }
         let (words, events) = match evaluator {
-            Evaluator::Reference => eval::run_reference(self, i, j),
+            Evaluator::Reference => eval::run_reference(self, i, j, checked),
             Evaluator::Fast { threads, block } => {
                 let threads = if threads == 0 {
                     std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -657,7 +702,7 @@ impl Emulator {
                     threads
                 };
                 let block = if block == 0 { DEFAULT_BLOCK } else { block };
-                eval::run_fast(self, i, j, threads, block)?
+                eval::run_fast(self, i, j, threads, block, checked)?
             }
         };
         Ok((

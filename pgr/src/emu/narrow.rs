@@ -425,11 +425,13 @@ pub(super) struct Ws {
     shadow: Vec<i128>,
     ival: Vec<u128>,
     block: usize,
+    /// Whether the range checks run (`run_words_checked`).
+    checked: bool,
 }
 
 impl Ws {
-    /// Buffers of `block` elements for `plan`.
-    pub(super) fn new(plan: &Narrow, em: &Emulator, block: usize) -> Ws {
+    /// Buffers of `block` elements for `plan`, with the range checks or without.
+    pub(super) fn new(plan: &Narrow, em: &Emulator, block: usize, checked: bool) -> Ws {
         Ws {
             w: vec![vec![0; block]; plan.nw],
             d: vec![vec![0; block]; plan.nd],
@@ -437,6 +439,7 @@ impl Ws {
             shadow: vec![0; plan.acc_ids.len()],
             ival: vec![0; em.pipeline.nodes.len()],
             block,
+            checked,
         }
     }
 }
@@ -465,18 +468,14 @@ fn earlier(a: Option<(usize, usize)>, b: Option<(usize, usize)>) -> Option<(usiz
 /// 32-bit lanes (test builds compare it with `hit_u` itself), then a scalar search only
 /// when it fired.
 fn first_hit(check: &guard::Check, x: &[u32], j0: usize) -> Option<usize> {
-    let guard::Check::LtoF {
-        nz_bit,
-        nman,
-        emask,
-        limit,
-    } = *check
-    else {
+    let guard::Check::LtoF { mask, at } = *check else {
         return None;
     };
-    // A 32-bit log: the exponent field and the limit (at most 64) fit 32 bits.
-    let (emask, limit) = (emask as u32, limit.min(u64::from(u32::MAX)) as u32);
-    let hit = |v: u32| ((v >> nz_bit) & 1 == 1) & ((v >> nman) & emask >= limit);
+    // A 32-bit log: the mask fits 32 bits, and a threshold beyond them never fires.
+    let (Ok(mask), Ok(at)) = (u32::try_from(mask), u32::try_from(at)) else {
+        return None;
+    };
+    let hit = |v: u32| v & mask >= at;
     let any = crate::simd::dispatch!(x.iter().fold(false, |a, &v| a | hit(v)));
     debug_assert_eq!(any, x.iter().any(|&v| check.hit_u(v.into())));
     if !any {
@@ -489,7 +488,13 @@ fn first_hit(check: &guard::Check, x: &[u32], j0: usize) -> Option<usize> {
 /// pairs (the smallest j, then the first node), as `guard::pair_event` finds it pair by
 /// pair in the reference: in a qualifying pipeline the only checks are those of the ltof
 /// inputs (`Narrow::new` refuses any other), which are read here before their op.
-fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) -> Option<(usize, usize)> {
+fn blocks(
+    plan: &Narrow,
+    em: &Emulator,
+    ws: &mut Ws,
+    nj: usize,
+    checked: bool,
+) -> Option<(usize, usize)> {
     let tok = crate::simd::tokens();
     let blk = ws.block;
     let cols = &plan.cols[..];
@@ -530,7 +535,7 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) -> Option<(usize
                 }
                 Op::Wide { id, a, z } => {
                     let x = src(a, &ws.w, cols, j0, len);
-                    if event.is_none() {
+                    if checked && event.is_none() {
                         hit = earlier(hit, first_hit(&em.checks[id], x, j0).map(|j| (j, id)));
                     }
                     if let (Some(out), Unit::LtoF(p)) = (ws.d.get_mut(z), &em.units[id]) {
@@ -541,21 +546,25 @@ fn blocks(plan: &Narrow, em: &Emulator, ws: &mut Ws, nj: usize) -> Option<(usize
                     if let (Unit::LtoF(l), Unit::FixAccum(p)) = (&em.units[ltof], &em.units[id]) {
                         let x = src(a, &ws.w, cols, j0, len);
                         // The ltof input's range check, made in the same loop.
-                        let limit = match em.checks[ltof] {
-                            guard::Check::LtoF { limit, .. } if event.is_none() => limit,
-                            _ => u64::MAX,
+                        let check = match em.checks[ltof] {
+                            guard::Check::LtoF { mask, at } if checked && event.is_none() => {
+                                (mask, at)
+                            }
+                            _ => (0, u64::MAX),
                         };
                         let s = ws.acc[acc];
                         let (s, sum, mx, any) =
-                            crate::simd::dispatch!(l.eval_narrow_accum(p, x, s, limit));
-                        if any && limit != u64::MAX {
+                            crate::simd::dispatch!(l.eval_narrow_accum(p, x, s, check));
+                        if any && check.1 != u64::MAX {
                             let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
                             hit = earlier(hit, first);
                         }
                         ws.acc[acc] = s;
                         // The block's terms are below 2^63 in total: their wrapping sum
                         // is the exact one; else (only near an overflow) sum them exactly.
-                        ws.shadow[acc] += if u128::from(mx) * (len as u128) < 1 << 63 {
+                        ws.shadow[acc] += if !checked {
+                            0
+                        } else if u128::from(mx) * (len as u128) < 1 << 63 {
                             i128::from(sum as i64)
                         } else {
                             x.iter()
@@ -606,6 +615,7 @@ pub(super) fn one_i(
     out: &mut [u128],
     ip: usize,
 ) -> Option<RangeEvent> {
+    let checked = ws.checked;
     let nodes = &em.pipeline.nodes;
     for &(id, buf) in &plan.per_i {
         let node = &nodes[id];
@@ -624,10 +634,13 @@ pub(super) fn one_i(
     }
     ws.acc.fill(0);
     ws.shadow.fill(0);
-    let pair = blocks(plan, em, ws, nj);
+    let pair = blocks(plan, em, ws, nj, checked);
     let acc_of = |id: &usize| plan.acc_ids.iter().position(|a| a == id);
     for (o, id) in out.iter_mut().zip(&em.acc_nodes) {
         *o = acc_of(id).map_or(0, |r| u128::from(ws.acc[r]));
+    }
+    if !checked {
+        return None;
     }
     if let Some((j, node)) = pair {
         return Some(RangeEvent {
@@ -915,7 +928,7 @@ mod tests {
             for lv in LEVELS {
                 force(Some(lv));
                 let (got, _, _, _) =
-                    crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678, u64::MAX));
+                    crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678, (0, u64::MAX)));
                 force(None);
                 assert_eq!(
                     got, want,

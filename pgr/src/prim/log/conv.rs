@@ -463,15 +463,15 @@ impl PgConvLtoF {
     /// associative, so the order of the terms does not matter. Not dispatched. Returns the
     /// new sum, the wrapping sum of this slice's signed terms and their largest magnitude
     /// (from which the caller knows when that wrapping sum is the exact one: `u64::MAX`
-    /// says never), and whether some non-zero input has an exponent of at least `limit`
-    /// (the emulator's conversion-overflow check; `true` also when unsure).
+    /// says never), and whether `x & cmask >= at` for some input (the emulator's
+    /// conversion-overflow check, `guard`'s `Check::LtoF`; `true` also when unsure).
     #[inline(always)]
     pub(crate) fn eval_narrow_accum(
         &self,
         acc: &crate::prim::fix::PgFixAccum,
         x: &[u32],
         s: u64,
-        limit: u64,
+        (cmask, at): (u64, u64),
     ) -> (u64, u64, u64, bool) {
         let (nlog, nman, nfix) = (self.log.bits(), self.log.frac(), self.nfix);
         // Below 2^31 as well: see `PgConvFtoL::eval_narrow`.
@@ -492,7 +492,7 @@ impl PgConvLtoF {
             let e = (xs << 2) >> down;
             let seed = if e < 64 { (t & nonzero) << e } else { 0 };
             let mag = (seed >> nman) & fmask;
-            let over = (nonzero != 0) & (e >= limit);
+            let over = (u64::from(xi) & cmask) >= at;
             (mag, (mag ^ neg).wrapping_sub(neg), over)
         };
         let step = |(sum, mx, any): (u64, u64, bool), (mag, t, over): (u64, u64, bool)| {
