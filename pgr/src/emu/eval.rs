@@ -900,8 +900,9 @@ pub(super) fn run_fast(
     }
     let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
     let result = if let Some(nar) = narrow::Narrow::new(em, j) {
-        // `u32` buffers: twice the elements of a `u64` block in the same bytes.
-        let block = 2 * block;
+        // `u32` buffers: twice the elements of a `u64` block in the same bytes (and no
+        // longer than the run: a huge `block` must not allocate huge buffers).
+        let block = block.saturating_mul(2).min(j.n.max(1));
         over_threads(i.n, nres, threads, &mut out, |first, out| {
             let mut events = Vec::new();
             let mut ws = narrow::Ws::new(&nar, em, block, checked);
@@ -916,7 +917,7 @@ pub(super) fn run_fast(
         plan.checked = checked;
         // `block` j per block, but no more than `block` buffer elements over the lanes.
         let ni = plan.ni;
-        let jb = (block / ni).max(1);
+        let jb = (block / ni).clamp(1, j.n.max(1));
         over_threads(i.n, nres * ni, threads, &mut out, |first, out| {
             let mut events = Vec::new();
             let mut exact = Vec::new();
