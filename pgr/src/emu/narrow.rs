@@ -553,8 +553,11 @@ fn blocks(
                             _ => (0, u64::MAX),
                         };
                         let s = ws.acc[acc];
-                        let (s, sum, mx, any) =
-                            crate::simd::dispatch!(l.eval_narrow_accum(p, x, s, check));
+                        let (s, sum, mx, any) = if checked {
+                            crate::simd::dispatch!(l.eval_narrow_accum::<true>(p, x, s, check))
+                        } else {
+                            crate::simd::dispatch!(l.eval_narrow_accum::<false>(p, x, s, check))
+                        };
                         if any && check.1 != u64::MAX {
                             let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
                             hit = earlier(hit, first);
@@ -927,13 +930,44 @@ mod tests {
                 .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
             for lv in LEVELS {
                 force(Some(lv));
-                let (got, _, _, _) =
-                    crate::simd::dispatch!(l.eval_narrow_accum(&p, &x, 0x5678, (0, u64::MAX)));
+                let (got, _, _, _) = crate::simd::dispatch!(l.eval_narrow_accum::<false>(
+                    &p,
+                    &x,
+                    0x5678,
+                    (0, u64::MAX)
+                ));
                 force(None);
                 assert_eq!(
                     got, want,
                     "ltof+accum {nlog} {nman} {nfix} {nacc} at {lv:?}"
                 );
+                // With the checks: the same sum, the block's exact wrapping sum and largest
+                // magnitude, and the overflow predicate of every input.
+                let (nz, limit) = (1u64 << (nlog - 2), 20u64);
+                let m = nz | (((1u64 << (nlog - 2 - nman)) - 1) << nman);
+                let check = (m, nz | (limit << nman));
+                force(Some(lv));
+                let (g2, sum, mx, any) =
+                    crate::simd::dispatch!(l.eval_narrow_accum::<true>(&p, &x, 0x5678, check));
+                force(None);
+                assert_eq!(g2, want);
+                let terms: Vec<(u64, i128)> = x
+                    .iter()
+                    .map(|&v| {
+                        let c = l.eval_ref(v.into());
+                        (c & ((1u64 << (nfix - 1)) - 1), guard::fix_term(&p, c))
+                    })
+                    .collect();
+                let exact: i128 = terms.iter().map(|t| t.1).sum();
+                assert_eq!(sum, exact as u64, "wrapping block sum at {lv:?}");
+                assert_eq!(mx, terms.iter().map(|t| t.0).max().unwrap_or(0));
+                let fires = x.iter().any(|&v| u64::from(v) & check.0 >= check.1);
+                assert!(fires, "the test's threshold is reached somewhere");
+                assert_eq!(any, fires, "overflow predicate at {lv:?}");
+                let quiet = (check.0, u64::MAX);
+                let (_, _, _, none) =
+                    crate::simd::dispatch!(l.eval_narrow_accum::<true>(&p, &x, 0x5678, quiet));
+                assert!(!none);
             }
         }
         let l = PgConvLtoF::new(17, 8, 57, 1).unwrap();

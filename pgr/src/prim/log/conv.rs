@@ -464,9 +464,11 @@ impl PgConvLtoF {
     /// new sum, the wrapping sum of this slice's signed terms and their largest magnitude
     /// (from which the caller knows when that wrapping sum is the exact one: `u64::MAX`
     /// says never), and whether `x & cmask >= at` for some input (the emulator's
-    /// conversion-overflow check, `guard`'s `Check::LtoF`; `true` also when unsure).
+    /// conversion-overflow check, `guard`'s `Check::LtoF`; `true` also when unsure); the
+    /// last two are computed only with `CHECK` (else they are 0 and `false` and mean
+    /// nothing).
     #[inline(always)]
-    pub(crate) fn eval_narrow_accum(
+    pub(crate) fn eval_narrow_accum<const CHECK: bool>(
         &self,
         acc: &crate::prim::fix::PgFixAccum,
         x: &[u32],
@@ -495,8 +497,14 @@ impl PgConvLtoF {
             let over = (u64::from(xi) & cmask) >= at;
             (mag, (mag ^ neg).wrapping_sub(neg), over)
         };
+        // Without CHECK (an unchecked run) only the sum: the maximum and the check are
+        // left out of the loop.
         let step = |(sum, mx, any): (u64, u64, bool), (mag, t, over): (u64, u64, bool)| {
-            (sum.wrapping_add(t), mx.max(mag), any | over)
+            if CHECK {
+                (sum.wrapping_add(t), mx.max(mag), any | over)
+            } else {
+                (sum.wrapping_add(t), mx, any)
+            }
         };
         // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits.
         let (sum, mx, any) = if 64 - nman < nfix {
