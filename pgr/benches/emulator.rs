@@ -11,7 +11,9 @@
 //! second.
 //!
 //! Targets (issue 3): fast `gravity_g5` / vectorised f32 gravity >= 0.1 (0.25 wanted);
-//! fast `sph_density` at mantissa 16 / plain f64 density >= 0.3 (0.5 wanted); one thread.
+//! fast `sph_density` at mantissa 16 / plain f64 density >= 0.3 (0.5 wanted); one thread,
+//! read on the dense set (most pairs within 2h, as in the neighbour lists the runtime will
+//! send); the sparse set's ratio is printed beside it.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -463,9 +465,12 @@ fn gravity_sets(rng: &mut Rng, ni: usize, nj: usize) -> (HostArrays, HostArrays)
     (i, j)
 }
 
-fn sph_set(rng: &mut Rng, n: usize) -> HostArrays {
+/// SPH particles in a cube of side `side` with h in [0.08, 0.12]: side 0.2 puts most pairs
+/// within 2h (as the j-lists of the seed's neighbour algorithms do: the j sent to the
+/// board are the neighbours of a group of i), side 1 only a few per cent.
+fn sph_set(rng: &mut Rng, n: usize, side: f64) -> HostArrays {
     HostArrays::new(n)
-        .with("x", rng.vec(3 * n, 0.0, 1.0))
+        .with("x", rng.vec(3 * n, 0.0, side))
         .with("v", rng.vec(3 * n, -1.0, 1.0))
         .with("m", rng.vec(n, 0.5 / n as f64, 1.5 / n as f64))
         .with("h", rng.vec(n, 0.08, 0.12))
@@ -546,9 +551,19 @@ fn main() {
         rows.push(row);
     }
 
-    let si = sph_set(&mut rng, ni);
-    let sj = sph_set(&mut rng, nj);
-    for man in ["16", "23"] {
+    // Dense (the j-list of a neighbour search: most pairs within 2h) and sparse (a
+    // random box: a few per cent within 2h) sets. The fast evaluator skips pairs whose
+    // accumulator terms are all exact zeros, the plain f64 kernels compute every pair:
+    // the target is read on the dense set, where that skipping cannot help.
+    let si = sph_set(&mut rng, ni, 0.2);
+    let sj = sph_set(&mut rng, nj, 0.2);
+    let (si_sparse, sj_sparse) = (sph_set(&mut rng, ni, 1.0), sph_set(&mut rng, nj, 1.0));
+    let mut fractions = Vec::new();
+    for (man, set, (si, sj)) in [
+        ("16", "", (&si, &sj)),
+        ("23", "", (&si, &sj)),
+        ("16", " sparse", (&si_sparse, &sj_sparse)),
+    ] {
         let emu = pipeline("sph_density", &[("NMAN", man)]);
         let flat = |h: &HostArrays| {
             let mut v = Vec::new();
@@ -561,23 +576,27 @@ fn main() {
         };
         // The error of the density alone (the other outputs cancel and are noisier).
         let mut row = bench(
-            &format!("sph_density NMAN {man}"),
+            &format!("sph_density NMAN {man}{set}"),
             &emu,
             &[],
-            &si,
-            &sj,
+            si,
+            sj,
             density_f64,
             6,
             flat,
         );
         let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
         let out = emu
-            .run(&si, &sj, &params, Evaluator::fast())
+            .run(si, sj, &params, Evaluator::fast())
             .unwrap_or_else(|e| panic!("{e}"));
         let mut want = vec![0.0; 6 * ni];
-        density_f64(&si, &sj, &mut want);
+        density_f64(si, sj, &mut want);
         let rho: Vec<f64> = want.iter().step_by(6).copied().collect();
         row.err = vec_err(&out.host.values["rho"], &rho, 1);
+        if man == "16" {
+            let nnb: f64 = want.iter().skip(5).step_by(6).sum();
+            fractions.push((set, nnb / (ni * nj) as f64));
+        }
         rows.push(row);
     }
     for man in ["16", "23"] {
@@ -627,6 +646,13 @@ fn main() {
         );
         let _ = r.plain_name;
     }
+    for (set, f) in &fractions {
+        println!(
+            "sph sets: {} pairs within 2h: {:.1} %",
+            if set.is_empty() { "dense" } else { "sparse" },
+            100.0 * f
+        );
+    }
     println!(
         "vectorised f32 gravity kernel: {:.2} M/s on 1 thread, rms error vs f64 {:.2e}",
         f32_rate / 1e6,
@@ -634,6 +660,7 @@ fn main() {
     );
     let g5 = rows.iter().find(|r| r.name == "gravity_g5");
     let sph = rows.iter().find(|r| r.name == "sph_density NMAN 16");
+    let sph_sparse = rows.iter().find(|r| r.name == "sph_density NMAN 16 sparse");
     if let (Some(g5), Some(sph)) = (g5, sph) {
         let (f32r, _) = g5.extra.unwrap_or((f64::NAN, f64::NAN));
         println!(
@@ -641,9 +668,16 @@ fn main() {
             g5.fast1 / f32r
         );
         println!(
-            "target: fast sph_density NMAN 16 / plain f64 (1 thread) = {:.3} (at least 0.3, 0.5 wanted)",
+            "target: fast sph_density NMAN 16 (dense set) / plain f64 (1 thread) = {:.3} (at least 0.3, 0.5 wanted)",
             sph.fast1 / sph.plain
         );
+        if let Some(sp) = sph_sparse {
+            println!(
+                "        on the sparse set (a few per cent of pairs within 2h; the f64 kernel's \
+                 branches predict well there) = {:.3}",
+                sp.fast1 / sp.plain
+            );
+        }
         if let Some(b) = f32_best {
             println!(
                 "same instruction set: f32 kernel compiled for AVX-512 {:.2} M/s; fast gravity_g5 / it = {:.3}",
