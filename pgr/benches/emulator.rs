@@ -217,31 +217,46 @@ fn gravity_f32_best(xi: &[f64], j: &SoA, eps2: f32, a: &mut [f64]) -> bool {
     false
 }
 
-/// The cubic spline w(q) and w'(q)/q as the kernel units define them.
-fn w(q2: f64) -> f64 {
+/// The cubic spline `w(q)` (of `q^2`): with `BRANCHY` by cases (cheap where most pairs
+/// are beyond 2h and the branch predicts well), else both pieces and a select (no branch
+/// to mispredict where q spreads over [0, 2]). The benchmark times both and takes the
+/// faster as the plain f64 kernel.
+fn w<const BRANCHY: bool>(q2: f64) -> f64 {
     let q = q2.sqrt();
-    if q < 1.0 {
-        1.0 - 1.5 * q2 + 0.75 * q2 * q
-    } else if q < 2.0 {
-        0.25 * (2.0 - q).powi(3)
-    } else {
-        0.0
+    if BRANCHY {
+        return if q < 1.0 {
+            1.0 - 1.5 * q2 + 0.75 * q2 * q
+        } else if q < 2.0 {
+            0.25 * (2.0 - q).powi(3)
+        } else {
+            0.0
+        };
     }
+    let t = (2.0 - q).max(0.0);
+    let inner = 1.0 - 1.5 * q2 + 0.75 * q2 * q;
+    let outer = 0.25 * t * t * t;
+    if q < 1.0 { inner } else { outer }
 }
-
-fn dw(q2: f64) -> f64 {
+/// `dw/dq / q` of the spline, as [`w`].
+fn dw<const BRANCHY: bool>(q2: f64) -> f64 {
     let q = q2.sqrt();
-    if q < 1.0 {
-        -3.0 + 2.25 * q
-    } else if q < 2.0 {
-        -0.75 * (2.0 - q).powi(2) / q
-    } else {
-        0.0
+    if BRANCHY {
+        return if q < 1.0 {
+            -3.0 + 2.25 * q
+        } else if q < 2.0 {
+            -0.75 * (2.0 - q).powi(2) / q
+        } else {
+            0.0
+        };
     }
+    let t = (2.0 - q).max(0.0);
+    let inner = -3.0 + 2.25 * q;
+    let outer = -0.75 * t * t / q;
+    if q < 1.0 { inner } else { outer }
 }
 
 /// The f64 SPH stage 1 with the pipeline's formulas: rho, div v, curl v, neighbours.
-fn density_f64(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
+fn density_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
     let (xi, vi, hi) = (&i.values["x"], &i.values["v"], &i.values["h"]);
     let (xj, vj, hj, mj) = (
         &j.values["x"],
@@ -259,8 +274,8 @@ fn density_f64(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
             let hinv = 1.0 / h;
             let hinv2 = hinv * hinv;
             let q2 = r2 * hinv2;
-            let wh = w(q2) * hinv2 * hinv;
-            let mgw = mj[k] * dw(q2) * hinv2 * hinv2 * hinv;
+            let wh = w::<B>(q2) * hinv2 * hinv;
+            let mgw = mj[k] * dw::<B>(q2) * hinv2 * hinv2 * hinv;
             let vdotr = dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2];
             acc[0] += mj[k] * wh;
             acc[1] += mgw * vdotr;
@@ -282,7 +297,7 @@ fn density_f64(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
 }
 
 /// The f64 SPH stage 2 with the pipeline's formulas: acceleration and du/dt.
-fn force_f64(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
+fn force_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
     let g = |a: &HostArrays, n: &str| a.values[n].clone();
     let (xi, vi, hi, ri, pi, ci, fi) = (
         g(i, "x"),
@@ -313,7 +328,7 @@ fn force_f64(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
             let h = 0.5 * (hi[p] + hj[k]);
             let hinv = 1.0 / h;
             let hinv2 = hinv * hinv;
-            let mgw = mj[k] * dw(r2 * hinv2) * hinv2 * hinv2 * hinv;
+            let mgw = mj[k] * dw::<B>(r2 * hinv2) * hinv2 * hinv2 * hinv;
             let mu = if vdotr < 0.0 {
                 h * vdotr / (r2 + 0.01 * h * h)
             } else {
@@ -345,7 +360,10 @@ struct Row {
     extra: Option<(f64, f64)>,
 }
 
-/// Times the emulator on (i, j) and the f64 kernel `plain`; `flatten` arranges the
+/// A plain f64 kernel: (i, j) to the flattened results.
+type PlainKernel = fn(&HostArrays, &HostArrays, &mut [f64]);
+
+/// Times the emulator on (i, j) and the fastest of the f64 kernels `plain`; `flatten` arranges the
 /// emulator's results like the kernel's output for the error.
 #[allow(clippy::too_many_arguments)]
 fn bench(
@@ -354,7 +372,7 @@ fn bench(
     params: &[(String, f64)],
     i: &HostArrays,
     j: &HostArrays,
-    plain: impl Fn(&HostArrays, &HostArrays, &mut [f64]),
+    plain: &[(&'static str, PlainKernel)],
     dim: usize,
     flatten: impl Fn(&HostArrays) -> Vec<f64>,
 ) -> Row {
@@ -423,11 +441,22 @@ fn bench(
                 .unwrap_or_else(|e| panic!("{e}")),
         );
     });
+    // The fastest of the plain kernels given; the error against the first one's result.
     let mut want = vec![0.0; i.n * dim];
-    let plain_rate = rate(work, || {
-        plain(black_box(i), black_box(j), &mut want);
-        black_box(&want);
-    });
+    let (mut plain_rate, mut plain_name) = (0.0, "f64");
+    for (k, (kname, kernel)) in plain.iter().enumerate() {
+        let mut out = vec![0.0; i.n * dim];
+        let r = rate(work, || {
+            kernel(black_box(i), black_box(j), &mut out);
+            black_box(&out);
+        });
+        if r > plain_rate {
+            (plain_rate, plain_name) = (r, kname);
+        }
+        if k == 0 {
+            want = out;
+        }
+    }
     let words = run(Evaluator::fast());
     let host = emu
         .decode(&words, &params)
@@ -439,7 +468,7 @@ fn bench(
         fast_all,
         reference,
         plain: plain_rate,
-        plain_name: "f64",
+        plain_name,
         err: vec_err(&got, &want, dim),
         extra: None,
     }
@@ -487,7 +516,7 @@ fn main() {
     let (gi, gj) = gravity_sets(&mut rng, ni, nj);
     let mmin = 0.5 / nj as f64 / 1000.0;
     let grav_flat = |h: &HostArrays| h.values["a"].clone();
-    let grav = |i: &HostArrays, j: &HostArrays, a: &mut [f64]| {
+    let grav: PlainKernel = |i, j, a| {
         gravity_f64(&i.values["x"], &j.values["x"], &j.values["m"], 1e-4, a);
     };
 
@@ -546,7 +575,16 @@ fn main() {
         ("gravity_f32", vec![]),
     ] {
         let emu = pipeline(name, &[]);
-        let mut row = bench(name, &emu, &params, &gi, &gj, grav, 3, grav_flat);
+        let mut row = bench(
+            name,
+            &emu,
+            &params,
+            &gi,
+            &gj,
+            &[("f64", grav)],
+            3,
+            grav_flat,
+        );
         row.extra = Some((f32_rate, f32_err));
         rows.push(row);
     }
@@ -581,7 +619,10 @@ fn main() {
             &[],
             si,
             sj,
-            density_f64,
+            &[
+                ("f64 by cases", density_f64::<true>),
+                ("f64 select", density_f64::<false>),
+            ],
             6,
             flat,
         );
@@ -590,7 +631,7 @@ fn main() {
             .run(si, sj, &params, Evaluator::fast())
             .unwrap_or_else(|e| panic!("{e}"));
         let mut want = vec![0.0; 6 * ni];
-        density_f64(si, sj, &mut want);
+        density_f64::<true>(si, sj, &mut want);
         let rho: Vec<f64> = want.iter().step_by(6).copied().collect();
         row.err = vec_err(&out.host.values["rho"], &rho, 1);
         if man == "16" {
@@ -615,7 +656,10 @@ fn main() {
             &[],
             &si,
             &sj,
-            force_f64,
+            &[
+                ("f64 by cases", force_f64::<true>),
+                ("f64 select", force_f64::<false>),
+            ],
             4,
             flat,
         ));
@@ -630,21 +674,21 @@ fn main() {
         pgr::simd::detected()
     );
     println!(
-        "{:<20} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10}",
+        "{:<27} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10}  fastest plain kernel",
         "pipeline", "fast 1T", "fast all", "reference", "plain f64", "fast/f64", "err vs f64"
     );
     for r in &rows {
         println!(
-            "{:<20} {:>10.2} {:>10.2} {:>10.3} {:>10.2} {:>8.3} {:>10.2e}",
+            "{:<27} {:>10.2} {:>10.2} {:>10.3} {:>10.2} {:>8.3} {:>10.2e}  {}",
             r.name,
             r.fast1 / 1e6,
             r.fast_all / 1e6,
             r.reference / 1e6,
             r.plain / 1e6,
             r.fast1 / r.plain,
-            r.err
+            r.err,
+            r.plain_name
         );
-        let _ = r.plain_name;
     }
     for (set, f) in &fractions {
         println!(
