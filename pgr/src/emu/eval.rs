@@ -100,10 +100,11 @@ struct Plan {
     per_i: Vec<usize>,
     /// Nodes evaluated per j block (j inputs, j-dependent operations, accumulators).
     per_block: Vec<usize>,
-    /// i-particles evaluated together (lanes): element `e * ni + l` of a block buffer is
-    /// j `e` of the block against lane `l`'s i-particle.
-    ni: usize,
-    /// j inputs read in place from their columns (never copied into a buffer).
+    /// Lanes of i-particles evaluated together in full blocks ([`LANES`] with float
+    /// accumulators, else 1); a [`Workspace`] runs with this many lanes or with one.
+    lanes: usize,
+    /// j inputs read in place from their columns (never copied into a buffer) by a
+    /// workspace of one lane.
     jdirect: Vec<bool>,
     /// j inputs as fast values over all j.
     jcol_u: Vec<Vec<u64>>,
@@ -136,7 +137,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
     let mut acc_groups: Vec<AccGroup> = Vec::new();
     // Lanes of i only where float accumulators are: their serial chains then run across
     // the lanes (one chain per i), side by side.
-    let ni = if em.units.iter().any(|u| matches!(u, Unit::FAccum(_))) {
+    let lanes = if em.units.iter().any(|u| matches!(u, Unit::FAccum(_))) {
         LANES
     } else {
         1
@@ -188,8 +189,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
     // columns; the others are broadcast into their buffers, block by block.
     let jdirect = (0..nodes.len())
         .map(|id| {
-            ni == 1
-                && matches!(em.units[id], Unit::InputJ(_))
+            matches!(em.units[id], Unit::InputJ(_))
                 && !nodes
                     .iter()
                     .enumerate()
@@ -198,7 +198,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
         .collect();
     Plan {
         rep,
-        ni,
+        lanes,
         jdirect,
         per_i,
         per_block,
@@ -242,8 +242,8 @@ const LANES: usize = 8;
 
 /// Float accumulators `ids` (inputs `inputs`) over one block with the i-particles in
 /// [`LANES`] lanes: every lane's chain takes the same steps as `FloatAccum::eval_fast`, in
-/// j order. The inputs are first interleaved (`[j][accumulator][lane]`) so that one
-/// vectorised loop steps all chains of one j, side by side.
+/// j order. The block buffers hold the lanes of one j side by side (`[j][lane]`), so the
+/// `N` accumulators step as `N` vectors of [`LANES`] chains, read in place.
 fn acc_lanes<const FULL: bool, const RNE: bool>(
     ws: &mut Workspace,
     ids: &[usize],
@@ -251,37 +251,69 @@ fn acc_lanes<const FULL: bool, const RNE: bool>(
     k: &K,
     len: usize,
 ) {
-    let w = ids.len() * LANES;
-    let mut acc = take(&mut ws.lane_acc);
-    let mut xt = take(&mut ws.lane_x);
-    acc.clear();
-    for &id in ids {
-        acc.extend_from_slice(&ws.acc_f[id * LANES..(id + 1) * LANES]);
-    }
-    xt.clear();
-    xt.resize(len * w, 0.0);
-    for (a, &x) in inputs.iter().enumerate() {
-        let src = ws.f[x][..len * LANES].chunks_exact(LANES);
-        for (d, s) in xt.chunks_exact_mut(w).zip(src) {
-            d[a * LANES..(a + 1) * LANES].copy_from_slice(s);
+    match ids.len() {
+        0 => {}
+        1 => acc_lanes_n::<1, FULL, RNE>(ws, ids, inputs, k, len),
+        2 => acc_lanes_n::<2, FULL, RNE>(ws, ids, inputs, k, len),
+        3 => acc_lanes_n::<3, FULL, RNE>(ws, ids, inputs, k, len),
+        4 => acc_lanes_n::<4, FULL, RNE>(ws, ids, inputs, k, len),
+        5 => acc_lanes_n::<5, FULL, RNE>(ws, ids, inputs, k, len),
+        6 => acc_lanes_n::<6, FULL, RNE>(ws, ids, inputs, k, len),
+        7 => acc_lanes_n::<7, FULL, RNE>(ws, ids, inputs, k, len),
+        _ => {
+            acc_lanes_n::<8, FULL, RNE>(ws, &ids[..8], &inputs[..8], k, len);
+            acc_lanes::<FULL, RNE>(ws, &ids[8..], &inputs[8..], k, len);
         }
     }
-    let lvl = if FULL { fast::LVL_FULL } else { fast::LVL_NONE };
-    let k = *k;
-    crate::simd::dispatch512!(lanes_loop::<RNE>(&mut acc, &xt, w, &k, lvl));
-    for (a, &id) in ids.iter().enumerate() {
-        ws.acc_f[id * LANES..(id + 1) * LANES].copy_from_slice(&acc[a * LANES..(a + 1) * LANES]);
-    }
-    ws.lane_acc = acc;
-    ws.lane_x = xt;
 }
 
-/// The loop of [`acc_lanes`]: `acc[c] += xt[e * w + c]` for every j `e`, in order.
+/// [`acc_lanes`] for `N` accumulators.
+fn acc_lanes_n<const N: usize, const FULL: bool, const RNE: bool>(
+    ws: &mut Workspace,
+    ids: &[usize],
+    inputs: &[usize],
+    k: &K,
+    len: usize,
+) {
+    let mut acc = [[0.0f64; LANES]; N];
+    for (s, &id) in acc.iter_mut().zip(ids) {
+        s.copy_from_slice(&ws.acc_f[id * LANES..(id + 1) * LANES]);
+    }
+    let xs: [&[f64]; N] = std::array::from_fn(|a| &ws.f[inputs[a]][..len * LANES]);
+    let lvl = if FULL { fast::LVL_FULL } else { fast::LVL_NONE };
+    let k = *k;
+    // As `dispatch512!`, with the closure inlined into the AVX-512 frame for certain: left
+    // to itself, the compiler keeps the larger variants out of line, compiled for SSE2.
+    match crate::simd::tokens() {
+        crate::simd::Tokens::Avx512(t) => crate::simd::with_avx512(
+            t,
+            #[inline(always)]
+            || lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+        ),
+        _ => lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+    }
+    for (s, &id) in acc.iter().zip(ids) {
+        ws.acc_f[id * LANES..(id + 1) * LANES].copy_from_slice(s);
+    }
+}
+
+/// The loop of [`acc_lanes`]: `acc[a][l] += xs[a][e][l]` for every j `e`, in order.
+// Indexing by j and accumulator is the point: the chains of one j step together.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn lanes_loop<const RNE: bool>(acc: &mut [f64], xt: &[f64], w: usize, k: &K, lvl: u8) {
-    for x in xt.chunks_exact(w) {
-        for (s, &x) in acc.iter_mut().zip(x) {
-            *s = fast::add1(*s, x, k, lvl, RNE);
+fn lanes_loop<const N: usize, const RNE: bool>(
+    acc: &mut [[f64; LANES]; N],
+    xs: &[&[f64]; N],
+    len: usize,
+    k: &K,
+    lvl: u8,
+) {
+    for e in 0..len {
+        for a in 0..N {
+            let x = &xs[a][e * LANES..(e + 1) * LANES];
+            for l in 0..LANES {
+                acc[a][l] = fast::add1(acc[a][l], x[l], k, lvl, RNE);
+            }
         }
     }
 }
@@ -316,7 +348,7 @@ fn acc_group_n<const FULL: bool, const RNE: bool>(
 }
 
 fn accumulate(plan: &Plan, ws: &mut Workspace, len: usize) {
-    let ni = plan.ni;
+    let ni = ws.ni;
     for g in &plan.acc_groups {
         match (g.full, g.k.rne) {
             (false, true) => acc_group_n::<false, true>(ws, &g.ids, &g.inputs, &g.k, len, ni),
@@ -327,8 +359,11 @@ fn accumulate(plan: &Plan, ws: &mut Workspace, len: usize) {
     }
 }
 
-/// One thread's buffers.
+/// One thread's buffers, for blocks of `ni` lanes.
 struct Workspace {
+    /// i-particles evaluated together (lanes): element `e * ni + l` of a block buffer is
+    /// j `e` of the block against lane `l`'s i-particle. [`Plan::lanes`] or 1.
+    ni: usize,
     u: Vec<Vec<u64>>,
     f: Vec<Vec<f64>>,
     ival: Vec<u128>,
@@ -338,9 +373,6 @@ struct Workspace {
     /// One lane's inputs of a fixed-point accumulator, gathered.
     lane_u: Vec<u64>,
     lane_f: Vec<f64>,
-    /// The float accumulators of one group over the lanes, and their inputs interleaved.
-    lane_acc: Vec<f64>,
-    lane_x: Vec<f64>,
     /// Range checks (`guard`): exact sums of the fixed-point accumulators (`id * ni +
     /// lane`), per-pair taint scratch, elements of a block to check exactly, the per-i
     /// nodes whose check fired, and the first event of each lane.
@@ -357,7 +389,8 @@ struct Workspace {
 }
 
 impl Workspace {
-    fn new(plan: &Plan, block: usize) -> Workspace {
+    /// Buffers of `block` elements for blocks of `ni` lanes.
+    fn new(plan: &Plan, block: usize, ni: usize) -> Workspace {
         let n = plan.rep.len();
         let mut u = vec![Vec::new(); n];
         let mut f = vec![Vec::new(); n];
@@ -368,21 +401,20 @@ impl Workspace {
             }
         }
         Workspace {
+            ni,
             u,
             f,
             ival: vec![0; n],
-            acc_u: vec![0; n * plan.ni],
-            acc_f: vec![0.0; n * plan.ni],
+            acc_u: vec![0; n * ni],
+            acc_f: vec![0.0; n * ni],
             lane_u: vec![0; block],
             lane_f: vec![0.0; block],
-            lane_acc: Vec::new(),
-            lane_x: Vec::new(),
-            shadow: vec![0; n * plan.ni],
-            fbound: vec![0.0; n * plan.ni],
+            shadow: vec![0; n * ni],
+            fbound: vec![0.0; n * ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
             fired_i: Vec::new(),
-            lane_ev: vec![None; plan.ni],
+            lane_ev: vec![None; ni],
             maxhit: vec![None; n],
         }
     }
@@ -394,7 +426,7 @@ type R = crate::Result<()>;
 /// from its column, any other node from its block buffer.
 #[inline(always)]
 fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [u64] {
-    if plan.jdirect[id] {
+    if ws.ni == 1 && plan.jdirect[id] {
         &plan.jcol_u[id][q0..q0 + len]
     } else {
         &ws.u[id][..len]
@@ -404,7 +436,7 @@ fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize
 /// As [`src_u`] for float nodes.
 #[inline(always)]
 fn src_f<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [f64] {
-    if plan.jdirect[id] {
+    if ws.ni == 1 && plan.jdirect[id] {
         &plan.jcol_f[id][q0..q0 + len]
     } else {
         &ws.f[id][..len]
@@ -518,6 +550,11 @@ fn fu(
 fn broadcast<T: Copy>(x: &[T], ni: usize, z: &mut [T]) {
     if ni == 1 {
         z.copy_from_slice(x);
+    } else if ni == LANES {
+        // Whole vectors of lanes: a store each, not a `fill` of unknown length.
+        for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
+            d.copy_from_slice(&[v; LANES]);
+        }
     } else {
         for (d, &v) in z.chunks_exact_mut(ni).zip(x) {
             d.fill(v);
@@ -537,11 +574,11 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
     let ins = &em.pipeline.nodes[id].inputs;
     let a = ins.first().copied().unwrap_or(id);
     let b = ins.get(1).copied().unwrap_or(a);
-    let ni = plan.ni;
+    let ni = ws.ni;
     let (n, q0) = (len * ni, j0 * ni);
     let len = n;
     match &em.units[id] {
-        Unit::InputJ(_) if plan.jdirect[id] => {}
+        Unit::InputJ(_) if ni == 1 && plan.jdirect[id] => {}
         Unit::InputJ(_) => match plan.rep[id] {
             Rep::U => broadcast(&plan.jcol_u[id][j0..j0 + n / ni], ni, &mut ws.u[id][..n]),
             Rep::F => broadcast(&plan.jcol_f[id][j0..j0 + n / ni], ni, &mut ws.f[id][..n]),
@@ -564,8 +601,9 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             compz_fast(*abs, x, z);
             Ok(())
         })?,
-        // The saturation check of `guard` made in the same loop (see `scan_checks`).
-        Unit::FBin(p) => {
+        // Checked runs: the saturation check of `guard` made in the same loop (see
+        // `scan_checks`); unchecked runs skip it (the loop without the comparison).
+        Unit::FBin(p) if plan.checked => {
             let mut hit = None;
             fff(ws, plan, q0, id, a, b, len, |x, y, z| {
                 hit = p.eval_fast_max(x, y, z)?;
@@ -573,7 +611,8 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             })?;
             ws.maxhit[id] = hit;
         }
-        Unit::FUn(p) => {
+        Unit::FBin(p) => fff(ws, plan, q0, id, a, b, len, |x, y, z| p.eval_fast(x, y, z))?,
+        Unit::FUn(p) if plan.checked => {
             let mut hit = None;
             ff(ws, plan, q0, id, a, len, |x, z| {
                 hit = p.eval_fast_max(x, z)?;
@@ -581,6 +620,7 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             })?;
             ws.maxhit[id] = hit;
         }
+        Unit::FUn(p) => ff(ws, plan, q0, id, a, len, |x, z| p.eval_fast(x, z))?,
         Unit::FKernel { kernel, float } => ff(ws, plan, q0, id, a, len, |x, z| {
             kernel_fast(*kernel, float, x, z);
             Ok(())
@@ -667,7 +707,7 @@ fn one_iblock(
     exact: &mut Vec<usize>,
 ) -> R {
     let nodes = &em.pipeline.nodes;
-    let ni = plan.ni;
+    let ni = ws.ni;
     for (l, iw) in iws.iter().enumerate() {
         for &id in &plan.per_i {
             let node = &nodes[id];
@@ -842,7 +882,7 @@ fn exact_checks(
     len: usize,
     real: usize,
 ) {
-    let ni = plan.ni;
+    let ni = ws.ni;
     let (n, q0) = (len * ni, j0 * ni);
     let mut mark = take(&mut ws.mark);
     let mut taint = take(&mut ws.taint);
@@ -916,30 +956,45 @@ pub(super) fn run_fast(
         let mut plan = plan(em, j);
         plan.checked = checked;
         // `block` j per block, but no more than `block` buffer elements over the lanes.
-        let ni = plan.ni;
-        let jb = (block / ni).clamp(1, j.n.max(1));
-        over_threads(i.n, nres * ni, threads, &mut out, |first, out| {
+        let lanes = plan.lanes;
+        let nj1 = j.n.max(1);
+        let jb_lanes = (block / lanes).clamp(1, nj1);
+        let jb_one = block.clamp(1, nj1);
+        let unit = split_unit(lanes, i.n);
+        over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
             let mut events = Vec::new();
             let mut exact = Vec::new();
-            let mut ws = Workspace::new(&plan, jb * ni);
-            let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
-            for (k, o) in out.chunks_mut(nres * ni).enumerate() {
-                let ip0 = first + k * ni;
-                let real = o.len() / nres;
+            let (mut ws_lanes, mut ws_one) = (None, None);
+            let mut iws: Vec<&[u128]> = Vec::with_capacity(lanes);
+            let m = out.len() / nres;
+            let mut k = 0;
+            while k < m {
+                let ni = lanes_for(lanes, m - k);
+                let real = ni.min(m - k);
+                let (ws, jb) = if ni == 1 {
+                    let ws = ws_one.get_or_insert_with(|| Workspace::new(&plan, jb_one, 1));
+                    (ws, jb_one)
+                } else {
+                    let ws =
+                        ws_lanes.get_or_insert_with(|| Workspace::new(&plan, jb_lanes * ni, ni));
+                    (ws, jb_lanes)
+                };
+                let ip0 = first + k;
                 iws.clear();
                 iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
                 one_iblock(
                     em,
                     &plan,
-                    &mut ws,
+                    ws,
                     &iws,
                     j.n,
                     jb,
-                    o,
+                    &mut out[k * nres..(k + real) * nres],
                     ip0,
                     &mut events,
                     &mut exact,
                 )?;
+                k += real;
             }
             // The i-particles whose float-to-fix sums may have overflowed: their event from
             // the reference, on that particle alone (rare: a sum of magnitudes near the
@@ -961,6 +1016,30 @@ pub(super) fn run_fast(
     };
     let events = result.map_err(|e| EmuError::Internal(e.to_string()))?;
     Ok((out, events))
+}
+
+/// Fewest i-particles a block of [`LANES`] lanes is run for: a shorter rest of a range
+/// runs one particle at a time (one lane). With `LANES` lanes every node's work is per
+/// lane, real or repeated; with one lane the float accumulators step as scalar chains,
+/// slower per particle, but nothing is repeated (measured with the `emulator` benchmark
+/// on `sph_density`, see [`lanes_for`]).
+const MIN_LANES_FILLED: usize = 7;
+
+/// The lanes to run the next block with, of a plan of `lanes` lanes, when `rest`
+/// particles of the range are left.
+fn lanes_for(lanes: usize, rest: usize) -> usize {
+    if lanes > 1 && rest >= MIN_LANES_FILLED.min(lanes) {
+        lanes
+    } else {
+        1
+    }
+}
+
+/// The particles per unit of the thread split of `n` i-particles, with a plan of `lanes`
+/// lanes: threads take whole blocks of lanes (so never more threads than blocks); a run
+/// shorter than one block is split by particle, each range then running one lane.
+fn split_unit(lanes: usize, n: usize) -> usize {
+    if n >= lanes { lanes } else { 1 }
 }
 
 /// Runs `run_range(first, out)` over contiguous ranges of the `n` i-particles on up to
@@ -1012,4 +1091,67 @@ fn over_threads(
         }
         r
     })
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// The ranges of the thread split cover the run in order, each starting at a multiple
+    /// of the unit (whole blocks of lanes), never more of them than threads or units; a
+    /// run shorter than a block of lanes is split by particle.
+    #[test]
+    fn thread_ranges_are_whole_blocks() {
+        let nres = 2;
+        for n in 1..=40 {
+            for threads in 1..=4 {
+                let unit = split_unit(LANES, n);
+                assert_eq!(unit, if n >= LANES { LANES } else { 1 });
+                let ranges = Mutex::new(Vec::new());
+                let mut out = vec![0u128; n * nres];
+                let r = over_threads(n, nres * unit, threads, &mut out, |first, o| {
+                    ranges
+                        .lock()
+                        .map_err(|_| crate::Error::InvalidParameter {
+                            primitive: "test",
+                            reason: "poisoned".into(),
+                        })?
+                        .push((first, o.len() / nres));
+                    o.fill(first as u128 + 1);
+                    Ok(Vec::new())
+                });
+                assert!(r.is_ok());
+                let mut ranges = ranges.into_inner().unwrap_or_default();
+                ranges.sort();
+                let units = n.div_ceil(unit);
+                assert!(!ranges.is_empty() && ranges.len() <= threads.min(units));
+                if threads > 1 && units > 1 {
+                    assert!(ranges.len() > 1, "n {n}, threads {threads}: {ranges:?}");
+                }
+                let mut next = 0;
+                for &(first, len) in &ranges {
+                    assert_eq!(first, next, "n {n}, threads {threads}: {ranges:?}");
+                    assert_eq!(first % unit, 0, "n {n}, threads {threads}: {ranges:?}");
+                    assert!(len > 0);
+                    for w in &out[first * nres..(first + len) * nres] {
+                        assert_eq!(*w, first as u128 + 1);
+                    }
+                    next = first + len;
+                }
+                assert_eq!(next, n);
+            }
+        }
+    }
+
+    /// Blocks of lanes only for a rest of at least [`MIN_LANES_FILLED`] particles; a plan
+    /// of one lane always runs one.
+    #[test]
+    fn lanes_for_short_rests() {
+        for rest in 1..=20 {
+            let want = if rest >= MIN_LANES_FILLED { LANES } else { 1 };
+            assert_eq!(lanes_for(LANES, rest), want, "rest {rest}");
+            assert_eq!(lanes_for(1, rest), 1);
+        }
+    }
 }

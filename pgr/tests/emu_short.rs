@@ -1,0 +1,94 @@
+//! Short i runs: the fast evaluator runs blocks of 8 lanes of i, a rest of a few particles
+//! one particle at a time, and splits a run shorter than one block by particle over the
+//! threads. Every split must give the reference's words and range report, bit for bit:
+//! ni = 1, 2, 7, 8, 9 (and 15, 17) with 1 to 3 threads, on sph_density and sph_force.
+
+mod emu_common;
+
+use emu_common::*;
+use pgr::emu::{Emulator, Evaluator, HostArrays, RangeKind};
+use pgr::ir::Role;
+
+const NI: [usize; 7] = [1, 2, 7, 8, 9, 15, 17];
+
+/// Reference against every fast split (threads 1 to 3; the default block and one that
+/// does not divide nj): the unchecked words, the checked words and the checked report.
+/// Returns the reference's report events as `(i, j, node name, kind)`.
+fn same(
+    emu: &Emulator,
+    i: &HostArrays,
+    j: &HostArrays,
+    what: &str,
+) -> Vec<(usize, Option<usize>, String, RangeKind)> {
+    let params = emu.params(&[]).unwrap();
+    let iw = emu.encode(Role::I, i, &params).unwrap();
+    let jw = emu.encode(Role::J, j, &params).unwrap();
+    let (rw, rr) = emu
+        .run_words_checked(&iw, &jw, Evaluator::Reference)
+        .unwrap();
+    let nonzero = rw.words.iter().filter(|&&w| w != 0).count();
+    assert!(
+        nonzero * 2 > rw.words.len(),
+        "{what}: only {nonzero} of {} result words are non-zero",
+        rw.words.len()
+    );
+    for threads in 1..=3 {
+        for block in [0, 5] {
+            let ev = Evaluator::Fast { threads, block };
+            let cfg = format!("{what}, ni {}, threads {threads}, block {block}", i.n);
+            let fw = emu.run_words(&iw, &jw, ev).unwrap();
+            if let Some(k) = (0..rw.words.len()).find(|&k| rw.words[k] != fw.words[k]) {
+                panic!(
+                    "{cfg}: unchecked word {k} (i {}) differs: reference {:#x}, fast {:#x}",
+                    k / rw.per_particle,
+                    rw.words[k],
+                    fw.words[k]
+                );
+            }
+            let (cw, cr) = emu.run_words_checked(&iw, &jw, ev).unwrap();
+            assert_eq!(cw, rw, "{cfg}: checked words differ");
+            assert_eq!(cr, rr, "{cfg}: range reports differ");
+        }
+    }
+    rr.events
+        .iter()
+        .map(|e| (e.i, e.j, emu.pipeline().nodes[e.node].name(), e.kind))
+        .collect()
+}
+
+#[test]
+fn sph_density_short_runs_equal_reference() {
+    let emu = emulator(&pipeline("sph_density", &[]));
+    for ni in NI {
+        let mut rng = Rng(40 + ni as u64);
+        let i = sph_particles(&mut rng, ni);
+        let j = sph_particles(&mut rng, 23);
+        assert!(same(&emu, &i, &j, "sph_density").is_empty());
+        // The last i and the first j at one place with h = 0: h_ij = 0 saturates 1 / h_ij
+        // and then the density term of that pair only, so exactly that particle is
+        // reported, whichever lane or thread it is in.
+        let mut bi = i.clone();
+        bi.values.get_mut("h").unwrap()[ni - 1] = 0.0;
+        let mut bj = j.clone();
+        bj.values.get_mut("h").unwrap()[0] = 0.0;
+        let at: Vec<f64> = bi.values["x"][3 * (ni - 1)..3 * ni].to_vec();
+        bj.values.get_mut("x").unwrap()[..3].copy_from_slice(&at);
+        assert_eq!(
+            same(&emu, &bi, &bj, "sph_density h = 0"),
+            [(ni - 1, Some(0), "hinv".into(), RangeKind::FloatSaturation)]
+        );
+    }
+}
+
+#[test]
+fn sph_force_short_runs_equal_reference() {
+    for man in ["16", "23"] {
+        let emu = emulator(&pipeline("sph_force", &[("NMAN", man)]));
+        for ni in NI {
+            let mut rng = Rng(60 + ni as u64);
+            let i = sph_particles(&mut rng, ni);
+            let j = sph_particles(&mut rng, 23);
+            assert!(same(&emu, &i, &j, "sph_force").is_empty());
+        }
+    }
+}
