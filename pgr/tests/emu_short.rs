@@ -2,6 +2,8 @@
 //! one particle at a time, and splits a run shorter than one block by particle over the
 //! threads. Every split must give the reference's words and range report, bit for bit:
 //! ni = 1, 2, 7, 8, 9 (and 15, 17) with 1 to 3 threads, on sph_density and sph_force.
+//! Also sets where most pairs lie beyond 2h (the fast evaluator skips the pairs whose
+//! accumulator terms are all exact zeros in unchecked runs) and where none do.
 
 mod emu_common;
 
@@ -89,6 +91,59 @@ fn sph_force_short_runs_equal_reference() {
             let i = sph_particles(&mut rng, ni);
             let j = sph_particles(&mut rng, 23);
             assert!(same(&emu, &i, &j, "sph_force").is_empty());
+        }
+    }
+}
+
+/// Smoothing lengths scaled by `f`: with small ones most pairs lie beyond 2 h_ij (whole
+/// blocks without a neighbour), with large ones none do.
+fn scaled_h(p: &HostArrays, f: f64) -> HostArrays {
+    let mut p = p.clone();
+    for h in p.values.get_mut("h").unwrap() {
+        *h *= f;
+    }
+    p
+}
+
+#[test]
+fn sph_sparse_and_dense_neighbours_equal_reference() {
+    for name in ["sph_density", "sph_force"] {
+        let emu = emulator(&pipeline(name, &[]));
+        for ni in [2, 9, 17] {
+            let mut rng = Rng(80 + ni as u64);
+            let i = sph_particles(&mut rng, ni);
+            let mut j = sph_particles(&mut rng, 40);
+            // The i-particles among the j, so that each has its own pair within 2h.
+            j.values.get_mut("x").unwrap()[..3 * ni].copy_from_slice(&i.values["x"]);
+            for f in [0.05, 0.3, 10.0] {
+                let (si, sj) = (scaled_h(&i, f), scaled_h(&j, f));
+                let what = format!("{name} h x {f}");
+                if f > 1.0 {
+                    assert!(same(&emu, &si, &sj, &what).is_empty());
+                    continue;
+                }
+                // Small h: few pairs within 2h, so many result words are zero (with
+                // h x 0.05 all of sph_force's: only the self pairs, whose terms vanish).
+                let params = emu.params(&[]).unwrap();
+                let iw = emu.encode(Role::I, &si, &params).unwrap();
+                let jw = emu.encode(Role::J, &sj, &params).unwrap();
+                let r = emu.run_words(&iw, &jw, Evaluator::Reference).unwrap();
+                if name == "sph_density" || f == 0.3 {
+                    assert!(r.words.iter().any(|&w| w != 0), "{what}: all zero");
+                }
+                for threads in 1..=3 {
+                    for block in [0, 5] {
+                        let ev = Evaluator::Fast { threads, block };
+                        assert_eq!(emu.run_words(&iw, &jw, ev).unwrap(), r, "{what}");
+                        assert_eq!(
+                            emu.run_words_checked(&iw, &jw, ev).unwrap(),
+                            emu.run_words_checked(&iw, &jw, Evaluator::Reference)
+                                .unwrap(),
+                            "{what}"
+                        );
+                    }
+                }
+            }
         }
     }
 }

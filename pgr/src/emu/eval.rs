@@ -6,6 +6,7 @@ use super::bind::{Rep, Unit, compz_fast, kernel_fast, mask_fast, rep_of};
 use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, EmuError, Emulator, narrow};
 use crate::format::Format;
+use crate::prim::float::BinaryOp;
 use crate::prim::float::fast::{self, K};
 
 /// The reference: every pair, every node, `eval_ref` on patterns; the range checks of
@@ -115,6 +116,119 @@ struct Plan {
     acc_groups: Vec<AccGroup>,
     /// Whether the range checks run (`guard`; `run_words_checked`).
     checked: bool,
+    /// The pairs whose accumulator terms are all exact zeros, skipped in unchecked runs.
+    gate: Option<Gate>,
+}
+
+/// Skipping the elements (pairs) of a block where every float accumulator's term is an
+/// exact zero, in unchecked runs: those terms leave the sums unchanged, bit for bit, and
+/// nothing else of such a pair is observed there (the range checks, which look at every
+/// node, run the whole block).
+///
+/// Why a zero term changes nothing: a float accumulator steps `s = fin(s + x)` (see
+/// `FloatAccum::eval_fast`); `s` is a format value and never `-0.0` (`fin` gives `+0.0`
+/// for every zero), so `s + (+-0) = s` exactly, its error term is 0, and `fin` returns a
+/// format value unchanged. Why the terms are zeros: every accumulator's input is a product
+/// (`pg_float_mult`, exponent width at most 10, no reference fix-up) of which some factor
+/// is, through further products, one of the `zero` nodes (kernel tables and masks, whose
+/// zeros are `+0.0`), and a product with a `+0.0` factor and a finite other factor (every
+/// fast value is finite) rounds to `+0.0`. Where every `zero` node is `0.0`, every term is.
+struct Gate {
+    /// The nodes tested for zero (kernel table and mask outputs).
+    zero: Vec<usize>,
+    /// Per-block nodes evaluated over the whole block: the `zero` nodes, every node they
+    /// read, and the j inputs; topological order.
+    early: Vec<usize>,
+    /// The other per-block nodes, evaluated only at the elements where some `zero` node is
+    /// not zero (gathered into the front of the buffers); topological order.
+    late: Vec<usize>,
+    /// Nodes that are not late but that late nodes or float accumulators read: gathered
+    /// at those elements before the late nodes run.
+    gathered: Vec<usize>,
+}
+
+/// The [`Gate`] of a pipeline, if every accumulator is a float accumulator whose input
+/// is a product with a kernel-table or mask factor, and some per-block nodes can be left
+/// out; `per_block` is the plan's list.
+fn gate_of(em: &Emulator, per_block: &[usize]) -> Option<Gate> {
+    let nodes = &em.pipeline.nodes;
+    let n = nodes.len();
+    if em
+        .units
+        .iter()
+        .any(|u| u.is_accumulator() && !matches!(u, Unit::FAccum(_)))
+    {
+        return None;
+    }
+    // Per node: `zero` nodes whose zeros make it an exact zero, if there are any.
+    let mut leaves: Vec<Option<Vec<usize>>> = vec![None; n];
+    for (id, node) in nodes.iter().enumerate() {
+        let l = match &em.units[id] {
+            Unit::FKernel { .. } | Unit::FMask { .. } => Some(vec![id]),
+            Unit::FBin(p) if p.op == BinaryOp::Mult && p.format.exp_bits() <= 10 => node
+                .inputs
+                .iter()
+                .filter(|&&x| x < id)
+                .find_map(|&x| leaves[x].clone()),
+            _ => None,
+        };
+        leaves[id] = l;
+    }
+    let mut zero = Vec::new();
+    let mut any_acc = false;
+    for (id, node) in nodes.iter().enumerate() {
+        if let Unit::FAccum(_) = em.units[id] {
+            any_acc = true;
+            let x = *node.inputs.first()?;
+            zero.extend(leaves.get(x)?.as_ref()?.iter().copied());
+        }
+    }
+    if !any_acc {
+        return None;
+    }
+    zero.sort_unstable();
+    zero.dedup();
+    let mut up = vec![false; n];
+    for &z in &zero {
+        up[z] = true;
+    }
+    for id in (0..n).rev() {
+        if up[id] {
+            for &x in &nodes[id].inputs {
+                if x < n {
+                    up[x] = true;
+                }
+            }
+        }
+    }
+    let (early, late): (Vec<usize>, Vec<usize>) = per_block
+        .iter()
+        .partition(|&&id| up[id] || matches!(em.units[id], Unit::InputJ(_)));
+    if late.is_empty() {
+        return None;
+    }
+    let mut is_late = vec![false; n];
+    for &id in &late {
+        is_late[id] = true;
+    }
+    let mut gathered: Vec<usize> = late
+        .iter()
+        .flat_map(|&id| nodes[id].inputs.iter().copied())
+        .chain(
+            (0..n)
+                .filter(|&id| matches!(em.units[id], Unit::FAccum(_)))
+                .filter_map(|id| nodes[id].inputs.first().copied()),
+        )
+        .filter(|&x| x < n && !is_late[x])
+        .collect();
+    gathered.sort_unstable();
+    gathered.dedup();
+    Some(Gate {
+        zero,
+        early,
+        late,
+        gathered,
+    })
 }
 
 /// Float accumulators that share format and rounding.
@@ -196,7 +310,9 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
                     .any(|(c, n)| em.units[c].is_accumulator() && n.inputs.contains(&id))
         })
         .collect();
+    let gate = gate_of(em, &per_block);
     Plan {
+        gate,
         rep,
         lanes,
         jdirect,
@@ -386,6 +502,14 @@ struct Workspace {
     /// Per node, whether its loop over the current block found a value at the format's
     /// largest magnitude (`None`: not known, scan the block).
     maxhit: Vec<Option<bool>>,
+    /// The late nodes of a [`Gate`] are running over gathered elements: every node's
+    /// values are in its buffer (no j input read in place).
+    compact: bool,
+    /// The elements of the block that a [`Gate`] keeps.
+    idx: Vec<usize>,
+    /// Spare buffers of the gathered nodes of a [`Gate`] (swapped with their own).
+    spare_u: Vec<Vec<u64>>,
+    spare_f: Vec<Vec<f64>>,
 }
 
 impl Workspace {
@@ -398,6 +522,14 @@ impl Workspace {
             match r {
                 Rep::U => u[id] = vec![0; block],
                 Rep::F => f[id] = vec![0.0; block],
+            }
+        }
+        let mut spare_u = vec![Vec::new(); n];
+        let mut spare_f = vec![Vec::new(); n];
+        for &x in plan.gate.iter().flat_map(|g| &g.gathered) {
+            match plan.rep[x] {
+                Rep::U => spare_u[x] = vec![0; block],
+                Rep::F => spare_f[x] = vec![0.0; block],
             }
         }
         Workspace {
@@ -416,6 +548,10 @@ impl Workspace {
             fired_i: Vec::new(),
             lane_ev: vec![None; ni],
             maxhit: vec![None; n],
+            compact: false,
+            idx: Vec::with_capacity(block),
+            spare_u,
+            spare_f,
         }
     }
 }
@@ -426,7 +562,7 @@ type R = crate::Result<()>;
 /// from its column, any other node from its block buffer.
 #[inline(always)]
 fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [u64] {
-    if ws.ni == 1 && plan.jdirect[id] {
+    if ws.ni == 1 && !ws.compact && plan.jdirect[id] {
         &plan.jcol_u[id][q0..q0 + len]
     } else {
         &ws.u[id][..len]
@@ -436,7 +572,7 @@ fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize
 /// As [`src_u`] for float nodes.
 #[inline(always)]
 fn src_f<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [f64] {
-    if ws.ni == 1 && plan.jdirect[id] {
+    if ws.ni == 1 && !ws.compact && plan.jdirect[id] {
         &plan.jcol_f[id][q0..q0 + len]
     } else {
         &ws.f[id][..len]
@@ -571,11 +707,25 @@ fn gather<T: Copy>(x: &[T], ni: usize, l: usize, z: &mut [T]) {
 
 /// Evaluate node `id` over the `len` j of the block starting at j `j0`, every lane.
 fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, len: usize) -> R {
+    let ni = ws.ni;
+    step_elems(em, plan, ws, id, j0, j0 * ni, len * ni)
+}
+
+/// Evaluate node `id` over the `n` buffer elements from element `q0` of the run (the
+/// block of j `j0`, or the gathered elements of a [`Gate`] with `q0 = 0`).
+fn step_elems(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &mut Workspace,
+    id: usize,
+    j0: usize,
+    q0: usize,
+    n: usize,
+) -> R {
     let ins = &em.pipeline.nodes[id].inputs;
     let a = ins.first().copied().unwrap_or(id);
     let b = ins.get(1).copied().unwrap_or(a);
     let ni = ws.ni;
-    let (n, q0) = (len * ni, j0 * ni);
     let len = n;
     match &em.units[id] {
         Unit::InputJ(_) if ni == 1 && plan.jdirect[id] => {}
@@ -751,10 +901,15 @@ fn one_iblock(
     let mut j0 = 0;
     while j0 < nj {
         let len = jb.min(nj - j0);
-        for &id in &plan.per_block {
-            step(em, plan, ws, id, j0, len)?;
+        match &plan.gate {
+            Some(g) if !plan.checked => gated_block(em, plan, g, ws, j0, len)?,
+            _ => {
+                for &id in &plan.per_block {
+                    step(em, plan, ws, id, j0, len)?;
+                }
+                accumulate(plan, ws, len);
+            }
         }
-        accumulate(plan, ws, len);
         if plan.checked {
             fired.truncate(n_fired_i);
             scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
@@ -777,6 +932,105 @@ fn one_iblock(
         }
     }
     Ok(())
+}
+
+/// One block of `len` j from j `j0` through a [`Gate`]: the early nodes over the whole
+/// block, then the late nodes and the float accumulators over the elements where some
+/// zero node is not zero, gathered in element order (so every lane's sum takes its terms
+/// in j order, as over the whole block).
+fn gated_block(
+    em: &Emulator,
+    plan: &Plan,
+    g: &Gate,
+    ws: &mut Workspace,
+    j0: usize,
+    len: usize,
+) -> R {
+    for &id in &g.early {
+        step(em, plan, ws, id, j0, len)?;
+    }
+    let ni = ws.ni;
+    let (n, q0) = (len * ni, j0 * ni);
+    let mut mark = take(&mut ws.mark);
+    let mut idx = take(&mut ws.idx);
+    mark[..n].fill(false);
+    for &z in &g.zero {
+        for (m, &v) in mark.iter_mut().zip(src_f(plan, ws, z, q0, n)) {
+            *m |= v != 0.0;
+        }
+    }
+    idx.clear();
+    idx.extend((0..n).filter(|&q| mark[q]));
+    ws.mark = mark;
+    let m = idx.len();
+    let mut r = Ok(());
+    if m > 0 {
+        gather_swap(plan, g, ws, q0, n, &idx);
+        ws.compact = true;
+        r = g
+            .late
+            .iter()
+            .try_for_each(|&id| step_elems(em, plan, ws, id, j0, 0, m));
+        if r.is_ok() {
+            accumulate_gathered(plan, ws, &idx);
+        }
+        ws.compact = false;
+        // The spare buffers hold the originals (per-i values are kept for the next block).
+        for &x in &g.gathered {
+            match plan.rep[x] {
+                Rep::U => std::mem::swap(&mut ws.u[x], &mut ws.spare_u[x]),
+                Rep::F => std::mem::swap(&mut ws.f[x], &mut ws.spare_f[x]),
+            }
+        }
+    }
+    ws.idx = idx;
+    r
+}
+
+/// The values of every gathered node of `g` at elements `idx` of its `n` from `q0`, into
+/// the front of its spare buffer, which is then swapped with its own.
+fn gather_swap(plan: &Plan, g: &Gate, ws: &mut Workspace, q0: usize, n: usize, idx: &[usize]) {
+    for &x in &g.gathered {
+        match plan.rep[x] {
+            Rep::U => {
+                let mut c = take(&mut ws.spare_u[x]);
+                let src = src_u(plan, ws, x, q0, n);
+                for (d, &q) in c.iter_mut().zip(idx) {
+                    *d = src[q];
+                }
+                ws.spare_u[x] = std::mem::replace(&mut ws.u[x], c);
+            }
+            Rep::F => {
+                let mut c = take(&mut ws.spare_f[x]);
+                let src = src_f(plan, ws, x, q0, n);
+                for (d, &q) in c.iter_mut().zip(idx) {
+                    *d = src[q];
+                }
+                ws.spare_f[x] = std::mem::replace(&mut ws.f[x], c);
+            }
+        }
+    }
+}
+
+/// The float accumulators over gathered elements: the term of element `idx[k]` (in the
+/// front of the input's buffer) to the sum of its lane, in order; the same steps as
+/// [`accumulate`] takes for those terms.
+fn accumulate_gathered(plan: &Plan, ws: &mut Workspace, idx: &[usize]) {
+    let ni = ws.ni;
+    for g in &plan.acc_groups {
+        let lvl = if g.full {
+            fast::LVL_FULL
+        } else {
+            fast::LVL_NONE
+        };
+        for (&id, &x) in g.ids.iter().zip(&g.inputs) {
+            let acc = &mut ws.acc_f[id * ni..(id + 1) * ni];
+            for (&v, &q) in ws.f[x].iter().zip(idx) {
+                let s = &mut acc[q % ni];
+                *s = fast::add1(*s, v, &g.k, lvl, g.k.rne);
+            }
+        }
+    }
 }
 
 /// The end-of-sum checks of the `real` lanes of an i block (first i `ip0`) without a pair
@@ -1153,5 +1407,65 @@ mod split_tests {
             assert_eq!(lanes_for(LANES, rest), want, "rest {rest}");
             assert_eq!(lanes_for(1, rest), 1);
         }
+    }
+}
+
+#[cfg(test)]
+mod gate_tests {
+    use super::*;
+
+    fn emulator(name: &str, macros: &[(&str, &str)]) -> Emulator {
+        let path = format!(
+            "{}/../bitstreams/pgdl/{name}.pgdl",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let p = crate::pgdl::parse_file_with(path, macros);
+        let p = p.unwrap_or_else(|e| panic!("{}", e.render()));
+        Emulator::new(&p).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn names(em: &Emulator, ids: &[usize]) -> Vec<String> {
+        ids.iter().map(|&id| em.pipeline.nodes[id].name()).collect()
+    }
+
+    /// sph_density: the kernel tables and the neighbour mask are the zero nodes; the
+    /// products after the kernel (and the velocity terms) run only where they are not
+    /// zero, the separations and h_ij before it over every pair.
+    #[test]
+    fn sph_density_gate() {
+        let em = emulator("sph_density", &[]);
+        let j = DeviceWords {
+            n: 0,
+            per_particle: 0,
+            words: Vec::new(),
+        };
+        let plan = plan(&em, &j);
+        let g = plan.gate.as_ref().map(|g| {
+            (
+                names(&em, &g.zero),
+                names(&em, &g.early),
+                names(&em, &g.late),
+            )
+        });
+        let (zero, early, late) = g.unwrap_or_default();
+        assert_eq!(zero, ["w", "dw", "nb"]);
+        for n in ["q2", "hinv", "r2"] {
+            assert!(early.iter().any(|e| e == n), "{n} not early: {early:?}");
+        }
+        for n in ["wh", "mgw", "vdotr", "frx", "hinv5"] {
+            assert!(late.iter().any(|e| e == n), "{n} not late: {late:?}");
+        }
+    }
+
+    /// A pipeline with a fixed-point accumulator gets no gate.
+    #[test]
+    fn no_gate_with_fixed_point_sums() {
+        let em = emulator("gravity_g5", &[]);
+        let j = DeviceWords {
+            n: 0,
+            per_particle: 0,
+            words: Vec::new(),
+        };
+        assert!(plan(&em, &j).gate.is_none());
     }
 }
