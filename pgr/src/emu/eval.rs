@@ -934,6 +934,10 @@ fn one_iblock(
     Ok(())
 }
 
+/// A [`Gate`] gathers the kept elements of a block only when at most `1 / GATE_DENSE` of
+/// them are kept; else the late nodes run over the whole block.
+const GATE_DENSE: usize = 4;
+
 /// One block of `len` j from j `j0` through a [`Gate`]: the early nodes over the whole
 /// block, then the late nodes and the float accumulators over the elements where some
 /// zero node is not zero, gathered in element order (so every lane's sum takes its terms
@@ -963,6 +967,16 @@ fn gated_block(
     idx.extend((0..n).filter(|&q| mark[q]));
     ws.mark = mark;
     let m = idx.len();
+    if m > n / GATE_DENSE {
+        // Many pairs kept: the late nodes over the whole block are cheaper than gathering
+        // (the same values; early then late is a topological order).
+        ws.idx = idx;
+        for &id in &g.late {
+            step(em, plan, ws, id, j0, len)?;
+        }
+        accumulate(plan, ws, len);
+        return Ok(());
+    }
     let mut r = Ok(());
     if m > 0 {
         gather_swap(plan, g, ws, q0, n, &idx);
