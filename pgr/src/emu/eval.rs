@@ -963,13 +963,11 @@ fn gated_block(
             *m |= v != 0.0;
         }
     }
-    idx.clear();
-    idx.extend((0..n).filter(|&q| mark[q]));
-    ws.mark = mark;
-    let m = idx.len();
+    let m = mark[..n].iter().filter(|&&k| k).count();
     if m > n / GATE_DENSE {
         // Many pairs kept: the late nodes over the whole block are cheaper than gathering
         // (the same values; early then late is a topological order).
+        ws.mark = mark;
         ws.idx = idx;
         for &id in &g.late {
             step(em, plan, ws, id, j0, len)?;
@@ -977,6 +975,9 @@ fn gated_block(
         accumulate(plan, ws, len);
         return Ok(());
     }
+    idx.clear();
+    idx.extend((0..n).filter(|&q| mark[q]));
+    ws.mark = mark;
     let mut r = Ok(());
     if m > 0 {
         gather_swap(plan, g, ws, q0, n, &idx);
