@@ -1290,8 +1290,11 @@ pub(super) fn run_fast(
 /// Fewest i-particles a block of [`LANES`] lanes is run for: a shorter rest of a range
 /// runs one particle at a time (one lane). With `LANES` lanes every node's work is per
 /// lane, real or repeated; with one lane the float accumulators step as scalar chains,
-/// slower per particle, but nothing is repeated (measured with the `emulator` benchmark
-/// on `sph_density`, see [`lanes_for`]).
+/// slower per particle, but nothing is repeated. Measured with the `emulator` benchmark
+/// (`sph_density` NMAN 16, one thread, every particle run with one lane): 33.8 against
+/// 42.3 M/s with lanes when every pair is summed, so lanes pay from 8 / 1.25 = 6.4
+/// particles on; where most pairs lie beyond 2h (the benchmark's set, [`Gate`]) one lane
+/// is as fast (59 M/s both), so the choice is made for the dense case.
 const MIN_LANES_FILLED: usize = 7;
 
 /// The lanes to run the next block with, of a plan of `lanes` lanes, when `rest`
