@@ -484,9 +484,66 @@ pub(crate) fn kernel_fast(kernel: Kernel, float: &Float, x: &[f64], z: &mut [f64
     })
 }
 
+/// [`kernel_fast`] of both kernels of one input at once: `zw` the table `W`, `zdw` the
+/// table `DW`, with one square root of each input for both (the same `q`, and then the same
+/// operations as [`kernel_fast`] for each, so the same bits).
+pub(crate) fn kernel_pair_fast(float: &Float, x: &[f64], zw: &mut [f64], zdw: &mut [f64]) {
+    use crate::prim::float::fast::{K, fin};
+    let k = K::new(float, Round::NearestEven);
+    crate::simd::dispatch512!({
+        for ((w, dw), &a) in zw.iter_mut().zip(zdw.iter_mut()).zip(x) {
+            let q = a.max(0.0).sqrt();
+            let t = 2.0 - q;
+            let (wi, wo) = (1.0 - 1.5 * q * q + 0.75 * q * q * q, 0.25 * (t * (t * t)));
+            let (di, d_o) = (-3.0 + 2.25 * q, -0.75 * (t * t) / q);
+            let (vw, vd) = if q < 1.0 {
+                (wi, di)
+            } else if q < 2.0 {
+                (wo, d_o)
+            } else {
+                (0.0, 0.0)
+            };
+            *w = fin(vw, 0.0, &k, true);
+            *dw = fin(vd, 0.0, &k, true);
+        }
+    })
+}
+
 #[cfg(test)]
 mod kernel_tests {
     use super::*;
+
+    /// The pair of kernels equals each kernel alone, bit for bit, on the values of
+    /// `kernel_fast_matches_reference`, on the detected instruction set and the portable.
+    #[test]
+    fn kernel_pair_matches_single_kernels() {
+        let float = Float::new(8, 16).unwrap();
+        let mut x = vec![0.0, -0.5, -3.0];
+        for e in -24..3 {
+            for m in 0..1u64 << 16 {
+                x.push(f64::from_bits((((e + 1023) as u64) << 52) | (m << 36)));
+            }
+        }
+        for level in [None, Some(crate::simd::Level::Portable)] {
+            crate::simd::force(level);
+            let (mut w, mut dw) = (vec![1.0; x.len()], vec![1.0; x.len()]);
+            kernel_pair_fast(&float, &x, &mut w, &mut dw);
+            let (mut w1, mut dw1) = (vec![2.0; x.len()], vec![2.0; x.len()]);
+            kernel_fast(Kernel::W, &float, &x, &mut w1);
+            kernel_fast(Kernel::DW, &float, &x, &mut dw1);
+            crate::simd::force(None);
+            for k in 0..x.len() {
+                assert_eq!(w[k].to_bits(), w1[k].to_bits(), "W {level:?} at {:e}", x[k]);
+                assert_eq!(
+                    dw[k].to_bits(),
+                    dw1[k].to_bits(),
+                    "DW {level:?} at {:e}",
+                    x[k]
+                );
+            }
+            assert!(w.iter().filter(|&&v| v != 0.0).count() > x.len() / 2);
+        }
+    }
 
     /// The fast kernel unit equals the reference unit on every value of a 16-bit-mantissa
     /// format in `[2^-24, 8)` (past the kernel's support of `q^2 < 4`), on some negative

@@ -2,10 +2,11 @@
 
 use std::mem::take;
 
-use super::bind::{Rep, Unit, compz_fast, kernel_fast, mask_fast, rep_of};
+use super::bind::{Rep, Unit, compz_fast, kernel_fast, kernel_pair_fast, mask_fast, rep_of};
 use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, EmuError, Emulator, narrow};
 use crate::format::Format;
+use crate::pgdl::catalog::Kernel;
 use crate::prim::float::BinaryOp;
 use crate::prim::float::fast::{self, K};
 
@@ -118,6 +119,55 @@ struct Plan {
     checked: bool,
     /// The pairs whose accumulator terms are all exact zeros, skipped in unchecked runs.
     gate: Option<Gate>,
+    /// Per node: kernel tables `W` and `DW` of one input evaluated together (one square
+    /// root for both).
+    kpair: Vec<KPair>,
+}
+
+/// A node's part in a pair of kernel tables evaluated together.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum KPair {
+    /// Not paired.
+    No,
+    /// The first of the pair in evaluation order: evaluates both tables.
+    Lead {
+        /// The `W` node.
+        w: usize,
+        /// The `DW` node.
+        dw: usize,
+    },
+    /// Evaluated by its lead.
+    Follow,
+}
+
+/// The [`KPair`] of every node: per-block `W` and `DW` tables of one input and format,
+/// both early or both late in the [`Gate`] if there is one.
+fn kernel_pairs(em: &Emulator, per_block: &[usize], gate: Option<&Gate>) -> Vec<KPair> {
+    let nodes = &em.pipeline.nodes;
+    let mut kp = vec![KPair::No; nodes.len()];
+    let phase = |id: usize| gate.map(|g| g.early.contains(&id));
+    for (n, &w) in per_block.iter().enumerate() {
+        let Unit::FKernel {
+            kernel: Kernel::W,
+            float,
+        } = em.units[w]
+        else {
+            continue;
+        };
+        let partner = per_block.iter().copied().find(|&d| {
+            kp[d] == KPair::No
+                && nodes[d].inputs.first() == nodes[w].inputs.first()
+                && phase(d) == phase(w)
+                && matches!(em.units[d], Unit::FKernel { kernel: Kernel::DW, float: f } if f == float)
+        });
+        if let Some(dw) = partner {
+            let d_first = per_block[..n].contains(&dw);
+            let (lead, follow) = if d_first { (dw, w) } else { (w, dw) };
+            kp[lead] = KPair::Lead { w, dw };
+            kp[follow] = KPair::Follow;
+        }
+    }
+    kp
 }
 
 /// Skipping the elements (pairs) of a block where every float accumulator's term is an
@@ -311,7 +361,9 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
         })
         .collect();
     let gate = gate_of(em, &per_block);
+    let kpair = kernel_pairs(em, &per_block, gate.as_ref());
     Plan {
+        kpair,
         gate,
         rep,
         lanes,
@@ -727,6 +779,18 @@ fn step_elems(
     let b = ins.get(1).copied().unwrap_or(a);
     let ni = ws.ni;
     let len = n;
+    match (plan.kpair[id], &em.units[id]) {
+        (KPair::Follow, _) => return Ok(()),
+        (KPair::Lead { w, dw }, Unit::FKernel { float, .. }) => {
+            let (mut zw, mut zd) = (take(&mut ws.f[w]), take(&mut ws.f[dw]));
+            let x = src_f(plan, ws, a, q0, len);
+            kernel_pair_fast(float, x, &mut zw[..len], &mut zd[..len]);
+            ws.f[w] = zw;
+            ws.f[dw] = zd;
+            return Ok(());
+        }
+        _ => {}
+    }
     match &em.units[id] {
         Unit::InputJ(_) if ni == 1 && plan.jdirect[id] => {}
         Unit::InputJ(_) => match plan.rep[id] {
