@@ -2,10 +2,12 @@
 
 use std::mem::take;
 
-use super::bind::{Rep, Unit, compz_fast, kernel_fast, mask_fast, rep_of};
+use super::bind::{Rep, Unit, compz_fast, kernel_fast, kernel_pair_fast, mask_fast, rep_of};
 use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, EmuError, Emulator, narrow};
 use crate::format::Format;
+use crate::pgdl::catalog::Kernel;
+use crate::prim::float::BinaryOp;
 use crate::prim::float::fast::{self, K};
 
 /// The reference: every pair, every node, `eval_ref` on patterns; the range checks of
@@ -100,10 +102,11 @@ struct Plan {
     per_i: Vec<usize>,
     /// Nodes evaluated per j block (j inputs, j-dependent operations, accumulators).
     per_block: Vec<usize>,
-    /// i-particles evaluated together (lanes): element `e * ni + l` of a block buffer is
-    /// j `e` of the block against lane `l`'s i-particle.
-    ni: usize,
-    /// j inputs read in place from their columns (never copied into a buffer).
+    /// Lanes of i-particles evaluated together in full blocks ([`LANES`] with float
+    /// accumulators, else 1); a [`Workspace`] runs with this many lanes or with one.
+    lanes: usize,
+    /// j inputs read in place from their columns (never copied into a buffer) by a
+    /// workspace of one lane.
     jdirect: Vec<bool>,
     /// j inputs as fast values over all j.
     jcol_u: Vec<Vec<u64>>,
@@ -114,6 +117,168 @@ struct Plan {
     acc_groups: Vec<AccGroup>,
     /// Whether the range checks run (`guard`; `run_words_checked`).
     checked: bool,
+    /// The pairs whose accumulator terms are all exact zeros, skipped in unchecked runs.
+    gate: Option<Gate>,
+    /// Per node: kernel tables `W` and `DW` of one input evaluated together (one square
+    /// root for both).
+    kpair: Vec<KPair>,
+}
+
+/// A node's part in a pair of kernel tables evaluated together.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum KPair {
+    /// Not paired.
+    No,
+    /// The first of the pair in evaluation order: evaluates both tables.
+    Lead {
+        /// The `W` node.
+        w: usize,
+        /// The `DW` node.
+        dw: usize,
+    },
+    /// Evaluated by its lead.
+    Follow,
+}
+
+/// The [`KPair`] of every node: per-block `W` and `DW` tables of one input and format,
+/// both early or both late in the [`Gate`] if there is one.
+fn kernel_pairs(em: &Emulator, per_block: &[usize], gate: Option<&Gate>) -> Vec<KPair> {
+    let nodes = &em.pipeline.nodes;
+    let mut kp = vec![KPair::No; nodes.len()];
+    let phase = |id: usize| gate.map(|g| g.early.contains(&id));
+    for (n, &w) in per_block.iter().enumerate() {
+        let Unit::FKernel {
+            kernel: Kernel::W,
+            float,
+        } = em.units[w]
+        else {
+            continue;
+        };
+        let partner = per_block.iter().copied().find(|&d| {
+            kp[d] == KPair::No
+                && nodes[d].inputs.first() == nodes[w].inputs.first()
+                && phase(d) == phase(w)
+                && matches!(em.units[d], Unit::FKernel { kernel: Kernel::DW, float: f } if f == float)
+        });
+        if let Some(dw) = partner {
+            let d_first = per_block[..n].contains(&dw);
+            let (lead, follow) = if d_first { (dw, w) } else { (w, dw) };
+            kp[lead] = KPair::Lead { w, dw };
+            kp[follow] = KPair::Follow;
+        }
+    }
+    kp
+}
+
+/// Skipping the elements (pairs) of a block where every float accumulator's term is an
+/// exact zero, in unchecked runs: those terms leave the sums unchanged, bit for bit, and
+/// nothing else of such a pair is observed there (the range checks, which look at every
+/// node, run the whole block).
+///
+/// Why a zero term changes nothing: a float accumulator steps `s = fin(s + x)` (see
+/// `FloatAccum::eval_fast`); `s` is a format value and never `-0.0` (`fin` gives `+0.0`
+/// for every zero), so `s + (+-0) = s` exactly, its error term is 0, and `fin` returns a
+/// format value unchanged. Why the terms are zeros: every accumulator's input is a product
+/// (`pg_float_mult`, exponent width at most 10, no reference fix-up) of which some factor
+/// is, through further products, one of the `zero` nodes (kernel tables and masks, whose
+/// zeros are `+0.0`), and a product with a `+0.0` factor and a finite other factor (every
+/// fast value is finite) rounds to `+0.0`. Where every `zero` node is `0.0`, every term is.
+struct Gate {
+    /// The nodes tested for zero (kernel table and mask outputs).
+    zero: Vec<usize>,
+    /// Per-block nodes evaluated over the whole block: the `zero` nodes, every node they
+    /// read, and the j inputs; topological order.
+    early: Vec<usize>,
+    /// The other per-block nodes, evaluated only at the elements where some `zero` node is
+    /// not zero (gathered into the front of the buffers); topological order.
+    late: Vec<usize>,
+    /// Nodes that are not late but that late nodes or float accumulators read: gathered
+    /// at those elements before the late nodes run.
+    gathered: Vec<usize>,
+}
+
+/// The [`Gate`] of a pipeline, if every accumulator is a float accumulator whose input
+/// is a product with a kernel-table or mask factor, and some per-block nodes can be left
+/// out; `per_block` is the plan's list.
+fn gate_of(em: &Emulator, per_block: &[usize]) -> Option<Gate> {
+    let nodes = &em.pipeline.nodes;
+    let n = nodes.len();
+    if em
+        .units
+        .iter()
+        .any(|u| u.is_accumulator() && !matches!(u, Unit::FAccum(_)))
+    {
+        return None;
+    }
+    // Per node: `zero` nodes whose zeros make it an exact zero, if there are any.
+    let mut leaves: Vec<Option<Vec<usize>>> = vec![None; n];
+    for (id, node) in nodes.iter().enumerate() {
+        let l = match &em.units[id] {
+            Unit::FKernel { .. } | Unit::FMask { .. } => Some(vec![id]),
+            Unit::FBin(p) if p.op == BinaryOp::Mult && p.format.exp_bits() <= 10 => node
+                .inputs
+                .iter()
+                .filter(|&&x| x < id)
+                .find_map(|&x| leaves[x].clone()),
+            _ => None,
+        };
+        leaves[id] = l;
+    }
+    let mut zero = Vec::new();
+    let mut any_acc = false;
+    for (id, node) in nodes.iter().enumerate() {
+        if let Unit::FAccum(_) = em.units[id] {
+            any_acc = true;
+            let x = *node.inputs.first()?;
+            zero.extend(leaves.get(x)?.as_ref()?.iter().copied());
+        }
+    }
+    if !any_acc {
+        return None;
+    }
+    zero.sort_unstable();
+    zero.dedup();
+    let mut up = vec![false; n];
+    for &z in &zero {
+        up[z] = true;
+    }
+    for id in (0..n).rev() {
+        if up[id] {
+            for &x in &nodes[id].inputs {
+                if x < n {
+                    up[x] = true;
+                }
+            }
+        }
+    }
+    let (early, late): (Vec<usize>, Vec<usize>) = per_block
+        .iter()
+        .partition(|&&id| up[id] || matches!(em.units[id], Unit::InputJ(_)));
+    if late.is_empty() {
+        return None;
+    }
+    let mut is_late = vec![false; n];
+    for &id in &late {
+        is_late[id] = true;
+    }
+    let mut gathered: Vec<usize> = late
+        .iter()
+        .flat_map(|&id| nodes[id].inputs.iter().copied())
+        .chain(
+            (0..n)
+                .filter(|&id| matches!(em.units[id], Unit::FAccum(_)))
+                .filter_map(|id| nodes[id].inputs.first().copied()),
+        )
+        .filter(|&x| x < n && !is_late[x])
+        .collect();
+    gathered.sort_unstable();
+    gathered.dedup();
+    Some(Gate {
+        zero,
+        early,
+        late,
+        gathered,
+    })
 }
 
 /// Float accumulators that share format and rounding.
@@ -136,7 +301,7 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
     let mut acc_groups: Vec<AccGroup> = Vec::new();
     // Lanes of i only where float accumulators are: their serial chains then run across
     // the lanes (one chain per i), side by side.
-    let ni = if em.units.iter().any(|u| matches!(u, Unit::FAccum(_))) {
+    let lanes = if em.units.iter().any(|u| matches!(u, Unit::FAccum(_))) {
         LANES
     } else {
         1
@@ -188,17 +353,20 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
     // columns; the others are broadcast into their buffers, block by block.
     let jdirect = (0..nodes.len())
         .map(|id| {
-            ni == 1
-                && matches!(em.units[id], Unit::InputJ(_))
+            matches!(em.units[id], Unit::InputJ(_))
                 && !nodes
                     .iter()
                     .enumerate()
                     .any(|(c, n)| em.units[c].is_accumulator() && n.inputs.contains(&id))
         })
         .collect();
+    let gate = gate_of(em, &per_block);
+    let kpair = kernel_pairs(em, &per_block, gate.as_ref());
     Plan {
+        kpair,
+        gate,
         rep,
-        ni,
+        lanes,
         jdirect,
         per_i,
         per_block,
@@ -242,8 +410,8 @@ const LANES: usize = 8;
 
 /// Float accumulators `ids` (inputs `inputs`) over one block with the i-particles in
 /// [`LANES`] lanes: every lane's chain takes the same steps as `FloatAccum::eval_fast`, in
-/// j order. The inputs are first interleaved (`[j][accumulator][lane]`) so that one
-/// vectorised loop steps all chains of one j, side by side.
+/// j order. The block buffers hold the lanes of one j side by side (`[j][lane]`), so the
+/// `N` accumulators step as `N` vectors of [`LANES`] chains, read in place.
 fn acc_lanes<const FULL: bool, const RNE: bool>(
     ws: &mut Workspace,
     ids: &[usize],
@@ -251,37 +419,69 @@ fn acc_lanes<const FULL: bool, const RNE: bool>(
     k: &K,
     len: usize,
 ) {
-    let w = ids.len() * LANES;
-    let mut acc = take(&mut ws.lane_acc);
-    let mut xt = take(&mut ws.lane_x);
-    acc.clear();
-    for &id in ids {
-        acc.extend_from_slice(&ws.acc_f[id * LANES..(id + 1) * LANES]);
-    }
-    xt.clear();
-    xt.resize(len * w, 0.0);
-    for (a, &x) in inputs.iter().enumerate() {
-        let src = ws.f[x][..len * LANES].chunks_exact(LANES);
-        for (d, s) in xt.chunks_exact_mut(w).zip(src) {
-            d[a * LANES..(a + 1) * LANES].copy_from_slice(s);
+    match ids.len() {
+        0 => {}
+        1 => acc_lanes_n::<1, FULL, RNE>(ws, ids, inputs, k, len),
+        2 => acc_lanes_n::<2, FULL, RNE>(ws, ids, inputs, k, len),
+        3 => acc_lanes_n::<3, FULL, RNE>(ws, ids, inputs, k, len),
+        4 => acc_lanes_n::<4, FULL, RNE>(ws, ids, inputs, k, len),
+        5 => acc_lanes_n::<5, FULL, RNE>(ws, ids, inputs, k, len),
+        6 => acc_lanes_n::<6, FULL, RNE>(ws, ids, inputs, k, len),
+        7 => acc_lanes_n::<7, FULL, RNE>(ws, ids, inputs, k, len),
+        _ => {
+            acc_lanes_n::<8, FULL, RNE>(ws, &ids[..8], &inputs[..8], k, len);
+            acc_lanes::<FULL, RNE>(ws, &ids[8..], &inputs[8..], k, len);
         }
     }
-    let lvl = if FULL { fast::LVL_FULL } else { fast::LVL_NONE };
-    let k = *k;
-    crate::simd::dispatch512!(lanes_loop::<RNE>(&mut acc, &xt, w, &k, lvl));
-    for (a, &id) in ids.iter().enumerate() {
-        ws.acc_f[id * LANES..(id + 1) * LANES].copy_from_slice(&acc[a * LANES..(a + 1) * LANES]);
-    }
-    ws.lane_acc = acc;
-    ws.lane_x = xt;
 }
 
-/// The loop of [`acc_lanes`]: `acc[c] += xt[e * w + c]` for every j `e`, in order.
+/// [`acc_lanes`] for `N` accumulators.
+fn acc_lanes_n<const N: usize, const FULL: bool, const RNE: bool>(
+    ws: &mut Workspace,
+    ids: &[usize],
+    inputs: &[usize],
+    k: &K,
+    len: usize,
+) {
+    let mut acc = [[0.0f64; LANES]; N];
+    for (s, &id) in acc.iter_mut().zip(ids) {
+        s.copy_from_slice(&ws.acc_f[id * LANES..(id + 1) * LANES]);
+    }
+    let xs: [&[f64]; N] = std::array::from_fn(|a| &ws.f[inputs[a]][..len * LANES]);
+    let lvl = if FULL { fast::LVL_FULL } else { fast::LVL_NONE };
+    let k = *k;
+    // As `dispatch512!`, with the closure inlined into the AVX-512 frame for certain: left
+    // to itself, the compiler keeps the larger variants out of line, compiled for SSE2.
+    match crate::simd::tokens() {
+        crate::simd::Tokens::Avx512(t) => crate::simd::with_avx512(
+            t,
+            #[inline(always)]
+            || lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+        ),
+        _ => lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+    }
+    for (s, &id) in acc.iter().zip(ids) {
+        ws.acc_f[id * LANES..(id + 1) * LANES].copy_from_slice(s);
+    }
+}
+
+/// The loop of [`acc_lanes`]: `acc[a][l] += xs[a][e][l]` for every j `e`, in order.
+// Indexing by j and accumulator is the point: the chains of one j step together.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn lanes_loop<const RNE: bool>(acc: &mut [f64], xt: &[f64], w: usize, k: &K, lvl: u8) {
-    for x in xt.chunks_exact(w) {
-        for (s, &x) in acc.iter_mut().zip(x) {
-            *s = fast::add1(*s, x, k, lvl, RNE);
+fn lanes_loop<const N: usize, const RNE: bool>(
+    acc: &mut [[f64; LANES]; N],
+    xs: &[&[f64]; N],
+    len: usize,
+    k: &K,
+    lvl: u8,
+) {
+    for e in 0..len {
+        for a in 0..N {
+            let x = &xs[a][e * LANES..(e + 1) * LANES];
+            for l in 0..LANES {
+                acc[a][l] = fast::add1(acc[a][l], x[l], k, lvl, RNE);
+            }
         }
     }
 }
@@ -316,7 +516,7 @@ fn acc_group_n<const FULL: bool, const RNE: bool>(
 }
 
 fn accumulate(plan: &Plan, ws: &mut Workspace, len: usize) {
-    let ni = plan.ni;
+    let ni = ws.ni;
     for g in &plan.acc_groups {
         match (g.full, g.k.rne) {
             (false, true) => acc_group_n::<false, true>(ws, &g.ids, &g.inputs, &g.k, len, ni),
@@ -327,8 +527,11 @@ fn accumulate(plan: &Plan, ws: &mut Workspace, len: usize) {
     }
 }
 
-/// One thread's buffers.
+/// One thread's buffers, for blocks of `ni` lanes.
 struct Workspace {
+    /// i-particles evaluated together (lanes): element `e * ni + l` of a block buffer is
+    /// j `e` of the block against lane `l`'s i-particle. [`Plan::lanes`] or 1.
+    ni: usize,
     u: Vec<Vec<u64>>,
     f: Vec<Vec<f64>>,
     ival: Vec<u128>,
@@ -338,9 +541,6 @@ struct Workspace {
     /// One lane's inputs of a fixed-point accumulator, gathered.
     lane_u: Vec<u64>,
     lane_f: Vec<f64>,
-    /// The float accumulators of one group over the lanes, and their inputs interleaved.
-    lane_acc: Vec<f64>,
-    lane_x: Vec<f64>,
     /// Range checks (`guard`): exact sums of the fixed-point accumulators (`id * ni +
     /// lane`), per-pair taint scratch, elements of a block to check exactly, the per-i
     /// nodes whose check fired, and the first event of each lane.
@@ -354,10 +554,19 @@ struct Workspace {
     /// Per node, whether its loop over the current block found a value at the format's
     /// largest magnitude (`None`: not known, scan the block).
     maxhit: Vec<Option<bool>>,
+    /// The late nodes of a [`Gate`] are running over gathered elements: every node's
+    /// values are in its buffer (no j input read in place).
+    compact: bool,
+    /// The elements of the block that a [`Gate`] keeps.
+    idx: Vec<usize>,
+    /// Spare buffers of the gathered nodes of a [`Gate`] (swapped with their own).
+    spare_u: Vec<Vec<u64>>,
+    spare_f: Vec<Vec<f64>>,
 }
 
 impl Workspace {
-    fn new(plan: &Plan, block: usize) -> Workspace {
+    /// Buffers of `block` elements for blocks of `ni` lanes.
+    fn new(plan: &Plan, block: usize, ni: usize) -> Workspace {
         let n = plan.rep.len();
         let mut u = vec![Vec::new(); n];
         let mut f = vec![Vec::new(); n];
@@ -367,23 +576,34 @@ impl Workspace {
                 Rep::F => f[id] = vec![0.0; block],
             }
         }
+        let mut spare_u = vec![Vec::new(); n];
+        let mut spare_f = vec![Vec::new(); n];
+        for &x in plan.gate.iter().flat_map(|g| &g.gathered) {
+            match plan.rep[x] {
+                Rep::U => spare_u[x] = vec![0; block],
+                Rep::F => spare_f[x] = vec![0.0; block],
+            }
+        }
         Workspace {
+            ni,
             u,
             f,
             ival: vec![0; n],
-            acc_u: vec![0; n * plan.ni],
-            acc_f: vec![0.0; n * plan.ni],
+            acc_u: vec![0; n * ni],
+            acc_f: vec![0.0; n * ni],
             lane_u: vec![0; block],
             lane_f: vec![0.0; block],
-            lane_acc: Vec::new(),
-            lane_x: Vec::new(),
-            shadow: vec![0; n * plan.ni],
-            fbound: vec![0.0; n * plan.ni],
+            shadow: vec![0; n * ni],
+            fbound: vec![0.0; n * ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
             fired_i: Vec::new(),
-            lane_ev: vec![None; plan.ni],
+            lane_ev: vec![None; ni],
             maxhit: vec![None; n],
+            compact: false,
+            idx: Vec::with_capacity(block),
+            spare_u,
+            spare_f,
         }
     }
 }
@@ -394,7 +614,7 @@ type R = crate::Result<()>;
 /// from its column, any other node from its block buffer.
 #[inline(always)]
 fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [u64] {
-    if plan.jdirect[id] {
+    if ws.ni == 1 && !ws.compact && plan.jdirect[id] {
         &plan.jcol_u[id][q0..q0 + len]
     } else {
         &ws.u[id][..len]
@@ -404,7 +624,7 @@ fn src_u<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize
 /// As [`src_u`] for float nodes.
 #[inline(always)]
 fn src_f<'a>(plan: &'a Plan, ws: &'a Workspace, id: usize, q0: usize, len: usize) -> &'a [f64] {
-    if plan.jdirect[id] {
+    if ws.ni == 1 && !ws.compact && plan.jdirect[id] {
         &plan.jcol_f[id][q0..q0 + len]
     } else {
         &ws.f[id][..len]
@@ -518,6 +738,11 @@ fn fu(
 fn broadcast<T: Copy>(x: &[T], ni: usize, z: &mut [T]) {
     if ni == 1 {
         z.copy_from_slice(x);
+    } else if ni == LANES {
+        // Whole vectors of lanes: a store each, not a `fill` of unknown length.
+        for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
+            d.copy_from_slice(&[v; LANES]);
+        }
     } else {
         for (d, &v) in z.chunks_exact_mut(ni).zip(x) {
             d.fill(v);
@@ -534,14 +759,40 @@ fn gather<T: Copy>(x: &[T], ni: usize, l: usize, z: &mut [T]) {
 
 /// Evaluate node `id` over the `len` j of the block starting at j `j0`, every lane.
 fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, len: usize) -> R {
+    let ni = ws.ni;
+    step_elems(em, plan, ws, id, j0, j0 * ni, len * ni)
+}
+
+/// Evaluate node `id` over the `n` buffer elements from element `q0` of the run (the
+/// block of j `j0`, or the gathered elements of a [`Gate`] with `q0 = 0`).
+fn step_elems(
+    em: &Emulator,
+    plan: &Plan,
+    ws: &mut Workspace,
+    id: usize,
+    j0: usize,
+    q0: usize,
+    n: usize,
+) -> R {
     let ins = &em.pipeline.nodes[id].inputs;
     let a = ins.first().copied().unwrap_or(id);
     let b = ins.get(1).copied().unwrap_or(a);
-    let ni = plan.ni;
-    let (n, q0) = (len * ni, j0 * ni);
+    let ni = ws.ni;
     let len = n;
+    match (plan.kpair[id], &em.units[id]) {
+        (KPair::Follow, _) => return Ok(()),
+        (KPair::Lead { w, dw }, Unit::FKernel { float, .. }) => {
+            let (mut zw, mut zd) = (take(&mut ws.f[w]), take(&mut ws.f[dw]));
+            let x = src_f(plan, ws, a, q0, len);
+            kernel_pair_fast(float, x, &mut zw[..len], &mut zd[..len]);
+            ws.f[w] = zw;
+            ws.f[dw] = zd;
+            return Ok(());
+        }
+        _ => {}
+    }
     match &em.units[id] {
-        Unit::InputJ(_) if plan.jdirect[id] => {}
+        Unit::InputJ(_) if ni == 1 && plan.jdirect[id] => {}
         Unit::InputJ(_) => match plan.rep[id] {
             Rep::U => broadcast(&plan.jcol_u[id][j0..j0 + n / ni], ni, &mut ws.u[id][..n]),
             Rep::F => broadcast(&plan.jcol_f[id][j0..j0 + n / ni], ni, &mut ws.f[id][..n]),
@@ -564,8 +815,9 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             compz_fast(*abs, x, z);
             Ok(())
         })?,
-        // The saturation check of `guard` made in the same loop (see `scan_checks`).
-        Unit::FBin(p) => {
+        // Checked runs: the saturation check of `guard` made in the same loop (see
+        // `scan_checks`); unchecked runs skip it (the loop without the comparison).
+        Unit::FBin(p) if plan.checked => {
             let mut hit = None;
             fff(ws, plan, q0, id, a, b, len, |x, y, z| {
                 hit = p.eval_fast_max(x, y, z)?;
@@ -573,7 +825,8 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             })?;
             ws.maxhit[id] = hit;
         }
-        Unit::FUn(p) => {
+        Unit::FBin(p) => fff(ws, plan, q0, id, a, b, len, |x, y, z| p.eval_fast(x, y, z))?,
+        Unit::FUn(p) if plan.checked => {
             let mut hit = None;
             ff(ws, plan, q0, id, a, len, |x, z| {
                 hit = p.eval_fast_max(x, z)?;
@@ -581,6 +834,7 @@ fn step(em: &Emulator, plan: &Plan, ws: &mut Workspace, id: usize, j0: usize, le
             })?;
             ws.maxhit[id] = hit;
         }
+        Unit::FUn(p) => ff(ws, plan, q0, id, a, len, |x, z| p.eval_fast(x, z))?,
         Unit::FKernel { kernel, float } => ff(ws, plan, q0, id, a, len, |x, z| {
             kernel_fast(*kernel, float, x, z);
             Ok(())
@@ -667,7 +921,7 @@ fn one_iblock(
     exact: &mut Vec<usize>,
 ) -> R {
     let nodes = &em.pipeline.nodes;
-    let ni = plan.ni;
+    let ni = ws.ni;
     for (l, iw) in iws.iter().enumerate() {
         for &id in &plan.per_i {
             let node = &nodes[id];
@@ -711,10 +965,15 @@ fn one_iblock(
     let mut j0 = 0;
     while j0 < nj {
         let len = jb.min(nj - j0);
-        for &id in &plan.per_block {
-            step(em, plan, ws, id, j0, len)?;
+        match &plan.gate {
+            Some(g) if !plan.checked => gated_block(em, plan, g, ws, j0, len)?,
+            _ => {
+                for &id in &plan.per_block {
+                    step(em, plan, ws, id, j0, len)?;
+                }
+                accumulate(plan, ws, len);
+            }
         }
-        accumulate(plan, ws, len);
         if plan.checked {
             fired.truncate(n_fired_i);
             scan_checks(em, plan, ws, &plan.per_block, j0 * ni, len * ni, &mut fired);
@@ -737,6 +996,120 @@ fn one_iblock(
         }
     }
     Ok(())
+}
+
+/// A [`Gate`] gathers the kept elements of a block only when at most `1 / GATE_DENSE` of
+/// them are kept; else the late nodes run over the whole block.
+const GATE_DENSE: usize = 4;
+
+/// One block of `len` j from j `j0` through a [`Gate`]: the early nodes over the whole
+/// block, then the late nodes and the float accumulators over the elements where some
+/// zero node is not zero, gathered in element order (so every lane's sum takes its terms
+/// in j order, as over the whole block).
+fn gated_block(
+    em: &Emulator,
+    plan: &Plan,
+    g: &Gate,
+    ws: &mut Workspace,
+    j0: usize,
+    len: usize,
+) -> R {
+    for &id in &g.early {
+        step(em, plan, ws, id, j0, len)?;
+    }
+    let ni = ws.ni;
+    let (n, q0) = (len * ni, j0 * ni);
+    let mut mark = take(&mut ws.mark);
+    let mut idx = take(&mut ws.idx);
+    mark[..n].fill(false);
+    for &z in &g.zero {
+        for (m, &v) in mark.iter_mut().zip(src_f(plan, ws, z, q0, n)) {
+            *m |= v != 0.0;
+        }
+    }
+    let m = mark[..n].iter().filter(|&&k| k).count();
+    if m > n / GATE_DENSE {
+        // Many pairs kept: the late nodes over the whole block are cheaper than gathering
+        // (the same values; early then late is a topological order).
+        ws.mark = mark;
+        ws.idx = idx;
+        for &id in &g.late {
+            step(em, plan, ws, id, j0, len)?;
+        }
+        accumulate(plan, ws, len);
+        return Ok(());
+    }
+    idx.clear();
+    idx.extend((0..n).filter(|&q| mark[q]));
+    ws.mark = mark;
+    let mut r = Ok(());
+    if m > 0 {
+        gather_swap(plan, g, ws, q0, n, &idx);
+        ws.compact = true;
+        r = g
+            .late
+            .iter()
+            .try_for_each(|&id| step_elems(em, plan, ws, id, j0, 0, m));
+        if r.is_ok() {
+            accumulate_gathered(plan, ws, &idx);
+        }
+        ws.compact = false;
+        // The spare buffers hold the originals (per-i values are kept for the next block).
+        for &x in &g.gathered {
+            match plan.rep[x] {
+                Rep::U => std::mem::swap(&mut ws.u[x], &mut ws.spare_u[x]),
+                Rep::F => std::mem::swap(&mut ws.f[x], &mut ws.spare_f[x]),
+            }
+        }
+    }
+    ws.idx = idx;
+    r
+}
+
+/// The values of every gathered node of `g` at elements `idx` of its `n` from `q0`, into
+/// the front of its spare buffer, which is then swapped with its own.
+fn gather_swap(plan: &Plan, g: &Gate, ws: &mut Workspace, q0: usize, n: usize, idx: &[usize]) {
+    for &x in &g.gathered {
+        match plan.rep[x] {
+            Rep::U => {
+                let mut c = take(&mut ws.spare_u[x]);
+                let src = src_u(plan, ws, x, q0, n);
+                for (d, &q) in c.iter_mut().zip(idx) {
+                    *d = src[q];
+                }
+                ws.spare_u[x] = std::mem::replace(&mut ws.u[x], c);
+            }
+            Rep::F => {
+                let mut c = take(&mut ws.spare_f[x]);
+                let src = src_f(plan, ws, x, q0, n);
+                for (d, &q) in c.iter_mut().zip(idx) {
+                    *d = src[q];
+                }
+                ws.spare_f[x] = std::mem::replace(&mut ws.f[x], c);
+            }
+        }
+    }
+}
+
+/// The float accumulators over gathered elements: the term of element `idx[k]` (in the
+/// front of the input's buffer) to the sum of its lane, in order; the same steps as
+/// [`accumulate`] takes for those terms.
+fn accumulate_gathered(plan: &Plan, ws: &mut Workspace, idx: &[usize]) {
+    let ni = ws.ni;
+    for g in &plan.acc_groups {
+        let lvl = if g.full {
+            fast::LVL_FULL
+        } else {
+            fast::LVL_NONE
+        };
+        for (&id, &x) in g.ids.iter().zip(&g.inputs) {
+            let acc = &mut ws.acc_f[id * ni..(id + 1) * ni];
+            for (&v, &q) in ws.f[x].iter().zip(idx) {
+                let s = &mut acc[q % ni];
+                *s = fast::add1(*s, v, &g.k, lvl, g.k.rne);
+            }
+        }
+    }
 }
 
 /// The end-of-sum checks of the `real` lanes of an i block (first i `ip0`) without a pair
@@ -842,7 +1215,7 @@ fn exact_checks(
     len: usize,
     real: usize,
 ) {
-    let ni = plan.ni;
+    let ni = ws.ni;
     let (n, q0) = (len * ni, j0 * ni);
     let mut mark = take(&mut ws.mark);
     let mut taint = take(&mut ws.taint);
@@ -916,30 +1289,45 @@ pub(super) fn run_fast(
         let mut plan = plan(em, j);
         plan.checked = checked;
         // `block` j per block, but no more than `block` buffer elements over the lanes.
-        let ni = plan.ni;
-        let jb = (block / ni).clamp(1, j.n.max(1));
-        over_threads(i.n, nres * ni, threads, &mut out, |first, out| {
+        let lanes = plan.lanes;
+        let nj1 = j.n.max(1);
+        let jb_lanes = (block / lanes).clamp(1, nj1);
+        let jb_one = block.clamp(1, nj1);
+        let unit = split_unit(lanes, i.n);
+        over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
             let mut events = Vec::new();
             let mut exact = Vec::new();
-            let mut ws = Workspace::new(&plan, jb * ni);
-            let mut iws: Vec<&[u128]> = Vec::with_capacity(ni);
-            for (k, o) in out.chunks_mut(nres * ni).enumerate() {
-                let ip0 = first + k * ni;
-                let real = o.len() / nres;
+            let (mut ws_lanes, mut ws_one) = (None, None);
+            let mut iws: Vec<&[u128]> = Vec::with_capacity(lanes);
+            let m = out.len() / nres;
+            let mut k = 0;
+            while k < m {
+                let ni = lanes_for(lanes, m - k);
+                let real = ni.min(m - k);
+                let (ws, jb) = if ni == 1 {
+                    let ws = ws_one.get_or_insert_with(|| Workspace::new(&plan, jb_one, 1));
+                    (ws, jb_one)
+                } else {
+                    let ws =
+                        ws_lanes.get_or_insert_with(|| Workspace::new(&plan, jb_lanes * ni, ni));
+                    (ws, jb_lanes)
+                };
+                let ip0 = first + k;
                 iws.clear();
                 iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
                 one_iblock(
                     em,
                     &plan,
-                    &mut ws,
+                    ws,
                     &iws,
                     j.n,
                     jb,
-                    o,
+                    &mut out[k * nres..(k + real) * nres],
                     ip0,
                     &mut events,
                     &mut exact,
                 )?;
+                k += real;
             }
             // The i-particles whose float-to-fix sums may have overflowed: their event from
             // the reference, on that particle alone (rare: a sum of magnitudes near the
@@ -961,6 +1349,33 @@ pub(super) fn run_fast(
     };
     let events = result.map_err(|e| EmuError::Internal(e.to_string()))?;
     Ok((out, events))
+}
+
+/// Fewest i-particles a block of [`LANES`] lanes is run for: a shorter rest of a range
+/// runs one particle at a time (one lane). With `LANES` lanes every node's work is per
+/// lane, real or repeated; with one lane the float accumulators step as scalar chains,
+/// slower per particle, but nothing is repeated. Measured with the `emulator` benchmark
+/// (`sph_density` NMAN 16, one thread, every particle run with one lane): 33.8 against
+/// 42.3 M/s with lanes when every pair is summed, so lanes pay from 8 / 1.25 = 6.4
+/// particles on; where most pairs lie beyond 2h (the benchmark's set, [`Gate`]) one lane
+/// is as fast (59 M/s both), so the choice is made for the dense case.
+const MIN_LANES_FILLED: usize = 7;
+
+/// The lanes to run the next block with, of a plan of `lanes` lanes, when `rest`
+/// particles of the range are left.
+fn lanes_for(lanes: usize, rest: usize) -> usize {
+    if lanes > 1 && rest >= MIN_LANES_FILLED.min(lanes) {
+        lanes
+    } else {
+        1
+    }
+}
+
+/// The particles per unit of the thread split of `n` i-particles, with a plan of `lanes`
+/// lanes: threads take whole blocks of lanes (so never more threads than blocks); a run
+/// shorter than one block is split by particle, each range then running one lane.
+fn split_unit(lanes: usize, n: usize) -> usize {
+    if n >= lanes { lanes } else { 1 }
 }
 
 /// Runs `run_range(first, out)` over contiguous ranges of the `n` i-particles on up to
@@ -1012,4 +1427,127 @@ fn over_threads(
         }
         r
     })
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// The ranges of the thread split cover the run in order, each starting at a multiple
+    /// of the unit (whole blocks of lanes), never more of them than threads or units; a
+    /// run shorter than a block of lanes is split by particle.
+    #[test]
+    fn thread_ranges_are_whole_blocks() {
+        let nres = 2;
+        for n in 1..=40 {
+            for threads in 1..=4 {
+                let unit = split_unit(LANES, n);
+                assert_eq!(unit, if n >= LANES { LANES } else { 1 });
+                let ranges = Mutex::new(Vec::new());
+                let mut out = vec![0u128; n * nres];
+                let r = over_threads(n, nres * unit, threads, &mut out, |first, o| {
+                    ranges
+                        .lock()
+                        .map_err(|_| crate::Error::InvalidParameter {
+                            primitive: "test",
+                            reason: "poisoned".into(),
+                        })?
+                        .push((first, o.len() / nres));
+                    o.fill(first as u128 + 1);
+                    Ok(Vec::new())
+                });
+                assert!(r.is_ok());
+                let mut ranges = ranges.into_inner().unwrap_or_default();
+                ranges.sort();
+                let units = n.div_ceil(unit);
+                assert!(!ranges.is_empty() && ranges.len() <= threads.min(units));
+                if threads > 1 && units > 1 {
+                    assert!(ranges.len() > 1, "n {n}, threads {threads}: {ranges:?}");
+                }
+                let mut next = 0;
+                for &(first, len) in &ranges {
+                    assert_eq!(first, next, "n {n}, threads {threads}: {ranges:?}");
+                    assert_eq!(first % unit, 0, "n {n}, threads {threads}: {ranges:?}");
+                    assert!(len > 0);
+                    for w in &out[first * nres..(first + len) * nres] {
+                        assert_eq!(*w, first as u128 + 1);
+                    }
+                    next = first + len;
+                }
+                assert_eq!(next, n);
+            }
+        }
+    }
+
+    /// Blocks of lanes only for a rest of at least [`MIN_LANES_FILLED`] particles; a plan
+    /// of one lane always runs one.
+    #[test]
+    fn lanes_for_short_rests() {
+        for rest in 1..=20 {
+            let want = if rest >= MIN_LANES_FILLED { LANES } else { 1 };
+            assert_eq!(lanes_for(LANES, rest), want, "rest {rest}");
+            assert_eq!(lanes_for(1, rest), 1);
+        }
+    }
+}
+
+#[cfg(test)]
+mod gate_tests {
+    use super::*;
+
+    fn emulator(name: &str, macros: &[(&str, &str)]) -> Emulator {
+        let path = format!(
+            "{}/../bitstreams/pgdl/{name}.pgdl",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let p = crate::pgdl::parse_file_with(path, macros);
+        let p = p.unwrap_or_else(|e| panic!("{}", e.render()));
+        Emulator::new(&p).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn names(em: &Emulator, ids: &[usize]) -> Vec<String> {
+        ids.iter().map(|&id| em.pipeline.nodes[id].name()).collect()
+    }
+
+    /// sph_density: the kernel tables and the neighbour mask are the zero nodes; the
+    /// products after the kernel (and the velocity terms) run only where they are not
+    /// zero, the separations and h_ij before it over every pair.
+    #[test]
+    fn sph_density_gate() {
+        let em = emulator("sph_density", &[]);
+        let j = DeviceWords {
+            n: 0,
+            per_particle: 0,
+            words: Vec::new(),
+        };
+        let plan = plan(&em, &j);
+        let g = plan.gate.as_ref().map(|g| {
+            (
+                names(&em, &g.zero),
+                names(&em, &g.early),
+                names(&em, &g.late),
+            )
+        });
+        let (zero, early, late) = g.unwrap_or_default();
+        assert_eq!(zero, ["w", "dw", "nb"]);
+        for n in ["q2", "hinv", "r2"] {
+            assert!(early.iter().any(|e| e == n), "{n} not early: {early:?}");
+        }
+        for n in ["wh", "mgw", "vdotr", "frx", "hinv5"] {
+            assert!(late.iter().any(|e| e == n), "{n} not late: {late:?}");
+        }
+    }
+
+    /// A pipeline with a fixed-point accumulator gets no gate.
+    #[test]
+    fn no_gate_with_fixed_point_sums() {
+        let em = emulator("gravity_g5", &[]);
+        let j = DeviceWords {
+            n: 0,
+            per_particle: 0,
+            words: Vec::new(),
+        };
+        assert!(plan(&em, &j).gate.is_none());
+    }
 }
