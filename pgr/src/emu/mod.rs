@@ -73,7 +73,14 @@
 //!   loops). Integer pipelines whose units all fit 32 bits (`gravity_g5`, `gravity_lns17`)
 //!   take the narrow variant instead (`emu/narrow.rs`): 32-bit lanes, table loads as
 //!   vector gathers, an ltof fused into its accumulator, buffers shared by liveness.
-//!   Tests prove both equal to the reference bit for bit on every shipped pipeline.
+//!   In unchecked runs ([`Emulator::run_words`]) of pipelines whose float accumulators all
+//!   take products of a kernel table or mask (the SPH stages), the pairs whose every term
+//!   is an exact `+0` (beyond 2h) are dropped per block before the remaining nodes run
+//!   (adding `+0` leaves a sum unchanged; the argument is on `Gate` in `eval.rs`); checked
+//!   runs evaluate every pair. Threads take whole 8-lane blocks, and a rest of fewer than
+//!   7 i-particles runs one lane at a time, so short runs (the mock device's few slots per
+//!   chip) do no wasted work. Tests prove both evaluators equal to the reference bit for
+//!   bit on every shipped pipeline.
 //!
 //! # Limits
 //!
