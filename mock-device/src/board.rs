@@ -18,7 +18,7 @@ use progrape_driver::{Error, Result};
 use crate::MockError;
 use crate::config::{Loader, Step};
 use crate::dma::{self, DmaSpace, MockDmaBuffer, SharedDma};
-use crate::engine::{Engine, Identity, Job};
+use crate::engine::{Engine, EngineError, Identity, Job};
 use crate::fault::{Fault, Faults, Persistence};
 use crate::timing::{TimingModel, run_cycles};
 
@@ -52,6 +52,10 @@ pub struct MockConfig {
     pub dma_mask_bits: u8,
     /// Most bytes of DMA buffers mapped at once (the stand-in of `RLIMIT_MEMLOCK`).
     pub memlock_bytes: u64,
+    /// Whether the chips of a run compute side by side, one thread each, as the board's
+    /// chips do (the default); `false` runs them one after another on the thread that
+    /// starts the run (for tests that count allocations per thread, or for debugging).
+    pub parallel_chips: bool,
 }
 
 impl Default for MockConfig {
@@ -64,6 +68,7 @@ impl Default for MockConfig {
             iova_base: 0x10_0000,
             dma_mask_bits: 32,
             memlock_bytes: 64 << 20,
+            parallel_chips: true,
         }
     }
 }
@@ -131,6 +136,25 @@ struct Chip {
 }
 
 impl Chip {
+    /// Runs the engine on this chip's `run_ni` slots and `nj` j-particles (a chip with an
+    /// identity), results into `results`.
+    fn compute(&mut self) -> std::result::Result<(), EngineError> {
+        let Some(id) = self.identity else {
+            return Ok(());
+        };
+        let g = id.geometry;
+        let (ni, nj) = (self.run_ni, self.nj as usize);
+        let job = Job {
+            geometry: g,
+            ni,
+            nj,
+            i_words: &self.ireg[..ni * g.iwords()],
+            j_words: &self.jmem[..nj * g.jwords()],
+        };
+        self.engine
+            .compute(&job, &mut self.results[..ni * g.fwords()])
+    }
+
     fn new(engine: Box<dyn Engine>) -> Self {
         Chip {
             engine,
@@ -988,31 +1012,47 @@ impl State {
             return;
         }
         let mut cycles = 0u64;
+        let mut active: Vec<(usize, &mut Chip)> = Vec::new();
         for (c, chip) in self.chips.iter_mut().enumerate() {
             let ni = chip.ni as usize;
             let Some(id) = chip.identity.filter(|_| ni > 0) else {
                 continue;
             };
             let g = id.geometry;
-            let nj = chip.nj as usize;
             cycles = cycles.max(run_cycles(
-                nj as u64,
+                u64::from(chip.nj),
                 g.nvmp() as u64,
                 u64::from(id.latency_cycles),
             ));
-            let job = Job {
-                geometry: g,
-                ni,
-                nj,
-                i_words: &chip.ireg[..ni * g.iwords()],
-                j_words: &chip.jmem[..nj * g.jwords()],
-            };
-            let out = &mut chip.results[..ni * g.fwords()];
-            if let Err(e) = chip.engine.compute(&job, out) {
-                tracing::warn!(chip = c, error = %e, "mock chip: run failed");
-                self.run_chip_faults |= 1 << c;
-            }
             chip.run_ni = ni;
+            active.push((c, chip));
+        }
+        // The chips compute side by side, as on the board: one thread per active chip
+        // (each engine's results depend on its own chip only, so the order is free).
+        let failed: Vec<(usize, String)> = if active.len() <= 1 || !self.cfg.parallel_chips {
+            active
+                .into_iter()
+                .filter_map(|(c, chip)| chip.compute().err().map(|e| (c, e.to_string())))
+                .collect()
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = active
+                    .into_iter()
+                    .map(|(c, chip)| (c, s.spawn(move || chip.compute())))
+                    .collect();
+                handles
+                    .into_iter()
+                    .filter_map(|(c, h)| match h.join() {
+                        Ok(Ok(())) => None,
+                        Ok(Err(e)) => Some((c, e.to_string())),
+                        Err(_) => Some((c, "the engine panicked".to_string())),
+                    })
+                    .collect()
+            })
+        };
+        for (c, e) in failed {
+            tracing::warn!(chip = c, error = %e, "mock chip: run failed");
+            self.run_chip_faults |= 1 << c;
         }
         let stuck = self.faults.fire(Fault::StuckRunBusy);
         self.pipe_status = PipeStatus::BUSY;

@@ -90,7 +90,13 @@ fn cycle(
 }
 
 fn setup() -> (MockBoard, TestDesign, Vec<Vec<u32>>) {
-    let b = board(MockConfig::default());
+    // The heap is counted per thread: the chips compute on the test's thread, so that
+    // what a run allocates and frees is all seen here (with parallel chips the threads'
+    // own bookkeeping is allocated here and freed on the chip threads).
+    let b = board(MockConfig {
+        parallel_chips: false,
+        ..MockConfig::default()
+    });
     let d = TestDesign::small();
     let js = particles(21, 12, d.jwords as usize);
     loaded(&b, &d, &js, &[0, 0, 0, 0]);
