@@ -45,8 +45,8 @@ pub enum Target {
 pub struct MockOptions {
     /// The board's settings (interrupts, timing model, ...).
     pub config: MockConfig,
-    /// Threads each mock chip's emulator uses (0: all cores). The mock runs its four chips
-    /// one after the other.
+    /// Threads each mock chip's emulator uses (0: all cores). The mock's four chips compute
+    /// side by side (`MockConfig::parallel_chips`), each on its own thread besides these.
     pub threads: usize,
 }
 

@@ -30,8 +30,8 @@ pub fn design_of(bs: &Bitstream) -> progrape_driver::board::Design {
     progrape::design_of(bs).expect("a container's geometry fits the board")
 }
 
-/// The evaluator the engines use in these tests (one thread per call: the mock runs the
-/// chips one after the other, and small runs do not pay for threads).
+/// The evaluator the engines use in these tests (one thread per call: the mock's chips
+/// already compute side by side, and small runs do not pay for more threads).
 pub const ENGINE_EVAL: Evaluator = Evaluator::Fast {
     threads: 1,
     block: 0,
