@@ -178,6 +178,26 @@ fn add_slices(n: u32, tin: u32, table: &[u32], x: &[u64], y: &[u64], z: &mut [u6
     );
 }
 
+/// The fast path of both adders: lengths checked, then [`add_slices`].
+fn table_add_fast(
+    name: &'static str,
+    n: u32,
+    tin: u32,
+    table: &[u32],
+    x: &[u64],
+    y: &[u64],
+    z: &mut [u64],
+) -> Result<()> {
+    check_len(name, &[x.len(), y.len()], z.len())?;
+    add_slices(n, tin, table, x, y, z);
+    Ok(())
+}
+
+/// Whether [`add_narrow`] serves an adder of width `n` with this table.
+fn narrow_fits(n: u32, tin: u32, table: &[u32]) -> bool {
+    n <= 32 && table.len() == 1 << tin
+}
+
 /// `pg_log_unsigned_add(x, y, z, NLOG, NMAN, latency)`: `|x| + |y|` with the full table.
 ///
 /// The table (PGR's generator, `get_LNSimage_Z_div_X_from_LNSimage_X_sub_LNSimage_Y`):
@@ -282,15 +302,20 @@ impl PgLogUnsignedAdd {
 
     /// Fast: `z[i] = eval_ref(x[i], y[i])`, over slices of equal length.
     pub fn eval_fast(&self, x: &[u64], y: &[u64], z: &mut [u64]) -> Result<()> {
-        check_len("pg_log_unsigned_add", &[x.len(), y.len()], z.len())?;
-        let (n, tin, t) = (self.log.bits(), self.tin, &self.table[..]);
-        add_slices(n, tin, t, x, y, z);
-        Ok(())
+        table_add_fast(
+            "pg_log_unsigned_add",
+            self.log.bits(),
+            self.tin,
+            &self.table,
+            x,
+            y,
+            z,
+        )
     }
 
     /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
     pub(crate) fn narrow_ok(&self) -> bool {
-        self.log.bits() <= 32 && self.table.len() == 1 << self.tin
+        narrow_fits(self.log.bits(), self.tin, &self.table)
     }
 
     /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`):
@@ -514,15 +539,20 @@ impl PgLogUnsignedAddItp {
     /// Fast: `z[i] = eval_ref(x[i], y[i])`, over slices of equal length (the interpolation
     /// is folded into a precomputed table of `2^TIN` entries).
     pub fn eval_fast(&self, x: &[u64], y: &[u64], z: &mut [u64]) -> Result<()> {
-        check_len("pg_log_unsigned_add_itp", &[x.len(), y.len()], z.len())?;
-        let (n, tin, t) = (self.log.bits(), self.tin, &self.table[..]);
-        add_slices(n, tin, t, x, y, z);
-        Ok(())
+        table_add_fast(
+            "pg_log_unsigned_add_itp",
+            self.log.bits(),
+            self.tin,
+            &self.table,
+            x,
+            y,
+            z,
+        )
     }
 
     /// Whether [`eval_narrow`](Self::eval_narrow) applies: a width of at most 32 bits.
     pub(crate) fn narrow_ok(&self) -> bool {
-        self.log.bits() <= 32 && self.table.len() == 1 << self.tin
+        narrow_fits(self.log.bits(), self.tin, &self.table)
     }
 
     /// The fast path on 32-bit lanes (width at most 32, inputs below `2^NLOG`):
