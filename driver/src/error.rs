@@ -315,7 +315,10 @@ pub enum Error {
     },
 
     /// A chip reports a design geometry outside the interface's limits.
-    #[error("chip {chip} reports a design the interface cannot have: configure it again")]
+    #[error(
+        "chip {chip} reports a design the interface cannot have: configure it again, or \
+         reset the board"
+    )]
     BadDesign {
         /// The chip.
         chip: usize,
@@ -335,6 +338,20 @@ pub enum Error {
         detail: String,
         /// What the driver did about it.
         recovery: crate::board::Recovery,
+    },
+
+    /// A chip holds a design the driver cannot use (its design block is not a valid
+    /// design: loaded by JTAG or another tool, or broken); only configuring or resetting
+    /// it is allowed.
+    #[error(
+        "chip {chip} holds a design the driver cannot use ({reason}): configure it with a \
+         progrape bitstream, or reset the board (RESET = BOARD, e.g. `Board::reset`)"
+    )]
+    UnknownDesign {
+        /// The chip.
+        chip: usize,
+        /// What is wrong with its design block.
+        reason: String,
     },
 
     /// An operation needs a configured chip.

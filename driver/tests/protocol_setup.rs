@@ -114,8 +114,17 @@ fn an_all_ones_design_id_half_means_the_board_is_gone() {
     );
 }
 
+/// The rest of an open after chip 0's design block: chips 1 to 3 unconfigured, then the
+/// pipeline and DMA reset of a clean start.
+fn rest_of_open(s: &mut Script) {
+    for chip in 1..4 {
+        s.read(Reg::cfg_status(chip).expect("chip"), 0);
+    }
+    s.reset(ResetBits::PIPE | ResetBits::DMA);
+}
+
 #[test]
-fn a_design_id_with_bit_31_set_is_a_bad_design() {
+fn a_design_id_with_bit_31_set_opens_as_an_unknown_design() {
     let mut s = Script::new();
     let d = gravity(1);
     s.board_checks(caps(false))
@@ -128,18 +137,86 @@ fn a_design_id_with_bit_31_set_is_a_bad_design() {
         .read(Reg::jwords(0).expect("chip"), 4)
         .read(Reg::iwords(0).expect("chip"), 4)
         .read(Reg::fwords(0).expect("chip"), 3);
+    rest_of_open(&mut s);
     assert_eq!(d.geometry.npipe(), 16);
-    let err = s.open(quick_options()).expect_err("bit 31");
-    assert!(
-        matches!(
-            err,
-            Error::BadDesign {
-                chip: 0,
-                source: regs::RegError::BadDesignId { id: 0x8000_0001 }
-            }
-        ),
-        "{err:?}"
-    );
+    let board = s
+        .open(quick_options())
+        .expect("an unknown design does not lock the board out");
+    assert_eq!(board.designs(), &[None; 4]);
+    let why = board.unknown_design(0).expect("chip 0 is unknown");
+    assert!(why.contains("0x0000000080000001"), "{why}");
+    assert_eq!(board.unknown_design(1), None);
+    assert_eq!(board.unknown_design(9), None);
+}
+
+/// An open where chip 0 reports a geometry the interface cannot have (no pipelines).
+fn open_with_unknown_chip0(s: &mut Script) {
+    s.board_checks(caps(false))
+        .read(Reg::cfg_status(0).expect("chip"), INIT | DONE)
+        .read(Reg::design_id_lo(0).expect("chip"), 1)
+        .read(Reg::design_id_hi(0).expect("chip"), 0)
+        .read(Reg::npipe(0).expect("chip"), 0)
+        .read(Reg::nvmp(0).expect("chip"), 1)
+        .read(Reg::jmem_depth(0).expect("chip"), 16)
+        .read(Reg::jwords(0).expect("chip"), 4)
+        .read(Reg::iwords(0).expect("chip"), 4)
+        .read(Reg::fwords(0).expect("chip"), 3);
+    rest_of_open(s);
+}
+
+#[test]
+fn an_unknown_design_refuses_writes_counts_and_runs_before_any_register() {
+    let mut s = Script::new();
+    open_with_unknown_chip0(&mut s);
+    // Nothing more is scripted: any register access by the refused calls fails the test.
+    let mut board = s.open(quick_options()).expect("open with chip 0 unknown");
+    let unknown = |e: Error| match e {
+        e @ Error::UnknownDesign { chip: 0, .. } => {
+            let msg = e.to_string();
+            assert!(msg.contains("configure it"), "{msg}");
+            assert!(msg.contains("reset the board"), "{msg}");
+        }
+        other => panic!("expected an unknown design, got {other:?}"),
+    };
+    unknown(board.write_j(0x1, &[0; 4]).expect_err("write_j"));
+    unknown(board.write_j(0xF, &[0; 4]).expect_err("write_j broadcast"));
+    unknown(board.set_nj(0x1, 1).expect_err("set_nj"));
+    unknown(board.write_i(0, 0, &[0; 4]).expect_err("write_i"));
+    unknown(board.set_ni(0, 1).expect_err("set_ni"));
+    // Chip 1 is just unconfigured: the other error.
+    assert!(matches!(
+        board.write_i(1, 0, &[0; 4]),
+        Err(Error::NotConfigured { chip: 1 })
+    ));
+}
+
+#[test]
+fn an_unknown_design_can_be_configured() {
+    let d = gravity(0x77);
+    let mut s = Script::new();
+    open_with_unknown_chip0(&mut s);
+    prog_and_data(&mut s, 0);
+    s.read(Reg::cfg_status(0).expect("chip"), INIT | DONE)
+        .design_block(0, &d);
+    let mut board = s.open(quick_options()).expect("open");
+    assert!(board.unknown_design(0).is_some());
+    board
+        .configure(&[load(0, d)])
+        .expect("configured over the unknown design");
+    assert_eq!(board.designs()[0], Some(d));
+    assert_eq!(board.unknown_design(0), None);
+}
+
+#[test]
+fn an_unknown_design_is_cleared_by_a_board_reset() {
+    let mut s = Script::new();
+    open_with_unknown_chip0(&mut s);
+    s.reset(ResetBits::BOARD);
+    let mut board = s.open(quick_options()).expect("open");
+    assert!(board.unknown_design(0).is_some());
+    board.reset(ResetBits::BOARD).expect("reset allowed");
+    assert_eq!(board.unknown_design(0), None);
+    assert_eq!(board.designs(), &[None; 4]);
 }
 
 #[test]
@@ -172,23 +249,6 @@ fn broken_register_path_is_refused() {
         err.to_string().contains("SCRATCH read back 0x00000000"),
         "{err}"
     );
-}
-
-#[test]
-fn bad_geometry_of_a_loaded_chip_is_refused() {
-    let mut s = Script::new();
-    s.board_checks(caps(false))
-        .read(Reg::cfg_status(0).expect("chip"), INIT | DONE)
-        .read(Reg::design_id_lo(0).expect("chip"), 1)
-        .read(Reg::design_id_hi(0).expect("chip"), 0)
-        .read(Reg::npipe(0).expect("chip"), 0)
-        .read(Reg::nvmp(0).expect("chip"), 1)
-        .read(Reg::jmem_depth(0).expect("chip"), 16)
-        .read(Reg::jwords(0).expect("chip"), 4)
-        .read(Reg::iwords(0).expect("chip"), 4)
-        .read(Reg::fwords(0).expect("chip"), 3);
-    let err = s.open(quick_options()).expect_err("npipe 0");
-    assert!(matches!(err, Error::BadDesign { chip: 0, .. }), "{err:?}");
 }
 
 /// An 8-byte payload: two configuration words, first byte in bits 31:24.

@@ -24,7 +24,7 @@ impl Board {
             .map(|c| {
                 self.designs[c]
                     .map(|d| (c, d))
-                    .ok_or(Error::NotConfigured { chip: c })
+                    .ok_or_else(|| self.unusable(c))
             })
             .collect()
     }
@@ -194,7 +194,7 @@ impl Board {
         if chip >= NCHIP {
             return Err(regs::RegError::ChipOutOfRange { chip }.into());
         }
-        self.designs[chip].ok_or(Error::NotConfigured { chip })
+        self.designs[chip].ok_or_else(|| self.unusable(chip))
     }
 
     /// Starts a run and waits for it: [`Board::start_run`] then [`Board::wait_run`].

@@ -71,6 +71,7 @@ impl Board {
             // A load changes what runs: counts and results of the old design are void, and
             // an i count left on the board would run the new design with old slots.
             self.designs[load.chip] = None;
+            self.unknown[load.chip] = None;
             self.results_ready = false;
             if self.ni[load.chip] != 0 {
                 let r = Reg::ni(load.chip)

@@ -307,6 +307,9 @@ pub struct Board {
     irq: InterruptMode,
     irq_mask_set: bool,
     designs: [Option<Design>; NCHIP],
+    /// Chips whose design block could not be read as a valid design at the last
+    /// [`Board::identify`] (loaded by JTAG or another tool, or a broken design): why.
+    unknown: [Option<String>; NCHIP],
     /// j counts as written (0: not set since the last reset).
     nj: [usize; NCHIP],
     /// i counts as written.
@@ -359,6 +362,7 @@ impl Board {
             irq: InterruptMode::Polling,
             irq_mask_set: false,
             designs: [None; NCHIP],
+            unknown: Default::default(),
             nj: [0; NCHIP],
             ni: [0; NCHIP],
             run_ni: [0; NCHIP],
@@ -447,12 +451,49 @@ impl Board {
     /// Reads what each chip has loaded (9.1 step 5): [`CfgStatus`], and for configured
     /// chips the design block, checked with [`ChipGeometry::new`]. Updates and returns the
     /// board's record.
+    ///
+    /// A configured chip whose design block is not a valid design (a bitstream loaded by
+    /// JTAG or another tool, or a broken one) does not fail the open: it is recorded as
+    /// unknown ([`Board::unknown_design`], a warning in the log) and reads as `None` here.
+    /// [`Board::write_j`], [`Board::write_i`], the counts and runs refuse such a chip
+    /// ([`Error::UnknownDesign`]); [`Board::configure`] and [`Board::reset`] take it.
     pub fn identify(&mut self) -> Result<[Option<Design>; NCHIP]> {
         for chip in 0..NCHIP {
-            self.designs[chip] = self.read_design(chip)?;
+            self.unknown[chip] = None;
+            self.designs[chip] = match self.read_design(chip) {
+                Ok(d) => d,
+                Err(Error::BadDesign { chip, source }) => {
+                    tracing::warn!(
+                        chip,
+                        reason = %source,
+                        "chip holds a design the driver cannot use: configure it or reset the board"
+                    );
+                    self.unknown[chip] = Some(source.to_string());
+                    None
+                }
+                Err(e) => return Err(e),
+            };
             tracing::debug!(chip, design = ?self.designs[chip], "chip identified");
         }
         Ok(self.designs)
+    }
+
+    /// Why chip `chip` holds a design the driver cannot use, if it does (see
+    /// [`Board::identify`]); `None` for a chip that is unconfigured or holds a valid design,
+    /// and for a chip number out of range.
+    pub fn unknown_design(&self, chip: usize) -> Option<&str> {
+        self.unknown.get(chip).and_then(|u| u.as_deref())
+    }
+
+    /// The error for a request on `chip` when it has no usable design.
+    fn unusable(&self, chip: usize) -> Error {
+        match self.unknown_design(chip) {
+            Some(reason) => Error::UnknownDesign {
+                chip,
+                reason: reason.to_string(),
+            },
+            None => Error::NotConfigured { chip },
+        }
     }
 
     /// The design of `chip`, or `None` when it is not configured.
@@ -579,6 +620,7 @@ impl Board {
         }
         if what.contains(ResetBits::BOARD) {
             self.designs = [None; NCHIP];
+            self.unknown = Default::default();
             self.irq_mask_set = false;
         }
     }
