@@ -193,7 +193,8 @@ OFF_LOG="$CACHE/iommu-off.log"
 GROUP_LOG="$CACHE/group.log"
 expect "$MAIN_LOG" discover error-not-bound open identity liveness bounds msi-enable dma-map \
     dma-round-trip msi-delivered dma-unmapped-blocked dma-unmap reset error-busy \
-    error-busy-other-process close-and-reopen syscall-bar-access error-permission error-memlock
+    error-busy-other-process close-and-reopen syscall-bar-access reopen-board intx-enable \
+    intx-ack-then-unmask intx-unmask-first-is-spurious error-permission error-memlock
 expect "$OFF_LOG" error-iommu-off
 expect "$GROUP_LOG" error-group-not-viable
 for p in "$MAIN_LOG unbound" "$MAIN_LOG main" "$OFF_LOG iommu-off" "$GROUP_LOG group"; do

@@ -43,7 +43,10 @@ impl fmt::Display for Iova {
 pub enum InterruptMode {
     /// Message-signalled interrupts, delivered to an eventfd.
     Msi,
-    /// Legacy INTx, delivered to an eventfd and unmasked after each wait.
+    /// Legacy INTx, delivered to an eventfd. The host masks the line at each interrupt
+    /// (vfio-pci does, as the line is level-triggered and shared); the protocol unmasks it
+    /// with [`Device::unmask_interrupt`] only after it has acknowledged the board's status
+    /// (W1C), so that a still-asserted line does not signal again at once.
     Intx,
     /// No interrupt: the protocol polls status registers (see [`poll32`]).
     Polling,
@@ -125,8 +128,16 @@ pub trait Device: Send {
     /// [`InterruptMode::Polling`] if it has none. Calling it again returns the same mode.
     fn enable_interrupts(&self) -> Result<InterruptMode>;
     /// Waits up to `timeout` for an interrupt. [`Error::InterruptsUnavailable`] if
-    /// interrupts are not enabled (poll instead).
+    /// interrupts are not enabled (poll instead). With INTx the line stays masked after
+    /// the interrupt until [`Device::unmask_interrupt`].
     fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome>;
+    /// Unmasks INTx after an interrupt, once the protocol has cleared the board's interrupt
+    /// status (acknowledge, then unmask: in the other order the still-asserted line would
+    /// signal again at once, a spurious wake-up). Nothing to do for MSI or polling, the
+    /// default.
+    fn unmask_interrupt(&self) -> Result<()> {
+        Ok(())
+    }
     /// Resets the device through the bus if it can be; see [`ResetOutcome`].
     fn reset(&self) -> Result<ResetOutcome>;
 }

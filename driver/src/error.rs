@@ -282,6 +282,10 @@ pub enum Error {
         during: &'static str,
     },
 
+    /// The board's device was released for a reopen that failed.
+    #[error("the board is closed (opening it again failed): open it again once the cause is fixed")]
+    BoardClosed,
+
     /// The ID register does not hold the Bioler-3 magic.
     #[error(
         "register ID reads {id:#010x}, not {:#010x} (`PGB3`): this is not a Bioler-3 \

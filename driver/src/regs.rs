@@ -1611,10 +1611,17 @@ mod tests {
         expect_crc_input.extend_from_slice(&[8, 7, 6, 5, 4, 3, 2, 1]);
         assert_eq!(&buf[0..20], &expect_crc_input[0..20]);
         assert_eq!(&buf[24..32], &expect_crc_input[20..28]);
+        // The CRC as a literal, computed once outside this code base (a bitwise CRC-32C in
+        // Python, reflected polynomial 0x82F63B78, itself checked against RFC 3720's
+        // vectors: "123456789" -> 0xE3069283, 32 zero bytes -> 0x8A9136AA) over header
+        // bytes 0..20 then the payload, as the interface text says. A change of the
+        // covered bytes in writer and parser alike changes it (bytes 0..16 only:
+        // 0xAE98E099).
         assert_eq!(
             u32::from_le_bytes([buf[20], buf[21], buf[22], buf[23]]),
-            crc32c_reference(&expect_crc_input)
+            0x3D7F_03CA
         );
+        assert_eq!(crc32c(&expect_crc_input), 0x3D7F_03CA);
         assert_eq!(&buf[32..36], &[1, 0, 0, 0]);
     }
 

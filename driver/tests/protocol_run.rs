@@ -567,15 +567,17 @@ fn the_dma_buffer_grows_only_when_a_run_needs_more() {
     }
 }
 
-#[test]
-fn with_msi_the_run_and_the_dma_wait_on_the_interrupt() {
+/// The run and the DMA wait on the interrupt; after each one the driver acknowledges
+/// INT_STATUS (W1C) and only then unmasks (INTx: in the other order the still-asserted line
+/// signals again at once).
+fn waits_on_the_interrupt(mode: InterruptMode) {
     let mut s = Script::new();
     s.board_checks(caps(true)).chips(&all_gravity());
     s.dev
         .expect_enable_interrupts()
         .times(1)
         .in_sequence(&mut s.seq)
-        .return_once(|| Ok(InterruptMode::Msi));
+        .return_once(move || Ok(mode));
     s.reset(ResetBits::PIPE | ResetBits::DMA)
         .write(Reg::ni(0).expect("chip"), 2)
         .write(Reg::NJ_ALL, 10)
@@ -585,6 +587,13 @@ fn with_msi_the_run_and_the_dma_wait_on_the_interrupt() {
             (Irq::RUN_DONE | Irq::DMA_DONE | Irq::ERROR).bits(),
         )
         .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits());
+    let unmask = |s: &mut Script| {
+        s.dev
+            .expect_unmask_interrupt()
+            .times(1)
+            .in_sequence(&mut s.seq)
+            .return_once(|| Ok(()));
+    };
     let interrupt = |s: &mut Script| {
         s.dev
             .expect_wait_interrupt()
@@ -595,25 +604,37 @@ fn with_msi_the_run_and_the_dma_wait_on_the_interrupt() {
     };
     interrupt(&mut s);
     s.read(Reg::INT_STATUS, Irq::RUN_DONE.bits())
-        .write(Reg::INT_STATUS, Irq::RUN_DONE.bits())
-        .read(Reg::PIPE_STATUS, DONE)
+        .write(Reg::INT_STATUS, Irq::RUN_DONE.bits());
+    unmask(&mut s);
+    s.read(Reg::PIPE_STATUS, DONE)
         .alloc(4096, IOVA)
         .clear_header()
         .dma_start(IOVA, BLOCK_LEN, 1);
     interrupt(&mut s);
     s.read(Reg::INT_STATUS, Irq::DMA_DONE.bits())
-        .write(Reg::INT_STATUS, Irq::DMA_DONE.bits())
-        .read(Reg::DMA_STATUS, DMA_DONE)
+        .write(Reg::INT_STATUS, Irq::DMA_DONE.bits());
+    unmask(&mut s);
+    s.read(Reg::DMA_STATUS, DMA_DONE)
         .read(Reg::DMA_BYTES, BLOCK_LEN as u32)
         .dma_copy(block(1, &PAYLOAD, DONE));
     let mut opts = quick_options();
     opts.interrupts = true;
     let mut board = s.open(opts).expect("open");
-    assert_eq!(board.interrupt_mode(), InterruptMode::Msi);
+    assert_eq!(board.interrupt_mode(), mode);
     run(&mut board, 2);
     let mut out = [UNTOUCHED; 6];
     assert_eq!(board.read_results(&mut out).expect("results"), 6);
     assert_eq!(out, PAYLOAD);
+}
+
+#[test]
+fn with_msi_the_run_and_the_dma_wait_on_the_interrupt() {
+    waits_on_the_interrupt(InterruptMode::Msi);
+}
+
+#[test]
+fn with_intx_each_wait_acknowledges_then_unmasks() {
+    waits_on_the_interrupt(InterruptMode::Intx);
 }
 
 #[test]

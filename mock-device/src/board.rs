@@ -100,6 +100,13 @@ pub struct MockStats {
     pub pio_transfers: u64,
     /// Bytes written to host memory by DMA.
     pub dma_bytes: u64,
+    /// Waits for an interrupt that returned one.
+    pub irq_wakeups: u64,
+    /// Of those, wake-ups with no enabled interrupt pending (INTx re-signalled because it
+    /// was unmasked before the status was acknowledged).
+    pub irq_spurious: u64,
+    /// Waits for an interrupt that timed out.
+    pub irq_timeouts: u64,
 }
 
 /// An operation in flight.
@@ -220,6 +227,15 @@ struct State {
     int_mask: Irq,
     irq_mode: Option<InterruptMode>,
     msi_pending: u64,
+    /// INTx as vfio-pci delivers it: the host masks the line at each signal, and
+    /// `Device::unmask_interrupt` unmasks it (signalling again at once if the line is
+    /// still asserted).
+    intx_masked: bool,
+    /// INTx signals not yet taken by a wait (the eventfd's count).
+    intx_signals: u64,
+    irq_wakeups: u64,
+    irq_spurious: u64,
+    irq_timeouts: u64,
     pipe_status: PipeStatus,
     run: Option<InFlight>,
     run_pending_cycles: u64,
@@ -314,6 +330,11 @@ impl MockBoard {
             int_mask: Irq::empty(),
             irq_mode: None,
             msi_pending: 0,
+            intx_masked: false,
+            intx_signals: 0,
+            irq_wakeups: 0,
+            irq_spurious: 0,
+            irq_timeouts: 0,
             pipe_status: PipeStatus::empty(),
             run: None,
             run_pending_cycles: 0,
@@ -417,6 +438,9 @@ impl MockBoard {
             pio_bytes: st.pio_bytes,
             pio_transfers: st.pio_transfers,
             dma_bytes: st.dma_bytes_total,
+            irq_wakeups: st.irq_wakeups,
+            irq_spurious: st.irq_spurious,
+            irq_timeouts: st.irq_timeouts,
         }
     }
 
@@ -523,23 +547,45 @@ impl Device for MockBoard {
         };
         let timed_out = |st: &mut State| {
             st.now += timeout.as_secs_f64();
+            st.irq_timeouts += 1;
             Ok(WaitOutcome::TimedOut)
         };
         if st.faults.is_persistent(Fault::Vanish) {
             return timed_out(&mut st);
         }
+        if mode == InterruptMode::Intx && st.intx_signals > 0 && !st.intx_line() {
+            // A signal whose cause was acknowledged already (INTx unmasked before the
+            // acknowledge): the eventfd is readable, so the wait returns at once, before
+            // anything in flight finishes.
+            st.irq_wakeups += 1;
+            st.irq_spurious += 1;
+            let count = std::mem::take(&mut st.intx_signals);
+            return Ok(WaitOutcome::Interrupt { count });
+        }
         st.finish_in_flight();
         match mode {
             InterruptMode::Msi if st.msi_pending > 0 => {
                 let count = std::mem::take(&mut st.msi_pending);
+                st.irq_wakeups += 1;
                 Ok(WaitOutcome::Interrupt { count })
             }
-            InterruptMode::Intx if !(st.int_status & st.int_mask).is_empty() => {
+            InterruptMode::Intx if st.intx_signals > 0 => {
                 st.msi_pending = 0;
-                Ok(WaitOutcome::Interrupt { count: 1 })
+                let count = std::mem::take(&mut st.intx_signals);
+                st.irq_wakeups += 1;
+                Ok(WaitOutcome::Interrupt { count })
             }
             _ => timed_out(&mut st),
         }
+    }
+
+    fn unmask_interrupt(&self) -> Result<()> {
+        let mut st = self.lock();
+        if st.irq_mode == Some(InterruptMode::Intx) {
+            st.intx_masked = false;
+            st.intx_update();
+        }
+        Ok(())
     }
 
     fn reset(&self) -> Result<ResetOutcome> {
@@ -713,6 +759,7 @@ impl State {
                 if newly.intersects(self.int_status) {
                     self.msi_pending += 1;
                 }
+                self.intx_update();
             }
             Reg::CFG_DATA_ALL => {
                 for c in 0..NCHIP {
@@ -769,6 +816,20 @@ impl State {
         self.int_status |= irq;
         if rising.intersects(self.int_mask) {
             self.msi_pending += 1;
+        }
+        self.intx_update();
+    }
+
+    /// Whether the INTx line is asserted: an enabled interrupt is pending.
+    fn intx_line(&self) -> bool {
+        self.int_status.intersects(self.int_mask)
+    }
+
+    /// An asserted, unmasked INTx line signals the host, which masks it.
+    fn intx_update(&mut self) {
+        if self.irq_mode == Some(InterruptMode::Intx) && !self.intx_masked && self.intx_line() {
+            self.intx_signals += 1;
+            self.intx_masked = true;
         }
     }
 

@@ -508,7 +508,8 @@ fn interrupts_msi_intx_and_polling() {
         Some(WaitOutcome::Interrupt { count: 2 })
     );
 
-    // INTx: one per wait while asserted.
+    // INTx as vfio-pci delivers it: the line masks at each signal and stays masked until
+    // unmask_interrupt; unmasked while still asserted, it signals again at once.
     let cfg = MockConfig {
         interrupts: InterruptMode::Intx,
         ..MockConfig::default()
@@ -523,17 +524,38 @@ fn interrupts_msi_intx_and_polling() {
     loaded(dev, &d, &particles(1, 4, 3), &[1, 0, 0, 0]);
     w(dev, Reg::INT_MASK, Irq::RUN_DONE.bits());
     run(dev);
-    for _ in 0..2 {
-        assert_eq!(
-            dev.wait_interrupt(Duration::from_secs(1)).ok(),
-            Some(WaitOutcome::Interrupt { count: 1 })
-        );
-    }
-    w(dev, Reg::INT_STATUS, Irq::RUN_DONE.bits());
+    assert_eq!(
+        dev.wait_interrupt(Duration::from_secs(1)).ok(),
+        Some(WaitOutcome::Interrupt { count: 1 })
+    );
+    // Masked: still asserted, but no second signal.
     assert_eq!(
         dev.wait_interrupt(Duration::from_millis(1)).ok(),
         Some(WaitOutcome::TimedOut)
     );
+    // Unmasked before the acknowledge: a spurious wake-up follows.
+    dev.unmask_interrupt().expect("unmask");
+    w(dev, Reg::INT_STATUS, Irq::RUN_DONE.bits());
+    assert_eq!(
+        dev.wait_interrupt(Duration::from_millis(1)).ok(),
+        Some(WaitOutcome::Interrupt { count: 1 })
+    );
+    assert_eq!(b.stats().irq_spurious, 1);
+    // Acknowledge, then unmask: the next run signals once, and nothing after it.
+    dev.unmask_interrupt().expect("unmask");
+    run(dev);
+    assert_eq!(
+        dev.wait_interrupt(Duration::from_secs(1)).ok(),
+        Some(WaitOutcome::Interrupt { count: 1 })
+    );
+    w(dev, Reg::INT_STATUS, Irq::RUN_DONE.bits());
+    dev.unmask_interrupt().expect("unmask");
+    assert_eq!(
+        dev.wait_interrupt(Duration::from_millis(1)).ok(),
+        Some(WaitOutcome::TimedOut)
+    );
+    let st = b.stats();
+    assert_eq!((st.irq_wakeups, st.irq_spurious), (3, 1), "{st:?}");
 
     // No interrupts at all: polling.
     let cfg = MockConfig {

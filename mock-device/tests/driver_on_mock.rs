@@ -220,6 +220,16 @@ fn the_whole_protocol_with_msi_intx_and_polling() {
         rig.write_i().expect("i again");
         rig.board.run().expect("run again");
         rig.check_results();
+        // Every wait on an interrupt woke on a real one: no spurious wake-up (INTx
+        // unmasked before the acknowledge) and no timeout (INTx never unmasked).
+        let st = rig.mock.stats();
+        assert_eq!((st.irq_spurious, st.irq_timeouts), (0, 0), "{what}: {st:?}");
+        if mode == InterruptMode::Polling {
+            assert_eq!(st.irq_wakeups, 0, "{what}");
+        } else {
+            // Two runs and three result DMAs: one wake-up each at least.
+            assert!(st.irq_wakeups >= 5, "{what}: {st:?}");
+        }
     }
 }
 

@@ -287,17 +287,25 @@ impl Session {
     /// Opens the same device again (after an error that asks for it), keeping the loaded
     /// container's record; call [`Session::configure`] to load it again.
     pub fn reopen(&mut self) -> Result<()> {
-        let board = match &self.backend {
-            Backend::Mock(m) => Board::open(Box::new(m.clone()), self.opts.board)?,
-            Backend::Vfio(a) => {
-                let vopts = VfioOptions {
-                    sysfs_root: self.opts.sysfs_root.clone(),
-                    ..VfioOptions::default()
-                };
-                Board::open(Box::new(VfioPci::open(*a, &vopts)?), self.opts.board)?
+        // The board releases its device (and DMA buffer) before the new one is opened: a
+        // VFIO group opens once per process.
+        match &self.backend {
+            Backend::Mock(m) => {
+                let m = m.clone();
+                self.board.reopen_with(move || Ok(Box::new(m)))?;
             }
-        };
-        self.board = board;
+            Backend::Vfio(a) => {
+                let (a, vopts) = (
+                    *a,
+                    VfioOptions {
+                        sysfs_root: self.opts.sysfs_root.clone(),
+                        ..VfioOptions::default()
+                    },
+                );
+                self.board
+                    .reopen_with(move || Ok(Box::new(VfioPci::open(a, &vopts)?)))?;
+            }
+        }
         Ok(())
     }
 

@@ -19,10 +19,16 @@ use std::os::unix::process::CommandExt;
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use progrape_driver::Error;
-use progrape_driver::bus::{Bar, Device, DmaBuffer, InterruptMode, WaitOutcome, poll32};
+use progrape_driver::board::{Board, BoardOptions};
+use progrape_driver::bus::{
+    Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, poll32,
+};
+use progrape_driver::regs::{self, Reg};
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo};
-use progrape_driver::vfio::{VfioOptions, VfioPci};
+use progrape_driver::vfio::{VfioDmaBuffer, VfioOptions, VfioPci};
 
 const EDU_VENDOR: u16 = 0x1234;
 const EDU_DEVICE: u16 = 0x11e8;
@@ -277,6 +283,8 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     );
 
     r.check("syscall-bar-access", syscall_bars(addr));
+    r.check("reopen-board", reopen_board(addr));
+    intx_checks(r, addr);
 
     let node = format!("/dev/vfio/{group}");
     r.check(
@@ -370,7 +378,9 @@ fn edu_dma(dev: &VfioPci, src: u64, dst: u64, len: usize, to_ram: bool) -> Resul
     if status & IRQ_DMA_DONE == 0 {
         return Err(format!("interrupt status {status:#x} lacks DMA done"));
     }
+    // Acknowledge, then unmask (INTx; nothing for MSI).
     dev.write32(BAR0, REG_IRQ_ACK, status).map_err(e2s)?;
+    dev.unmask_interrupt().map_err(e2s)?;
     // The engine is idle once the start bit is clear (the polling path).
     poll32(
         dev,
@@ -598,4 +608,186 @@ fn child(case: &str) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// QEMU's edu dressed as a Bioler-3 for [`Board::open`]: the identity comes from edu's own
+/// ID register (so every open reads the real device through vfio-pci), the rest of the
+/// board registers from a tiny register file (no chip configured, resets complete at
+/// once). It holds a DMA buffer mapped on the device, as a board's result buffer does.
+struct EduBoard {
+    dev: VfioPci,
+    _dma: VfioDmaBuffer,
+    scratch: AtomicU32,
+}
+
+impl EduBoard {
+    fn open(addr: PciAddress) -> Result<Box<dyn Device>, Error> {
+        let dev = VfioPci::open(addr, &opts())?;
+        let dma = dev.alloc_dma_buffer(4096)?;
+        Ok(Box::new(EduBoard {
+            dev,
+            _dma: dma,
+            scratch: AtomicU32::new(0),
+        }))
+    }
+}
+
+impl Device for EduBoard {
+    fn bar_size(&self, bar: Bar) -> Option<u64> {
+        self.dev.bar_size(bar)
+    }
+    fn read32(&self, bar: Bar, offset: u64) -> Result<u32, Error> {
+        if bar != BAR0 {
+            return self.dev.read32(bar, offset);
+        }
+        let off = |r: Reg| u64::from(r.offset());
+        Ok(match offset {
+            o if o == off(Reg::ID) => match self.dev.read32(BAR0, REG_ID)? {
+                0x0100_00ed => regs::ID_MAGIC,
+                other => other,
+            },
+            o if o == off(Reg::VERSION) => regs::VERSION,
+            o if o == off(Reg::CAPS) => regs::NCHIP as u32,
+            o if o == off(Reg::CLOCK_KHZ) => 100_000,
+            o if o == off(Reg::SCRATCH) => self.scratch.load(Ordering::SeqCst),
+            _ => 0,
+        })
+    }
+    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<(), Error> {
+        if bar == BAR0 && offset == u64::from(Reg::SCRATCH.offset()) {
+            self.scratch.store(value, Ordering::SeqCst);
+        }
+        Ok(())
+    }
+    fn read64(&self, bar: Bar, offset: u64) -> Result<u64, Error> {
+        self.dev.read64(bar, offset)
+    }
+    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<(), Error> {
+        Ok(())
+    }
+    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<(), Error> {
+        Ok(())
+    }
+    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>, Error> {
+        self.dev.alloc_dma(size)
+    }
+    fn enable_interrupts(&self) -> Result<InterruptMode, Error> {
+        Ok(InterruptMode::Polling)
+    }
+    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome, Error> {
+        self.dev.wait_interrupt(timeout)
+    }
+    fn reset(&self) -> Result<ResetOutcome, Error> {
+        Ok(ResetOutcome::Unsupported)
+    }
+}
+
+/// `Board::reopen_with` on the real vfio-pci: the board holds the group (device and a DMA
+/// buffer), a plain second open is refused, the reopen releases first and succeeds.
+fn reopen_board(addr: PciAddress) -> Check {
+    let board_opts = BoardOptions {
+        interrupts: false,
+        ..BoardOptions::default()
+    };
+    let mut board = Board::open(EduBoard::open(addr).map_err(e2s)?, board_opts).map_err(e2s)?;
+    match VfioPci::open(addr, &opts()) {
+        Err(Error::DeviceBusy { .. }) => {}
+        Ok(_) => return Err("a second open succeeded while the board holds the group".into()),
+        Err(e) => return Err(format!("second open: {}", e2s(e))),
+    }
+    let t = Instant::now();
+    for _ in 0..3 {
+        board
+            .reopen_with(|| EduBoard::open(addr))
+            .map_err(|e| format!("reopen: {}", e2s(e)))?;
+    }
+    let ms = t.elapsed().as_secs_f64() * 1e3 / 3.0;
+    if board.info().version != regs::VERSION {
+        return Err(format!("after the reopen: {:?}", board.info()));
+    }
+    Ok(format!(
+        "a second open while the board is open is DeviceBusy; Board::reopen_with released \
+         the device and its DMA buffer first and opened again, 3 times, {ms:.1} ms each"
+    ))
+}
+
+/// INTx through vfio-pci (MSI turned off): edu raises INTx for a DMA; the kernel masks the
+/// line at the interrupt. Acknowledged then unmasked, no second signal follows; unmasked
+/// before the acknowledge, the still-asserted line signals again at once (the spurious
+/// wake-up the driver's order avoids).
+fn intx_checks(r: &mut Report, addr: PciAddress) {
+    let dev = match VfioPci::open(
+        addr,
+        &VfioOptions {
+            msi: false,
+            ..opts()
+        },
+    ) {
+        Ok(d) => d,
+        Err(e) => {
+            r.check("intx-enable", Err(e2s(e)));
+            return;
+        }
+    };
+    let ok = r.check(
+        "intx-enable",
+        match dev.enable_interrupts() {
+            Ok(InterruptMode::Intx) => Ok("INTx on an eventfd (MSI not asked for)".into()),
+            Ok(m) => Err(format!("got {m:?}")),
+            Err(e) => Err(e2s(e)),
+        },
+    );
+    if !ok {
+        return;
+    }
+    let quiet = Duration::from_millis(300);
+    let ordered = (|| -> Check {
+        let buf = dev.alloc_dma_buffer(DMA_LEN).map_err(e2s)?;
+        let mut counts = Vec::new();
+        for _ in 0..3 {
+            counts.push(edu_dma(&dev, EDU_BUFFER, buf.iova().0, DMA_LEN, true)?);
+            match dev.wait_interrupt(quiet).map_err(e2s)? {
+                WaitOutcome::TimedOut => {}
+                WaitOutcome::Interrupt { count } => {
+                    return Err(format!(
+                        "a spurious INTx ({count}) after acknowledge-then-unmask"
+                    ));
+                }
+            }
+        }
+        Ok(format!(
+            "3 DMAs, interrupt counts {counts:?}; after acknowledge then unmask, no signal \
+             within {quiet:?}"
+        ))
+    })();
+    r.check("intx-ack-then-unmask", ordered);
+    let reversed = (|| -> Check {
+        let buf = dev.alloc_dma_buffer(DMA_LEN).map_err(e2s)?;
+        dev.write64(BAR0, REG_DMA_SRC, EDU_BUFFER).map_err(e2s)?;
+        dev.write64(BAR0, REG_DMA_DST, buf.iova().0).map_err(e2s)?;
+        dev.write64(BAR0, REG_DMA_COUNT, DMA_LEN as u64)
+            .map_err(e2s)?;
+        dev.write32(BAR0, REG_DMA_CMD, DMA_START | DMA_IRQ | DMA_TO_RAM)
+            .map_err(e2s)?;
+        let WaitOutcome::Interrupt { .. } =
+            dev.wait_interrupt(Duration::from_secs(5)).map_err(e2s)?
+        else {
+            return Err("no interrupt within 5 s".into());
+        };
+        dev.unmask_interrupt().map_err(e2s)?;
+        let status = dev.read32(BAR0, REG_IRQ_STATUS).map_err(e2s)?;
+        dev.write32(BAR0, REG_IRQ_ACK, status).map_err(e2s)?;
+        let out = match dev.wait_interrupt(quiet).map_err(e2s)? {
+            WaitOutcome::Interrupt { count } => Ok(format!(
+                "unmasked before the acknowledge: a second signal ({count}) at once, the \
+                 spurious wake-up"
+            )),
+            WaitOutcome::TimedOut => {
+                Err("no second signal: the check cannot tell the orders apart".into())
+            }
+        };
+        dev.unmask_interrupt().map_err(e2s)?;
+        out
+    })();
+    r.check("intx-unmask-first-is-spurious", reversed);
 }

@@ -389,6 +389,33 @@ impl Board {
         Ok(board)
     }
 
+    /// Opens the board again on a device that `open` makes, for the same hardware (after an
+    /// error that asks for it, [`Recovery::Failed`]), with the same options.
+    ///
+    /// The device and the result DMA buffer are released FIRST, then `open` is called:
+    /// Linux lets a process open a VFIO group once, and a DMA buffer holds the group open
+    /// as long as it lives, so opening before releasing would always fail with
+    /// [`Error::DeviceBusy`] on a real board. If `open` or [`Board::open`] fails, the board
+    /// stays released: every later call fails with [`Error::BoardClosed`] until a
+    /// `reopen_with` succeeds.
+    pub fn reopen_with(&mut self, open: impl FnOnce() -> Result<Box<dyn Device>>) -> Result<()> {
+        tracing::debug!("releasing the device before opening it again");
+        self.release();
+        let dev = open()?;
+        *self = Board::open(dev, self.opts)?;
+        Ok(())
+    }
+
+    /// Drops the result buffer, then the device (in that order: the buffer belongs to the
+    /// device), and forgets what was loaded; the board answers [`Error::BoardClosed`] from
+    /// then on.
+    fn release(&mut self) {
+        self.dma = None;
+        self.dev = Box::new(Closed);
+        self.forget(ResetBits::BOARD);
+        self.irq = InterruptMode::Polling;
+    }
+
     /// 9.1 steps 1 to 4.
     fn identify_board(&mut self) -> Result<()> {
         const DURING: &str = "identifying the board";
@@ -773,10 +800,13 @@ impl Board {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.dev.wait_interrupt(left) {
                 Ok(WaitOutcome::Interrupt { count }) => {
+                    // Acknowledge (W1C), then unmask INTx: in the other order the
+                    // still-asserted line signals again at once.
                     let pending = self.rd(Reg::INT_STATUS, DURING)?;
                     if pending != 0 {
                         self.wr(Reg::INT_STATUS, pending)?;
                     }
+                    self.dev.unmask_interrupt()?;
                     let v = self.rd(reg, DURING)?;
                     tracing::debug!(count, pending, value = v, "interrupt");
                     if v & busy == 0 {
@@ -800,6 +830,46 @@ impl Board {
                 Err(e) => return Err(e),
             }
         }
+    }
+}
+
+/// The device of a board whose device was released ([`Board::reopen_with`]): every access
+/// fails with [`Error::BoardClosed`].
+struct Closed;
+
+impl Device for Closed {
+    fn bar_size(&self, _: Bar) -> Option<u64> {
+        None
+    }
+    fn read32(&self, _: Bar, _: u64) -> Result<u32> {
+        Err(Error::BoardClosed)
+    }
+    fn write32(&self, _: Bar, _: u64, _: u32) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn read64(&self, _: Bar, _: u64) -> Result<u64> {
+        Err(Error::BoardClosed)
+    }
+    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn write_fifo(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn alloc_dma(&self, _: usize) -> Result<Box<dyn DmaBuffer>> {
+        Err(Error::BoardClosed)
+    }
+    fn enable_interrupts(&self) -> Result<InterruptMode> {
+        Err(Error::BoardClosed)
+    }
+    fn wait_interrupt(&self, _: Duration) -> Result<WaitOutcome> {
+        Err(Error::BoardClosed)
+    }
+    fn reset(&self) -> Result<crate::bus::ResetOutcome> {
+        Err(Error::BoardClosed)
     }
 }
 

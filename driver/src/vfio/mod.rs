@@ -68,6 +68,10 @@ pub struct VfioOptions {
     /// through `pread`/`pwrite` on the device, as for BARs that cannot be mmap'd; there,
     /// 64-bit accesses may reach the device as two 32-bit ones (low word first).
     pub mmap_bars: bool,
+    /// Use MSI when the device has it (the default); `false` makes
+    /// [`Device::enable_interrupts`] take INTx even then (for tests of the INTx path, and
+    /// for a platform whose MSI is broken).
+    pub msi: bool,
 }
 
 impl Default for VfioOptions {
@@ -77,6 +81,7 @@ impl Default for VfioOptions {
             iova_base: 1 << 20,
             sysfs_root: PathBuf::from(sysfs::SYSFS_ROOT),
             mmap_bars: true,
+            msi: true,
         }
     }
 }
@@ -168,6 +173,7 @@ pub struct VfioPci {
     shared: Arc<Shared>,
     info: PciDeviceInfo,
     group: u32,
+    msi: bool,
 }
 
 impl std::fmt::Debug for VfioPci {
@@ -270,6 +276,7 @@ impl VfioPci {
             shared,
             info,
             group,
+            msi: opts.msi,
         };
         dev.enable_bus_master()?;
         tracing::info!(
@@ -613,7 +620,7 @@ impl Device for VfioPci {
             EventFd::new(libc::EFD_NONBLOCK | libc::EFD_CLOEXEC)
                 .map_err(|e| self.shared.io_err("creating an eventfd", e))
         };
-        let s = if has(MSI_IRQ) {
+        let s = if self.msi && has(MSI_IRQ) {
             let efd = new_eventfd()?;
             device
                 .enable_msi(vec![&efd])
@@ -679,13 +686,23 @@ impl Device for VfioPci {
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => 0,
             Err(e) => return Err(self.shared.io_err("reading the eventfd", e)),
         };
-        if *mode == InterruptMode::Intx {
+        tracing::trace!(?mode, count, "interrupt");
+        Ok(WaitOutcome::Interrupt { count })
+    }
+
+    fn unmask_interrupt(&self) -> Result<()> {
+        let state = self.irq_state();
+        if let Some(IrqState {
+            mode: InterruptMode::Intx,
+            ..
+        }) = state.as_ref()
+        {
             self.shared
                 .device
                 .unmask_irq(INTX_IRQ)
                 .map_err(|e| self.vfio_err("unmasking INTx", e))?;
         }
-        Ok(WaitOutcome::Interrupt { count })
+        Ok(())
     }
 
     fn reset(&self) -> Result<ResetOutcome> {

@@ -33,6 +33,7 @@ mock! {
         fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>>;
         fn enable_interrupts(&self) -> Result<InterruptMode>;
         fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome>;
+        fn unmask_interrupt(&self) -> Result<()>;
         fn reset(&self) -> Result<ResetOutcome>;
     }
 }
