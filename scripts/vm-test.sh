@@ -129,6 +129,8 @@ INITRD="$CACHE/initramfs.cpio.gz"
 say "initramfs $(du -k "$INITRD" | cut -f1) KiB ($(since "$T_INITRD" "$EPOCHREALTIME") s)"
 
 # ---- boot
+# `no_timer_check`: under TCG on a loaded host the kernel's IO-APIC timer check can miss its
+# window and panic ("timer doesn't work through Interrupt-remapped IO-APIC"); skip it.
 # run_vm NAME EXTRA_CMDLINE QEMU_DEVICE_ARGS...: boots, writes the serial log to
 # $CACHE/NAME.log, and sets BOOT_S (QEMU start to /init), TESTS_S (/init to power-off), VM_S.
 run_vm() {
@@ -150,7 +152,7 @@ run_vm() {
         -machine q35,accel=tcg -cpu max -m 512 -smp 2 -nodefaults -display none \
         -serial stdio -no-reboot -device intel-iommu,intremap=on "$@" \
         -kernel "$VMLINUZ" -initrd "$INITRD" \
-        -append "console=ttyS0 panic=-1 loglevel=4 $extra" </dev/null 2>&1 || echo "VMHOST qemu exit $?")
+        -append "console=ttyS0 panic=-1 loglevel=4 no_timer_check $extra" </dev/null 2>&1 || echo "VMHOST qemu exit $?")
     local t1=$EPOCHREALTIME
     VM_S=$(since "$t0" "$t1")
     BOOT_S=$([ -n "$t_init" ] && since "$t0" "$t_init" || echo "?")
@@ -191,10 +193,11 @@ expect() { # expect LOG CHECK...
 MAIN_LOG="$CACHE/main.log"
 OFF_LOG="$CACHE/iommu-off.log"
 GROUP_LOG="$CACHE/group.log"
-expect "$MAIN_LOG" discover error-not-bound open identity liveness bounds msi-enable dma-map \
+expect "$MAIN_LOG" discover error-not-bound open identity liveness bounds burst-64-bit-stores msi-enable dma-map \
     dma-round-trip msi-delivered dma-unmapped-blocked dma-unmap reset error-busy \
-    error-busy-other-process close-and-reopen syscall-bar-access reopen-board intx-enable \
-    intx-ack-then-unmask intx-unmask-first-is-spurious error-permission error-memlock
+    error-busy-other-process close-and-reopen syscall-bar-access vanish-eio reopen-board intx-enable \
+    intx-ack-then-unmask intx-unmask-first-is-spurious error-permission error-memlock \
+    request-irq-unbind
 expect "$OFF_LOG" error-iommu-off
 expect "$GROUP_LOG" error-group-not-viable
 for p in "$MAIN_LOG unbound" "$MAIN_LOG main" "$OFF_LOG iommu-off" "$GROUP_LOG group"; do

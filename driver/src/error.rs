@@ -8,6 +8,18 @@ use std::io;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// [`Error::BoardVanished`]'s sign of a register that read all ones.
+pub const VANISHED_ALL_ONES: &str = "read 0xffffffff";
+/// [`Error::BoardVanished`]'s sign of a BAR access by system call that failed with EIO
+/// (vfio-pci's answer when the BAR's memory space is disabled, as after a surprise removal
+/// or a failed reset).
+pub const VANISHED_EIO: &str = "failed with EIO (the BAR is disabled)";
+
+/// [`Error::BoardVanished`]'s sign of a device the kernel asked back (vfio-pci's device
+/// request: an unbind or a removal).
+pub const VANISHED_REQUESTED: &str =
+    "is being taken back by the kernel (an unbind or a removal: drop the board to let it finish)";
+
 /// The result type of this crate.
 pub type Result<T> = std::result::Result<T, Error>;
 
@@ -270,14 +282,19 @@ pub enum Error {
     },
 
     // ---- The board protocols (`crate::board`) ----
-    /// A register read `0xFFFF_FFFF`: the board has gone from the bus.
+    /// A register read `0xFFFF_FFFF`, or a BAR access failed with EIO: the board has gone
+    /// from the bus (or its BAR was disabled).
     #[error(
-        "the board is gone: {register} read 0xffffffff while {during}; check that it is \
-         seated and powered (`lspci -d ffff:b003` must list it), then open it again"
+        "the board is gone: {register} {sign} while {during}; check that it is seated and \
+         powered (`lspci -d {:04x}:{:04x}` must list it), then open it again",
+        crate::regs::PCI_VENDOR_ID,
+        crate::regs::PCI_DEVICE_ID
     )]
     BoardVanished {
-        /// The register that read all ones.
+        /// The register (or BAR offset) that showed it.
         register: String,
+        /// How: [`VANISHED_ALL_ONES`], [`VANISHED_EIO`] or [`VANISHED_REQUESTED`].
+        sign: &'static str,
         /// What the driver was doing.
         during: &'static str,
     },

@@ -546,3 +546,21 @@ fn a_crc_error_in_a_broadcast_is_tried_again_on_that_chip_alone() {
         .expect("configured on the second try");
     assert_eq!(board.designs(), &[Some(d); 4]);
 }
+
+#[test]
+fn a_board_vanishing_during_a_reset_wait_is_reported_at_the_first_read() {
+    // A 2 s reset timeout: the first all-ones STATUS read ends the wait. A second read is
+    // not scripted, so polling on until the timeout fails the test.
+    let mut s = Script::new();
+    s.open_polling(&[None; 4])
+        .write(Reg::RESET, ResetBits::PIPE.bits())
+        .read(Reg::STATUS, 0xFFFF_FFFF);
+    let mut opts = quick_options();
+    opts.timeouts.reset = std::time::Duration::from_secs(2);
+    let mut board = s.open(opts).expect("open");
+    let err = board.reset(ResetBits::PIPE).expect_err("gone");
+    assert!(
+        matches!(&err, Error::BoardVanished { register, .. } if register.starts_with("STATUS")),
+        "{err:?}"
+    );
+}

@@ -58,9 +58,18 @@ pub struct MockConfig {
     pub parallel_chips: bool,
 }
 
+/// Environment variable that sets [`MockConfig::default`]'s `busy_polls` (a number), so that
+/// a whole test suite runs against a board that keeps the driver waiting.
+pub const ENV_BUSY_POLLS: &str = "PROGRAPE_MOCK_BUSY_POLLS";
+/// Environment variable that sets [`MockConfig::default`]'s `interrupts`: `msi`, `intx` or
+/// `polling` (no interrupt), so that a whole test suite runs in that mode.
+pub const ENV_INTERRUPTS: &str = "PROGRAPE_MOCK_INTERRUPTS";
+
 impl Default for MockConfig {
+    /// The seed board: MSI, no busy polls, unless [`ENV_BUSY_POLLS`] or [`ENV_INTERRUPTS`]
+    /// say otherwise (a value that does not parse is ignored with a warning).
     fn default() -> Self {
-        MockConfig {
+        let mut cfg = MockConfig {
             board_id: 0x01_0001,
             interrupts: InterruptMode::Msi,
             timing: TimingModel::seed(),
@@ -69,7 +78,44 @@ impl Default for MockConfig {
             dma_mask_bits: 32,
             memlock_bytes: 64 << 20,
             parallel_chips: true,
+        };
+        cfg.apply_env(
+            std::env::var(ENV_BUSY_POLLS).ok().as_deref(),
+            std::env::var(ENV_INTERRUPTS).ok().as_deref(),
+        );
+        cfg
+    }
+}
+
+impl MockConfig {
+    /// Applies the values of [`ENV_BUSY_POLLS`] and [`ENV_INTERRUPTS`] (`None`: unset).
+    /// Returns whether every value given was taken.
+    pub fn apply_env(&mut self, busy_polls: Option<&str>, interrupts: Option<&str>) -> bool {
+        let mut ok = true;
+        if let Some(v) = busy_polls {
+            match v.trim().parse::<u32>() {
+                Ok(n) => self.busy_polls = n,
+                Err(_) => {
+                    tracing::warn!(value = v, "{ENV_BUSY_POLLS} is not a number; ignored");
+                    ok = false;
+                }
+            }
         }
+        if let Some(v) = interrupts {
+            match v.trim().to_ascii_lowercase().as_str() {
+                "msi" => self.interrupts = InterruptMode::Msi,
+                "intx" => self.interrupts = InterruptMode::Intx,
+                "polling" | "none" => self.interrupts = InterruptMode::Polling,
+                _ => {
+                    tracing::warn!(
+                        value = v,
+                        "{ENV_INTERRUPTS} is not msi, intx or polling; ignored"
+                    );
+                    ok = false;
+                }
+            }
+        }
+        ok
     }
 }
 

@@ -108,7 +108,7 @@ mod fault;
 pub mod pgr_engine;
 mod timing;
 
-pub use board::{MOCK_BDF, MockBoard, MockConfig, MockStats};
+pub use board::{ENV_BUSY_POLLS, ENV_INTERRUPTS, MOCK_BDF, MockBoard, MockConfig, MockStats};
 pub use config::{CONFIG_MAGIC, MAX_PAYLOAD, SYNC_WORD, config_image};
 pub use dma::MockDmaBuffer;
 pub use engine::{Engine, EngineError, Identity, Job};

@@ -997,3 +997,25 @@ fn only_data_registers_can_read_all_ones() {
     w(dev, Reg::RESET, u32::MAX);
     assert_no_register_reads_bit31(dev, "after a reset of everything");
 }
+
+#[test]
+fn the_environment_sets_busy_polls_and_the_interrupt_mode_of_the_default() {
+    let base = MockConfig {
+        busy_polls: 0,
+        interrupts: InterruptMode::Msi,
+        ..MockConfig::default()
+    };
+    let mut c = base.clone();
+    assert!(c.apply_env(None, None));
+    assert_eq!(c, base);
+    assert!(c.apply_env(Some("5"), Some("intx")));
+    assert_eq!((c.busy_polls, c.interrupts), (5, InterruptMode::Intx));
+    assert!(c.apply_env(Some(" 2 "), Some("Polling")));
+    assert_eq!((c.busy_polls, c.interrupts), (2, InterruptMode::Polling));
+    assert!(c.apply_env(None, Some("msi")));
+    assert_eq!(c.interrupts, InterruptMode::Msi);
+    // Values that do not parse change nothing and say so.
+    let before = c.clone();
+    assert!(!c.apply_env(Some("many"), Some("nmi")));
+    assert_eq!(c, before);
+}

@@ -228,6 +228,7 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     );
     r.check("liveness", liveness(&dev));
     r.check("bounds", bounds(&dev));
+    r.check("burst-64-bit-stores", burst_width(&dev));
     let mode = dev.enable_interrupts();
     r.check(
         "msi-enable",
@@ -283,6 +284,7 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     );
 
     r.check("syscall-bar-access", syscall_bars(addr));
+    r.check("vanish-eio", vanish_eio(addr));
     r.check("reopen-board", reopen_board(addr));
     intx_checks(r, addr);
 
@@ -295,6 +297,8 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     if let Err(e) = std::fs::set_permissions(&node, std::fs::Permissions::from_mode(0o600)) {
         println!("warning: cannot restore {node} to 0600: {e}");
     }
+    // Last: it unbinds the device (and binds it again).
+    r.check("request-irq-unbind", request_irq(addr));
 }
 
 /// The same register work with BAR mmap turned off: every access through pread/pwrite.
@@ -790,4 +794,108 @@ fn intx_checks(r: &mut Report, addr: PciAddress) {
         out
     })();
     r.check("intx-unmask-first-is-spurious", reversed);
+}
+
+/// A BAR whose memory space is disabled (the PCI command register's bit 1 cleared, as after
+/// a surprise removal): vfio-pci answers a register access by system call with EIO, which
+/// the backend reports as a vanished board at once. Enabled again, the device answers.
+fn vanish_eio(addr: PciAddress) -> Check {
+    let dev = VfioPci::open(
+        addr,
+        &VfioOptions {
+            mmap_bars: false,
+            ..opts()
+        },
+    )
+    .map_err(e2s)?;
+    let mut cmd = [0u8; 2];
+    dev.read_config(0x04, &mut cmd).map_err(e2s)?;
+    let on = u16::from_le_bytes(cmd);
+    dev.write_config(0x04, &(on & !0x2).to_le_bytes())
+        .map_err(e2s)?;
+    let read = dev.read32(BAR0, REG_ID);
+    let write = dev.write32(BAR0, REG_LIVE, 1);
+    dev.write_config(0x04, &on.to_le_bytes()).map_err(e2s)?;
+    let msg = match (read, write) {
+        (
+            Err(
+                e @ Error::BoardVanished {
+                    sign: progrape_driver::error::VANISHED_EIO,
+                    ..
+                },
+            ),
+            Err(Error::BoardVanished { .. }),
+        ) => e.to_string(),
+        (r, w) => return Err(format!("memory space off: read {r:?}, write {w:?}")),
+    };
+    match dev.read32(BAR0, REG_ID) {
+        Ok(0x0100_00ed) => Ok(format!("{msg}; enabled again, identity reads back")),
+        other => Err(format!("identity after re-enabling: {other:?}")),
+    }
+}
+
+/// The kernel's device request: an unbind from vfio-pci while the device is open. The
+/// unbind blocks until the device is closed; the backend's request eventfd makes the next
+/// register read fail with a vanished board, the device is dropped, and the unbind
+/// finishes. Then the device is bound to vfio-pci again.
+fn request_irq(addr: PciAddress) -> Check {
+    let dev = VfioPci::open(addr, &opts()).map_err(e2s)?;
+    let bdf = addr.to_string();
+    let unbind = format!("/sys/bus/pci/devices/{bdf}/driver/unbind");
+    let t = Instant::now();
+    let writer = {
+        let bdf = bdf.clone();
+        std::thread::spawn(move || std::fs::write(&unbind, bdf))
+    };
+    let deadline = t + Duration::from_secs(10);
+    let noticed = loop {
+        match dev.read32(BAR0, REG_ID) {
+            Err(
+                e @ Error::BoardVanished {
+                    sign: progrape_driver::error::VANISHED_REQUESTED,
+                    ..
+                },
+            ) => break Ok(e.to_string()),
+            Ok(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+            other => break Err(format!("no request noticed within 10 s: {other:?}")),
+        }
+    };
+    let noticed_ms = t.elapsed().as_secs_f64() * 1e3;
+    drop(dev);
+    let unbound = writer
+        .join()
+        .map_err(|_| "the unbind thread panicked".to_string())?;
+    let finished_ms = t.elapsed().as_secs_f64() * 1e3;
+    let msg = noticed?;
+    unbound.map_err(|e| format!("unbind: {e}"))?;
+    if std::path::Path::new(&format!("/sys/bus/pci/devices/{bdf}/driver")).exists() {
+        return Err("still bound after the unbind".into());
+    }
+    std::fs::write("/sys/bus/pci/drivers_probe", &bdf).map_err(|e| format!("rebind: {e}"))?;
+    let again =
+        VfioPci::open(addr, &opts()).map_err(|e| format!("after the rebind: {}", e2s(e)))?;
+    drop(again);
+    Ok(format!(
+        "noticed after {noticed_ms:.0} ms ({msg}); device dropped, unbind done after \
+         {finished_ms:.0} ms; bound again and opened"
+    ))
+}
+
+/// A PIO burst goes out as 64-bit stores: edu takes an 8-byte write of its DMA source
+/// register (0x80) whole but ignores a 4-byte write of its upper half (0x84), so a burst of
+/// two words there reads back whole only if it was one 64-bit store.
+fn burst_width(dev: &VfioPci) -> Check {
+    dev.write64(BAR0, REG_DMA_SRC, 0).map_err(e2s)?;
+    dev.write_burst(BAR0, REG_DMA_SRC, &[0x9abc_def0, 0x1234])
+        .map_err(e2s)?;
+    let back = dev.read64(BAR0, REG_DMA_SRC).map_err(e2s)?;
+    if back != 0x1234_9abc_def0 {
+        return Err(format!(
+            "a 2-word burst at 0x80 read back {back:#x}: the upper word was not part of a \
+             64-bit store"
+        ));
+    }
+    Ok(format!(
+        "a 2-word burst at 0x80 read back {back:#x}: one 64-bit store"
+    ))
 }

@@ -26,7 +26,7 @@ mod results;
 use std::fmt;
 use std::time::{Duration, Instant};
 
-use crate::bus::{Bar, Device, DmaBuffer, InterruptMode, WaitOutcome, poll32};
+use crate::bus::{Bar, Device, DmaBuffer, InterruptMode, WaitOutcome};
 use crate::error::{Error, Result};
 use crate::regs::{
     self, BoardStatus, Caps, CfgStatus, ChipGeometry, DmaBlockError, Irq, NCHIP, PipeStatus, Reg,
@@ -734,9 +734,12 @@ impl Board {
         self.dev.write32(BAR0, reg.offset().into(), value)
     }
 
-    /// Polls `reg` until `value & mask == expected` ([`poll32`]); on a timeout reads it
-    /// once more for the report. A vanished board is an error, also when its all-ones
-    /// reads happen to match.
+    /// Polls `reg` until `value & mask == expected`, checking EVERY read for a vanished
+    /// board ([`Reg::reads_vanished`]): a board that drops off the bus is reported at the
+    /// first all-ones read, not after the timeout, and also when all ones happen to match.
+    /// The pause between reads starts at 1 µs and doubles up to 1 ms, as in
+    /// [`crate::bus::poll32`].
+    /// The last read is at or after the deadline, so a timed-out value is current.
     fn wait_bits(
         &self,
         reg: Reg,
@@ -746,25 +749,20 @@ impl Board {
         what: &'static str,
         during: &'static str,
     ) -> Result<Waited> {
-        match poll32(
-            self.dev.as_ref(),
-            BAR0,
-            reg.offset().into(),
-            mask,
-            expected,
-            timeout,
-            what,
-        ) {
-            Ok(v) if reg.reads_vanished(v) => Err(vanished(reg, during)),
-            Ok(v) => Ok(Waited::Ok(v)),
-            Err(Error::Timeout { .. }) => {
-                let v = self.rd(reg, during)?;
-                if v & mask == expected {
-                    return Ok(Waited::Ok(v));
-                }
-                Ok(Waited::TimedOut(v))
+        const MAX_PAUSE: Duration = Duration::from_millis(1);
+        let start = Instant::now();
+        let mut pause = Duration::from_micros(1);
+        loop {
+            let v = self.rd(reg, during)?;
+            if v & mask == expected {
+                return Ok(Waited::Ok(v));
             }
-            Err(e) => Err(e),
+            if start.elapsed() >= timeout {
+                tracing::debug!(register = %reg, value = v, what, ?timeout, "wait timed out");
+                return Ok(Waited::TimedOut(v));
+            }
+            std::thread::sleep(pause);
+            pause = (pause * 2).min(MAX_PAUSE);
         }
     }
 
@@ -877,6 +875,7 @@ impl Device for Closed {
 fn vanished(reg: Reg, during: &'static str) -> Error {
     Error::BoardVanished {
         register: reg.to_string(),
+        sign: crate::error::VANISHED_ALL_ONES,
         during,
     }
 }

@@ -23,7 +23,7 @@ mod dma;
 
 use std::os::fd::{AsRawFd, BorrowedFd};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -45,6 +45,8 @@ use crate::sysfs::{self, PciAddress, PciDeviceInfo};
 const CONFIG_REGION: u32 = 7;
 const INTX_IRQ: u32 = 0;
 const MSI_IRQ: u32 = 1;
+/// VFIO_PCI_REQ_IRQ_INDEX: the kernel's request to give the device back (unbind, removal).
+const REQ_IRQ: u32 = 4;
 const REGION_FLAG_MMAP: u32 = 1 << 2;
 /// `VFIO_DEVICE_RESET` = `_IO(VFIO_TYPE, VFIO_BASE + 11)` with VFIO_TYPE `;` (59) and
 /// VFIO_BASE 100 (linux/vfio.h).
@@ -174,6 +176,10 @@ pub struct VfioPci {
     info: PciDeviceInfo,
     group: u32,
     msi: bool,
+    /// The eventfd of the kernel's device request (unbind or removal), if vfio-pci has one.
+    req: Option<EventFd>,
+    /// The kernel asked for the device back: every read fails from then on.
+    removal: AtomicBool,
 }
 
 impl std::fmt::Debug for VfioPci {
@@ -277,7 +283,11 @@ impl VfioPci {
             info,
             group,
             msi: opts.msi,
+            req: None,
+            removal: AtomicBool::new(false),
         };
+        let mut dev = dev;
+        dev.req = dev.register_request_irq();
         dev.enable_bus_master()?;
         tracing::info!(
             bdf = %dev.shared.bdf,
@@ -311,6 +321,53 @@ impl VfioPci {
     /// Whether BAR `bar` is mmap'd (else it goes through system calls).
     pub fn bar_is_mapped(&self, bar: Bar) -> bool {
         matches!(self.bar(bar), Ok(BarAccess::Mapped { .. }))
+    }
+
+    /// Registers an eventfd for the kernel's device request (VFIO_PCI_REQ_IRQ_INDEX): without
+    /// it, an unbind of the device (or a hot-unplug) blocks in the kernel until this process
+    /// closes the device, and the process never learns why. `None` when vfio-pci offers no
+    /// request interrupt or it cannot be set (a warning).
+    fn register_request_irq(&self) -> Option<EventFd> {
+        let device = &self.shared.device;
+        if !device.get_irq_info(REQ_IRQ).is_some_and(|i| i.count > 0) {
+            return None;
+        }
+        let efd = EventFd::new(libc::EFD_NONBLOCK | libc::EFD_CLOEXEC).ok()?;
+        match device.enable_irq(REQ_IRQ, vec![&efd]) {
+            Ok(()) => Some(efd),
+            Err(e) => {
+                tracing::warn!(bdf = %self.shared.bdf, error = %e, "no device request interrupt");
+                None
+            }
+        }
+    }
+
+    /// Whether the kernel has asked for the device back (an unbind from vfio-pci, or a
+    /// removal): then every register read fails with [`Error::BoardVanished`], and the
+    /// device must be dropped (closing it lets the unbind finish).
+    pub fn removal_requested(&self) -> bool {
+        if self.removal.load(Ordering::Relaxed) {
+            return true;
+        }
+        if let Some(efd) = &self.req {
+            if matches!(efd.read(), Ok(n) if n > 0) {
+                tracing::warn!(bdf = %self.shared.bdf, "the kernel asks for the device back");
+                self.removal.store(true, Ordering::Relaxed);
+                return true;
+            }
+        }
+        false
+    }
+
+    fn check_request(&self, bar: Bar, offset: u64) -> Result<()> {
+        if self.removal_requested() {
+            return Err(Error::BoardVanished {
+                register: format!("{bar}+{offset:#x}"),
+                sign: crate::error::VANISHED_REQUESTED,
+                during: "a register read",
+            });
+        }
+        Ok(())
     }
 
     /// Reads PCI configuration space at `offset` (through vfio-pci, which filters it).
@@ -419,6 +476,7 @@ impl VfioPci {
     }
 
     fn read_reg<const N: usize>(&self, bar: Bar, offset: u64) -> Result<[u8; N]> {
+        self.check_request(bar, offset)?;
         let width = N as u64;
         let access = self.bar(bar)?;
         check_access(bar, offset, width, width, access.len())?;
@@ -445,7 +503,8 @@ impl VfioPci {
             }
             BarAccess::Syscall { region_offset, .. } => {
                 self.shared
-                    .pread_exact("reading a register", &mut out, region_offset + offset)?;
+                    .pread_exact("reading a register", &mut out, region_offset + offset)
+                    .map_err(|e| vanished_on_eio(e, bar, offset))?;
             }
         }
         Ok(out)
@@ -474,12 +533,60 @@ impl VfioPci {
                 }
                 Ok(())
             }
-            BarAccess::Syscall { region_offset, .. } => {
-                self.shared
-                    .pwrite_all("writing a register", &bytes, region_offset + offset)
-            }
+            BarAccess::Syscall { region_offset, .. } => self
+                .shared
+                .pwrite_all("writing a register", &bytes, region_offset + offset)
+                .map_err(|e| vanished_on_eio(e, bar, offset)),
         }
     }
+}
+
+/// Stores `words` at `base` with the widest accesses the bus takes: one 32-bit store if
+/// `base` is not 8-byte aligned, then one 64-bit store per pair of words (low word at the
+/// lower address), then a last 32-bit store for an odd word out. A 64-bit store is one
+/// transaction with two data phases on a 64-bit PCI bus (and two 32-bit data phases in one
+/// transaction on a 32-bit one), where 32-bit stores into an uncached mapping are one
+/// transaction per word.
+///
+/// # Safety
+/// `base..base + 4 * words.len()` must be valid for volatile writes and `base` 4-byte
+/// aligned.
+unsafe fn store_burst(base: *mut u8, words: &[u32]) {
+    let mut rest = words;
+    let mut p = base;
+    if (p as usize) % 8 != 0 {
+        if let Some((&w, tail)) = rest.split_first() {
+            // SAFETY: `p` is 4-byte aligned and the first word of the range (caller).
+            unsafe { p.cast::<u32>().write_volatile(w.to_le()) };
+            p = p.wrapping_add(4);
+            rest = tail;
+        }
+    }
+    let mut pairs = rest.chunks_exact(2);
+    for pair in &mut pairs {
+        let v = u64::from(pair[0]) | (u64::from(pair[1]) << 32);
+        // SAFETY: `p` is now 8-byte aligned and `p..p + 8` is inside the range (caller).
+        unsafe { p.cast::<u64>().write_volatile(v.to_le()) };
+        p = p.wrapping_add(8);
+    }
+    if let [w] = pairs.remainder() {
+        // SAFETY: the last word of the range, 4-byte aligned.
+        unsafe { p.cast::<u32>().write_volatile(w.to_le()) };
+    }
+}
+
+/// A BAR access by system call that failed with EIO: vfio-pci answers so when the BAR's
+/// memory space is disabled (a surprise removal, a failed reset, someone clearing the
+/// command register): the board is gone, and the protocols must not try to reset it.
+fn vanished_on_eio(e: Error, bar: Bar, offset: u64) -> Error {
+    if e.raw_os_error() == Some(libc::EIO) {
+        return Error::BoardVanished {
+            register: format!("{bar}+{offset:#x}"),
+            sign: crate::error::VANISHED_EIO,
+            during: "a register access by system call",
+        };
+    }
+    e
 }
 
 /// Maps BAR `index` if vfio-pci allows mmap, else falls back to system calls; `None` if the
@@ -512,6 +619,11 @@ fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
 
 impl Drop for VfioPci {
     fn drop(&mut self) {
+        if self.req.is_some() {
+            if let Err(e) = self.shared.device.disable_irq(REQ_IRQ) {
+                tracing::warn!(bdf = %self.shared.bdf, error = %e, "disabling the request interrupt failed");
+            }
+        }
         let state = self.irq_state().take();
         if let Some(IrqState { mode, .. }) = state {
             let r = match mode {
@@ -555,20 +667,21 @@ impl Device for VfioPci {
         check_access(bar, offset, bytes, 4, access.len())?;
         match access {
             BarAccess::Mapped { map, .. } => {
-                // The whole range `offset..offset + 4 * words.len()` is inside the mapping
-                // and 4-byte aligned (checked above).
-                let base = map.as_mut_ptr().wrapping_add(offset as usize).cast::<u32>();
-                for (i, &w) in words.iter().enumerate() {
-                    // SAFETY: `i < words.len()`: inside the checked range, 4-byte aligned;
-                    // the mapping lives as long as `self`.
-                    unsafe { base.wrapping_add(i).write_volatile(w.to_le()) };
-                }
+                let base = map.as_mut_ptr().wrapping_add(offset as usize);
+                // SAFETY: the whole range `offset..offset + 4 * words.len()` is inside the
+                // mapping and 4-byte aligned (checked above); the mapping lives as long as
+                // `self`, and MMIO is touched only by volatile stores.
+                unsafe { store_burst(base, words) };
+                // Order the burst before whatever follows (the doorbell: a count or RUN
+                // written to BAR0).
+                std::sync::atomic::fence(Ordering::SeqCst);
                 Ok(())
             }
             BarAccess::Syscall { region_offset, .. } => {
                 let data: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
                 self.shared
                     .pwrite_all("writing a PIO burst", &data, region_offset + offset)
+                    .map_err(|e| vanished_on_eio(e, bar, offset))
             }
         }
     }
@@ -594,11 +707,13 @@ impl Device for VfioPci {
             BarAccess::Syscall { region_offset, .. } => {
                 // A pwrite of many bytes would go to consecutive offsets: one per word.
                 for &w in words {
-                    self.shared.pwrite_all(
-                        "writing a FIFO register",
-                        &w.to_le_bytes(),
-                        region_offset + offset,
-                    )?;
+                    self.shared
+                        .pwrite_all(
+                            "writing a FIFO register",
+                            &w.to_le_bytes(),
+                            region_offset + offset,
+                        )
+                        .map_err(|e| vanished_on_eio(e, bar, offset))?;
                 }
                 Ok(())
             }
@@ -669,10 +784,23 @@ impl Device for VfioPci {
             // SAFETY: the eventfd is owned by `state`, which is held locked (and so alive)
             // for the whole wait.
             let fd = unsafe { BorrowedFd::borrow_raw(efd.as_raw_fd()) };
-            let mut fds = [nix::poll::PollFd::new(fd, nix::poll::PollFlags::POLLIN)];
+            let mut fds = vec![nix::poll::PollFd::new(fd, nix::poll::PollFlags::POLLIN)];
+            // The kernel's device request wakes the wait too.
+            if let Some(req) = &self.req {
+                // SAFETY: the request eventfd is owned by `self`, which outlives the call.
+                let rfd = unsafe { BorrowedFd::borrow_raw(req.as_raw_fd()) };
+                fds.push(nix::poll::PollFd::new(rfd, nix::poll::PollFlags::POLLIN));
+            }
             match nix::poll::poll(&mut fds, nix::poll::PollTimeout::from(ms)) {
                 Ok(0) if left.is_zero() => return Ok(WaitOutcome::TimedOut),
                 Ok(0) | Err(nix::errno::Errno::EINTR) => continue,
+                Ok(_) if self.removal_requested() => {
+                    return Err(Error::BoardVanished {
+                        register: "the interrupt eventfd".to_string(),
+                        sign: crate::error::VANISHED_REQUESTED,
+                        during: "waiting for an interrupt",
+                    });
+                }
                 Ok(_) => break,
                 Err(e) => {
                     return Err(self
@@ -718,5 +846,54 @@ impl Device for VfioPci {
             Some(libc::EINVAL) | Some(libc::ENOTTY) => Ok(ResetOutcome::Unsupported),
             _ => Err(self.shared.io_err("resetting the device", err)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_burst_stores_every_word_in_place_at_any_alignment_and_length() {
+        for start in [0usize, 1] {
+            for n in 0..7usize {
+                let mut mem = [0u64; 8];
+                let words: Vec<u32> = (0..n as u32).map(|i| 0x1111_1111 * (i + 1)).collect();
+                let base = mem.as_mut_ptr().cast::<u8>().wrapping_add(4 * start);
+                // SAFETY: `mem` has 64 bytes; at most 4 + 6 * 4 are written, from a 4-byte
+                // aligned start.
+                unsafe { store_burst(base, &words) };
+                let bytes: Vec<u8> = mem.iter().flat_map(|w| w.to_le_bytes()).collect();
+                let mut want = vec![0u8; 64];
+                for (i, w) in words.iter().enumerate() {
+                    want[4 * (start + i)..4 * (start + i) + 4].copy_from_slice(&w.to_le_bytes());
+                }
+                assert_eq!(bytes, want, "start word {start}, {n} words");
+            }
+        }
+    }
+
+    #[test]
+    fn eio_on_a_bar_system_call_is_a_vanished_board_and_other_errors_pass() {
+        let io = |errno| Error::Io {
+            op: "reading a register",
+            bdf: "0000:03:00.0".into(),
+            source: std::io::Error::from_raw_os_error(errno),
+        };
+        match vanished_on_eio(io(libc::EIO), Bar(1), 0x40) {
+            e @ Error::BoardVanished {
+                sign: crate::error::VANISHED_EIO,
+                ..
+            } => {
+                let msg = e.to_string();
+                assert!(msg.contains("BAR1+0x40 failed with EIO"), "{msg}");
+                assert!(msg.contains("`lspci -d ffff:b003`"), "{msg}");
+            }
+            other => panic!("expected a vanished board, got {other:?}"),
+        }
+        assert!(matches!(
+            vanished_on_eio(io(libc::EINVAL), Bar(0), 0),
+            Error::Io { .. }
+        ));
     }
 }
