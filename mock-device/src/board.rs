@@ -517,7 +517,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(4);
+        st.charge_pio(4, 4);
         st.write(bar, offset, value);
         Ok(())
     }
@@ -536,7 +536,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(8);
+        st.charge_pio(8, 8);
         st.write(bar, offset, value as u32);
         st.write(bar, offset + 4, (value >> 32) as u32);
         Ok(())
@@ -550,7 +550,8 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(words.len() * 4);
+        let access = st.cfg.timing.pio_access_bytes;
+        st.charge_pio(words.len() * 4, access);
         for (k, &w) in words.iter().enumerate() {
             st.write(bar, offset + 4 * k as u64, w);
         }
@@ -563,8 +564,9 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        // One call is one transfer for the model (the host's cost), then the bytes.
-        st.charge_pio(words.len() * 4);
+        // One call is one transfer for the model (the host's cost), then one 32-bit store
+        // per word into the one register.
+        st.charge_pio(words.len() * 4, 4);
         for &w in words {
             st.write(bar, offset, w);
         }
@@ -653,8 +655,9 @@ impl State {
         self.faults.is_persistent(Fault::Vanish)
     }
 
-    fn charge_pio(&mut self, bytes: usize) {
-        self.now += self.cfg.timing.pio_seconds(bytes);
+    /// Charges one PIO call of `bytes` bytes by stores of `access` bytes.
+    fn charge_pio(&mut self, bytes: usize, access: usize) {
+        self.now += self.cfg.timing.pio_seconds_at(bytes, access);
         self.pio_bytes += bytes as u64;
         self.pio_transfers += 1;
     }

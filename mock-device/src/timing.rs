@@ -5,10 +5,19 @@
 //! PIO writes 220 MB/s raw, DMA 400 MB/s for 64 KiB transfers and 110 MB/s for 512-byte
 //! ones, PCI 64/66 peak 533 MB/s, pipelines at 133.3 MHz.
 //!
-//! A transfer of `n` bytes costs `t0 + n / rate` ([`TimingModel::pio_seconds`],
-//! [`TimingModel::dma_seconds`]); the DMA pair `(t0, rate)` is the straight line through
-//! the two measured points ([`fit_transfer`]): about 3.40 us and 408.5 MB/s. The seed gives
-//! only a raw rate for PIO, so its per-transfer cost is 0 by default. A run costs
+//! A DMA of `n` bytes costs `t0 + n / rate` ([`TimingModel::dma_seconds`]); the pair
+//! `(t0, rate)` is the straight line through the two measured points ([`fit_transfer`]):
+//! about 3.40 us and 408.5 MB/s.
+//!
+//! PIO is charged by access width ([`TimingModel::pio_seconds`]): every bus write
+//! transaction pays a fixed overhead (address phase, turnaround, the host bridge) on top of
+//! its data phases at the bus rate, and a store of `w` bytes is one transaction (an
+//! uncached mapping neither merges nor splits stores). The overhead is calibrated so that a
+//! 64-byte transaction, what a write-combining mapping sends per cache line, gives the
+//! seed's measured 220 MB/s with data at the PCI 64/66 peak: `64 / 220e6 - 64 / 533e6 =
+//! 170.8 ns`. Then 64-bit stores (the VFIO backend's bursts, [`TimingModel::pio_access_bytes`]
+//! = 8) give 43 MB/s and 32-bit stores (register writes, FIFO writes) 22 MB/s. A PIO
+//! call may carry a fixed software cost too (`pio_setup_s`, 0 by default). A run costs
 //! `max over active chips of (NJ * NVMP + latency)` pipeline clocks. Register reads cost
 //! nothing in the model.
 
@@ -16,13 +25,23 @@ use progrape_driver::regs::timing as seed;
 
 use crate::MockError;
 
+/// Bytes a write-combining mapping sends in one transaction (one cache line).
+const WC_LINE_BYTES: f64 = 64.0;
+
 /// Rates, per-transfer costs and the pipeline clock of the modelled board.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingModel {
-    /// Fixed cost of one PIO transfer (one register write or one burst), in seconds.
+    /// Fixed cost of one PIO call (one register write, one burst, one FIFO write), in
+    /// seconds.
     pub pio_setup_s: f64,
-    /// PIO write rate, host to board, in bytes per second.
+    /// Data rate of PIO writes within a bus transaction, in bytes per second (the bus
+    /// peak by default).
     pub pio_bytes_per_s: f64,
+    /// Overhead of one PIO write transaction on the bus beyond its data, in seconds.
+    pub pio_transaction_s: f64,
+    /// Bytes per store of a PIO burst: 8 for the VFIO backend's 64-bit stores into an
+    /// uncached mapping, 64 for a write-combining mapping, 4 for 32-bit stores.
+    pub pio_access_bytes: usize,
     /// Fixed cost of one DMA transfer, in seconds.
     pub dma_setup_s: f64,
     /// DMA streaming rate, board to host, in bytes per second.
@@ -67,7 +86,10 @@ impl TimingModel {
                 .unwrap_or_else(|_| seed::dma_model());
         TimingModel {
             pio_setup_s: 0.0,
-            pio_bytes_per_s: seed::PIO_WRITE_BYTES_PER_S,
+            pio_bytes_per_s: seed::PCI_PEAK_BYTES_PER_S,
+            pio_transaction_s: WC_LINE_BYTES / seed::PIO_WRITE_BYTES_PER_S
+                - WC_LINE_BYTES / seed::PCI_PEAK_BYTES_PER_S,
+            pio_access_bytes: 8,
             dma_setup_s,
             dma_bytes_per_s,
             pci_peak_bytes_per_s: seed::PCI_PEAK_BYTES_PER_S,
@@ -79,8 +101,15 @@ impl TimingModel {
     /// above the bus peak.
     pub fn validate(&self) -> Result<(), MockError> {
         let bad = |reason: String| Err(MockError::BadTiming { reason });
+        if !matches!(self.pio_access_bytes, 4 | 8 | 16 | 32 | 64) {
+            return bad(format!(
+                "pio_access_bytes is {}, must be 4, 8, 16, 32 or 64",
+                self.pio_access_bytes
+            ));
+        }
         for (name, v) in [
             ("pio_setup_s", self.pio_setup_s),
+            ("pio_transaction_s", self.pio_transaction_s),
             ("dma_setup_s", self.dma_setup_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -111,12 +140,29 @@ impl TimingModel {
         Ok(())
     }
 
-    /// Modelled time of one PIO transfer of `bytes` bytes (0 for an empty one).
+    /// Modelled time of one PIO burst of `bytes` bytes by stores of
+    /// [`TimingModel::pio_access_bytes`] (0 for an empty one).
     pub fn pio_seconds(&self, bytes: usize) -> f64 {
+        self.pio_seconds_at(bytes, self.pio_access_bytes)
+    }
+
+    /// Modelled time of one PIO call of `bytes` bytes by stores of `access` bytes each
+    /// (4 for a register or FIFO write): the call's fixed cost, one transaction overhead
+    /// per store, the data at the bus rate.
+    pub fn pio_seconds_at(&self, bytes: usize, access: usize) -> f64 {
         if bytes == 0 {
             return 0.0;
         }
-        self.pio_setup_s + bytes as f64 / self.pio_bytes_per_s
+        let stores = bytes.div_ceil(access.max(1));
+        self.pio_setup_s
+            + stores as f64 * self.pio_transaction_s
+            + bytes as f64 / self.pio_bytes_per_s
+    }
+
+    /// Effective rate of a long PIO burst by stores of `access` bytes, in bytes per second.
+    pub fn pio_rate_at(&self, access: usize) -> f64 {
+        let a = access.max(1) as f64;
+        a / (self.pio_transaction_s + a / self.pio_bytes_per_s)
     }
 
     /// Modelled time of one DMA transfer of `bytes` bytes.

@@ -295,8 +295,12 @@ fn sixteen_thousand_gravity_j_particles_cost_four_bursts() {
     assert_eq!(b.write_j(0xF, &words).expect("j"), 16_000);
     let (t1, s1) = (mock.elapsed_seconds(), mock.stats());
     assert_eq!(s1.pio_transfers - s0.pio_transfers, 1 + 4);
+    // The mask (one 32-bit store) and the bursts (64-bit stores).
     let bytes = 4.0 + 4.0 * words.len() as f64;
-    let want = 5.0 * timing.pio_setup_s + bytes / timing.pio_bytes_per_s;
+    let stores = 1.0 + (words.len() / 2) as f64;
+    let want = 5.0 * timing.pio_setup_s
+        + stores * timing.pio_transaction_s
+        + bytes / timing.pio_bytes_per_s;
     assert!(((t1 - t0) - want).abs() < 1e-9, "{} vs {want}", t1 - t0);
     // A run over all 16 000 reads back what the engine computes from the host's arrays.
     b.set_nj(0xF, 16_000).expect("nj");
