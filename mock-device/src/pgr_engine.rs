@@ -53,9 +53,10 @@
 // The emulator's errors are `pgr`'s; see `pack`.
 #![allow(clippy::result_large_err)]
 
-pub mod pack;
+/// The bus layout and the host codec, shared with the host (they live in `pgr::emu`).
+pub use pgr::emu::pack;
 
-use pgr::emu::{Emulator, Evaluator};
+use pgr::emu::{DeviceWords, Emulator, Evaluator};
 use pgr::ir::Role;
 use progrape_bitstreams::pgb::Bitstream;
 use progrape_driver::regs::ChipGeometry;
@@ -77,6 +78,10 @@ struct Loaded {
 pub struct PgrEngine {
     evaluator: Evaluator,
     loaded: Option<Loaded>,
+    /// The j-memory words of the last run and their unpacked device words: a j-set the
+    /// host loaded once serves many runs (one per i batch), and unpacking it again for
+    /// each would cost more than the emulator's own work on a few i-particles.
+    j_cache: Option<(Vec<u32>, DeviceWords)>,
 }
 
 impl Default for PgrEngine {
@@ -98,6 +103,7 @@ impl PgrEngine {
         PgrEngine {
             evaluator,
             loaded: None,
+            j_cache: None,
         }
     }
 
@@ -169,6 +175,7 @@ impl Engine for PgrEngine {
     fn load(&mut self, payload: &[u8]) -> Result<Identity, EngineError> {
         // A failed load leaves the chip unconfigured: forget the old design first.
         self.loaded = None;
+        self.j_cache = None;
         let loaded =
             PgrEngine::build(payload).map_err(|reason| EngineError::BadPayload { reason })?;
         let identity = loaded.identity;
@@ -203,13 +210,26 @@ impl Engine for PgrEngine {
             .layout
             .unpack32(Role::I, job.i_words, job.ni)
             .map_err(|e| fail(e.to_string()))?;
-        let j = loaded
-            .layout
-            .unpack32(Role::J, job.j_words, job.nj)
-            .map_err(|e| fail(e.to_string()))?;
+        // The j-memory as of this run: unpacked again only when its words changed (a
+        // comparison of the words, far cheaper than unpacking them).
+        let fresh = match &self.j_cache {
+            Some((words, _)) => words.as_slice() != job.j_words,
+            None => true,
+        };
+        if fresh {
+            self.j_cache = None;
+            let j = loaded
+                .layout
+                .unpack32(Role::J, job.j_words, job.nj)
+                .map_err(|e| fail(e.to_string()))?;
+            self.j_cache = Some((job.j_words.to_vec(), j));
+        }
+        let Some((_, j)) = &self.j_cache else {
+            return Err(fail("the j-memory cache is empty".to_string()));
+        };
         let acc = loaded
             .emu
-            .run_words(&i, &j, self.evaluator)
+            .run_words(&i, j, self.evaluator)
             .map_err(|e| fail(e.to_string()))?;
         loaded
             .layout

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use pgr::emu::EmuError;
-use progrape_mock::pgr_engine::PackError;
+use pgr::emu::pack::PackError;
 
 /// Why a session could not open, load or run.
 #[derive(Debug, thiserror::Error)]

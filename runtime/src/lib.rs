@@ -28,6 +28,7 @@ pub mod error;
 pub mod reference;
 pub mod run;
 pub mod session;
+pub mod spec;
 
 pub use error::{Error, Result};
 pub use run::{ChunkResults, accumulate, chunks, run_direct, slice_host};
@@ -39,3 +40,4 @@ pub use session::{
 // What callers need to build inputs and read results.
 pub use pgr::emu::{Evaluator, HostArrays};
 pub use progrape_driver::sysfs::PciAddress;
+pub use spec::{DEVICE_ENV, DeviceSpec, SpecError};

@@ -13,11 +13,11 @@
 
 use std::ops::Range;
 
+use pgr::emu::pack::HostCodec;
 use pgr::emu::{DeviceWords, Evaluator, HostArrays};
 use pgr::format::Format;
 use pgr::ir::Role;
 use progrape_driver::regs::NCHIP;
-use progrape_mock::pgr_engine::HostCodec;
 
 use crate::error::{Error, Result};
 use crate::session::Session;

@@ -3,6 +3,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use pgr::emu::pack::HostCodec;
 use pgr::emu::{Emulator, Evaluator};
 use progrape_bitstreams::Bitstream;
 use progrape_bitstreams::shipped::bitstreams_dir;
@@ -10,7 +11,7 @@ use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
 use progrape_driver::regs::{self, ChipGeometry, NCHIP};
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo};
 use progrape_driver::vfio::{VfioOptions, VfioPci};
-use progrape_mock::pgr_engine::{HostCodec, PgrEngine};
+use progrape_mock::pgr_engine::PgrEngine;
 use progrape_mock::{MockBoard, MockConfig, config_image};
 
 use crate::error::{Error, Result};

@@ -117,6 +117,7 @@ mod bind;
 mod eval;
 mod guard;
 mod narrow;
+pub mod pack;
 
 use std::collections::BTreeMap;
 

@@ -5,14 +5,14 @@
 //!
 //! Two users share this one layout, so that they cannot disagree:
 //!
-//! - the mock chip ([`crate::pgr_engine::PgrEngine`]) unpacks the window words into
+//! - the mock chip (`progrape_mock::pgr_engine::PgrEngine`) unpacks the window words into
 //!   [`DeviceWords`] and packs the accumulators into result words;
 //! - the host ([`HostCodec`]) converts `f64` arrays to device words with `pgr::emu`
 //!   ([`Emulator::encode`]), packs them for the windows, and unpacks and decodes the
 //!   result words ([`Emulator::decode`]).
 //!
-//! The host side belongs in the runtime library (`progrape`), which does not exist yet; it
-//! lives here until then.
+//! Both the mock device and the runtime (`progrape`) depend on `pgr`, so the one layout
+//! lives here, beside the conversions it packs.
 //!
 //! # Layout
 //!
@@ -22,13 +22,10 @@
 //! `ceil(w / W)` words from `word` on, low bits first. Bits of a word that no slot covers
 //! are 0 when packed and ignored when unpacked (the chip wires only the slots' bits).
 
-// The host conversion's errors are `pgr`'s, whose size is not ours to change.
-#![allow(clippy::result_large_err)]
-
 use std::collections::BTreeMap;
 
-use pgr::emu::{DeviceWords, EmuError, Emulator, HostArrays};
-use pgr::ir::{Interface, Packing, Pipeline, Role};
+use super::{DeviceWords, EmuError, Emulator, HostArrays};
+use crate::ir::{Interface, Packing, Pipeline, Role};
 
 /// Why words could not be packed or unpacked, or host values converted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
