@@ -24,14 +24,16 @@
 // The driver's and the emulator's errors are large; they are boxed where they are ours.
 #![allow(clippy::result_large_err)]
 
+pub mod backend;
 pub mod error;
 pub mod reference;
 pub mod run;
 pub mod session;
 pub mod spec;
 
+pub use backend::{Backend, BackendOptions, Boards, EmulatorBackend, NativeBackend};
 pub use error::{Error, Result};
-pub use run::{ChunkResults, accumulate, chunks, run_direct, slice_host};
+pub use run::{ChunkResults, JSet, accumulate, chunks, run_direct, slice_host};
 pub use session::{
     DEFAULT_MAX_PARTICLES, Device, MockOptions, OpenOptions, SHIPPED, Session, Target, design_of,
     find_boards, shipped_bytes,

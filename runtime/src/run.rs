@@ -12,6 +12,7 @@
 //! other accumulator in `f64` on the decoded values.
 
 use std::ops::Range;
+use std::sync::Arc;
 
 use pgr::emu::pack::HostCodec;
 use pgr::emu::{DeviceWords, Evaluator, HostArrays};
@@ -166,35 +167,81 @@ pub fn run_direct(
     Ok(out)
 }
 
-impl Session {
-    /// `F_i = sum_j f(X_i, X_j)` on the board for the loaded pipeline, j in chunks of
-    /// the j-memory, summed on the host ([`accumulate`]). Results are keyed by their host
-    /// names (`a`, `p`, `rho`, ...).
-    pub fn run(&mut self, i: &HostArrays, j: &HostArrays) -> Result<HostArrays> {
-        let depth = self.geometry()?.jmem_depth();
-        let r = self.run_chunks(i, j, depth)?;
-        accumulate(self.codec()?, i.n, &r)
+/// A j-set converted for the board once ([`Session::prepare_j`]): the device words (for
+/// the range checks of every run) and the j-memory words, in chunks of at most the
+/// j-memory's depth. Cheap to clone (shared), so several boards load the same conversion.
+#[derive(Debug, Clone)]
+pub struct JSet {
+    inner: Arc<JInner>,
+}
+
+#[derive(Debug)]
+struct JInner {
+    n: usize,
+    dev: DeviceWords,
+    words: Vec<u32>,
+    jwords: usize,
+    chunks: Vec<Range<usize>>,
+}
+
+impl JSet {
+    /// Number of j-particles.
+    pub fn len(&self) -> usize {
+        self.inner.n
     }
 
-    /// As [`Session::run`] with j chunks of at most `chunk` particles (at most the
-    /// j-memory's depth), returning every chunk's results.
-    pub fn run_chunks(
-        &mut self,
-        i: &HostArrays,
-        j: &HostArrays,
-        chunk: usize,
-    ) -> Result<ChunkResults> {
+    /// Whether there is no j-particle.
+    pub fn is_empty(&self) -> bool {
+        self.inner.n == 0
+    }
+
+    /// The j chunks, one j-memory load each.
+    pub fn chunks(&self) -> &[Range<usize>] {
+        &self.inner.chunks
+    }
+
+    /// The device words of every j-particle.
+    pub fn device_words(&self) -> &DeviceWords {
+        &self.inner.dev
+    }
+
+    fn chunk_words(&self, k: usize) -> &[u32] {
+        let r = &self.inner.chunks[k];
+        &self.inner.words[r.start * self.inner.jwords..r.end * self.inner.jwords]
+    }
+
+    fn same(&self, other: &JSet) -> bool {
+        Arc::ptr_eq(&self.inner, &other.inner)
+    }
+}
+
+/// The j-set a session holds, and which of its chunks the j-memory of all four chips has.
+#[derive(Debug, Clone)]
+pub(crate) struct Resident {
+    pub(crate) set: JSet,
+    /// The chunk in the j-memory now (None: none, or unknown after an error).
+    pub(crate) chunk: Option<usize>,
+}
+
+impl Session {
+    fn check_count(&self, what: &'static str, n: usize) -> Result<()> {
         let max = self.options().max_particles;
-        for (what, n) in [("i-particles", i.n), ("j-particles", j.n)] {
-            if n > max {
-                return Err(Error::TooManyParticles {
-                    what,
-                    count: n,
-                    max,
-                    hint: "split the run, or raise OpenOptions::max_particles",
-                });
-            }
+        if n > max {
+            return Err(Error::TooManyParticles {
+                what,
+                count: n,
+                max,
+                hint: "split the run, or raise OpenOptions::max_particles",
+            });
         }
+        Ok(())
+    }
+
+    /// Converts j-particles for the loaded pipeline (host conversion and packing, once),
+    /// in chunks of at most `chunk` particles (at most the j-memory's depth). Touches
+    /// neither the board nor the session's j-set.
+    pub fn prepare_j(&self, j: &HostArrays, chunk: usize) -> Result<JSet> {
+        self.check_count("j-particles", j.n)?;
         let g = self.geometry()?;
         if chunk == 0 {
             return Err(Error::BadRequest {
@@ -209,32 +256,140 @@ impl Session {
                 hint: "use chunks of at most the design's j-memory depth",
             });
         }
-        let (iw, jw, fw, slots) = (g.iwords(), g.jwords(), g.fwords(), g.slots());
+        let codec = self.codec()?;
+        let dev = codec.emulator().encode(Role::J, j, codec.params())?;
+        let mut words = Vec::with_capacity(j.n * g.jwords());
+        codec.layout().pack32(Role::J, &dev, &mut words)?;
+        Ok(JSet {
+            inner: Arc::new(JInner {
+                n: j.n,
+                dev,
+                words,
+                jwords: g.jwords(),
+                chunks: chunks(j.n, chunk),
+            }),
+        })
+    }
+
+    /// Keeps `set` (from [`Session::prepare_j`] of this session or of another on the same
+    /// pipeline and parameters) as the j-particles of the following runs. Its first chunk
+    /// goes into the j-memory at the next run, and stays there for any number of runs
+    /// until another j-set replaces it.
+    pub fn use_j(&mut self, set: JSet) -> Result<()> {
+        let g = self.geometry()?;
+        if set.inner.jwords != g.jwords() {
+            return Err(Error::BadRequest {
+                reason: format!(
+                    "a j-set of {} words per particle for a design of {}: prepare it for this pipeline",
+                    set.inner.jwords,
+                    g.jwords()
+                ),
+            });
+        }
+        if let Some(r) = &self.resident
+            && r.set.same(&set)
+        {
+            return Ok(());
+        }
+        self.resident = Some(Resident { set, chunk: None });
+        Ok(())
+    }
+
+    /// Converts `j` and keeps it as the j-particles of the following runs (GRAPE's
+    /// `set_xmj`), in chunks of the j-memory's depth. On error the previous j-set stays.
+    pub fn set_j(&mut self, j: &HostArrays) -> Result<()> {
+        let depth = self.geometry()?.jmem_depth();
+        let set = self.prepare_j(j, depth)?;
+        self.use_j(set)
+    }
+
+    /// The j-set of the following runs, if any.
+    pub fn j_set(&self) -> Option<&JSet> {
+        self.resident.as_ref().map(|r| &r.set)
+    }
+
+    /// `F_i = sum_j f(X_i, X_j)` on the board for the loaded pipeline, j in chunks of
+    /// the j-memory, summed on the host ([`accumulate`]). Results are keyed by their host
+    /// names (`a`, `p`, `rho`, ...).
+    pub fn run(&mut self, i: &HostArrays, j: &HostArrays) -> Result<HostArrays> {
+        self.set_j(j)?;
+        self.run_i(i)
+    }
+
+    /// As [`Session::run`] with j chunks of at most `chunk` particles (at most the
+    /// j-memory's depth), returning every chunk's results.
+    pub fn run_chunks(
+        &mut self,
+        i: &HostArrays,
+        j: &HostArrays,
+        chunk: usize,
+    ) -> Result<ChunkResults> {
+        self.check_count("i-particles", i.n)?;
+        let set = self.prepare_j(j, chunk)?;
+        self.use_j(set)?;
+        self.run_i_chunks(i)
+    }
+
+    /// The forces on `i` from the j-set kept by [`Session::set_j`] (GRAPE's `set_xi`,
+    /// `run`, `get_force`): j stays on the board between calls when it fits one j-memory.
+    pub fn run_i(&mut self, i: &HostArrays) -> Result<HostArrays> {
+        let r = self.run_i_chunks(i)?;
+        accumulate(self.codec()?, i.n, &r)
+    }
+
+    /// As [`Session::run_i`], returning every chunk's results.
+    pub fn run_i_chunks(&mut self, i: &HostArrays) -> Result<ChunkResults> {
+        self.check_count("i-particles", i.n)?;
+        let g = self.geometry()?;
+        let set = match &self.resident {
+            Some(r) => r.set.clone(),
+            None => {
+                return Err(Error::BadRequest {
+                    reason: "no j-particles: set them first (Session::set_j)".into(),
+                });
+            }
+        };
+        let iw = g.iwords();
         let codec = self.codec()?;
         let (emu, params, layout) = (codec.emulator(), codec.params(), codec.layout());
         let i_dev = emu.encode(Role::I, i, params)?;
-        let j_dev = emu.encode(Role::J, j, params)?;
-        emu.check_differences(&i_dev, &j_dev)?;
-        let (mut i_words, mut j_words) = (Vec::new(), Vec::new());
+        emu.check_differences(&i_dev, set.device_words())?;
+        let mut i_words = Vec::with_capacity(i.n * iw);
         layout.pack32(Role::I, &i_dev, &mut i_words)?;
-        layout.pack32(Role::J, &j_dev, &mut j_words)?;
+        let r = self.run_on_board(&set, &i_words, i.n);
+        if r.is_err() {
+            // The driver may have reset the board: load j again at the next run.
+            if let Some(res) = self.resident.as_mut() {
+                res.chunk = None;
+            }
+        }
+        r
+    }
 
+    fn run_on_board(&mut self, set: &JSet, i_words: &[u32], ni: usize) -> Result<ChunkResults> {
+        let g = self.geometry()?;
+        let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
         let mut out = ChunkResults {
             words: Vec::new(),
             host: Vec::new(),
         };
         let mut results = vec![0u64; NCHIP * slots * fw];
-        let mut all = Vec::with_capacity(i.n * fw);
-        for r in chunks(j.n, chunk) {
+        let mut all = Vec::with_capacity(ni * fw);
+        for (k, r) in set.chunks().iter().enumerate() {
             all.clear();
-            if i.n > 0 {
-                self.board
-                    .write_j(0xF, &j_words[r.start * jw..r.end * jw])?;
+            if ni > 0 && self.resident.as_ref().and_then(|r| r.chunk) != Some(k) {
+                if let Some(res) = self.resident.as_mut() {
+                    res.chunk = None;
+                }
+                self.board.write_j(0xF, set.chunk_words(k))?;
                 self.board.set_nj(0xF, r.len())?;
+                if let Some(res) = self.resident.as_mut() {
+                    res.chunk = Some(k);
+                }
             }
             let mut first = 0;
-            while first < i.n {
-                let batch = (i.n - first).min(NCHIP * slots);
+            while first < ni {
+                let batch = (ni - first).min(NCHIP * slots);
                 for c in 0..NCHIP {
                     let lo = (first + c * slots).min(first + batch);
                     let hi = (lo + slots).min(first + batch);
@@ -257,8 +412,8 @@ impl Session {
                 first += batch;
             }
             let codec = self.codec()?;
-            out.words.push(codec.result_words(&all, i.n)?);
-            out.host.push(codec.decode(&all, i.n)?);
+            out.words.push(codec.result_words(&all, ni)?);
+            out.host.push(codec.decode(&all, ni)?);
         }
         Ok(out)
     }

@@ -141,6 +141,8 @@ pub struct Session {
     device: Device,
     opts: OpenOptions,
     pub(crate) loaded: Option<Loaded>,
+    /// The j-particles of the following runs and what the j-memory holds of them.
+    pub(crate) resident: Option<crate::run::Resident>,
 }
 
 impl fmt::Debug for Session {
@@ -266,6 +268,7 @@ impl Session {
             device: Device::Mock { reason },
             opts,
             loaded: None,
+            resident: None,
         })
     }
 
@@ -282,6 +285,7 @@ impl Session {
             device: Device::Board { address },
             opts,
             loaded: None,
+            resident: None,
         })
     }
 
@@ -364,6 +368,7 @@ impl Session {
     /// error the session keeps no pipeline.
     pub fn load_bytes(&mut self, bytes: Vec<u8>, what: &str) -> Result<()> {
         self.loaded = None;
+        self.resident = None;
         let bad = |reason: String| Error::BadContainer {
             what: what.to_string(),
             reason,
@@ -407,6 +412,11 @@ impl Session {
     /// Loads the current container into all four chips again (after a reset or
     /// [`Session::reopen`]).
     pub fn configure(&mut self) -> Result<()> {
+        // A configuration clears the chips' memories: the j-set is loaded again at the next
+        // run.
+        if let Some(r) = self.resident.as_mut() {
+            r.chunk = None;
+        }
         let l = self.loaded.as_ref().ok_or(Error::NotLoaded)?;
         let loads: Vec<ChipLoad<'_>> = (0..NCHIP)
             .map(|chip| ChipLoad {
@@ -431,6 +441,8 @@ impl Session {
         let l = self.loaded.as_mut().ok_or(Error::NotLoaded)?;
         let p: Vec<(String, f64)> = params.iter().map(|(k, v)| (k.to_string(), *v)).collect();
         l.codec.set_params(&p)?;
+        // The j-set was converted at the old parameters.
+        self.resident = None;
         Ok(())
     }
 

@@ -1,0 +1,199 @@
+//! The backends behind one API: mock (one and several boards) and the emulator give the
+//! same bits; j set once serves many i batches without being sent again; native is the
+//! float64 physics.
+
+use progrape::backend::{self, BackendOptions};
+use progrape::{DeviceSpec, HostArrays, MockOptions, Session, Target};
+use progrape_bitstreams::Bitstream;
+use progrape_bitstreams::pgb::BuildOptions;
+
+fn next(s: &mut u64) -> f64 {
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    (*s >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn gravity_set(seed: u64, ni: usize, nj: usize) -> (HostArrays, HostArrays) {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let xj: Vec<f64> = (0..3 * nj).map(|_| 0.9 * next(&mut s) - 0.45).collect();
+    let m: Vec<f64> = (0..nj).map(|_| 0.01 + 0.01 * next(&mut s)).collect();
+    let xi: Vec<f64> = (0..3 * ni).map(|_| 0.9 * next(&mut s) - 0.45).collect();
+    (
+        HostArrays::new(ni).with("x", xi).with("eps2", vec![1e-4]),
+        HostArrays::new(nj).with("x", xj).with("m", m),
+    )
+}
+
+fn gas(seed: u64, n: usize) -> HostArrays {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let h0 = 0.5 * (3.0 * 30.0 / (4.0 * std::f64::consts::PI * n as f64)).cbrt();
+    HostArrays::new(n)
+        .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
+        .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
+        .with("m", vec![1.0 / n as f64; n])
+        .with(
+            "h",
+            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
+        )
+}
+
+/// A shipped pipeline rebuilt with a j-memory of `depth`, written to a temporary file.
+fn small_jmem(name: &str, depth: usize, dir: &tempfile::TempDir) -> String {
+    let shipped =
+        Bitstream::parse(&progrape::shipped_bytes(name).expect("bytes")).expect("container");
+    let prog = shipped.mock().expect("mock payload");
+    let ov: Vec<(&str, &str)> = prog
+        .overrides
+        .iter()
+        .map(|(a, b)| (a.as_str(), b.as_str()))
+        .collect();
+    let bytes = Bitstream::from_pipeline(
+        shipped.name(),
+        &prog.source,
+        &ov,
+        &BuildOptions {
+            jmem_depth: depth as u32,
+            ..BuildOptions::default()
+        },
+    )
+    .expect("small j-memory")
+    .to_bytes()
+    .expect("bytes");
+    let path = dir.path().join(format!("{name}_{depth}.pgb"));
+    std::fs::write(&path, bytes).expect("write");
+    path.display().to_string()
+}
+
+fn opts() -> BackendOptions {
+    BackendOptions {
+        threads: 2,
+        ..BackendOptions::default()
+    }
+}
+
+fn run(
+    spec: &str,
+    pipeline: &str,
+    params: &[(&str, f64)],
+    i: &HostArrays,
+    j: &HostArrays,
+) -> HostArrays {
+    let spec: DeviceSpec = spec.parse().expect("spec");
+    let mut b = backend::open(&spec, &opts()).expect("open");
+    b.load(pipeline).expect("load");
+    b.set_params(params).expect("params");
+    b.set_j(j).expect("j");
+    b.run_i(i).expect("run")
+}
+
+fn assert_bits(what: &str, a: &HostArrays, b: &HostArrays) {
+    if let Some(d) = a.first_bit_difference(b) {
+        panic!("{what}: {d}");
+    }
+}
+
+#[test]
+fn mock_boards_and_emulator_give_the_same_bits_for_gravity() {
+    let dir = tempfile::tempdir().expect("tmp");
+    // A j-memory of 70: 250 j-particles take four loads (the last one short).
+    let g5 = small_jmem("gravity_g5", 70, &dir);
+    let (i, j) = gravity_set(3, 211, 250);
+    let params = [("xsize", 2.0), ("mmin", 1e-4)];
+    let one = run("mock", &g5, &params, &i, &j);
+    assert!(one.values["a"].iter().any(|&a| a != 0.0));
+    for spec in ["mock:2", "mock:3", "emulator"] {
+        assert_bits(spec, &run(spec, &g5, &params, &i, &j), &one);
+    }
+    // The shipped design (one j-memory load) on the emulator equals the mock too: fixed
+    // point chunks sum like one long run.
+    assert_bits(
+        "shipped g5, emulator vs mock",
+        &run("emulator", "gravity_g5", &params, &i, &j),
+        &run("mock", "gravity_g5", &params, &i, &j),
+    );
+}
+
+#[test]
+fn mock_boards_and_emulator_give_the_same_bits_for_sph_float_accumulators() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let sph = small_jmem("sph_density", 40, &dir);
+    let g = gas(5, 150);
+    let one = run("mock", &sph, &[], &g, &g);
+    assert!(one.values["rho"].iter().all(|&r| r > 0.0));
+    for spec in ["mock:2", "emulator"] {
+        assert_bits(spec, &run(spec, &sph, &[], &g, &g), &one);
+    }
+}
+
+#[test]
+fn native_is_the_float64_physics() {
+    let (i, j) = gravity_set(8, 40, 60);
+    let params = [("xsize", 2.0), ("mmin", 1e-4)];
+    let native = run("native", "gravity_g5", &params, &i, &j);
+    let want = progrape::reference::gravity(&i, &j, 1).expect("reference");
+    assert_bits("native vs reference", &native, &want);
+    let board = run("emulator", "gravity_g5", &params, &i, &j);
+    let (a, b) = (&board.values["a"], &want.values["a"]);
+    let rel = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / b.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(rel < 2e-2, "pipeline vs float64 {rel}");
+    // A pipeline that does not exist is refused.
+    let mut n = backend::open(&DeviceSpec::Native, &opts()).expect("native");
+    assert!(n.load("no_such_pipeline").is_err());
+}
+
+#[test]
+fn j_set_once_serves_many_i_batches_without_being_sent_again() {
+    let mut s = Session::open(Target::Mock(MockOptions {
+        threads: 1,
+        ..MockOptions::default()
+    }))
+    .expect("mock");
+    s.load_shipped("gravity_g5").expect("load");
+    s.set_params(&[("xsize", 2.0), ("mmin", 1e-4)])
+        .expect("params");
+    let (i, j) = gravity_set(11, 100, 500);
+    let (i2, _) = gravity_set(12, 37, 0);
+    let jbytes = (500 * s.geometry().expect("g").jwords() * 4) as u64;
+    s.set_j(&j).expect("set j");
+    let mock = s.mock().expect("mock").clone();
+    let p0 = mock.stats().pio_bytes;
+    let a = s.run_i(&i).expect("first batch");
+    let p1 = mock.stats().pio_bytes;
+    assert!(
+        p1 - p0 >= jbytes,
+        "the first run loads j: {} bytes",
+        p1 - p0
+    );
+    let b = s.run_i(&i2).expect("second batch");
+    let a2 = s.run_i(&i).expect("first batch again");
+    let p2 = mock.stats().pio_bytes;
+    let per_i = (s.geometry().expect("g").iwords() * 4) as u64;
+    assert!(
+        p2 - p1 < jbytes,
+        "two more batches sent {} bytes: j went again ({jbytes} bytes)",
+        p2 - p1
+    );
+    assert!(p2 - p1 >= 137 * per_i, "the i-particles went");
+    assert_bits("same i, same j", &a, &a2);
+    // Each batch equals a fresh run with j sent along.
+    assert_bits("batch 1", &a, &s.run(&i, &j).expect("run"));
+    assert_bits("batch 2", &b, &s.run(&i2, &j).expect("run"));
+    // Replacing j changes the results (the board's j-memory and the mock's cache follow).
+    let (_, j2) = gravity_set(13, 0, 500);
+    s.set_j(&j2).expect("j2");
+    let c = s.run_i(&i).expect("new j");
+    assert!(c.first_bit_difference(&a).is_some());
+    assert_bits("new j", &c, &s.run(&i, &j2).expect("run"));
+    // A j-set the conversion refuses leaves the previous one in place.
+    let bad = HostArrays::new(1)
+        .with("x", vec![f64::NAN, 0.0, 0.0])
+        .with("m", vec![0.01]);
+    assert!(s.set_j(&bad).is_err());
+    assert_bits("after a refused j", &s.run_i(&i).expect("run"), &c);
+}
