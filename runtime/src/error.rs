@@ -100,6 +100,19 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A particle the pipeline cannot represent (NaN, out of the range, a separation that
+    /// wraps, a mass outside the log field).
+    #[error("{role}-particle {particle}: {what} ({hint})")]
+    Input {
+        /// `i` or `j`.
+        role: &'static str,
+        /// Its index.
+        particle: usize,
+        /// What is wrong.
+        what: String,
+        /// What to change.
+        hint: String,
+    },
     /// The mock device could not be built.
     #[error("the mock device: {0}")]
     Mock(#[from] progrape_mock::MockError),

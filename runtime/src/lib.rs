@@ -26,6 +26,7 @@
 
 pub mod backend;
 pub mod error;
+pub mod gravity;
 pub mod reference;
 pub mod run;
 pub mod session;
