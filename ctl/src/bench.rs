@@ -9,14 +9,95 @@
 //! - the error of the board's results against that float64 reference;
 //! - a bit-for-bit comparison of the board's results with the emulator's.
 
-use std::io::IsTerminal;
 use std::time::Instant;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use pgr::emu::{Evaluator, HostArrays};
-use progrape::{DEFAULT_MAX_PARTICLES, OpenOptions, Session, accumulate, reference, run_direct};
+use progrape::{DEFAULT_MAX_PARTICLES, Device, Session, accumulate, reference, run_direct};
+use progrape_bitstreams::pgb::{Bitstream, BuildOptions};
+use progrape_bitstreams::shipped::pgdl_dir;
+use serde::Serialize;
+use serde_json::json;
 
-use crate::{TargetArg, parse_target, pipeline_names};
+use crate::admin::{load_error, run_error};
+use crate::{CtlError, Ctx, SCHEMA, device, pipeline_names, print_json, progress, timing};
+
+/// Options of `bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The pipeline to measure (a shipped one); with --precision, the family swept
+    /// (gravity or the SPH stage).
+    #[arg(long, default_value = "gravity_g5", value_parser = pipeline_names())]
+    pipeline: String,
+    /// Measure every shipped pipeline.
+    #[arg(long, conflicts_with_all = ["pipeline", "precision"])]
+    all: bool,
+    /// Precisions to sweep (comma separated). Gravity: lns17, g5, f32 (the shipped
+    /// pipelines), f64 (the plain kernel); SPH: mantissa bits 8 to 23 (16 is the shipped
+    /// one; others are compiled from the PGDL with that NMAN).
+    #[arg(long, value_delimiter = ',')]
+    precision: Vec<String>,
+    /// Particles, i = j = N (comma separated list); default 16384 for gravity, 4096 for
+    /// SPH.
+    #[arg(short = 'n', long, value_delimiter = ',', value_parser = parse_n)]
+    n: Vec<usize>,
+    /// Backends to measure (comma separated): board (the --device path), emulator (the
+    /// emulator called directly), f64 (the plain float64 kernel).
+    #[arg(long, value_delimiter = ',', default_value = "board,emulator,f64")]
+    backend: Vec<Backend>,
+    /// With --device auto: fail instead of falling back to the mock device.
+    #[arg(long)]
+    no_mock: bool,
+    /// Threads of the mock chips, the direct emulator and the f64 kernel (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Seed of the particle sets.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Draw speed against error and time against N into this PNG file.
+    #[arg(long)]
+    plot: Option<std::path::PathBuf>,
+    /// Instead of measuring: the paper's system on the timing model beside the paper's
+    /// figures (paper), or our schedule on the same modelled board and its gain (progrape).
+    #[arg(long, value_enum)]
+    timing: Option<timing::Schedule>,
+}
+
+/// A particle count: 1 to the session's limit.
+fn parse_n(text: &str) -> Result<usize, String> {
+    let n: usize = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a particle count (a whole number such as 4096)"))?;
+    if n == 0 || n > DEFAULT_MAX_PARTICLES {
+        return Err(format!(
+            "{n} particles: give 1 to {DEFAULT_MAX_PARTICLES} (i = j = N, N^2 interactions)"
+        ));
+    }
+    Ok(n)
+}
+
+/// What computes a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The whole board path on the --device (host conversion, PIO, device, DMA, host sum).
+    Board,
+    /// The emulator called directly (fast evaluator).
+    Emulator,
+    /// The plain float64 kernel of the same physics.
+    F64,
+}
+
+impl Backend {
+    fn name(self) -> &'static str {
+        match self {
+            Backend::Board => "board",
+            Backend::Emulator => "emulator",
+            Backend::F64 => "f64",
+        }
+    }
+}
 
 /// Particles of a gravity pipeline by default (i = j): about 15 s for `gravity_g5` on 2
 /// cores in release (a run's three measurements).
@@ -33,46 +114,6 @@ fn default_n(name: &str) -> usize {
     } else {
         DEFAULT_N_GRAVITY
     }
-}
-
-/// Options of `bench`.
-#[derive(Debug, Args)]
-pub struct BenchArgs {
-    /// The pipeline to measure (a shipped one).
-    #[arg(long, default_value = "gravity_g5", value_parser = pipeline_names())]
-    pipeline: String,
-    /// Measure every shipped pipeline.
-    #[arg(long, conflicts_with = "pipeline")]
-    all: bool,
-    /// Particles: i = j = N (every particle feels every other one); default 16384 for
-    /// gravity, 4096 for SPH.
-    #[arg(short = 'n', long, value_parser = parse_n)]
-    n: Option<usize>,
-    /// The device: auto (a board if one opens, else the mock), mock, or a PCI address.
-    #[arg(long, default_value = "auto", value_parser = parse_target)]
-    target: TargetArg,
-    /// With --target auto: fail instead of falling back to the mock device.
-    #[arg(long)]
-    no_mock: bool,
-    /// Threads of the mock chips, the direct emulator and the f64 kernel (0: all cores).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
-    /// Seed of the particle sets.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-}
-
-/// A particle count: 1 to the session's limit.
-fn parse_n(text: &str) -> Result<usize, String> {
-    let n: usize = text
-        .parse()
-        .map_err(|_| format!("`{text}` is not a particle count (a whole number such as 4096)"))?;
-    if n == 0 || n > DEFAULT_MAX_PARTICLES {
-        return Err(format!(
-            "{n} particles: give 1 to {DEFAULT_MAX_PARTICLES} (i = j = N, N^2 interactions)"
-        ));
-    }
-    Ok(n)
 }
 
 /// A small deterministic generator (splitmix64), uniform in [0, 1).
@@ -93,11 +134,11 @@ impl Rng {
 }
 
 /// One pipeline's inputs and host parameters.
-struct Case {
-    params: Vec<(&'static str, f64)>,
-    i: HostArrays,
-    j: HostArrays,
-    about: String,
+pub(crate) struct Case {
+    pub(crate) params: Vec<(&'static str, f64)>,
+    pub(crate) i: HostArrays,
+    pub(crate) j: HostArrays,
+    pub(crate) about: String,
 }
 
 /// Gravity: `n` particles uniform in a ball of radius 0.45 (so that every separation
@@ -176,7 +217,7 @@ fn force_inputs(g: HostArrays, threads: usize, rng: &mut Rng) -> progrape::Resul
         .with("f", f))
 }
 
-fn case(name: &str, n: usize, seed: u64, threads: usize) -> progrape::Result<Case> {
+pub(crate) fn case(name: &str, n: usize, seed: u64, threads: usize) -> progrape::Result<Case> {
     let mut rng = Rng(seed ^ 0x5052_4F47_5241_5045);
     Ok(match name {
         "sph_density" => {
@@ -227,7 +268,7 @@ fn normalised(got: &[f64], want: &[f64]) -> f64 {
 }
 
 /// The error lines of `name`'s results against float64, and a short summary.
-fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, String) {
+fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, String, f64) {
     let g = |k: &str| got.values.get(k).map(Vec::as_slice).unwrap_or(&[]);
     let w = |k: &str| want.values.get(k).map(Vec::as_slice).unwrap_or(&[]);
     match name {
@@ -247,6 +288,7 @@ fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, Stri
                     ),
                 ],
                 format!("rho rms {rms:.1e}"),
+                rms,
             )
         }
         "sph_force" => {
@@ -256,6 +298,7 @@ fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, Stri
                     "acceleration: rms |a - a64| / rms |a64| = {ea:.2e}; du/dt: {eu:.2e}"
                 )],
                 format!("a {ea:.1e}"),
+                ea,
             )
         }
         _ => {
@@ -269,32 +312,143 @@ fn errors(name: &str, got: &HostArrays, want: &HostArrays) -> (Vec<String>, Stri
                     "potential: relative error per particle rms {prms:.2e}, max {pmax:.2e}"
                 ));
             }
-            (lines, format!("force rms {rms:.1e}"))
+            (lines, format!("force rms {rms:.1e}"), rms)
         }
     }
 }
 
-/// Whether two host arrays are equal bit for bit; else the first difference (board first).
-fn first_difference(a: &HostArrays, b: &HostArrays) -> Option<String> {
-    a.first_bit_difference(b)
-        .map(|d| format!("board vs emulator: {d}"))
+/// One measured row.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// board, emulator or f64.
+    pub backend: &'static str,
+    /// The pipeline (its physics; for f64 the pipeline whose physics the kernel computes).
+    pub pipeline: String,
+    /// The precision: g5, lns17, f32, f64, or the SPH mantissa bits.
+    pub precision: String,
+    /// Particles (i = j).
+    pub n: usize,
+    /// Wall time of the computation in seconds.
+    pub wall_s: f64,
+    /// Interactions per second, measured.
+    pub interactions_per_s: f64,
+    /// Board time the mock's timing model predicts for a Bioler-3 (board rows on the
+    /// mock), in seconds: modelled, not measured.
+    pub modelled_board_s: Option<f64>,
+    /// pgr's operation count per interaction times the interactions over the modelled
+    /// board time: modelled, not measured.
+    pub modelled_gflops: Option<f64>,
+    /// Floating-point-equivalent operations per interaction (pgr's count).
+    pub ops_per_interaction: Option<u32>,
+    /// The error against float64 in this run (the measure named by `error_measure`).
+    pub error: f64,
+    /// What `error` measures.
+    pub error_measure: String,
+    /// Board rows: equal to the emulator bit for bit (when the emulator also ran).
+    pub bit_exact: Option<bool>,
 }
 
-/// One pipeline's figures.
-struct Row {
-    name: String,
-    board: f64,
-    direct: f64,
-    plain: f64,
-    modelled: Option<f64>,
-    error: String,
-    same: bool,
+/// One pipeline variant to measure.
+struct Variant {
+    /// The pipeline whose physics (cases, reference kernel) applies.
+    pipeline: String,
+    precision: String,
+    /// The container, or `None` for the f64 kernel alone.
+    container: Option<Vec<u8>>,
 }
 
-fn progress(what: &str) {
-    if std::io::stderr().is_terminal() {
-        eprintln!("  .. {what}");
+fn gravity_precision(p: &str) -> Option<&'static str> {
+    match p {
+        "g5" => Some("gravity_g5"),
+        "lns17" => Some("gravity_lns17"),
+        "f32" => Some("gravity_f32"),
+        "f64" => Some(""),
+        _ => None,
     }
+}
+
+fn precision_of(name: &str) -> String {
+    match name {
+        "gravity_g5" => "g5".into(),
+        "gravity_lns17" => "lns17".into(),
+        "gravity_f32" => "f32".into(),
+        _ => "m16".into(),
+    }
+}
+
+/// The variants `args` ask for.
+fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
+    let shipped = |name: &str| -> Result<Variant, CtlError> {
+        Ok(Variant {
+            pipeline: name.to_string(),
+            precision: precision_of(name),
+            container: Some(progrape::shipped_bytes(name).map_err(load_error)?),
+        })
+    };
+    if args.all {
+        return pipeline_names().iter().map(|n| shipped(n)).collect();
+    }
+    if args.precision.is_empty() {
+        return Ok(vec![shipped(&args.pipeline)?]);
+    }
+    let sph = args.pipeline.starts_with("sph");
+    let mut out = Vec::new();
+    for p in &args.precision {
+        let p = p.trim();
+        if sph {
+            let m: u32 = p
+                .trim_start_matches('m')
+                .parse()
+                .ok()
+                .filter(|m| (4..=23).contains(m))
+                .ok_or_else(|| {
+                    CtlError::Setup(format!(
+                        "precision `{p}` for {}: give SPH mantissa bits, 4 to 23 (for example \
+                     8,12,16,20,23)",
+                        args.pipeline
+                    ))
+                })?;
+            let src_path = pgdl_dir().join(format!("{}.pgdl", args.pipeline));
+            let source = std::fs::read_to_string(&src_path)
+                .map_err(|e| CtlError::Setup(format!("reading {}: {e}", src_path.display())))?;
+            let nman = m.to_string();
+            let b = Bitstream::from_pipeline(
+                &args.pipeline,
+                &source,
+                &[("NMAN", nman.as_str())],
+                &BuildOptions::default(),
+            )
+            .and_then(|b| b.to_bytes())
+            .map_err(|e| {
+                CtlError::Input(format!(
+                    "{} with NMAN={m} does not build: {e}{}",
+                    src_path.display(),
+                    crate::admin::chain(&e)
+                ))
+            })?;
+            out.push(Variant {
+                pipeline: args.pipeline.clone(),
+                precision: format!("m{m}"),
+                container: Some(b),
+            });
+        } else {
+            let name = gravity_precision(p).ok_or_else(|| {
+                CtlError::Setup(format!(
+                    "precision `{p}` for gravity: give lns17, g5, f32 or f64"
+                ))
+            })?;
+            if name.is_empty() {
+                out.push(Variant {
+                    pipeline: args.pipeline.clone(),
+                    precision: "f64".into(),
+                    container: None,
+                });
+            } else {
+                out.push(shipped(name)?);
+            }
+        }
+    }
+    Ok(out)
 }
 
 fn rate(work: f64, seconds: f64) -> f64 {
@@ -305,156 +459,276 @@ fn rate(work: f64, seconds: f64) -> f64 {
     }
 }
 
-fn one(s: &mut Session, name: &str, args: &BenchArgs, threads: usize) -> progrape::Result<Row> {
-    s.load_shipped(name)?;
-    let c = case(name, args.n.unwrap_or(default_n(name)), args.seed, threads)?;
-    s.set_params(&c.params)?;
-    let g = s.geometry()?;
+/// Measures one variant at one N; prints its lines unless `quiet`; returns its rows and
+/// whether the bit check passed.
+fn one(
+    s: &mut Session,
+    v: &Variant,
+    n: usize,
+    args: &BenchArgs,
+    threads: usize,
+    quiet: bool,
+) -> Result<Vec<Row>, CtlError> {
+    let say = |t: String| {
+        if !quiet {
+            println!("{t}");
+        }
+    };
+    let name = v.pipeline.as_str();
+    let c = case(name, n, args.seed, threads).map_err(run_error)?;
     let (ni, nj) = (c.i.n, c.j.n);
     let work = ni as f64 * nj as f64;
-    let loads = nj.div_ceil(g.jmem_depth());
-    println!(
-        "{name}: {ni} i x {nj} j = {work:.3e} interactions; {}; j-memory {} ({loads} load{}), \
-         4 chips x {} slots",
-        c.about,
-        g.jmem_depth(),
-        if loads == 1 { "" } else { "s" },
-        g.slots()
-    );
-
-    progress("board path");
-    let clock0 = s.mock().map(|m| m.elapsed_seconds());
-    let t = Instant::now();
-    let board = s.run(&c.i, &c.j)?;
-    let t_board = t.elapsed().as_secs_f64();
-    let modelled = match (clock0, s.mock()) {
-        (Some(c0), Some(m)) => Some(m.elapsed_seconds() - c0),
-        _ => None,
-    };
-
-    progress("emulator, directly");
-    let eval = Evaluator::Fast { threads, block: 0 };
-    let codec = s.codec()?;
-    let t = Instant::now();
-    let chunks = run_direct(codec, &c.i, &c.j, g.jmem_depth(), eval)?;
-    let direct = accumulate(codec, ni, &chunks)?;
-    let t_direct = t.elapsed().as_secs_f64();
-
-    progress("plain f64 kernel");
-    let t = Instant::now();
-    let want = reference::for_pipeline(name, &c.i, &c.j, threads).ok_or_else(|| {
-        progrape::Error::WrongPipeline {
-            name: name.to_string(),
-            reason: "no float64 reference kernel".into(),
+    let want_row =
+        |b: Backend| args.backend.contains(&b) || v.container.is_none() && b == Backend::F64;
+    let mut rows = Vec::new();
+    let mut board = None;
+    let mut direct = None;
+    let mut ops = None;
+    let show = !quiet;
+    if let Some(bytes) = &v.container {
+        s.load_bytes(bytes.clone(), name).map_err(load_error)?;
+        s.set_params(&c.params).map_err(run_error)?;
+        let g = s.geometry().map_err(run_error)?;
+        ops = s.emulator().ok().map(|e| e.pipeline().op_count().total);
+        let loads = nj.div_ceil(g.jmem_depth());
+        say(format!(
+            "{name} ({}): {ni} i x {nj} j = {work:.3e} interactions; {}; j-memory {} ({loads} \
+             load{}), 4 chips x {} slots",
+            v.precision,
+            c.about,
+            g.jmem_depth(),
+            if loads == 1 { "" } else { "s" },
+            g.slots()
+        ));
+        if want_row(Backend::Board) {
+            let pb = progress::spinner(&format!("{name} {}: board path", v.precision), show);
+            let clock0 = s.mock().map(|m| m.elapsed_seconds());
+            let t = Instant::now();
+            let out = s.run(&c.i, &c.j).map_err(run_error)?;
+            let t_board = t.elapsed().as_secs_f64();
+            pb.finish_and_clear();
+            let modelled = match (clock0, s.mock()) {
+                (Some(c0), Some(m)) => Some(m.elapsed_seconds() - c0),
+                _ => None,
+            };
+            say(format!(
+                "  board path        {:>9.2} M interactions/s  ({t_board:.2} s: host conversion, \
+                 PIO, device, DMA, host sum)",
+                rate(work, t_board) / 1e6
+            ));
+            if let Some(m) = modelled {
+                say(format!(
+                    "    modelled board  {:>9.2} M interactions/s  ({m:.4} s on the mock's timing \
+                     model of a Bioler-3; {:.1} GFLOPS modelled at {} ops per interaction)",
+                    rate(work, m) / 1e6,
+                    ops.map_or(f64::NAN, |o| f64::from(o) * work / m / 1e9),
+                    ops.unwrap_or(0)
+                ));
+            }
+            board = Some((out, t_board, modelled));
         }
-    })??;
+        if want_row(Backend::Emulator) || board.is_some() {
+            let pb = progress::spinner(&format!("{name} {}: emulator", v.precision), show);
+            let eval = Evaluator::Fast { threads, block: 0 };
+            let codec = s.codec().map_err(run_error)?;
+            let t = Instant::now();
+            let chunks = run_direct(codec, &c.i, &c.j, g.jmem_depth(), eval).map_err(run_error)?;
+            let out = accumulate(codec, ni, &chunks).map_err(run_error)?;
+            let t_direct = t.elapsed().as_secs_f64();
+            pb.finish_and_clear();
+            say(format!(
+                "  emulator direct   {:>9.2} M interactions/s  ({t_direct:.2} s, fast evaluator)",
+                rate(work, t_direct) / 1e6
+            ));
+            direct = Some((out, t_direct));
+        }
+    }
+    let pb = progress::spinner(&format!("{name}: plain f64 kernel"), show);
+    let t = Instant::now();
+    let want = reference::for_pipeline(name, &c.i, &c.j, threads)
+        .ok_or_else(|| CtlError::Setup(format!("{name}: no float64 reference kernel")))?
+        .map_err(run_error)?;
     let t_plain = t.elapsed().as_secs_f64();
-
-    let row = Row {
-        name: name.to_string(),
-        board: rate(work, t_board),
-        direct: rate(work, t_direct),
-        plain: rate(work, t_plain),
-        modelled: modelled.map(|m| rate(work, m)),
-        error: String::new(),
-        same: false,
+    pb.finish_and_clear();
+    say(format!(
+        "  plain f64 kernel  {:>9.2} M interactions/s  ({t_plain:.2} s)",
+        rate(work, t_plain) / 1e6
+    ));
+    let base = |backend: Backend, wall: f64| Row {
+        backend: backend.name(),
+        pipeline: name.to_string(),
+        precision: v.precision.clone(),
+        n,
+        wall_s: wall,
+        interactions_per_s: rate(work, wall),
+        modelled_board_s: None,
+        modelled_gflops: None,
+        ops_per_interaction: None,
+        error: 0.0,
+        error_measure: String::new(),
+        bit_exact: None,
     };
+    if let Some((out, t_board, modelled)) = &board {
+        let (lines, summary, e) = errors(name, out, &want);
+        say(format!(
+            "  board / f64 {:.3}{}",
+            t_plain / t_board,
+            direct.as_ref().map_or(String::new(), |(_, td)| format!(
+                ", board / emulator {:.3}",
+                td / t_board
+            ))
+        ));
+        say("  error against float64 (same run):".into());
+        for l in lines {
+            say(format!("    {l}"));
+        }
+        let same = direct.as_ref().map(|(d, _)| out.first_bit_difference(d));
+        match &same {
+            Some(None) => say("  board == emulator, bit for bit: yes".into()),
+            Some(Some(d)) => say(format!(
+                "  board == emulator, bit for bit: NO (first difference board vs emulator: {d})"
+            )),
+            None => {}
+        }
+        rows.push(Row {
+            modelled_board_s: *modelled,
+            modelled_gflops: modelled
+                .zip(ops)
+                .map(|(m, o)| f64::from(o) * work / m / 1e9),
+            ops_per_interaction: ops,
+            error: e,
+            error_measure: summary,
+            bit_exact: same.map(|d| d.is_none()),
+            ..base(Backend::Board, *t_board)
+        });
+    }
+    if let Some((out, t_direct)) = &direct
+        && want_row(Backend::Emulator)
+    {
+        let (_, summary, e) = errors(name, out, &want);
+        rows.push(Row {
+            ops_per_interaction: ops,
+            error: e,
+            error_measure: summary,
+            ..base(Backend::Emulator, *t_direct)
+        });
+    }
+    if want_row(Backend::F64) {
+        let (_, summary, e) = errors(name, &want, &want);
+        rows.push(Row {
+            precision: "f64".into(),
+            error: e,
+            error_measure: summary,
+            ..base(Backend::F64, t_plain)
+        });
+    }
+    Ok(rows)
+}
+
+fn print_table(rows: &[Row]) {
     println!(
-        "  board path        {:>9.2} M interactions/s  ({t_board:.2} s: host conversion, PIO, \
-         device, DMA, host sum)",
-        row.board / 1e6
+        "\n{:<8} {:<14} {:<6} {:>7} {:>9} {:>10} {:>10} {:>9}  {:<16} bits",
+        "backend",
+        "pipeline",
+        "prec",
+        "N",
+        "wall s",
+        "M inter/s",
+        "model s*",
+        "model GF*",
+        "error vs f64"
     );
-    if let (Some(m), Some(r)) = (modelled, row.modelled) {
+    for r in rows {
         println!(
-            "    modelled board  {:>9.2} M interactions/s  ({m:.4} s on the mock's timing model \
-             of a Bioler-3)",
-            r / 1e6
+            "{:<8} {:<14} {:<6} {:>7} {:>9.3} {:>10.2} {:>10} {:>9}  {:<16} {}",
+            r.backend,
+            r.pipeline,
+            r.precision,
+            r.n,
+            r.wall_s,
+            r.interactions_per_s / 1e6,
+            r.modelled_board_s
+                .map_or("-".to_string(), |m| format!("{m:.4}")),
+            r.modelled_gflops
+                .map_or("-".to_string(), |g| format!("{g:.1}")),
+            r.error_measure,
+            match r.bit_exact {
+                Some(true) => "same",
+                Some(false) => "DIFFER",
+                None => "-",
+            }
         );
     }
     println!(
-        "  emulator direct   {:>9.2} M interactions/s  ({t_direct:.2} s, fast evaluator)",
-        row.direct / 1e6
+        "* modelled: the mock's timing model of a Bioler-3 (board rows on the mock device), \
+         not measured; GFLOPS at pgr's operation count per interaction"
     );
-    println!(
-        "  plain f64 kernel  {:>9.2} M interactions/s  ({t_plain:.2} s)",
-        row.plain / 1e6
-    );
-    println!(
-        "  board / f64 {:.3}, board / emulator {:.3}",
-        row.board / row.plain,
-        row.board / row.direct
-    );
-    let (lines, summary) = errors(name, &board, &want);
-    println!("  error against float64 (same run):");
-    for l in lines {
-        println!("    {l}");
-    }
-    let diff = first_difference(&board, &direct);
-    match &diff {
-        None => println!("  board == emulator, bit for bit: yes"),
-        Some(d) => println!("  board == emulator, bit for bit: NO (first difference {d})"),
-    }
-    Ok(Row {
-        error: summary,
-        same: diff.is_none(),
-        ..row
-    })
 }
 
-/// Runs the bench; `Ok(false)` when a bit-for-bit check failed.
-pub fn bench(args: &BenchArgs) -> progrape::Result<bool> {
+/// `bench`.
+pub fn bench(ctx: &Ctx, args: &BenchArgs) -> Result<(), CtlError> {
+    if let Some(t) = args.timing {
+        return timing::run(ctx, t);
+    }
     let threads = match args.threads {
         0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
         t => t,
     };
-    let mut opts = OpenOptions {
-        allow_mock: !args.no_mock,
-        ..OpenOptions::default()
-    };
-    opts.mock.threads = threads;
-    let mut s = Session::open_with(args.target.target(threads), &opts)?;
-    let names: Vec<&str> = if args.all {
-        pipeline_names().to_vec()
-    } else {
-        vec![args.pipeline.as_str()]
-    };
-    println!(
-        "progrape-ctl bench on the {}; {threads} thread{}, seed {}",
-        s.device(),
-        if threads == 1 { "" } else { "s" },
-        args.seed
-    );
-    let mut rows = Vec::new();
-    for name in names {
-        rows.push(one(&mut s, name, args, threads)?);
-    }
-    if rows.len() > 1 {
+    let vs = variants(args)?;
+    let mut s = device::open(ctx.device, threads, !args.no_mock)?;
+    let quiet = ctx.json;
+    if !quiet {
         println!(
-            "\n{:<14} {:>10} {:>10} {:>10} {:>9} {:>10}  {:<16} bits",
-            "pipeline", "board M/s", "emu M/s", "f64 M/s", "board/f64", "model M/s", "error vs f64"
+            "progrape-ctl bench on the {}; {threads} thread{}, seed {}",
+            s.device(),
+            if threads == 1 { "" } else { "s" },
+            args.seed
         );
-        for r in &rows {
-            println!(
-                "{:<14} {:>10.2} {:>10.2} {:>10.2} {:>9.3} {:>10}  {:<16} {}",
-                r.name,
-                r.board / 1e6,
-                r.direct / 1e6,
-                r.plain / 1e6,
-                r.board / r.plain,
-                r.modelled
-                    .map_or("-".to_string(), |m| format!("{:.1}", m / 1e6)),
-                r.error,
-                if r.same { "same" } else { "DIFFER" }
-            );
+    }
+    let mut rows = Vec::new();
+    for v in &vs {
+        let ns = if args.n.is_empty() {
+            vec![default_n(&v.pipeline)]
+        } else {
+            args.n.clone()
+        };
+        for &n in &ns {
+            rows.extend(one(&mut s, v, n, args, threads, quiet)?);
         }
     }
-    let ok = rows.iter().all(|r| r.same);
-    if !ok {
-        eprintln!("progrape-ctl bench: the board's results differ from the emulator's");
+    // A precision sweep measures the f64 kernel once per variant: keep one row per N.
+    let mut seen = std::collections::BTreeSet::new();
+    rows.retain(|r| r.backend != "f64" || seen.insert((r.pipeline.clone(), r.n)));
+    let ok = rows.iter().all(|r| r.bit_exact != Some(false));
+    let mut plotted = None;
+    if let Some(path) = &args.plot {
+        crate::plot::draw(path, &rows).map_err(CtlError::Setup)?;
+        plotted = Some(path.display().to_string());
     }
-    Ok(ok)
+    if ctx.json {
+        let device = match s.device() {
+            Device::Mock { .. } => "mock".to_string(),
+            Device::Board { address } => address.to_string(),
+        };
+        print_json(&json!({
+            "schema": SCHEMA, "command": "bench", "ok": ok,
+            "device": device, "threads": threads, "seed": args.seed,
+            "rows": rows, "plot": plotted,
+        }));
+    } else {
+        print_table(&rows);
+        if let Some(p) = &plotted {
+            println!("plot: {p}");
+        }
+    }
+    if ok {
+        Ok(())
+    } else {
+        Err(CtlError::Check(
+            "the board's results differ from the emulator's".into(),
+        ))
+    }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,6 +736,7 @@ mod tests {
     #[test]
     fn a_single_bit_is_a_difference() {
         let a = HostArrays::new(2).with("a", vec![1.0, 2.0]);
+        let first_difference = |x: &HostArrays, y: &HostArrays| x.first_bit_difference(y);
         assert_eq!(first_difference(&a, &a.clone()), None);
         let b = HostArrays::new(2).with("a", vec![1.0, f64::from_bits(2.0f64.to_bits() + 1)]);
         let d = first_difference(&a, &b).expect("one ulp");

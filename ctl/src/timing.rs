@@ -1,0 +1,456 @@
+//! `bench --timing paper|progrape`: the seed paper's system-level figures (Figs. 4 and 6)
+//! beside the mock's timing model (`progrape_mock::TimingModel`) set up as the paper's
+//! system, and our schedule on the same modelled board.
+//!
+//! The modelled board is the mock's: PIO writes at 220 MB/s, a DMA of `n` bytes in
+//! `t0 + n / B` (the line through the seed's 512-byte and 64 KiB points), a run of `nj`
+//! j-particles in `nj * nvmp + latency` pipeline clocks. The designs are the shipped
+//! containers (`gravity_g5`: 16 pipelines per chip, `sph_density`, the paper's SPH stage
+//! 1: 2 per chip), with their word counts and pipeline latencies. Each direct calculation
+//! of N on N: the j-particles once, then batches of `4 x slots` i-particles.
+//!
+//! - **paper**: as the seed describes its system: i and j by PIO, each batch's results in
+//!   one DMA of `chips x pipelines x FDIM` 64-bit words (the PROGRAPE-4 library's
+//!   `pgr_getfoset` layout: 512 bytes for SPH, as the seed says), nothing overlapped. Two
+//!   variants: transfers at the raw rates only, and with the host's format conversion at
+//!   the seed's own rates including conversion (PIO 145 MB/s instead of 220, DMA of 512
+//!   bytes 37 MB/s instead of 110), charged per useful byte.
+//! - **progrape**: our runtime's schedule (`progrape::Session::run`): the same PIO, but
+//!   each batch's results in one DMA block of only the words the design has (`32 + 8 W`
+//!   bytes), and the host conversion overlapped with the board's work (the host converts
+//!   the next batch while the board computes; only the first and last pieces are exposed).
+//!
+//! GFLOPS are counted as the paper does: 38 operations per gravity interaction, 80 per SPH
+//! stage-1 interaction.
+
+use clap::ValueEnum;
+use progrape_bitstreams::Bitstream;
+use progrape_driver::regs::{FDIM, NCHIP};
+use progrape_mock::TimingModel;
+use serde::Serialize;
+use serde_json::json;
+
+use crate::admin::load_error;
+use crate::{CtlError, Ctx, SCHEMA, print_json};
+
+/// Which schedule `--timing` shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Schedule {
+    /// The paper's system beside the paper's figures.
+    Paper,
+    /// Our schedule on the same modelled board, and its gain over the paper's.
+    Progrape,
+}
+
+/// The seed's PIO write rate including the host's conversion from double (MB/s).
+pub const PIO_WITH_CONVERSION: f64 = 145.0e6;
+/// The seed's 512-byte DMA read rate including conversion (MB/s).
+pub const DMA512_WITH_CONVERSION: f64 = 37.0e6;
+
+/// What the model needs of a design.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DesignTiming {
+    /// Physical pipelines per chip.
+    pub npipe: usize,
+    /// Virtual pipelines per physical one.
+    pub nvmp: usize,
+    /// Pipeline latency in clocks.
+    pub latency: u64,
+    /// j-particle bytes (32-bit words).
+    pub jbytes: usize,
+    /// i-particle bytes.
+    pub ibytes: usize,
+    /// Useful result bytes per i-particle (64-bit words).
+    pub fbytes: usize,
+    /// Operations per interaction as the paper counts them.
+    pub flops: f64,
+}
+
+impl DesignTiming {
+    /// From a shipped container.
+    pub fn of_shipped(name: &str, flops: f64) -> Result<DesignTiming, CtlError> {
+        let bytes = progrape::shipped_bytes(name).map_err(load_error)?;
+        let b = Bitstream::parse(&bytes).map_err(|e| CtlError::Input(e.to_string()))?;
+        let latency = b
+            .mock_pipeline()
+            .and_then(Result::ok)
+            .map(|p| u64::from(p.timing().latency))
+            .ok_or_else(|| CtlError::Input(format!("{name}: its pipeline does not build")))?;
+        let g = b.geometry();
+        Ok(DesignTiming {
+            npipe: g.npipe as usize,
+            nvmp: g.nvmp as usize,
+            latency,
+            jbytes: g.jwords as usize * 4,
+            ibytes: g.iwords as usize * 4,
+            fbytes: g.fwords as usize * 8,
+            flops,
+        })
+    }
+
+    fn slots(&self) -> usize {
+        NCHIP * self.npipe * self.nvmp
+    }
+}
+
+/// The modelled time of one direct calculation, by part.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Breakdown {
+    /// Particles (i = j).
+    pub n: usize,
+    /// Pipelines computing, seconds.
+    pub fpga_s: f64,
+    /// PIO and DMA on the bus, seconds (exposed, not overlapped).
+    pub transfer_s: f64,
+    /// Host format conversion not hidden behind the board, seconds.
+    pub conversion_s: f64,
+    /// The whole calculation.
+    pub total_s: f64,
+    /// Operations (paper's count) over the total time.
+    pub gflops: f64,
+}
+
+impl Breakdown {
+    fn new(n: usize, d: &DesignTiming, fpga_s: f64, transfer_s: f64, conversion_s: f64) -> Self {
+        let total_s = fpga_s + transfer_s + conversion_s;
+        Breakdown {
+            n,
+            fpga_s,
+            transfer_s,
+            conversion_s,
+            total_s,
+            gflops: d.flops * (n as f64) * (n as f64) / total_s / 1e9,
+        }
+    }
+
+    /// The share of the time in the FPGAs.
+    pub fn fpga_share(&self) -> f64 {
+        self.fpga_s / self.total_s
+    }
+}
+
+/// Per-byte conversion costs implied by the seed: (write, read) seconds per byte.
+fn conversion_per_byte(t: &TimingModel) -> (f64, f64) {
+    let w = (1.0 / PIO_WITH_CONVERSION - 1.0 / t.pio_bytes_per_s).max(0.0);
+    let r = ((512.0 / DMA512_WITH_CONVERSION - t.dma_seconds(512)) / 512.0).max(0.0);
+    (w, r)
+}
+
+/// The paper's schedule; `conversion` charges the host conversion at the seed's rates.
+pub fn paper(t: &TimingModel, d: &DesignTiming, n: usize, conversion: bool) -> Breakdown {
+    let slots = d.slots();
+    let batches = n.div_ceil(slots);
+    let (cw, cr) = if conversion {
+        conversion_per_byte(t)
+    } else {
+        (0.0, 0.0)
+    };
+    let j_pio = t.pio_seconds(n * d.jbytes);
+    let mut transfer = j_pio;
+    let mut fpga = 0.0;
+    for b in 0..batches {
+        let ni = (n - b * slots).min(slots);
+        transfer += t.pio_seconds(ni * d.ibytes);
+        fpga += t.run_seconds((n * d.nvmp) as u64 + d.latency);
+        // pgr_getfoset: chips x pipelines x FDIM words, whatever the design uses.
+        transfer += t.dma_seconds(NCHIP * d.npipe * d.nvmp * FDIM * 8);
+    }
+    let conversion_s = cw * (n * (d.jbytes + d.ibytes)) as f64 + cr * (n * d.fbytes) as f64;
+    Breakdown::new(n, d, fpga, transfer, conversion_s)
+}
+
+/// Our schedule on the same board: results in blocks of the words used, conversion
+/// overlapped with the board (host and board work side by side; the first i/j burst's
+/// conversion and the last batch's results are exposed).
+pub fn progrape(t: &TimingModel, d: &DesignTiming, n: usize) -> Breakdown {
+    let slots = d.slots();
+    let batches = n.div_ceil(slots);
+    let (cw, cr) = conversion_per_byte(t);
+    let mut transfer = t.pio_seconds(n * d.jbytes);
+    let mut fpga = 0.0;
+    for b in 0..batches {
+        let ni = (n - b * slots).min(slots);
+        transfer += t.pio_seconds(ni * d.ibytes);
+        fpga += t.run_seconds((n * d.nvmp) as u64 + d.latency);
+        transfer += t.dma_seconds((32 + 8 * ni * d.fbytes / 8).next_multiple_of(8));
+    }
+    let host = cw * (n * (d.jbytes + d.ibytes)) as f64 + cr * (n * d.fbytes) as f64;
+    let board = fpga + transfer;
+    let first = cw * ((64 << 10).min(n * d.jbytes)) as f64;
+    let last = cr * (n.min(slots) * d.fbytes) as f64;
+    let exposed = (host - board).max(0.0) + first + last;
+    Breakdown::new(n, d, fpga, transfer, exposed.min(host))
+}
+
+/// The modelled board at `clock_hz`.
+pub fn board_at(clock_hz: f64) -> TimingModel {
+    TimingModel {
+        pipe_clock_hz: clock_hz,
+        ..TimingModel::seed()
+    }
+}
+
+/// A figure of the paper to compare with.
+#[derive(Debug, Clone, Serialize)]
+struct PaperPoint {
+    figure: &'static str,
+    what: &'static str,
+    n: usize,
+    clock_mhz: f64,
+    paper_gflops: f64,
+    paper_fpga_share: Option<f64>,
+}
+
+const POINTS: [PaperPoint; 3] = [
+    PaperPoint {
+        figure: "Fig. 4",
+        what: "gravity (GRAPE-5 pipeline), direct",
+        n: 10_000,
+        clock_mhz: 133.3,
+        paper_gflops: 200.0,
+        paper_fpga_share: None,
+    },
+    PaperPoint {
+        figure: "Fig. 4",
+        what: "gravity (GRAPE-5 pipeline), direct",
+        n: 16_000,
+        clock_mhz: 133.3,
+        paper_gflops: 234.0,
+        paper_fpga_share: Some(0.80),
+    },
+    PaperPoint {
+        figure: "Fig. 6",
+        what: "SPH stage 1, direct",
+        n: 8_000,
+        clock_mhz: 133.3,
+        // "about 80% of the 85 GFLOPS peak"; 86% of the time in the FPGAs.
+        paper_gflops: 0.80 * 85.0,
+        paper_fpga_share: Some(0.86),
+    },
+];
+
+fn pct(x: f64) -> String {
+    format!("{:.0}%", 100.0 * x)
+}
+
+/// `bench --timing`.
+pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
+    let grav = DesignTiming::of_shipped("gravity_g5", 38.0)?;
+    let sph = DesignTiming::of_shipped("sph_density", 80.0)?;
+    let design = |p: &PaperPoint| if p.figure == "Fig. 6" { sph } else { grav };
+    let mut out = Vec::new();
+    for p in &POINTS {
+        let t = board_at(p.clock_mhz * 1e6);
+        let d = design(p);
+        let raw = paper(&t, &d, p.n, false);
+        let conv = paper(&t, &d, p.n, true);
+        let ours = progrape(&t, &d, p.n);
+        out.push((p.clone(), raw, conv, ours));
+    }
+    // Curves against N as the figures draw them.
+    let curve =
+        |d: &DesignTiming, clock: f64, ns: &[usize]| -> Vec<(Breakdown, Breakdown, Breakdown)> {
+            let t = board_at(clock);
+            ns.iter()
+                .map(|&n| {
+                    (
+                        paper(&t, d, n, false),
+                        paper(&t, d, n, true),
+                        progrape(&t, d, n),
+                    )
+                })
+                .collect()
+        };
+    let fig4 = curve(&grav, 133.3e6, &[1000, 2000, 4000, 8000, 10_000, 16_000]);
+    let fig6 = curve(&sph, 133.3e6, &[1000, 2000, 4000, 6000, 8000]);
+    let fig6_slow = curve(&sph, 66.6e6, &[1000, 2000, 4000, 6000, 8000]);
+    if ctx.json {
+        let pts: Vec<_> = out
+            .iter()
+            .map(|(p, raw, conv, ours)| {
+                json!({"paper": p, "model_raw": raw, "model_with_conversion": conv,
+                       "progrape": ours,
+                       "gain": conv.total_s / ours.total_s})
+            })
+            .collect();
+        let c = |v: &[(Breakdown, Breakdown, Breakdown)]| -> Vec<_> {
+            v.iter()
+                .map(|(a, b, c)| json!({"model_raw": a, "model_with_conversion": b, "progrape": c}))
+                .collect()
+        };
+        print_json(&json!({
+            "schema": SCHEMA, "command": "bench", "ok": true,
+            "timing": match which { Schedule::Paper => "paper", Schedule::Progrape => "progrape" },
+            "points": pts,
+            "fig4": c(&fig4), "fig6": c(&fig6), "fig6_66mhz": c(&fig6_slow),
+            "fig7": "not modelled: needs the SPH runtime's algorithm B",
+        }));
+        return Ok(());
+    }
+    println!(
+        "modelled board: the mock's timing model (PIO 220 MB/s, DMA t0 3.40 us + n / 408.5 MB/s, \
+         pipelines as the shipped containers: gravity_g5 {} per chip, latency {}; sph_density \
+         {} per chip, latency {}); GFLOPS at the paper's 38 (gravity) and 80 (SPH stage 1) \
+         operations per interaction",
+        grav.npipe, grav.latency, sph.npipe, sph.latency
+    );
+    match which {
+        Schedule::Paper => {
+            println!(
+                "\npaper's schedule: PIO writes, one DMA of chips x pipelines x FDIM words per \
+                 batch, no overlap; raw = transfers only, +conv = the host's conversion at the \
+                 seed's 145 MB/s (PIO) and 37 MB/s (512-byte DMA)"
+            );
+            println!(
+                "{:<7} {:<36} {:>6} {:>7} | {:>6} {:>6} | {:>6} {:>6} {:>6} | {:>6} {:>6} {:>6}",
+                "figure",
+                "what",
+                "N",
+                "MHz",
+                "paper",
+                "FPGA",
+                "raw",
+                "FPGA",
+                "ratio",
+                "+conv",
+                "FPGA",
+                "ratio"
+            );
+            for (p, raw, conv, _) in &out {
+                println!(
+                    "{:<7} {:<36} {:>6} {:>7.1} | {:>6.1} {:>6} | {:>6.1} {:>6} {:>6.2} | {:>6.1} {:>6} {:>6.2}",
+                    p.figure,
+                    p.what,
+                    p.n,
+                    p.clock_mhz,
+                    p.paper_gflops,
+                    p.paper_fpga_share.map_or("-".into(), pct),
+                    raw.gflops,
+                    pct(raw.fpga_share()),
+                    raw.gflops / p.paper_gflops,
+                    conv.gflops,
+                    pct(conv.fpga_share()),
+                    conv.gflops / p.paper_gflops
+                );
+            }
+            for (title, rows) in [
+                ("Fig. 4 (gravity, 133.3 MHz)", &fig4),
+                ("Fig. 6 (SPH stage 1, 133.3 MHz)", &fig6),
+                ("Fig. 6 (SPH stage 1, 66.6 MHz)", &fig6_slow),
+            ] {
+                println!("\n{title}: model against N (GFLOPS; time; FPGA share)");
+                println!(
+                    "{:>6} {:>8} {:>10} {:>6} {:>8} {:>10} {:>6}",
+                    "N", "raw GF", "raw s", "FPGA", "+conv GF", "+conv s", "FPGA"
+                );
+                for (a, b, _) in rows.iter() {
+                    println!(
+                        "{:>6} {:>8.1} {:>10.5} {:>6} {:>8.1} {:>10.5} {:>6}",
+                        a.n,
+                        a.gflops,
+                        a.total_s,
+                        pct(a.fpga_share()),
+                        b.gflops,
+                        b.total_s,
+                        pct(b.fpga_share())
+                    );
+                }
+            }
+            println!(
+                "\nFig. 7 (SPH algorithm B, N = 5e5): not modelled here (needs the SPH runtime's \
+                 algorithm B)"
+            );
+        }
+        Schedule::Progrape => {
+            println!(
+                "\nour schedule on the same board: results in one block of the words used per \
+                 batch, host conversion overlapped with the board; gain over the paper's \
+                 schedule with conversion"
+            );
+            println!(
+                "{:<7} {:<36} {:>6} | {:>9} {:>7} | {:>9} {:>7} {:>6} | {:>6}",
+                "figure", "what", "N", "paper s", "GF", "ours s", "GF", "FPGA", "gain"
+            );
+            for (p, _, conv, ours) in &out {
+                println!(
+                    "{:<7} {:<36} {:>6} | {:>9.5} {:>7.1} | {:>9.5} {:>7.1} {:>6} | {:>6.2}",
+                    p.figure,
+                    p.what,
+                    p.n,
+                    conv.total_s,
+                    conv.gflops,
+                    ours.total_s,
+                    ours.gflops,
+                    pct(ours.fpga_share()),
+                    conv.total_s / ours.total_s
+                );
+            }
+            println!(
+                "\nbound: the pipelines alone (FPGA time) are {} of our time at the paper's \
+                 largest N (gravity) and {} (SPH)",
+                pct(out[1].3.fpga_share()),
+                pct(out[2].3.fpga_share())
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn toy() -> DesignTiming {
+        DesignTiming {
+            npipe: 16,
+            nvmp: 1,
+            latency: 40,
+            jbytes: 16,
+            ibytes: 16,
+            fbytes: 32,
+            flops: 38.0,
+        }
+    }
+
+    #[test]
+    fn the_paper_schedule_adds_its_parts() {
+        let t = board_at(133.3e6);
+        let d = toy();
+        let n = 16_000;
+        let b = paper(&t, &d, n, false);
+        // 250 batches of 64, each n + latency clocks.
+        let fpga = 250.0 * (16_000.0 + 40.0) / 133.3e6;
+        assert!((b.fpga_s - fpga).abs() < 1e-12, "{b:?}");
+        let transfer = 2.0 * 16_000.0 * 16.0 / 220e6 + 250.0 * t.dma_seconds(4 * 16 * 8 * 8);
+        assert!((b.transfer_s - transfer).abs() < 1e-12, "{b:?}");
+        assert_eq!(b.conversion_s, 0.0);
+        assert!((b.total_s - fpga - transfer).abs() < 1e-12);
+        let c = paper(&t, &d, n, true);
+        assert!(c.conversion_s > 0.0 && c.total_s > b.total_s);
+        assert!((b.gflops - 38.0 * 2.56e8 / b.total_s / 1e9).abs() < 1e-9);
+    }
+
+    #[test]
+    fn conversion_costs_come_from_the_seed_rates() {
+        let t = board_at(133.3e6);
+        let (w, r) = conversion_per_byte(&t);
+        // 1 MB written at 145 MB/s including conversion = raw 220 MB/s plus w per byte.
+        assert!((1e6 / 220e6 + w * 1e6 - 1e6 / 145e6).abs() < 1e-12);
+        // 512 bytes read at 37 MB/s = one modelled 512-byte DMA plus r per byte.
+        assert!((t.dma_seconds(512) + 512.0 * r - 512.0 / 37e6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn our_schedule_is_never_slower_and_keeps_the_pipeline_time() {
+        for clock in [66.6e6, 133.3e6] {
+            let t = board_at(clock);
+            for n in [1, 63, 64, 65, 1000, 16_000] {
+                let p = paper(&t, &toy(), n, true);
+                let o = progrape(&t, &toy(), n);
+                assert_eq!(o.fpga_s, p.fpga_s);
+                assert!(o.total_s <= p.total_s, "{n}: {o:?} vs {p:?}");
+                assert!(o.total_s >= o.fpga_s + o.transfer_s);
+            }
+        }
+    }
+}
