@@ -524,3 +524,53 @@ pub fn selftest(ctx: &Ctx, args: &SelftestArgs) -> Result<(), CtlError> {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use progrape::OpenOptions;
+    use progrape_mock::pgr_engine::PgrEngine;
+    use progrape_mock::{Engine, EngineError, Identity, Job, MockBoard, MockConfig};
+
+    /// A chip that computes right but flips one bit of its first result word.
+    struct OneBitOff(PgrEngine);
+
+    impl Engine for OneBitOff {
+        fn load(&mut self, payload: &[u8]) -> Result<Identity, EngineError> {
+            self.0.load(payload)
+        }
+        fn compute(&mut self, job: &Job<'_>, results: &mut [u64]) -> Result<(), EngineError> {
+            self.0.compute(job, results)?;
+            if let Some(w) = results.first_mut() {
+                *w ^= 1 << 20;
+            }
+            Ok(())
+        }
+    }
+
+    fn session(bad_chip: Option<usize>) -> Session {
+        let mock = MockBoard::new(MockConfig::default(), |c| -> Box<dyn Engine> {
+            if Some(c) == bad_chip {
+                Box::new(OneBitOff(PgrEngine::new()))
+            } else {
+                Box::new(PgrEngine::new())
+            }
+        })
+        .expect("mock");
+        Session::on_mock_board(mock, &OpenOptions::default()).expect("session")
+    }
+
+    #[test]
+    fn selftest_passes_a_healthy_board_and_catches_one_wrong_bit() {
+        let mut good = session(None);
+        for name in ["gravity_g5", "sph_density"] {
+            let r = selftest_one(&mut good, name, 100, 7).expect("runs");
+            assert_eq!(r.difference, None, "{name}");
+            assert!(r.values >= 100);
+        }
+        // One bit of one word on chip 2: i-particles 32.. of gravity (16 slots a chip).
+        let mut bad = session(Some(2));
+        let r = selftest_one(&mut bad, "gravity_g5", 100, 7).expect("runs");
+        assert!(r.difference.is_some(), "a flipped bit must be seen");
+    }
+}

@@ -616,6 +616,12 @@ fn one(
     if want_row(Backend::F64) {
         let (_, summary, e) = errors(name, &want, &want);
         rows.push(Row {
+            // The gravity pipelines share their particle sets: one float64 physics.
+            pipeline: if name.starts_with("gravity") {
+                "gravity".into()
+            } else {
+                name.to_string()
+            },
             precision: "f64".into(),
             error: e,
             error_measure: summary,

@@ -4,6 +4,7 @@ use std::process::{Command, Output};
 
 fn ctl(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_progrape-ctl"))
+        .env_remove("PROGRAPE_DEVICE")
         .args(args)
         .output()
         .expect("progrape-ctl runs")
@@ -23,7 +24,7 @@ fn bench_on_the_mock_prints_every_figure() {
     assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
     for want in [
         "mock Bioler-3",
-        "gravity_g5: 80 i x 80 j",
+        "gravity_g5 (g5): 80 i x 80 j",
         "board path",
         "M interactions/s",
         "modelled board",
@@ -57,8 +58,9 @@ fn bench_all_pipelines_with_a_table() {
     assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
     for name in progrape::SHIPPED {
         assert!(
-            out.lines()
-                .any(|l| l.starts_with(name) && l.ends_with("same")),
+            out.lines().any(|l| l.starts_with("board")
+                && l.split_whitespace().nth(1) == Some(name)
+                && l.ends_with("same")),
             "no table row for {name}:\n{out}"
         );
     }
@@ -71,7 +73,16 @@ fn bench_all_pipelines_with_a_table() {
 fn usage_errors_exit_2_with_a_message() {
     for (args, says) in [
         (vec!["bench", "--pipeline", "gravity_g6"], "possible values"),
-        (vec!["bench", "--target", "bogus"], "not a target"),
+        (vec!["bench", "--target", "bogus"], "unknown device spec"),
+        (
+            vec!["bench", "--precision", "f16"],
+            "give lns17, g5, f32 or f64",
+        ),
+        (
+            vec!["bench", "--pipeline", "sph_density", "--precision", "30"],
+            "mantissa bits",
+        ),
+        (vec!["bench", "--backend", "gpu"], "possible values"),
         (vec!["bench", "-n", "0"], "give 1 to"),
         (vec!["bench", "-n", "100000000"], "give 1 to"),
         (vec!["bench", "-n", "lots"], "not a particle count"),
@@ -122,7 +133,131 @@ fn list_says_what_bench_will_use() {
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(out.starts_with("boards: "), "{out}");
-    if out.contains("none") {
+    if out.contains("boards: 0") {
         assert!(out.contains("bench will use the mock device"), "{out}");
     }
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    let (out, err) = text(o);
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}):\n{out}\n{err}"))
+}
+
+#[test]
+fn bench_sweeps_precision_and_n_with_json_rows_and_a_plot() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let png = dir.path().join("b.png");
+    let o = ctl(&[
+        "--json",
+        "bench",
+        "--device",
+        "mock",
+        "--precision",
+        "lns17,g5,f32,f64",
+        "-n",
+        "64,128",
+        "--threads",
+        "2",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+    let v = json(&o);
+    assert_eq!(v["ok"], true);
+    let rows = v["rows"].as_array().expect("rows");
+    // 3 pipelines x 2 N x (board, emulator) + f64 once per N.
+    assert_eq!(rows.len(), 3 * 2 * 2 + 2, "{v}");
+    for r in rows {
+        assert!(
+            r["interactions_per_s"].as_f64().is_some_and(|x| x > 0.0),
+            "{r}"
+        );
+        assert!(r["wall_s"].as_f64().is_some_and(|x| x > 0.0), "{r}");
+        let e = r["error"].as_f64().expect("error");
+        match r["backend"].as_str() {
+            Some("board") => {
+                assert_eq!(r["bit_exact"], true, "{r}");
+                let m = r["modelled_board_s"].as_f64().expect("modelled");
+                assert!(
+                    m > 0.0 && r["modelled_gflops"].as_f64().is_some_and(|g| g > 0.0),
+                    "{r}"
+                );
+                assert!(e > 0.0 && e < 0.05, "{r}");
+            }
+            Some("emulator") => assert!(e > 0.0 && e < 0.05, "{r}"),
+            Some("f64") => assert_eq!(e, 0.0),
+            other => panic!("backend {other:?}"),
+        }
+    }
+    // The errors order as the precisions do: f32 < lns17 and g5 (GRAPE-5 class, ~1e-3).
+    let err_of = |p: &str| {
+        rows.iter()
+            .find(|r| r["precision"] == p && r["backend"] == "board" && r["n"] == 128)
+            .and_then(|r| r["error"].as_f64())
+            .expect("row")
+    };
+    assert!(err_of("f32") < err_of("g5") / 10.0 && err_of("f32") < err_of("lns17") / 10.0);
+    let bytes = std::fs::read(&png).expect("the plot is written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn bench_sph_mantissa_sweep_compiles_other_widths() {
+    let o = ctl(&[
+        "-q",
+        "bench",
+        "--device",
+        "mock",
+        "--pipeline",
+        "sph_density",
+        "--precision",
+        "8,16,23",
+        "-n",
+        "48",
+        "--backend",
+        "board",
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}\n{err}");
+    let rms = |m: &str| -> f64 {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with("board") && l.split_whitespace().nth(2) == Some(m))
+            .unwrap_or_else(|| panic!("no {m} row in {out}"));
+        line.split("rho rms ")
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .expect("an error figure")
+    };
+    // Each 4 to 8 more mantissa bits cut the density error by well over 10.
+    assert!(
+        rms("m8") > 10.0 * rms("m16") && rms("m16") > 10.0 * rms("m23"),
+        "{out}"
+    );
+    assert!(out.contains("modelled"), "{out}");
+}
+
+#[test]
+fn timing_paper_within_20_percent_and_progrape_gains() {
+    let o = ctl(&["--json", "bench", "--timing", "paper"]);
+    assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+    let v = json(&o);
+    let pts = v["points"].as_array().expect("points");
+    assert_eq!(pts.len(), 3);
+    for p in pts {
+        let paper = p["paper"]["paper_gflops"].as_f64().expect("paper");
+        let model = p["model_with_conversion"]["gflops"]
+            .as_f64()
+            .expect("model");
+        assert!((model / paper - 1.0).abs() <= 0.2, "{p}");
+        assert!(p["gain"].as_f64().is_some_and(|g| g > 1.0), "{p}");
+    }
+    let o = ctl(&["bench", "--timing", "progrape"]);
+    let (out, _) = text(&o);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        out.contains("gain") && out.contains("Fig. 4") && out.contains("Fig. 6"),
+        "{out}"
+    );
 }
