@@ -22,5 +22,6 @@ pub mod simd;
 
 pub use error::{ConvertError, Error, Result};
 pub mod emu;
+pub mod hdl;
 pub mod ir;
 pub mod pgdl;

@@ -43,6 +43,52 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
+enum EmitCmd {
+    /// Synthesizable VHDL-93: `pg_lib.vhd`, `<name>_units.vhd`, `<name>_pipe.vhd`,
+    /// `<name>_chip.vhd` (docs/hdl.md).
+    Vhdl {
+        /// The PGDL file.
+        file: PathBuf,
+        /// The output directory (created if missing).
+        #[arg(short = 'o', long = "output", value_name = "DIR")]
+        output: PathBuf,
+        /// Replace a `#define` of the file; may be repeated.
+        #[arg(long = "define", short = 'D', value_name = "MACRO=VALUE")]
+        defines: Vec<String>,
+    },
+    /// Test benches with vectors from the emulator: `tb_<name>_pipe.vhd` (every result
+    /// compared on every clock) and `tb_<name>_chip.vhd` (a run through the chip's ports),
+    /// with the design itself. Run them with `ghdl -a --std=93 *.vhd; ghdl -r --std=93
+    /// tb_<name>_pipe` in DIR; each prints `PGR-TB checks=N errors=E`.
+    Testbench {
+        /// The PGDL file.
+        file: PathBuf,
+        /// The output directory (created if missing).
+        #[arg(short = 'o', long = "output", value_name = "DIR")]
+        output: PathBuf,
+        /// Replace a `#define` of the file; may be repeated.
+        #[arg(long = "define", short = 'D', value_name = "MACRO=VALUE")]
+        defines: Vec<String>,
+        /// Runs (i-particles) of the pipeline bench.
+        #[arg(long, default_value_t = 4)]
+        runs: usize,
+        /// j-particles per run.
+        #[arg(long, default_value_t = 32)]
+        nj: usize,
+        /// Seed of the random vectors.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// `NPIPE` of the chip bench (the design's own is often too big to simulate
+        /// quickly).
+        #[arg(long, default_value_t = 2)]
+        npipe: u32,
+        /// `NVMP` of the chip bench.
+        #[arg(long, default_value_t = 2)]
+        nvmp: u32,
+    },
+}
+
+#[derive(Subcommand)]
 enum Cmd {
     /// Parse and check a PGDL file; print diagnostics with the source line and a caret.
     Check {
@@ -63,6 +109,12 @@ enum Cmd {
         /// Also print the interface in its text form (what the bitstream container stores).
         #[arg(long)]
         interface: bool,
+    },
+    /// Generate hardware: `pgr emit vhdl FILE -o DIR` writes the design, `pgr emit
+    /// testbench FILE -o DIR` the benches and their vectors from the emulator.
+    Emit {
+        #[command(subcommand)]
+        what: EmitCmd,
     },
     /// Run a pipeline in the bit-exact emulator: every i-particle against every
     /// j-particle (one run of the board, j in file order), results to CSV.
@@ -325,6 +377,78 @@ fn emulate(
     Ok(())
 }
 
+fn emit(what: EmitCmd) -> Result<(), Fail> {
+    use pgr::hdl;
+    let (file, output, defines) = match &what {
+        EmitCmd::Vhdl {
+            file,
+            output,
+            defines,
+        }
+        | EmitCmd::Testbench {
+            file,
+            output,
+            defines,
+            ..
+        } => (file, output, defines),
+    };
+    let p = load(file, defines)?;
+    let design = hdl::emit_vhdl(&p).map_err(|e| {
+        Fail(format!(
+            "{}: no VHDL for pipeline {}: {e}",
+            file.display(),
+            p.name()
+        ))
+    })?;
+    let wfail = |e: std::io::Error| Fail(format!("{}: cannot write: {e}", output.display()));
+    design.write_to(output).map_err(wfail)?;
+    if let EmitCmd::Testbench {
+        runs,
+        nj,
+        seed,
+        npipe,
+        nvmp,
+        ..
+    } = what
+    {
+        if runs == 0 || nj == 0 {
+            return Err(Fail("--runs and --nj must be at least 1".into()));
+        }
+        let name = p.name();
+        let vfail = |e: hdl::HdlError| Fail(format!("{}: vectors: {e}", file.display()));
+        let v = hdl::pipe_vectors(&p, runs, nj, seed).map_err(vfail)?;
+        let pv = format!("{name}_pipe_vectors.txt");
+        std::fs::write(output.join(&pv), hdl::pipe_vector_file(&p, &v)).map_err(wfail)?;
+        let tb = hdl::pipe_testbench(&p, runs, nj, &pv);
+        std::fs::write(output.join(format!("tb_{name}_pipe.vhd")), tb).map_err(wfail)?;
+        let slots = (npipe * nvmp) as usize;
+        if !(1..=256).contains(&slots) {
+            return Err(Fail("--npipe x --nvmp must be 1 to 256 slots".into()));
+        }
+        let cv = format!("{name}_chip_vectors.txt");
+        let text = hdl::chip_vector_file(&p, slots, nj, seed).map_err(vfail)?;
+        std::fs::write(output.join(&cv), text).map_err(wfail)?;
+        let tb = hdl::chip_testbench(&p, npipe, nvmp, slots, nj, &cv);
+        std::fs::write(output.join(format!("tb_{name}_chip.vhd")), tb).map_err(wfail)?;
+        println!(
+            "{}: benches tb_{name}_pipe ({runs} runs x {nj} j) and tb_{name}_chip ({slots} slots x {nj} j) in {}",
+            file.display(),
+            output.display()
+        );
+    } else {
+        println!(
+            "{}: {} files, {} lines of VHDL in {} (latency {} clocks; top {})",
+            file.display(),
+            design.files.len(),
+            design.lines(),
+            output.display(),
+            design.latency,
+            design.chip
+        );
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<(), Fail> {
     match cli.cmd {
         Cmd::Check { file, defines } => {
@@ -350,6 +474,7 @@ fn run(cli: Cli) -> Result<(), Fail> {
             }
             Ok(())
         }
+        Cmd::Emit { what } => emit(what),
         Cmd::Emulate {
             file,
             i,

@@ -96,7 +96,7 @@ fn unsupported(node: &Node, op: &PrimOp, why: &str) -> EmuError {
 
 /// The constant's pattern in its format, converted as the host converts inputs
 /// (fix: nearest; log: PGR's truncation, refusing what does not fit; float: nearest even).
-fn const_pattern(node: &Node, value: &crate::ir::ConstValue) -> Result<u128, EmuError> {
+pub(crate) fn const_pattern(node: &Node, value: &crate::ir::ConstValue) -> Result<u128, EmuError> {
     use crate::ir::ConstValue;
     let mask = match node.format {
         Format::Float(f) => f.mask(),

@@ -125,6 +125,7 @@ use crate::format::{Format, Round};
 use crate::ir::{IfaceVar, Node, Pipeline, Role};
 
 use bind::Unit;
+pub(crate) use bind::const_pattern;
 pub use guard::{RangeEvent, RangeKind, RangeReport};
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).

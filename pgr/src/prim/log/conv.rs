@@ -113,6 +113,17 @@ impl PgConvFtoL {
         self.nfix
     }
 
+    /// Width of the leading-one index (PGR's priority encoder output), `W` above.
+    pub fn penc_bits(&self) -> u32 {
+        self.penc_bits
+    }
+
+    /// The table of `2^(NMAN+2)` entries as the fast path uses it (the fraction in the low
+    /// `NMAN` bits, the carry in bit `NMAN`); the HDL generator's ROM.
+    pub fn table(&self) -> &[u32] {
+        &self.table
+    }
+
     /// Reference: one value, step by step as PGR's emulator (only the low `NFIX` bits of
     /// `x` are read).
     pub fn eval_ref(&self, x: u64) -> u64 {
@@ -349,6 +360,11 @@ impl PgConvLtoF {
     /// The output width.
     pub fn nfix(&self) -> u32 {
         self.nfix
+    }
+
+    /// The table `2^NMAN | T(m)` for every fraction `m`; the HDL generator's ROM.
+    pub fn table(&self) -> &[u32] {
+        &self.table
     }
 
     /// Reference: one value, step by step as PGR's emulator.
