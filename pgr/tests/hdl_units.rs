@@ -1,0 +1,201 @@
+//! Every primitive with a hardware definition, co-simulated with GHDL at a sweep of widths
+//! against its reference code (`pgr::prim`), bit for bit: corner vectors (zeros, ones, the
+//! extremes of each field, every power of two, every exponent of a log, the log adders'
+//! table and NCUT segment boundaries) and random ones. `PGR_HDL_SWEEP=1` takes more random
+//! vectors and more widths (counts in docs/hdl.md).
+
+mod hdl_common;
+
+use hdl_common::{have_ghdl, run_bench, scratch};
+use pgr::format::{Fix, Log};
+use pgr::hdl;
+use pgr::pgdl::catalog::{AddSub, MulDiv, PrimOp};
+
+fn fix(n: u32) -> Fix {
+    Fix::new(n).unwrap()
+}
+fn log(n: u32, f: u32) -> Log {
+    Log::new(n, f).unwrap()
+}
+
+fn sweep() -> bool {
+    std::env::var("PGR_HDL_SWEEP").is_ok_and(|v| v == "1")
+}
+
+fn random_count() -> usize {
+    if sweep() { 20_000 } else { 300 }
+}
+
+/// Co-simulate each unit; returns the vectors compared.
+fn cosim(tag: &str, ops: &[PrimOp]) -> u64 {
+    if !have_ghdl(tag) {
+        return 0;
+    }
+    let mut total = 0;
+    for (k, op) in ops.iter().enumerate() {
+        let u = hdl::unit_of(op).unwrap_or_else(|e| panic!("{op}: {e}"));
+        let v = hdl::unit_vectors(op, random_count(), 0x1000 + k as u64).expect("vectors");
+        let dir = scratch(&format!("unit_{tag}_{k}"));
+        let vf = dir.join("vectors.txt");
+        std::fs::write(&vf, hdl::unit_vector_file(&u, &v)).unwrap();
+        let tb = hdl::unit_testbench(&u, v.len(), &vf.display().to_string());
+        let (checks, _) = run_bench(&dir, &hdl::unit_files(&u), &tb, "tb_unit");
+        assert_eq!(checks as usize, v.len(), "{op}: every vector compared");
+        eprintln!("{op} (latency {}): {checks} vectors bit-exact", u.latency);
+        total += checks;
+    }
+    eprintln!("{tag}: {} units, {total} vectors", ops.len());
+    total
+}
+
+#[test]
+fn fix_units() {
+    let mut ops = Vec::new();
+    let widths: &[u32] = if sweep() {
+        &[1, 2, 7, 16, 31, 32, 33, 63, 64]
+    } else {
+        &[1, 7, 32, 64]
+    };
+    for &n in widths {
+        for (op, st) in [(AddSub::Add, 0), (AddSub::Sub, 3)] {
+            ops.push(PrimOp::FixAddSub {
+                op,
+                fix: fix(n),
+                stages: st,
+            });
+        }
+    }
+    for (x, y, z, st) in [
+        (8, 8, 16, 1),
+        (17, 13, 20, 2),
+        (32, 32, 64, 3),
+        (5, 3, 12, 0),
+        (64, 64, 64, 1),
+    ] {
+        ops.push(PrimOp::FixMult {
+            unsigned: false,
+            x: fix(x),
+            y: fix(y),
+            z: fix(z),
+            stages: st,
+        });
+    }
+    for (f, a, st) in [(57, 64, 4), (9, 12, 1), (33, 40, 2), (64, 64, 3)] {
+        ops.push(PrimOp::FixAccum {
+            input: fix(f),
+            acc: fix(a),
+            stages: st,
+        });
+    }
+    assert!(cosim("fix", &ops) > 0 || !have_ghdl("fix"));
+}
+
+#[test]
+fn log_field_units() {
+    let mut ops = Vec::new();
+    let widths: &[u32] = if sweep() {
+        &[5, 8, 12, 17, 24, 33, 64]
+    } else {
+        &[6, 17, 33]
+    };
+    for &n in widths {
+        for (op, st) in [(MulDiv::Mul, 1), (MulDiv::Div, 0), (MulDiv::Sdiv, 2)] {
+            ops.push(PrimOp::LogMulDiv {
+                op,
+                log: log(n, 2.min(n - 3)),
+                stages: st,
+            });
+        }
+        for shift in [2, 1, -1, -2] {
+            ops.push(PrimOp::LogShift {
+                shift,
+                log: log(n, 1.min(n - 3)),
+                stages: 0,
+            });
+        }
+    }
+    for (n, m, e, st) in [
+        (17, 8, -31, 1),
+        (17, 8, 5, 2),
+        (12, 4, -3, 0),
+        (17, 8, -52, 1),
+    ] {
+        ops.push(PrimOp::LogExpAdd {
+            n: e,
+            log: log(n, m),
+            stages: st,
+        });
+    }
+    assert!(cosim("logfield", &ops) > 0 || !have_ghdl("logfield"));
+}
+
+#[test]
+fn log_table_units() {
+    let mut ops = Vec::new();
+    let adds: &[(u32, u32)] = if sweep() {
+        &[(17, 8), (12, 5), (20, 10), (10, 3), (24, 12)]
+    } else {
+        &[(17, 8), (12, 5)]
+    };
+    for &(n, m) in adds {
+        ops.push(PrimOp::LogAdd {
+            unsigned: true,
+            log: log(n, m),
+            interp_cut: None,
+            stages: 4,
+        });
+    }
+    let itps: &[(u32, u32, u32)] = if sweep() {
+        &[(17, 8, 6), (17, 8, 4), (20, 10, 5), (14, 6, 3), (17, 8, 8)]
+    } else {
+        &[(17, 8, 6), (14, 6, 3)]
+    };
+    for &(n, m, c) in itps {
+        ops.push(PrimOp::LogAdd {
+            unsigned: true,
+            log: log(n, m),
+            interp_cut: Some(c),
+            stages: 9,
+        });
+    }
+    let ftols: &[(u32, u32, u32)] = if sweep() {
+        &[
+            (32, 17, 8),
+            (16, 12, 5),
+            (8, 8, 3),
+            (24, 16, 8),
+            (32, 24, 12),
+            (2, 6, 2),
+        ]
+    } else {
+        &[(32, 17, 8), (16, 12, 5), (8, 8, 3)]
+    };
+    for &(f, n, m) in ftols {
+        ops.push(PrimOp::FixToLog {
+            fix: fix(f),
+            log: log(n, m),
+            interp_cut: None,
+            stages: 4,
+        });
+    }
+    let ltofs: &[(u32, u32, u32)] = if sweep() {
+        &[
+            (17, 8, 57),
+            (12, 5, 20),
+            (17, 8, 64),
+            (20, 10, 40),
+            (8, 3, 2),
+        ]
+    } else {
+        &[(17, 8, 57), (12, 5, 20), (17, 8, 64)]
+    };
+    for &(n, m, f) in ltofs {
+        ops.push(PrimOp::LogToFix {
+            log: log(n, m),
+            fix: fix(f),
+            interp_cut: None,
+            stages: 5,
+        });
+    }
+    assert!(cosim("logtable", &ops) > 0 || !have_ghdl("logtable"));
+}
