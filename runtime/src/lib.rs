@@ -24,13 +24,16 @@
 // The driver's and the emulator's errors are large; they are boxed where they are ours.
 #![allow(clippy::result_large_err)]
 
+pub mod backend;
 pub mod error;
 pub mod reference;
 pub mod run;
 pub mod session;
+pub mod spec;
 
+pub use backend::{Backend, BackendOptions, Boards, EmulatorBackend, NativeBackend};
 pub use error::{Error, Result};
-pub use run::{ChunkResults, accumulate, chunks, run_direct, slice_host};
+pub use run::{ChunkResults, JSet, accumulate, chunks, run_direct, slice_host};
 pub use session::{
     DEFAULT_MAX_PARTICLES, Device, MockOptions, OpenOptions, SHIPPED, Session, Target, design_of,
     find_boards, shipped_bytes,
@@ -39,3 +42,4 @@ pub use session::{
 // What callers need to build inputs and read results.
 pub use pgr::emu::{Evaluator, HostArrays};
 pub use progrape_driver::sysfs::PciAddress;
+pub use spec::{DEVICE_ENV, DeviceSpec, SpecError};
