@@ -13,9 +13,10 @@ use progrape_bitstreams::pgb::{
 use progrape_bitstreams::shipped;
 use progrape_bitstreams::xilinx::{BIOLER3_PART, XilinxError};
 
-const SHIPPED: [&str; 5] = [
+const SHIPPED: [&str; 6] = [
     "gravity_f32",
     "gravity_g5",
+    "gravity_g5u",
     "gravity_lns17",
     "sph_density",
     "sph_force",

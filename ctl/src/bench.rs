@@ -121,7 +121,7 @@ fn gravity_case(name: &str, n: usize, rng: &mut Rng) -> Case {
         .collect();
     let mmin = 0.5 / n.max(1) as f64 * 1e-3;
     let params = match name {
-        "gravity_g5" => vec![("xsize", 2.0), ("mmin", mmin)],
+        "gravity_g5" | "gravity_g5u" => vec![("xsize", 2.0), ("mmin", mmin)],
         "gravity_lns17" => vec![("xmin", -1.0), ("xmax", 1.0), ("mmin", mmin)],
         _ => vec![],
     };

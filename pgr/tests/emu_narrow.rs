@@ -13,7 +13,7 @@ use pgr::emu::{DeviceWords, Emulator, Evaluator, RangeKind, RangeReport};
 use pgr::ir::Role;
 use pgr::simd::{Level, force};
 
-const PIPELINES: [&str; 2] = ["gravity_g5", "gravity_lns17"];
+const PIPELINES: [&str; 3] = ["gravity_g5", "gravity_g5u", "gravity_lns17"];
 
 /// The width of every word of a particle of `role`, in word order.
 fn widths(emu: &Emulator, role: Role) -> Vec<u32> {

@@ -16,8 +16,9 @@ use progrape_mock::{MockBoard, MockConfig, config_image};
 use crate::error::{Error, Result};
 
 /// The shipped pipelines, `bitstreams/<name>.pgb`.
-pub const SHIPPED: [&str; 5] = [
+pub const SHIPPED: [&str; 6] = [
     "gravity_g5",
+    "gravity_g5u",
     "gravity_lns17",
     "gravity_f32",
     "sph_density",

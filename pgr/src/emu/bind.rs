@@ -11,7 +11,7 @@ use crate::prim::float::{
     FloatToLog, FloatUnary, LogToFloat, UnaryOp,
 };
 use crate::prim::log::{
-    PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
+    LogRound, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
     PgLogUnsignedAddItp,
 };
 
@@ -175,15 +175,19 @@ fn bind_op(node: &Node, op: &PrimOp) -> Result<Unit, EmuError> {
         PrimOp::LogMulDiv { op: o, log, stages } => {
             Unit::LogMulDiv(PgLogMulDiv::new(o, log.bits(), stages).map_err(pe)?)
         }
-        PrimOp::LogShift { shift, log, .. } => {
-            Unit::LogShift(PgLogShift::new(shift, log.bits()).map_err(pe)?)
+        PrimOp::LogShift {
+            shift, log, round, ..
+        } => {
+            Unit::LogShift(PgLogShift::with_round(shift, log.bits(), log_round(round)).map_err(pe)?)
         }
         PrimOp::LogAdd {
             unsigned,
             log,
             interp_cut,
+            round,
             stages,
         } => {
+            let round = log_round(round);
             if !unsigned {
                 return Err(unsupported(
                     node,
@@ -193,11 +197,13 @@ fn bind_op(node: &Node, op: &PrimOp) -> Result<Unit, EmuError> {
                 ));
             }
             match interp_cut {
-                None => {
-                    Unit::LogAdd(PgLogUnsignedAdd::new(log.bits(), log.frac(), stages).map_err(pe)?)
-                }
+                None => Unit::LogAdd(
+                    PgLogUnsignedAdd::with_round(log.bits(), log.frac(), stages, round)
+                        .map_err(pe)?,
+                ),
                 Some(cut) => Unit::LogAddItp(Box::new(
-                    PgLogUnsignedAddItp::new(log.bits(), log.frac(), stages, cut).map_err(pe)?,
+                    PgLogUnsignedAddItp::with_round(log.bits(), log.frac(), stages, cut, round)
+                        .map_err(pe)?,
                 )),
             }
         }
@@ -224,6 +230,7 @@ fn bind_op(node: &Node, op: &PrimOp) -> Result<Unit, EmuError> {
             log,
             fix,
             interp_cut,
+            round,
             stages,
         } => {
             if interp_cut.is_some() {
@@ -234,7 +241,16 @@ fn bind_op(node: &Node, op: &PrimOp) -> Result<Unit, EmuError> {
                      pg_conv_ltof",
                 ));
             }
-            Unit::LtoF(PgConvLtoF::new(log.bits(), log.frac(), fix.bits(), stages).map_err(pe)?)
+            Unit::LtoF(
+                PgConvLtoF::with_round(
+                    log.bits(),
+                    log.frac(),
+                    fix.bits(),
+                    stages,
+                    log_round(round),
+                )
+                .map_err(pe)?,
+            )
         }
         PrimOp::FixToFloat {
             fix,
@@ -576,4 +592,9 @@ mod kernel_tests {
             assert!(nonzero > x.len() / 2);
         }
     }
+}
+
+/// The log units' rounding option of a resolved call (the catalogue accepts only 0 and 6).
+fn log_round(code: u32) -> LogRound {
+    LogRound::from_code(code).unwrap_or_default()
 }

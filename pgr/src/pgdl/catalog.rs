@@ -170,6 +170,7 @@ const LOG_ADD: &[ArgSpec] = &[
     int("NLOG"),
     int("NMAN"),
     int("NST"),
+    opt("RM"),
 ];
 const LOG_ADD_ITP: &[ArgSpec] = &[
     inp("x"),
@@ -179,6 +180,7 @@ const LOG_ADD_ITP: &[ArgSpec] = &[
     int("NMAN"),
     int("NST"),
     int("NCUT"),
+    opt("RM"),
 ];
 
 /// Every primitive the front end knows.
@@ -229,18 +231,25 @@ pub const SIGNATURES: &[Signature] = &[
     },
     Signature {
         name: "pg_log_shift",
-        args: &[int("N"), inp("x"), out("z"), int("NLOG"), opt("NST")],
-        doc: "z = |x|^(2^N), N in {2, 1, -1, -2}: the log shifted; the result has no sign",
+        args: &[
+            int("N"),
+            inp("x"),
+            out("z"),
+            int("NLOG"),
+            opt("NST"),
+            opt("RM"),
+        ],
+        doc: "z = |x|^(2^N), N in {2, 1, -1, -2}: the log shifted; the result has no sign; RM 6 (progrape) rounds roots to nearest",
     },
     Signature {
         name: "pg_log_unsigned_add",
         args: LOG_ADD,
-        doc: "z = x + y of magnitudes, table log add",
+        doc: "z = x + y of magnitudes, table log add; RM 6 (progrape): the table of F(d), the sum rounded to nearest",
     },
     Signature {
         name: "pg_log_unsigned_add_itp",
         args: LOG_ADD_ITP,
-        doc: "z = x + y of magnitudes, table with first-order interpolation of the low NCUT bits",
+        doc: "z = x + y of magnitudes, table with first-order interpolation of the low NCUT bits; RM 6 (progrape): centred ROM, rounding shifts",
     },
     Signature {
         name: "pg_log_add",
@@ -293,8 +302,9 @@ pub const SIGNATURES: &[Signature] = &[
             int("NMAN"),
             int("NFIX"),
             int("NST"),
+            opt("RM"),
         ],
-        doc: "log(NLOG, NMAN) to sign-magnitude fix(NFIX)",
+        doc: "log(NLOG, NMAN) to sign-magnitude fix(NFIX); RM 6 (progrape) rounds to nearest",
     },
     Signature {
         name: "pg_conv_ltof_itp",
@@ -607,6 +617,8 @@ pub enum PrimOp {
     LogShift {
         /// 2, 1, -1 or -2.
         shift: i32,
+        /// Rounding of roots: 0 PGR's truncation, 6 nearest even (`RM`, progrape).
+        round: u32,
         /// The format of input and output (the output's sign bit is clear).
         log: Log,
         /// Latency (0 unless given).
@@ -620,6 +632,8 @@ pub enum PrimOp {
         log: Log,
         /// `Some(NCUT)` for the interpolating variant.
         interp_cut: Option<u32>,
+        /// Table: 0 PGR's, 6 rounded / centred (`RM`, progrape).
+        round: u32,
         /// Latency.
         stages: u32,
     },
@@ -651,6 +665,8 @@ pub enum PrimOp {
         fix: Fix,
         /// `Some(NCUT)` for the interpolating variant.
         interp_cut: Option<u32>,
+        /// Final shift: 0 PGR's truncation, 6 nearest even (`RM`, progrape).
+        round: u32,
         /// Latency.
         stages: u32,
     },
@@ -900,21 +916,31 @@ impl PrimOp {
                     Some((Some(_), _)) => r.stages(2)?,
                     _ => 0,
                 };
-                PrimOp::LogShift { shift, log, stages }
+                let round = r.log_round(3)?;
+                PrimOp::LogShift {
+                    shift,
+                    round,
+                    log,
+                    stages,
+                }
             }
             "pg_log_unsigned_add" | "pg_log_unsigned_add_itp" | "pg_log_add" => {
                 let log = r.log(0, 1)?;
                 r.want(0, Format::Log(log))?;
                 r.want(1, Format::Log(log))?;
-                let interp_cut = if name.ends_with("_itp") {
-                    Some(r.range(3, 0, log.frac() as i64)? as u32)
+                let (interp_cut, round) = if name.ends_with("_itp") {
+                    (
+                        Some(r.range(3, 0, log.frac() as i64)? as u32),
+                        r.log_round(4)?,
+                    )
                 } else {
-                    None
+                    (None, r.log_round(3)?)
                 };
                 PrimOp::LogAdd {
                     unsigned: name != "pg_log_add",
                     log,
                     interp_cut,
+                    round,
                     stages: r.stages(2)?,
                 }
             }
@@ -948,15 +974,16 @@ impl PrimOp {
                 let log = r.log(0, 1)?;
                 let fix = r.fix(2)?;
                 r.want(0, Format::Log(log))?;
-                let interp_cut = if name.ends_with("_itp") {
-                    Some(r.range(4, 0, 64)? as u32)
+                let (interp_cut, round) = if name.ends_with("_itp") {
+                    (Some(r.range(4, 0, 64)? as u32), 0)
                 } else {
-                    None
+                    (None, r.log_round(4)?)
                 };
                 PrimOp::LogToFix {
                     log,
                     fix,
                     interp_cut,
+                    round,
                     stages: r.stages(3)?,
                 }
             }
@@ -1328,6 +1355,15 @@ impl PrimOp {
     }
 }
 
+/// ` RM 6` for a log unit's rounding option, nothing for PGR's datapath.
+fn rm_suffix(round: u32) -> String {
+    if round == 0 {
+        String::new()
+    } else {
+        format!(" RM {round}")
+    }
+}
+
 impl fmt::Display for PrimOp {
     /// A short description: name, selector and formats, e.g. `pg_fix_addsub SUB fix(32)`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -1337,16 +1373,25 @@ impl fmt::Display for PrimOp {
             PrimOp::FixMult { x, y, z, .. } => write!(f, " {x} x {y} -> {z}"),
             PrimOp::FixAccum { input, acc, .. } => write!(f, " {input} -> {acc}"),
             PrimOp::LogMulDiv { op, log, .. } => write!(f, " {op:?} {log}"),
-            PrimOp::LogShift { shift, log, .. } => write!(f, " {shift:+} {log}"),
+            PrimOp::LogShift {
+                shift, log, round, ..
+            } => write!(f, " {shift:+} {log}{}", rm_suffix(*round)),
             PrimOp::LogAdd {
-                log, interp_cut, ..
+                log,
+                interp_cut,
+                round,
+                ..
             } => match interp_cut {
-                Some(c) => write!(f, " {log} cut {c}"),
-                None => write!(f, " {log}"),
+                Some(c) => write!(f, " {log} cut {c}{}", rm_suffix(*round)),
+                None => write!(f, " {log}{}", rm_suffix(*round)),
             },
             PrimOp::LogExpAdd { n, log, .. } => write!(f, " {n:+} {log}"),
             PrimOp::FixToLog { fix, log, .. } => write!(f, " {fix} -> {log}"),
-            PrimOp::LogToFix { log, fix, .. } => write!(f, " {log} -> {fix}"),
+            PrimOp::LogToFix {
+                log, fix, round, ..
+            } => {
+                write!(f, " {log} -> {fix}{}", rm_suffix(*round))
+            }
             PrimOp::FixToFloat { fix, float, .. } => write!(f, " {fix} -> {float}"),
             PrimOp::FloatToFix { float, fix, .. } => write!(f, " {float} -> {fix}"),
             PrimOp::FloatToLog { float, log, .. } => write!(f, " {float} -> {log}"),
@@ -1403,6 +1448,27 @@ impl Resolver<'_> {
         match self.args.ints.get(i) {
             Some((Some(_), _)) => Ok(self.range(i, 0, 8)? as u32),
             _ => Ok(default),
+        }
+    }
+
+    /// A log unit's optional rounding mode: 0 (PGR's datapath, the default) or 6 (round
+    /// to nearest, progrape's option; the float units' code for nearest-even).
+    fn log_round(&self, i: usize) -> Result<u32, BuildError> {
+        match self.args.ints.get(i) {
+            Some((Some(_), _)) => {
+                let v = self.range(i, 0, 6)?;
+                if v != 0 && v != 6 {
+                    return Err(self.bad(
+                        i,
+                        format!(
+                            "rounding mode {v}: a log unit takes 0 (PGR's datapath) or 6 \
+                             (round to nearest)"
+                        ),
+                    ));
+                }
+                Ok(v as u32)
+            }
+            _ => Ok(0),
         }
     }
 

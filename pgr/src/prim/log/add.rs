@@ -4,7 +4,7 @@
 //!
 //! The datapath they share is described in the [family's documentation](crate::prim::log).
 
-use super::{check_len, check_log, mask};
+use super::{LogRound, check_len, check_log, mask, rne_shift};
 use crate::error::{Error, Result};
 use crate::format::Log;
 use std::f64::consts::{LN_2, SQRT_2};
@@ -15,10 +15,15 @@ fn f_plus(x: f64) -> f64 {
     (1.0 + 2f64.powf(-x)).ln() / LN_2
 }
 
-/// PGR's full table `T(d) = (int)(2^NMAN * F((d + 0.25) / 2^NMAN) + 0.5)` before masking.
-fn ladd_table(d: u64, nman: u32) -> u64 {
+/// PGR's full table `T(d) = (int)(2^NMAN * F((d + 0.25) / 2^NMAN) + 0.5)` before masking
+/// (with [`LogRound::Nearest`], `F(d / 2^NMAN)`: the exact sum rounded to nearest).
+fn ladd_table(d: u64, nman: u32, round: LogRound) -> u64 {
     let scale = (1u64 << nman) as f64;
-    let x = (d as f64 + 0.25) / scale;
+    let offset = match round {
+        LogRound::Pgr => 0.25,
+        LogRound::Nearest => 0.0,
+    };
+    let x = (d as f64 + offset) / scale;
     let mut z = f_plus(x);
     z *= scale;
     (z + 0.5) as u64
@@ -212,9 +217,16 @@ fn narrow_fits(n: u32, tin: u32, table: &[u32]) -> bool {
 /// (`0.5 * 2^-NMAN`), and past the table `F < 0.625 * 2^-NMAN`; so at most
 /// `0.625 * 2^-NMAN` in the logarithm, a relative error of the value of at most
 /// `2^(0.625 * 2^-NMAN) - 1` (1.69e-3 for `NMAN = 8`).
+///
+/// With [`LogRound::Nearest`] (PGDL: `pg_log_unsigned_add(x, y, z, NLOG, NMAN, NST, 6)`,
+/// a progrape option) the table is `F` at `d` itself, rounded: `max + T(d)` is then the
+/// exact sum rounded to nearest, error at most `0.5 * 2^-NMAN` (past the table, `F <
+/// 0.5 * 2^-NMAN` too). `TIN` and `TOUT` follow from the table as above (12 and 9 for
+/// `NMAN = 8`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PgLogUnsignedAdd {
     log: Log,
+    round: LogRound,
     tin: u32,
     tout: u32,
     /// The pipeline latency (PGDL's last argument).
@@ -225,6 +237,16 @@ pub struct PgLogUnsignedAdd {
 impl PgLogUnsignedAdd {
     /// The adder, in PGDL's argument order.
     pub fn new(nlog: u32, nman: u32, latency: u32) -> Result<PgLogUnsignedAdd> {
+        PgLogUnsignedAdd::with_round(nlog, nman, latency, LogRound::Pgr)
+    }
+
+    /// The adder with the table option `round`.
+    pub fn with_round(
+        nlog: u32,
+        nman: u32,
+        latency: u32,
+        round: LogRound,
+    ) -> Result<PgLogUnsignedAdd> {
         const NAME: &str = "pg_log_unsigned_add";
         let log = check_log(NAME, nlog, nman)?;
         if !(1..=14).contains(&nman) {
@@ -238,7 +260,7 @@ impl PgLogUnsignedAdd {
         }
         // PGR's generator scans d = 0, 1, ... for the first zero of the table.
         let mut index = 0u64;
-        while ladd_table(index, nman) != 0 {
+        while ladd_table(index, nman, round) != 0 {
             index += 1;
         }
         if index <= 1 {
@@ -248,7 +270,7 @@ impl PgLogUnsignedAdd {
             });
         }
         let tin = bit_length(index);
-        let tout = bit_length(ladd_table(0, nman));
+        let tout = bit_length(ladd_table(0, nman, round));
         if nlog <= tin + 1 || tin > MAX_TABLE_BITS {
             return Err(Error::InvalidParameter {
                 primitive: NAME,
@@ -260,10 +282,11 @@ impl PgLogUnsignedAdd {
             });
         }
         let table = (0..1u64 << tin)
-            .map(|d| (ladd_table(d, nman) & mask(tout)) as u32)
+            .map(|d| (ladd_table(d, nman, round) & mask(tout)) as u32)
             .collect();
         Ok(PgLogUnsignedAdd {
             log,
+            round,
             tin,
             tout,
             latency,
@@ -274,6 +297,11 @@ impl PgLogUnsignedAdd {
     /// The format.
     pub fn log(&self) -> Log {
         self.log
+    }
+
+    /// The table option.
+    pub fn round(&self) -> LogRound {
+        self.round
     }
 
     /// Table address width `TIN`.
@@ -294,9 +322,9 @@ impl PgLogUnsignedAdd {
     /// Reference: one pair, step by step as PGR's emulator, the table computed from its
     /// formula.
     pub fn eval_ref(&self, x: u64, y: u64) -> u64 {
-        let (nman, tout) = (self.log.frac(), self.tout);
+        let (nman, tout, round) = (self.log.frac(), self.tout, self.round);
         add_core(self.log.bits(), self.tin, x, y, |d| {
-            ladd_table(d, nman) & mask(tout)
+            ladd_table(d, nman, round) & mask(tout)
         })
     }
 
@@ -382,6 +410,91 @@ fn itp_value(low: u64, nman: u32, ncut: u32) -> u64 {
     f
 }
 
+/// The centred interpolation's datapath ([`LogRound::Nearest`]): for `low = a << NCUT |
+/// dx` and ROM words `[c0, c1]` of row `a`,
+/// `v = c0 - rne(c1 * dx, NMAN)`, `f = rne(v, 2)`, clamped to `[0, 2^NMAN]`, and `2^NMAN`
+/// when `low == 0` (as PGR's), where `rne(v, s)` is `v / 2^s` rounded to nearest, ties to
+/// even ([`rne_shift`]).
+fn centred_value(c: [i64; 2], low: u64, nman: u32, ncut: u32) -> u64 {
+    if low == 0 {
+        return 1u64 << nman;
+    }
+    let dx = (low & mask(ncut)) as i64;
+    let v = c[0] - rne_shift(c[1] * dx, nman);
+    rne_shift(v, BIT_EXT).clamp(0, 1i64 << nman) as u64
+}
+
+/// `2^NMAN F(d / 2^NMAN)`: the exact table value at `d`, in units of the output's ulp.
+fn exact_table(d: u64, nman: u32) -> f64 {
+    let scale = (1u64 << nman) as f64;
+    scale * f_plus(d as f64 / scale)
+}
+
+/// The centred ROM row `adr` ([`LogRound::Nearest`]): the least-squares line through the
+/// segment's `2^NCUT` exact values `2^NMAN F(d / 2^NMAN)` (in the ROM's units, `2^-(NMAN +
+/// 2)`), then, among the integer words near it (`c0` -4 .. +5, `c1` -8 .. +16 units, `c1 >=
+/// 0`; up to `2^(NMAN+1)` units more where `F` is below one ulp, so that the output can
+/// switch from 1 to 0 at the right place) whose datapath output ([`centred_value`]) stays within 1 ulp of the exact
+/// value at every `d` of the segment, the one whose mean error over the segment is
+/// smallest (ties: the smaller sum of squared errors, then the first in that order). The
+/// segment's mean error is then a few thousandths of an ulp instead of PGR's -0.3 ulp.
+fn centred_rom_words(adr: u64, nman: u32, ncut: u32) -> [i64; 2] {
+    let n = 1u64 << ncut;
+    let ext = (1u64 << BIT_EXT) as f64;
+    let t: Vec<f64> = (0..n)
+        .map(|dx| exact_table((adr << ncut) + dx, nman))
+        .collect();
+    let nf = n as f64;
+    let mx = (nf - 1.0) / 2.0;
+    let my = t.iter().sum::<f64>() * ext / nf;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (dx, &ti) in t.iter().enumerate() {
+        let dxf = dx as f64 - mx;
+        sxy += dxf * (ti * ext - my);
+        sxx += dxf * dxf;
+    }
+    // y = a - b dx in ROM units; c1 = b 2^NMAN.
+    let b = -sxy / sxx;
+    let a = my + b * mx;
+    let (a0, b0) = (a.floor() as i64, (b * (1u64 << nman) as f64).floor() as i64);
+    let mut best: Option<(f64, f64, [i64; 2])> = None;
+    // Where F is below one ulp the output is a few ones then zeros: the slope places the
+    // switch, and may be steep.
+    let top = if t[0] < 1.0 {
+        b0 + (2i64 << nman)
+    } else {
+        b0 + 16
+    };
+    for c1 in (b0 - 8..=top).filter(|&c| c >= 0) {
+        for c0 in a0 - 4..=a0 + 5 {
+            let c = [c0, c1];
+            let (mut sum, mut sq, mut worst) = (0.0f64, 0.0f64, 0.0f64);
+            for (dx, &ti) in t.iter().enumerate() {
+                let e = centred_value(c, (adr << ncut) | dx as u64, nman, ncut) as f64 - ti;
+                sum += e;
+                sq += e * e;
+                worst = worst.max(e.abs());
+            }
+            if worst > 1.0 {
+                continue;
+            }
+            let better = match best {
+                None => true,
+                Some((bs, bq, _)) => sum.abs() < bs || (sum.abs() == bs && sq < bq),
+            };
+            if better {
+                best = Some((sum.abs(), sq, c));
+            }
+        }
+    }
+    // The least-squares words themselves if no candidate keeps within 1 ulp (not the case
+    // at the widths the tests cover; the bound is then not guaranteed).
+    best.map_or(
+        [a.round() as i64, (b * (1u64 << nman) as f64).round() as i64],
+        |b| b.2,
+    )
+}
+
 /// `pg_log_unsigned_add_itp(x, y, z, NLOG, NMAN, latency, NCUT)`: `|x| + |y|` with a
 /// table of Chebyshev coefficients and first-order interpolation of the low `NCUT` bits
 /// of the difference (PGDL's argument order: the latency comes before `NCUT`).
@@ -415,9 +528,25 @@ fn itp_value(low: u64, nman: u32, ncut: u32) -> u64 {
 /// 2^(NCUT - NMAN)`), the two truncations (`[-0.75, +0.25)`): at most
 /// `1.0 + 0.0108 * 2^(2 NCUT - NMAN) + 0.125 * 2^(NCUT - NMAN)` (1.204 for the gravity
 /// widths), a relative error of the value of at most `2^(that * 2^-NMAN) - 1` (3.27e-3).
+///
+/// ## The centred option
+///
+/// PGR's interpolation is biased low: the ROM fits `F` at `d + 0.25`, and the two floor
+/// shifts of the datapath, `(c1 * dx) >> NMAN` (which lowers the subtrahend: up to +1 ROM
+/// unit) and the final `>> 2` (up to -3 ROM units, -0.375 ulp on average), leave every sum
+/// about 0.3 ulp too small (`pgr/src/emu/bias.md`). With [`LogRound::Nearest`] (PGDL:
+/// `pg_log_unsigned_add_itp(x, y, z, NLOG, NMAN, NST, NCUT, 6)`, a progrape option) the
+/// same ROM shape (rows, address, word count) holds *centred* words (`centred_rom_words`:
+/// per segment, the words whose mean error over the segment's `2^NCUT` differences is
+/// smallest), both shifts round to nearest with ties to even (an adder with a carry-in
+/// each), and the output saturates at `2^NMAN` instead of wrapping (it is `NMAN + 1` bits
+/// wide: rounding can reach 1.0 near `d = 0`). The error is within 1 ulp of the logarithm
+/// (`2^-NMAN`) at every `d` (checked when the ROM is built) and its mean over each segment
+/// is a few thousandths of an ulp.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PgLogUnsignedAddItp {
     log: Log,
+    round: LogRound,
     ncut: u32,
     tin: u32,
     /// The pipeline latency (PGDL's sixth argument).
@@ -430,6 +559,18 @@ impl PgLogUnsignedAddItp {
     /// The adder, in PGDL's argument order. `ncut` must be 2 to `nman` (PGR's generator
     /// silently replaces other values by `round(nman / 2)`; this constructor refuses them).
     pub fn new(nlog: u32, nman: u32, latency: u32, ncut: u32) -> Result<PgLogUnsignedAddItp> {
+        PgLogUnsignedAddItp::with_round(nlog, nman, latency, ncut, LogRound::Pgr)
+    }
+
+    /// The adder with the ROM option `round` (the centred ROM with
+    /// [`LogRound::Nearest`]).
+    pub fn with_round(
+        nlog: u32,
+        nman: u32,
+        latency: u32,
+        ncut: u32,
+        round: LogRound,
+    ) -> Result<PgLogUnsignedAddItp> {
         const NAME: &str = "pg_log_unsigned_add_itp";
         let log = check_log(NAME, nlog, nman)?;
         if ncut < 2 || ncut > nman {
@@ -460,8 +601,9 @@ impl PgLogUnsignedAddItp {
         for i in 0..rows_max {
             let x = i as f64 / (1u64 << (nman - ncut)) as f64;
             let v = f_plus(x) * scale + 0.5;
-            // Only the comparison with zero matters here: is v just around 1?
-            if (v - 1.0).abs() < MARGIN {
+            // Only the comparison with zero matters here: is v just around 1? (PGR's
+            // long double matters only for PGR's datapath.)
+            if (v - 1.0).abs() < MARGIN && round == LogRound::Pgr {
                 return Err(refuse(format!("the ROM length test at segment {i}")));
             }
             if v as i64 == 0 {
@@ -483,17 +625,28 @@ impl PgLogUnsignedAddItp {
         }
         let mut rom = Vec::with_capacity(1 << rom_bits);
         for a in 0..1u64 << rom_bits {
-            let (w, v) = rom_words(a, nman, ncut);
-            if v.iter().any(|&v| boundary_distance(v) < MARGIN) {
-                return Err(refuse(format!("ROM row {a}")));
+            match round {
+                LogRound::Pgr => {
+                    let (w, v) = rom_words(a, nman, ncut);
+                    if v.iter().any(|&v| boundary_distance(v) < MARGIN) {
+                        return Err(refuse(format!("ROM row {a}")));
+                    }
+                    rom.push(w);
+                }
+                LogRound::Nearest => rom.push(centred_rom_words(a, nman, ncut)),
             }
-            rom.push(w);
         }
         let table = (0..1u64 << tin)
-            .map(|low| itp_value(low, nman, ncut) as u32)
+            .map(|low| match round {
+                LogRound::Pgr => itp_value(low, nman, ncut) as u32,
+                LogRound::Nearest => {
+                    centred_value(rom[(low >> ncut) as usize], low, nman, ncut) as u32
+                }
+            })
             .collect();
         Ok(PgLogUnsignedAddItp {
             log,
+            round,
             ncut,
             tin,
             latency,
@@ -512,6 +665,11 @@ impl PgLogUnsignedAddItp {
         self.ncut
     }
 
+    /// The ROM option.
+    pub fn round(&self) -> LogRound {
+        self.round
+    }
+
     /// Table input width `TIN` (ROM address plus `NCUT`).
     pub fn table_in_bits(&self) -> u32 {
         self.tin
@@ -528,12 +686,29 @@ impl PgLogUnsignedAddItp {
     }
 
     /// Reference: one pair, step by step as PGR's emulator, the coefficients computed from
-    /// their formula on the fly.
+    /// their formula on the fly (the centred option: the ROM read and the datapath's
+    /// arithmetic done step by step, [`centred_value`]; the ROM's construction is checked
+    /// against its definition in the tests).
     pub fn eval_ref(&self, x: u64, y: u64) -> u64 {
         let (nman, ncut) = (self.log.frac(), self.ncut);
-        add_core(self.log.bits(), self.tin, x, y, |low| {
-            itp_value(low, nman, ncut)
-        })
+        match self.round {
+            LogRound::Pgr => add_core(self.log.bits(), self.tin, x, y, |low| {
+                itp_value(low, nman, ncut)
+            }),
+            LogRound::Nearest => add_core(self.log.bits(), self.tin, x, y, |low| {
+                centred_value(self.rom[(low >> ncut) as usize], low, nman, ncut)
+            }),
+        }
+    }
+
+    /// The centred ROM row `adr` computed from its definition (the tests compare it with
+    /// [`rom`](Self::rom)); PGR's ROM row for [`LogRound::Pgr`].
+    pub fn rom_row_from_definition(&self, adr: u64) -> [i64; 2] {
+        let (nman, ncut) = (self.log.frac(), self.ncut);
+        match self.round {
+            LogRound::Pgr => rom_words(adr, nman, ncut).0,
+            LogRound::Nearest => centred_rom_words(adr, nman, ncut),
+        }
     }
 
     /// Fast: `z[i] = eval_ref(x[i], y[i])`, over slices of equal length (the interpolation

@@ -1,7 +1,7 @@
 //! Conversions between two's-complement fixed point and the log format:
 //! [`PgConvFtoL`] (`pg_conv_ftol`) and [`PgConvLtoF`] (`pg_conv_ltof`).
 
-use super::mask;
+use super::{LogRound, mask};
 use super::{check_len, check_log};
 use crate::error::{Error, Result};
 use crate::format::Log;
@@ -290,10 +290,18 @@ impl PgConvFtoL {
 /// error of at most `2^-(NMAN+1)` (1.95e-3 for `NMAN = 8`); for `e < NMAN` the final
 /// truncation adds an absolute error below 1. Magnitudes of `2^(NFIX-1)` or more wrap
 /// (the field overflows): the caller chooses `NFIX` and the scales to avoid it.
+///
+/// With [`LogRound::Nearest`] (PGDL: `pg_conv_ltof(x, z, NLOG, NMAN, NFIX, NST, 6)`, a
+/// progrape option) step 4 rounds instead of truncating: the quotient `q = (s << e) >>
+/// NMAN` plus one when the `NMAN` dropped bits are above half, or exactly half and `q` is
+/// odd (ties to even; at `e = NMAN - 1` half of all values are ties), then masked. The
+/// absolute error of step 4 is then at most 1/2 with mean zero, where PGR's truncation
+/// loses 1/2 on average: the low bias of weak pairs (`pgr/src/emu/bias.md`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PgConvLtoF {
     log: Log,
     nfix: u32,
+    round: LogRound,
     /// The pipeline latency (PGDL's last argument).
     pub latency: u32,
     /// `1 << NMAN | T(m)` for every fraction `m`.
@@ -314,6 +322,17 @@ impl PgConvLtoF {
     /// The converter from `log(nlog, nman)` to `nfix`-bit sign-magnitude, in PGDL's
     /// argument order. `nfix` is 2 to 64.
     pub fn new(nlog: u32, nman: u32, nfix: u32, latency: u32) -> Result<PgConvLtoF> {
+        PgConvLtoF::with_round(nlog, nman, nfix, latency, LogRound::Pgr)
+    }
+
+    /// The converter with the rounding option `round`.
+    pub fn with_round(
+        nlog: u32,
+        nman: u32,
+        nfix: u32,
+        latency: u32,
+        round: LogRound,
+    ) -> Result<PgConvLtoF> {
         const NAME: &str = "pg_conv_ltof";
         let log = check_log(NAME, nlog, nman)?;
         if !(2..=64).contains(&nfix) {
@@ -336,9 +355,22 @@ impl PgConvLtoF {
         Ok(PgConvLtoF {
             log,
             nfix,
+            round,
             latency,
             table,
         })
+    }
+
+    /// The rounding option.
+    pub fn round(&self) -> LogRound {
+        self.round
+    }
+
+    /// The carry of the rounding option: 1 to add to `seed >> NMAN` (0 for PGR's
+    /// truncation, or without fraction bits).
+    #[inline(always)]
+    fn round_up(&self, seed: u64) -> u64 {
+        round_carry(self.round, self.log.frac(), seed)
     }
 
     /// The input format.
@@ -368,7 +400,21 @@ impl PgConvLtoF {
         } else {
             0
         };
-        let magnitude = mask(nfix - 1) & (seed >> nman);
+        let q = seed >> nman;
+        let q = match self.round {
+            LogRound::Pgr => q,
+            LogRound::Nearest if nman == 0 => q,
+            LogRound::Nearest => {
+                let rem = seed & mask(nman);
+                let half = 1u64 << (nman - 1);
+                if rem > half || (rem == half && q & 1 == 1) {
+                    q + 1
+                } else {
+                    q
+                }
+            }
+        };
+        let magnitude = mask(nfix - 1) & q;
         (sign << (nfix - 1)) | magnitude
     }
 
@@ -389,7 +435,8 @@ impl PgConvLtoF {
             let s = t & nonzero.wrapping_neg();
             let keep = u64::from(e < 64).wrapping_neg();
             let seed = (s << (e & 63)) & keep;
-            (sign << (nfix - 1)) | ((seed >> nman) & fmask)
+            let up = self.round_up(seed);
+            (sign << (nfix - 1)) | (((seed >> nman) + up) & fmask)
         };
         let whole = |z: &mut [u64]| {
             for (zi, &xi) in z.iter_mut().zip(x) {
@@ -446,7 +493,8 @@ impl PgConvLtoF {
             let s = t & nonzero.wrapping_neg();
             let keep = u64::from(e < 64).wrapping_neg();
             let seed = (s << (e & 63)) & keep;
-            *zi = (sign << (nfix - 1)) | ((seed >> nman) & fmask);
+            let up = self.round_up(seed);
+            *zi = (sign << (nfix - 1)) | (((seed >> nman) + up) & fmask);
         }
     }
 
@@ -493,7 +541,7 @@ impl PgConvLtoF {
             let nonzero = (((xs << 1) as i64) >> 63) as u64;
             let e = (xs << 2) >> down;
             let seed = if e < 64 { (t & nonzero) << e } else { 0 };
-            let mag = (seed >> nman) & fmask;
+            let mag = ((seed >> nman) + self.round_up(seed)) & fmask;
             let over = (u64::from(xi) & cmask) >= at;
             (mag, (mag ^ neg).wrapping_sub(neg), over)
         };
@@ -506,8 +554,9 @@ impl PgConvLtoF {
                 (sum.wrapping_add(t), mx, any)
             }
         };
-        // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits.
-        let (sum, mx, any) = if 64 - nman < nfix {
+        // The magnitude mask is a no-op when the shifted seed has at most NFIX-1 bits
+        // (not so with rounding: the carry may reach bit NFIX-1).
+        let (sum, mx, any) = if 64 - nman < nfix && self.round == LogRound::Pgr {
             x.iter()
                 .fold((0, 0, false), |a, &xi| step(a, term(xi, u64::MAX)))
         } else {
@@ -516,4 +565,18 @@ impl PgConvLtoF {
         };
         (s.wrapping_add(sum) & mask(acc.nacc()), sum, mx, any)
     }
+}
+
+/// The rounding carry of [`PgConvLtoF`]'s final shift by `nman`: with
+/// [`LogRound::Nearest`], `((seed mod 2^nman) + 2^(nman-1) - 1 + q_0) >> nman` for the
+/// quotient's lowest bit `q_0` (ties to even, no overflow: both terms are below `2^nman`);
+/// 0 for PGR's truncation or `nman = 0`.
+#[inline(always)]
+fn round_carry(round: LogRound, nman: u32, seed: u64) -> u64 {
+    if round == LogRound::Pgr || nman == 0 {
+        return 0;
+    }
+    let lo = seed & mask(nman);
+    let q0 = (seed >> nman) & 1;
+    (lo + (1u64 << (nman - 1)) - 1 + q0) >> nman
 }

@@ -61,6 +61,59 @@ pub use muldiv::{MulDiv, PgLogExpAdd, PgLogMulDiv, PgLogShift};
 use crate::error::{Error, Result};
 use crate::format::Log;
 
+/// How a log unit treats what it cannot represent: PGR's own datapath (the default, bit for
+/// bit PGR's emulator), or the progrape option that rounds to nearest (PGDL's `RM` argument
+/// 6, the float units' code for nearest-even). PGR's units truncate or use tables offset
+/// to one side, which biases every value the same way (`pgr/src/emu/bias.md`); the
+/// `Nearest` variants remove that bias at the same widths:
+///
+/// | unit | `Pgr` | `Nearest` |
+/// |---|---|---|
+/// | [`PgLogShift`] (roots) | drops the low bits (truncates) | rounds to nearest, ties to even |
+/// | [`PgLogUnsignedAdd`] | `T(d)` of `F((d + 0.25) / 2^NMAN)`, rounded | `T(d)` of `F(d / 2^NMAN)`, rounded: the exact sum rounded to nearest |
+/// | [`PgLogUnsignedAddItp`] | Chebyshev ROM at `d + 0.25`, two floor shifts | a ROM chosen so that each segment's mean error is zero, both shifts rounding to nearest even |
+/// | [`PgConvLtoF`] | the final shift truncates | the final shift rounds to nearest, ties to even |
+///
+/// The host's conversion of a value into the log format (`Log::from_f64`) truncates the
+/// logarithm; a pipeline rounds it to nearest by scaling the value by `2^(2^-(NMAN+1))`
+/// before the conversion (`gravity_g5u.pgdl`'s `/SCALE`): for `v >= 1` that is
+/// `floor(2^NMAN log2 v + 1/2)`, the nearest logarithm (checked in `pgr/tests/log_round.rs`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum LogRound {
+    /// PGR's datapath (truncation, offset tables).
+    #[default]
+    Pgr,
+    /// Round to nearest (ties to even), or centred tables.
+    Nearest,
+}
+
+impl LogRound {
+    /// PGDL's rounding-mode argument: 0 is PGR's datapath, 6 rounds to nearest (the
+    /// float units' code for nearest-even); other codes are refused (`None`).
+    pub fn from_code(code: u32) -> Option<LogRound> {
+        match code {
+            0 => Some(LogRound::Pgr),
+            6 => Some(LogRound::Nearest),
+            _ => None,
+        }
+    }
+
+    /// The PGDL code (0 or 6).
+    pub fn code(self) -> u32 {
+        match self {
+            LogRound::Pgr => 0,
+            LogRound::Nearest => 6,
+        }
+    }
+}
+
+/// `v / 2^s` rounded to nearest, ties to even (`s >= 1`; arithmetic shifts, so negative
+/// `v` rounds the same way): one adder with a carry-in from bit `s` of `v`.
+#[inline(always)]
+pub(crate) const fn rne_shift(v: i64, s: u32) -> i64 {
+    (v + (1i64 << (s - 1)) - 1 + ((v >> s) & 1)) >> s
+}
+
 /// The mask of the low `n` bits (`n` up to 64).
 pub(crate) const fn mask(n: u32) -> u64 {
     if n >= 64 { u64::MAX } else { (1u64 << n) - 1 }

@@ -3,7 +3,7 @@
 //! [`PgLogExpAdd`] (`pg_log_expadd`).
 
 use super::check_len;
-use super::mask;
+use super::{LogRound, mask};
 use crate::error::{Error, Result};
 
 /// The operation of [`PgLogMulDiv`].
@@ -163,17 +163,30 @@ impl PgLogMulDiv {
 /// lowest bit of the logarithm, a relative error in `[0, 1 - 2^(-2^-(NMAN+1)))`
 /// (below 1.36e-3 for `NMAN = 8`), the fourth root twice that (the value is never above the
 /// exact one).
+///
+/// With [`LogRound::Nearest`] (PGDL: `pg_log_shift(N, x, z, NLOG, NST, 6)`, a progrape
+/// option) a root rounds instead: `l / 2^-NSHIFT` to nearest, ties to even (the exact
+/// square root of an odd field is a tie; ties to even round half of them up), one
+/// incrementer on the shifted field (the result is below `2^(NLOG-3) + 1`, so it fits).
+/// The log error is then at most half an ulp (`2^-(NMAN+1)`), with mean zero over the
+/// field's parities. Squares are exact and unchanged.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct PgLogShift {
     nshift: i32,
     nlog: u32,
+    round: LogRound,
     /// The pipeline latency: 0 (PGDL's call has none).
     pub latency: u32,
 }
 
 impl PgLogShift {
-    /// The unit, in PGDL's argument order.
+    /// The unit, in PGDL's argument order (PGR's datapath).
     pub fn new(nshift: i32, nlog: u32) -> Result<PgLogShift> {
+        PgLogShift::with_round(nshift, nlog, LogRound::Pgr)
+    }
+
+    /// The unit with the rounding option `round`.
+    pub fn with_round(nshift: i32, nlog: u32, round: LogRound) -> Result<PgLogShift> {
         const NAME: &str = "pg_log_shift";
         if !matches!(nshift, -2 | -1 | 1 | 2) {
             return Err(Error::InvalidParameter {
@@ -190,6 +203,7 @@ impl PgLogShift {
         Ok(PgLogShift {
             nshift,
             nlog,
+            round,
             latency: 0,
         })
     }
@@ -199,7 +213,14 @@ impl PgLogShift {
         self.nshift
     }
 
-    /// Reference: one value, as PGR's emulator.
+    /// The rounding option.
+    pub fn round(&self) -> LogRound {
+        self.round
+    }
+
+    /// Reference: one value, as PGR's emulator (or, with [`LogRound::Nearest`], the root
+    /// rounded: the quotient, plus one when the dropped bits are above half, or exactly
+    /// half and the quotient odd).
     pub fn eval_ref(&self, x: u64) -> u64 {
         let n = self.nlog;
         let nonzero = (x >> (n - 2)) & 1;
@@ -207,7 +228,20 @@ impl PgLogShift {
         let shifted = if self.nshift > 0 {
             body << self.nshift
         } else {
-            body >> (-self.nshift)
+            let s = (-self.nshift) as u32;
+            let q = body >> s;
+            match self.round {
+                LogRound::Pgr => q,
+                LogRound::Nearest => {
+                    let rem = body & mask(s);
+                    let half = 1u64 << (s - 1);
+                    if rem > half || (rem == half && q & 1 == 1) {
+                        q + 1
+                    } else {
+                        q
+                    }
+                }
+            }
         };
         ((nonzero << (n - 2)) | (shifted & mask(n - 2))) & mask(n - 1)
     }
@@ -223,6 +257,14 @@ impl PgLogShift {
                 let s = self.nshift as u32;
                 for (zi, &a) in z.iter_mut().zip(x) {
                     *zi = (a & nbit) | ((a << s) & lmask);
+                }
+            } else if self.round == LogRound::Nearest {
+                let s = (-self.nshift) as u32;
+                let bias = (1u64 << (s - 1)) - 1;
+                for (zi, &a) in z.iter_mut().zip(x) {
+                    let l = a & lmask;
+                    // Ties to even: the carry-in is the quotient's lowest bit.
+                    *zi = (a & nbit) | ((l + bias + ((l >> s) & 1)) >> s);
                 }
             } else {
                 let s = (-self.nshift) as u32;
@@ -250,6 +292,13 @@ impl PgLogShift {
             let s = self.nshift as u32;
             for (zi, &a) in z.iter_mut().zip(x) {
                 *zi = (a & nbit) | ((a << s) & lmask);
+            }
+        } else if self.round == LogRound::Nearest {
+            let s = (-self.nshift) as u32;
+            let bias = (1u32 << (s - 1)) - 1;
+            for (zi, &a) in z.iter_mut().zip(x) {
+                let l = a & lmask;
+                *zi = (a & nbit) | ((l + bias + ((l >> s) & 1)) >> s);
             }
         } else {
             let s = (-self.nshift) as u32;
