@@ -17,6 +17,7 @@
 
 pub mod error;
 pub mod format;
+pub mod native;
 pub mod prim;
 pub mod simd;
 

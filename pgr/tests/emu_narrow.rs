@@ -28,7 +28,7 @@ fn widths(emu: &Emulator, role: Role) -> Vec<u32> {
 fn pattern(rng: &mut Rng, w: u32) -> u128 {
     let m = (1u128 << w) - 1;
     let r = rng.next_u64();
-    if r % 3 != 0 {
+    if !r.is_multiple_of(3) {
         return u128::from(rng.next_u64()) & m;
     }
     let edges = [

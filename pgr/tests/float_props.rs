@@ -41,7 +41,7 @@ fn value(f: &Float, r: u64, s: u64) -> f64 {
         1 => full >> ((r >> 40) % f.man_bits() as u64) << ((r >> 50) % 3) & full,
         _ => ((r >> 20) & full) >> tz << tz,
     };
-    if (s >> 16) % 64 == 0 {
+    if (s >> 16).is_multiple_of(64) {
         return 0.0;
     }
     let p = f.encode(pgr::format::FloatParts {

@@ -505,10 +505,10 @@ pub(super) fn pair_event(
             continue;
         }
         if check.on_input() {
-            if let Some(&x) = ins.first() {
-                if check.hit(value(x)) {
-                    return Some((id, check.kind()));
-                }
+            if let Some(&x) = ins.first()
+                && check.hit(value(x))
+            {
+                return Some((id, check.kind()));
             }
         } else if t == CLEAN && *check != Check::None && check.hit(value(id)) {
             t = id as u32;

@@ -155,17 +155,18 @@ pub fn build(name: &str, file: &str, src: &str, prog: &Program) -> Result<Pipeli
                         is_result: false,
                     },
                 )?;
-                if let ConstValue::Bits(b) = c.value {
-                    if c.format.width() < 128 && b >> c.format.width() != 0 {
-                        return Err(cx.err(
-                            ErrorKind::BadValue(format!(
-                                "the pattern {b:#x} does not fit in {} ({} bits)",
-                                c.format,
-                                c.format.width()
-                            )),
-                            c.span,
-                        ));
-                    }
+                if let ConstValue::Bits(b) = c.value
+                    && c.format.width() < 128
+                    && b >> c.format.width() != 0
+                {
+                    return Err(cx.err(
+                        ErrorKind::BadValue(format!(
+                            "the pattern {b:#x} does not fit in {} ({} bits)",
+                            c.format,
+                            c.format.width()
+                        )),
+                        c.span,
+                    ));
                 }
                 nodes.push(Node {
                     kind: NodeKind::Const { value: c.value },
@@ -193,17 +194,17 @@ pub fn build(name: &str, file: &str, src: &str, prog: &Program) -> Result<Pipeli
                 s.name_span,
             ));
         };
-        if let Some((len, span)) = s.len {
-            if len != d.len {
-                return Err(cx.err(
-                    ErrorKind::LengthMismatch {
-                        var: s.name.clone(),
-                        found: d.len,
-                        expected: len,
-                    },
-                    span,
-                ));
-            }
+        if let Some((len, span)) = s.len
+            && len != d.len
+        {
+            return Err(cx.err(
+                ErrorKind::LengthMismatch {
+                    var: s.name.clone(),
+                    found: d.len,
+                    expected: len,
+                },
+                span,
+            ));
         }
         if scales.contains_key(&s.name) {
             return Err(cx.err(
