@@ -1,25 +1,37 @@
 //! Benchmark of the emulator: emulated interactions per second for every shipped pipeline
-//! (fast evaluator on one thread and on all cores, the reference interpreter), next to a
-//! plain `f64` kernel of the same physics and, for gravity, a vectorised `f32` kernel, all
-//! measured in the same run, each with its error against the `f64` result.
+//! on every instruction-set level this processor has, next to the baselines a user would
+//! pick, each compiled for the same level and measured in the same run, each with its
+//! error against a plain `f64` result.
 //!
 //! `cargo bench -p pgr --bench emulator` (set `PGR_BENCH_QUICK=1` for a short smoke run).
-//! `PGR_SIMD=portable|avx2|avx512` caps the instruction set of the fast paths
-//! ([`pgr::simd`]); single-thread rates are per processor second of the measuring thread
+//! Levels: portable, AVX2 and AVX-512 up to the processor's ([`pgr::simd::detected`];
+//! `PGR_SIMD=portable|avx2|avx512` caps it, `PGR_BENCH_LEVELS=top` measures the top level
+//! only, `PGR_BENCH_ONLY=<row>` one row only, for profiling). At each level the emulator's
+//! fast paths run capped to it ([`pgr::simd::force`]) and every baseline runs compiled for
+//! it (AVX2 with FMA, AVX-512 F/VL/DQ/BW with FMA; portable: the crate's target, SSE2 on
+//! x86-64). Single-thread rates are per processor second of the measuring thread
 //! (`/proc/thread-self/schedstat`), so that time preempted on a shared machine is not
-//! counted, and the best of five slices of the time budget; the all-cores rate is per wall
-//! second.
+//! counted, and the best of five slices of the time budget; the all-cores rate (top level
+//! only) is per wall second.
 //!
-//! Targets (issue 3): fast `gravity_g5` / vectorised f32 gravity >= 0.1 (0.25 wanted);
-//! fast `sph_density` at mantissa 16 / plain f64 density >= 0.3 (0.5 wanted); one thread,
-//! read on the dense set (most pairs within 2h, as in the neighbour lists the runtime will
-//! send); the sparse set's ratio is printed beside it.
+//! Baselines:
+//! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
+//!   (approximate reciprocal square root and one Newton step, i in registers, j streamed);
+//!   beside it a vectorised `f32` kernel with exact `sqrt` and division, and plain `f64`;
+//! * SPH: plain `f64` kernels (by cases and branch-free), and vectorised `f64` and `f32`
+//!   kernels (structure of arrays, 8 lanes, branch-free); the ratio is to the fastest `f64`.
+//!
+//! Targets (issue 15; one thread, same-level baselines, on AVX2 and AVX-512): fast
+//! `gravity_g5` / the Phantom-GRAPE-class kernel >= 0.05 (0.1 wanted); fast `sph_density`
+//! at mantissa 16 on the dense set / the fastest `f64` kernel >= 0.5; fast `sph_force` at
+//! mantissa 16 / the fastest `f64` kernel >= 0.4.
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use pgr::emu::{Emulator, Evaluator, HostArrays};
 use pgr::ir::Role;
+use pgr::simd::Level;
 
 fn quick() -> bool {
     std::env::var("PGR_BENCH_QUICK").is_ok_and(|v| v == "1")
@@ -136,6 +148,7 @@ fn pipeline(name: &str, macros: &[(&str, &str)]) -> Emulator {
 }
 
 /// The f64 gravity: a_i = sum_j m_j (x_j - x_i) / (r^2 + eps^2)^(3/2).
+#[inline(always)]
 fn gravity_f64(xi: &[f64], xj: &[f64], m: &[f64], eps2: f64, a: &mut [f64]) {
     for (i, ai) in a.chunks_mut(3).enumerate() {
         let (mut ax, mut ay, mut az) = (0.0, 0.0, 0.0);
@@ -165,6 +178,7 @@ const LANES: usize = 16;
 
 /// The vectorised f32 gravity: j in chunks of LANES, one accumulator per lane, no
 /// branches, `1.0 / sqrt` (the loop compiles to packed sqrtps / divps).
+#[inline(always)]
 fn gravity_f32(xi: &[f64], j: &SoA, eps2: f32, a: &mut [f64]) {
     let n = j.m.len() / LANES * LANES;
     for (i, ai) in a.chunks_mut(3).enumerate() {
@@ -196,31 +210,11 @@ fn gravity_f32(xi: &[f64], j: &SoA, eps2: f32, a: &mut [f64]) {
     }
 }
 
-/// [`gravity_f32`] compiled with AVX-512 (F, VL, DQ) enabled, for a same-instruction-set
-/// comparison with the emulator's dispatched fast paths.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-fn gravity_f32_avx512(xi: &[f64], j: &SoA, eps2: f32, a: &mut [f64]) {
-    gravity_f32(xi, j, eps2, a)
-}
-
-/// The f32 kernel at the emulator's instruction-set level, if that is AVX-512.
-fn gravity_f32_best(xi: &[f64], j: &SoA, eps2: f32, a: &mut [f64]) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if pgr::simd::detected() == pgr::simd::Level::Avx512 {
-        // SAFETY: `detected` reports Avx512 only when avx512f, avx512vl, avx512dq and avx2
-        // (among others) were detected on this processor.
-        unsafe { gravity_f32_avx512(xi, j, eps2, a) };
-        return true;
-    }
-    let _ = (xi, j, eps2, a);
-    false
-}
-
 /// The cubic spline `w(q)` (of `q^2`): with `BRANCHY` by cases (cheap where most pairs
 /// are beyond 2h and the branch predicts well), else both pieces and a select (no branch
 /// to mispredict where q spreads over [0, 2]). The benchmark times both and takes the
 /// faster as the plain f64 kernel.
+#[inline(always)]
 fn w<const BRANCHY: bool>(q2: f64) -> f64 {
     let q = q2.sqrt();
     if BRANCHY {
@@ -238,6 +232,7 @@ fn w<const BRANCHY: bool>(q2: f64) -> f64 {
     if q < 1.0 { inner } else { outer }
 }
 /// `dw/dq / q` of the spline, as [`w`].
+#[inline(always)]
 fn dw<const BRANCHY: bool>(q2: f64) -> f64 {
     let q = q2.sqrt();
     if BRANCHY {
@@ -256,6 +251,7 @@ fn dw<const BRANCHY: bool>(q2: f64) -> f64 {
 }
 
 /// The f64 SPH stage 1 with the pipeline's formulas: rho, div v, curl v, neighbours.
+#[inline(always)]
 fn density_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
     let (xi, vi, hi) = (&i.values["x"], &i.values["v"], &i.values["h"]);
     let (xj, vj, hj, mj) = (
@@ -297,6 +293,7 @@ fn density_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
 }
 
 /// The f64 SPH stage 2 with the pipeline's formulas: acceleration and du/dt.
+#[inline(always)]
 fn force_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
     let g = |a: &HostArrays, n: &str| a.values[n].clone();
     let (xi, vi, hi, ri, pi, ci, fi) = (
@@ -349,49 +346,323 @@ fn force_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
     }
 }
 
+/// Runs `f` compiled for `level` (its body must be `#[inline(always)]` code so that it is
+/// compiled into the level's frame): the baselines' counterpart of the emulator's dispatch.
+fn at_level<R>(level: Level, f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    match level {
+        Level::Avx512 => {
+            // SAFETY: the benchmark measures only levels up to `pgr::simd::detected`,
+            // which reports Avx512 only when avx512f/bw/vl/dq/cd and avx2 were detected;
+            // every AVX-512 processor has FMA (checked by `pgr::native::kernel_level` too).
+            return unsafe { run_avx512(f) };
+        }
+        Level::Avx2 if pgr::native::kernel_level() >= Level::Avx2 => {
+            // SAFETY: as above for avx2; `kernel_level` reports Avx2 only with FMA present.
+            return unsafe { run_avx2(f) };
+        }
+        _ => {}
+    }
+    let _ = level;
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+fn run_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// The floating-point types of the vectorised SPH kernels.
+trait Real:
+    Copy
+    + Default
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+{
+    fn c(v: f64) -> Self;
+    fn sqrt(self) -> Self;
+    fn to64(self) -> f64;
+}
+impl Real for f64 {
+    #[inline(always)]
+    fn c(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn to64(self) -> f64 {
+        self
+    }
+}
+impl Real for f32 {
+    #[inline(always)]
+    fn c(v: f64) -> Self {
+        v as f32
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+    #[inline(always)]
+    fn to64(self) -> f64 {
+        f64::from(self)
+    }
+}
+
+/// SPH particles as structure of arrays in `T`.
+struct Sph<T> {
+    n: usize,
+    x: [Vec<T>; 3],
+    v: [Vec<T>; 3],
+    h: Vec<T>,
+    m: Vec<T>,
+    rho: Vec<T>,
+    pr: Vec<T>,
+    c: Vec<T>,
+    f: Vec<T>,
+}
+
+fn sph_soa<T: Real>(a: &HostArrays) -> Sph<T> {
+    let col = |k: &str| a.values[k].iter().map(|&v| T::c(v)).collect::<Vec<T>>();
+    let comp = |k: &str, c: usize| {
+        a.values[k]
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .map(|&v| T::c(v))
+            .collect::<Vec<T>>()
+    };
+    Sph {
+        n: a.n,
+        x: std::array::from_fn(|c| comp("x", c)),
+        v: std::array::from_fn(|c| comp("v", c)),
+        h: col("h"),
+        m: col("m"),
+        rho: col("rho"),
+        pr: col("pr"),
+        c: col("c"),
+        f: col("f"),
+    }
+}
+
+/// Lanes of the vectorised SPH kernels.
+const VL: usize = 8;
+
+#[inline(always)]
+fn sel<T: Real>(c: bool, a: T, b: T) -> T {
+    if c { a } else { b }
+}
+
+/// The branch-free spline pieces at `q^2`: (w, dw/dq / q).
+#[inline(always)]
+fn w_dw<T: Real>(q2: T) -> (T, T) {
+    let q = q2.sqrt();
+    let t0 = T::c(2.0) - q;
+    let t = sel(t0 > T::c(0.0), t0, T::c(0.0));
+    let inner = T::c(1.0) - T::c(1.5) * q2 + T::c(0.75) * q2 * q;
+    let outer = T::c(0.25) * t * t * t;
+    let dinner = T::c(-3.0) + T::c(2.25) * q;
+    let douter = T::c(-0.75) * t * t / q;
+    let near = q < T::c(1.0);
+    (sel(near, inner, outer), sel(near, dinner, douter))
+}
+
+/// One particle's fields: x (3), v (3), h, m, rho, pr, c, f.
+type P<T> = [T; 12];
+
+/// Particle `k`'s fields.
+#[inline(always)]
+fn part<T: Real>(a: &Sph<T>, k: usize) -> P<T> {
+    [
+        a.x[0][k], a.x[1][k], a.x[2][k], a.v[0][k], a.v[1][k], a.v[2][k], a.h[k], a.m[k], a.rho[k],
+        a.pr[k], a.c[k], a.f[k],
+    ]
+}
+
+/// The fields of `VL` particles from `k0`, field by field (vector loads).
+#[inline(always)]
+fn chunk<T: Real>(a: &Sph<T>, k0: usize) -> [[T; VL]; 12] {
+    let cols: [&Vec<T>; 12] = [
+        &a.x[0], &a.x[1], &a.x[2], &a.v[0], &a.v[1], &a.v[2], &a.h, &a.m, &a.rho, &a.pr, &a.c, &a.f,
+    ];
+    cols.map(|c| {
+        let mut v = [T::default(); VL];
+        v.copy_from_slice(&c[k0..k0 + VL]);
+        v
+    })
+}
+
+/// One pair of the density stage: rho, div v, curl v, neighbour count terms.
+#[inline(always)]
+fn density_pair<T: Real>(i: &P<T>, j: &P<T>) -> [T; 6] {
+    let d: [T; 3] = std::array::from_fn(|c| i[c] - j[c]);
+    let dv: [T; 3] = std::array::from_fn(|c| i[3 + c] - j[3 + c]);
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let h = T::c(0.5) * (i[6] + j[6]);
+    let hinv = T::c(1.0) / h;
+    let hinv2 = hinv * hinv;
+    let q2 = r2 * hinv2;
+    let (w, dw) = w_dw(q2);
+    let wh = w * hinv2 * hinv;
+    let mgw = j[7] * dw * hinv2 * hinv2 * hinv;
+    let vdotr = dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2];
+    [
+        j[7] * wh,
+        mgw * vdotr,
+        (dv[1] * d[2] - dv[2] * d[1]) * mgw,
+        (dv[2] * d[0] - dv[0] * d[2]) * mgw,
+        (dv[0] * d[1] - dv[1] * d[0]) * mgw,
+        sel(q2 < T::c(4.0), T::c(1.0), T::c(0.0)),
+    ]
+}
+
+/// One pair of the force stage: acceleration and du/dt terms.
+#[inline(always)]
+fn force_pair<T: Real>(i: &P<T>, j: &P<T>) -> [T; 4] {
+    let d: [T; 3] = std::array::from_fn(|c| i[c] - j[c]);
+    let dv: [T; 3] = std::array::from_fn(|c| i[3 + c] - j[3 + c]);
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let vdotr = dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2];
+    let h = T::c(0.5) * (i[6] + j[6]);
+    let hinv = T::c(1.0) / h;
+    let hinv2 = hinv * hinv;
+    let (_, dw) = w_dw(r2 * hinv2);
+    let mgw = j[7] * dw * hinv2 * hinv2 * hinv;
+    let mu = sel(
+        vdotr < T::c(0.0),
+        h * vdotr / (r2 + T::c(0.01) * h * h),
+        T::c(0.0),
+    );
+    let cij = T::c(0.5) * (i[10] + j[10]);
+    let rij = T::c(0.5) * (i[8] + j[8]);
+    let fij = T::c(0.5) * (i[11] + j[11]);
+    let pij = (T::c(2.0) * mu * mu - cij * mu) * fij / rij;
+    let kk = (i[9] + j[9] + pij) * mgw;
+    [
+        kk * d[0],
+        kk * d[1],
+        kk * d[2],
+        (i[9] + T::c(0.5) * pij) * mgw * vdotr,
+    ]
+}
+
+/// Sums `pair` over all j for every i, `VL` j at a time into lane accumulators (the loop
+/// the compiler vectorises), the rest in lane 0; `out` gets `D` sums per i, scaled by `s`.
+// Lane-indexed loops: the shape the compiler vectorises.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn sph_vec<T: Real, const D: usize>(
+    i: &Sph<T>,
+    j: &Sph<T>,
+    s: [f64; D],
+    out: &mut [f64],
+    pair: impl Fn(&P<T>, &P<T>) -> [T; D],
+) {
+    let n = j.n / VL * VL;
+    for (p, o) in out.chunks_mut(D).enumerate().take(i.n) {
+        let pi = part(i, p);
+        let mut acc = [[T::default(); VL]; D];
+        for c in (0..n).step_by(VL) {
+            let ch = chunk(j, c);
+            for l in 0..VL {
+                let pj: P<T> = std::array::from_fn(|f| ch[f][l]);
+                let t = pair(&pi, &pj);
+                for d in 0..D {
+                    acc[d][l] = acc[d][l] + t[d];
+                }
+            }
+        }
+        for k in n..j.n {
+            let t = pair(&pi, &part(j, k));
+            for d in 0..D {
+                acc[d][0] = acc[d][0] + t[d];
+            }
+        }
+        for d in 0..D {
+            o[d] = s[d] * acc[d].iter().map(|v| v.to64()).sum::<f64>();
+        }
+    }
+}
+
+const PI1: f64 = std::f64::consts::FRAC_1_PI;
+
+#[inline(always)]
+fn density_vec<T: Real>(i: &Sph<T>, j: &Sph<T>, out: &mut [f64]) {
+    sph_vec(i, j, [PI1, -PI1, PI1, PI1, PI1, 1.0], out, density_pair);
+}
+
+#[inline(always)]
+fn force_vec<T: Real>(i: &Sph<T>, j: &Sph<T>, out: &mut [f64]) {
+    sph_vec(i, j, [-PI1, -PI1, -PI1, PI1], out, force_pair);
+}
+
+/// A baseline's figures: name, rate, error against the plain `f64` result.
+struct Base {
+    name: &'static str,
+    rate: f64,
+    err: f64,
+}
+
+/// Times `kernel` (writing `len` outputs, `dim` per i-particle); its error against `want`
+/// (or, when `want` is empty, its output becomes `want`).
+fn baseline(
+    name: &'static str,
+    work: usize,
+    want: &mut Vec<f64>,
+    len: usize,
+    dim: usize,
+    kernel: &dyn Fn(&mut [f64]),
+) -> Base {
+    let mut out = vec![0.0; len];
+    let rate = rate(work, || {
+        kernel(&mut out);
+        black_box(&out);
+    });
+    if want.is_empty() {
+        *want = out.clone();
+    }
+    Base {
+        name,
+        rate,
+        err: vec_err(&out, want, dim),
+    }
+}
+
+/// The emulator's figures for one pipeline at one level.
 struct Row {
     name: String,
     fast1: f64,
-    fast_all: f64,
-    reference: f64,
-    plain: f64,
-    plain_name: &'static str,
-    err: f64,
-    extra: Option<(f64, f64)>,
+    fast_all: Option<f64>,
+    reference: Option<f64>,
+    /// The fast evaluator's results, flattened like the baselines' outputs.
+    got: Vec<f64>,
 }
 
-/// A plain f64 kernel: (i, j) to the flattened results.
-type PlainKernel = fn(&HostArrays, &HostArrays, &mut [f64]);
-
-/// Times the emulator on (i, j) and the fastest of the f64 kernels `plain`; `flatten` arranges the
-/// emulator's results like the kernel's output for the error.
-#[allow(clippy::too_many_arguments)]
-fn bench(
+/// Times the emulator on (i, j): the fast evaluator on this thread (at the level forced
+/// on it), and with `top` on all cores and the reference interpreter (on two i).
+fn emu_rates(
     name: &str,
     emu: &Emulator,
     params: &[(String, f64)],
     i: &HostArrays,
     j: &HostArrays,
-    plain: &[(&'static str, PlainKernel)],
-    dim: usize,
+    top: bool,
     flatten: impl Fn(&HostArrays) -> Vec<f64>,
 ) -> Row {
     let params = emu.params(params).unwrap_or_else(|e| panic!("{e}"));
-    if let Ok(only) = std::env::var("PGR_BENCH_ONLY") {
-        // Profiling aid: time only the fast evaluator of the named pipeline.
-        if only != name {
-            return Row {
-                name: name.to_string(),
-                fast1: f64::NAN,
-                fast_all: f64::NAN,
-                reference: f64::NAN,
-                plain: f64::NAN,
-                plain_name: "f64",
-                err: f64::NAN,
-                extra: None,
-            };
-        }
-    }
     let iw = emu
         .encode(Role::I, i, &params)
         .unwrap_or_else(|e| panic!("{e}"));
@@ -403,74 +674,45 @@ fn bench(
         emu.run_words(&iw, &jw, ev)
             .unwrap_or_else(|e| panic!("{e}"))
     };
-    let fast1 = rate(work, || {
-        black_box(run(Evaluator::Fast {
-            threads: 1,
-            block: block(),
-        }));
-    });
-    if std::env::var("PGR_BENCH_ONLY").is_ok() {
-        // Profiling aid: the fast evaluator on one thread only.
-        return Row {
-            name: name.to_string(),
-            fast1,
-            fast_all: f64::NAN,
-            reference: f64::NAN,
-            plain: f64::NAN,
-            plain_name: "f64",
-            err: f64::NAN,
-            extra: None,
-        };
-    }
-    let fast_all = rate_wall(work, || {
-        black_box(run(Evaluator::Fast {
-            threads: 0,
-            block: block(),
-        }));
-    });
-    // The reference on a few i-particles only.
-    let ni_ref = 2.min(i.n);
-    let iw_ref = pgr::emu::DeviceWords {
-        n: ni_ref,
-        per_particle: iw.per_particle,
-        words: iw.words[..ni_ref * iw.per_particle].to_vec(),
+    let one = Evaluator::Fast {
+        threads: 1,
+        block: block(),
     };
-    let reference = rate(ni_ref * j.n, || {
-        black_box(
-            emu.run_words(&iw_ref, &jw, Evaluator::Reference)
-                .unwrap_or_else(|e| panic!("{e}")),
-        );
+    let fast1 = rate(work, || {
+        black_box(run(one));
     });
-    // The fastest of the plain kernels given; the error against the first one's result.
-    let mut want = vec![0.0; i.n * dim];
-    let (mut plain_rate, mut plain_name) = (0.0, "f64");
-    for (k, (kname, kernel)) in plain.iter().enumerate() {
-        let mut out = vec![0.0; i.n * dim];
-        let r = rate(work, || {
-            kernel(black_box(i), black_box(j), &mut out);
-            black_box(&out);
-        });
-        if r > plain_rate {
-            (plain_rate, plain_name) = (r, kname);
-        }
-        if k == 0 {
-            want = out;
-        }
-    }
-    let words = run(Evaluator::fast());
+    let only = std::env::var("PGR_BENCH_ONLY").is_ok();
+    let fast_all = (top && !only).then(|| {
+        rate_wall(work, || {
+            black_box(run(Evaluator::Fast {
+                threads: 0,
+                block: block(),
+            }));
+        })
+    });
+    let reference = (top && !only).then(|| {
+        let ni_ref = 2.min(i.n);
+        let iw_ref = pgr::emu::DeviceWords {
+            n: ni_ref,
+            per_particle: iw.per_particle,
+            words: iw.words[..ni_ref * iw.per_particle].to_vec(),
+        };
+        rate(ni_ref * j.n, || {
+            black_box(
+                emu.run_words(&iw_ref, &jw, Evaluator::Reference)
+                    .unwrap_or_else(|e| panic!("{e}")),
+            );
+        })
+    });
     let host = emu
-        .decode(&words, &params)
+        .decode(&run(one), &params)
         .unwrap_or_else(|e| panic!("{e}"));
-    let got = flatten(&host);
     Row {
         name: name.to_string(),
         fast1,
         fast_all,
         reference,
-        plain: plain_rate,
-        plain_name,
-        err: vec_err(&got, &want, dim),
-        extra: None,
+        got: flatten(&host),
     }
 }
 
@@ -509,18 +751,30 @@ fn sph_set(rng: &mut Rng, n: usize, side: f64) -> HostArrays {
         .with("f", rng.vec(n, 0.2, 1.0))
 }
 
+/// The levels to measure: every level up to the detected one (`PGR_BENCH_LEVELS=top`:
+/// that one only).
+fn levels() -> Vec<Level> {
+    let top = pgr::simd::detected();
+    if std::env::var("PGR_BENCH_LEVELS").is_ok_and(|v| v == "top") {
+        return vec![top];
+    }
+    [Level::Portable, Level::Avx2, Level::Avx512]
+        .into_iter()
+        .filter(|&l| l <= top)
+        .collect()
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_string(), |r| format!("{:.2}", r / 1e6))
+}
+
 fn main() {
     let (ni, nj) = if quick() { (32, 1024) } else { (128, 4096) };
+    let only = std::env::var("PGR_BENCH_ONLY").ok();
+    let wanted = |name: &str| only.as_deref().is_none_or(|o| o == name);
     let mut rng = Rng(2026);
-    let mut rows = Vec::new();
     let (gi, gj) = gravity_sets(&mut rng, ni, nj);
     let mmin = 0.5 / nj as f64 / 1000.0;
-    let grav_flat = |h: &HostArrays| h.values["a"].clone();
-    let grav: PlainKernel = |i, j, a| {
-        gravity_f64(&i.values["x"], &j.values["x"], &j.values["m"], 1e-4, a);
-    };
-
-    // The vectorised f32 kernel, measured once, compared with every gravity pipeline.
     let soa = SoA {
         x: gj.values["x"]
             .iter()
@@ -541,25 +795,16 @@ fn main() {
             .collect(),
         m: gj.values["m"].iter().map(|&v| v as f32).collect(),
     };
-    let mut a32 = vec![0.0; 3 * ni];
-    let f32_rate = rate(ni * nj, || {
-        gravity_f32(black_box(&gi.values["x"]), black_box(&soa), 1e-4, &mut a32);
-        black_box(&a32);
-    });
-    let mut a32b = vec![0.0; 3 * ni];
-    let f32_best = if gravity_f32_best(&gi.values["x"], &soa, 1e-4, &mut a32b) {
-        Some(rate(ni * nj, || {
-            gravity_f32_best(black_box(&gi.values["x"]), black_box(&soa), 1e-4, &mut a32b);
-            black_box(&a32b);
-        }))
-    } else {
-        None
-    };
-    let mut a64 = vec![0.0; 3 * ni];
-    grav(&gi, &gj, &mut a64);
-    let f32_err = vec_err(&a32, &a64, 3);
-
-    for (name, params) in [
+    let pi: Vec<[f32; 3]> = gi.values["x"]
+        .chunks(3)
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    let pj: Vec<[f32; 4]> = gj.values["x"]
+        .chunks(3)
+        .zip(&gj.values["m"])
+        .map(|(p, &m)| [p[0] as f32, p[1] as f32, p[2] as f32, m as f32])
+        .collect();
+    let gravity_pipelines = [
         (
             "gravity_g5",
             vec![("xsize".to_string(), 2.0), ("mmin".to_string(), mmin)],
@@ -573,161 +818,263 @@ fn main() {
             ],
         ),
         ("gravity_f32", vec![]),
-    ] {
-        let emu = pipeline(name, &[]);
-        let mut row = bench(
-            name,
-            &emu,
-            &params,
-            &gi,
-            &gj,
-            &[("f64", grav)],
-            3,
-            grav_flat,
-        );
-        row.extra = Some((f32_rate, f32_err));
-        rows.push(row);
-    }
+    ];
+    let grav_emus: Vec<_> = gravity_pipelines
+        .iter()
+        .map(|(n, _)| pipeline(n, &[]))
+        .collect();
 
-    // Dense (the j-list of a neighbour search: most pairs within 2h) and sparse (a
-    // random box: a few per cent within 2h) sets. The fast evaluator skips pairs whose
-    // accumulator terms are all exact zeros, the plain f64 kernels compute every pair:
-    // the target is read on the dense set, where that skipping cannot help.
+    // Dense (the j-list of a neighbour search: most pairs within 2h) and sparse (a random
+    // box: a few per cent within 2h) SPH sets. The fast evaluator skips pairs whose
+    // accumulator terms are all exact zeros, the baselines compute every pair: the targets
+    // are read on the dense set, where that skipping cannot help.
     let si = sph_set(&mut rng, ni, 0.2);
     let sj = sph_set(&mut rng, nj, 0.2);
     let (si_sparse, sj_sparse) = (sph_set(&mut rng, ni, 1.0), sph_set(&mut rng, nj, 1.0));
+    let soa_of = |a: &HostArrays| (sph_soa::<f64>(a), sph_soa::<f32>(a));
+    let dense = (soa_of(&si), soa_of(&sj));
+    let sparse = (soa_of(&si_sparse), soa_of(&sj_sparse));
     let mut fractions = Vec::new();
-    for (man, set, (si, sj)) in [
-        ("16", "", (&si, &sj)),
-        ("23", "", (&si, &sj)),
-        ("16", " sparse", (&si_sparse, &sj_sparse)),
-    ] {
-        let emu = pipeline("sph_density", &[("NMAN", man)]);
-        let flat = |h: &HostArrays| {
-            let mut v = Vec::new();
-            for p in 0..h.n {
-                for k in ["rho", "divv", "rotx", "roty", "rotz", "nnb"] {
-                    v.push(h.values[k][p]);
-                }
-            }
-            v
-        };
-        // The error of the density alone (the other outputs cancel and are noisier).
-        let mut row = bench(
-            &format!("sph_density NMAN {man}{set}"),
-            &emu,
-            &[],
-            si,
-            sj,
-            &[
-                ("f64 by cases", density_f64::<true>),
-                ("f64 select", density_f64::<false>),
-            ],
-            6,
-            flat,
-        );
-        let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
-        let out = emu
-            .run(si, sj, &params, Evaluator::fast())
-            .unwrap_or_else(|e| panic!("{e}"));
+    for (set, (i, j)) in [("dense", (&si, &sj)), ("sparse", (&si_sparse, &sj_sparse))] {
         let mut want = vec![0.0; 6 * ni];
-        density_f64::<true>(si, sj, &mut want);
-        let rho: Vec<f64> = want.iter().step_by(6).copied().collect();
-        row.err = vec_err(&out.host.values["rho"], &rho, 1);
-        if man == "16" {
-            let nnb: f64 = want.iter().skip(5).step_by(6).sum();
-            fractions.push((set, nnb / (ni * nj) as f64));
-        }
-        rows.push(row);
-    }
-    for man in ["16", "23"] {
-        let emu = pipeline("sph_force", &[("NMAN", man)]);
-        let flat = |h: &HostArrays| {
-            let mut v = Vec::new();
-            for p in 0..h.n {
-                v.extend_from_slice(&h.values["a"][3 * p..3 * p + 3]);
-                v.push(h.values["dudt"][p]);
-            }
-            v
-        };
-        rows.push(bench(
-            &format!("sph_force NMAN {man}"),
-            &emu,
-            &[],
-            &si,
-            &sj,
-            &[
-                ("f64 by cases", force_f64::<true>),
-                ("f64 select", force_f64::<false>),
-            ],
-            4,
-            flat,
-        ));
+        density_f64::<true>(i, j, &mut want);
+        let nnb: f64 = want.iter().skip(5).step_by(6).sum();
+        fractions.push((set, nnb / (ni * nj) as f64));
     }
 
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!(
-        "emulator benchmark: {ni} i x {nj} j per run, {cores} cores{}; fast paths at {:?} \
+        "emulator benchmark: {ni} i x {nj} j per run, {cores} cores{}; levels up to {:?} \
          (PGR_SIMD caps it); rates in million interactions per second (1 thread: per \
-         processor second of the thread; all cores: per wall second)",
+         processor second of the thread; all cores: per wall second, top level only)",
         if quick() { " (quick)" } else { "" },
         pgr::simd::detected()
     );
-    println!(
-        "{:<27} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10}  fastest plain kernel",
-        "pipeline", "fast 1T", "fast all", "reference", "plain f64", "fast/f64", "err vs f64"
-    );
-    for r in &rows {
-        println!(
-            "{:<27} {:>10.2} {:>10.2} {:>10.3} {:>10.2} {:>8.3} {:>10.2e}  {}",
-            r.name,
-            r.fast1 / 1e6,
-            r.fast_all / 1e6,
-            r.reference / 1e6,
-            r.plain / 1e6,
-            r.fast1 / r.plain,
-            r.err,
-            r.plain_name
-        );
-    }
     for (set, f) in &fractions {
-        println!(
-            "sph sets: {} pairs within 2h: {:.1} %",
-            if set.is_empty() { "dense" } else { "sparse" },
-            100.0 * f
-        );
+        println!("sph sets: {set} pairs within 2h: {:.1} %", 100.0 * f);
     }
-    println!(
-        "vectorised f32 gravity kernel: {:.2} M/s on 1 thread, rms error vs f64 {:.2e}",
-        f32_rate / 1e6,
-        f32_err
-    );
-    let g5 = rows.iter().find(|r| r.name == "gravity_g5");
-    let sph = rows.iter().find(|r| r.name == "sph_density NMAN 16");
-    let sph_sparse = rows.iter().find(|r| r.name == "sph_density NMAN 16 sparse");
-    if let (Some(g5), Some(sph)) = (g5, sph) {
-        let (f32r, _) = g5.extra.unwrap_or((f64::NAN, f64::NAN));
+    let top = pgr::simd::detected();
+    let mut summary = Vec::new();
+    for level in levels() {
+        pgr::simd::force(Some(level));
+        let is_top = level == top;
+        println!();
         println!(
-            "target: fast gravity_g5 / vectorised f32 (1 thread) = {:.3} (at least 0.1, 0.25 wanted)",
-            g5.fast1 / f32r
+            "== level {level:?} (emulator fast paths and baselines compiled for it; \
+             native kernel at {:?}) ==",
+            pgr::native::kernel_level()
+        );
+
+        // Gravity baselines.
+        let work = ni * nj;
+        let mut want = Vec::new();
+        let g64 = baseline("f64", work, &mut want, 3 * ni, 3, &|a| {
+            at_level(level, || {
+                gravity_f64(&gi.values["x"], &gj.values["x"], &gj.values["m"], 1e-4, a)
+            })
+        });
+        let pg = {
+            let mut out4 = vec![[0f32; 4]; ni];
+            let rate = rate(work, || {
+                pgr::native::gravity_f32(black_box(&pi), black_box(&pj), 1e-4, &mut out4)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                black_box(&out4);
+            });
+            let flat: Vec<f64> = out4
+                .iter()
+                .flat_map(|o| o[..3].iter().map(|&v| f64::from(v)))
+                .collect();
+            Base {
+                name: "PG-class f32 (rsqrt + Newton)",
+                rate,
+                err: vec_err(&flat, &want, 3),
+            }
+        };
+        let exact32 = baseline("f32 exact sqrt/div", work, &mut want, 3 * ni, 3, &|a| {
+            at_level(level, || gravity_f32(&gi.values["x"], &soa, 1e-4, a))
+        });
+        println!(
+            "gravity baselines: {} {:.1} M/s (err {:.2e}); {} {:.1} M/s (err {:.2e}); {} {:.1} M/s",
+            pg.name,
+            pg.rate / 1e6,
+            pg.err,
+            exact32.name,
+            exact32.rate / 1e6,
+            exact32.err,
+            g64.name,
+            g64.rate / 1e6
         );
         println!(
-            "target: fast sph_density NMAN 16 (dense set) / plain f64 (1 thread) = {:.3} (at least 0.3, 0.5 wanted)",
-            sph.fast1 / sph.plain
+            "{:<27} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8} {:>10}",
+            "pipeline", "fast 1T", "fast all", "ref", "/PG f32", "/f32", "/f64", "err vs f64"
         );
-        if let Some(sp) = sph_sparse {
+        for ((name, params), emu) in gravity_pipelines.iter().zip(&grav_emus) {
+            if !wanted(name) {
+                continue;
+            }
+            let r = emu_rates(name, emu, params, &gi, &gj, is_top, |h| {
+                h.values["a"].clone()
+            });
             println!(
-                "        on the sparse set (a few per cent of pairs within 2h; the f64 kernel's \
-                 branches predict well there) = {:.3}",
-                sp.fast1 / sp.plain
+                "{:<27} {:>9.2} {:>9} {:>9} {:>8.4} {:>8.3} {:>8.3} {:>10.2e}",
+                r.name,
+                r.fast1 / 1e6,
+                opt(r.fast_all),
+                opt(r.reference),
+                r.fast1 / pg.rate,
+                r.fast1 / exact32.rate,
+                r.fast1 / g64.rate,
+                vec_err(&r.got, &want, 3)
             );
+            if *name == "gravity_g5" {
+                summary.push(format!(
+                    "target [{level:?}]: fast gravity_g5 / PG-class f32 kernel (1 thread) = {:.4} \
+                     (at least 0.05, 0.1 wanted); / exact f32 kernel = {:.3}; baseline errors \
+                     {:.2e} and {:.2e}, gravity_g5's {:.2e}",
+                    r.fast1 / pg.rate,
+                    r.fast1 / exact32.rate,
+                    pg.err,
+                    exact32.err,
+                    vec_err(&r.got, &want, 3)
+                ));
+            }
         }
-        if let Some(b) = f32_best {
+
+        // SPH.
+        println!(
+            "{:<27} {:>9} {:>9} {:>9} {:>8} {:>10}  fastest f64 baseline (others)",
+            "pipeline", "fast 1T", "fast all", "ref", "/f64", "err vs f64"
+        );
+        for (stage, man, setname) in [
+            ("sph_density", "16", "dense"),
+            ("sph_density", "23", "dense"),
+            ("sph_density", "16", "sparse"),
+            ("sph_force", "16", "dense"),
+            ("sph_force", "23", "dense"),
+        ] {
+            let label = format!(
+                "{stage} NMAN {man}{}",
+                if setname == "sparse" { " sparse" } else { "" }
+            );
+            if !wanted(&label) {
+                continue;
+            }
+            let ((i64s, i32s), (j64s, j32s)) = if setname == "dense" { &dense } else { &sparse };
+            let (hi, hj) = if setname == "dense" {
+                (&si, &sj)
+            } else {
+                (&si_sparse, &sj_sparse)
+            };
+            let density = stage == "sph_density";
+            let dim = if density { 6 } else { 4 };
+            let len = dim * ni;
+            let mut want = Vec::new();
+            let bases = if density {
+                vec![
+                    baseline("f64 by cases", work, &mut want, len, dim, &|o| {
+                        at_level(level, || density_f64::<true>(hi, hj, o))
+                    }),
+                    baseline("f64 select", work, &mut want, len, dim, &|o| {
+                        at_level(level, || density_f64::<false>(hi, hj, o))
+                    }),
+                    baseline("f64 vectorised", work, &mut want, len, dim, &|o| {
+                        at_level(level, || density_vec(i64s, j64s, o))
+                    }),
+                    baseline("f32 vectorised", work, &mut want, len, dim, &|o| {
+                        at_level(level, || density_vec(i32s, j32s, o))
+                    }),
+                ]
+            } else {
+                vec![
+                    baseline("f64 by cases", work, &mut want, len, dim, &|o| {
+                        at_level(level, || force_f64::<true>(hi, hj, o))
+                    }),
+                    baseline("f64 select", work, &mut want, len, dim, &|o| {
+                        at_level(level, || force_f64::<false>(hi, hj, o))
+                    }),
+                    baseline("f64 vectorised", work, &mut want, len, dim, &|o| {
+                        at_level(level, || force_vec(i64s, j64s, o))
+                    }),
+                    baseline("f32 vectorised", work, &mut want, len, dim, &|o| {
+                        at_level(level, || force_vec(i32s, j32s, o))
+                    }),
+                ]
+            };
+            let emu = pipeline(stage, &[("NMAN", man)]);
+            let r = emu_rates(&label, &emu, &[], hi, hj, is_top, |h| {
+                let mut v = Vec::new();
+                for p in 0..h.n {
+                    if density {
+                        for k in ["rho", "divv", "rotx", "roty", "rotz", "nnb"] {
+                            v.push(h.values[k][p]);
+                        }
+                    } else {
+                        v.extend_from_slice(&h.values["a"][3 * p..3 * p + 3]);
+                        v.push(h.values["dudt"][p]);
+                    }
+                }
+                v
+            });
+            // For the density, the error of rho alone (the other outputs cancel and are
+            // noisier).
+            let err = |got: &[f64]| {
+                if density {
+                    let g: Vec<f64> = got.iter().step_by(6).copied().collect();
+                    let w: Vec<f64> = want.iter().step_by(6).copied().collect();
+                    vec_err(&g, &w, 1)
+                } else {
+                    vec_err(got, &want, dim)
+                }
+            };
+            let best = bases
+                .iter()
+                .filter(|b| b.name.starts_with("f64"))
+                .max_by(|a, b| a.rate.total_cmp(&b.rate))
+                .unwrap_or(&bases[0]);
+            let others: Vec<String> = bases
+                .iter()
+                .map(|b| format!("{} {:.1}", b.name, b.rate / 1e6))
+                .collect();
             println!(
-                "same instruction set: f32 kernel compiled for AVX-512 {:.2} M/s; fast gravity_g5 / it = {:.3}",
-                b / 1e6,
-                g5.fast1 / b
+                "{:<27} {:>9.2} {:>9} {:>9} {:>8.3} {:>10.2e}  {} {:.1} M/s ({})",
+                r.name,
+                r.fast1 / 1e6,
+                opt(r.fast_all),
+                opt(r.reference),
+                r.fast1 / best.rate,
+                err(&r.got),
+                best.name,
+                best.rate / 1e6,
+                others.join(", ")
             );
+            let f32v = bases.iter().find(|b| b.name == "f32 vectorised");
+            let target = match (stage, man, setname) {
+                ("sph_density", "16", "dense") => Some("0.5"),
+                ("sph_force", "16", "dense") => Some("0.4"),
+                _ => None,
+            };
+            if let Some(t) = target {
+                summary.push(format!(
+                    "target [{level:?}]: fast {label} / fastest f64 ({}) = {:.3} (at least {t}); \
+                     / f32 vectorised = {:.3} (its error {:.2e}); emulator error {:.2e}",
+                    best.name,
+                    r.fast1 / best.rate,
+                    f32v.map_or(f64::NAN, |b| r.fast1 / b.rate),
+                    f32v.map_or(f64::NAN, |b| b.err),
+                    err(&r.got)
+                ));
+            }
         }
+    }
+    pgr::simd::force(None);
+    println!();
+    for s in &summary {
+        println!("{s}");
+    }
+    if top < Level::Avx512 {
+        println!(
+            "(this processor has no AVX-512: the AVX-512 level was not measured here; \
+             its figures need an AVX-512 machine)"
+        );
     }
 }
