@@ -83,3 +83,43 @@ fn sph_force_fast_equals_reference() {
         check("sph_force", &[("NMAN", man)], &i, &j);
     }
 }
+
+/// Mantissas across the range that `sph_density.pgdl` says sweeps use (8 to 52), including
+/// 27..51, where the fast evaluator's float accumulators must switch from the plain binary64
+/// sum to TwoSum; and exponent widths beside 8. 64 i x 600 j, so that an error term that is
+/// dropped on a few pairs in a thousand still shows.
+const SWEEP: [(&str, &str); 14] = [
+    ("8", "8"),
+    ("8", "12"),
+    ("8", "20"),
+    ("8", "26"),
+    ("8", "27"),
+    ("8", "30"),
+    ("8", "36"),
+    ("8", "40"),
+    ("8", "44"),
+    ("8", "48"),
+    ("8", "51"),
+    ("8", "52"),
+    ("6", "30"),
+    ("11", "48"),
+];
+
+fn sweep(name: &str, seed: u64) {
+    for (exp, man) in SWEEP {
+        let mut rng = Rng(seed);
+        let i = sph_particles(&mut rng, 64);
+        let j = sph_particles(&mut rng, 600);
+        check(name, &[("NEXP", exp), ("NMAN", man)], &i, &j);
+    }
+}
+
+#[test]
+fn sph_density_mantissa_sweep_fast_equals_reference() {
+    sweep("sph_density", 6);
+}
+
+#[test]
+fn sph_force_mantissa_sweep_fast_equals_reference() {
+    sweep("sph_force", 7);
+}

@@ -147,3 +147,28 @@ fn sph_sparse_and_dense_neighbours_equal_reference() {
         }
     }
 }
+
+/// Short runs at widths beside the shipped 16 bits, where the float accumulators need
+/// TwoSum (27..52) or the exponent is not 8: the lane and thread splits must still give the
+/// reference's words. j runs of 300 so that rare dropped error terms show.
+#[test]
+fn sph_short_runs_across_widths_equal_reference() {
+    for name in ["sph_density", "sph_force"] {
+        for (exp, man) in [
+            ("8", "30"),
+            ("8", "44"),
+            ("8", "51"),
+            ("6", "40"),
+            ("11", "52"),
+        ] {
+            let emu = emulator(&pipeline(name, &[("NEXP", exp), ("NMAN", man)]));
+            for ni in [1, 7, 9, 17] {
+                let mut rng = Rng(100 + ni as u64);
+                let i = sph_particles(&mut rng, ni);
+                let j = sph_particles(&mut rng, 300);
+                let what = format!("{name} NEXP {exp} NMAN {man}");
+                assert!(same(&emu, &i, &j, &what).is_empty(), "{what}: range events");
+            }
+        }
+    }
+}
