@@ -77,15 +77,48 @@ fn gravity_case(case: &Case, n: usize, chunk: usize) {
     assert_same(case.name, &board, &direct);
     assert_eq!(board.words.len(), n.div_ceil(chunk), "j went in chunks");
 
-    // The host's sum over chunks is the same computation for both, and it is gravity.
+    // The host's sum over chunks (`progrape::accumulate`): the gravity accumulators are
+    // fixed point, summed over the chunks modulo 2^64 as the board adds, so the total is the
+    // one of a j-memory holding every j at once.
     let total = sum_chunks(rig.codec(), &board);
-    assert_host_bits(case.name, &total, &sum_chunks(rig.codec(), &direct));
-    // The gravity accumulators are fixed point, summed over the chunks modulo 2^64 as the
-    // board adds: the total is the one of a j-memory holding every j at once.
     let one = rig
         .emulator()
         .run(&i, &j, rig.codec().params(), DIRECT_EVAL)
         .expect("one direct run over all j");
+    // The same sum without `accumulate`'s code: each chunk's words as signed 64-bit
+    // integers added in i128, wrapped to 64 bits at the end, are the one-run words.
+    let fix_widths: Vec<u32> = rig
+        .emulator()
+        .pipeline()
+        .interface
+        .vars
+        .iter()
+        .filter(|v| v.role == Role::Result)
+        .flat_map(|v| match v.format {
+            pgr::format::Format::Fix(f) => std::iter::repeat_n(f.bits(), v.len as usize),
+            _ => panic!("{}: result {} is not fixed point", case.name, v.host),
+        })
+        .collect();
+    assert!(
+        fix_widths.iter().all(|&b| b == 64),
+        "{}: 64-bit accumulators",
+        case.name
+    );
+    for (k, want) in one.words.words.iter().enumerate() {
+        let s: i128 = board
+            .words
+            .iter()
+            .map(|c| c.words[k] as u64 as i64 as i128)
+            .sum();
+        assert_eq!(
+            s as u64 as u128,
+            *want,
+            "{}: i {} element {}: the chunk words summed in i128 are not the one-run word",
+            case.name,
+            k / one.words.per_particle,
+            k % one.words.per_particle
+        );
+    }
     assert_host_bits(
         &format!("{} summed vs one run", case.name),
         &total,
