@@ -1,17 +1,18 @@
 //! The narrow fast evaluator (the integer pipelines `gravity_g5` and `gravity_lns17` on
 //! 32-bit lanes) equals the reference interpreter bit for bit, words and range report, on
 //! device words that host conversion would never produce: random patterns and the edges
-//! of every field (zero flags, signs, the largest logarithms and positions), on every
-//! instruction-set level, with j blocks of one element, blocks that do not divide nj and
-//! several threads; and on mass sweeps that overflow the ltof conversions and the 64-bit
-//! accumulators.
+//! of every field (zero flags, signs, the largest logarithms and positions), on each
+//! instruction-set level the processor has (each test says which ran and which did not:
+//! an AVX2-only machine never covers AVX-512), with j blocks of one element, blocks that
+//! do not divide nj and several threads; and on mass sweeps that overflow the ltof
+//! conversions and the 64-bit accumulators.
 
 mod emu_common;
 
 use emu_common::*;
 use pgr::emu::{DeviceWords, Emulator, Evaluator, RangeKind, RangeReport};
 use pgr::ir::Role;
-use pgr::simd::{Level, force};
+use pgr::simd::force;
 
 const PIPELINES: [&str; 2] = ["gravity_g5", "gravity_lns17"];
 
@@ -72,8 +73,15 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> (Range
             "{what}: reports differ (threads {threads}, block {block})"
         );
     }
-    for level in [Level::Portable, Level::Avx2, Level::Avx512] {
+    // Only the levels the processor has: a forced level above it would silently run the
+    // highest one again. The tests report what was not covered (`simd_coverage`).
+    for level in simd_split().0 {
         force(Some(level));
+        assert_eq!(
+            pgr::simd::level(),
+            level,
+            "{what}: forcing {level:?} did not take"
+        );
         let f = emu.run_words_checked(
             i,
             j,
@@ -111,6 +119,8 @@ fn random_and_edge_words_fast_equals_reference() {
             "{name}: {nonzero} results, {events} events"
         );
     }
+    let (ran, missing) = simd_split();
+    simd_coverage("emu_narrow::random_and_edge_words", &ran, &missing);
 }
 
 #[test]
@@ -152,4 +162,6 @@ fn mass_sweep_overflows_agree() {
             "{name}: the sweep never overflowed an accumulator"
         );
     }
+    let (ran, missing) = simd_split();
+    simd_coverage("emu_narrow::mass_sweep_overflows", &ran, &missing);
 }

@@ -1,6 +1,8 @@
-//! The fast paths give the reference's bits on every instruction-set level of
-//! [`pgr::simd`]: portable, AVX2 and AVX-512 (each forced on this thread; a level the
-//! processor lacks is reported and checked as the highest it has).
+//! The fast paths give the reference's bits on each instruction-set level of [`pgr::simd`]
+//! that the processor has: portable, AVX2 and AVX-512, each forced on this thread. A level
+//! the processor lacks is NOT run (its kernels cannot execute here); every test says on
+//! stderr which levels it ran and which it did not (an AVX2-only machine never covers
+//! AVX-512), and `PGR_REQUIRE_SIMD=avx512` makes a missing level fail.
 
 mod emu_common;
 
@@ -14,24 +16,7 @@ use pgr::prim::log::{
     MulDiv, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
     PgLogUnsignedAddItp,
 };
-use pgr::simd::{Level, force};
-
-const LEVELS: [Level; 3] = [Level::Portable, Level::Avx2, Level::Avx512];
-
-/// Runs `f` with the level capped at each of [`LEVELS`].
-fn each_level(mut f: impl FnMut(Level)) {
-    for l in LEVELS {
-        if l > pgr::simd::detected() {
-            eprintln!(
-                "simd_levels: {l:?} not available here; checking {:?} instead",
-                pgr::simd::detected()
-            );
-        }
-        force(Some(l));
-        f(l);
-    }
-    force(None);
-}
+use pgr::simd::Level;
 
 /// Random patterns of `bits` bits, with the all-zero, all-one and single-bit edges.
 fn patterns(rng: &mut Rng, bits: u32, n: usize) -> Vec<u64> {
@@ -78,7 +63,7 @@ fn check_u1(
 }
 
 #[test]
-fn log_and_fix_primitives_equal_reference_on_every_level() {
+fn log_and_fix_primitives_equal_reference_on_each_available_level() {
     let mut rng = Rng(77);
     let n = 4000;
     let add = PgLogUnsignedAdd::new(17, 8, 1).unwrap();
@@ -102,82 +87,85 @@ fn log_and_fix_primitives_equal_reference_on_every_level() {
         .collect();
     let (x32, y32) = (patterns(&mut rng, 32, n), patterns(&mut rng, 32, n));
     let x57 = patterns(&mut rng, 57, n);
-    each_level(|l| {
-        for y in [&y17, &near] {
+    each_simd_level(
+        "simd_levels::log_and_fix_primitives_equal_reference_on_each_available_level",
+        |l| {
+            for y in [&y17, &near] {
+                check_u2(
+                    "log add",
+                    l,
+                    &x17,
+                    y,
+                    |a, b, z| add.eval_fast(a, b, z).unwrap(),
+                    |a, b| add.eval_ref(a, b),
+                );
+                check_u2(
+                    "log add itp",
+                    l,
+                    &x17,
+                    y,
+                    |a, b, z| itp.eval_fast(a, b, z).unwrap(),
+                    |a, b| itp.eval_ref(a, b),
+                );
+            }
+            for m in &muldivs {
+                check_u2(
+                    "log muldiv",
+                    l,
+                    &x17,
+                    &y17,
+                    |a, b, z| m.eval_fast(a, b, z).unwrap(),
+                    |a, b| m.eval_ref(a, b),
+                );
+            }
             check_u2(
-                "log add",
+                "fix sub",
                 l,
-                &x17,
-                y,
-                |a, b, z| add.eval_fast(a, b, z).unwrap(),
-                |a, b| add.eval_ref(a, b),
+                &x32,
+                &y32,
+                |a, b, z| sub.eval_fast(a, b, z).unwrap(),
+                |a, b| sub.eval_ref(a, b),
             );
-            check_u2(
-                "log add itp",
-                l,
-                &x17,
-                y,
-                |a, b, z| itp.eval_fast(a, b, z).unwrap(),
-                |a, b| itp.eval_ref(a, b),
-            );
-        }
-        for m in &muldivs {
-            check_u2(
-                "log muldiv",
-                l,
-                &x17,
-                &y17,
-                |a, b, z| m.eval_fast(a, b, z).unwrap(),
-                |a, b| m.eval_ref(a, b),
-            );
-        }
-        check_u2(
-            "fix sub",
-            l,
-            &x32,
-            &y32,
-            |a, b, z| sub.eval_fast(a, b, z).unwrap(),
-            |a, b| sub.eval_ref(a, b),
-        );
-        check_u1(
-            "ftol",
-            l,
-            &x32,
-            |a, z| ftol.eval_fast(a, z).unwrap(),
-            |a| ftol.eval_ref(a),
-        );
-        check_u1(
-            "ltof",
-            l,
-            &x17,
-            |a, z| ltof.eval_fast(a, z).unwrap(),
-            |a| ltof.eval_ref(a),
-        );
-        check_u1(
-            "expadd",
-            l,
-            &x17,
-            |a, z| expadd.eval_fast(a, z).unwrap(),
-            |a| expadd.eval_ref(a),
-        );
-        for s in &shifts {
             check_u1(
-                "log shift",
+                "ftol",
+                l,
+                &x32,
+                |a, z| ftol.eval_fast(a, z).unwrap(),
+                |a| ftol.eval_ref(a),
+            );
+            check_u1(
+                "ltof",
                 l,
                 &x17,
-                |a, z| s.eval_fast(a, z).unwrap(),
-                |a| s.eval_ref(a),
+                |a, z| ltof.eval_fast(a, z).unwrap(),
+                |a| ltof.eval_ref(a),
             );
-        }
-        let want = x57.iter().fold(12345u64, |s, &v| acc.eval_ref(v, s));
-        assert_eq!(acc.eval_fast(&x57, 12345), want, "fix accum at {l:?}");
-    });
+            check_u1(
+                "expadd",
+                l,
+                &x17,
+                |a, z| expadd.eval_fast(a, z).unwrap(),
+                |a| expadd.eval_ref(a),
+            );
+            for s in &shifts {
+                check_u1(
+                    "log shift",
+                    l,
+                    &x17,
+                    |a, z| s.eval_fast(a, z).unwrap(),
+                    |a| s.eval_ref(a),
+                );
+            }
+            let want = x57.iter().fold(12345u64, |s, &v| acc.eval_ref(v, s));
+            assert_eq!(acc.eval_fast(&x57, 12345), want, "fix accum at {l:?}");
+        },
+    );
 }
 
 /// Every difference the adders' tables see (and past them), for several larger operands,
 /// signs and non-zero flags, in both orders, on every level.
 #[test]
-fn log_adders_every_difference_on_every_level() {
+fn log_adders_every_difference_on_each_available_level() {
     let add = PgLogUnsignedAdd::new(17, 8, 1).unwrap();
     let itp = PgLogUnsignedAddItp::new(17, 8, 9, 6).unwrap();
     let field = (1u64 << 15) - 1;
@@ -194,32 +182,35 @@ fn log_adders_every_difference_on_every_level() {
             }
         }
     }
-    each_level(|l| {
-        for (a, b) in [(&x, &y), (&y, &x)] {
-            check_u2(
-                "log add",
-                l,
-                a,
-                b,
-                |a, b, z| add.eval_fast(a, b, z).unwrap(),
-                |a, b| add.eval_ref(a, b),
-            );
-            check_u2(
-                "log add itp",
-                l,
-                a,
-                b,
-                |a, b, z| itp.eval_fast(a, b, z).unwrap(),
-                |a, b| itp.eval_ref(a, b),
-            );
-        }
-    });
+    each_simd_level(
+        "simd_levels::log_adders_every_difference_on_each_available_level",
+        |l| {
+            for (a, b) in [(&x, &y), (&y, &x)] {
+                check_u2(
+                    "log add",
+                    l,
+                    a,
+                    b,
+                    |a, b, z| add.eval_fast(a, b, z).unwrap(),
+                    |a, b| add.eval_ref(a, b),
+                );
+                check_u2(
+                    "log add itp",
+                    l,
+                    a,
+                    b,
+                    |a, b, z| itp.eval_fast(a, b, z).unwrap(),
+                    |a, b| itp.eval_ref(a, b),
+                );
+            }
+        },
+    );
 }
 
 /// Every 17-bit log pattern through ltof, and every 32-bit fix pattern with up to 14
 /// significant bits (or their negations) plus strided ones through ftol, on every level.
 #[test]
-fn log_converters_exhaustive_on_every_level() {
+fn log_converters_exhaustive_on_each_available_level() {
     let ltof = PgConvLtoF::new(17, 8, 57, 5).unwrap();
     let ftol = PgConvFtoL::new(32, 17, 8, 4).unwrap();
     let logs: Vec<u64> = (0..1u64 << 17).collect();
@@ -228,26 +219,29 @@ fn log_converters_exhaustive_on_every_level() {
         .collect();
     fixes.extend((0..1u64 << 17).map(|k| k.wrapping_mul(0x9e37_79b9) & 0xffff_ffff));
     fixes.extend((0..32).map(|b| 1u64 << b));
-    each_level(|l| {
-        check_u1(
-            "ltof",
-            l,
-            &logs,
-            |a, z| ltof.eval_fast(a, z).unwrap(),
-            |a| ltof.eval_ref(a),
-        );
-        check_u1(
-            "ftol",
-            l,
-            &fixes,
-            |a, z| ftol.eval_fast(a, z).unwrap(),
-            |a| ftol.eval_ref(a),
-        );
-    });
+    each_simd_level(
+        "simd_levels::log_converters_exhaustive_on_each_available_level",
+        |l| {
+            check_u1(
+                "ltof",
+                l,
+                &logs,
+                |a, z| ltof.eval_fast(a, z).unwrap(),
+                |a| ltof.eval_ref(a),
+            );
+            check_u1(
+                "ftol",
+                l,
+                &fixes,
+                |a, z| ftol.eval_fast(a, z).unwrap(),
+                |a| ftol.eval_ref(a),
+            );
+        },
+    );
 }
 
 #[test]
-fn float_primitives_equal_reference_on_every_level() {
+fn float_primitives_equal_reference_on_each_available_level() {
     let mut rng = Rng(78);
     let n = 3000;
     for (e, m) in [(8, 16), (8, 23), (8, 30), (11, 52)] {
@@ -266,48 +260,51 @@ fn float_primitives_equal_reference_on_every_level() {
         let yv: Vec<f64> = ys.iter().map(|&p| f.pattern_to_value(p)).collect();
         let xs: Vec<u128> = xv.iter().map(|&v| f.value_to_pattern(v)).collect();
         let ys: Vec<u128> = yv.iter().map(|&v| f.value_to_pattern(v)).collect();
-        each_level(|l| {
-            for round in [Round::NearestEven, Round::Truncate] {
-                for op in [
-                    BinaryOp::Add,
-                    BinaryOp::Sub,
-                    BinaryOp::UnsignedAdd,
-                    BinaryOp::Mult,
-                    BinaryOp::Div,
-                ] {
-                    let u = FloatBinary::new(op, f, round, 1);
-                    let mut z = vec![0.0; n];
-                    u.eval_fast(&xv, &yv, &mut z).unwrap();
-                    for k in 0..n {
-                        assert_eq!(
-                            f.value_to_pattern(z[k]),
-                            u.eval_ref(xs[k], ys[k]),
-                            "{op:?} {round:?} float({e}, {m}) at {l:?}: {} {}",
-                            xv[k],
-                            yv[k]
-                        );
+        each_simd_level(
+            &format!("simd_levels::float_primitives float({e}, {m})"),
+            |l| {
+                for round in [Round::NearestEven, Round::Truncate] {
+                    for op in [
+                        BinaryOp::Add,
+                        BinaryOp::Sub,
+                        BinaryOp::UnsignedAdd,
+                        BinaryOp::Mult,
+                        BinaryOp::Div,
+                    ] {
+                        let u = FloatBinary::new(op, f, round, 1);
+                        let mut z = vec![0.0; n];
+                        u.eval_fast(&xv, &yv, &mut z).unwrap();
+                        for k in 0..n {
+                            assert_eq!(
+                                f.value_to_pattern(z[k]),
+                                u.eval_ref(xs[k], ys[k]),
+                                "{op:?} {round:?} float({e}, {m}) at {l:?}: {} {}",
+                                xv[k],
+                                yv[k]
+                            );
+                        }
+                    }
+                    for op in [
+                        UnaryOp::Sqrt,
+                        UnaryOp::Square,
+                        UnaryOp::Recipro,
+                        UnaryOp::ExpAdd(-3),
+                    ] {
+                        let u = FloatUnary::new(op, f, round, 1);
+                        let mut z = vec![0.0; n];
+                        u.eval_fast(&xv, &mut z).unwrap();
+                        for k in 0..n {
+                            assert_eq!(
+                                f.value_to_pattern(z[k]),
+                                u.eval_ref(xs[k]),
+                                "{op:?} {round:?} float({e}, {m}) at {l:?}: {}",
+                                xv[k]
+                            );
+                        }
                     }
                 }
-                for op in [
-                    UnaryOp::Sqrt,
-                    UnaryOp::Square,
-                    UnaryOp::Recipro,
-                    UnaryOp::ExpAdd(-3),
-                ] {
-                    let u = FloatUnary::new(op, f, round, 1);
-                    let mut z = vec![0.0; n];
-                    u.eval_fast(&xv, &mut z).unwrap();
-                    for k in 0..n {
-                        assert_eq!(
-                            f.value_to_pattern(z[k]),
-                            u.eval_ref(xs[k]),
-                            "{op:?} {round:?} float({e}, {m}) at {l:?}: {}",
-                            xv[k]
-                        );
-                    }
-                }
-            }
-        });
+            },
+        );
     }
 }
 
@@ -322,7 +319,7 @@ fn check_emu(name: &str, macros: &[(&str, &str)], i: &HostArrays, j: &HostArrays
         r.words.iter().filter(|&&w| w != 0).count() * 2 > r.words.len(),
         "{name}: mostly zero"
     );
-    each_level(|l| {
+    each_simd_level(&format!("simd_levels::emulator {name} {macros:?}"), |l| {
         for block in [0, 7] {
             let f = emu
                 .run_words(&iw, &jw, Evaluator::Fast { threads: 1, block })
@@ -336,7 +333,7 @@ fn check_emu(name: &str, macros: &[(&str, &str)], i: &HostArrays, j: &HostArrays
 }
 
 #[test]
-fn emulator_fast_equals_reference_on_every_level() {
+fn emulator_fast_equals_reference_on_each_available_level() {
     let mut rng = Rng(79);
     let i = gravity_particles(&mut rng, 7, 0.45, 0.01, 0.1).with("eps2", vec![1e-4]);
     let j = gravity_particles(&mut rng, 300, 0.45, 0.01, 0.1);

@@ -79,3 +79,57 @@ pub fn sph_particles(rng: &mut Rng, n: usize) -> HostArrays {
     h.values.insert("f".into(), rng.vec(n, 0.8, 1.0));
     h
 }
+
+/// Every instruction-set level of [`pgr::simd`], lowest first.
+pub const SIMD_LEVELS: [pgr::simd::Level; 3] = [
+    pgr::simd::Level::Portable,
+    pgr::simd::Level::Avx2,
+    pgr::simd::Level::Avx512,
+];
+
+/// The levels of [`SIMD_LEVELS`] this process can run (the processor has them and
+/// `PGR_SIMD` does not cap them), and those it cannot.
+pub fn simd_split() -> (Vec<pgr::simd::Level>, Vec<pgr::simd::Level>) {
+    let have = pgr::simd::detected();
+    SIMD_LEVELS.iter().partition(|&&l| l <= have)
+}
+
+/// Runs `f` with the level forced (on this thread) to each level this process can run,
+/// checks that the force took, and reports the coverage ([`simd_coverage`]).
+pub fn each_simd_level(test: &str, mut f: impl FnMut(pgr::simd::Level)) {
+    let (ran, missing) = simd_split();
+    for &l in &ran {
+        pgr::simd::force(Some(l));
+        assert_eq!(pgr::simd::level(), l, "{test}: forcing {l:?} did not take");
+        f(l);
+    }
+    pgr::simd::force(None);
+    simd_coverage(test, &ran, &missing);
+}
+
+/// Says which levels `test` ran and which it did NOT, written to the process's stderr
+/// directly (libtest captures `eprintln!` of passing tests, not this), so that every
+/// `cargo test` shows it. `PGR_REQUIRE_SIMD=avx512` (or `avx2`) turns a level that did not
+/// run into a failure, for machines that are meant to cover it.
+pub fn simd_coverage(test: &str, ran: &[pgr::simd::Level], missing: &[pgr::simd::Level]) {
+    use std::io::Write;
+    let mut line = format!("{test}: SIMD levels run: {ran:?}");
+    if !missing.is_empty() {
+        line += &format!(
+            "; NOT COVERED: {missing:?} (this processor lacks them or PGR_SIMD caps them; \
+             their kernels did not run)"
+        );
+    }
+    let _ = writeln!(std::io::stderr(), "{line}");
+    let required = match std::env::var("PGR_REQUIRE_SIMD").ok().as_deref() {
+        Some("avx512") => Some(pgr::simd::Level::Avx512),
+        Some("avx2") => Some(pgr::simd::Level::Avx2),
+        _ => None,
+    };
+    if let Some(r) = required {
+        assert!(
+            ran.contains(&r),
+            "{test}: PGR_REQUIRE_SIMD asks for {r:?}, which did not run here"
+        );
+    }
+}
