@@ -83,8 +83,10 @@
 //!   sources, `B` stage 1's bound for its outputs and half an ulp for the conversions.
 //!
 //! Measured errors stay within 0.01 .. 0.11 of these bounds: they are the safety net, the
-//! rms band is the tight check. The stage-1 tests below also assert
-//! `rms(e / (sqrt(K + n) u)) <= 1` with `e = |out_emu - out_f64| / S_i`.
+//! rms band is the tight check. The stage-1 tests below (lattice, shear, cloud) print
+//! `rms(e / (sqrt(K + n) u))` with `e = |out_emu - out_f64| / S_i` (0.02 .. 0.11) and
+//! assert the same z-score band as the chain tests (rms only where the set has more than
+//! one h), which `sph_density_fails_two_bits_narrower` proves fails at NMAN 14 and 21.
 //!
 //! The neighbour count is an integer: the emulator's count must equal the float64 count
 //! except for pairs so close to `q = 2` that the rounded `q^2` can land on either side
@@ -332,12 +334,10 @@ fn compare(
                 rmx = rmx.max(rel.abs());
             }
         }
-        // rms of e / (sqrt(K + n) u) must stay below 1.
+        // rms of e / (sqrt(K + n) u), printed only: it measures 0.02 .. 0.11, so a bound of
+        // 1 would let several bits go. The tight check is the error model's z-score band
+        // (`density_z_rows`, applied by `density_case`).
         let ratio = (s2 / cnt.max(1) as f64).sqrt();
-        assert!(
-            ratio <= 1.0,
-            "{label} M={man} {name}: rms of e / (sqrt(K+n) u) is {ratio:.3}"
-        );
         let rrms = (rs2 / cnt.max(1) as f64).sqrt();
         eprintln!(
             "{label:8} M={man:2} {name:5} max e {mx:.2e} ({:.2} u), rms e/(sqrt(K+n)u) {ratio:.3}; relative (|v| > 1e-3 S): rms {rrms:.2e} max {rmx:.2e}",
@@ -348,11 +348,39 @@ fn compare(
     rows
 }
 
-fn density_case(label: &str, s0: &Set, man: i32) -> (Set, HostArrays) {
-    let s = s0.clone().rounded(man + 1);
-    let nman = man.to_string();
+/// Stage 1 on the emulator with `man_pipe` mantissa bits (on `s0` rounded to them)
+/// against float64 with the chain tests' error model of `man_model` bits
+/// ([`stage1_model`]: per output a standard deviation from every rounding of the pair
+/// chain and of the accumulator's partial sums): the emulated outputs and the rows of z.
+fn density_z_rows(s0: &Set, man_pipe: i32, man_model: i32) -> (HostArrays, Vec<Row>, Model) {
+    let s = s0.clone().rounded(man_pipe + 1);
+    let nman = man_pipe.to_string();
     let emu = emulator(&pipeline("sph_density", &[("NMAN", nman.as_str())]));
     let got = run(&emu, &s);
+    let g = Gas {
+        n: s.n,
+        x: s.x,
+        v: s.v,
+        m: s.m,
+        h: s.h,
+        ui: vec![1.0; s.n],
+    };
+    let p = man_model + 1;
+    let model = stage1_model(&g, p);
+    let rows = rows(&model, &got, None, 2f64.powi(-p));
+    (got, rows, model)
+}
+
+/// Stage 1 at `man` bits: the worst-case bounds (`compare`), the neighbour counts, and
+/// the z-score band of the chain tests (rms of z in [`Z_RMS`] where `band`, max |z| <=
+/// [`Z_MAX`] always; `band` is off for sets with one h for all, whose shared roundings of
+/// `1/h, 1/h^2, ...` are one draw for all particles). `sph_density_fails_two_bits_narrower`
+/// proves the band fails for the NMAN 14 and 21 pipelines.
+fn density_case(label: &str, s0: &Set, man: i32, band: bool) -> (Set, HostArrays) {
+    let s = s0.clone().rounded(man + 1);
+    let (got, zrows, _) = density_z_rows(s0, man, man);
+    print_rows(label, man, &zrows);
+    check(label, man, &zrows, band);
     let u = 2f64.powi(-(man + 1));
     let r = reference_density(&s, u);
     compare(label, man, &got, &r, &r.nnb, |name| match name {
@@ -384,7 +412,7 @@ fn density_case(label: &str, s0: &Set, man: i32) -> (Set, HostArrays) {
 fn sph_density_lattice() {
     for man in [16, 23] {
         let mut rng = Rng(7);
-        let (s, got) = density_case("lattice", &lattice(&mut rng), man);
+        let (s, got) = density_case("lattice", &lattice(&mut rng), man, false);
         // Uniform flow: v_i - v_j is exactly 0, so every div and curl term is an exact
         // zero and the sums must be exactly 0.
         for name in ["divv", "rotx", "roty", "rotz"] {
@@ -415,17 +443,48 @@ fn sph_density_lattice() {
             spread / 2f64.powi(-(man + 1)),
             interior.len()
         );
-        assert!(spread <= 2.0 * (20.0 + 60.0) * 2f64.powi(-(man + 1)));
+        // Exactly 0, derived: with equal masses and h, every interior particle's pairs are
+        // the same offsets on the lattice (exact differences of the exact coordinates
+        // (e + 0.5) / 8), so the same terms, bit for bit; j runs in lattice order, so every
+        // interior particle meets its non-zero terms in the same order (the pairs beyond
+        // 2h add exact zeros, which leave the partial sums alone): the same roundings,
+        // the same sum. Any spread is an order or lane bug, at any mantissa width.
+        assert_eq!(spread, 0.0, "M={man}: interior densities differ");
     }
+}
+
+/// The shear lattice of `sph_density_lattice_shear_flow` at `man_pipe` bits: the row of
+/// div v (all particles) against the error model of `man_model` bits.
+fn shear_divv_row(man_pipe: i32, man_model: i32) -> Row {
+    let mut rng = Rng(7);
+    let mut s0 = lattice(&mut rng);
+    s0.v = (0..s0.n)
+        .flat_map(|p| {
+            let y = s0.x[3 * p + 1];
+            [0.5 * (std::f64::consts::TAU * y).sin(), 0.0, 0.0]
+        })
+        .collect();
+    let (_, rows, _) = density_z_rows(&s0, man_pipe, man_model);
+    let r = rows.into_iter().find(|r| r.name == "divv").unwrap();
+    assert!(r.count > 0, "shear: the model leaves div v exact");
+    r
 }
 
 #[test]
 fn sph_density_lattice_shear_flow() {
-    // A divergence-free shear v = (0.5 sin(2 pi y), 0, 0) on the lattice: on every
-    // interior particle the neighbours at +r and -r have the same v_ij and opposite r_ij,
-    // so the float64 div v is zero up to f64 rounding and the emulated one is what the
-    // float accumulator leaves of exactly cancelling pairs: asserted within (K + n) u of
-    // the magnitude sum S_i (the general bound), and printed in units of u S_i.
+    // A divergence-free shear v = (0.5 sin(2 pi y), 0, 0) on the lattice: an interior
+    // particle's neighbours at offsets (a, b, c) and (-a, b, c) have the same v_ij (v
+    // depends on y only) and opposite x-separations, and div v's terms are
+    // dv_x dx_x w'(q)/q: exactly opposite, roundings and all (every operation rounds
+    // symmetrically). The float64 div v is zero up to f64 rounding, and the emulated one
+    // is what the accumulator leaves: half an ulp of each partial sum at most, modelled as
+    // ulp(s_k)^2 / 12 per step (`accum_var`; the pair chain's shared roundings cancel
+    // between opposite terms). Asserted on div v over all particles: rms of z <= 1.4 (the
+    // band's top; its floor 0.7 does not apply, the uniform model overstates sums of
+    // opposite terms: measured rms 1.03 at M = 16, 0.67 at 23) and max |z| <= Z_MAX
+    // (measured 1.91, 1.41); `sph_density_fails_two_bits_narrower` proves both fail at
+    // NMAN 14 and 21. Printed too: interior |div v| in units of u S_i (0.04; S_i the
+    // terms' magnitude sum), which the worst-case bound of `density_case` covers.
     for man in [16, 23] {
         let mut rng = Rng(7);
         let mut s0 = lattice(&mut rng);
@@ -435,7 +494,7 @@ fn sph_density_lattice_shear_flow() {
                 [0.5 * (std::f64::consts::TAU * y).sin(), 0.0, 0.0]
             })
             .collect();
-        let (s, got) = density_case("shear", &s0, man);
+        let (s, got) = density_case("shear", &s0, man, false);
         let u = 2f64.powi(-(man + 1));
         let r = reference_density(&s, u);
         let k = 8usize;
@@ -448,7 +507,50 @@ fn sph_density_lattice_shear_flow() {
             .map(|p| got.values["divv"][p].abs() / (mag[p] * u))
             .fold(0.0f64, f64::max);
         eprintln!("shear    M={man:2} interior |div v| <= {worst:.2} u S_i");
-        assert!(worst <= 20.0 + 28.0 + 60.0);
+        let r = shear_divv_row(man, man);
+        assert!(
+            r.z_rms <= Z_RMS.1 && r.z_max <= Z_MAX,
+            "shear M={man}: div v rms of z {:.2}, max {:.2}",
+            r.z_rms,
+            r.z_max
+        );
+    }
+}
+
+/// The stage-1 bounds are tight: the NMAN 14 and 21 pipelines, held to the error model of
+/// 16 and 23 bits, fail the z-score band on every output (errors 4 times larger), and so
+/// does the shear lattice's div v.
+#[test]
+fn sph_density_fails_two_bits_narrower() {
+    for man in [16, 23] {
+        let mut rng = Rng(11);
+        let (_, rows, _) = density_z_rows(&cloud(&mut rng), man - 2, man);
+        print_rows("cloud", man - 2, &rows);
+        for r in &rows {
+            assert!(
+                r.z_rms > Z_RMS.1 && r.z_max > Z_MAX,
+                "cloud NMAN={} against the model of {man}: {} rms of z {:.2}, max {:.2} still \
+                 inside the bounds",
+                man - 2,
+                r.name,
+                r.z_rms,
+                r.z_max
+            );
+        }
+        let r = shear_divv_row(man - 2, man);
+        eprintln!(
+            "shear    M={:2} against the model of {man}: div v rms of z {:.2}, max {:.2}",
+            man - 2,
+            r.z_rms,
+            r.z_max
+        );
+        assert!(
+            r.z_rms > Z_RMS.1 && r.z_max > Z_MAX,
+            "shear NMAN={}: div v rms of z {:.2}, max {:.2} still inside the bounds",
+            man - 2,
+            r.z_rms,
+            r.z_max
+        );
     }
 }
 
@@ -456,7 +558,7 @@ fn sph_density_lattice_shear_flow() {
 fn sph_density_cloud() {
     for man in [16, 23] {
         let mut rng = Rng(11);
-        density_case("cloud", &cloud(&mut rng), man);
+        density_case("cloud", &cloud(&mut rng), man, true);
     }
 }
 
