@@ -423,21 +423,49 @@ fn mass_ratios_the_log_field_and_the_accumulator() {
             let r2 = dx * dx + dy * dy + 1e-4;
             let exact = ms[k] * dx / (r2 * r2.sqrt());
             let a = o.host.values["a"][0];
-            // Resolution: one accumulator unit per term.
+            // The accumulator unit u_F in host units (`2^-0.38 mmin / xsize^2` for g5 at
+            // xsize 2; lns17's force is read back as sum * xsize^2 2^-23 / mscale at xsize 6).
             let unit = if name == "gravity_g5" {
                 2f64.powf(-0.38) * mmin / 4.0
             } else {
                 2f64.powf(-8.38) * mmin / 36.0
             };
-            eprintln!(
-                "{name}: m/mmin {:.0e}: a {a:.6e} exact {exact:.6e} (unit {unit:.1e})",
-                ratios[k]
-            );
+            // The board's result is a whole number of units: the word (one term here;
+            // the read-back scale is negative, so the word's sign is the opposite).
+            let count = -(o.words.words[0] as u64 as i64) as f64;
             assert!(
-                (a - exact).abs() <= 2.5e-2 * exact + unit,
-                "{name} m/mmin {:e}: {a:e} vs {exact:e}",
+                (a - count * unit).abs() <= 1e-12 * a.abs(),
+                "{name}: {a:e} is not the word {count} times the unit {unit:e}"
+            );
+            let want = exact / unit;
+            eprintln!(
+                "{name}: m/mmin {:.0e}: a {a:.6e} exact {exact:.6e}: {count} units of \
+                 {unit:.1e}, exact {want:.4e} units",
                 ratios[k]
             );
+            if want < 1.0 {
+                // Below one unit the result is a fixed count, not "within one unit" (one
+                // unit is 1.9e7 times the exact force at m/mmin = 1e-10). g5: pg_conv_ltof
+                // keeps the integer part of the term, 0. lns17: the force is divided by
+                // 2^23 in the log domain by SDIV, which clamps at log 0, i.e. at the value
+                // 1 (the non-zero flag stays set): a non-zero term never comes out below one
+                // unit, so 1.2e-4 of a unit (at 1e-10) and 2e-3 alike give one unit.
+                let expected = if name == "gravity_g5" { 0.0 } else { 1.0 };
+                assert_eq!(
+                    count, expected,
+                    "{name} m/mmin {:e}: {count} units where {want:.2e} is exact",
+                    ratios[k]
+                );
+            } else {
+                // Resolved: within the pair bound (2.5e-2, the documented worst-case sum of
+                // a pair's roundings, emu_accuracy.rs) plus the one unit that ltof's
+                // truncation of the fraction can lose.
+                assert!(
+                    (count - want).abs() <= 2.5e-2 * want + 1.0,
+                    "{name} m/mmin {:e}: {count} units vs {want:.4e}",
+                    ratios[k]
+                );
+            }
         }
         for c in 0..3 {
             assert_eq!(all.words.words[c] as u64 as i64 as i128, sum[c], "{name}");
