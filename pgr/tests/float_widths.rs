@@ -314,3 +314,125 @@ fn squares_next_to_midpoints_at_every_width() {
         }
     }
 }
+
+/// `a^-1 mod m` for `a` coprime to `m` (extended Euclid).
+fn inv_mod(a: i128, m: i128) -> i128 {
+    let (mut r0, mut r1, mut s0, mut s1) = (a.rem_euclid(m), m, 1i128, 0i128);
+    while r1 != 0 {
+        let q = r0 / r1;
+        (r0, r1) = (r1, r0 - q * r1);
+        (s0, s1) = (s1, s0 - q * s1);
+    }
+    s0.rem_euclid(m)
+}
+
+/// Quotients next to rounding boundaries at every width: `X 2^k - M Y = s` (`s = ±1`) for
+/// `p`-bit `X, Y`, so `X / Y = M 2^-k + s / (Y 2^k)`. With `k = p` (`M` odd) that is a
+/// midpoint and a little, and nearest-even must go to `M + s`; with `k = p - 1` it is a
+/// `p`-bit number and a little, and truncation must give `M` (s = +1) or `M - 1` (s = -1).
+/// For `p >= 28` the little part is below binary64's resolution: only the residual can tell
+/// the side.
+#[test]
+fn quotients_next_to_boundaries_at_every_width() {
+    for f in formats() {
+        let p = f.precision();
+        let (lo, hi) = (1i128 << (p - 1), 1i128 << p);
+        let sc = (2.0f64).powi(-(p as i32 - 1));
+        for (round, k) in [(Round::NearestEven, p), (Round::Truncate, p - 1)] {
+            let (mut xs, mut ys, mut want) = (vec![], vec![], vec![]);
+            let mut s = 31 * p as u64 + k as u64;
+            for _ in 0..400 {
+                let y = lo | (mix(&mut s) as i128 & (lo - 1)) | 1;
+                for sign in [1i128, -1] {
+                    let mut x = (sign * inv_mod((1i128 << k) % y, y)).rem_euclid(y);
+                    while x < lo {
+                        x += y;
+                    }
+                    if x >= hi {
+                        continue;
+                    }
+                    let num = (x << k) - sign;
+                    let m = num / y;
+                    if num % y != 0 || m < 1i128 << k || m >= 1i128 << (k + 1) {
+                        continue;
+                    }
+                    let q = match round {
+                        Round::NearestEven => m + sign,
+                        Round::Truncate => m - (sign < 0) as i128,
+                    };
+                    xs.push(x as f64 * sc);
+                    ys.push(y as f64 * sc);
+                    want.push(q as f64 * (2.0f64).powi(-(k as i32)));
+                }
+            }
+            assert!(
+                xs.len() >= 16,
+                "{f} {round}: only {} crafted quotients",
+                xs.len()
+            );
+            let u = FloatBinary::new(BinaryOp::Div, f, round, 1);
+            let mut z = vec![0.0; xs.len()];
+            u.eval_fast(&xs, &ys, &mut z).unwrap();
+            for i in 0..xs.len() {
+                let r = f.pattern_to_value(
+                    u.eval_ref(f.value_to_pattern(xs[i]), f.value_to_pattern(ys[i])),
+                );
+                assert_eq!(
+                    r.to_bits(),
+                    want[i].to_bits(),
+                    "div {f} {round}: reference {r:e}, want {:e}",
+                    want[i]
+                );
+                assert_eq!(
+                    z[i].to_bits(),
+                    r.to_bits(),
+                    "div {f} {round}: fast {:e}, reference {r:e} (x={:e} y={:e})",
+                    z[i],
+                    xs[i],
+                    ys[i]
+                );
+            }
+        }
+    }
+}
+
+/// Square roots next to rounding boundaries at every width, at scales `4^-8 .. 4^8`.
+/// Nearest even: `sqrt(4 - 2^(2-p)) = 2 - 2^-p - 2^-(2p+2) - ...`, just below the midpoint
+/// `2 - 2^-p` between the largest `p`-bit number under 2 and 2; binary64 lands on that
+/// midpoint for `p >= 26` (the bound of 25 where `sqrt` needs its residual), and ties to even
+/// would then give 2. Truncation: `sqrt(1 + 2^-(p-2)) = 1 + 2^-(p-1) - 2^-(2p-1) + ...`, just
+/// below a `p`-bit number, onto which binary64 rounds for `p >= 27`.
+#[test]
+fn square_roots_next_to_boundaries_at_every_width() {
+    for f in formats() {
+        let p = f.precision() as i32;
+        for (round, x, want) in [
+            (
+                Round::NearestEven,
+                4.0 - (2.0f64).powi(2 - p),
+                2.0 - (2.0f64).powi(1 - p),
+            ),
+            (Round::Truncate, 1.0 + (2.0f64).powi(2 - p), 1.0),
+        ] {
+            let xs: Vec<f64> = (-8..=8).map(|e| x * (4.0f64).powi(e)).collect();
+            let u = FloatUnary::new(UnaryOp::Sqrt, f, round, 1);
+            let mut z = vec![0.0; xs.len()];
+            u.eval_fast(&xs, &mut z).unwrap();
+            for (k, e) in (-8..=8).enumerate() {
+                let w = want * (2.0f64).powi(e);
+                let r = f.pattern_to_value(u.eval_ref(f.value_to_pattern(xs[k])));
+                assert_eq!(
+                    r.to_bits(),
+                    w.to_bits(),
+                    "sqrt {f} {round}: reference {r:e}, want {w:e}"
+                );
+                assert_eq!(
+                    z[k].to_bits(),
+                    r.to_bits(),
+                    "sqrt {f} {round}: fast {:e}, reference {r:e}",
+                    z[k]
+                );
+            }
+        }
+    }
+}
