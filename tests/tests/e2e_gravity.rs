@@ -59,7 +59,11 @@ struct Case {
     eps2: f64,
     /// Host parameters (the force accumulator's unit scales with `mmin`).
     params: &'static [(&'static str, f64)],
-    /// Median relative error of the summed force against float64 that the format allows.
+    /// Median relative error of the summed force against float64 that the format allows:
+    /// the pair rms bound of `docs/accuracy.md` (log(17, 8) pipelines 4e-3: ~8 units of at
+    /// most 2^-9 each; float(8, 23) 5e-7: ~12 roundings of 2^-24). A sum of pair forces
+    /// whose errors are independent has a relative error of about that rms or less (less
+    /// where the pulls add up), so the median over i stays under it unless bits are lost.
     tolerance: f64,
 }
 
@@ -160,7 +164,8 @@ fn gravity_g5_bit_for_bit() {
             // A pair of mass m at separation r is resolved to about 0.77 (mmin / m)
             // (r / xsize)^2 (pgr's emulator docs): mmin 1e-5 for masses near 1e-2.
             params: &[("mmin", 1e-5)],
-            tolerance: 1e-2,
+            // Measured 1.8e-3.
+            tolerance: 4e-3,
         },
         300,
         128,
@@ -177,7 +182,8 @@ fn gravity_lns17_bit_for_bit() {
             m_lo: 1.0,
             eps2: 1e-2,
             params: &[("mmin", 1e-3)],
-            tolerance: 1e-2,
+            // Measured 7.6e-4.
+            tolerance: 4e-3,
         },
         300,
         128,
@@ -194,7 +200,8 @@ fn gravity_f32_bit_for_bit() {
             m_lo: 0.01,
             eps2: 1e-4,
             params: &[],
-            tolerance: 1e-4,
+            // Measured 7.4e-8.
+            tolerance: 5e-7,
         },
         250,
         100,
