@@ -436,3 +436,49 @@ fn square_roots_next_to_boundaries_at_every_width() {
         }
     }
 }
+
+/// Reciprocals whose binary64 value lands exactly on a midpoint between `p`-bit numbers
+/// on the wrong side's tie (double rounding would be wrong), found by search over odd
+/// `p`-bit divisors `y` (about one in `2^(54-p)` is such a case; up to four per width),
+/// checked through the reciprocal unit. At `p = 27` (mantissa 26, the first width above
+/// the plain path's limit) the search takes a few million divisions.
+#[test]
+fn reciprocals_on_binary64_midpoints() {
+    for man in [26, 27, 29, 35, 44, 51] {
+        let f = Float::new(8, man).unwrap();
+        let p = f.precision();
+        let d = 53 - p;
+        let (mid, low) = (1u64 << (d - 1), (1u64 << d) - 1);
+        let sc = (2.0f64).powi(-(p as i32 - 1));
+        let u = FloatUnary::new(UnaryOp::Recipro, f, Round::NearestEven, 1);
+        let mut ys = Vec::new();
+        let mut y = (1u64 << (p - 1)) + 1;
+        while ys.len() < 4 && y < 1u64 << p {
+            let yv = y as f64 * sc;
+            let q = 1.0 / yv;
+            if q.to_bits() & low == mid {
+                let r = f.pattern_to_value(u.eval_ref(f.value_to_pattern(yv)));
+                if r != f.round_value(q, Round::NearestEven) {
+                    ys.push(yv);
+                }
+            }
+            y += 2;
+        }
+        assert!(
+            !ys.is_empty(),
+            "{f}: no reciprocal is a double-rounding case"
+        );
+        let mut z = vec![0.0; ys.len()];
+        u.eval_fast(&ys, &mut z).unwrap();
+        for k in 0..ys.len() {
+            let r = f.pattern_to_value(u.eval_ref(f.value_to_pattern(ys[k])));
+            assert_eq!(
+                z[k].to_bits(),
+                r.to_bits(),
+                "recipro {f}: fast {:e}, reference {r:e} (y={:e})",
+                z[k],
+                ys[k]
+            );
+        }
+    }
+}
