@@ -307,6 +307,9 @@ pub struct Board {
     irq: InterruptMode,
     irq_mask_set: bool,
     designs: [Option<Design>; NCHIP],
+    /// Chips whose design block could not be read as a valid design at the last
+    /// [`Board::identify`] (loaded by JTAG or another tool, or a broken design): why.
+    unknown: [Option<String>; NCHIP],
     /// j counts as written (0: not set since the last reset).
     nj: [usize; NCHIP],
     /// i counts as written.
@@ -359,6 +362,7 @@ impl Board {
             irq: InterruptMode::Polling,
             irq_mask_set: false,
             designs: [None; NCHIP],
+            unknown: Default::default(),
             nj: [0; NCHIP],
             ni: [0; NCHIP],
             run_ni: [0; NCHIP],
@@ -383,6 +387,33 @@ impl Board {
             .reset_bits(ResetBits::PIPE | ResetBits::DMA)
             .map_err(|f| f.into_error(Recovery::Failed))?;
         Ok(board)
+    }
+
+    /// Opens the board again on a device that `open` makes, for the same hardware (after an
+    /// error that asks for it, [`Recovery::Failed`]), with the same options.
+    ///
+    /// The device and the result DMA buffer are released FIRST, then `open` is called:
+    /// Linux lets a process open a VFIO group once, and a DMA buffer holds the group open
+    /// as long as it lives, so opening before releasing would always fail with
+    /// [`Error::DeviceBusy`] on a real board. If `open` or [`Board::open`] fails, the board
+    /// stays released: every later call fails with [`Error::BoardClosed`] until a
+    /// `reopen_with` succeeds.
+    pub fn reopen_with(&mut self, open: impl FnOnce() -> Result<Box<dyn Device>>) -> Result<()> {
+        tracing::debug!("releasing the device before opening it again");
+        self.release();
+        let dev = open()?;
+        *self = Board::open(dev, self.opts)?;
+        Ok(())
+    }
+
+    /// Drops the result buffer, then the device (in that order: the buffer belongs to the
+    /// device), and forgets what was loaded; the board answers [`Error::BoardClosed`] from
+    /// then on.
+    fn release(&mut self) {
+        self.dma = None;
+        self.dev = Box::new(Closed);
+        self.forget(ResetBits::BOARD);
+        self.irq = InterruptMode::Polling;
     }
 
     /// 9.1 steps 1 to 4.
@@ -447,12 +478,49 @@ impl Board {
     /// Reads what each chip has loaded (9.1 step 5): [`CfgStatus`], and for configured
     /// chips the design block, checked with [`ChipGeometry::new`]. Updates and returns the
     /// board's record.
+    ///
+    /// A configured chip whose design block is not a valid design (a bitstream loaded by
+    /// JTAG or another tool, or a broken one) does not fail the open: it is recorded as
+    /// unknown ([`Board::unknown_design`], a warning in the log) and reads as `None` here.
+    /// [`Board::write_j`], [`Board::write_i`], the counts and runs refuse such a chip
+    /// ([`Error::UnknownDesign`]); [`Board::configure`] and [`Board::reset`] take it.
     pub fn identify(&mut self) -> Result<[Option<Design>; NCHIP]> {
         for chip in 0..NCHIP {
-            self.designs[chip] = self.read_design(chip)?;
+            self.unknown[chip] = None;
+            self.designs[chip] = match self.read_design(chip) {
+                Ok(d) => d,
+                Err(Error::BadDesign { chip, source }) => {
+                    tracing::warn!(
+                        chip,
+                        reason = %source,
+                        "chip holds a design the driver cannot use: configure it or reset the board"
+                    );
+                    self.unknown[chip] = Some(source.to_string());
+                    None
+                }
+                Err(e) => return Err(e),
+            };
             tracing::debug!(chip, design = ?self.designs[chip], "chip identified");
         }
         Ok(self.designs)
+    }
+
+    /// Why chip `chip` holds a design the driver cannot use, if it does (see
+    /// [`Board::identify`]); `None` for a chip that is unconfigured or holds a valid design,
+    /// and for a chip number out of range.
+    pub fn unknown_design(&self, chip: usize) -> Option<&str> {
+        self.unknown.get(chip).and_then(|u| u.as_deref())
+    }
+
+    /// The error for a request on `chip` when it has no usable design.
+    fn unusable(&self, chip: usize) -> Error {
+        match self.unknown_design(chip) {
+            Some(reason) => Error::UnknownDesign {
+                chip,
+                reason: reason.to_string(),
+            },
+            None => Error::NotConfigured { chip },
+        }
     }
 
     /// The design of `chip`, or `None` when it is not configured.
@@ -579,6 +647,7 @@ impl Board {
         }
         if what.contains(ResetBits::BOARD) {
             self.designs = [None; NCHIP];
+            self.unknown = Default::default();
             self.irq_mask_set = false;
         }
     }
@@ -731,10 +800,13 @@ impl Board {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.dev.wait_interrupt(left) {
                 Ok(WaitOutcome::Interrupt { count }) => {
+                    // Acknowledge (W1C), then unmask INTx: in the other order the
+                    // still-asserted line signals again at once.
                     let pending = self.rd(Reg::INT_STATUS, DURING)?;
                     if pending != 0 {
                         self.wr(Reg::INT_STATUS, pending)?;
                     }
+                    self.dev.unmask_interrupt()?;
                     let v = self.rd(reg, DURING)?;
                     tracing::debug!(count, pending, value = v, "interrupt");
                     if v & busy == 0 {
@@ -758,6 +830,46 @@ impl Board {
                 Err(e) => return Err(e),
             }
         }
+    }
+}
+
+/// The device of a board whose device was released ([`Board::reopen_with`]): every access
+/// fails with [`Error::BoardClosed`].
+struct Closed;
+
+impl Device for Closed {
+    fn bar_size(&self, _: Bar) -> Option<u64> {
+        None
+    }
+    fn read32(&self, _: Bar, _: u64) -> Result<u32> {
+        Err(Error::BoardClosed)
+    }
+    fn write32(&self, _: Bar, _: u64, _: u32) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn read64(&self, _: Bar, _: u64) -> Result<u64> {
+        Err(Error::BoardClosed)
+    }
+    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn write_fifo(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
+        Err(Error::BoardClosed)
+    }
+    fn alloc_dma(&self, _: usize) -> Result<Box<dyn DmaBuffer>> {
+        Err(Error::BoardClosed)
+    }
+    fn enable_interrupts(&self) -> Result<InterruptMode> {
+        Err(Error::BoardClosed)
+    }
+    fn wait_interrupt(&self, _: Duration) -> Result<WaitOutcome> {
+        Err(Error::BoardClosed)
+    }
+    fn reset(&self) -> Result<crate::bus::ResetOutcome> {
+        Err(Error::BoardClosed)
     }
 }
 
