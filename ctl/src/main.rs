@@ -182,6 +182,6 @@ fn main() -> ExitCode {
 pub(crate) const SCHEMA: &str = "progrape-ctl/1";
 
 /// The shipped pipeline names, for clap.
-pub(crate) fn pipeline_names() -> [&'static str; 5] {
+pub(crate) fn pipeline_names() -> [&'static str; SHIPPED.len()] {
     SHIPPED
 }

@@ -257,8 +257,11 @@ architecture rtl of {name}_pipe is
     ))
 }
 
+/// One slot of a role's bus layout: the variable, then four positions (as `layout` fills them).
+type Slot = (String, u32, u32, u32, u32);
+
 /// Words and the slot layout of a role.
-fn layout(p: &Pipeline, role: Role, bits: u32) -> (u32, Vec<(String, u32, u32, u32, u32)>) {
+fn layout(p: &Pipeline, role: Role, bits: u32) -> (u32, Vec<Slot>) {
     let pk = p.interface.packing(role, bits);
     let slots = pk
         .slots
