@@ -102,12 +102,74 @@ struct Totals {
     mag: Vec<f64>,
     /// Relative error of the potential (signed), if any.
     pot: Vec<f64>,
-    /// The accumulator's residue bound per particle, N sqrt(3) u_F / S_i (max over i).
-    residue: f64,
+    /// The accumulator's residue bound of each particle, N sqrt(3) u_F / S_i.
+    residue: Vec<f64>,
+    /// `N sqrt(3) u_F`, the residue of one total force in host units.
+    unit_residue: f64,
+    /// The device and the float64 total forces.
+    a: Vec<[f64; 3]>,
+    exact: Vec<[f64; 3]>,
+}
+
+impl Totals {
+    /// The mean signed relative force error, force-weighted:
+    /// `b = sum_i (a_i - e_i) . e_i / sum_i |e_i|^2` (a scale error of the forces; noise
+    /// in `a_i` averages out instead of adding to `|a_i|` as in the mean of the relative
+    /// `|a_i|` error, and particles whose pulls cancel do not dominate), and its standard
+    /// error over the particles: `b = sum_i w_i c_i / sum_i w_i` with `w_i = |e_i|^2`,
+    /// `c_i = (a_i - e_i) . e_i / |e_i|^2`, `se = sqrt(sum_i w_i^2 (c_i - b)^2) / sum_i w_i`.
+    fn force_bias(&self) -> (f64, f64) {
+        weighted_bias(&self.a, &self.exact)
+    }
+
+    /// The mean signed relative error of the potential and its standard error.
+    fn potential_bias(&self) -> (f64, f64) {
+        mean_se(&self.pot)
+    }
+}
+
+/// [`Totals::force_bias`] of device forces `a` against exact `e`.
+fn weighted_bias(a: &[[f64; 3]], e: &[[f64; 3]]) -> (f64, f64) {
+    let w: Vec<f64> = e.iter().map(|e| e.iter().map(|v| v * v).sum()).collect();
+    let c: Vec<f64> = a
+        .iter()
+        .zip(e)
+        .zip(&w)
+        .map(|((a, e), &w)| (0..3).map(|k| (a[k] - e[k]) * e[k]).sum::<f64>() / w)
+        .collect();
+    let sw: f64 = w.iter().sum();
+    let b = w.iter().zip(&c).map(|(w, c)| w * c).sum::<f64>() / sw;
+    let se = w
+        .iter()
+        .zip(&c)
+        .map(|(w, c)| (w * (c - b)).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        / sw;
+    (b, se)
+}
+
+/// The Euclidean norm.
+fn norm(v: &[f64; 3]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
 }
 
 const N: usize = 512;
 const EPS2: f64 = 1e-4;
+/// A softening on the logarithm's grid at xsize 2: `eps2 xscale^2` just above `2^48.75`,
+/// exact in `log(17, 8)` after either pipeline's conversion (`EPS2 = 1e-4` is `2^(12470.35 /
+/// 256)` there: the board's eps^2 is 0.35 ulp, or 9.5e-4, low with either conversion; a
+/// slightly different softening rather than an arithmetic error, but it moves the
+/// potential of this Plummer set by about -8e-5).
+const EPS2_GRID: f64 = 1.026_484_881_902e-4;
 
 /// Run `name` on the Plummer set and compare with float64. `u_f`: the force accumulator's
 /// unit in host units.
@@ -131,19 +193,26 @@ fn uniform_ball(n: usize, rmax: f64, seed: u64) -> (Vec<f64>, Vec<f64>) {
     (x, vec![1.0 / n as f64; n])
 }
 
-fn totals_of(
+fn totals_of(name: &str, params: &[(String, f64)], u_f: f64, set: (Vec<f64>, Vec<f64>)) -> Totals {
+    totals_eps(name, params, u_f, set, EPS2)
+}
+
+/// [`totals_of`] with the softening `eps2`.
+fn totals_eps(
     name: &str,
     params: &[(String, f64)],
     u_f: f64,
     (x, m): (Vec<f64>, Vec<f64>),
+    eps2: f64,
 ) -> Totals {
+    let n = m.len();
     let p = pipeline(name, &[]);
     let emu = emulator(&p);
     let params = emu.params(params).unwrap();
-    let i = HostArrays::new(N)
+    let i = HostArrays::new(n)
         .with("x", x.clone())
-        .with("eps2", vec![EPS2]);
-    let j = HostArrays::new(N).with("x", x.clone()).with("m", m.clone());
+        .with("eps2", vec![eps2]);
+    let j = HostArrays::new(n).with("x", x.clone()).with("m", m.clone());
     let out = match emu.run(&i, &j, &params, Evaluator::fast()) {
         Ok(o) => o,
         Err(e) => panic!("{name}: {e}"),
@@ -154,18 +223,21 @@ fn totals_of(
         norm: Vec::new(),
         mag: Vec::new(),
         pot: Vec::new(),
-        residue: 0.0,
+        residue: Vec::new(),
+        unit_residue: n as f64 * 3f64.sqrt() * u_f,
+        a: Vec::new(),
+        exact: Vec::new(),
     };
-    for k in 0..N {
+    for k in 0..n {
         let (mut f, mut s, mut pot) = ([0.0f64; 3], 0.0f64, 0.0f64);
-        for jj in 0..N {
+        for jj in 0..n {
             let d: Vec<f64> = (0..3).map(|c| x[3 * jj + c] - x[3 * k + c]).collect();
-            let r2 = d.iter().map(|v| v * v).sum::<f64>() + EPS2;
+            let r2 = d.iter().map(|v| v * v).sum::<f64>() + eps2;
             let w = m[jj] / (r2 * r2.sqrt());
             for c in 0..3 {
                 f[c] += w * d[c];
             }
-            s += w * (r2 - EPS2).sqrt();
+            s += w * (r2 - eps2).sqrt();
             pot += m[jj] / r2.sqrt();
         }
         let da = (0..3)
@@ -176,44 +248,74 @@ fn totals_of(
         let am = (0..3).map(|c| a[3 * k + c].powi(2)).sum::<f64>().sqrt();
         t.norm.push(da / s);
         t.mag.push((am - fm) / fm);
-        t.residue = t.residue.max(N as f64 * 3f64.sqrt() * u_f / s);
+        t.residue.push(n as f64 * 3f64.sqrt() * u_f / s);
+        t.a.push([0, 1, 2].map(|c| a[3 * k + c]));
+        t.exact.push(f);
         if let Some(pv) = pv {
             t.pot.push((pv[k] - pot) / pot);
         }
     }
-    let bias = t.mag.iter().sum::<f64>() / N as f64;
+    let bias = t.mag.iter().sum::<f64>() / n as f64;
+    let (fb, fse) = t.force_bias();
     show(name, "normalised force |da|/S", &dist(&t.norm));
     show(name, "relative |a|", &dist(&t.mag));
     eprintln!(
-        "{name:14} bias (mean signed rel. |a|) {bias:+.3e}; residue bound {:.1e}",
-        t.residue
+        "{name:14} bias: mean signed rel. |a| {bias:+.3e}, force-weighted {fb:+.3e} (se \
+         {fse:.1e}); residue bound max {:.1e}, median {:.1e}",
+        t.residue.iter().copied().fold(0.0, f64::max),
+        {
+            let mut r = t.residue.clone();
+            r.sort_by(f64::total_cmp);
+            r[r.len() / 2]
+        }
     );
     if !t.pot.is_empty() {
-        let pb = t.pot.iter().sum::<f64>() / N as f64;
+        let (pb, pse) = t.potential_bias();
         show(name, "relative potential", &dist(&t.pot));
-        eprintln!("{name:14} potential bias {pb:+.3e}");
+        eprintln!("{name:14} potential bias {pb:+.3e} (se {pse:.1e})");
     }
     t
 }
 
+/// The bounds of the module docs with each particle's own residue: particle i's
+/// normalised error less its residue `N sqrt(3) u_F / S_i` is at most the pair worst case,
+/// and the rms over particles of that excess (0 where the error is within the residue) at
+/// most the pair rms; the force-weighted bias at most the pair rms plus the weighted mean
+/// residue `sum_i N sqrt(3) u_F |e_i| / sum_i |e_i|^2`.
 fn check(name: &str, t: &Totals, rms_pair: f64, max_pair: f64) {
     let d = dist(&t.norm);
     assert!(d.max > 0.0, "{name}: no error at all (suspicious)");
+    let excess: Vec<f64> = t
+        .norm
+        .iter()
+        .zip(&t.residue)
+        .map(|(e, r)| (e - r).max(0.0))
+        .collect();
+    let de = dist(&excess);
     assert!(
-        d.max <= max_pair + t.residue,
-        "{name}: max normalised error {:.3e} above {max_pair:.1e} + {:.1e}",
-        d.max,
-        t.residue
+        de.max <= max_pair,
+        "{name}: max normalised error beyond its particle's residue {:.3e} above {max_pair:.1e}",
+        de.max
     );
     assert!(
-        d.rms <= rms_pair + t.residue,
-        "{name}: rms normalised error {:.3e} above {rms_pair:.1e}",
-        d.rms
+        de.rms <= rms_pair,
+        "{name}: rms normalised error beyond the residue {:.3e} above {rms_pair:.1e}",
+        de.rms
     );
-    let bias = t.mag.iter().sum::<f64>() / N as f64;
+    let (b, _) = t.force_bias();
+    // The residue's share of the weighted bias: |sum_i r_i . e_i| <= N sqrt(3) u_F |e_i|.
+    let wres = t.unit_residue * t.exact.iter().map(|e| norm(e)).sum::<f64>()
+        / t.exact.iter().map(|e| norm(e).powi(2)).sum::<f64>();
+    eprintln!(
+        "{name:14} excess over the residue: rms {:.3e}, max {:.3e}; force-weighted bias \
+         {b:+.3e}, bound {:.2e}",
+        de.rms,
+        de.max,
+        rms_pair + wres
+    );
     assert!(
-        bias.abs() <= rms_pair + t.residue,
-        "{name}: bias {bias:+.3e} above the pair rms {rms_pair:.1e}"
+        b.abs() <= rms_pair + wres,
+        "{name}: force-weighted bias {b:+.3e} above the pair rms {rms_pair:.1e} + {wres:.1e}"
     );
 }
 
@@ -302,5 +404,116 @@ fn uniform_ball_total_forces() {
         eprintln!("uniform ball:");
         let t = totals_of(name, &params, u_f, uniform_ball(N, 0.45, 99));
         check(name, &t, rms, max);
+    }
+}
+
+/// A Plummer sphere as [`plummer`] whose masses are spread log-uniformly over a factor
+/// 2^10 (total mass 1); returns the lightest mass too. With `grid` the ratios to the
+/// lightest are powers of `2^(1/256)`, so that `gravity_g5u` (whose mass scale is on the
+/// logarithm's grid) holds every mass exactly: the set then measures the arithmetic, not
+/// the rounding of this sample's few heaviest masses (with a spread of 2^10 the force is
+/// dominated by about 0.29 N of them, whose rounding errors, rms 7.8e-4 each, leave a
+/// sample-dependent 3e-5 at N = 2048 that the particles' standard error does not see).
+fn plummer_spread(n: usize, seed: u64, grid: bool) -> (Vec<f64>, Vec<f64>, f64) {
+    let (x, _) = plummer(n, 0.1, 0.45, seed);
+    let mut rng = Rng(seed ^ 0x5eed);
+    let w: Vec<f64> = (0..n)
+        .map(|_| {
+            let e = rng.range(0.0, 10.0);
+            if grid {
+                ((e * 256.0).round() / 256.0).exp2()
+            } else {
+                e.exp2()
+            }
+        })
+        .collect();
+    let total: f64 = w.iter().sum();
+    let m: Vec<f64> = w.iter().map(|v| v / total).collect();
+    let lightest = m.iter().copied().fold(f64::INFINITY, f64::min);
+    (x, m, lightest)
+}
+
+/// The host parameters and the force accumulator's unit `u_F` of the three integer
+/// gravity pipelines at `mmin` (xsize 2 for g5 and g5u, [-3, 3) for lns17):
+/// g5 `2^-0.38 mmin / 4` (NEXAD -31), g5u `2^-8.375 mmin / 4` (NEXAD -23, masses scaled
+/// by 2^95.375), lns17
+/// `2^-8.38 mmin / 36`.
+fn scaling(name: &str, mmin: f64) -> (Vec<(String, f64)>, f64) {
+    let p = vec![("mmin".to_string(), mmin)];
+    match name {
+        "gravity_g5" => (p, 2f64.powf(-0.38) * mmin / 4.0),
+        "gravity_g5u" => (p, 2f64.powf(-8.375) * mmin / 4.0),
+        _ => (p, 2f64.powf(-8.38) * mmin / 36.0),
+    }
+}
+
+/// The target of issue 14: on every set (equal masses at mmin = m, the pair forces resolved
+/// with mmin = m / 2^14, a uniform ball, masses spread over 2^10 with mmin the lightest;
+/// N = 512, the last two 2048 so that the standard error is small enough; eps^2 on the
+/// logarithm's grid, [`EPS2_GRID`]) `gravity_g5u`'s mean signed relative force error (force-weighted,
+/// [`Totals::force_bias`]) is below 1e-4 in magnitude *with two standard errors of the
+/// sample to spare* (`|b| + 2 se < 1e-4`: the bound follows from the sample size, and the
+/// sample resolves it), its rms normalised error is no larger than `gravity_g5`'s, and its
+/// potential's mean signed error is below 1e-4 the same way. `gravity_g5`'s bias is
+/// printed beside (and asserted to be resolved, above 4 se, where it is above 5e-4), and
+/// `gravity_lns17`'s.
+#[test]
+fn gravity_g5u_is_unbiased_on_every_set() {
+    let m = 1.0 / N as f64;
+    let (xs, ms, lightest) = plummer_spread(2048, 77, true);
+    let sets: Vec<(&str, (Vec<f64>, Vec<f64>), f64)> = vec![
+        ("Plummer, mmin = m", plummer(N, 0.1, 0.45, 2026), m),
+        (
+            "Plummer, mmin = m / 2^14",
+            plummer(N, 0.1, 0.45, 2026),
+            m / 16384.0,
+        ),
+        (
+            "uniform ball N = 2048, mmin = m",
+            uniform_ball(2048, 0.45, 99),
+            1.0 / 2048.0,
+        ),
+        (
+            "Plummer N = 2048, masses over 2^10 on the grid",
+            (xs, ms),
+            lightest,
+        ),
+    ];
+    eprintln!(
+        "| set | pipeline | force bias (se) | rms normalised | potential bias (se) |\n|---|---|---|---|---|"
+    );
+    for (set, data, mmin) in sets {
+        let mut rows = Vec::new();
+        for name in ["gravity_g5", "gravity_g5u", "gravity_lns17"] {
+            let (params, u_f) = scaling(name, mmin);
+            let t = totals_eps(name, &params, u_f, data.clone(), EPS2_GRID);
+            let (fb, fse) = t.force_bias();
+            let rms = dist(&t.norm).rms;
+            let pot = (!t.pot.is_empty()).then(|| t.potential_bias());
+            rows.push((name, fb, fse, rms, pot, t));
+        }
+        for (name, fb, fse, rms, pot, _) in &rows {
+            let p = pot.map_or("-".to_string(), |(b, se)| format!("{b:+.2e} ({se:.0e})"));
+            eprintln!("| {set} | {name} | {fb:+.2e} ({fse:.0e}) | {rms:.2e} | {p} |");
+        }
+        let (_, g5b, g5se, g5rms, _, _) = rows[0];
+        let (_, b, se, rms, pot, ref t) = rows[1];
+        assert!(
+            b.abs() + 2.0 * se < 1e-4,
+            "{set}: g5u force bias {b:+.2e} (se {se:.1e}) not below 1e-4"
+        );
+        assert!(
+            rms <= g5rms,
+            "{set}: g5u rms {rms:.3e} above g5's {g5rms:.3e}"
+        );
+        let (pb, pse) = pot.expect("g5u has a potential");
+        assert!(
+            pb.abs() + 2.0 * pse < 1e-4,
+            "{set}: g5u potential bias {pb:+.2e} (se {pse:.1e}) not below 1e-4"
+        );
+        check("gravity_g5u", t, 4e-3, 2.5e-2);
+        if g5b.abs() > 5e-4 {
+            assert!(g5b.abs() > 4.0 * g5se, "{set}: g5's bias not resolved");
+        }
     }
 }
