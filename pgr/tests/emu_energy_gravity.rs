@@ -12,8 +12,12 @@
 //! `K + (1 + b) W`, so `E` drifts by `b` times the change of `W`; and a board potential whose
 //! bias `c` differs from the force's makes `E_dev` drift by `(b - c)` times it. Printed with
 //! `--nocapture`; asserted: gravity_g5u's relative energy change is within twice the float64
-//! run's plus 2e-4 for both energies, and gravity_g5u's force bias measured on the initial
-//! conditions (force-weighted) is below 1e-4 while gravity_g5's is above 5e-4.
+//! run's plus 1e-4 for both energies (the board potential's rounding noise alone is about
+//! 2e-5 a measurement), and gravity_g5u's force bias measured on the initial conditions
+//! (force-weighted) is below 1e-4 while gravity_g5's is above 5e-4. Measured, W rising by
+//! 0.16 |E| as the truncated sphere settles: float64 +3.1e-5; g5 -2.9e-4 (board's W
+//! -2.4e-4): its force bias +2.1e-3 times the change of W, as the model says, and the
+//! board's-W drift (b - c) times it; g5u +3.0e-5 (+6.4e-5); lns17 -9.0e-6.
 
 mod emu_common;
 
