@@ -3,6 +3,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use pgr::emu::pack::HostCodec;
 use pgr::emu::{Emulator, Evaluator};
 use progrape_bitstreams::Bitstream;
 use progrape_bitstreams::shipped::bitstreams_dir;
@@ -10,7 +11,7 @@ use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
 use progrape_driver::regs::{self, ChipGeometry, NCHIP};
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo};
 use progrape_driver::vfio::{VfioOptions, VfioPci};
-use progrape_mock::pgr_engine::{HostCodec, PgrEngine};
+use progrape_mock::pgr_engine::PgrEngine;
 use progrape_mock::{MockBoard, MockConfig, config_image};
 
 use crate::error::{Error, Result};
@@ -141,6 +142,8 @@ pub struct Session {
     device: Device,
     opts: OpenOptions,
     pub(crate) loaded: Option<Loaded>,
+    /// The j-particles of the following runs and what the j-memory holds of them.
+    pub(crate) resident: Option<crate::run::Resident>,
 }
 
 impl fmt::Debug for Session {
@@ -266,6 +269,7 @@ impl Session {
             device: Device::Mock { reason },
             opts,
             loaded: None,
+            resident: None,
         })
     }
 
@@ -282,23 +286,32 @@ impl Session {
             device: Device::Board { address },
             opts,
             loaded: None,
+            resident: None,
         })
     }
 
     /// Opens the same device again (after an error that asks for it), keeping the loaded
     /// container's record; call [`Session::configure`] to load it again.
     pub fn reopen(&mut self) -> Result<()> {
-        let board = match &self.backend {
-            Backend::Mock(m) => Board::open(Box::new(m.clone()), self.opts.board)?,
-            Backend::Vfio(a) => {
-                let vopts = VfioOptions {
-                    sysfs_root: self.opts.sysfs_root.clone(),
-                    ..VfioOptions::default()
-                };
-                Board::open(Box::new(VfioPci::open(*a, &vopts)?), self.opts.board)?
+        // The board releases its device (and DMA buffer) before the new one is opened: a
+        // VFIO group opens once per process.
+        match &self.backend {
+            Backend::Mock(m) => {
+                let m = m.clone();
+                self.board.reopen_with(move || Ok(Box::new(m)))?;
             }
-        };
-        self.board = board;
+            Backend::Vfio(a) => {
+                let (a, vopts) = (
+                    *a,
+                    VfioOptions {
+                        sysfs_root: self.opts.sysfs_root.clone(),
+                        ..VfioOptions::default()
+                    },
+                );
+                self.board
+                    .reopen_with(move || Ok(Box::new(VfioPci::open(a, &vopts)?)))?;
+            }
+        }
         Ok(())
     }
 
@@ -364,6 +377,7 @@ impl Session {
     /// error the session keeps no pipeline.
     pub fn load_bytes(&mut self, bytes: Vec<u8>, what: &str) -> Result<()> {
         self.loaded = None;
+        self.resident = None;
         let bad = |reason: String| Error::BadContainer {
             what: what.to_string(),
             reason,
@@ -407,6 +421,11 @@ impl Session {
     /// Loads the current container into all four chips again (after a reset or
     /// [`Session::reopen`]).
     pub fn configure(&mut self) -> Result<()> {
+        // A configuration clears the chips' memories: the j-set is loaded again at the next
+        // run.
+        if let Some(r) = self.resident.as_mut() {
+            r.chunk = None;
+        }
         let l = self.loaded.as_ref().ok_or(Error::NotLoaded)?;
         let loads: Vec<ChipLoad<'_>> = (0..NCHIP)
             .map(|chip| ChipLoad {
@@ -431,6 +450,8 @@ impl Session {
         let l = self.loaded.as_mut().ok_or(Error::NotLoaded)?;
         let p: Vec<(String, f64)> = params.iter().map(|(k, v)| (k.to_string(), *v)).collect();
         l.codec.set_params(&p)?;
+        // The j-set was converted at the old parameters.
+        self.resident = None;
         Ok(())
     }
 
