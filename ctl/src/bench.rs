@@ -324,7 +324,7 @@ pub struct Row {
     pub backend: &'static str,
     /// The pipeline (its physics; for f64 the pipeline whose physics the kernel computes).
     pub pipeline: String,
-    /// The precision: g5, lns17, f32, f64, or the SPH mantissa bits.
+    /// The precision: g5, g5u, lns17, f32, f64, or the SPH mantissa bits.
     pub precision: String,
     /// Particles (i = j).
     pub n: usize,
@@ -360,6 +360,7 @@ struct Variant {
 fn gravity_precision(p: &str) -> Option<&'static str> {
     match p {
         "g5" => Some("gravity_g5"),
+        "g5u" => Some("gravity_g5u"),
         "lns17" => Some("gravity_lns17"),
         "f32" => Some("gravity_f32"),
         "f64" => Some(""),
@@ -370,6 +371,7 @@ fn gravity_precision(p: &str) -> Option<&'static str> {
 fn precision_of(name: &str) -> String {
     match name {
         "gravity_g5" => "g5".into(),
+        "gravity_g5u" => "g5u".into(),
         "gravity_lns17" => "lns17".into(),
         "gravity_f32" => "f32".into(),
         _ => "m16".into(),
@@ -434,7 +436,7 @@ fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
         } else {
             let name = gravity_precision(p).ok_or_else(|| {
                 CtlError::Setup(format!(
-                    "precision `{p}` for gravity: give lns17, g5, f32 or f64"
+                    "precision `{p}` for gravity: give lns17, g5, g5u, f32 or f64"
                 ))
             })?;
             if name.is_empty() {

@@ -262,7 +262,9 @@ pub fn for_pipeline(
     threads: usize,
 ) -> Option<Result<HostArrays>> {
     match name {
-        "gravity_g5" | "gravity_lns17" | "gravity_f32" => Some(gravity(i, j, threads)),
+        "gravity_g5" | "gravity_g5u" | "gravity_lns17" | "gravity_f32" => {
+            Some(gravity(i, j, threads))
+        }
         "sph_density" => Some(sph_density(i, j, threads)),
         "sph_force" => Some(sph_force(i, j, threads)),
         _ => None,

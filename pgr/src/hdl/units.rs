@@ -122,7 +122,14 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 stages,
             )
         }
-        PrimOp::LogShift { shift, log, stages } => {
+        // PGR's datapath only (`round: 0`): progrape's rounding options (RM 6) have no VHDL
+        // yet and fall to the refusal below.
+        PrimOp::LogShift {
+            shift,
+            log,
+            stages,
+            round: 0,
+        } => {
             PgLogShift::new(shift, log.bits()).map_err(perr)?;
             let n = log.bits();
             lib(
@@ -158,6 +165,7 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             log,
             interp_cut,
             stages,
+            round: 0,
         } => {
             let (n, m) = (log.bits(), log.frac());
             let (entity, source) = match interp_cut {
@@ -209,6 +217,7 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             fix,
             interp_cut: None,
             stages,
+            round: 0,
         } => {
             let (n, m, f) = (log.bits(), log.frac(), fix.bits());
             let u = PgConvLtoF::new(n, m, f, stages).map_err(perr)?;
@@ -223,6 +232,17 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 accumulator: false,
                 source: Some(source),
             }
+        }
+        PrimOp::LogShift { round, .. }
+        | PrimOp::LogAdd { round, .. }
+        | PrimOp::LogToFix { round, .. }
+            if round != 0 =>
+        {
+            return Err(format!(
+                "`{}` with rounding mode {round} (progrape's unbiased option) has no hardware \
+                 definition in the generator yet; only PGR's datapath (RM 0) has",
+                op.name()
+            ));
         }
         _ => {
             return Err(format!(
@@ -537,7 +557,12 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         PrimOp::LogMulDiv { op: o, log, stages } => {
             PgLogMulDiv::new(o, log.bits(), stages).ok()?.eval_ref(a, b)
         }
-        PrimOp::LogShift { shift, log, .. } => PgLogShift::new(shift, log.bits()).ok()?.eval_ref(a),
+        PrimOp::LogShift {
+            shift,
+            log,
+            round: 0,
+            ..
+        } => PgLogShift::new(shift, log.bits()).ok()?.eval_ref(a),
         PrimOp::LogExpAdd { n, log, stages } => PgLogExpAdd::new(n, log.bits(), log.frac(), stages)
             .ok()?
             .eval_ref(a),
@@ -546,6 +571,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             log,
             interp_cut: None,
             stages,
+            round: 0,
         } => PgLogUnsignedAdd::new(log.bits(), log.frac(), stages)
             .ok()?
             .eval_ref(a, b),
@@ -554,6 +580,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             log,
             interp_cut: Some(cut),
             stages,
+            round: 0,
         } => PgLogUnsignedAddItp::new(log.bits(), log.frac(), stages, cut)
             .ok()?
             .eval_ref(a, b),
@@ -570,6 +597,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             fix,
             interp_cut: None,
             stages,
+            round: 0,
         } => PgConvLtoF::new(log.bits(), log.frac(), fix.bits(), stages)
             .ok()?
             .eval_ref(a),
