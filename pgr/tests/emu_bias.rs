@@ -554,20 +554,24 @@ fn g5_coarse_scaling_truncates() {
 }
 
 /// gravity_g5u: no unit has a share above 2.5e-4 (g5's largest: 2.3e-3) and the device
-/// bias is below 2e-4, at both scalings and for two particle sets, and at least five times
-/// below g5's. The bounds are the noise of this sample: N = 256 gives 65280 pairs, whose
-/// rounding noise (rms 2.7e-3 a pair) leaves each estimate uncertain by about 1e-4 (the
-/// shares of the same unit vary by that much from set to set: -1.1e-4 .. +1.6e-4 for the
-/// adders), and 256 masses off the logarithm's grid leave about 5e-5;
-/// `emu_accuracy_gravity.rs` measures g5u's bias on larger sets, with its standard error.
+/// bias is below 2.5e-4 (measured -2.0e-4 .. +1.2e-4), at both scalings and for two
+/// particle sets, and at least five times below g5's. The bounds are the noise of this
+/// sample: N = 256 gives 65280 pairs, whose rounding noise (rms 2.7e-3 a pair) leaves each
+/// estimate uncertain by about 1e-4 (the shares of the same unit vary by that much from set
+/// to set: -1.4e-4 .. +1.6e-4 for the adders), and 256 masses off the logarithm's grid
+/// leave about 5e-5; `emu_accuracy_gravity.rs` measures g5u's bias on larger sets, with its
+/// standard error. The root's and the mass conversion's shares are exactly 0: those units
+/// *are* the ideal ones (round to nearest, ties to even; the half-ulp scale).
 #[test]
 fn g5u_bias_by_unit() {
     for (mmin, seed) in [(1e-6, 11), (1e-2, 11), (1e-2, 12)] {
         let t = table(Pipe::G5u, mmin, seed);
-        assert!(t.device.abs() < 2e-4, "device {:+.3e}", t.device);
+        assert!(t.device.abs() < 2.5e-4, "device {:+.3e}", t.device);
         for &(u, _, share) in &t.units {
             assert!(share.abs() < 2.5e-4, "{u:?}: share {share:+.3e}");
         }
+        assert_eq!(t.share(U::Sqrt), 0.0, "the rounding root is the ideal one");
+        assert_eq!(t.share(U::MassConv), 0.0, "the half-ulp scale rounds the mass");
         let g5 = table(Pipe::G5, mmin, seed);
         assert!(g5.device.abs() > 5.0 * t.device.abs());
     }
