@@ -304,7 +304,7 @@ fn check(name: &str, t: &Totals, rms_pair: f64, max_pair: f64) {
     );
     let (b, _) = t.force_bias();
     // The residue's share of the weighted bias: |sum_i r_i . e_i| <= N sqrt(3) u_F |e_i|.
-    let wres = t.unit_residue * t.exact.iter().map(|e| norm(e)).sum::<f64>()
+    let wres = t.unit_residue * t.exact.iter().map(norm).sum::<f64>()
         / t.exact.iter().map(|e| norm(e).powi(2)).sum::<f64>();
     eprintln!(
         "{name:14} excess over the residue: rms {:.3e}, max {:.3e}; force-weighted bias \

@@ -571,7 +571,11 @@ fn g5u_bias_by_unit() {
             assert!(share.abs() < 2.5e-4, "{u:?}: share {share:+.3e}");
         }
         assert_eq!(t.share(U::Sqrt), 0.0, "the rounding root is the ideal one");
-        assert_eq!(t.share(U::MassConv), 0.0, "the half-ulp scale rounds the mass");
+        assert_eq!(
+            t.share(U::MassConv),
+            0.0,
+            "the half-ulp scale rounds the mass"
+        );
         let g5 = table(Pipe::G5, mmin, seed);
         assert!(g5.device.abs() > 5.0 * t.device.abs());
     }

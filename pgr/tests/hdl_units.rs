@@ -110,6 +110,7 @@ fn log_field_units() {
             ops.push(PrimOp::LogShift {
                 shift,
                 log: log(n, 1.min(n - 3)),
+                round: 0,
                 stages: 0,
             });
         }
@@ -142,6 +143,7 @@ fn log_table_units() {
             unsigned: true,
             log: log(n, m),
             interp_cut: None,
+            round: 0,
             stages: 4,
         });
     }
@@ -155,6 +157,7 @@ fn log_table_units() {
             unsigned: true,
             log: log(n, m),
             interp_cut: Some(c),
+            round: 0,
             stages: 9,
         });
     }
@@ -194,6 +197,7 @@ fn log_table_units() {
             log: log(n, m),
             fix: fix(f),
             interp_cut: None,
+            round: 0,
             stages: 5,
         });
     }

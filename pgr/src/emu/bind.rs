@@ -525,6 +525,11 @@ pub(crate) fn kernel_pair_fast(float: &Float, x: &[f64], zw: &mut [f64], zdw: &m
     })
 }
 
+/// The log units' rounding option of a resolved call (the catalogue accepts only 0 and 6).
+fn log_round(code: u32) -> LogRound {
+    LogRound::from_code(code).unwrap_or_default()
+}
+
 #[cfg(test)]
 mod kernel_tests {
     use super::*;
@@ -592,9 +597,4 @@ mod kernel_tests {
             assert!(nonzero > x.len() / 2);
         }
     }
-}
-
-/// The log units' rounding option of a resolved call (the catalogue accepts only 0 and 6).
-fn log_round(code: u32) -> LogRound {
-    LogRound::from_code(code).unwrap_or_default()
 }
