@@ -434,10 +434,11 @@ fn exact_table(d: u64, nman: u32) -> f64 {
 /// segment's `2^NCUT` exact values `2^NMAN F(d / 2^NMAN)` (in the ROM's units, `2^-(NMAN +
 /// 2)`), then, among the integer words near it (`c0` -4 .. +5, `c1` -8 .. +16 units, `c1 >=
 /// 0`; up to `2^(NMAN+1)` units more where `F` is below one ulp, so that the output can
-/// switch from 1 to 0 at the right place) whose datapath output ([`centred_value`]) stays within 1 ulp of the exact
-/// value at every `d` of the segment, the one whose mean error over the segment is
-/// smallest (ties: the smaller sum of squared errors, then the first in that order). The
-/// segment's mean error is then a few thousandths of an ulp instead of PGR's -0.3 ulp.
+/// switch from 1 to 0 at the right place) whose datapath output ([`centred_value`]) stays
+/// within 1 ulp of the exact value at every `d` of the segment, the one whose mean error
+/// over the segment is smallest (ties: the smaller sum of squared errors, then the first in
+/// that order). At the gravity widths the segments' mean errors are then within 0.043 ulp
+/// (the table's mean +0.001 ulp) instead of PGR's -0.23 ulp on average.
 fn centred_rom_words(adr: u64, nman: u32, ncut: u32) -> [i64; 2] {
     let n = 1u64 << ncut;
     let ext = (1u64 << BIT_EXT) as f64;
@@ -541,8 +542,9 @@ fn centred_rom_words(adr: u64, nman: u32, ncut: u32) -> [i64; 2] {
 /// smallest), both shifts round to nearest with ties to even (an adder with a carry-in
 /// each), and the output saturates at `2^NMAN` instead of wrapping (it is `NMAN + 1` bits
 /// wide: rounding can reach 1.0 near `d = 0`). The error is within 1 ulp of the logarithm
-/// (`2^-NMAN`) at every `d` (checked when the ROM is built) and its mean over each segment
-/// is a few thousandths of an ulp.
+/// (`2^-NMAN`) at every `d` (checked when the ROM is built); at the gravity widths each
+/// segment's mean error is within 0.043 ulp and the whole table's is +0.001 ulp
+/// (`pgr/tests/log_round.rs`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PgLogUnsignedAddItp {
     log: Log,
@@ -687,7 +689,7 @@ impl PgLogUnsignedAddItp {
 
     /// Reference: one pair, step by step as PGR's emulator, the coefficients computed from
     /// their formula on the fly (the centred option: the ROM read and the datapath's
-    /// arithmetic done step by step, [`centred_value`]; the ROM's construction is checked
+    /// arithmetic done step by step, `centred_value`; the ROM's construction is checked
     /// against its definition in the tests).
     pub fn eval_ref(&self, x: u64, y: u64) -> u64 {
         let (nman, ncut) = (self.log.frac(), self.ncut);
