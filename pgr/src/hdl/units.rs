@@ -122,6 +122,8 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 stages,
             )
         }
+        // PGR's datapath only (`round: 0`): progrape's rounding options (RM 6) have no VHDL
+        // yet and fall to the refusal below.
         PrimOp::LogShift {
             shift,
             log,
@@ -230,6 +232,17 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 accumulator: false,
                 source: Some(source),
             }
+        }
+        PrimOp::LogShift { round, .. }
+        | PrimOp::LogAdd { round, .. }
+        | PrimOp::LogToFix { round, .. }
+            if round != 0 =>
+        {
+            return Err(format!(
+                "`{}` with rounding mode {round} (progrape's unbiased option) has no hardware \
+                 definition in the generator yet; only PGR's datapath (RM 0) has",
+                op.name()
+            ));
         }
         _ => {
             return Err(format!(
