@@ -196,6 +196,16 @@ pub enum Error {
         source: io::Error,
     },
 
+    /// The VFIO backend does not run on this architecture yet.
+    #[error(
+        "the VFIO backend runs on x86-64 only (this is {arch}): its MMIO ordering needs the \
+         architecture's device barriers, which are not written yet; use the mock device"
+    )]
+    UnsupportedPlatform {
+        /// `std::env::consts::ARCH`.
+        arch: &'static str,
+    },
+
     /// The device has no such BAR (or it has size 0).
     #[error("the device has no BAR{bar}")]
     NoSuchBar {
@@ -462,6 +472,23 @@ pub enum Error {
         last: crate::board::DmaFault,
         /// What the driver did about it.
         recovery: crate::board::Recovery,
+    },
+
+    /// A PIO write of particles failed part way: the memory holds some new and some old
+    /// words, whatever the reset after it kept.
+    #[error(
+        "writing the {what} failed; the {memory} is partly rewritten, so write \
+         the {what} again; {recovery}"
+    )]
+    WriteFailed {
+        /// `j-particles` or `i-particles`.
+        what: &'static str,
+        /// `j-memory` or `i-registers`.
+        memory: &'static str,
+        /// What the driver did about it.
+        recovery: crate::board::Recovery,
+        /// The device error.
+        source: Box<Error>,
     },
 
     /// The caller's result buffer is smaller than the run's results.

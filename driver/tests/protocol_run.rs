@@ -728,5 +728,64 @@ fn a_device_error_during_a_write_resets_and_is_returned() {
     s.recover_pipelines();
     let mut board = s.open(quick_options()).expect("open");
     let err = board.write_j(0xF, &[1, 2, 3, 4]).expect_err("device error");
-    assert!(matches!(err, Error::OutOfBounds { bar: 1, .. }), "{err:?}");
+    match &err {
+        Error::WriteFailed {
+            what: "j-particles",
+            memory: "j-memory",
+            recovery: Recovery::Pipelines,
+            source,
+        } => assert!(
+            matches!(**source, Error::OutOfBounds { bar: 1, .. }),
+            "{source:?}"
+        ),
+        other => panic!("expected a failed write, got {other:?}"),
+    }
+    // The message must not claim the j-memory was kept as it was.
+    let msg = err.to_string();
+    assert!(
+        msg.contains("the j-memory is partly rewritten, so write the j-particles again"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_snapshot_read_error_after_a_failure_does_not_hide_the_cause() {
+    let mut s = Script::new();
+    s.open_polling(&all_gravity())
+        .write(Reg::ni(0).expect("chip"), 2)
+        .write(Reg::NJ_ALL, 10)
+        .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits())
+        .read(Reg::PIPE_STATUS, PipeStatus::ERR_NJ.bits());
+    // The first snapshot read fails with a device error; the reset still happens and the
+    // run's failure is what is returned.
+    s.dev
+        .expect_read32()
+        .withf(|b, o| *b == progrape_driver::board::BAR0 && *o == u64::from(Reg::STATUS.offset()))
+        .times(1)
+        .in_sequence(&mut s.seq)
+        .return_once(|_, _| {
+            Err(Error::OutOfBounds {
+                bar: 0,
+                offset: 0x24,
+                width: 4,
+                len: 0,
+            })
+        });
+    s.read(Reg::PIPE_STATUS, 0)
+        .read(Reg::DMA_STATUS, 0)
+        .reset(ResetBits::PIPE | ResetBits::DMA);
+    let mut board = s.open(quick_options()).expect("open");
+    board.set_ni(0, 2).expect("ni");
+    board.set_nj(0xF, 10).expect("nj");
+    let err = board.run().expect_err("ERR_NJ");
+    assert!(
+        matches!(
+            err,
+            Error::RunFailed {
+                recovery: Recovery::Pipelines,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
 }

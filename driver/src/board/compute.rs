@@ -77,7 +77,7 @@ impl Board {
             })?;
         tracing::debug!(chip_mask, n, jwords, "writing j-particles");
         let r = self.write_j_bursts(chip_mask, base, words);
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail_write("j-particles", "j-memory", e))?;
         Ok(n)
     }
 
@@ -158,7 +158,7 @@ impl Board {
         tracing::debug!(chip, first_slot, n, iwords, "writing i-particles");
         // At most 256 slots x 16 words: far below PIO_BURST_WORDS, one burst.
         let r = self.dev.write_burst(BAR1, off, words);
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail_write("i-particles", "i-registers", e))?;
         Ok(n)
     }
 

@@ -657,12 +657,21 @@ impl Board {
     /// fails. A vanished board is reported as such and not touched further.
     fn recover(&mut self, whole: bool, cause: &Fail) -> std::result::Result<Recovery, Error> {
         const DURING: &str = "noting the status after a failure";
+        // The snapshot is for the log only: a read that fails (other than a vanished
+        // board) must not replace the real cause, nor stop the reset.
         let mut snapshot = [0u32; 3];
         for (v, reg) in snapshot
             .iter_mut()
             .zip([Reg::STATUS, Reg::PIPE_STATUS, Reg::DMA_STATUS])
         {
-            *v = self.rd(reg, DURING)?;
+            *v = match self.rd(reg, DURING) {
+                Ok(x) => x,
+                Err(e @ Error::BoardVanished { .. }) => return Err(e),
+                Err(e) => {
+                    tracing::warn!(register = %reg, error = %e, "status unreadable after a failure");
+                    u32::MAX
+                }
+            };
         }
         tracing::warn!(
             cause = ?cause,
@@ -705,6 +714,32 @@ impl Board {
                 tracing::warn!(error = %e, "bus reset failed");
                 Ok(Recovery::Failed)
             }
+        }
+    }
+
+    /// Recovers from a device error while writing `what` into `memory` (PIO), and returns
+    /// [`Error::WriteFailed`]: the memory is partly rewritten whatever the reset kept.
+    pub(crate) fn fail_write(
+        &mut self,
+        what: &'static str,
+        memory: &'static str,
+        e: Error,
+    ) -> Error {
+        if let e @ Error::BoardVanished { .. } = e {
+            return e;
+        }
+        let fail = Fail::Dev(e);
+        match self.recover(false, &fail) {
+            Ok(recovery) => match fail {
+                Fail::Dev(source) => Error::WriteFailed {
+                    what,
+                    memory,
+                    recovery,
+                    source: Box::new(source),
+                },
+                other => other.into_error(recovery),
+            },
+            Err(vanished) => vanished,
         }
     }
 

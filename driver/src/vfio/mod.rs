@@ -79,7 +79,7 @@ pub struct VfioOptions {
 impl Default for VfioOptions {
     fn default() -> Self {
         VfioOptions {
-            dma_mask_bits: 32,
+            dma_mask_bits: (crate::regs::DMA_MASK + 1).trailing_zeros() as u8,
             iova_base: 1 << 20,
             sysfs_root: PathBuf::from(sysfs::SYSFS_ROOT),
             mmap_bars: true,
@@ -250,6 +250,15 @@ pub fn preflight(info: &PciDeviceInfo) -> Result<u32> {
 impl VfioPci {
     /// Opens the device at `address`. See the module text for what is checked and set up.
     pub fn open(address: PciAddress, opts: &VfioOptions) -> Result<Self> {
+        // The MMIO ordering of this backend (volatile stores, `fence(SeqCst)` after a burst)
+        // is right on x86-64, where uncached stores stay in order and `mfence` drains
+        // write-combining buffers. On aarch64 and others a store to device memory needs
+        // the architecture's own barriers (`dsb`/`dmb osh*`) before the doorbell, which
+        // are not written yet: refuse rather than misorder.
+        #[cfg(not(target_arch = "x86_64"))]
+        return Err(Error::UnsupportedPlatform {
+            arch: std::env::consts::ARCH,
+        });
         let info = PciDeviceInfo::read(&opts.sysfs_root, address)?;
         let group = preflight(&info)?;
         let bdf = address.to_string();
@@ -393,8 +402,8 @@ impl VfioPci {
         }
         let len_usize = len as usize;
         let iova = self.shared.allocator().alloc(len, PAGE_SIZE)?;
-        let map = match MmapOptions::new().len(len_usize).map_anon() {
-            Ok(m) => MmapRaw::from(m),
+        let map = match dma_memory(len_usize) {
+            Ok(m) => m,
             Err(source) => {
                 self.shared.allocator().free(iova, len);
                 return Err(self.shared.io_err("allocating DMA memory", source));
@@ -539,6 +548,21 @@ impl VfioPci {
                 .map_err(|e| vanished_on_eio(e, bar, offset)),
         }
     }
+}
+
+/// Fresh anonymous memory for a DMA buffer, marked `MADV_DONTFORK`: a child of `fork(2)`
+/// (a `Command` spawned by the program) must not share the pinned pages, or a
+/// copy-on-write after the fork would leave the device writing pages the parent no longer
+/// sees.
+fn dma_memory(len: usize) -> std::io::Result<MmapRaw> {
+    let map = MmapRaw::from(MmapOptions::new().len(len).map_anon()?);
+    // SAFETY: `map` is a mapping of `len` bytes owned here; madvise only changes its
+    // inheritance across fork, not its contents or lifetime.
+    let rc = unsafe { libc::madvise(map.as_mut_ptr().cast(), len, libc::MADV_DONTFORK) };
+    if rc != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(map)
 }
 
 /// Stores `words` at `base` with the widest accesses the bus takes: one 32-bit store if
@@ -852,6 +876,28 @@ impl Device for VfioPci {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_dma_mask_is_the_interfaces() {
+        let bits = VfioOptions::default().dma_mask_bits;
+        assert_eq!((1u64 << bits) - 1, crate::regs::DMA_MASK);
+    }
+
+    #[test]
+    fn dma_memory_is_not_inherited_across_fork() {
+        let map = dma_memory(3 * 4096).expect("memory");
+        let start = map.as_ptr() as usize;
+        let smaps = std::fs::read_to_string("/proc/self/smaps").expect("smaps");
+        // The mapping's block starts with its range `start-end`; its VmFlags line carries
+        // `dc` (VM_DONTCOPY: not copied on fork).
+        let head = format!("{start:x}-");
+        let flags = smaps
+            .lines()
+            .skip_while(|l| !l.starts_with(&head))
+            .find(|l| l.starts_with("VmFlags:"))
+            .expect("the mapping in smaps");
+        assert!(flags.split_whitespace().any(|f| f == "dc"), "{flags}");
+    }
 
     #[test]
     fn a_burst_stores_every_word_in_place_at_any_alignment_and_length() {
