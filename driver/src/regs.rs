@@ -215,6 +215,131 @@ pub enum Access {
     Write1Clear,
 }
 
+/// A per-chip register, by kind ([`Reg::chip_reg`]): what the device side dispatches on
+/// and what [`Reg::may_read_all_ones`] tests, instead of register names as strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ChipReg {
+    /// [`Reg::cfg_ctrl`].
+    CfgCtrl,
+    /// [`Reg::cfg_status`].
+    CfgStatus,
+    /// [`Reg::cfg_data`].
+    CfgData,
+    /// [`Reg::cfg_count`].
+    CfgCount,
+    /// [`Reg::design_id_lo`].
+    DesignIdLo,
+    /// [`Reg::design_id_hi`].
+    DesignIdHi,
+    /// [`Reg::npipe`].
+    Npipe,
+    /// [`Reg::nvmp`].
+    Nvmp,
+    /// [`Reg::jmem_depth`].
+    JmemDepth,
+    /// [`Reg::jwords`].
+    Jwords,
+    /// [`Reg::iwords`].
+    Iwords,
+    /// [`Reg::fwords`].
+    Fwords,
+    /// [`Reg::nj`].
+    Nj,
+    /// [`Reg::ni`].
+    Ni,
+}
+
+impl ChipReg {
+    /// Every kind, configuration port first, then the design block, in offset order.
+    pub const ALL: [ChipReg; 14] = [
+        ChipReg::CfgCtrl,
+        ChipReg::CfgStatus,
+        ChipReg::CfgData,
+        ChipReg::CfgCount,
+        ChipReg::DesignIdLo,
+        ChipReg::DesignIdHi,
+        ChipReg::Npipe,
+        ChipReg::Nvmp,
+        ChipReg::JmemDepth,
+        ChipReg::Jwords,
+        ChipReg::Iwords,
+        ChipReg::Fwords,
+        ChipReg::Nj,
+        ChipReg::Ni,
+    ];
+
+    /// `(block base, stride between chips, offset in the block)`.
+    const fn layout(self) -> (u32, u32, u32) {
+        let field = match self {
+            ChipReg::CfgCtrl => 0x0,
+            ChipReg::CfgStatus => 0x4,
+            ChipReg::CfgData => 0x8,
+            ChipReg::CfgCount => 0xC,
+            ChipReg::DesignIdLo => 0x00,
+            ChipReg::DesignIdHi => 0x04,
+            ChipReg::Npipe => 0x08,
+            ChipReg::Nvmp => 0x0C,
+            ChipReg::JmemDepth => 0x10,
+            ChipReg::Jwords => 0x14,
+            ChipReg::Iwords => 0x18,
+            ChipReg::Fwords => 0x1C,
+            ChipReg::Nj => 0x20,
+            ChipReg::Ni => 0x24,
+        };
+        match self {
+            ChipReg::CfgCtrl | ChipReg::CfgStatus | ChipReg::CfgData | ChipReg::CfgCount => {
+                (CFG_BASE, CFG_STRIDE, field)
+            }
+            _ => (CHIP_BASE, CHIP_STRIDE, field),
+        }
+    }
+
+    /// The register's name in the interface text, e.g. `CFG_STATUS`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ChipReg::CfgCtrl => "CFG_CTRL",
+            ChipReg::CfgStatus => "CFG_STATUS",
+            ChipReg::CfgData => "CFG_DATA",
+            ChipReg::CfgCount => "CFG_COUNT",
+            ChipReg::DesignIdLo => "DESIGN_ID_LO",
+            ChipReg::DesignIdHi => "DESIGN_ID_HI",
+            ChipReg::Npipe => "NPIPE",
+            ChipReg::Nvmp => "NVMP",
+            ChipReg::JmemDepth => "JMEM_DEPTH",
+            ChipReg::Jwords => "JWORDS",
+            ChipReg::Iwords => "IWORDS",
+            ChipReg::Fwords => "FWORDS",
+            ChipReg::Nj => "NJ",
+            ChipReg::Ni => "NI",
+        }
+    }
+
+    /// How the host may access it.
+    pub const fn access(self) -> Access {
+        match self {
+            ChipReg::CfgCtrl | ChipReg::CfgData => Access::WriteOnly,
+            ChipReg::Nj | ChipReg::Ni => Access::ReadWrite,
+            _ => Access::ReadOnly,
+        }
+    }
+
+    /// This register of chip `chip`.
+    pub fn of(self, chip: usize) -> Result<Reg, RegError> {
+        let (base, stride, field) = self.layout();
+        Reg::per_chip(chip, base, stride, field)
+    }
+
+    /// The kind and chip of the per-chip register at `offset`, if it is one.
+    fn decode(offset: u32) -> Option<(ChipReg, usize)> {
+        ChipReg::ALL.into_iter().find_map(|k| {
+            let (base, stride, field) = k.layout();
+            let rel = offset.checked_sub(base)?;
+            let chip = (rel / stride) as usize;
+            (chip < NCHIP && rel % stride == field).then_some((k, chip))
+        })
+    }
+}
+
 /// Offset of a 32-bit register in BAR0. Only aligned 32-bit accesses are defined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Reg(u32);
@@ -327,65 +452,65 @@ impl Reg {
 
     /// Chip `chip`'s configuration control, write only: [`CfgCtrl`].
     pub fn cfg_ctrl(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CFG_BASE, CFG_STRIDE, 0x0)
+        ChipReg::CfgCtrl.of(chip)
     }
     /// Chip `chip`'s configuration status, read only: [`CfgStatus`].
     pub fn cfg_status(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CFG_BASE, CFG_STRIDE, 0x4)
+        ChipReg::CfgStatus.of(chip)
     }
     /// Chip `chip`'s configuration data, write only: four bytes of the bitstream per write,
     /// the first byte in bits 31:24 ([`config_words`]).
     pub fn cfg_data(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CFG_BASE, CFG_STRIDE, 0x8)
+        ChipReg::CfgData.of(chip)
     }
     /// Bytes of configuration data chip `chip` has taken since its last
     /// [`CfgCtrl::PROG`], read only.
     pub fn cfg_count(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CFG_BASE, CFG_STRIDE, 0xC)
+        ChipReg::CfgCount.of(chip)
     }
     /// Low 32 bits of the 64-bit id of the design loaded in chip `chip`, read only (0 when
     /// unconfigured). Bit 31 is always clear ([`DESIGN_ID_MASK`]).
     pub fn design_id_lo(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x00)
+        ChipReg::DesignIdLo.of(chip)
     }
     /// High 32 bits of the design id of chip `chip`, read only. Bit 31 (bit 63 of the id) is
     /// always clear.
     pub fn design_id_hi(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x04)
+        ChipReg::DesignIdHi.of(chip)
     }
     /// Physical pipelines in chip `chip`'s design, read only.
     pub fn npipe(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x08)
+        ChipReg::Npipe.of(chip)
     }
     /// Virtual pipelines per physical pipeline in chip `chip`'s design (PGDL `/NVMP`, 1
     /// when not used), read only.
     pub fn nvmp(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x0C)
+        ChipReg::Nvmp.of(chip)
     }
     /// j-memory depth of chip `chip`'s design in j-particles, read only.
     pub fn jmem_depth(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x10)
+        ChipReg::JmemDepth.of(chip)
     }
     /// 32-bit words per j-particle in chip `chip`'s design, read only.
     pub fn jwords(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x14)
+        ChipReg::Jwords.of(chip)
     }
     /// 32-bit words per i-particle in chip `chip`'s design, read only.
     pub fn iwords(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x18)
+        ChipReg::Iwords.of(chip)
     }
     /// 64-bit result words per i-particle in chip `chip`'s design, read only.
     pub fn fwords(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x1C)
+        ChipReg::Fwords.of(chip)
     }
     /// j count of chip `chip` for the next run, read/write.
     pub fn nj(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x20)
+        ChipReg::Nj.of(chip)
     }
     /// i count (active pipeline slots) of chip `chip` for the next run, read/write; chips
     /// with 0 stay idle.
     pub fn ni(chip: usize) -> Result<Reg, RegError> {
-        Self::per_chip(chip, CHIP_BASE, CHIP_STRIDE, 0x24)
+        ChipReg::Ni.of(chip)
     }
 
     /// The register at `offset`, if there is one (for the device side's decoder).
@@ -428,36 +553,12 @@ impl Reg {
         if let Some((name, access)) = fixed {
             return Some((name, None, access));
         }
-        let off = self.0;
-        if (CFG_BASE..CFG_BASE + NCHIP as u32 * CFG_STRIDE).contains(&off) {
-            let chip = ((off - CFG_BASE) / CFG_STRIDE) as usize;
-            let (name, access) = match (off - CFG_BASE) % CFG_STRIDE {
-                0x0 => ("CFG_CTRL", WriteOnly),
-                0x4 => ("CFG_STATUS", ReadOnly),
-                0x8 => ("CFG_DATA", WriteOnly),
-                0xC => ("CFG_COUNT", ReadOnly),
-                _ => return None,
-            };
-            return Some((name, Some(chip), access));
-        }
-        if (CHIP_BASE..CHIP_BASE + NCHIP as u32 * CHIP_STRIDE).contains(&off) {
-            let chip = ((off - CHIP_BASE) / CHIP_STRIDE) as usize;
-            let (name, access) = match (off - CHIP_BASE) % CHIP_STRIDE {
-                0x00 => ("DESIGN_ID_LO", ReadOnly),
-                0x04 => ("DESIGN_ID_HI", ReadOnly),
-                0x08 => ("NPIPE", ReadOnly),
-                0x0C => ("NVMP", ReadOnly),
-                0x10 => ("JMEM_DEPTH", ReadOnly),
-                0x14 => ("JWORDS", ReadOnly),
-                0x18 => ("IWORDS", ReadOnly),
-                0x1C => ("FWORDS", ReadOnly),
-                0x20 => ("NJ", ReadWrite),
-                0x24 => ("NI", ReadWrite),
-                _ => return None,
-            };
-            return Some((name, Some(chip), access));
-        }
-        None
+        ChipReg::decode(self.0).map(|(k, chip)| (k.name(), Some(chip), k.access()))
+    }
+
+    /// The kind and chip of a per-chip register, `None` for board-wide ones.
+    pub fn chip_reg(self) -> Option<(ChipReg, usize)> {
+        ChipReg::decode(self.0)
     }
 
     /// Whether this register may read `0xFFFF_FFFF` on a live board: only the data
@@ -478,7 +579,7 @@ impl Reg {
                 | Reg::DMA_ADDR_HI
                 | Reg::DMA_LEN
                 | Reg::DMA_SEQ
-        ) || matches!(self.name(), "NJ" | "NI")
+        ) || matches!(self.chip_reg(), Some((ChipReg::Nj | ChipReg::Ni, _)))
     }
 
     /// Does `value`, read from this register, mean the board is gone? True for

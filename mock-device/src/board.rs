@@ -8,7 +8,7 @@ use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, check_access,
 };
 use progrape_driver::regs::{
-    self, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, Caps, CfgCtrl, CfgStatus,
+    self, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, Caps, CfgCtrl, CfgStatus, ChipReg,
     DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_LEN_ALIGN, DMA_MASK, DMA_MAX_LEN, DmaCtrl, DmaStatus, FDIM,
     ID_MAGIC, IDIM, Irq, JDIM, JMEM_MAX_DEPTH, MAX_SLOTS_PER_CHIP, NCHIP, PipeCtrl, PipeStatus,
     Reg, ResetBits,
@@ -691,8 +691,8 @@ impl State {
         if reg.access() == Some(Access::WriteOnly) {
             return 0;
         }
-        if let Some(c) = reg.chip() {
-            return self.read_chip_reg(reg.name(), c);
+        if let Some((kind, c)) = reg.chip_reg() {
+            return self.read_chip_reg(kind, c);
         }
         match reg {
             Reg::ID => ID_MAGIC,
@@ -735,13 +735,13 @@ impl State {
         }
     }
 
-    fn read_chip_reg(&self, name: &str, c: usize) -> u32 {
+    fn read_chip_reg(&self, kind: ChipReg, c: usize) -> u32 {
         let chip = &self.chips[c];
-        match name {
-            "CFG_STATUS" => return chip.cfg_status().bits(),
-            "CFG_COUNT" => return chip.count,
-            "NJ" => return chip.nj,
-            "NI" => return chip.ni,
+        match kind {
+            ChipReg::CfgStatus => return chip.cfg_status().bits(),
+            ChipReg::CfgCount => return chip.count,
+            ChipReg::Nj => return chip.nj,
+            ChipReg::Ni => return chip.ni,
             _ => {}
         }
         let Some(id) = chip.identity.filter(|_| chip.done) else {
@@ -749,16 +749,21 @@ impl State {
         };
         let g = id.geometry;
         // Geometry fields are at most 16384 (checked by ChipGeometry): they fit 32 bits.
-        match name {
-            "DESIGN_ID_LO" => id.design_id as u32,
-            "DESIGN_ID_HI" => (id.design_id >> 32) as u32,
-            "NPIPE" => g.npipe() as u32,
-            "NVMP" => g.nvmp() as u32,
-            "JMEM_DEPTH" => g.jmem_depth() as u32,
-            "JWORDS" => g.jwords() as u32,
-            "IWORDS" => g.iwords() as u32,
-            "FWORDS" => g.fwords() as u32,
-            _ => 0,
+        match kind {
+            ChipReg::DesignIdLo => id.design_id as u32,
+            ChipReg::DesignIdHi => (id.design_id >> 32) as u32,
+            ChipReg::Npipe => g.npipe() as u32,
+            ChipReg::Nvmp => g.nvmp() as u32,
+            ChipReg::JmemDepth => g.jmem_depth() as u32,
+            ChipReg::Jwords => g.jwords() as u32,
+            ChipReg::Iwords => g.iwords() as u32,
+            ChipReg::Fwords => g.fwords() as u32,
+            ChipReg::CfgCtrl
+            | ChipReg::CfgData
+            | ChipReg::CfgStatus
+            | ChipReg::CfgCount
+            | ChipReg::Nj
+            | ChipReg::Ni => 0,
         }
     }
 
@@ -793,8 +798,8 @@ impl State {
             tracing::trace!(%reg, value, "mock board: write to a read-only register ignored");
             return;
         }
-        if let Some(c) = reg.chip() {
-            self.write_chip_reg(reg.name(), c, value);
+        if let Some((kind, c)) = reg.chip_reg() {
+            self.write_chip_reg(kind, c, value);
             return;
         }
         match reg {
@@ -846,14 +851,14 @@ impl State {
         }
     }
 
-    fn write_chip_reg(&mut self, name: &str, c: usize, value: u32) {
-        match name {
-            "CFG_CTRL" if CfgCtrl::from_bits_truncate(value).contains(CfgCtrl::PROG) => {
+    fn write_chip_reg(&mut self, kind: ChipReg, c: usize, value: u32) {
+        match kind {
+            ChipReg::CfgCtrl if CfgCtrl::from_bits_truncate(value).contains(CfgCtrl::PROG) => {
                 self.prog(c)
             }
-            "CFG_DATA" if self.chips[c].takes_data() => self.feed_config(c, value),
-            "NJ" => self.chips[c].nj = value,
-            "NI" => self.chips[c].ni = value,
+            ChipReg::CfgData if self.chips[c].takes_data() => self.feed_config(c, value),
+            ChipReg::Nj => self.chips[c].nj = value,
+            ChipReg::Ni => self.chips[c].ni = value,
             _ => {}
         }
     }

@@ -338,7 +338,7 @@ impl VfioPci {
     /// request interrupt or it cannot be set (a warning).
     fn register_request_irq(&self) -> Option<EventFd> {
         let device = &self.shared.device;
-        if !device.get_irq_info(REQ_IRQ).is_some_and(|i| i.count > 0) {
+        if device.get_irq_info(REQ_IRQ).is_none_or(|i| i.count == 0) {
             return None;
         }
         let efd = EventFd::new(libc::EFD_NONBLOCK | libc::EFD_CLOEXEC).ok()?;
