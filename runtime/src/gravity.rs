@@ -51,6 +51,8 @@ pub enum Softening {
     All(f64),
     /// One per i-particle (GRAPE's `g5_set_eps`).
     PerParticle(Vec<f64>),
+    /// eps^2, one per i-particle (GRAPE's `g5_set_xei`, which takes the squares).
+    Squared(Vec<f64>),
 }
 
 /// The range of positions and the smallest mass the pipeline resolves.
@@ -212,6 +214,22 @@ impl Gravity {
     /// j-particles of one j-memory load (more are summed over several loads).
     pub fn jmem_depth(&self) -> Result<usize> {
         self.backend.jmem_depth()
+    }
+
+    /// The range of the pipeline's default parameters (`gravity_g5`: `xsize` 2 around 0,
+    /// `mmin` 0.01), for callers that set none (the `g5_*` calls start with it).
+    pub fn default_range(&self) -> Result<Range> {
+        let p = self.backend.codec()?.emulator().params(&[])?;
+        let (xmin, xmax) = match self.window {
+            Window::Size => (-0.5 * p["xsize"], 0.5 * p["xsize"]),
+            Window::Bounds => (p["xmin"], p["xmax"]),
+            Window::None => (-1.0, 1.0),
+        };
+        Ok(Range {
+            xmin,
+            xmax,
+            mmin: p.get("mmin").copied().unwrap_or(1.0),
+        })
     }
 
     /// The range in use.
@@ -448,7 +466,8 @@ impl Gravity {
                 }
                 vec![e * e]
             }
-            Softening::PerParticle(v) => {
+            Softening::PerParticle(v) | Softening::Squared(v) => {
+                let squared = matches!(eps, Softening::Squared(_));
                 if v.len() != x.len() {
                     return Err(Error::BadRequest {
                         reason: format!(
@@ -461,14 +480,15 @@ impl Gravity {
                 let mut out = Vec::with_capacity(v.len());
                 for (p, e) in v.iter().enumerate() {
                     if !(e.is_finite() && *e >= 0.0) {
+                        let what = if squared { "eps^2" } else { "eps" };
                         return Err(input(
                             "i",
                             p,
-                            format!("eps = {e}"),
-                            "give a finite eps >= 0",
+                            format!("{what} = {e}"),
+                            "give a finite softening >= 0",
                         ));
                     }
-                    out.push(e * e);
+                    out.push(if squared { *e } else { e * e });
                 }
                 out
             }

@@ -25,6 +25,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod backend;
+pub mod capi;
 pub mod error;
 pub mod gravity;
 pub mod reference;
