@@ -10,7 +10,7 @@
 //! - a failed call writes none of its outputs, and the device keeps its state.
 //!
 //! Adding calls for another physics (SPH, by the runtime's `sph` module): a new file beside
-//! `gravity.rs` with its own opaque handle (`PrograpeSph`), using [`ffi`], the slice
+//! `gravity.rs` with its own opaque handle (`PrograpeSph`), using `ffi`, the slice
 //! helpers and the status codes here; cbindgen picks every `progrape_*` item of this
 //! module tree into `progrape.h`.
 
