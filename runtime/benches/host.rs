@@ -26,7 +26,10 @@ fn gravity(n: usize) -> HostArrays {
     let mut s = 0x1234_5678_9ABC_DEF1u64;
     HostArrays::new(n)
         .with("x", (0..3 * n).map(|_| 0.9 * next(&mut s) - 0.45).collect())
-        .with("m", (0..n).map(|_| (0.5 + next(&mut s)) / n as f64).collect())
+        .with(
+            "m",
+            (0..n).map(|_| (0.5 + next(&mut s)) / n as f64).collect(),
+        )
         .with("eps2", vec![1e-4])
 }
 
@@ -37,7 +40,10 @@ fn gas(n: usize) -> HostArrays {
         .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
         .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
         .with("m", vec![1.0 / n as f64; n])
-        .with("h", (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect())
+        .with(
+            "h",
+            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
+        )
 }
 
 /// The best of `reps` timings of `f`, in seconds.
@@ -71,7 +77,11 @@ fn conversion(quick: bool) {
     let t_conv = best(reps, || {
         black_box(s.prepare_j(black_box(&j), depth).expect("conversion"));
     });
-    let src: Vec<f64> = j.values["x"].iter().chain(&j.values["m"]).copied().collect();
+    let src: Vec<f64> = j.values["x"]
+        .iter()
+        .chain(&j.values["m"])
+        .copied()
+        .collect();
     let mut dst = vec![0.0f64; src.len()];
     let t_copy = best(reps, || {
         dst.copy_from_slice(black_box(&src));
