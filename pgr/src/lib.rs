@@ -19,6 +19,7 @@ pub mod error;
 pub mod format;
 pub mod prim;
 pub mod simd;
+pub mod sph;
 
 pub use error::{ConvertError, Error, Result};
 pub mod emu;

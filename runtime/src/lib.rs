@@ -28,6 +28,7 @@ pub mod error;
 pub mod reference;
 pub mod run;
 pub mod session;
+pub mod sph;
 
 pub use error::{Error, Result};
 pub use run::{ChunkResults, accumulate, chunks, run_direct, slice_host};
