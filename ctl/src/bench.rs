@@ -162,13 +162,12 @@ fn force_inputs(g: HostArrays, threads: usize, rng: &mut Rng) -> progrape::Resul
     let (mut pr, mut c, mut f) = (Vec::new(), Vec::new(), Vec::new());
     for k in 0..n {
         let u = rng.range(0.9, 1.1);
-        let p = (gamma - 1.0) * rho[k] * u;
-        let ck = (gamma * p / rho[k]).sqrt();
-        let div = (divv[k] / rho[k]).abs();
-        let curl = (rx[k] * rx[k] + ry[k] * ry[k] + rz[k] * rz[k]).sqrt() / rho[k];
-        pr.push(p / (rho[k] * rho[k]));
-        c.push(ck);
-        f.push(div / (div + curl + 1e-4 * ck / h[k]));
+        let rot = [rx[k], ry[k], rz[k]];
+        // The host step every SPH caller uses (pgr::sph; f = 0 for cold static gas).
+        let s = pgr::sph::force_inputs(gamma, rho[k], divv[k], rot, u, h[k]);
+        pr.push(s.pr);
+        c.push(s.c);
+        f.push(s.f);
     }
     Ok(g.with("rho", rho.clone())
         .with("pr", pr)

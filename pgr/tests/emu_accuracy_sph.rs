@@ -467,7 +467,7 @@ fn sph_density_cloud() {
 /// Adiabatic index of the host's ideal-gas EOS `P = (GAMMA - 1) rho u` (monatomic gas).
 const GAMMA: f64 = 5.0 / 3.0;
 /// The floor of the switch of eq. 12, `f = |div v| / (|div v| + |curl v| + 1e-4 c / h)`.
-const SWITCH_FLOOR: f64 = 1e-4;
+const SWITCH_FLOOR: f64 = pgr::sph::SWITCH_FLOOR;
 /// Accepted band of the rms of `z = (out_emu - out_f64) / sigma` (see the module docs).
 const Z_RMS: (f64, f64) = (0.7, 1.4);
 /// Largest accepted `|z|`.
@@ -1101,15 +1101,15 @@ fn stage1_model(g: &Gas, p: i32) -> Model {
 /// switch of eq. 12 (`div v = divv / rho`, `|curl v| = |rot| / rho`), and their derivatives
 /// by stage 1's outputs `[rho, divv, rotx, roty, rotz]`.
 fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f64; 5]; 4]) {
-    let p = (GAMMA - 1.0) * rho * ui;
-    let pr = p / (rho * rho);
-    let c = (GAMMA * p / rho).sqrt();
+    // The values are the host step every SPH caller uses (`pgr::sph`); the derivatives
+    // are this test's error model.
+    let s = pgr::sph::force_inputs(GAMMA, rho, divv, rot, ui, h);
+    let (pr, c) = (s.pr, s.c);
     let d = divv.abs();
     let cr = (rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2]).sqrt();
     let e = SWITCH_FLOOR * c / h;
     // f = |divv| / (|divv| + |rot| + e rho): rho cancels from div v and curl v.
     let den = d + cr + e * rho;
-    let f = d / den;
     let mut df = [0.0; 5];
     df[0] = -d * e / (den * den);
     df[1] = divv.signum() * (cr + e * rho) / (den * den);
@@ -1120,7 +1120,7 @@ fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f
     }
     let drho = [1.0, 0.0, 0.0, 0.0, 0.0];
     let dpr = [-pr / rho, 0.0, 0.0, 0.0, 0.0];
-    ([rho, pr, c, f], [drho, dpr, [0.0; 5], df])
+    ([rho, pr, c, s.f], [drho, dpr, [0.0; 5], df])
 }
 
 /// Stage 2 in float64 with its error model at `p` bits, from the float64 stage 1 `s1`:

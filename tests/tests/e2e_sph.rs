@@ -52,13 +52,11 @@ fn derive(u: &[f64], h: &[f64], d: &HostArrays) -> Derived {
         f: Vec::new(),
     };
     for k in 0..d.n {
-        let p = (GAMMA - 1.0) * rho[k] * u[k];
-        let c = (GAMMA * p / rho[k]).sqrt();
-        let div = (divv[k] / rho[k]).abs();
-        let curl = (rx[k] * rx[k] + ry[k] * ry[k] + rz[k] * rz[k]).sqrt() / rho[k];
-        out.pr.push(p / (rho[k] * rho[k]));
-        out.c.push(c);
-        out.f.push(div / (div + curl + 1e-4 * c / h[k]));
+        // The host step every SPH caller uses (pgr::sph; f = 0 for cold static gas).
+        let s = pgr::sph::force_inputs(GAMMA, rho[k], divv[k], [rx[k], ry[k], rz[k]], u[k], h[k]);
+        out.pr.push(s.pr);
+        out.c.push(s.c);
+        out.f.push(s.f);
     }
     out
 }
