@@ -59,9 +59,9 @@ pub fn draw(path: &Path, rows: &[Row]) -> Result<(), String> {
         ));
     }
     load_font()?;
-    let root = BitMapBackend::new(path, (1000, 420)).into_drawing_area();
+    let root = BitMapBackend::new(path, (900, 380)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let (left, right) = root.split_horizontally(500);
+    let (left, right) = root.split_horizontally(450);
     let series: BTreeMap<String, Vec<&Row>> = rows.iter().fold(BTreeMap::new(), |mut m, r| {
         m.entry(format!("{} {} {}", r.backend, r.pipeline, r.precision))
             .or_insert_with(Vec::new)
@@ -74,6 +74,8 @@ pub fn draw(path: &Path, rows: &[Row]) -> Result<(), String> {
     let floor = 1e-9;
     let (elo, ehi) = log_range(rows.iter().map(|r| r.error.max(floor)));
     let (slo, shi) = log_range(rows.iter().map(|r| r.interactions_per_s));
+    // Room below the points for the legend.
+    let slo = slo / 30.0;
     let mut c = ChartBuilder::on(&left)
         .caption("speed against error vs float64", ("sans-serif", 18))
         .margin(10)
@@ -82,6 +84,7 @@ pub fn draw(path: &Path, rows: &[Row]) -> Result<(), String> {
         .build_cartesian_2d((elo..ehi).log_scale(), (slo..shi).log_scale())
         .map_err(err)?;
     c.configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("error against float64 (f64 rows at 1e-9)")
         .y_desc("interactions / s")
         .x_label_formatter(&|v| format!("{v:.0e}"))
@@ -99,6 +102,7 @@ pub fn draw(path: &Path, rows: &[Row]) -> Result<(), String> {
         .legend(move |(x, y)| Circle::new((x, y), 4, col.filled()));
     }
     c.configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 11))
@@ -123,6 +127,7 @@ pub fn draw(path: &Path, rows: &[Row]) -> Result<(), String> {
         .build_cartesian_2d((nlo..nhi).log_scale(), (tlo..thi).log_scale())
         .map_err(err)?;
     c.configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("N (i = j)")
         .y_desc("seconds")
         .x_label_formatter(&|v| format!("{v:.0}"))

@@ -454,3 +454,38 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod against_the_mock {
+    use super::*;
+    use progrape::{MockOptions, OpenOptions, Session, Target};
+
+    /// The model's board part of our schedule is what the mock board itself charges for a
+    /// run of the runtime (PIO, runs, DMA on its timing model), within the register
+    /// writes the model leaves out.
+    #[test]
+    fn our_schedule_matches_the_mock_clock() {
+        for (name, flops, n) in [("gravity_g5", 38.0, 1000), ("sph_density", 80.0, 200)] {
+            let mut s = Session::open_with(
+                Target::Mock(MockOptions::default()),
+                &OpenOptions::default(),
+            )
+            .expect("mock");
+            s.load_shipped(name).expect("load");
+            let c = crate::bench::case(name, n, 1, 1).expect("case");
+            s.set_params(&c.params).expect("params");
+            let m = s.mock().expect("mock").clone();
+            let t0 = m.elapsed_seconds();
+            s.run(&c.i, &c.j).expect("run");
+            let mock = m.elapsed_seconds() - t0;
+            let d = DesignTiming::of_shipped(name, flops).expect("design");
+            let b = progrape(&m.timing(), &d, n);
+            let model = b.fpga_s + b.transfer_s;
+            eprintln!("{name} N={n}: model {model:.6} s, mock {mock:.6} s");
+            assert!(
+                (model / mock - 1.0).abs() < 0.05,
+                "{name}: model {model} s, mock {mock} s"
+            );
+        }
+    }
+}
