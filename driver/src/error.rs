@@ -8,6 +8,18 @@ use std::io;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// [`Error::BoardVanished`]'s sign of a register that read all ones.
+pub const VANISHED_ALL_ONES: &str = "read 0xffffffff";
+/// [`Error::BoardVanished`]'s sign of a BAR access by system call that failed with EIO
+/// (vfio-pci's answer when the BAR's memory space is disabled, as after a surprise removal
+/// or a failed reset).
+pub const VANISHED_EIO: &str = "failed with EIO (the BAR is disabled)";
+
+/// [`Error::BoardVanished`]'s sign of a device the kernel asked back (vfio-pci's device
+/// request: an unbind or a removal).
+pub const VANISHED_REQUESTED: &str =
+    "is being taken back by the kernel (an unbind or a removal: drop the board to let it finish)";
+
 /// The result type of this crate.
 pub type Result<T> = std::result::Result<T, Error>;
 
@@ -270,17 +282,26 @@ pub enum Error {
     },
 
     // ---- The board protocols (`crate::board`) ----
-    /// A register read `0xFFFF_FFFF`: the board has gone from the bus.
+    /// A register read `0xFFFF_FFFF`, or a BAR access failed with EIO: the board has gone
+    /// from the bus (or its BAR was disabled).
     #[error(
-        "the board is gone: {register} read 0xffffffff while {during}; check that it is \
-         seated and powered (`lspci -d ffff:b003` must list it), then open it again"
+        "the board is gone: {register} {sign} while {during}; check that it is seated and \
+         powered (`lspci -d {:04x}:{:04x}` must list it), then open it again",
+        crate::regs::PCI_VENDOR_ID,
+        crate::regs::PCI_DEVICE_ID
     )]
     BoardVanished {
-        /// The register that read all ones.
+        /// The register (or BAR offset) that showed it.
         register: String,
+        /// How: [`VANISHED_ALL_ONES`], [`VANISHED_EIO`] or [`VANISHED_REQUESTED`].
+        sign: &'static str,
         /// What the driver was doing.
         during: &'static str,
     },
+
+    /// The board's device was released for a reopen that failed.
+    #[error("the board is closed (opening it again failed): open it again once the cause is fixed")]
+    BoardClosed,
 
     /// The ID register does not hold the Bioler-3 magic.
     #[error(
@@ -315,7 +336,10 @@ pub enum Error {
     },
 
     /// A chip reports a design geometry outside the interface's limits.
-    #[error("chip {chip} reports a design the interface cannot have: configure it again")]
+    #[error(
+        "chip {chip} reports a design the interface cannot have: configure it again, or \
+         reset the board"
+    )]
     BadDesign {
         /// The chip.
         chip: usize,
@@ -335,6 +359,20 @@ pub enum Error {
         detail: String,
         /// What the driver did about it.
         recovery: crate::board::Recovery,
+    },
+
+    /// A chip holds a design the driver cannot use (its design block is not a valid
+    /// design: loaded by JTAG or another tool, or broken); only configuring or resetting
+    /// it is allowed.
+    #[error(
+        "chip {chip} holds a design the driver cannot use ({reason}): configure it with a \
+         progrape bitstream, or reset the board (RESET = BOARD, e.g. `Board::reset`)"
+    )]
+    UnknownDesign {
+        /// The chip.
+        chip: usize,
+        /// What is wrong with its design block.
+        reason: String,
     },
 
     /// An operation needs a configured chip.
