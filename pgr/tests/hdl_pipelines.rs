@@ -91,3 +91,91 @@ fn float_pipelines_are_refused_with_the_node_named() {
         assert!(e.contains("line ") && e.contains("pg_float"), "{name}: {e}");
     }
 }
+
+/// `pgr emit vhdl` and `pgr emit testbench` as a user runs them: the files land in the
+/// directory and the benches pass in GHDL from there (vector paths relative to it).
+#[test]
+fn emit_cli_benches_pass() {
+    if !have_ghdl("emit_cli") {
+        return;
+    }
+    let dir = scratch("cli_lns17");
+    let src = format!(
+        "{}/../bitstreams/pgdl/gravity_lns17.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let pgr = env!("CARGO_BIN_EXE_pgr");
+    let out = std::process::Command::new(pgr)
+        .args(["emit", "testbench", &src, "-o"])
+        .arg(&dir)
+        .args(["--runs", "2", "--nj", "16", "--npipe", "2", "--nvmp", "3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".vhd"))
+        .collect();
+    files.sort();
+    for want in [
+        "pg_lib.vhd",
+        "gravity_lns17_units.vhd",
+        "gravity_lns17_pipe.vhd",
+        "gravity_lns17_chip.vhd",
+        "tb_gravity_lns17_pipe.vhd",
+        "tb_gravity_lns17_chip.vhd",
+    ] {
+        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+    }
+    let order = [
+        "pg_lib.vhd",
+        "gravity_lns17_units.vhd",
+        "gravity_lns17_pipe.vhd",
+        "gravity_lns17_chip.vhd",
+        "tb_gravity_lns17_pipe.vhd",
+        "tb_gravity_lns17_chip.vhd",
+    ];
+    let ghdl = |args: &[&str]| {
+        let o = std::process::Command::new("ghdl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(o.status.success(), "ghdl {args:?}: {text}");
+        text
+    };
+    let mut a = vec!["-a", "--std=93"];
+    a.extend(order);
+    ghdl(&a);
+    for tb in ["tb_gravity_lns17_pipe", "tb_gravity_lns17_chip"] {
+        ghdl(&["-e", "--std=93", tb]);
+        let text = ghdl(&["-r", "--std=93", tb, "--ieee-asserts=disable-at-0"]);
+        assert!(
+            text.contains("errors=0") && !text.contains("checks=0 "),
+            "{tb}: {text}"
+        );
+    }
+    // A floating-point pipeline is refused with the node named.
+    let f32 = format!(
+        "{}/../bitstreams/pgdl/gravity_f32.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let out = std::process::Command::new(pgr)
+        .args(["emit", "vhdl", &f32, "-o"])
+        .arg(dir.join("f32"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pg_float") && err.contains("line "), "{err}");
+}

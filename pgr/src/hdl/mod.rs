@@ -72,7 +72,7 @@ pub enum HdlError {
     },
     /// The emulator refused the pipeline (test vectors).
     #[error("emulator: {0}")]
-    Emu(EmuError),
+    Emu(Box<EmuError>),
     /// An inconsistency in the IR (a bug).
     #[error("internal HDL generator error: {why}")]
     Internal {

@@ -257,8 +257,12 @@ architecture rtl of {name}_pipe is
     ))
 }
 
+/// One element's place: variable, its length, element, lowest bit in the role's word
+/// vector, width.
+type Place = (String, u32, u32, u32, u32);
+
 /// Words and the slot layout of a role.
-fn layout(p: &Pipeline, role: Role, bits: u32) -> (u32, Vec<(String, u32, u32, u32, u32)>) {
+fn layout(p: &Pipeline, role: Role, bits: u32) -> (u32, Vec<Place>) {
     let pk = p.interface.packing(role, bits);
     let slots = pk
         .slots

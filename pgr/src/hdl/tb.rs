@@ -412,7 +412,7 @@ pub fn pipe_vectors(
     nj: usize,
     seed: u64,
 ) -> Result<Vec<PipeRun>, HdlError> {
-    let emu = Emulator::new(p).map_err(HdlError::Emu)?;
+    let emu = Emulator::new(p).map_err(|e| HdlError::Emu(Box::new(e)))?;
     let fi = role_formats(p, Role::I);
     let fj = role_formats(p, Role::J);
     let mut rng = Rng::new(seed);
@@ -435,7 +435,7 @@ pub fn pipe_vectors(
             };
             let r = emu
                 .run_words(&iw, &jw, Evaluator::Reference)
-                .map_err(HdlError::Emu)?;
+                .map_err(|e| HdlError::Emu(Box::new(e)))?;
             partial.push(r.words);
         }
         out.push(PipeRun { i, js, partial });
@@ -600,7 +600,7 @@ end architecture;"
 /// results, packed in the interface's words (i and j: 32-bit, results: 64-bit), each
 /// particle one bit string (the last word leftmost).
 pub fn chip_vector_file(p: &Pipeline, ni: usize, nj: usize, seed: u64) -> Result<String, HdlError> {
-    let emu = Emulator::new(p).map_err(HdlError::Emu)?;
+    let emu = Emulator::new(p).map_err(|e| HdlError::Emu(Box::new(e)))?;
     let fi = role_formats(p, Role::I);
     let fj = role_formats(p, Role::J);
     let mut rng = Rng::new(seed);
@@ -619,7 +619,7 @@ pub fn chip_vector_file(p: &Pipeline, ni: usize, nj: usize, seed: u64) -> Result
     };
     let r = emu
         .run_words(&i, &j, Evaluator::Reference)
-        .map_err(HdlError::Emu)?;
+        .map_err(|e| HdlError::Emu(Box::new(e)))?;
     let mut s = String::new();
     for (role, words, bits) in [(Role::I, &i, 32), (Role::J, &j, 32), (Role::Result, &r, 64)] {
         let pk = p.interface.packing(role, bits);
