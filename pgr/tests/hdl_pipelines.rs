@@ -84,8 +84,18 @@ fn gravity_g5_chip() {
 }
 
 #[test]
-fn float_pipelines_are_refused_with_the_node_named() {
-    for name in ["gravity_f32", "sph_density", "sph_force"] {
+fn gravity_f32_pipe() {
+    pipe_cosim("gravity_f32", 4, 32);
+}
+
+#[test]
+fn gravity_f32_chip() {
+    chip_cosim("gravity_f32", 2, 2, 16);
+}
+
+#[test]
+fn sph_pipelines_are_refused_with_the_node_named() {
+    for name in ["sph_density", "sph_force"] {
         let p = pipeline(name);
         let e = hdl::emit_vhdl(&p).expect_err(name).to_string();
         assert!(e.contains("line ") && e.contains("pg_float"), "{name}: {e}");
@@ -134,6 +144,7 @@ fn emit_cli_benches_pass() {
     }
     let order = [
         "pg_lib.vhd",
+        "pg_float.vhd",
         "gravity_lns17_units.vhd",
         "gravity_lns17_pipe.vhd",
         "gravity_lns17_chip.vhd",
@@ -165,9 +176,9 @@ fn emit_cli_benches_pass() {
             "{tb}: {text}"
         );
     }
-    // A floating-point pipeline is refused with the node named.
+    // An SPH pipeline (kernel tables, float accumulators) is refused with the node named.
     let f32 = format!(
-        "{}/../bitstreams/pgdl/gravity_f32.pgdl",
+        "{}/../bitstreams/pgdl/sph_density.pgdl",
         env!("CARGO_MANIFEST_DIR")
     );
     let out = std::process::Command::new(pgr)

@@ -199,3 +199,84 @@ fn log_table_units() {
     }
     assert!(cosim("logtable", &ops) > 0 || !have_ghdl("logtable"));
 }
+
+#[test]
+fn float_units() {
+    use pgr::format::Float;
+    use pgr::pgdl::catalog::{FloatBin, FloatUn};
+    let mut ops = Vec::new();
+    let formats: &[(u32, u32, u32)] = if sweep() {
+        // (exp, man, rounding code)
+        &[
+            (8, 23, 6),
+            (8, 23, 0),
+            (8, 16, 6),
+            (5, 10, 6),
+            (5, 10, 0),
+            (3, 4, 6),
+            (11, 30, 6),
+        ]
+    } else {
+        &[(8, 23, 6), (8, 16, 0), (5, 10, 6)]
+    };
+    for &(e, m, rm) in formats {
+        let float = Float::new(e, m).unwrap();
+        for op in [
+            FloatBin::Add,
+            FloatBin::Sub,
+            FloatBin::UnsignedAdd,
+            FloatBin::Mult,
+            FloatBin::Div,
+        ] {
+            ops.push(PrimOp::FloatBinary {
+                op,
+                float,
+                round: rm,
+                stages: 2,
+            });
+        }
+        for op in [
+            FloatUn::Sqrt,
+            FloatUn::Square,
+            FloatUn::Recipro,
+            FloatUn::Negate,
+        ] {
+            ops.push(PrimOp::FloatUnary {
+                op,
+                float,
+                round: rm,
+                stages: 1,
+            });
+        }
+        ops.push(PrimOp::FloatExpAdd {
+            n: 3 - e as i32 * 2,
+            float,
+            stages: 1,
+        });
+        ops.push(PrimOp::FloatCompare {
+            abs: false,
+            float,
+            stages: 0,
+        });
+        ops.push(PrimOp::FloatCompare {
+            abs: true,
+            float,
+            stages: 1,
+        });
+        ops.push(PrimOp::FloatFixAccum {
+            float,
+            fix: fix(57),
+            acc: fix(64),
+            round: rm,
+            stages: 4,
+        });
+        ops.push(PrimOp::FloatFixAccum {
+            float,
+            fix: fix(20),
+            acc: fix(24),
+            round: rm,
+            stages: 1,
+        });
+    }
+    assert!(cosim("float", &ops) > 0 || !have_ghdl("float"));
+}

@@ -47,6 +47,22 @@ use crate::ir::{Pipeline, Role};
 /// The library of primitives without tables (copied into every design).
 pub const PG_LIB: &str = include_str!("pg_lib.vhd");
 
+/// The floating-point package and units (copied into every design).
+pub const PG_FLOAT: &str = include_str!("pg_float.vhd");
+
+fn library_files() -> Vec<VhdlFile> {
+    vec![
+        VhdlFile {
+            name: "pg_lib.vhd".into(),
+            text: PG_LIB.to_string(),
+        },
+        VhdlFile {
+            name: "pg_float.vhd".into(),
+            text: PG_FLOAT.to_string(),
+        },
+    ]
+}
+
 /// Why no VHDL could be generated.
 #[derive(Debug, thiserror::Error)]
 pub enum HdlError {
@@ -157,10 +173,7 @@ pub fn emit_vhdl(p: &Pipeline) -> Result<Design, HdlError> {
         }
     }
     let name = p.name().to_string();
-    let mut files = vec![VhdlFile {
-        name: "pg_lib.vhd".into(),
-        text: PG_LIB.to_string(),
-    }];
+    let mut files = library_files();
     if !unit_text.is_empty() {
         files.push(VhdlFile {
             name: format!("{name}_units.vhd"),
@@ -188,10 +201,7 @@ pub fn emit_vhdl(p: &Pipeline) -> Result<Design, HdlError> {
 /// The VHDL of one unit for a unit bench: the library and, for a unit with a table, its
 /// entity.
 pub fn unit_files(u: &UnitHw) -> Vec<VhdlFile> {
-    let mut files = vec![VhdlFile {
-        name: "pg_lib.vhd".into(),
-        text: PG_LIB.to_string(),
-    }];
+    let mut files = library_files();
     if let Some(src) = &u.source {
         files.push(VhdlFile {
             name: format!("{}.vhd", u.entity),

@@ -60,6 +60,22 @@ pub fn corners(format: Format) -> Vec<u64> {
             nz | (lm & !mask(f)),
         ]);
     }
+    if let Format::Float(fl) = format {
+        let mw = fl.man_bits();
+        let ew = fl.exp_bits();
+        let nz = 1u64 << (w - 2);
+        let sg = 1u64 << (w - 1);
+        let man = mask(mw);
+        let exp = |e: i32| ((e as i64 as u64) & mask(ew)) << mw;
+        for e in [fl.emin(), fl.emin() + 1, -1, 0, 1, fl.emax() - 1, fl.emax()] {
+            for mn in [0, 1, man, man >> 1] {
+                v.push(nz | exp(e) | mn);
+                v.push(sg | nz | exp(e) | mn);
+            }
+        }
+        // Below emin (a zero for 11-bit exponents), flag clear with garbage.
+        v.extend([nz | exp(fl.emin() - 1), exp(3) | 5, sg | exp(-2) | man]);
+    }
     v.into_iter().map(|x| x & m).collect()
 }
 
@@ -76,6 +92,12 @@ pub fn unit_vectors(op: &PrimOp, n: usize, seed: u64) -> Option<Vec<(Vec<u64>, u
         PrimOp::LogShift { log, .. } | PrimOp::LogExpAdd { log, .. } => vec![Format::Log(log)],
         PrimOp::FixToLog { fix, .. } => vec![Format::Fix(fix)],
         PrimOp::LogToFix { log, .. } => vec![Format::Log(log)],
+        PrimOp::FloatBinary { float, .. } | PrimOp::FloatCompare { float, .. } => {
+            vec![Format::Float(float); 2]
+        }
+        PrimOp::FloatUnary { float, .. }
+        | PrimOp::FloatExpAdd { float, .. }
+        | PrimOp::FloatFixAccum { float, .. } => vec![Format::Float(float)],
         _ => return None,
     };
     let mut rng = Rng::new(seed);
@@ -94,6 +116,15 @@ pub fn unit_vectors(op: &PrimOp, n: usize, seed: u64) -> Option<Vec<(Vec<u64>, u
                 vec![(!p) & mask(w)],
             ]);
         }
+        if let Format::Float(fl) = formats[0] {
+            // Every exponent with random mantissas and both signs.
+            for e in fl.emin()..=fl.emax().min(fl.emin() + 4096) {
+                let pat = (1u64 << (w - 2))
+                    | (((e as i64 as u64) & mask(fl.exp_bits())) << fl.man_bits())
+                    | (rng.next_u64() & mask(fl.man_bits()));
+                ins.push(vec![pat | ((rng.next_u64() & 1) << (w - 1))]);
+            }
+        }
         if let Format::Log(l) = formats[0] {
             for e in 0..(1u64 << l.int_bits().min(8)) {
                 let base = l.nonzero_bit() | (e << l.frac());
@@ -105,6 +136,34 @@ pub fn unit_vectors(op: &PrimOp, n: usize, seed: u64) -> Option<Vec<(Vec<u64>, u
         for &a in &c[0] {
             for &b in &c[1] {
                 ins.push(vec![a, b]);
+            }
+        }
+        // Floats: exponents close together (alignment, cancellation, carries), both signs.
+        if let Format::Float(fl) = formats[0] {
+            let (mw, ew) = (fl.man_bits(), fl.exp_bits());
+            let w = fl.width();
+            let span = i64::from(mw) + 4;
+            for _ in 0..n.max(64) {
+                let ex = fl.emin() as i64 + rng.below((fl.emax() - fl.emin()) as u64 + 1) as i64;
+                let ey = (ex + rng.below(2 * span as u64 + 1) as i64 - span)
+                    .clamp(fl.emin() as i64, fl.emax() as i64);
+                let mut pat = |e: i64, r: &mut Rng| {
+                    let mut mn = r.next_u64() & mask(mw);
+                    if r.below(4) == 0 {
+                        mn &= !mask(mw / 2);
+                    }
+                    ((r.next_u64() & 1) << (w - 1))
+                        | (1u64 << (w - 2))
+                        | (((e as u64) & mask(ew)) << mw)
+                        | mn
+                };
+                let x = pat(ex, &mut rng);
+                let mut y = pat(ey, &mut rng);
+                if rng.below(8) == 0 {
+                    // the same magnitude: exact cancellation
+                    y = x ^ (u64::from(rng.below(2) == 0) << (w - 1));
+                }
+                ins.push(vec![x, y]);
             }
         }
         // The log adders: differences at the table's address boundaries and the NCUT

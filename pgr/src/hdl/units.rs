@@ -4,8 +4,10 @@
 
 use std::fmt::Write;
 
-use crate::pgdl::catalog::{MulDiv, PrimOp};
+use crate::format::{Float, Round};
+use crate::pgdl::catalog::{FloatBin, FloatUn, MulDiv, PrimOp};
 use crate::prim::fix::{AddSub, PgFixAccum, PgFixAddSub, PgFixMult};
+use crate::prim::float::{BinaryOp, FloatBinary, FloatCompare, FloatFixAccum, FloatUnary, UnaryOp};
 use crate::prim::log::{
     PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
     PgLogUnsignedAddItp,
@@ -224,14 +226,174 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 source: Some(source),
             }
         }
+        PrimOp::FloatBinary {
+            op: o,
+            float,
+            round,
+            stages,
+        } => {
+            let code = match o {
+                FloatBin::Add => 0,
+                FloatBin::Sub => 1,
+                FloatBin::UnsignedAdd => 2,
+                FloatBin::Mult => 3,
+                FloatBin::Div => 4,
+                FloatBin::UnsignedSub => {
+                    return Err("`pg_float_unsigned_sub` has no primitive in pgr::prim".into());
+                }
+            };
+            let rne = rne_of(round)?;
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_bin",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("OP", code.to_string()),
+                    ("RNE", rne.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w, w],
+                w,
+                stages,
+            )
+        }
+        PrimOp::FloatUnary {
+            op: o,
+            float,
+            round,
+            stages,
+        } => {
+            let code = match o {
+                FloatUn::Sqrt => 0,
+                FloatUn::Square => 1,
+                FloatUn::Recipro => 2,
+                FloatUn::Negate => 3,
+            };
+            let rne = rne_of(round)?;
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_un",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("OP", code.to_string()),
+                    ("K", "0".into()),
+                    ("RNE", rne.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w],
+                w,
+                stages,
+            )
+        }
+        PrimOp::FloatExpAdd { n, float, stages } => {
+            FloatUnary::from_pgdl(
+                UnaryOp::ExpAdd(n),
+                float.width(),
+                float.man_bits(),
+                stages,
+                None,
+            )
+            .map_err(perr)?;
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_un",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("OP", "4".into()),
+                    ("K", n.to_string()),
+                    ("RNE", "false".into()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w],
+                w,
+                stages,
+            )
+        }
+        PrimOp::FloatCompare { abs, float, stages } => {
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_cmp",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("ABSV", abs.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w, w],
+                1,
+                stages,
+            )
+        }
+        PrimOp::FloatFixAccum {
+            float,
+            fix,
+            acc,
+            round,
+            stages,
+        } => {
+            FloatFixAccum::from_pgdl(
+                float.width(),
+                float.man_bits(),
+                fix.bits(),
+                acc.bits(),
+                stages,
+                Some(round),
+            )
+            .map_err(perr)?;
+            if stages == 0 {
+                return Err(
+                    "an accumulator of 0 stages has no register for its sum; give NST >= 1".into(),
+                );
+            }
+            let rne = rne_of(round)?;
+            let w = float_width(&float)?;
+            let mut u = lib(
+                "pg_float_fixaccum",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("NFIX", fix.bits().to_string()),
+                    ("NACC", acc.bits().to_string()),
+                    ("RNE", rne.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w],
+                acc.bits(),
+                stages,
+            );
+            u.accumulator = true;
+            u
+        }
         _ => {
             return Err(format!(
-                "`{}` has no hardware definition in the generator yet (the fixed-point and \
-                 logarithmic units have; floating-point units and the kernel tables do not)",
+                "`{}` has no hardware definition in the generator yet (the fixed-point, \
+                 logarithmic and float arithmetic units have; the float conversions, masks, \
+                 float accumulators and the kernel tables do not)",
                 op.name()
             ));
         }
     })
+}
+
+/// Nearest-even (`true`) or truncation, from PGR's rounding code.
+fn rne_of(code: u32) -> Result<bool, String> {
+    match Round::from_pgr_code(code).map_err(|e| e.to_string())? {
+        Round::NearestEven => Ok(true),
+        Round::Truncate => Ok(false),
+    }
+}
+
+/// The width of a float format the generator takes (at most 64 bits).
+fn float_width(f: &Float) -> Result<u32, String> {
+    if f.width() > 64 {
+        return Err(format!(
+            "{f}: float formats wider than 64 bits are not generated"
+        ));
+    }
+    Ok(f.width())
 }
 
 const HEADER: &str = "library ieee;\nuse ieee.std_logic_1164.all;\nuse ieee.numeric_std.all;\n";
@@ -573,6 +735,68 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         } => PgConvLtoF::new(log.bits(), log.frac(), fix.bits(), stages)
             .ok()?
             .eval_ref(a),
+        PrimOp::FloatBinary {
+            op: o,
+            float,
+            round,
+            stages,
+        } => {
+            let bop = match o {
+                FloatBin::Add => BinaryOp::Add,
+                FloatBin::Sub => BinaryOp::Sub,
+                FloatBin::UnsignedAdd => BinaryOp::UnsignedAdd,
+                FloatBin::Mult => BinaryOp::Mult,
+                FloatBin::Div => BinaryOp::Div,
+                FloatBin::UnsignedSub => return None,
+            };
+            FloatBinary::new(bop, float, Round::from_pgr_code(round).ok()?, stages)
+                .eval_ref(u128::from(a), u128::from(b)) as u64
+        }
+        PrimOp::FloatUnary {
+            op: o,
+            float,
+            round,
+            stages,
+        } => {
+            let uop = match o {
+                FloatUn::Sqrt => UnaryOp::Sqrt,
+                FloatUn::Square => UnaryOp::Square,
+                FloatUn::Recipro => UnaryOp::Recipro,
+                FloatUn::Negate => UnaryOp::Negate,
+            };
+            FloatUnary::new(uop, float, Round::from_pgr_code(round).ok()?, stages)
+                .eval_ref(u128::from(a)) as u64
+        }
+        PrimOp::FloatExpAdd { n, float, stages } => FloatUnary::from_pgdl(
+            UnaryOp::ExpAdd(n),
+            float.width(),
+            float.man_bits(),
+            stages,
+            None,
+        )
+        .ok()?
+        .eval_ref(u128::from(a)) as u64,
+        PrimOp::FloatCompare { abs, float, stages } => {
+            FloatCompare::from_pgdl(abs, float.width(), float.man_bits(), stages)
+                .ok()?
+                .eval_ref(u128::from(a), u128::from(b))
+        }
+        PrimOp::FloatFixAccum {
+            float,
+            fix,
+            acc,
+            round,
+            stages,
+        } => FloatFixAccum::from_pgdl(
+            float.width(),
+            float.man_bits(),
+            fix.bits(),
+            acc.bits(),
+            stages,
+            Some(round),
+        )
+        .ok()?
+        .eval_ref(a, &[u128::from(b)]),
         _ => return None,
     })
 }
