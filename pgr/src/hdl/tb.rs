@@ -147,7 +147,7 @@ pub fn unit_vectors(op: &PrimOp, n: usize, seed: u64) -> Option<Vec<(Vec<u64>, u
                 let ex = fl.emin() as i64 + rng.below((fl.emax() - fl.emin()) as u64 + 1) as i64;
                 let ey = (ex + rng.below(2 * span as u64 + 1) as i64 - span)
                     .clamp(fl.emin() as i64, fl.emax() as i64);
-                let mut pat = |e: i64, r: &mut Rng| {
+                let pat = |e: i64, r: &mut Rng| {
                     let mut mn = r.next_u64() & mask(mw);
                     if r.below(4) == 0 {
                         mn &= !mask(mw / 2);
