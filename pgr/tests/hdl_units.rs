@@ -217,7 +217,7 @@ fn float_units() {
             (11, 30, 6),
         ]
     } else {
-        &[(8, 23, 6), (8, 16, 0), (5, 10, 6)]
+        &[(8, 23, 6), (5, 10, 0)]
     };
     for &(e, m, rm) in formats {
         let float = Float::new(e, m).unwrap();

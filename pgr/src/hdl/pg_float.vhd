@@ -63,8 +63,11 @@ package body pg_float_pkg is
   end function;
 
   function fl_max(sign : std_logic; EW, MW : positive) return std_logic_vector is
+    variable r : std_logic_vector(EW+MW+1 downto 0) := (others => '1');
   begin
-    return sign & '1' & std_logic_vector(to_signed(fl_emax(EW), EW)) & (MW-1 downto 0 => '1');
+    r(EW+MW+1) := sign;
+    r(EW+MW-1 downto MW) := std_logic_vector(to_signed(fl_emax(EW), EW));
+    return r;
   end function;
 
   function fl_round(sign : std_logic; elsb : integer; sig : unsigned; sticky : boolean;
@@ -105,7 +108,11 @@ package body pg_float_pkg is
     end if;
     if e > fl_emax(EW) then return fl_max(sign, EW, MW); end if;
     if e < fl_emin(EW) then return z; end if;
-    return sign & '1' & std_logic_vector(to_signed(e, EW)) & std_logic_vector(kept(MW-1 downto 0));
+    z(EW+MW+1) := sign;
+    z(EW+MW) := '1';
+    z(EW+MW-1 downto MW) := std_logic_vector(to_signed(e, EW));
+    z(MW-1 downto 0) := std_logic_vector(kept(MW-1 downto 0));
+    return z;
   end function;
 
   function fl_isqrt(n : unsigned) return unsigned is
@@ -317,17 +324,18 @@ end entity;
 
 architecture rtl of pg_float_cmp is
   signal c : std_logic_vector(0 downto 0);
-  function key(v : std_logic_vector; EW, MW : positive; absv : boolean) return signed is
+  -- An integer whose order is the order of the values (zero is 0).
+  function key(v : std_logic_vector) return signed is
     variable m : signed(EW+MW+3 downto 0);
   begin
     if not fl_nz(v, EW, MW) then return to_signed(0, EW+MW+4); end if;
     m := shift_left(to_signed(fl_elsb(v, EW, MW) + MW - fl_emin(EW), EW+MW+4), MW)
          + signed(resize(fl_sig(v, MW), EW+MW+4));
-    if v(v'high) = '1' and not absv then return -m; end if;
+    if v(v'high) = '1' and not ABSV then return -m; end if;
     return m;
   end function;
 begin
-  c(0) <= '1' when key(x, EW, MW, ABSV) > key(y, EW, MW, ABSV) else '0';
+  c(0) <= '1' when key(x) > key(y) else '0';
   dl : entity work.pg_delay generic map (1, NST) port map (clk, c, z);
 end architecture;
 
