@@ -58,9 +58,18 @@ pub struct MockConfig {
     pub parallel_chips: bool,
 }
 
+/// Environment variable that sets [`MockConfig::default`]'s `busy_polls` (a number), so that
+/// a whole test suite runs against a board that keeps the driver waiting.
+pub const ENV_BUSY_POLLS: &str = "PROGRAPE_MOCK_BUSY_POLLS";
+/// Environment variable that sets [`MockConfig::default`]'s `interrupts`: `msi`, `intx` or
+/// `polling` (no interrupt), so that a whole test suite runs in that mode.
+pub const ENV_INTERRUPTS: &str = "PROGRAPE_MOCK_INTERRUPTS";
+
 impl Default for MockConfig {
+    /// The seed board: MSI, no busy polls, unless [`ENV_BUSY_POLLS`] or [`ENV_INTERRUPTS`]
+    /// say otherwise (a value that does not parse is ignored with a warning).
     fn default() -> Self {
-        MockConfig {
+        let mut cfg = MockConfig {
             board_id: 0x01_0001,
             interrupts: InterruptMode::Msi,
             timing: TimingModel::seed(),
@@ -69,7 +78,44 @@ impl Default for MockConfig {
             dma_mask_bits: 32,
             memlock_bytes: 64 << 20,
             parallel_chips: true,
+        };
+        cfg.apply_env(
+            std::env::var(ENV_BUSY_POLLS).ok().as_deref(),
+            std::env::var(ENV_INTERRUPTS).ok().as_deref(),
+        );
+        cfg
+    }
+}
+
+impl MockConfig {
+    /// Applies the values of [`ENV_BUSY_POLLS`] and [`ENV_INTERRUPTS`] (`None`: unset).
+    /// Returns whether every value given was taken.
+    pub fn apply_env(&mut self, busy_polls: Option<&str>, interrupts: Option<&str>) -> bool {
+        let mut ok = true;
+        if let Some(v) = busy_polls {
+            match v.trim().parse::<u32>() {
+                Ok(n) => self.busy_polls = n,
+                Err(_) => {
+                    tracing::warn!(value = v, "{ENV_BUSY_POLLS} is not a number; ignored");
+                    ok = false;
+                }
+            }
         }
+        if let Some(v) = interrupts {
+            match v.trim().to_ascii_lowercase().as_str() {
+                "msi" => self.interrupts = InterruptMode::Msi,
+                "intx" => self.interrupts = InterruptMode::Intx,
+                "polling" | "none" => self.interrupts = InterruptMode::Polling,
+                _ => {
+                    tracing::warn!(
+                        value = v,
+                        "{ENV_INTERRUPTS} is not msi, intx or polling; ignored"
+                    );
+                    ok = false;
+                }
+            }
+        }
+        ok
     }
 }
 
@@ -471,7 +517,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(4);
+        st.charge_pio(4, 4);
         st.write(bar, offset, value);
         Ok(())
     }
@@ -490,7 +536,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(8);
+        st.charge_pio(8, 8);
         st.write(bar, offset, value as u32);
         st.write(bar, offset + 4, (value >> 32) as u32);
         Ok(())
@@ -504,7 +550,8 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(words.len() * 4);
+        let access = st.cfg.timing.pio_access_bytes;
+        st.charge_pio(words.len() * 4, access);
         for (k, &w) in words.iter().enumerate() {
             st.write(bar, offset + 4 * k as u64, w);
         }
@@ -517,8 +564,9 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        // One call is one transfer for the model (the host's cost), then the bytes.
-        st.charge_pio(words.len() * 4);
+        // One call is one transfer for the model (the host's cost), then one 32-bit store
+        // per word into the one register.
+        st.charge_pio(words.len() * 4, 4);
         for &w in words {
             st.write(bar, offset, w);
         }
@@ -607,8 +655,9 @@ impl State {
         self.faults.is_persistent(Fault::Vanish)
     }
 
-    fn charge_pio(&mut self, bytes: usize) {
-        self.now += self.cfg.timing.pio_seconds(bytes);
+    /// Charges one PIO call of `bytes` bytes by stores of `access` bytes.
+    fn charge_pio(&mut self, bytes: usize, access: usize) {
+        self.now += self.cfg.timing.pio_seconds_at(bytes, access);
         self.pio_bytes += bytes as u64;
         self.pio_transfers += 1;
     }
