@@ -117,6 +117,8 @@ mod bind;
 mod eval;
 mod guard;
 mod narrow;
+#[cfg(target_arch = "x86_64")]
+mod narrow_avx2;
 
 use std::collections::BTreeMap;
 

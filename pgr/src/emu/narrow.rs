@@ -484,6 +484,47 @@ fn first_hit(check: &guard::Check, x: &[u32], j0: usize) -> Option<usize> {
     x.iter().position(|&v| hit(v)).map(|k| j0 + k)
 }
 
+/// A log adder's narrow loop (`p.eval_narrow`) at the level of `tok`: on AVX2 the
+/// gathering kernel of `narrow_avx2` (the compiler leaves this loop scalar there).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn log_add<K: Kernel2<u32, u32, u32>>(
+    tok: crate::simd::Tokens,
+    p: &K,
+    n: u32,
+    tin: u32,
+    table: &[u32],
+    x: &[u32],
+    y: &[u32],
+    z: &mut [u32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if let crate::simd::Tokens::Avx2(t) = tok {
+        return super::narrow_avx2::log_add(t, n, tin, table, x, y, z, |a, b, c| p.run(a, b, c));
+    }
+    let _ = (n, tin, table);
+    slices2(tok, p, x, y, z)
+}
+
+/// The fused ltof + accumulator (`l.eval_narrow_accum`) at the level of `tok`: on AVX2
+/// the gathering kernel of `narrow_avx2`.
+#[inline(always)]
+fn ltof_accum<const CHECK: bool>(
+    tok: crate::simd::Tokens,
+    l: &PgConvLtoF,
+    p: &crate::prim::fix::PgFixAccum,
+    x: &[u32],
+    s: u64,
+    check: (u64, u64),
+) -> (u64, u64, u64, bool) {
+    #[cfg(target_arch = "x86_64")]
+    if let crate::simd::Tokens::Avx2(t) = tok {
+        return super::narrow_avx2::ltof_accum::<CHECK>(t, l, p, x, s, check);
+    }
+    let _ = tok;
+    crate::simd::dispatch!(l.eval_narrow_accum::<CHECK>(p, x, s, check))
+}
+
 /// Every op over every j block of one i-particle; returns the first range event of the
 /// pairs (the smallest j, then the first node), as `guard::pair_event` finds it pair by
 /// pair in the reference: in a qualifying pipeline the only checks are those of the ltof
@@ -514,8 +555,14 @@ fn blocks(
                         Unit::FixAddSub(p) => slices2(tok, p, x, y, o),
                         Unit::FixMult(p) => slices2(tok, p, x, y, o),
                         Unit::LogMulDiv(p) => slices2(tok, p, x, y, o),
-                        Unit::LogAdd(p) => slices2(tok, p, x, y, o),
-                        Unit::LogAddItp(p) => slices2(tok, &**p, x, y, o),
+                        Unit::LogAdd(p) => {
+                            let (n, tin) = (p.log().bits(), p.table_in_bits());
+                            log_add(tok, p, n, tin, p.table(), x, y, o)
+                        }
+                        Unit::LogAddItp(p) => {
+                            let (n, tin) = (p.log().bits(), p.table_in_bits());
+                            log_add(tok, &**p, n, tin, p.table(), x, y, o)
+                        }
                         _ => {}
                     }
                     ws.w[z] = out;
@@ -554,9 +601,9 @@ fn blocks(
                         };
                         let s = ws.acc[acc];
                         let (s, sum, mx, any) = if checked {
-                            crate::simd::dispatch!(l.eval_narrow_accum::<true>(p, x, s, check))
+                            ltof_accum::<true>(tok, l, p, x, s, check)
                         } else {
-                            crate::simd::dispatch!(l.eval_narrow_accum::<false>(p, x, s, check))
+                            ltof_accum::<false>(tok, l, p, x, s, check)
                         };
                         if any && check.1 != u64::MAX {
                             let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
@@ -780,6 +827,57 @@ mod tests {
         }
     }
 
+    /// A log adder through the evaluator's `log_add` (the AVX2 gathering kernel on that
+    /// level) against `eval_ref`, on every level, on the whole input and on a length
+    /// with a tail.
+    fn check_add<K: Kernel2<u32, u32, u32>>(
+        what: &str,
+        k: &K,
+        tin: u32,
+        table: &[u32],
+        x: &[u32],
+        y: &[u32],
+    ) where
+        K: RefAdd,
+    {
+        let n = k.width();
+        for cut in [0, 3] {
+            let (x, y) = (&x[..x.len() - cut], &y[..y.len() - cut]);
+            for l in LEVELS {
+                force(Some(l));
+                let mut z = vec![0xdead_beef; x.len()];
+                log_add(tokens(), k, n, tin, table, x, y, &mut z);
+                force(None);
+                for (e, (&g, (&a, &b))) in z.iter().zip(x.iter().zip(y)).enumerate() {
+                    let w = k.reference(a.into(), b.into()) as u32;
+                    assert_eq!(g, w, "{what} at {l:?}, {e}: x {a:#x} y {b:#x}");
+                }
+            }
+        }
+    }
+
+    /// The adders' width and reference, for [`check_add`].
+    trait RefAdd {
+        fn width(&self) -> u32;
+        fn reference(&self, a: u64, b: u64) -> u64;
+    }
+    impl RefAdd for PgLogUnsignedAdd {
+        fn width(&self) -> u32 {
+            self.log().bits()
+        }
+        fn reference(&self, a: u64, b: u64) -> u64 {
+            self.eval_ref(a, b)
+        }
+    }
+    impl RefAdd for PgLogUnsignedAddItp {
+        fn width(&self) -> u32 {
+            self.log().bits()
+        }
+        fn reference(&self, a: u64, b: u64) -> u64 {
+            self.eval_ref(a, b)
+        }
+    }
+
     fn check1<V: Copy + PartialEq + std::fmt::Debug + Default, K: Kernel1<u32, V>>(
         what: &str,
         k: &K,
@@ -873,6 +971,15 @@ mod tests {
             let p = PgLogUnsignedAdd::new(n, m, 1).unwrap();
             assert!(p.narrow_ok());
             check2(&format!("add {n} {m}"), &p, &x, &y, |a, b| p.eval_ref(a, b));
+            let (n, tin) = (p.log().bits(), p.table_in_bits());
+            check_add(
+                &format!("add {n} {m} (evaluator)"),
+                &p,
+                tin,
+                p.table(),
+                &x,
+                &y,
+            );
         }
         for (n, m, cut) in [(17, 8, 6), (17, 8, 3), (32, 8, 6), (10, 3, 2)] {
             let (x, y) = pairs(n, &mut rng);
@@ -881,6 +988,15 @@ mod tests {
             check2(&format!("add itp {n} {m} {cut}"), &p, &x, &y, |a, b| {
                 p.eval_ref(a, b)
             });
+            let tin = p.table_in_bits();
+            check_add(
+                &format!("add itp {n} {m} {cut} (evaluator)"),
+                &p,
+                tin,
+                p.table(),
+                &x,
+                &y,
+            );
         }
     }
 
@@ -924,18 +1040,16 @@ mod tests {
             let l = PgConvLtoF::new(nlog, nman, nfix, 1).unwrap();
             let p = PgFixAccum::new(nfix, nacc, 1).unwrap();
             assert!(l.narrow_accum_ok(&p));
-            let x = values(nlog, &mut rng);
+            let mut x = values(nlog, &mut rng);
+            // A length with a tail shorter than any vector.
+            x.truncate(x.len() - 5);
             let want = x
                 .iter()
                 .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
             for lv in LEVELS {
                 force(Some(lv));
-                let (got, _, _, _) = crate::simd::dispatch!(l.eval_narrow_accum::<false>(
-                    &p,
-                    &x,
-                    0x5678,
-                    (0, u64::MAX)
-                ));
+                let (got, _, _, _) =
+                    ltof_accum::<false>(tokens(), &l, &p, &x, 0x5678, (0, u64::MAX));
                 force(None);
                 assert_eq!(
                     got, want,
@@ -947,8 +1061,7 @@ mod tests {
                 let m = nz | (((1u64 << (nlog - 2 - nman)) - 1) << nman);
                 let check = (m, nz | (limit << nman));
                 force(Some(lv));
-                let (g2, sum, mx, any) =
-                    crate::simd::dispatch!(l.eval_narrow_accum::<true>(&p, &x, 0x5678, check));
+                let (g2, sum, mx, any) = ltof_accum::<true>(tokens(), &l, &p, &x, 0x5678, check);
                 force(None);
                 assert_eq!(g2, want);
                 let terms: Vec<(u64, i128)> = x
@@ -965,8 +1078,9 @@ mod tests {
                 assert!(fires, "the test's threshold is reached somewhere");
                 assert_eq!(any, fires, "overflow predicate at {lv:?}");
                 let quiet = (check.0, u64::MAX);
-                let (_, _, _, none) =
-                    crate::simd::dispatch!(l.eval_narrow_accum::<true>(&p, &x, 0x5678, quiet));
+                force(Some(lv));
+                let (_, _, _, none) = ltof_accum::<true>(tokens(), &l, &p, &x, 0x5678, quiet);
+                force(None);
                 assert!(!none);
             }
         }

@@ -456,6 +456,12 @@ impl PgConvLtoF {
         self.narrow_ok() && acc.nfor() == self.nfix && self.log.int_bits() >= 1
     }
 
+    /// The mantissa table of the narrow paths (`2^NMAN` entries when
+    /// [`narrow_ok`](Self::narrow_ok)), for the emulator's AVX2 kernel.
+    pub(crate) fn narrow_table(&self) -> &[u32] {
+        &self.table
+    }
+
     /// [`eval_narrow`](Self::eval_narrow) followed by `acc`'s accumulation of its results
     /// onto `s`, without storing them: the narrow evaluator's fusion of a `pg_conv_ltof`
     /// whose only reader is a `pg_fix_accum` ([`narrow_accum_ok`](Self::narrow_accum_ok)).
