@@ -506,6 +506,17 @@ fn log_add<K: Kernel2<u32, u32, u32>>(
     slices2(tok, p, x, y, z)
 }
 
+/// A `pg_conv_ftol`'s narrow loop at the level of `tok`: on AVX2 the gathering kernel of
+/// `narrow_avx2`.
+#[inline(always)]
+fn ftol(tok: crate::simd::Tokens, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if let crate::simd::Tokens::Avx2(t) = tok {
+        return super::narrow_avx2::ftol(t, p, x, z);
+    }
+    slices1(tok, p, x, z)
+}
+
 /// The fused ltof + accumulator (`l.eval_narrow_accum`) at the level of `tok`: on AVX2
 /// the gathering kernel of `narrow_avx2`.
 #[inline(always)]
@@ -575,7 +586,7 @@ fn blocks(
                     match &em.units[id] {
                         Unit::LogShift(p) => slices1(tok, p, x, o),
                         Unit::LogExpAdd(p) => slices1(tok, p, x, o),
-                        Unit::FtoL(p) => slices1(tok, p, x, o),
+                        Unit::FtoL(p) => ftol(tok, p, x, o),
                         _ => {}
                     }
                     ws.w[z] = out;
@@ -1016,6 +1027,21 @@ mod tests {
             check1(&format!("ftol {nfix} {nlog} {nman}"), &p, &xs, |a| {
                 p.eval_ref(a) as u32
             });
+            // Through the evaluator's `ftol` (the AVX2 gathering kernel on that level),
+            // also on a length with a tail.
+            for cut in [0, 5] {
+                let xs = &xs[..xs.len().saturating_sub(cut)];
+                for l in LEVELS {
+                    force(Some(l));
+                    let mut z = vec![0xdead_beef; xs.len()];
+                    ftol(tokens(), &p, xs, &mut z);
+                    force(None);
+                    for (&g, &a) in z.iter().zip(xs) {
+                        let w = p.eval_ref(a.into()) as u32;
+                        assert_eq!(g, w, "ftol {nfix} {nlog} {nman} at {l:?}: x {a:#x}");
+                    }
+                }
+            }
         }
         for (nlog, nman, nfix) in [
             (17, 8, 57),

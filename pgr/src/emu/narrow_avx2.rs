@@ -18,7 +18,7 @@
 use std::arch::x86_64::*;
 
 use crate::prim::fix::PgFixAccum;
-use crate::prim::log::PgConvLtoF;
+use crate::prim::log::{PgConvFtoL, PgConvLtoF};
 use crate::simd::Avx2Token;
 
 /// `z[k] = add(x[k], y[k])` of a log adder of width `n` (at most 32) with table `table`
@@ -258,4 +258,74 @@ fn ltof_accum_avx2<const CHECK: bool>(
     } else {
         (s.wrapping_add(vsum) & amask, vsum, 0, false)
     }
+}
+
+/// `p.eval_narrow(x, z)` of a `pg_conv_ftol` on 8 lanes: the leading-zero count (which
+/// AVX2 lacks) from the exponent of the input converted to binary32, corrected where the
+/// conversion rounded up to the next power of two; the table load as a gather.
+pub(super) fn ftol(t: Avx2Token, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+    let _ = t;
+    // SAFETY: as in `log_add`.
+    unsafe { ftol_avx2(p, x, z) }
+}
+
+#[target_feature(enable = "avx2")]
+fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+    let len = z.len().min(x.len());
+    let (nfix, nman, nlog) = (p.nfix(), p.log().frac(), p.log().bits());
+    let table = p.narrow_table();
+    let ta = nman + 2;
+    let amask = ((1u64 << ta) - 1) as u32 & (u32::MAX >> 1);
+    if !p.narrow_ok() || table.len() <= amask as usize || !(2..=32).contains(&nlog) || ta > 31 {
+        p.eval_narrow(&x[..len], &mut z[..len]);
+        return;
+    }
+    let body_mask = _mm256_set1_epi32(((1u64 << (nfix - 1)) - 1) as i32);
+    let sh = _mm_cvtsi32_si128((32 - nfix) as i32);
+    let down = _mm_cvtsi32_si128((31 - ta) as i32);
+    let am = _mm256_set1_epi32(amask as i32);
+    let nz_shift = _mm_cvtsi32_si128((33 - nlog) as i32);
+    let nz_bit = _mm256_set1_epi32((1u32 << (nlog - 2)) as i32);
+    let sg_shift = _mm_cvtsi32_si128((32 - nlog) as i32);
+    let sbit = _mm256_set1_epi32((1u32 << (nlog - 1)) as i32);
+    let man = _mm_cvtsi32_si128(nman as i32);
+    let one = _mm256_set1_epi32(1);
+    let c127 = _mm256_set1_epi32(127);
+    let c31 = _mm256_set1_epi32(31);
+    let half = _mm256_set1_epi32(i32::MAX);
+    let base = table.as_ptr() as *const i32;
+    let full = len / 8 * 8;
+    let mut k = 0;
+    while k < full {
+        // SAFETY: k + 8 <= len <= x.len(): 8 u32s are read.
+        let xi = unsafe { _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i) };
+        // The input sign-extended from NFIX bits.
+        let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
+        let abs = _mm256_and_si256(_mm256_abs_epi32(v), body_mask);
+        let a1 = _mm256_or_si256(abs, one);
+        // floor(log2(a1)) for 1 <= a1 < 2^31: the binary32 exponent, less one where the
+        // rounding carried into the next power of two (then a1 >> e is 0).
+        let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a1));
+        let e0 = _mm256_sub_epi32(_mm256_srli_epi32::<23>(f), c127);
+        let carried = _mm256_cmpeq_epi32(_mm256_srlv_epi32(a1, e0), _mm256_setzero_si256());
+        let penc = _mm256_add_epi32(e0, carried);
+        let lz = _mm256_sub_epi32(c31, penc);
+        let adr = _mm256_and_si256(_mm256_srl_epi32(_mm256_sllv_epi32(abs, lz), down), am);
+        // SAFETY: every index is `adr & amask <= amask < table.len()` (checked above);
+        // scale 4 = size of u32.
+        let tv = unsafe { _mm256_i32gather_epi32::<4>(base, adr) };
+        let nz = _mm256_and_si256(
+            _mm256_srl_epi32(_mm256_add_epi32(abs, half), nz_shift),
+            nz_bit,
+        );
+        let sign = _mm256_and_si256(_mm256_srl_epi32(v, sg_shift), sbit);
+        let r = _mm256_or_si256(
+            _mm256_or_si256(sign, nz),
+            _mm256_add_epi32(_mm256_sll_epi32(penc, man), tv),
+        );
+        // SAFETY: k + 8 <= len <= z.len(): 8 u32s are written.
+        unsafe { _mm256_storeu_si256(z.as_mut_ptr().add(k) as *mut __m256i, r) };
+        k += 8;
+    }
+    p.eval_narrow(&x[full..len], &mut z[full..len]);
 }

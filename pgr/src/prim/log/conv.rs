@@ -220,6 +220,12 @@ impl PgConvFtoL {
             && self.table.iter().all(|&t| t <= 1 << nman)
     }
 
+    /// The address table of the narrow path (`2^(NMAN+2)` entries when
+    /// [`narrow_ok`](Self::narrow_ok)), for the emulator's AVX2 kernel.
+    pub(crate) fn narrow_table(&self) -> &[u32] {
+        &self.table
+    }
+
     /// The fast path on 32-bit lanes (inputs below `2^NFIX`): `z[i] = eval_ref(x[i])` over
     /// the common length, in one pass (the table loads compile to vector gathers on 32-bit
     /// indices). Not dispatched: the caller runs it inside [`crate::simd`]'s dispatch.
