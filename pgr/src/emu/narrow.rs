@@ -15,7 +15,12 @@
 //! Each unit's loop (`eval_narrow` of its primitive) runs through
 //! [`crate::simd::slices1`] / [`crate::simd::slices2`]: compiled for the instruction set,
 //! in a function whose parameters are the slices, so that the compiler knows the output
-//! overlaps nothing else (without that a loop with table loads stays scalar). A
+//! overlaps nothing else (without that a loop with table loads stays scalar). On the AVX2
+//! level the compiler still leaves the table-driven loops scalar (it costs `vpgatherdd`
+//! high there): the log adders, `pg_conv_ftol` and the fused ltof + accumulator run the
+//! explicit 8-lane gather kernels of `emu/narrow_avx2.rs` instead (a `perf` profile of
+//! `gravity_g5` on an AMD EPYC showed the scalar adder and ltof + accumulator loops as the
+//! largest part of its time). A
 //! `pg_conv_ltof` read only by a `pg_fix_accum` is fused into it ([`Op::LtoFAcc`]): the
 //! conversions are summed as they are made, never stored.
 //!
