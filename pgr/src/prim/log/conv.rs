@@ -231,6 +231,12 @@ impl PgConvFtoL {
             && self.table.iter().all(|&t| t <= 1 << nman)
     }
 
+    /// The address table of the narrow path (`2^(NMAN+2)` entries when
+    /// [`narrow_ok`](Self::narrow_ok)), for the emulator's AVX2 kernel.
+    pub(crate) fn narrow_table(&self) -> &[u32] {
+        &self.table
+    }
+
     /// The fast path on 32-bit lanes (inputs below `2^NFIX`): `z[i] = eval_ref(x[i])` over
     /// the common length, in one pass (the table loads compile to vector gathers on 32-bit
     /// indices). Not dispatched: the caller runs it inside [`crate::simd`]'s dispatch.
@@ -518,6 +524,12 @@ impl PgConvLtoF {
     /// narrow path applies and the accumulator reads `NFIX`-bit sign-magnitude inputs.
     pub(crate) fn narrow_accum_ok(&self, acc: &crate::prim::fix::PgFixAccum) -> bool {
         self.narrow_ok() && acc.nfor() == self.nfix && self.log.int_bits() >= 1
+    }
+
+    /// The mantissa table of the narrow paths (`2^NMAN` entries when
+    /// [`narrow_ok`](Self::narrow_ok)), for the emulator's AVX2 kernel.
+    pub(crate) fn narrow_table(&self) -> &[u32] {
+        &self.table
     }
 
     /// [`eval_narrow`](Self::eval_narrow) followed by `acc`'s accumulation of its results
