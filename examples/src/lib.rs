@@ -1,0 +1,13 @@
+//! The simulation scenes users start from, and the exact solutions they are judged by.
+//!
+//! - [`riemann`]: the exact solution of the Riemann problem of an ideal gas (Sod's shock
+//!   tube is one), sampled at any `x/t`.
+//! - [`sedov`]: the Sedov-Taylor point blast, its similarity constant computed here by
+//!   integrating the similarity equations (not typed in).
+//! - [`ics`]: initial conditions (a Plummer sphere, lattices).
+//!
+//! The scenes themselves are the binaries in `src/bin/`.
+
+pub mod ics;
+pub mod riemann;
+pub mod sedov;
