@@ -8,6 +8,9 @@
 //!
 //! The scenes themselves are the binaries in `src/bin/`.
 
+pub mod gravity;
 pub mod ics;
+pub mod plot;
+pub mod plummer;
 pub mod riemann;
 pub mod sedov;
