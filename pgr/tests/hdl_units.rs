@@ -108,6 +108,7 @@ fn log_field_units() {
         }
         for shift in [2, 1, -1, -2] {
             ops.push(PrimOp::LogShift {
+                round: 0,
                 shift,
                 log: log(n, 1.min(n - 3)),
                 stages: 0,
@@ -139,6 +140,7 @@ fn log_table_units() {
     };
     for &(n, m) in adds {
         ops.push(PrimOp::LogAdd {
+            round: 0,
             unsigned: true,
             log: log(n, m),
             interp_cut: None,
@@ -152,6 +154,7 @@ fn log_table_units() {
     };
     for &(n, m, c) in itps {
         ops.push(PrimOp::LogAdd {
+            round: 0,
             unsigned: true,
             log: log(n, m),
             interp_cut: Some(c),
@@ -191,6 +194,7 @@ fn log_table_units() {
     };
     for &(n, m, f) in ltofs {
         ops.push(PrimOp::LogToFix {
+            round: 0,
             log: log(n, m),
             fix: fix(f),
             interp_cut: None,

@@ -8,6 +8,8 @@
 //! * `pg_lib.vhd`: the primitives without tables, one entity per kind with widths,
 //!   formats and latency as generics (`pg_fix_addsub`, `pg_fix_mult`, `pg_fix_accum`,
 //!   `pg_log_muldiv`, `pg_log_shift`, `pg_log_expadd`) and the delay line `pg_delay`;
+//! * `pg_float.vhd`: the float package and units (`pg_float_bin`, `pg_float_un`,
+//!   `pg_float_cmp`, `pg_float_fixaccum`);
 //! * `<name>_units.vhd`: one entity per configuration of a unit with a table
 //!   (`pg_log_unsigned_add(_itp)`, `pg_conv_ftol`, `pg_conv_ltof`), the table a ROM
 //!   constant taken from the primitive's descriptor in [`crate::prim`], the very table the
@@ -25,11 +27,12 @@
 //!
 //! # Limits
 //!
-//! The floating-point primitives and the SPH kernel units have no hardware definition here
-//! yet: [`emit_vhdl`] refuses a pipeline that uses one with [`HdlError::Unsupported`],
-//! naming the node and line (so `gravity_f32`, `sph_density` and `sph_force` are refused).
-//! The signed `pg_log_add` and the `_itp` conversions, which the emulator does not
-//! implement either, are refused too.
+//! The float conversions, `pg_float_compz`, `pg_float_mask`, `pg_float_accum`, the SPH
+//! kernel units, the signed `pg_log_add`, the `_itp` conversions and the log units'
+//! rounding option (`RM 6`) have no hardware definition here yet: [`emit_vhdl`] refuses a
+//! pipeline that uses one with [`HdlError::Unsupported`], naming the node and line (so
+//! `sph_density`, `sph_force` and `gravity_g5u` are refused; `gravity_g5`, `gravity_lns17`
+//! and `gravity_f32` are generated).
 
 mod pipe;
 mod tb;

@@ -124,7 +124,12 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 stages,
             )
         }
-        PrimOp::LogShift { shift, log, stages } => {
+        PrimOp::LogShift {
+            shift,
+            log,
+            stages,
+            round: 0,
+        } => {
             PgLogShift::new(shift, log.bits()).map_err(perr)?;
             let n = log.bits();
             lib(
@@ -160,6 +165,7 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             log,
             interp_cut,
             stages,
+            round: 0,
         } => {
             let (n, m) = (log.bits(), log.frac());
             let (entity, source) = match interp_cut {
@@ -211,6 +217,7 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             fix,
             interp_cut: None,
             stages,
+            round: 0,
         } => {
             let (n, m, f) = (log.bits(), log.frac(), fix.bits());
             let u = PgConvLtoF::new(n, m, f, stages).map_err(perr)?;
@@ -699,7 +706,12 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         PrimOp::LogMulDiv { op: o, log, stages } => {
             PgLogMulDiv::new(o, log.bits(), stages).ok()?.eval_ref(a, b)
         }
-        PrimOp::LogShift { shift, log, .. } => PgLogShift::new(shift, log.bits()).ok()?.eval_ref(a),
+        PrimOp::LogShift {
+            shift,
+            log,
+            round: 0,
+            ..
+        } => PgLogShift::new(shift, log.bits()).ok()?.eval_ref(a),
         PrimOp::LogExpAdd { n, log, stages } => PgLogExpAdd::new(n, log.bits(), log.frac(), stages)
             .ok()?
             .eval_ref(a),
@@ -708,6 +720,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             log,
             interp_cut: None,
             stages,
+            round: 0,
         } => PgLogUnsignedAdd::new(log.bits(), log.frac(), stages)
             .ok()?
             .eval_ref(a, b),
@@ -716,6 +729,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             log,
             interp_cut: Some(cut),
             stages,
+            round: 0,
         } => PgLogUnsignedAddItp::new(log.bits(), log.frac(), stages, cut)
             .ok()?
             .eval_ref(a, b),
@@ -732,6 +746,7 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             fix,
             interp_cut: None,
             stages,
+            round: 0,
         } => PgConvLtoF::new(log.bits(), log.frac(), fix.bits(), stages)
             .ok()?
             .eval_ref(a),
