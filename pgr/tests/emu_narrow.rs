@@ -14,7 +14,7 @@ use pgr::emu::{DeviceWords, Emulator, Evaluator, RangeKind, RangeReport};
 use pgr::ir::Role;
 use pgr::simd::force;
 
-const PIPELINES: [&str; 2] = ["gravity_g5", "gravity_lns17"];
+const PIPELINES: [&str; 3] = ["gravity_g5", "gravity_g5u", "gravity_lns17"];
 
 /// The width of every word of a particle of `role`, in word order.
 fn widths(emu: &Emulator, role: Role) -> Vec<u32> {
@@ -29,7 +29,7 @@ fn widths(emu: &Emulator, role: Role) -> Vec<u32> {
 fn pattern(rng: &mut Rng, w: u32) -> u128 {
     let m = (1u128 << w) - 1;
     let r = rng.next_u64();
-    if r % 3 != 0 {
+    if !r.is_multiple_of(3) {
         return u128::from(rng.next_u64()) & m;
     }
     let edges = [
