@@ -279,7 +279,7 @@ fn is_mock(s: &Session) -> bool {
 
 /// `info`.
 pub fn info(ctx: &Ctx, args: &InfoArgs) -> Result<(), CtlError> {
-    let mut s = device::open(ctx.device, 0, true)?;
+    let mut s = device::open(&ctx.device, 0, true)?;
     if let Some(p) = &args.pipeline {
         let pb = progress::spinner(&format!("loading {p}"), !ctx.json);
         s.load(p).map_err(load_error)?;
@@ -333,7 +333,7 @@ pub fn load(ctx: &Ctx, args: &LoadArgs) -> Result<(), CtlError> {
         Bitstream::parse(&bytes)
             .map_err(|e| CtlError::Input(format!("{} is refused: {e}{}", args.file, chain(&e))))?;
     }
-    let mut s = device::open(ctx.device, 0, true)?;
+    let mut s = device::open(&ctx.device, 0, true)?;
     let pb = progress::spinner(
         &format!("configuring the four chips with {}", args.file),
         !ctx.json,
@@ -383,7 +383,7 @@ pub struct ResetArgs {
 
 /// `reset`.
 pub fn reset(ctx: &Ctx, args: &ResetArgs) -> Result<(), CtlError> {
-    let mut s = device::open(ctx.device, 0, true)?;
+    let mut s = device::open(&ctx.device, 0, true)?;
     let bits = if args.board {
         ResetBits::BOARD
     } else {
@@ -474,7 +474,7 @@ pub(crate) fn selftest_one(
 
 /// `selftest`.
 pub fn selftest(ctx: &Ctx, args: &SelftestArgs) -> Result<(), CtlError> {
-    let mut s = device::open(ctx.device, 0, true)?;
+    let mut s = device::open(&ctx.device, 0, true)?;
     let names: Vec<String> = if args.pipeline.is_empty() {
         SHIPPED.iter().map(|s| s.to_string()).collect()
     } else {

@@ -32,7 +32,7 @@ pub struct BenchArgs {
     /// Measure every shipped pipeline.
     #[arg(long, conflicts_with_all = ["pipeline", "precision"])]
     all: bool,
-    /// Precisions to sweep (comma separated). Gravity: lns17, g5, f32 (the shipped
+    /// Precisions to sweep (comma separated). Gravity: lns17, g5, g5u, f32 (the shipped
     /// pipelines), f64 (the plain kernel); SPH: mantissa bits 8 to 23 (16 is the shipped
     /// one; others are compiled from the PGDL with that NMAN).
     #[arg(long, value_delimiter = ',')]
@@ -360,6 +360,7 @@ struct Variant {
 fn gravity_precision(p: &str) -> Option<&'static str> {
     match p {
         "g5" => Some("gravity_g5"),
+        "g5u" => Some("gravity_g5u"),
         "lns17" => Some("gravity_lns17"),
         "f32" => Some("gravity_f32"),
         "f64" => Some(""),
@@ -370,6 +371,7 @@ fn gravity_precision(p: &str) -> Option<&'static str> {
 fn precision_of(name: &str) -> String {
     match name {
         "gravity_g5" => "g5".into(),
+        "gravity_g5u" => "g5u".into(),
         "gravity_lns17" => "lns17".into(),
         "gravity_f32" => "f32".into(),
         _ => "m16".into(),
@@ -386,7 +388,7 @@ fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
         })
     };
     if args.all {
-        return pipeline_names().iter().map(|n| shipped(n)).collect();
+        return progrape::SHIPPED.iter().map(|n| shipped(n)).collect();
     }
     if args.precision.is_empty() {
         return Ok(vec![shipped(&args.pipeline)?]);
@@ -434,7 +436,7 @@ fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
         } else {
             let name = gravity_precision(p).ok_or_else(|| {
                 CtlError::Setup(format!(
-                    "precision `{p}` for gravity: give lns17, g5, f32 or f64"
+                    "precision `{p}` for gravity: give lns17, g5, g5u, f32 or f64"
                 ))
             })?;
             if name.is_empty() {
@@ -545,7 +547,13 @@ fn one(
     }
     let pb = progress::spinner(&format!("{name}: plain f64 kernel"), show);
     let t = Instant::now();
-    let want = reference::for_pipeline(name, &c.i, &c.j, threads)
+    // Every gravity pipeline computes the same physics.
+    let physics = if name.starts_with("gravity") {
+        "gravity_g5"
+    } else {
+        name
+    };
+    let want = reference::for_pipeline(physics, &c.i, &c.j, threads)
         .ok_or_else(|| CtlError::Setup(format!("{name}: no float64 reference kernel")))?
         .map_err(run_error)?;
     let t_plain = t.elapsed().as_secs_f64();
@@ -681,7 +689,7 @@ pub fn bench(ctx: &Ctx, args: &BenchArgs) -> Result<(), CtlError> {
         t => t,
     };
     let vs = variants(args)?;
-    let mut s = device::open(ctx.device, threads, !args.no_mock)?;
+    let mut s = device::open(&ctx.device, threads, !args.no_mock)?;
     let quiet = ctx.json;
     if !quiet {
         println!(

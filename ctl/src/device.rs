@@ -11,7 +11,7 @@ use progrape_driver::sysfs::PciDeviceInfo;
 use crate::CtlError;
 
 /// Environment variable of the default device.
-pub const DEVICE_ENV: &str = "PROGRAPE_DEVICE";
+pub const DEVICE_ENV: &str = progrape::DEVICE_ENV;
 /// Environment variable of the sysfs root (`/sys`; another root is for tests and
 /// containers that present a prepared tree).
 pub const SYSFS_ENV: &str = "PROGRAPE_SYSFS_ROOT";
@@ -28,45 +28,22 @@ pub const ACCESS_HINT: &str = "members of group `progrape` may open it once the 
 /// (`regs::DMA_MAX_LEN`): the memlock limit must allow it.
 pub const MEMLOCK_NEEDED: u64 = regs::DMA_MAX_LEN as u64;
 
-/// A device spec: `auto`, `mock`, `vfio:BDF` or a PCI address `BDF`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DeviceSpec {
-    /// A board if one opens, else the mock device.
-    Auto,
-    /// The mock device.
-    Mock,
-    /// The board at this address, through vfio-pci.
-    Vfio(PciAddress),
-}
-
-impl std::fmt::Display for DeviceSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DeviceSpec::Auto => f.write_str("auto"),
-            DeviceSpec::Mock => f.write_str("mock"),
-            DeviceSpec::Vfio(a) => write!(f, "vfio:{a}"),
-        }
-    }
-}
+/// The device spec of `--device` / `PROGRAPE_DEVICE`: the runtime's grammar
+/// ([`progrape::DeviceSpec`]: auto, mock, mock:K, vfio:BDF[,BDF...], emulator, native), and a
+/// bare PCI address as `vfio:` of it.
+pub type DeviceSpec = progrape::DeviceSpec;
 
 /// Parses a device spec (for clap).
 pub fn parse_device(text: &str) -> Result<DeviceSpec, String> {
-    let t = text.trim();
-    match t {
-        "auto" => return Ok(DeviceSpec::Auto),
-        "mock" => return Ok(DeviceSpec::Mock),
-        _ => {}
+    match text.parse::<DeviceSpec>() {
+        Ok(s) => Ok(s),
+        Err(e) => match text.trim().parse::<PciAddress>() {
+            Ok(a) => Ok(DeviceSpec::Vfio(vec![a])),
+            Err(_) => Err(format!(
+                "{e} (`progrape-ctl list` shows the boards; the default comes from {DEVICE_ENV})"
+            )),
+        },
     }
-    let bdf = t.strip_prefix("vfio:").unwrap_or(t);
-    bdf.parse::<PciAddress>()
-        .map(DeviceSpec::Vfio)
-        .map_err(|_| {
-            format!(
-                "unknown device spec `{text}`: give auto, mock, vfio:BDF or a PCI address such as \
-             0000:03:00.0 (`progrape-ctl list` shows the boards; the default comes from \
-             {DEVICE_ENV})"
-            )
-        })
 }
 
 /// The sysfs root in use.
@@ -146,7 +123,7 @@ pub fn why_not_openable(info: &PciDeviceInfo) -> Option<String> {
 }
 
 /// Opens `spec`; `threads` for the mock's chips (0: all cores), `allow_mock` for `auto`.
-pub fn open(spec: DeviceSpec, threads: usize, allow_mock: bool) -> Result<Session, CtlError> {
+pub fn open(spec: &DeviceSpec, threads: usize, allow_mock: bool) -> Result<Session, CtlError> {
     let root = sysfs_root();
     let mut opts = OpenOptions {
         allow_mock,
@@ -156,11 +133,21 @@ pub fn open(spec: DeviceSpec, threads: usize, allow_mock: bool) -> Result<Sessio
     opts.mock.threads = threads;
     let target = match spec {
         DeviceSpec::Auto => Target::Auto,
-        DeviceSpec::Mock => Target::Mock(MockOptions {
+        DeviceSpec::Mock { boards: 1 } => Target::Mock(MockOptions {
             threads,
             ..MockOptions::default()
         }),
-        DeviceSpec::Vfio(a) => {
+        DeviceSpec::Emulator | DeviceSpec::Native => {
+            return Err(CtlError::Setup(format!(
+                "`{spec}` is not a board: progrape-ctl needs a board or the mock device \
+                 (--device auto, mock or vfio:BDF); `bench --backend emulator,f64` measures the \
+                 emulator and the float64 kernel"
+            )));
+        }
+        DeviceSpec::Mock { .. } => return Err(several(spec)),
+        DeviceSpec::Vfio(list) if list.len() != 1 => return Err(several(spec)),
+        DeviceSpec::Vfio(list) => {
+            let a = list[0];
             let info = PciDeviceInfo::read(&root, a).map_err(|e| {
                 CtlError::Setup(format!(
                     "{e}; `progrape-ctl list` shows the boards found, or use --device mock"
@@ -188,4 +175,13 @@ pub fn open(spec: DeviceSpec, threads: usize, allow_mock: bool) -> Result<Sessio
         progrape::Error::NoBoard { .. } => CtlError::Setup(format!("{e}; {ACCESS_HINT}")),
         e => CtlError::Setup(e.to_string()),
     })
+}
+
+/// The refusal of a spec naming several boards.
+fn several(spec: &DeviceSpec) -> CtlError {
+    CtlError::Setup(format!(
+        "`{spec}` names {} boards; progrape-ctl drives one at a time: give mock or vfio:BDF of \
+         one board",
+        spec.boards()
+    ))
 }

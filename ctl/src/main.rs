@@ -38,7 +38,8 @@ pub(crate) struct Cli {
     #[arg(short, long, global = true, conflicts_with = "verbose")]
     quiet: bool,
     /// The device: auto (a board if one opens, else the mock), mock, vfio:BDF or a PCI
-    /// address such as 0000:03:00.0.
+    /// address such as 0000:03:00.0 (the runtime's spec grammar; emulator and native are
+    /// not boards: see bench --backend).
     #[arg(long, global = true, alias = "target", env = DEVICE_ENV, default_value = "auto",
           value_parser = parse_device)]
     device: DeviceSpec,
@@ -148,7 +149,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     init_log(&cli);
     let ctx = Ctx {
-        device: cli.device,
+        device: cli.device.clone(),
         json: cli.json,
     };
     let (name, result) = match &cli.command {
@@ -182,6 +183,6 @@ fn main() -> ExitCode {
 pub(crate) const SCHEMA: &str = "progrape-ctl/1";
 
 /// The shipped pipeline names, for clap.
-pub(crate) fn pipeline_names() -> [&'static str; 5] {
-    SHIPPED
+pub(crate) fn pipeline_names() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(SHIPPED)
 }

@@ -131,7 +131,7 @@ impl Breakdown {
 
 /// Per-byte conversion costs implied by the seed: (write, read) seconds per byte.
 fn conversion_per_byte(t: &TimingModel) -> (f64, f64) {
-    let w = (1.0 / PIO_WITH_CONVERSION - 1.0 / t.pio_bytes_per_s).max(0.0);
+    let w = (1.0 / PIO_WITH_CONVERSION - 1.0 / t.pio_rate_at(t.pio_access_bytes)).max(0.0);
     let r = ((512.0 / DMA512_WITH_CONVERSION - t.dma_seconds(512)) / 512.0).max(0.0);
     (w, r)
 }
@@ -145,12 +145,11 @@ pub fn paper(t: &TimingModel, d: &DesignTiming, n: usize, conversion: bool) -> B
     } else {
         (0.0, 0.0)
     };
-    let j_pio = t.pio_seconds(n * d.jbytes);
-    let mut transfer = j_pio;
+    let mut transfer = t.pio_seconds(n * d.jbytes) + regs(t, REG_WRITES_PER_JLOAD);
     let mut fpga = 0.0;
     for b in 0..batches {
         let ni = (n - b * slots).min(slots);
-        transfer += t.pio_seconds(ni * d.ibytes);
+        transfer += t.pio_seconds(ni * d.ibytes) + regs(t, REG_WRITES_PER_BATCH);
         fpga += t.run_seconds((n * d.nvmp) as u64 + d.latency);
         // pgr_getfoset: chips x pipelines x FDIM words, whatever the design uses.
         transfer += t.dma_seconds(NCHIP * d.npipe * d.nvmp * FDIM * 8);
@@ -166,11 +165,11 @@ pub fn progrape(t: &TimingModel, d: &DesignTiming, n: usize) -> Breakdown {
     let slots = d.slots();
     let batches = n.div_ceil(slots);
     let (cw, cr) = conversion_per_byte(t);
-    let mut transfer = t.pio_seconds(n * d.jbytes);
+    let mut transfer = t.pio_seconds(n * d.jbytes) + regs(t, REG_WRITES_PER_JLOAD);
     let mut fpga = 0.0;
     for b in 0..batches {
         let ni = (n - b * slots).min(slots);
-        transfer += t.pio_seconds(ni * d.ibytes);
+        transfer += t.pio_seconds(ni * d.ibytes) + regs(t, REG_WRITES_PER_BATCH);
         fpga += t.run_seconds((n * d.nvmp) as u64 + d.latency);
         transfer += t.dma_seconds((32 + 8 * ni * d.fbytes / 8).next_multiple_of(8));
     }
@@ -182,12 +181,28 @@ pub fn progrape(t: &TimingModel, d: &DesignTiming, n: usize) -> Breakdown {
     Breakdown::new(n, d, fpga, transfer, exposed.min(host))
 }
 
-/// The modelled board at `clock_hz`.
+/// Register writes of one batch in either schedule: `NI` of each chip, `PIPE_CTRL = RUN`,
+/// and the five DMA registers (`DMA_ADDR_LO`, `DMA_ADDR_HI`, `DMA_LEN`, `DMA_SEQ`,
+/// `DMA_CTRL`); each a 4-byte PIO store.
+pub const REG_WRITES_PER_BATCH: usize = NCHIP + 1 + 5;
+
+/// Register writes of one j load: `JMEM_CHIPMASK`, `NJ_ALL`.
+pub const REG_WRITES_PER_JLOAD: usize = 2;
+
+/// The modelled board at `clock_hz`: the mock's seed model with PIO bursts in 64-byte
+/// write-combined transactions, which gives the seed's measured 220 MB/s
+/// (`TimingModel::pio_rate_at(64)`), register writes as 4-byte stores.
 pub fn board_at(clock_hz: f64) -> TimingModel {
     TimingModel {
         pipe_clock_hz: clock_hz,
+        pio_access_bytes: 64,
         ..TimingModel::seed()
     }
+}
+
+/// Time of `n` register writes.
+fn regs(t: &TimingModel, n: usize) -> f64 {
+    n as f64 * t.pio_seconds_at(4, 4)
 }
 
 /// A figure of the paper to compare with.
@@ -421,7 +436,12 @@ mod tests {
         // 250 batches of 64, each n + latency clocks.
         let fpga = 250.0 * (16_000.0 + 40.0) / 133.3e6;
         assert!((b.fpga_s - fpga).abs() < 1e-12, "{b:?}");
-        let transfer = 2.0 * 16_000.0 * 16.0 / 220e6 + 250.0 * t.dma_seconds(4 * 16 * 8 * 8);
+        let transfer = t.pio_seconds(16_000 * 16)
+            + 250.0 * t.pio_seconds(64 * 16)
+            + (2.0 + 250.0 * 10.0) * t.pio_seconds_at(4, 4)
+            + 250.0 * t.dma_seconds(4 * 16 * 8 * 8);
+        // 64-byte bursts at the seed's 220 MB/s.
+        assert!((t.pio_rate_at(64) / 220e6 - 1.0).abs() < 1e-9);
         assert!((b.transfer_s - transfer).abs() < 1e-12, "{b:?}");
         assert_eq!(b.conversion_s, 0.0);
         assert!((b.total_s - fpga - transfer).abs() < 1e-12);
@@ -435,7 +455,7 @@ mod tests {
         let t = board_at(133.3e6);
         let (w, r) = conversion_per_byte(&t);
         // 1 MB written at 145 MB/s including conversion = raw 220 MB/s plus w per byte.
-        assert!((1e6 / 220e6 + w * 1e6 - 1e6 / 145e6).abs() < 1e-12);
+        assert!((1e6 / 220e6 + w * 1e6 - 1e6 / 145e6).abs() < 1e-9);
         // 512 bytes read at 37 MB/s = one modelled 512-byte DMA plus r per byte.
         assert!((t.dma_seconds(512) + 512.0 * r - 512.0 / 37e6).abs() < 1e-12);
     }

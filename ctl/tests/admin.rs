@@ -265,11 +265,26 @@ fn unknown_device_spec_from_the_flag_or_the_environment() {
             c.env("PROGRAPE_DEVICE", "pci:zz").arg("list");
             c
         },
+        {
+            let mut c = ctl();
+            c.args(["--device", "vfio:0000:zz:00.0", "info"]);
+            c
+        },
     ] {
         let (code, _, err) = run(&mut c);
         assert_eq!(code, Some(2), "{err}");
-        assert!(err.contains("unknown device spec"), "{err}");
-        assert!(err.contains("auto, mock, vfio:BDF"), "{err}");
+        assert!(err.contains("device spec `"), "{err}");
+        assert!(err.contains("give one of auto, mock, mock:K"), "{err}");
+    }
+    // Specs of the runtime that are not one board are refused with what to use instead.
+    for (spec, says) in [
+        ("emulator", "is not a board"),
+        ("native", "bench --backend"),
+        ("mock:3", "names 3 boards"),
+    ] {
+        let (code, _, err) = run(ctl().args(["--device", spec, "info"]));
+        assert_eq!(code, Some(2), "{spec}: {err}");
+        assert!(err.contains(says), "{spec}: {err}");
     }
     // A good spec from the environment is used.
     let (code, out, err) = run(ctl()

@@ -73,10 +73,10 @@ fn bench_all_pipelines_with_a_table() {
 fn usage_errors_exit_2_with_a_message() {
     for (args, says) in [
         (vec!["bench", "--pipeline", "gravity_g6"], "possible values"),
-        (vec!["bench", "--target", "bogus"], "unknown device spec"),
+        (vec!["bench", "--target", "bogus"], "device spec `bogus`"),
         (
             vec!["bench", "--precision", "f16"],
-            "give lns17, g5, f32 or f64",
+            "give lns17, g5, g5u, f32 or f64",
         ),
         (
             vec!["bench", "--pipeline", "sph_density", "--precision", "30"],
