@@ -20,6 +20,7 @@ pub mod format;
 pub mod native;
 pub mod prim;
 pub mod simd;
+pub mod sph;
 
 pub use error::{ConvertError, Error, Result};
 pub mod emu;
