@@ -32,7 +32,7 @@ pub struct BenchArgs {
     /// Measure every shipped pipeline.
     #[arg(long, conflicts_with_all = ["pipeline", "precision"])]
     all: bool,
-    /// Precisions to sweep (comma separated). Gravity: lns17, g5, f32 (the shipped
+    /// Precisions to sweep (comma separated). Gravity: lns17, g5, g5u, f32 (the shipped
     /// pipelines), f64 (the plain kernel); SPH: mantissa bits 8 to 23 (16 is the shipped
     /// one; others are compiled from the PGDL with that NMAN).
     #[arg(long, value_delimiter = ',')]
@@ -387,7 +387,7 @@ fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
         })
     };
     if args.all {
-        return pipeline_names().iter().map(|n| shipped(n)).collect();
+        return progrape::SHIPPED.iter().map(|n| shipped(n)).collect();
     }
     if args.precision.is_empty() {
         return Ok(vec![shipped(&args.pipeline)?]);
@@ -546,7 +546,13 @@ fn one(
     }
     let pb = progress::spinner(&format!("{name}: plain f64 kernel"), show);
     let t = Instant::now();
-    let want = reference::for_pipeline(name, &c.i, &c.j, threads)
+    // Every gravity pipeline computes the same physics.
+    let physics = if name.starts_with("gravity") {
+        "gravity_g5"
+    } else {
+        name
+    };
+    let want = reference::for_pipeline(physics, &c.i, &c.j, threads)
         .ok_or_else(|| CtlError::Setup(format!("{name}: no float64 reference kernel")))?
         .map_err(run_error)?;
     let t_plain = t.elapsed().as_secs_f64();
@@ -682,7 +688,7 @@ pub fn bench(ctx: &Ctx, args: &BenchArgs) -> Result<(), CtlError> {
         t => t,
     };
     let vs = variants(args)?;
-    let mut s = device::open(ctx.device, threads, !args.no_mock)?;
+    let mut s = device::open(&ctx.device, threads, !args.no_mock)?;
     let quiet = ctx.json;
     if !quiet {
         println!(
