@@ -260,7 +260,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
     }
 }
 
-/// `p.eval_narrow(x, z)` of a `pg_conv_ftol` on 8 lanes: the leading-zero count (which
+/// `p.eval_narrow(x, z)` of a `pg_conv_ftol` (with `p.narrow_ok()`) on 8 lanes: the leading-zero count (which
 /// AVX2 lacks) from the exponent of the input converted to binary32, corrected where the
 /// conversion rounded up to the next power of two; the table load as a gather.
 pub(super) fn ftol(t: Avx2Token, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
@@ -276,7 +276,10 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
     let table = p.narrow_table();
     let ta = nman + 2;
     let amask = ((1u64 << ta) - 1) as u32 & (u32::MAX >> 1);
-    if !p.narrow_ok() || table.len() <= amask as usize || !(2..=32).contains(&nlog) || ta > 31 {
+    // `narrow_ok` (checked once when the plan is made; it scans the table, so not here)
+    // bounds every entry by 2^NMAN, which the datapath below relies on as the scalar one.
+    debug_assert!(p.narrow_ok());
+    if table.len() <= amask as usize || !(2..=32).contains(&nlog) || ta > 31 || nfix > 32 {
         p.eval_narrow(&x[..len], &mut z[..len]);
         return;
     }
