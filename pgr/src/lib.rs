@@ -20,8 +20,10 @@ pub mod format;
 pub mod native;
 pub mod prim;
 pub mod simd;
+pub mod sph;
 
 pub use error::{ConvertError, Error, Result};
 pub mod emu;
+pub mod hdl;
 pub mod ir;
 pub mod pgdl;

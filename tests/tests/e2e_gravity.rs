@@ -59,7 +59,11 @@ struct Case {
     eps2: f64,
     /// Host parameters (the force accumulator's unit scales with `mmin`).
     params: &'static [(&'static str, f64)],
-    /// Median relative error of the summed force against float64 that the format allows.
+    /// Median relative error of the summed force against float64 that the format allows:
+    /// the pair rms bound of `docs/accuracy.md` (log(17, 8) pipelines 4e-3: ~8 units of at
+    /// most 2^-9 each; float(8, 23) 5e-7: ~12 roundings of 2^-24). A sum of pair forces
+    /// whose errors are independent has a relative error of about that rms or less (less
+    /// where the pulls add up), so the median over i stays under it unless bits are lost.
     tolerance: f64,
 }
 
@@ -77,15 +81,48 @@ fn gravity_case(case: &Case, n: usize, chunk: usize) {
     assert_same(case.name, &board, &direct);
     assert_eq!(board.words.len(), n.div_ceil(chunk), "j went in chunks");
 
-    // The host's sum over chunks is the same computation for both, and it is gravity.
+    // The host's sum over chunks (`progrape::accumulate`): the gravity accumulators are
+    // fixed point, summed over the chunks modulo 2^64 as the board adds, so the total is the
+    // one of a j-memory holding every j at once.
     let total = sum_chunks(rig.codec(), &board);
-    assert_host_bits(case.name, &total, &sum_chunks(rig.codec(), &direct));
-    // The gravity accumulators are fixed point, summed over the chunks modulo 2^64 as the
-    // board adds: the total is the one of a j-memory holding every j at once.
     let one = rig
         .emulator()
         .run(&i, &j, rig.codec().params(), DIRECT_EVAL)
         .expect("one direct run over all j");
+    // The same sum without `accumulate`'s code: each chunk's words as signed 64-bit
+    // integers added in i128, wrapped to 64 bits at the end, are the one-run words.
+    let fix_widths: Vec<u32> = rig
+        .emulator()
+        .pipeline()
+        .interface
+        .vars
+        .iter()
+        .filter(|v| v.role == Role::Result)
+        .flat_map(|v| match v.format {
+            pgr::format::Format::Fix(f) => std::iter::repeat_n(f.bits(), v.len as usize),
+            _ => panic!("{}: result {} is not fixed point", case.name, v.host),
+        })
+        .collect();
+    assert!(
+        fix_widths.iter().all(|&b| b == 64),
+        "{}: 64-bit accumulators",
+        case.name
+    );
+    for (k, want) in one.words.words.iter().enumerate() {
+        let s: i128 = board
+            .words
+            .iter()
+            .map(|c| c.words[k] as u64 as i64 as i128)
+            .sum();
+        assert_eq!(
+            s as u64 as u128,
+            *want,
+            "{}: i {} element {}: the chunk words summed in i128 are not the one-run word",
+            case.name,
+            k / one.words.per_particle,
+            k % one.words.per_particle
+        );
+    }
     assert_host_bits(
         &format!("{} summed vs one run", case.name),
         &total,
@@ -127,7 +164,8 @@ fn gravity_g5_bit_for_bit() {
             // A pair of mass m at separation r is resolved to about 0.77 (mmin / m)
             // (r / xsize)^2 (pgr's emulator docs): mmin 1e-5 for masses near 1e-2.
             params: &[("mmin", 1e-5)],
-            tolerance: 1e-2,
+            // Measured 1.8e-3.
+            tolerance: 4e-3,
         },
         300,
         128,
@@ -144,7 +182,8 @@ fn gravity_lns17_bit_for_bit() {
             m_lo: 1.0,
             eps2: 1e-2,
             params: &[("mmin", 1e-3)],
-            tolerance: 1e-2,
+            // Measured 7.6e-4.
+            tolerance: 4e-3,
         },
         300,
         128,
@@ -161,7 +200,8 @@ fn gravity_f32_bit_for_bit() {
             m_lo: 0.01,
             eps2: 1e-4,
             params: &[],
-            tolerance: 1e-4,
+            // Measured 7.4e-8.
+            tolerance: 5e-7,
         },
         250,
         100,

@@ -119,6 +119,7 @@ mod guard;
 mod narrow;
 #[cfg(target_arch = "x86_64")]
 mod narrow_avx2;
+pub mod pack;
 
 use std::collections::BTreeMap;
 
@@ -127,6 +128,7 @@ use crate::format::{Format, Round};
 use crate::ir::{IfaceVar, Node, Pipeline, Role};
 
 use bind::Unit;
+pub(crate) use bind::const_pattern;
 pub use guard::{RangeEvent, RangeKind, RangeReport};
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).
