@@ -1067,8 +1067,14 @@ mod tests {
     #[test]
     fn fused_ltof_accum_equals_reference() {
         let mut rng = Rng(16);
-        for (nlog, nman, nfix, nacc) in [(17, 8, 57, 64), (17, 8, 32, 40), (12, 4, 64, 64)] {
-            let l = PgConvLtoF::new(nlog, nman, nfix, 1).unwrap();
+        use crate::prim::log::LogRound;
+        for (nlog, nman, nfix, nacc, round) in [
+            (17, 8, 57, 64, LogRound::Pgr),
+            (17, 8, 32, 40, LogRound::Pgr),
+            (12, 4, 64, 64, LogRound::Pgr),
+            (17, 8, 57, 64, LogRound::Nearest),
+        ] {
+            let l = PgConvLtoF::with_round(nlog, nman, nfix, 1, round).unwrap();
             let p = PgFixAccum::new(nfix, nacc, 1).unwrap();
             assert!(l.narrow_accum_ok(&p));
             let mut x = values(nlog, &mut rng);

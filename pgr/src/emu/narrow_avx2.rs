@@ -18,7 +18,7 @@
 use std::arch::x86_64::*;
 
 use crate::prim::fix::PgFixAccum;
-use crate::prim::log::{PgConvFtoL, PgConvLtoF};
+use crate::prim::log::{LogRound, PgConvFtoL, PgConvLtoF};
 use crate::simd::Avx2Token;
 
 /// `z[k] = add(x[k], y[k])` of a log adder of width `n` (at most 32) with table `table`
@@ -151,7 +151,10 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let full = x.len() / 8 * 8;
     // Only on the shapes `narrow_accum_ok` admits (and a table indexable by the mask);
     // anything else runs the scalar code whole.
-    if !l.narrow_accum_ok(p)
+    // PGR's truncating final shift only: the rounding option (`LogRound::Nearest`) adds a
+    // carry this kernel does not form, and runs the scalar code.
+    if l.round() != LogRound::Pgr
+        || !l.narrow_accum_ok(p)
         || table.len() <= mmask as usize
         || full == 0
         || !(3..=32).contains(&nlog)
