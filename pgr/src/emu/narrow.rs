@@ -846,16 +846,14 @@ mod tests {
     /// A log adder through the evaluator's `log_add` (the AVX2 gathering kernel on that
     /// level) against `eval_ref`, on every level, on the whole input and on a length
     /// with a tail.
-    fn check_add<K: Kernel2<u32, u32, u32>>(
+    fn check_add<K: Kernel2<u32, u32, u32> + RefAdd>(
         what: &str,
         k: &K,
         tin: u32,
         table: &[u32],
         x: &[u32],
         y: &[u32],
-    ) where
-        K: RefAdd,
-    {
+    ) {
         let n = k.width();
         for cut in [0, 3] {
             let (x, y) = (&x[..x.len() - cut], &y[..y.len() - cut]);

@@ -63,7 +63,7 @@ fn log_add_avx2(
         scalar(&x[..len], &y[..len], &mut z[..len]);
         return;
     }
-    let vmask = if n - 1 >= 32 {
+    let vmask = if n > 32 {
         u32::MAX
     } else {
         (1u32 << (n - 1)) - 1
@@ -77,16 +77,14 @@ fn log_add_avx2(
     let all = tin >= 31;
     let tl = _mm256_set1_epi32(if all { 0 } else { (1u32 << tin) as i32 });
     let base = table.as_ptr() as *const i32;
+    let zero = _mm256_setzero_si256();
     let full = len / 8 * 8;
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= len <= x.len(), y.len(): 8 u32s are read from each.
-        let (a, b) = unsafe {
-            (
-                _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i),
-                _mm256_loadu_si256(y.as_ptr().add(k) as *const __m256i),
-            )
-        };
+        let a = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
+        // SAFETY: as above.
+        let b = unsafe { _mm256_loadu_si256(y[k..k + 8].as_ptr() as *const __m256i) };
         // The non-zero flags (bit n-2) moved to bit 31 and spread over the lane.
         let ma = _mm256_srai_epi32::<31>(_mm256_sll_epi32(a, up));
         let mb = _mm256_srai_epi32::<31>(_mm256_sll_epi32(b, up));
@@ -108,14 +106,13 @@ fn log_add_avx2(
         let idx = _mm256_and_si256(d, lm);
         // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked above), so
         // each of the (masked) lanes loads an element of `table`; scale 4 = size of u32.
-        let tv =
-            unsafe { _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), base, idx, inside) };
+        let tv = unsafe { _mm256_mask_i32gather_epi32::<4>(zero, base, idx, inside) };
         let r = _mm256_or_si256(
             _mm256_and_si256(sign, sb),
             _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
         );
         // SAFETY: k + 8 <= len <= z.len(): 8 u32s are written.
-        unsafe { _mm256_storeu_si256(z.as_mut_ptr().add(k) as *mut __m256i, r) };
+        unsafe { _mm256_storeu_si256(z[k..k + 8].as_mut_ptr() as *mut __m256i, r) };
         k += 8;
     }
     scalar(&x[full..len], &y[full..len], &mut z[full..len]);
@@ -162,7 +159,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
         return l.eval_narrow_accum::<CHECK>(p, x, s, (cmask, at));
     }
     let ib = l.log().int_bits();
-    let fmask = if nfix - 1 >= 64 {
+    let fmask = if nfix > 64 {
         u64::MAX
     } else {
         (1u64 << (nfix - 1)) - 1
@@ -189,7 +186,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= full <= x.len(): 8 u32s are read.
-        let v = unsafe { _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i) };
+        let v = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
         let idx = _mm256_and_si256(v, mm);
         // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked above);
         // scale 4 = size of u32.
@@ -304,7 +301,7 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= len <= x.len(): 8 u32s are read.
-        let xi = unsafe { _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i) };
+        let xi = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
         // The input sign-extended from NFIX bits.
         let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
         let abs = _mm256_and_si256(_mm256_abs_epi32(v), body_mask);
@@ -330,7 +327,7 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
             _mm256_add_epi32(_mm256_sll_epi32(penc, man), tv),
         );
         // SAFETY: k + 8 <= len <= z.len(): 8 u32s are written.
-        unsafe { _mm256_storeu_si256(z.as_mut_ptr().add(k) as *mut __m256i, r) };
+        unsafe { _mm256_storeu_si256(z[k..k + 8].as_mut_ptr() as *mut __m256i, r) };
         k += 8;
     }
     p.eval_narrow(&x[full..len], &mut z[full..len]);
