@@ -846,16 +846,14 @@ mod tests {
     /// A log adder through the evaluator's `log_add` (the AVX2 gathering kernel on that
     /// level) against `eval_ref`, on every level, on the whole input and on a length
     /// with a tail.
-    fn check_add<K: Kernel2<u32, u32, u32>>(
+    fn check_add<K: Kernel2<u32, u32, u32> + RefAdd>(
         what: &str,
         k: &K,
         tin: u32,
         table: &[u32],
         x: &[u32],
         y: &[u32],
-    ) where
-        K: RefAdd,
-    {
+    ) {
         let n = k.width();
         for cut in [0, 3] {
             let (x, y) = (&x[..x.len() - cut], &y[..y.len() - cut]);
@@ -1067,8 +1065,14 @@ mod tests {
     #[test]
     fn fused_ltof_accum_equals_reference() {
         let mut rng = Rng(16);
-        for (nlog, nman, nfix, nacc) in [(17, 8, 57, 64), (17, 8, 32, 40), (12, 4, 64, 64)] {
-            let l = PgConvLtoF::new(nlog, nman, nfix, 1).unwrap();
+        use crate::prim::log::LogRound;
+        for (nlog, nman, nfix, nacc, round) in [
+            (17, 8, 57, 64, LogRound::Pgr),
+            (17, 8, 32, 40, LogRound::Pgr),
+            (12, 4, 64, 64, LogRound::Pgr),
+            (17, 8, 57, 64, LogRound::Nearest),
+        ] {
+            let l = PgConvLtoF::with_round(nlog, nman, nfix, 1, round).unwrap();
             let p = PgFixAccum::new(nfix, nacc, 1).unwrap();
             assert!(l.narrow_accum_ok(&p));
             let mut x = values(nlog, &mut rng);

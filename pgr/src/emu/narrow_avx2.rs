@@ -18,7 +18,7 @@
 use std::arch::x86_64::*;
 
 use crate::prim::fix::PgFixAccum;
-use crate::prim::log::{PgConvFtoL, PgConvLtoF};
+use crate::prim::log::{LogRound, PgConvFtoL, PgConvLtoF};
 use crate::simd::Avx2Token;
 
 /// `z[k] = add(x[k], y[k])` of a log adder of width `n` (at most 32) with table `table`
@@ -63,7 +63,7 @@ fn log_add_avx2(
         scalar(&x[..len], &y[..len], &mut z[..len]);
         return;
     }
-    let vmask = if n - 1 >= 32 {
+    let vmask = if n > 32 {
         u32::MAX
     } else {
         (1u32 << (n - 1)) - 1
@@ -77,16 +77,14 @@ fn log_add_avx2(
     let all = tin >= 31;
     let tl = _mm256_set1_epi32(if all { 0 } else { (1u32 << tin) as i32 });
     let base = table.as_ptr() as *const i32;
+    let zero = _mm256_setzero_si256();
     let full = len / 8 * 8;
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= len <= x.len(), y.len(): 8 u32s are read from each.
-        let (a, b) = unsafe {
-            (
-                _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i),
-                _mm256_loadu_si256(y.as_ptr().add(k) as *const __m256i),
-            )
-        };
+        let a = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
+        // SAFETY: as above.
+        let b = unsafe { _mm256_loadu_si256(y[k..k + 8].as_ptr() as *const __m256i) };
         // The non-zero flags (bit n-2) moved to bit 31 and spread over the lane.
         let ma = _mm256_srai_epi32::<31>(_mm256_sll_epi32(a, up));
         let mb = _mm256_srai_epi32::<31>(_mm256_sll_epi32(b, up));
@@ -108,14 +106,13 @@ fn log_add_avx2(
         let idx = _mm256_and_si256(d, lm);
         // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked above), so
         // each of the (masked) lanes loads an element of `table`; scale 4 = size of u32.
-        let tv =
-            unsafe { _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), base, idx, inside) };
+        let tv = unsafe { _mm256_mask_i32gather_epi32::<4>(zero, base, idx, inside) };
         let r = _mm256_or_si256(
             _mm256_and_si256(sign, sb),
             _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
         );
         // SAFETY: k + 8 <= len <= z.len(): 8 u32s are written.
-        unsafe { _mm256_storeu_si256(z.as_mut_ptr().add(k) as *mut __m256i, r) };
+        unsafe { _mm256_storeu_si256(z[k..k + 8].as_mut_ptr() as *mut __m256i, r) };
         k += 8;
     }
     scalar(&x[full..len], &y[full..len], &mut z[full..len]);
@@ -151,7 +148,10 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let full = x.len() / 8 * 8;
     // Only on the shapes `narrow_accum_ok` admits (and a table indexable by the mask);
     // anything else runs the scalar code whole.
-    if !l.narrow_accum_ok(p)
+    // PGR's truncating final shift only: the rounding option (`LogRound::Nearest`) adds a
+    // carry this kernel does not form, and runs the scalar code.
+    if l.round() != LogRound::Pgr
+        || !l.narrow_accum_ok(p)
         || table.len() <= mmask as usize
         || full == 0
         || !(3..=32).contains(&nlog)
@@ -159,7 +159,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
         return l.eval_narrow_accum::<CHECK>(p, x, s, (cmask, at));
     }
     let ib = l.log().int_bits();
-    let fmask = if nfix - 1 >= 64 {
+    let fmask = if nfix > 64 {
         u64::MAX
     } else {
         (1u64 << (nfix - 1)) - 1
@@ -186,7 +186,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= full <= x.len(): 8 u32s are read.
-        let v = unsafe { _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i) };
+        let v = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
         let idx = _mm256_and_si256(v, mm);
         // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked above);
         // scale 4 = size of u32.
@@ -260,7 +260,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
     }
 }
 
-/// `p.eval_narrow(x, z)` of a `pg_conv_ftol` on 8 lanes: the leading-zero count (which
+/// `p.eval_narrow(x, z)` of a `pg_conv_ftol` (with `p.narrow_ok()`) on 8 lanes: the leading-zero count (which
 /// AVX2 lacks) from the exponent of the input converted to binary32, corrected where the
 /// conversion rounded up to the next power of two; the table load as a gather.
 pub(super) fn ftol(t: Avx2Token, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
@@ -276,7 +276,10 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
     let table = p.narrow_table();
     let ta = nman + 2;
     let amask = ((1u64 << ta) - 1) as u32 & (u32::MAX >> 1);
-    if !p.narrow_ok() || table.len() <= amask as usize || !(2..=32).contains(&nlog) || ta > 31 {
+    // `narrow_ok` (checked once when the plan is made; it scans the table, so not here)
+    // bounds every entry by 2^NMAN, which the datapath below relies on as the scalar one.
+    debug_assert!(p.narrow_ok());
+    if table.len() <= amask as usize || !(2..=32).contains(&nlog) || ta > 31 || nfix > 32 {
         p.eval_narrow(&x[..len], &mut z[..len]);
         return;
     }
@@ -298,7 +301,7 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
     let mut k = 0;
     while k < full {
         // SAFETY: k + 8 <= len <= x.len(): 8 u32s are read.
-        let xi = unsafe { _mm256_loadu_si256(x.as_ptr().add(k) as *const __m256i) };
+        let xi = unsafe { _mm256_loadu_si256(x[k..k + 8].as_ptr() as *const __m256i) };
         // The input sign-extended from NFIX bits.
         let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
         let abs = _mm256_and_si256(_mm256_abs_epi32(v), body_mask);
@@ -324,7 +327,7 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
             _mm256_add_epi32(_mm256_sll_epi32(penc, man), tv),
         );
         // SAFETY: k + 8 <= len <= z.len(): 8 u32s are written.
-        unsafe { _mm256_storeu_si256(z.as_mut_ptr().add(k) as *mut __m256i, r) };
+        unsafe { _mm256_storeu_si256(z[k..k + 8].as_mut_ptr() as *mut __m256i, r) };
         k += 8;
     }
     p.eval_narrow(&x[full..len], &mut z[full..len]);
