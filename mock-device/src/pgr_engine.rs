@@ -210,10 +210,10 @@ impl Engine for PgrEngine {
             .layout
             .unpack32(Role::I, job.i_words, job.ni)
             .map_err(|e| fail(e.to_string()))?;
-        // The j-memory as of this run: unpacked again only when its words changed (a
-        // comparison of the words, far cheaper than unpacking them).
+        // The j-memory as of this run: unpacked again only when its words or its count
+        // changed (a comparison of the words, far cheaper than unpacking them).
         let fresh = match &self.j_cache {
-            Some((words, _)) => words.as_slice() != job.j_words,
+            Some((words, j)) => j.n != job.nj || words.as_slice() != job.j_words,
             None => true,
         };
         if fresh {
