@@ -8,7 +8,7 @@ use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, check_access,
 };
 use progrape_driver::regs::{
-    self, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, Caps, CfgCtrl, CfgStatus,
+    self, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, Caps, CfgCtrl, CfgStatus, ChipReg,
     DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_LEN_ALIGN, DMA_MASK, DMA_MAX_LEN, DmaCtrl, DmaStatus, FDIM,
     ID_MAGIC, IDIM, Irq, JDIM, JMEM_MAX_DEPTH, MAX_SLOTS_PER_CHIP, NCHIP, PipeCtrl, PipeStatus,
     Reg, ResetBits,
@@ -58,9 +58,18 @@ pub struct MockConfig {
     pub parallel_chips: bool,
 }
 
+/// Environment variable that sets [`MockConfig::default`]'s `busy_polls` (a number), so that
+/// a whole test suite runs against a board that keeps the driver waiting.
+pub const ENV_BUSY_POLLS: &str = "PROGRAPE_MOCK_BUSY_POLLS";
+/// Environment variable that sets [`MockConfig::default`]'s `interrupts`: `msi`, `intx` or
+/// `polling` (no interrupt), so that a whole test suite runs in that mode.
+pub const ENV_INTERRUPTS: &str = "PROGRAPE_MOCK_INTERRUPTS";
+
 impl Default for MockConfig {
+    /// The seed board: MSI, no busy polls, unless [`ENV_BUSY_POLLS`] or [`ENV_INTERRUPTS`]
+    /// say otherwise (a value that does not parse is ignored with a warning).
     fn default() -> Self {
-        MockConfig {
+        let mut cfg = MockConfig {
             board_id: 0x01_0001,
             interrupts: InterruptMode::Msi,
             timing: TimingModel::seed(),
@@ -69,7 +78,44 @@ impl Default for MockConfig {
             dma_mask_bits: 32,
             memlock_bytes: 64 << 20,
             parallel_chips: true,
+        };
+        cfg.apply_env(
+            std::env::var(ENV_BUSY_POLLS).ok().as_deref(),
+            std::env::var(ENV_INTERRUPTS).ok().as_deref(),
+        );
+        cfg
+    }
+}
+
+impl MockConfig {
+    /// Applies the values of [`ENV_BUSY_POLLS`] and [`ENV_INTERRUPTS`] (`None`: unset).
+    /// Returns whether every value given was taken.
+    pub fn apply_env(&mut self, busy_polls: Option<&str>, interrupts: Option<&str>) -> bool {
+        let mut ok = true;
+        if let Some(v) = busy_polls {
+            match v.trim().parse::<u32>() {
+                Ok(n) => self.busy_polls = n,
+                Err(_) => {
+                    tracing::warn!(value = v, "{ENV_BUSY_POLLS} is not a number; ignored");
+                    ok = false;
+                }
+            }
         }
+        if let Some(v) = interrupts {
+            match v.trim().to_ascii_lowercase().as_str() {
+                "msi" => self.interrupts = InterruptMode::Msi,
+                "intx" => self.interrupts = InterruptMode::Intx,
+                "polling" | "none" => self.interrupts = InterruptMode::Polling,
+                _ => {
+                    tracing::warn!(
+                        value = v,
+                        "{ENV_INTERRUPTS} is not msi, intx or polling; ignored"
+                    );
+                    ok = false;
+                }
+            }
+        }
+        ok
     }
 }
 
@@ -100,6 +146,13 @@ pub struct MockStats {
     pub pio_transfers: u64,
     /// Bytes written to host memory by DMA.
     pub dma_bytes: u64,
+    /// Waits for an interrupt that returned one.
+    pub irq_wakeups: u64,
+    /// Of those, wake-ups with no enabled interrupt pending (INTx re-signalled because it
+    /// was unmasked before the status was acknowledged).
+    pub irq_spurious: u64,
+    /// Waits for an interrupt that timed out.
+    pub irq_timeouts: u64,
 }
 
 /// An operation in flight.
@@ -220,6 +273,15 @@ struct State {
     int_mask: Irq,
     irq_mode: Option<InterruptMode>,
     msi_pending: u64,
+    /// INTx as vfio-pci delivers it: the host masks the line at each signal, and
+    /// `Device::unmask_interrupt` unmasks it (signalling again at once if the line is
+    /// still asserted).
+    intx_masked: bool,
+    /// INTx signals not yet taken by a wait (the eventfd's count).
+    intx_signals: u64,
+    irq_wakeups: u64,
+    irq_spurious: u64,
+    irq_timeouts: u64,
     pipe_status: PipeStatus,
     run: Option<InFlight>,
     run_pending_cycles: u64,
@@ -314,6 +376,11 @@ impl MockBoard {
             int_mask: Irq::empty(),
             irq_mode: None,
             msi_pending: 0,
+            intx_masked: false,
+            intx_signals: 0,
+            irq_wakeups: 0,
+            irq_spurious: 0,
+            irq_timeouts: 0,
             pipe_status: PipeStatus::empty(),
             run: None,
             run_pending_cycles: 0,
@@ -417,6 +484,9 @@ impl MockBoard {
             pio_bytes: st.pio_bytes,
             pio_transfers: st.pio_transfers,
             dma_bytes: st.dma_bytes_total,
+            irq_wakeups: st.irq_wakeups,
+            irq_spurious: st.irq_spurious,
+            irq_timeouts: st.irq_timeouts,
         }
     }
 
@@ -447,7 +517,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(4);
+        st.charge_pio(4, 4);
         st.write(bar, offset, value);
         Ok(())
     }
@@ -466,7 +536,7 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(8);
+        st.charge_pio(8, 8);
         st.write(bar, offset, value as u32);
         st.write(bar, offset + 4, (value >> 32) as u32);
         Ok(())
@@ -480,7 +550,8 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        st.charge_pio(words.len() * 4);
+        let access = st.cfg.timing.pio_access_bytes;
+        st.charge_pio(words.len() * 4, access);
         for (k, &w) in words.iter().enumerate() {
             st.write(bar, offset + 4 * k as u64, w);
         }
@@ -493,8 +564,9 @@ impl Device for MockBoard {
         if st.vanished() {
             return Ok(());
         }
-        // One call is one transfer for the model (the host's cost), then the bytes.
-        st.charge_pio(words.len() * 4);
+        // One call is one transfer for the model (the host's cost), then one 32-bit store
+        // per word into the one register.
+        st.charge_pio(words.len() * 4, 4);
         for &w in words {
             st.write(bar, offset, w);
         }
@@ -523,23 +595,45 @@ impl Device for MockBoard {
         };
         let timed_out = |st: &mut State| {
             st.now += timeout.as_secs_f64();
+            st.irq_timeouts += 1;
             Ok(WaitOutcome::TimedOut)
         };
         if st.faults.is_persistent(Fault::Vanish) {
             return timed_out(&mut st);
         }
+        if mode == InterruptMode::Intx && st.intx_signals > 0 && !st.intx_line() {
+            // A signal whose cause was acknowledged already (INTx unmasked before the
+            // acknowledge): the eventfd is readable, so the wait returns at once, before
+            // anything in flight finishes.
+            st.irq_wakeups += 1;
+            st.irq_spurious += 1;
+            let count = std::mem::take(&mut st.intx_signals);
+            return Ok(WaitOutcome::Interrupt { count });
+        }
         st.finish_in_flight();
         match mode {
             InterruptMode::Msi if st.msi_pending > 0 => {
                 let count = std::mem::take(&mut st.msi_pending);
+                st.irq_wakeups += 1;
                 Ok(WaitOutcome::Interrupt { count })
             }
-            InterruptMode::Intx if !(st.int_status & st.int_mask).is_empty() => {
+            InterruptMode::Intx if st.intx_signals > 0 => {
                 st.msi_pending = 0;
-                Ok(WaitOutcome::Interrupt { count: 1 })
+                let count = std::mem::take(&mut st.intx_signals);
+                st.irq_wakeups += 1;
+                Ok(WaitOutcome::Interrupt { count })
             }
             _ => timed_out(&mut st),
         }
+    }
+
+    fn unmask_interrupt(&self) -> Result<()> {
+        let mut st = self.lock();
+        if st.irq_mode == Some(InterruptMode::Intx) {
+            st.intx_masked = false;
+            st.intx_update();
+        }
+        Ok(())
     }
 
     fn reset(&self) -> Result<ResetOutcome> {
@@ -561,8 +655,9 @@ impl State {
         self.faults.is_persistent(Fault::Vanish)
     }
 
-    fn charge_pio(&mut self, bytes: usize) {
-        self.now += self.cfg.timing.pio_seconds(bytes);
+    /// Charges one PIO call of `bytes` bytes by stores of `access` bytes.
+    fn charge_pio(&mut self, bytes: usize, access: usize) {
+        self.now += self.cfg.timing.pio_seconds_at(bytes, access);
         self.pio_bytes += bytes as u64;
         self.pio_transfers += 1;
     }
@@ -596,8 +691,8 @@ impl State {
         if reg.access() == Some(Access::WriteOnly) {
             return 0;
         }
-        if let Some(c) = reg.chip() {
-            return self.read_chip_reg(reg.name(), c);
+        if let Some((kind, c)) = reg.chip_reg() {
+            return self.read_chip_reg(kind, c);
         }
         match reg {
             Reg::ID => ID_MAGIC,
@@ -640,13 +735,13 @@ impl State {
         }
     }
 
-    fn read_chip_reg(&self, name: &str, c: usize) -> u32 {
+    fn read_chip_reg(&self, kind: ChipReg, c: usize) -> u32 {
         let chip = &self.chips[c];
-        match name {
-            "CFG_STATUS" => return chip.cfg_status().bits(),
-            "CFG_COUNT" => return chip.count,
-            "NJ" => return chip.nj,
-            "NI" => return chip.ni,
+        match kind {
+            ChipReg::CfgStatus => return chip.cfg_status().bits(),
+            ChipReg::CfgCount => return chip.count,
+            ChipReg::Nj => return chip.nj,
+            ChipReg::Ni => return chip.ni,
             _ => {}
         }
         let Some(id) = chip.identity.filter(|_| chip.done) else {
@@ -654,16 +749,21 @@ impl State {
         };
         let g = id.geometry;
         // Geometry fields are at most 16384 (checked by ChipGeometry): they fit 32 bits.
-        match name {
-            "DESIGN_ID_LO" => id.design_id as u32,
-            "DESIGN_ID_HI" => (id.design_id >> 32) as u32,
-            "NPIPE" => g.npipe() as u32,
-            "NVMP" => g.nvmp() as u32,
-            "JMEM_DEPTH" => g.jmem_depth() as u32,
-            "JWORDS" => g.jwords() as u32,
-            "IWORDS" => g.iwords() as u32,
-            "FWORDS" => g.fwords() as u32,
-            _ => 0,
+        match kind {
+            ChipReg::DesignIdLo => id.design_id as u32,
+            ChipReg::DesignIdHi => (id.design_id >> 32) as u32,
+            ChipReg::Npipe => g.npipe() as u32,
+            ChipReg::Nvmp => g.nvmp() as u32,
+            ChipReg::JmemDepth => g.jmem_depth() as u32,
+            ChipReg::Jwords => g.jwords() as u32,
+            ChipReg::Iwords => g.iwords() as u32,
+            ChipReg::Fwords => g.fwords() as u32,
+            ChipReg::CfgCtrl
+            | ChipReg::CfgData
+            | ChipReg::CfgStatus
+            | ChipReg::CfgCount
+            | ChipReg::Nj
+            | ChipReg::Ni => 0,
         }
     }
 
@@ -698,8 +798,8 @@ impl State {
             tracing::trace!(%reg, value, "mock board: write to a read-only register ignored");
             return;
         }
-        if let Some(c) = reg.chip() {
-            self.write_chip_reg(reg.name(), c, value);
+        if let Some((kind, c)) = reg.chip_reg() {
+            self.write_chip_reg(kind, c, value);
             return;
         }
         match reg {
@@ -713,6 +813,7 @@ impl State {
                 if newly.intersects(self.int_status) {
                     self.msi_pending += 1;
                 }
+                self.intx_update();
             }
             Reg::CFG_DATA_ALL => {
                 for c in 0..NCHIP {
@@ -750,14 +851,14 @@ impl State {
         }
     }
 
-    fn write_chip_reg(&mut self, name: &str, c: usize, value: u32) {
-        match name {
-            "CFG_CTRL" if CfgCtrl::from_bits_truncate(value).contains(CfgCtrl::PROG) => {
+    fn write_chip_reg(&mut self, kind: ChipReg, c: usize, value: u32) {
+        match kind {
+            ChipReg::CfgCtrl if CfgCtrl::from_bits_truncate(value).contains(CfgCtrl::PROG) => {
                 self.prog(c)
             }
-            "CFG_DATA" if self.chips[c].takes_data() => self.feed_config(c, value),
-            "NJ" => self.chips[c].nj = value,
-            "NI" => self.chips[c].ni = value,
+            ChipReg::CfgData if self.chips[c].takes_data() => self.feed_config(c, value),
+            ChipReg::Nj => self.chips[c].nj = value,
+            ChipReg::Ni => self.chips[c].ni = value,
             _ => {}
         }
     }
@@ -769,6 +870,20 @@ impl State {
         self.int_status |= irq;
         if rising.intersects(self.int_mask) {
             self.msi_pending += 1;
+        }
+        self.intx_update();
+    }
+
+    /// Whether the INTx line is asserted: an enabled interrupt is pending.
+    fn intx_line(&self) -> bool {
+        self.int_status.intersects(self.int_mask)
+    }
+
+    /// An asserted, unmasked INTx line signals the host, which masks it.
+    fn intx_update(&mut self) {
+        if self.irq_mode == Some(InterruptMode::Intx) && !self.intx_masked && self.intx_line() {
+            self.intx_signals += 1;
+            self.intx_masked = true;
         }
     }
 

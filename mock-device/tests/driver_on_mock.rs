@@ -220,6 +220,16 @@ fn the_whole_protocol_with_msi_intx_and_polling() {
         rig.write_i().expect("i again");
         rig.board.run().expect("run again");
         rig.check_results();
+        // Every wait on an interrupt woke on a real one: no spurious wake-up (INTx
+        // unmasked before the acknowledge) and no timeout (INTx never unmasked).
+        let st = rig.mock.stats();
+        assert_eq!((st.irq_spurious, st.irq_timeouts), (0, 0), "{what}: {st:?}");
+        if mode == InterruptMode::Polling {
+            assert_eq!(st.irq_wakeups, 0, "{what}");
+        } else {
+            // Two runs and three result DMAs: one wake-up each at least.
+            assert!(st.irq_wakeups >= 5, "{what}: {st:?}");
+        }
     }
 }
 
@@ -285,8 +295,12 @@ fn sixteen_thousand_gravity_j_particles_cost_four_bursts() {
     assert_eq!(b.write_j(0xF, &words).expect("j"), 16_000);
     let (t1, s1) = (mock.elapsed_seconds(), mock.stats());
     assert_eq!(s1.pio_transfers - s0.pio_transfers, 1 + 4);
+    // The mask (one 32-bit store) and the bursts (64-bit stores).
     let bytes = 4.0 + 4.0 * words.len() as f64;
-    let want = 5.0 * timing.pio_setup_s + bytes / timing.pio_bytes_per_s;
+    let stores = 1.0 + (words.len() / 2) as f64;
+    let want = 5.0 * timing.pio_setup_s
+        + stores * timing.pio_transaction_s
+        + bytes / timing.pio_bytes_per_s;
     assert!(((t1 - t0) - want).abs() < 1e-9, "{} vs {want}", t1 - t0);
     // A run over all 16 000 reads back what the engine computes from the host's arrays.
     b.set_nj(0xF, 16_000).expect("nj");

@@ -17,10 +17,13 @@
 
 pub mod error;
 pub mod format;
+pub mod native;
 pub mod prim;
 pub mod simd;
+pub mod sph;
 
 pub use error::{ConvertError, Error, Result};
 pub mod emu;
+pub mod hdl;
 pub mod ir;
 pub mod pgdl;

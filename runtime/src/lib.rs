@@ -45,6 +45,7 @@ pub mod reference;
 pub mod run;
 pub mod session;
 pub mod spec;
+pub mod sph;
 
 pub use backend::{Backend, BackendOptions, Boards, EmulatorBackend, NativeBackend};
 pub use error::{Error, Result};

@@ -1,0 +1,192 @@
+//! Whole pipelines co-simulated with GHDL against the emulator, bit for bit.
+
+mod hdl_common;
+
+use hdl_common::{have_ghdl, run_bench, scratch};
+use pgr::hdl;
+
+fn pipeline(name: &str) -> pgr::ir::Pipeline {
+    let path = format!(
+        "{}/../bitstreams/pgdl/{name}.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    pgr::pgdl::parse_file(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn pipe_cosim(name: &str, runs: usize, nj: usize) {
+    if !have_ghdl(name) {
+        return;
+    }
+    let p = pipeline(name);
+    let d = hdl::emit_vhdl(&p).expect("emit");
+    let dir = scratch(&format!("pipe_{name}"));
+    let v = hdl::pipe_vectors(&p, runs, nj, 0x5eed).expect("vectors");
+    let vf = dir.join("vectors.txt");
+    std::fs::write(&vf, hdl::pipe_vector_file(&p, &v)).unwrap();
+    let tb = hdl::pipe_testbench(&p, runs, nj, &vf.display().to_string());
+    let (checks, _) = run_bench(&dir, &d.files, &tb, &format!("tb_{name}_pipe"));
+    eprintln!("{name}: pipeline co-simulation, {runs} runs x {nj} j: {checks} result comparisons");
+    assert!(checks > 0);
+}
+
+#[test]
+fn gravity_lns17_pipe() {
+    pipe_cosim("gravity_lns17", 4, 32);
+}
+
+#[test]
+fn gravity_g5_pipe() {
+    pipe_cosim("gravity_g5", 4, 32);
+}
+
+fn chip_cosim(name: &str, npipe: u32, nvmp: u32, nj: usize) {
+    if !have_ghdl(name) {
+        return;
+    }
+    let p = pipeline(name);
+    let d = hdl::emit_vhdl(&p).expect("emit");
+    let dir = scratch(&format!("chip_{name}_{npipe}x{nvmp}"));
+    let slots = (npipe * nvmp) as usize;
+    let vf = dir.join("vectors.txt");
+    std::fs::write(
+        &vf,
+        hdl::chip_vector_file(&p, slots, nj, 0xc41f).expect("vectors"),
+    )
+    .unwrap();
+    let tb = hdl::chip_testbench(&p, npipe, nvmp, slots, nj, &vf.display().to_string());
+    let (checks, text) = run_bench(&dir, &d.files, &tb, &format!("tb_{name}_chip"));
+    let cycles = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("PGR-TB run_cycles="))
+        .and_then(|v| v.parse::<u64>().ok())
+        .expect("run_cycles line");
+    // A run takes NJ * NVMP clocks of streaming plus the pipeline's latency and the
+    // control block's fixed overhead (the j-memory read and the drain margin).
+    let stream = nj as u64 * u64::from(nvmp);
+    let lat = u64::from(d.latency);
+    assert!(
+        (stream + lat..=stream + lat + 8).contains(&cycles),
+        "{name}: run_cycles {cycles}, expected {stream} + {lat} + a few"
+    );
+    eprintln!(
+        "{name}: chip co-simulation, NPIPE {npipe} x NVMP {nvmp}, {nj} j: {checks} checks, run {cycles} clocks"
+    );
+}
+
+#[test]
+fn gravity_lns17_chip() {
+    chip_cosim("gravity_lns17", 2, 2, 24);
+}
+
+#[test]
+fn gravity_g5_chip() {
+    chip_cosim("gravity_g5", 3, 1, 24);
+}
+
+#[test]
+fn gravity_f32_pipe() {
+    pipe_cosim("gravity_f32", 4, 32);
+}
+
+#[test]
+fn gravity_f32_chip() {
+    chip_cosim("gravity_f32", 2, 2, 16);
+}
+
+#[test]
+fn sph_pipelines_are_refused_with_the_node_named() {
+    for name in ["sph_density", "sph_force"] {
+        let p = pipeline(name);
+        let e = hdl::emit_vhdl(&p).expect_err(name).to_string();
+        assert!(e.contains("line ") && e.contains("pg_float"), "{name}: {e}");
+    }
+}
+
+/// `pgr emit vhdl` and `pgr emit testbench` as a user runs them: the files land in the
+/// directory and the benches pass in GHDL from there (vector paths relative to it).
+#[test]
+fn emit_cli_benches_pass() {
+    if !have_ghdl("emit_cli") {
+        return;
+    }
+    let dir = scratch("cli_lns17");
+    let src = format!(
+        "{}/../bitstreams/pgdl/gravity_lns17.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let pgr = env!("CARGO_BIN_EXE_pgr");
+    let out = std::process::Command::new(pgr)
+        .args(["emit", "testbench", &src, "-o"])
+        .arg(&dir)
+        .args(["--runs", "2", "--nj", "16", "--npipe", "2", "--nvmp", "3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".vhd"))
+        .collect();
+    files.sort();
+    for want in [
+        "pg_lib.vhd",
+        "gravity_lns17_units.vhd",
+        "gravity_lns17_pipe.vhd",
+        "gravity_lns17_chip.vhd",
+        "tb_gravity_lns17_pipe.vhd",
+        "tb_gravity_lns17_chip.vhd",
+    ] {
+        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+    }
+    let order = [
+        "pg_lib.vhd",
+        "pg_float.vhd",
+        "gravity_lns17_units.vhd",
+        "gravity_lns17_pipe.vhd",
+        "gravity_lns17_chip.vhd",
+        "tb_gravity_lns17_pipe.vhd",
+        "tb_gravity_lns17_chip.vhd",
+    ];
+    let ghdl = |args: &[&str]| {
+        let o = std::process::Command::new("ghdl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(o.status.success(), "ghdl {args:?}: {text}");
+        text
+    };
+    let mut a = vec!["-a", "--std=93"];
+    a.extend(order);
+    ghdl(&a);
+    for tb in ["tb_gravity_lns17_pipe", "tb_gravity_lns17_chip"] {
+        ghdl(&["-e", "--std=93", tb]);
+        let text = ghdl(&["-r", "--std=93", tb, "--ieee-asserts=disable-at-0"]);
+        assert!(
+            text.contains("errors=0") && !text.contains("checks=0 "),
+            "{tb}: {text}"
+        );
+    }
+    // An SPH pipeline (kernel tables, float accumulators) is refused with the node named.
+    let f32 = format!(
+        "{}/../bitstreams/pgdl/sph_density.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let out = std::process::Command::new(pgr)
+        .args(["emit", "vhdl", &f32, "-o"])
+        .arg(dir.join("f32"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pg_float") && err.contains("line "), "{err}");
+}
