@@ -47,28 +47,24 @@ pub const PREAMBLE_LEN: usize = 8 + 2 + 2 + 8;
 /// Length of the SHA-256 trailer.
 pub const CHECKSUM_LEN: usize = 32;
 
-/// The board limits a design must fit.
-///
-/// Copied from the driver's register map (`driver/src/regs.rs`, `progrape_driver::regs`),
-/// whose sources are the Bioler-3 host headers (`thamada/fpl.05`,
-/// `Final/mat/PairWiseErr/b3vhdl.h`) and the PROGRAPE-4 library
-/// (`thamada/PROGRAPE-LinuxDriver`, `progrape/libpgr/pgrapi.c`). They are copies and not
-/// imports so that the driver can depend on this crate; a test (`tests/pgb_limits.rs`)
-/// checks that they agree.
+/// The board limits a design must fit, in the widths the container uses: the values are
+/// those of the interface crate (`progrape-iface`), defined once there for the driver's
+/// register map, the mock device and this container.
 pub mod limits {
+    // All limits are small (at most 16384): the casts are exact.
     /// Pipeline slots (physical x virtual pipelines) on one chip (`MAX_SLOTS_PER_CHIP`).
-    pub const MAX_SLOTS_PER_CHIP: u32 = 256;
+    pub const MAX_SLOTS_PER_CHIP: u32 = progrape_iface::MAX_SLOTS_PER_CHIP as u32;
     /// 32-bit words per j-particle, at most (`JDIM`).
-    pub const JDIM: u32 = 16;
+    pub const JDIM: u32 = progrape_iface::JDIM as u32;
     /// 32-bit words per i-particle, at most (`IDIM`).
-    pub const IDIM: u32 = 16;
+    pub const IDIM: u32 = progrape_iface::IDIM as u32;
     /// 64-bit result words per i-particle, at most (`FDIM`).
-    pub const FDIM: u32 = 8;
+    pub const FDIM: u32 = progrape_iface::FDIM as u32;
     /// j-particles per chip, at most (`JMEM_MAX_DEPTH`).
-    pub const JMEM_MAX_DEPTH: u32 = 16384;
+    pub const JMEM_MAX_DEPTH: u32 = progrape_iface::JMEM_MAX_DEPTH as u32;
     /// The bits a design id may use (`DESIGN_ID_MASK`): bit 31 of each 32-bit half stays
     /// clear, so that an all-ones read of either half always means a vanished board.
-    pub const DESIGN_ID_MASK: u64 = 0x7FFF_FFFF_7FFF_FFFF;
+    pub const DESIGN_ID_MASK: u64 = progrape_iface::DESIGN_ID_MASK;
 }
 
 /// Why a container is refused (reading) or cannot be made (writing).

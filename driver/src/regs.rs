@@ -41,20 +41,9 @@ pub const PCI_VENDOR_ID: u16 = 0xFFFF;
 /// PCI device id of the Bioler-3: a PLACEHOLDER, see [`PCI_VENDOR_ID`].
 pub const PCI_DEVICE_ID: u16 = 0xB003;
 
-/// Number of compute FPGAs on the board (`NCHIP` in `thamada/fpl.05` `b3vhdl.h`).
-pub const NCHIP: usize = 4;
-/// Largest number of 32-bit words in one j-particle (`JDIM` in `b3vhdl.h`).
-pub const JDIM: usize = 16;
-/// Largest number of 32-bit words in one i-particle.
-pub const IDIM: usize = 16;
-/// Largest number of 64-bit result words per i-particle (`FDIM` in `b3vhdl.h`).
-pub const FDIM: usize = 8;
-/// Largest number of pipeline slots (physical pipelines x virtual pipelines) on one chip.
-/// The PROGRAPE-4 library refuses more than 256 pipelines per chip
-/// (`pgr_set_npipe_per_chip` in `thamada/PROGRAPE-LinuxDriver`, `progrape/libpgr/pgrapi.c`).
-pub const MAX_SLOTS_PER_CHIP: usize = 256;
-/// Largest j-memory depth (j-particles per chip) the window can address.
-pub const JMEM_MAX_DEPTH: usize = 16384;
+// The board limits are defined once, in `progrape-iface`, for the driver, the mock and
+// the bitstream container.
+pub use progrape_iface::{FDIM, IDIM, JDIM, JMEM_MAX_DEPTH, MAX_SLOTS_PER_CHIP, NCHIP};
 
 /// Size of BAR0, the control and status registers.
 pub const BAR0_SIZE: u64 = 0x1000;
@@ -76,7 +65,7 @@ pub const IREG_WINDOW_SIZE: u64 = NCHIP as u64 * IREG_CHIP_STRIDE;
 
 /// Design ids keep bit 31 of each 32-bit half clear ([`Reg::design_id_lo`],
 /// [`Reg::design_id_hi`] are never all ones on a live board): the bits an id may use.
-pub const DESIGN_ID_MASK: u64 = 0x7FFF_FFFF_7FFF_FFFF;
+pub use progrape_iface::DESIGN_ID_MASK;
 
 /// Is `id` a design id the interface can report: non-zero (0 means unconfigured) and
 /// within [`DESIGN_ID_MASK`]?
