@@ -457,11 +457,14 @@ fn scaling(name: &str, mmin: f64) -> (Vec<(String, f64)>, f64) {
 /// potential's mean signed error is below 1e-4 the same way. `gravity_g5`'s bias is
 /// printed beside (and asserted to be resolved, above 4 se, where it is above 5e-4), and
 /// `gravity_lns17`'s.
+/// A test set: its name, positions and masses, and the mmin it runs at.
+type Set = (&'static str, (Vec<f64>, Vec<f64>), f64);
+
 #[test]
 fn gravity_g5u_is_unbiased_on_every_set() {
     let m = 1.0 / N as f64;
     let (xs, ms, lightest) = plummer_spread(2048, 77, true);
-    let sets: Vec<(&str, (Vec<f64>, Vec<f64>), f64)> = vec![
+    let sets: Vec<Set> = vec![
         ("Plummer, mmin = m", plummer(N, 0.1, 0.45, 2026), m),
         (
             "Plummer, mmin = m / 2^14",

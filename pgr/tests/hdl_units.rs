@@ -111,7 +111,6 @@ fn log_field_units() {
                 round: 0,
                 shift,
                 log: log(n, 1.min(n - 3)),
-                round: 0,
                 stages: 0,
             });
         }
@@ -145,7 +144,6 @@ fn log_table_units() {
             unsigned: true,
             log: log(n, m),
             interp_cut: None,
-            round: 0,
             stages: 4,
         });
     }
@@ -160,7 +158,6 @@ fn log_table_units() {
             unsigned: true,
             log: log(n, m),
             interp_cut: Some(c),
-            round: 0,
             stages: 9,
         });
     }
@@ -201,7 +198,6 @@ fn log_table_units() {
             log: log(n, m),
             fix: fix(f),
             interp_cut: None,
-            round: 0,
             stages: 5,
         });
     }
