@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use pgr::emu::EmuError;
-use progrape_mock::pgr_engine::PackError;
+use pgr::emu::pack::PackError;
 
 /// Why a session could not open, load or run.
 #[derive(Debug, thiserror::Error)]
@@ -99,6 +99,19 @@ pub enum Error {
         name: String,
         /// What is wrong.
         reason: String,
+    },
+    /// A particle the pipeline cannot represent (NaN, out of the range, a separation that
+    /// wraps, a mass outside the log field).
+    #[error("{role}-particle {particle}: {what} ({hint})")]
+    Input {
+        /// `i` or `j`.
+        role: &'static str,
+        /// Its index.
+        particle: usize,
+        /// What is wrong.
+        what: String,
+        /// What to change.
+        hint: String,
     },
     /// The mock device could not be built.
     #[error("the mock device: {0}")]

@@ -24,7 +24,7 @@ impl Board {
             .map(|c| {
                 self.designs[c]
                     .map(|d| (c, d))
-                    .ok_or(Error::NotConfigured { chip: c })
+                    .ok_or_else(|| self.unusable(c))
             })
             .collect()
     }
@@ -77,7 +77,7 @@ impl Board {
             })?;
         tracing::debug!(chip_mask, n, jwords, "writing j-particles");
         let r = self.write_j_bursts(chip_mask, base, words);
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail_write("j-particles", "j-memory", e))?;
         Ok(n)
     }
 
@@ -158,7 +158,7 @@ impl Board {
         tracing::debug!(chip, first_slot, n, iwords, "writing i-particles");
         // At most 256 slots x 16 words: far below PIO_BURST_WORDS, one burst.
         let r = self.dev.write_burst(BAR1, off, words);
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail_write("i-particles", "i-registers", e))?;
         Ok(n)
     }
 
@@ -194,7 +194,7 @@ impl Board {
         if chip >= NCHIP {
             return Err(regs::RegError::ChipOutOfRange { chip }.into());
         }
-        self.designs[chip].ok_or(Error::NotConfigured { chip })
+        self.designs[chip].ok_or_else(|| self.unusable(chip))
     }
 
     /// Starts a run and waits for it: [`Board::start_run`] then [`Board::wait_run`].
