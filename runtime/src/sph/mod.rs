@@ -47,10 +47,10 @@
 pub mod error;
 pub mod index;
 
+use pgr::emu::pack::HostCodec;
 use pgr::emu::{Evaluator, HostArrays};
 use pgr::sph::ForceInputs;
 use progrape_bitstreams::Bitstream;
-use pgr::emu::pack::HostCodec;
 
 use crate::run::{accumulate, run_direct};
 use crate::session::{Session, design_of, shipped_bytes};
