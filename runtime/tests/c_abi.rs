@@ -5,7 +5,7 @@
 //! The C test needs a C compiler (`cc`); without one it is skipped with a loud note,
 //! except under `CI=true`, where it fails.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 fn crate_dir() -> PathBuf {
@@ -13,12 +13,17 @@ fn crate_dir() -> PathBuf {
 }
 
 /// target/<profile>/, where cargo puts libprogrape.so beside the test's deps/ folder.
+/// Where the cdylib is: `target/<profile>` after a `cargo build`, else `target/<profile>/deps`,
+/// where `cargo test` leaves it without copying it up (a clean clone's first `cargo test`).
 fn lib_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test path");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>")
-        .to_path_buf()
+    let deps = exe.parent().expect("target/<profile>/deps").to_path_buf();
+    let profile = deps.parent().expect("target/<profile>").to_path_buf();
+    if profile.join("libprogrape.so").exists() {
+        profile
+    } else {
+        deps
+    }
 }
 
 /// The names of the `g5_*` calls (they belong to gp5util.h, not progrape.h).
