@@ -151,31 +151,25 @@ impl Gravity {
             phi: vec![0.0; n],
         };
         let eps2 = self.eps * self.eps;
-        match &self.emu {
+        let i = HostArrays::new(n)
+            .with("x", flat.clone())
+            .with("eps2", vec![eps2]);
+        let j = HostArrays::new(n).with("x", flat).with("m", m.to_vec());
+        let host = match &self.emu {
             None => {
-                let i = HostArrays::new(n)
-                    .with("x", flat.clone())
-                    .with("eps2", vec![eps2]);
-                let j = HostArrays::new(n).with("x", flat).with("m", m.to_vec());
-                let r = progrape::reference::gravity(&i, &j, self.threads)
-                    .map_err(|e| e.to_string())?;
-                fill(&mut out, &r, m, self.eps);
+                progrape::reference::gravity(&i, &j, self.threads).map_err(|e| e.to_string())?
             }
             Some(emu) => {
-                let i = HostArrays::new(n)
-                    .with("x", flat.clone())
-                    .with("eps2", vec![eps2]);
-                let j = HostArrays::new(n).with("x", flat).with("m", m.to_vec());
                 let ev = Evaluator::Fast {
                     threads: self.threads,
                     block: 0,
                 };
-                let r = emu
-                    .run(&i, &j, &self.params, ev)
-                    .map_err(|e| e.to_string())?;
-                fill(&mut out, &r.host, m, self.eps);
+                emu.run(&i, &j, &self.params, ev)
+                    .map_err(|e| e.to_string())?
+                    .host
             }
-        }
+        };
+        fill(&mut out, &host, m, self.eps);
         Ok(out)
     }
 }

@@ -85,6 +85,15 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// `y += s * d` for every particle (the leapfrog's kicks and drift).
+fn advance(y: &mut [[f64; 3]], d: &[[f64; 3]], s: f64) {
+    for (y, d) in y.iter_mut().zip(d) {
+        for k in 0..3 {
+            y[k] += s * d[k];
+        }
+    }
+}
+
 /// Runs the scene on `precision`, calling `progress(step, steps)` as it goes.
 pub fn run(
     cfg: &PlummerConfig,
@@ -123,22 +132,10 @@ pub fn run(
     let mut w_max = w0;
     let start = std::time::Instant::now();
     for step in 1..=steps {
-        for (v, a) in p.v.iter_mut().zip(&f.a) {
-            for k in 0..3 {
-                v[k] += 0.5 * cfg.dt * a[k];
-            }
-        }
-        for (x, v) in p.x.iter_mut().zip(&p.v) {
-            for k in 0..3 {
-                x[k] += cfg.dt * v[k];
-            }
-        }
+        advance(&mut p.v, &f.a, 0.5 * cfg.dt);
+        advance(&mut p.x, &p.v, cfg.dt);
         f = grav.forces(&p.x, &p.m)?;
-        for (v, a) in p.v.iter_mut().zip(&f.a) {
-            for k in 0..3 {
-                v[k] += 0.5 * cfg.dt * a[k];
-            }
-        }
+        advance(&mut p.v, &f.a, 0.5 * cfg.dt);
         if step % cfg.every == 0 || step == steps {
             let (k, w) = energies(&p, cfg.eps);
             energy_error.push((step as f64 * cfg.dt, (k + w - e0) / e0.abs()));
