@@ -64,7 +64,10 @@ fn kernel_plus_constant_is_not_gated() {
         .flat_map(|a| xj.iter().map(move |b| (a - b).abs()))
         .filter(|d| *d > 2.0)
         .count();
-    assert!(outside > 400, "the test needs pairs outside the kernel: {outside}");
+    assert!(
+        outside > 400,
+        "the test needs pairs outside the kernel: {outside}"
+    );
     let j = HostArrays::new(200).with("x", xj);
     let words = fast_equals_reference(KERNEL_PLUS_ONE, &i, &j);
     // Not vacuous: every i sums 200 terms of at least 1.
