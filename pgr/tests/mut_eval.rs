@@ -73,3 +73,31 @@ fn kernel_plus_constant_is_not_gated() {
     // Not vacuous: every i sums 200 terms of at least 1.
     assert!(words.iter().all(|&w| w != 0));
 }
+
+/// Two float accumulators of different widths: the plan groups accumulators by format and
+/// rounding, and each group sums with its own width. Kills `g.key == key` -> `!=` in
+/// eval.rs `plan` (the 40-bit sum then joins the 20-bit group and is rounded to 21 bits);
+/// every shipped pipeline has one accumulator format, so `emu_exact` cannot see it.
+const TWO_WIDTHS: &str = "
+/NPIPE 1;
+/NVMP 1;
+/MEM aj <= a[] : float(8, 20);
+/MEM bj <= a[] : float(8, 40);
+/REG xi <= x[] : float(8, 20);
+/REG yi <= x[] : float(8, 40);
+/REG s20 => s[] : float(8, 20);
+/REG s40 => t[] : float(8, 40);
+pg_float_mult(xi, aj, p20, 30, 20, 2);
+pg_float_mult(yi, bj, p40, 50, 40, 2);
+pg_float_accum(p20, s20, 30, 20, 2);
+pg_float_accum(p40, s40, 50, 40, 2);
+";
+
+#[test]
+fn accumulators_of_two_widths_keep_their_own() {
+    let mut rng = Rng(17);
+    let i = HostArrays::new(8).with("x", rng.vec(8, 0.5, 2.0));
+    let j = HostArrays::new(300).with("a", rng.vec(300, -1.0, 1.0));
+    let words = fast_equals_reference(TWO_WIDTHS, &i, &j);
+    assert!(words.iter().filter(|&&w| w != 0).count() * 2 > words.len());
+}
