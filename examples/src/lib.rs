@@ -5,12 +5,16 @@
 //! - [`sedov`]: the Sedov-Taylor point blast, its similarity constant computed here by
 //!   integrating the similarity equations (not typed in).
 //! - [`ics`]: initial conditions (a Plummer sphere, lattices).
+//! - [`gas`]: the SPH time integration of the gas scenes (with optional self-gravity).
 //!
 //! The scenes themselves are the binaries in `src/bin/`.
 
+pub mod evrard;
+pub mod gas;
 pub mod gravity;
 pub mod ics;
 pub mod plot;
 pub mod plummer;
 pub mod riemann;
 pub mod sedov;
+pub mod sedov_scene;
