@@ -50,7 +50,20 @@ fn report(r: &PlummerReport) {
 #[test]
 fn plummer_energy_over_ten_crossing_times() {
     let cfg = config();
-    let f64r = run(&cfg, Precision::F64, |_, _| {}).unwrap();
+    // The three runs are independent: the two emulated ones on their own threads (CI has
+    // two cores), float64 here.
+    let (f64r, emulated) = std::thread::scope(|s| {
+        let handles: Vec<_> = [Precision::F32, Precision::G5]
+            .into_iter()
+            .map(|p| {
+                let cfg = &cfg;
+                s.spawn(move || run(cfg, p, |_, _| {}).unwrap())
+            })
+            .collect();
+        let f64r = run(&cfg, Precision::F64, |_, _| {}).unwrap();
+        let emulated: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+        (f64r, emulated)
+    });
     report(&f64r);
     let lf = leapfrog_amplitude(&cfg);
     assert!(
@@ -59,8 +72,7 @@ fn plummer_energy_over_ten_crossing_times() {
         f64r.max_energy_error
     );
     let mut bounds = Vec::new();
-    for p in [Precision::F32, Precision::G5] {
-        let r = run(&cfg, p, |_, _| {}).unwrap();
+    for (p, r) in [Precision::F32, Precision::G5].into_iter().zip(emulated) {
         report(&r);
         let bound = 3.0 * f64r.max_energy_error + 5.0 * r.walk_sigma + r.bias_term;
         eprintln!("{:14} bound {bound:.3e}", p.name());
