@@ -110,6 +110,8 @@ pub struct EvrardReport {
     pub pairs_per_step: f64,
     /// Wall seconds per step (without the arithmetic's float64 twin).
     pub seconds_per_step: f64,
+    /// The particles at the end.
+    pub last: Particles,
 }
 
 /// The initial particles (module text), `h` from the analytic density.
@@ -255,6 +257,7 @@ pub fn run(
         steps: gas.steps,
         pairs_per_step: gas.pairs as f64 / gas.steps.max(1) as f64,
         seconds_per_step: busy / gas.steps.max(1) as f64,
+        last: gas.p,
     })
 }
 

@@ -80,8 +80,10 @@ fn sedov_shock_radius_float64() {
     check(&r);
 }
 
-/// On the pipelines: the same bounds, and the radii within a lattice spacing / 8 (the
-/// peak finder's grid) of float64's... measured, not assumed: printed.
+/// On the pipelines (float(8, 16) on the emulator): the same bounds, and every radius
+/// within one step of the peak finder's grid (`sigma / 8`) of the float64 run's: the
+/// rounding moves the particles by about `2^-17` of their distances, far below the grid,
+/// so the peak can move at most to the neighbouring grid point.
 #[test]
 fn sedov_shock_radius_pipelines() {
     if !full() {
@@ -90,4 +92,14 @@ fn sedov_shock_radius_pipelines() {
     }
     let r = run(&config(), Hydro::new(true, 0).unwrap(), |_, _| {}).unwrap();
     check(&r);
+    let f = run(&config(), Hydro::new(false, 0).unwrap(), |_, _| {}).unwrap();
+    for (a, b) in r.radius.iter().zip(&f.radius) {
+        assert!(
+            (a.1 - b.1).abs() <= r.sigma / 8.0 * (1.0 + 1e-9),
+            "t {}: pipelines {} against float64 {}",
+            a.0,
+            a.1,
+            b.1
+        );
+    }
 }
