@@ -28,7 +28,7 @@ fn de(r: &EvrardReport, k: usize) -> f64 {
 /// error is the kick-drift-kick leapfrog's truncation. For a motion resolved with `w dt <=
 /// C` (the Courant and acceleration conditions set `dt` so) its relative error is at most
 /// `C^2 / 8` of the energy in motion, `K + U` at most `max_t (K + U)`: the bound is
-/// `C^2 / 8 max_t (K + U) / |E0|` (C = 0.25: 1.6e-2 at N = 280), below the issue's "a few
+/// `C^2 / 8 max_t (K + U) / |E0|` (C = 0.25: 1.0e-2 at N = 280), below the issue's "a few
 /// per cent". Maximum compression must be inside the run: the thermal energy's peak
 /// before the last sample.
 #[test]

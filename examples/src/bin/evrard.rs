@@ -13,7 +13,7 @@
 //!   conditions, fixed (a fixed eps keeps W the potential of the forces).
 //! - Gravity on `gravity_g5` by default (GRAPE-5 arithmetic: its +0.2% force bias acts as a
 //!   slightly larger G and shows in the float64 energy diagnostic as `b (W - W0)`);
-//!   `--gravity` takes g5, g5u, lns17, f32 or f64.
+//!   `--gravity` takes g5, lns17, f32 or f64.
 //! - Direct-summation gravity (N^2, as the board does it), neighbour algorithm B with
 //!   groups of 16 for SPH, 50 neighbours, Courant factor 0.25, one global adaptive step.
 //! - With `--arith` the arithmetic's energy rate is measured every step against a float64
@@ -36,7 +36,7 @@ struct Args {
     /// Runs, comma separated: sph16 (pipelines on the emulator), f64.
     #[arg(long, value_delimiter = ',', default_value = "sph16,f64")]
     precision: Vec<String>,
-    /// The gravity pipeline of the sph16 run: g5, g5u, lns17, f32 (or f64).
+    /// The gravity pipeline of the sph16 run: g5, lns17, f32 (or f64).
     #[arg(long, default_value = "g5")]
     gravity: String,
     /// Lattice points along the diameter (N ~ 0.52 n^3).
@@ -71,9 +71,6 @@ fn main() -> std::process::ExitCode {
 }
 
 fn gravity(name: &str) -> Result<Precision, String> {
-    if name == "g5u" || name == "gravity_g5u" {
-        return Err("gravity_g5u is not among the scenes' gravity precisions yet".into());
-    }
     Precision::parse(name)
 }
 
