@@ -227,6 +227,60 @@ pub fn reserved_regions(root: &Path, group: u32) -> Result<Vec<ReservedRegion>> 
     Ok(out)
 }
 
+/// `IORESOURCE_MEM` and `IORESOURCE_PREFETCH` (linux/ioport.h), the flags of a line of a
+/// device's `resource` file.
+const IORESOURCE_MEM: u64 = 0x200;
+const IORESOURCE_PREFETCH: u64 = 0x2000;
+
+/// Whether the platform offers a write-combining mapping of a BAR, and where.
+///
+/// The kernel creates `bus/pci/devices/<bdf>/resource<N>_wc` for a prefetchable memory BAR
+/// when the architecture can map PCI memory write-combining (x86 with PAT, for one). A
+/// write-combining mapping lets the CPU merge consecutive stores into full bus bursts (up to
+/// a 64-byte cache line per transaction on x86), where vfio-pci's own mapping of the region
+/// is uncached: one bus transaction per store.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum WcResource {
+    /// `resource<N>_wc` exists, for a prefetchable memory BAR of the region's size.
+    Available(PathBuf),
+    /// Not offered; the reason, for the log.
+    Unavailable(String),
+}
+
+/// Looks for the write-combining mapping of BAR `bar` (`len` bytes, the size vfio-pci
+/// reports) of the device at `address` under the sysfs root `root`. Checks, in order: the
+/// BAR's line of the `resource` file says prefetchable memory, `resource<bar>_wc` exists,
+/// and its size is `len`.
+pub fn wc_resource(root: &Path, address: PciAddress, bar: u32, len: u64) -> WcResource {
+    let dev = root.join("bus/pci/devices").join(address.to_string());
+    let table = dev.join("resource");
+    let flags = fs::read_to_string(&table).ok().and_then(|text| {
+        let line = text.lines().nth(bar as usize)?;
+        line.split_whitespace().nth(2).and_then(parse_hex_u64)
+    });
+    let Some(flags) = flags else {
+        return WcResource::Unavailable(format!("no line for BAR{bar} in {}", table.display()));
+    };
+    if flags & IORESOURCE_MEM == 0 || flags & IORESOURCE_PREFETCH == 0 {
+        return WcResource::Unavailable(format!(
+            "BAR{bar} is not prefetchable memory (resource flags {flags:#x})"
+        ));
+    }
+    let wc = dev.join(format!("resource{bar}_wc"));
+    match fs::metadata(&wc) {
+        Ok(m) if m.len() == len => WcResource::Available(wc),
+        Ok(m) => WcResource::Unavailable(format!(
+            "{} is {} bytes, the VFIO region {len}",
+            wc.display(),
+            m.len()
+        )),
+        Err(_) => WcResource::Unavailable(format!(
+            "the platform offers no {} (no write-combining PCI mappings)",
+            wc.display()
+        )),
+    }
+}
+
 fn parse_hex_u64(s: &str) -> Option<u64> {
     u64::from_str_radix(s.trim_start_matches("0x"), 16).ok()
 }

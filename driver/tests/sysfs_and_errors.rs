@@ -346,3 +346,55 @@ fn messages_of_the_vfio_errors() {
     assert!(e.to_string().contains("modprobe vfio-pci"));
     assert!(e.source().is_some());
 }
+
+/// The choice of a write-combining mapping for PIO bursts, against a fake `resource` table:
+/// only a prefetchable memory BAR with a `resource<N>_wc` file of the region's size gets one;
+/// every other case says why it falls back to the uncached mapping.
+#[test]
+fn write_combining_is_chosen_only_for_a_prefetchable_bar_with_a_wc_file() {
+    let tmp = fake_tree();
+    let root = tmp.path();
+    let dev = root.join("bus/pci/devices/0000:03:00.0");
+    // BAR0: 4 KiB memory, not prefetchable (as on the Bioler-3 and QEMU's edu).
+    // BAR1: 2 MiB prefetchable memory with resource1_wc. BAR2: prefetchable, no _wc file
+    // (a platform without write-combining PCI mappings). BAR3: prefetchable, a _wc file of
+    // another size. BAR4: I/O ports. BAR5: unused.
+    let table = [
+        "0x00000000fe000000 0x00000000fe000fff 0x0000000000040200",
+        "0x00000000f8000000 0x00000000f81fffff 0x000000000014220c",
+        "0x00000000f9000000 0x00000000f9000fff 0x000000000014220c",
+        "0x00000000fa000000 0x00000000fa000fff 0x000000000014220c",
+        "0x000000000000c000 0x000000000000c01f 0x0000000000040101",
+        "0x0000000000000000 0x0000000000000000 0x0000000000000000",
+    ];
+    fs::write(dev.join("resource"), table.join("\n") + "\n").expect("fake sysfs");
+    fs::write(dev.join("resource0"), vec![0u8; 16]).expect("fake sysfs");
+    let wc1 = dev.join("resource1_wc");
+    fs::File::create(&wc1)
+        .and_then(|f| f.set_len(0x20_0000))
+        .expect("fake sysfs");
+    fs::File::create(dev.join("resource3_wc"))
+        .and_then(|f| f.set_len(0x800))
+        .expect("fake sysfs");
+    let a = addr("0000:03:00.0");
+    let why = |bar, len| match sysfs::wc_resource(root, a, bar, len) {
+        sysfs::WcResource::Unavailable(why) => why,
+        sysfs::WcResource::Available(p) => panic!("BAR{bar}: write-combining at {p:?}"),
+    };
+    assert_eq!(
+        sysfs::wc_resource(root, a, 1, 0x20_0000),
+        sysfs::WcResource::Available(wc1)
+    );
+    assert!(why(0, 0x1000).contains("BAR0 is not prefetchable memory (resource flags 0x40200)"));
+    assert!(why(2, 0x1000).contains("offers no"), "{}", why(2, 0x1000));
+    assert!(why(2, 0x1000).ends_with("resource2_wc (no write-combining PCI mappings)"));
+    assert!(why(3, 0x1000).contains("is 2048 bytes, the VFIO region 4096"));
+    assert!(why(4, 0x20).contains("BAR4 is not prefetchable memory"));
+    assert!(why(5, 0).contains("not prefetchable"));
+    // No `resource` table at all (another device of the tree).
+    let other = sysfs::wc_resource(root, addr("0000:04:00.0"), 1, 0x20_0000);
+    assert!(
+        matches!(&other, sysfs::WcResource::Unavailable(w) if w.contains("no line for BAR1")),
+        "{other:?}"
+    );
+}

@@ -28,7 +28,7 @@ use progrape_driver::bus::{
 };
 use progrape_driver::regs::{self, Reg};
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo};
-use progrape_driver::vfio::{VfioDmaBuffer, VfioOptions, VfioPci};
+use progrape_driver::vfio::{BurstPath, VfioDmaBuffer, VfioOptions, VfioPci};
 
 const EDU_VENDOR: u16 = 0x1234;
 const EDU_DEVICE: u16 = 0x11e8;
@@ -229,6 +229,7 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     r.check("liveness", liveness(&dev));
     r.check("bounds", bounds(&dev));
     r.check("burst-64-bit-stores", burst_width(&dev));
+    r.check("burst-wc-fallback", burst_wc_fallback(addr, &dev));
     let mode = dev.enable_interrupts();
     r.check(
         "msi-enable",
@@ -898,4 +899,25 @@ fn burst_width(dev: &VfioPci) -> Check {
     Ok(format!(
         "a 2-word burst at 0x80 read back {back:#x}: one 64-bit store"
     ))
+}
+
+/// edu's BAR0 is not prefetchable, so the kernel offers no `resource0_wc`: the selection
+/// says why, and the bursts take the uncached VFIO mapping (the 64-bit store check above ran
+/// through it).
+fn burst_wc_fallback(addr: PciAddress, dev: &VfioPci) -> Check {
+    let root = std::path::Path::new(sysfs::SYSFS_ROOT);
+    let len = dev.bar_size(BAR0).ok_or("no BAR0")?;
+    let why = match sysfs::wc_resource(root, addr, 0, len) {
+        sysfs::WcResource::Available(p) => {
+            return Err(format!("{} offered for edu's BAR0", p.display()));
+        }
+        sysfs::WcResource::Unavailable(why) => why,
+    };
+    if !why.contains("not prefetchable") {
+        return Err(format!("unexpected reason: {why}"));
+    }
+    match dev.burst_path(BAR0) {
+        Some(BurstPath::Uncached) => Ok(format!("bursts uncached: {why}")),
+        other => Err(format!("burst path {other:?} ({why})")),
+    }
 }

@@ -74,6 +74,12 @@ pub struct VfioOptions {
     /// [`Device::enable_interrupts`] take INTx even then (for tests of the INTx path, and
     /// for a platform whose MSI is broken).
     pub msi: bool,
+    /// Send PIO bursts ([`Device::write_burst`]) through the BAR's write-combining mapping
+    /// (`resource<N>_wc` in sysfs) where the platform offers one for a prefetchable BAR,
+    /// followed by a store fence; registers and FIFOs always go through vfio-pci's
+    /// uncached mapping. `false`, or no such file, keeps bursts on the uncached mapping too.
+    /// Which one a BAR uses is logged at open and told by [`VfioPci::burst_path`].
+    pub write_combining: bool,
 }
 
 impl Default for VfioOptions {
@@ -84,6 +90,7 @@ impl Default for VfioOptions {
             sysfs_root: PathBuf::from(sysfs::SYSFS_ROOT),
             mmap_bars: true,
             msi: true,
+            write_combining: true,
         }
     }
 }
@@ -147,8 +154,12 @@ impl Shared {
 
 /// How one BAR is reached.
 enum BarAccess {
-    /// mmap'd: volatile loads and stores.
-    Mapped { map: MmapRaw, len: u64 },
+    /// mmap'd: volatile loads and stores; PIO bursts through `wc` when there is one.
+    Mapped {
+        map: MmapRaw,
+        len: u64,
+        wc: Option<WcMap>,
+    },
     /// Not mmap-able (I/O ports, small or sparse BARs): `pread`/`pwrite` on the device at
     /// the region's offset. vfio-pci of older kernels (6.1 was seen doing it) splits an
     /// 8-byte access into two 4-byte ones, low word first.
@@ -159,6 +170,36 @@ impl BarAccess {
     fn len(&self) -> u64 {
         match self {
             BarAccess::Mapped { len, .. } | BarAccess::Syscall { len, .. } => *len,
+        }
+    }
+}
+
+/// A write-combining mapping of a BAR, from sysfs (`resource<N>_wc`).
+struct WcMap {
+    map: MmapRaw,
+    path: PathBuf,
+}
+
+/// Which path [`Device::write_burst`] takes into a BAR (see [`VfioOptions::write_combining`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum BurstPath {
+    /// Through the write-combining mapping of this sysfs file, then `sfence`: the CPU
+    /// merges the stores into bursts of up to a cache line.
+    WriteCombining(PathBuf),
+    /// Through vfio-pci's uncached mapping: one bus transaction per 64-bit (or 32-bit)
+    /// store.
+    Uncached,
+    /// Through `pwrite` on the device: one system call per burst, which vfio-pci splits
+    /// into 4-byte (older kernels) or 8-byte accesses.
+    Syscall,
+}
+
+impl std::fmt::Display for BurstPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BurstPath::WriteCombining(p) => write!(f, "write-combining ({})", p.display()),
+            BurstPath::Uncached => f.write_str("uncached (the VFIO region mapping)"),
+            BurstPath::Syscall => f.write_str("pwrite system calls"),
         }
     }
 }
@@ -283,7 +324,7 @@ impl VfioPci {
 
         let mut bars = Vec::with_capacity(6);
         for index in 0..6u32 {
-            bars.push(map_bar(&shared, index, opts.mmap_bars));
+            bars.push(map_bar(&shared, index, opts, address));
         }
         let dev = VfioPci {
             bars,
@@ -330,6 +371,15 @@ impl VfioPci {
     /// Whether BAR `bar` is mmap'd (else it goes through system calls).
     pub fn bar_is_mapped(&self, bar: Bar) -> bool {
         matches!(self.bar(bar), Ok(BarAccess::Mapped { .. }))
+    }
+
+    /// The path PIO bursts into BAR `bar` take; `None` if there is no such BAR.
+    pub fn burst_path(&self, bar: Bar) -> Option<BurstPath> {
+        Some(match self.bar(bar).ok()? {
+            BarAccess::Mapped { wc: Some(wc), .. } => BurstPath::WriteCombining(wc.path.clone()),
+            BarAccess::Mapped { wc: None, .. } => BurstPath::Uncached,
+            BarAccess::Syscall { .. } => BurstPath::Syscall,
+        })
     }
 
     /// Registers an eventfd for the kernel's device request (VFIO_PCI_REQ_IRQ_INDEX): without
@@ -599,6 +649,22 @@ unsafe fn store_burst(base: *mut u8, words: &[u32]) {
     }
 }
 
+/// The fence after write-combined stores: `sfence` on x86-64 (it orders them before every
+/// later store, the doorbell's included). Elsewhere the backend refuses to open
+/// ([`Error::UnsupportedPlatform`]), so the sequentially consistent fence is only a
+/// placeholder that keeps the code building.
+#[inline]
+fn wc_fence() {
+    // SAFETY: `sfence` only orders stores; SSE, which it needs, is part of the x86-64
+    // baseline, so every x86-64 CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        std::arch::x86_64::_mm_sfence()
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    std::sync::atomic::fence(Ordering::SeqCst);
+}
+
 /// A BAR access by system call that failed with EIO: vfio-pci answers so when the BAR's
 /// memory space is disabled (a surprise removal, a failed reset, someone clearing the
 /// command register): the board is gone, and the protocols must not try to reset it.
@@ -614,15 +680,21 @@ fn vanished_on_eio(e: Error, bar: Bar, offset: u64) -> Error {
 }
 
 /// Maps BAR `index` if vfio-pci allows mmap, else falls back to system calls; `None` if the
-/// device has no such BAR.
-fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
+/// device has no such BAR. A mapped BAR also gets the write-combining mapping for its PIO
+/// bursts where sysfs offers one ([`wc_map`]). Logs which path the bursts take.
+fn map_bar(
+    shared: &Shared,
+    index: u32,
+    opts: &VfioOptions,
+    address: PciAddress,
+) -> Option<BarAccess> {
     let len = shared.device.get_region_size(index);
     if len == 0 {
         return None;
     }
     let region_offset = shared.device.get_region_offset(index);
     let flags = shared.device.get_region_flags(index);
-    if mmap && flags & REGION_FLAG_MMAP != 0 {
+    if opts.mmap_bars && flags & REGION_FLAG_MMAP != 0 {
         if let Ok(size) = usize::try_from(len) {
             // `len` is required: fstat on a VFIO device descriptor reports size 0.
             match MmapOptions::new()
@@ -630,7 +702,10 @@ fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
                 .len(size)
                 .map_raw(&shared.device)
             {
-                Ok(map) => return Some(BarAccess::Mapped { map, len }),
+                Ok(map) => {
+                    let wc = wc_map(shared, index, len, opts, address);
+                    return Some(BarAccess::Mapped { map, len, wc });
+                }
                 Err(e) => tracing::warn!(
                     bdf = %shared.bdf, bar = index, error = %e,
                     "BAR mmap failed; using read/write system calls"
@@ -638,7 +713,53 @@ fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
             }
         }
     }
+    tracing::info!(bdf = %shared.bdf, bar = index, "PIO bursts through pwrite system calls");
     Some(BarAccess::Syscall { region_offset, len })
+}
+
+/// The write-combining mapping of BAR `index` for PIO bursts, if the options ask for one
+/// and sysfs offers it ([`sysfs::wc_resource`]); else `None` (the bursts then take
+/// vfio-pci's uncached mapping). Logs the choice and, for a fallback, why.
+fn wc_map(
+    shared: &Shared,
+    index: u32,
+    len: u64,
+    opts: &VfioOptions,
+    address: PciAddress,
+) -> Option<WcMap> {
+    let uncached = |why: &str| {
+        tracing::info!(
+            bdf = %shared.bdf, bar = index, why,
+            "PIO bursts through the uncached VFIO region mapping"
+        );
+        None
+    };
+    if !opts.write_combining {
+        return uncached("write-combining turned off in the options");
+    }
+    let path = match sysfs::wc_resource(&opts.sysfs_root, address, index, len) {
+        sysfs::WcResource::Available(p) => p,
+        sysfs::WcResource::Unavailable(why) => return uncached(&why),
+    };
+    let size = usize::try_from(len).ok()?;
+    // The kernel refuses the mapping (EINVAL) when the BAR is claimed exclusively, as with
+    // CONFIG_IO_STRICT_DEVMEM once vfio-pci has requested the region, and (EPERM) without
+    // CAP_SYS_ADMIN: then the uncached mapping it is.
+    let mapped = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(&path)
+        .and_then(|file| MmapOptions::new().len(size).map_raw(&file));
+    match mapped {
+        Ok(map) => {
+            tracing::info!(
+                bdf = %shared.bdf, bar = index, path = %path.display(),
+                "PIO bursts through the write-combining mapping"
+            );
+            Some(WcMap { map, path })
+        }
+        Err(e) => uncached(&format!("mapping {} failed: {e}", path.display())),
+    }
 }
 
 impl Drop for VfioPci {
@@ -690,6 +811,18 @@ impl Device for VfioPci {
         let bytes = (words.len() as u64).saturating_mul(4);
         check_access(bar, offset, bytes, 4, access.len())?;
         match access {
+            BarAccess::Mapped { wc: Some(wc), .. } => {
+                let base = wc.map.as_mut_ptr().wrapping_add(offset as usize);
+                // SAFETY: the write-combining mapping covers the same BAR with the same
+                // length, so the checked range `offset..offset + 4 * words.len()` is inside
+                // it and 4-byte aligned; it lives as long as `self`; only volatile stores.
+                unsafe { store_burst(base, words) };
+                // Write-combined stores may leave the CPU late and in any order: drain
+                // them before the doorbell (a count or RUN written through the uncached
+                // mapping) so that the board never starts on a half-written window.
+                wc_fence();
+                Ok(())
+            }
             BarAccess::Mapped { map, .. } => {
                 let base = map.as_mut_ptr().wrapping_add(offset as usize);
                 // SAFETY: the whole range `offset..offset + 4 * words.len()` is inside the
