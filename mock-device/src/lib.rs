@@ -54,6 +54,8 @@
 //! payload its engine understands: whoever configures a mock board through the driver
 //! passes `config_image(payload)` as the bitstream (the driver writes it unchanged, and
 //! `CFG_COUNT` then equals the frame's length).
+//! The board's own route, a `.pgb` whose `xilinx` payload is a `.bit` file streamed by its
+//! data field, runs on mock chips with [`xilinx_route`]: the frame sits in the `.bit` data.
 //!
 //! # Choices where the register map is silent
 //!
@@ -107,6 +109,7 @@ mod engine;
 mod fault;
 pub mod pgr_engine;
 mod timing;
+pub mod xilinx_route;
 
 pub use board::{ENV_BUSY_POLLS, ENV_INTERRUPTS, MOCK_BDF, MockBoard, MockConfig, MockStats};
 pub use config::{CONFIG_MAGIC, MAX_PAYLOAD, SYNC_WORD, config_image};

@@ -383,21 +383,12 @@ impl Session {
             reason,
         };
         let bs = Bitstream::parse(&bytes).map_err(|e| bad(e.to_string()))?;
-        let no_mock = || Error::NoPayload {
-            name: bs.name().to_string(),
-            payload: "mock",
-            device: self.device.to_string(),
-        };
-        // The host side is the emulator's conversion, whichever device computes.
-        let pipeline = bs
-            .mock_pipeline()
-            .ok_or_else(no_mock)?
-            .map_err(|e| bad(format!("its pipeline does not build: {e}")))?;
-        let codec = HostCodec::new(&pipeline)?;
-        let design = design_of(&bs)?;
+        // What the chips are configured with: the mock takes its frame around the whole
+        // container; the board the `.bit` file's configuration data (field `e`), whatever
+        // else the container holds (`progrape_mock::xilinx_route` runs this same route on
+        // mock chips).
         let image = match self.backend {
             Backend::Mock(_) => config_image(&bytes)?,
-            // The board takes the `.bit` file's configuration data (field `e`).
             Backend::Vfio(_) => bs
                 .xilinx()
                 .ok_or_else(|| Error::NoPayload {
@@ -409,6 +400,28 @@ impl Session {
                 .payload
                 .to_vec(),
         };
+        // The host side is the emulator's conversion, whichever device computes: on a
+        // board the mock payload is not loaded anywhere, it is only the host's program.
+        let pipeline = match bs.mock_pipeline() {
+            Some(p) => p.map_err(|e| bad(format!("its pipeline does not build: {e}")))?,
+            None if matches!(self.backend, Backend::Vfio(_)) => {
+                return Err(bad(
+                    "it has no mock payload: the board is configured from its Xilinx payload, \
+                     but the host converts particles with the PGDL program that the mock \
+                     payload carries (docs/bitstream-format.md); rebuild the container with it"
+                        .to_string(),
+                ));
+            }
+            None => {
+                return Err(Error::NoPayload {
+                    name: bs.name().to_string(),
+                    payload: "mock",
+                    device: self.device.to_string(),
+                });
+            }
+        };
+        let codec = HostCodec::new(&pipeline)?;
+        let design = design_of(&bs)?;
         self.loaded = Some(Loaded {
             bs,
             codec,
