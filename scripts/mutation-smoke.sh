@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 MUTANTS=(
   "pgr/src/emu/eval.rs|k.rne \&\& k.p <= 26 \&\& p.input|k.rne \&\& k.p <= 52 \&\& p.input|-p pgr --test emu_exact|fast evaluator: float accumulators skip TwoSum up to p = 52 (the audit's mutation)"
   "pgr/src/prim/float/mod.rs|if k.rne \&\& k.p <= 26 \&\& self.input|if k.rne \&\& k.p <= 27 \&\& self.input|-p pgr --test float_widths|pg_float_accum: plain binary64 sums one bit too far (p = 27)"
-  "driver/src/regs.rs|CRC32C_INIT, \&buf\[0..20\]|CRC32C_INIT, \&buf[0..16]|-p progrape-driver --lib|DMA block CRC over 16 header bytes instead of 20, writer and parser alike"
+  "iface/src/regs.rs|CRC32C_INIT, \&buf\[0..20\]|CRC32C_INIT, \&buf[0..16]|-p progrape-iface --lib|DMA block CRC over 16 header bytes instead of 20, writer and parser alike"
 )
 
 BACKUP=""

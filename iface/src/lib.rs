@@ -1,13 +1,14 @@
-//! The limits of the Bioler-3 register interface (`docs/bioler3-interface.md`) that more
-//! than one crate needs: the driver's register map (`progrape_driver::regs` re-exports
-//! them), the mock device, and the bitstream container's checks
-//! (`progrape_bitstreams::pgb::limits`). Defined here once, so that a design the container
-//! accepts is one the board takes. No dependencies, so that every crate may use it.
+//! The Bioler-3 register interface (`docs/bioler3-interface.md`) in one place: the board
+//! limits, the register map with its bit fields, the BAR windows and chip geometry, the
+//! DMA result block format, CRC-32C and the timing constants. Used by the driver
+//! (`progrape_driver::regs` re-exports it), the mock device and the bitstream container's
+//! checks (`progrape_bitstreams::pgb::limits`), so that a design the container accepts is
+//! one the board takes and the mock models the board the driver drives. The tests in
+//! `iface/tests/interface_doc.rs` check its tables against the interface text, read as a
+//! document, independently of this code.
 //!
 //! Sources: the Bioler-3 host headers (`thamada/fpl.05`, `Final/mat/PairWiseErr/b3vhdl.h`)
 //! and the PROGRAPE-4 library (`thamada/PROGRAPE-LinuxDriver`, `progrape/libpgr/pgrapi.c`).
-
-#![no_std]
 
 /// Number of compute FPGAs on the board (`NCHIP` in `thamada/fpl.05` `b3vhdl.h`).
 pub const NCHIP: usize = 4;
@@ -26,3 +27,7 @@ pub const JMEM_MAX_DEPTH: usize = 16384;
 /// Design ids keep bit 31 of each 32-bit half clear (the design id registers are never
 /// all ones on a live board): the bits an id may use.
 pub const DESIGN_ID_MASK: u64 = 0x7FFF_FFFF_7FFF_FFFF;
+
+mod regs;
+
+pub use regs::*;

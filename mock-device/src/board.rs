@@ -7,13 +7,13 @@ use std::time::Duration;
 use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, check_access,
 };
-use progrape_driver::regs::{
-    self, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, Caps, CfgCtrl, CfgStatus, ChipReg,
-    DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_LEN_ALIGN, DMA_MASK, DMA_MAX_LEN, DmaCtrl, DmaStatus, FDIM,
-    ID_MAGIC, IDIM, Irq, JDIM, JMEM_MAX_DEPTH, MAX_SLOTS_PER_CHIP, NCHIP, PipeCtrl, PipeStatus,
-    Reg, ResetBits,
-};
 use progrape_driver::{Error, Result};
+use progrape_iface::{
+    self as regs, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, CFG_COUNT_MAX, Caps,
+    CfgCtrl, CfgStatus, ChipReg, DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_LEN_ALIGN, DMA_MASK,
+    DMA_MAX_LEN, DmaCtrl, DmaStatus, FDIM, ID_MAGIC, IDIM, Irq, JDIM, JMEM_MAX_DEPTH,
+    MAX_SLOTS_PER_CHIP, NCHIP, PipeCtrl, PipeStatus, RUN_CYCLES_MAX, Reg, ResetBits,
+};
 
 use crate::MockError;
 use crate::config::{Loader, Step};
@@ -24,12 +24,6 @@ use crate::timing::{TimingModel, run_cycles};
 
 /// The PCI address the mock board gives in error messages.
 pub const MOCK_BDF: &str = "mock-bioler3";
-
-/// Where `CFG_COUNT` saturates: bit 31 stays clear.
-const CFG_COUNT_MAX: u32 = 0x7FFF_FFFF;
-
-/// Where the run cycle counter saturates: bit 63 (bit 31 of `RUN_CYCLES_HI`) stays clear.
-const RUN_CYCLES_MAX: u64 = 0x7FFF_FFFF_FFFF_FFFF;
 
 /// The largest DMA payload: every slot of every chip with `FDIM` words.
 const MAX_PAYLOAD_WORDS: usize = NCHIP * MAX_SLOTS_PER_CHIP * FDIM;

@@ -20,12 +20,13 @@
 //! engine that refuses the payload all end the same way: `CRC_ERROR`, as on the real chip.
 //! [`config_image`] builds the frame.
 
-use progrape_driver::regs::crc32c;
+use progrape_iface::crc32c;
 
 use crate::MockError;
 
-/// The Virtex-II sync word that starts the frame.
-pub const SYNC_WORD: u32 = 0xAA99_5566;
+/// The Virtex-II sync word that starts the frame (the `.bit` reader's
+/// [`progrape_bitstreams::xilinx::SYNC_WORD`], as the 32-bit word it is on the port).
+pub const SYNC_WORD: u32 = u32::from_be_bytes(progrape_bitstreams::xilinx::SYNC_WORD);
 /// The word after the sync word: ASCII `PGMC` (progrape mock configuration).
 pub const CONFIG_MAGIC: u32 = u32::from_be_bytes(*b"PGMC");
 /// Largest payload a mock chip takes: 16 MiB (an XC2VP70 bitstream is about 3.3 MB).

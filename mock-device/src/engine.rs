@@ -9,7 +9,7 @@
 //!
 //! The PGR emulator binding implements this trait elsewhere; this crate ships no engine.
 
-use progrape_driver::regs::ChipGeometry;
+use progrape_iface::ChipGeometry;
 
 /// What a chip reports once configured: its design block registers and its latency.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,7 +1,7 @@
 //! The Bioler-3 board in software, on the driver's own device trait.
 //!
 //! [`MockBoard`] implements [`progrape_driver::bus::Device`] with the register interface of
-//! `progrape_driver::regs` (prose: `docs/bioler3-interface.md`): identity and version
+//! `progrape_iface` (prose: `docs/bioler3-interface.md`): identity and version
 //! registers, resets, interrupt status and mask, four compute chips with their
 //! configuration ports, j-memories, i-registers and results, pipeline control, and a DMA
 //! engine that writes result blocks (header, CRC-32C, trailer, via
@@ -18,7 +18,7 @@
 //!
 //! ```
 //! use progrape_driver::bus::{Bar, Device};
-//! use progrape_driver::regs::{self, CfgCtrl, CfgStatus, ChipGeometry, Reg};
+//! use progrape_iface::{self as regs, CfgCtrl, CfgStatus, ChipGeometry, Reg};
 //! use progrape_mock::{Engine, EngineError, Identity, Job, MockBoard, MockConfig};
 //!
 //! /// An engine that accepts any payload as a one-pipeline design and returns zeros.

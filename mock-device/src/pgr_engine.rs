@@ -8,7 +8,7 @@
 //! runs the emulator on them ([`pgr::emu::Emulator::run_words`]: no host conversion
 //! inside the board, the host has converted already) and packs the accumulators into the
 //! chip's 64-bit result words, slot after slot, `FWORDS` each: the layout of a DMA block's
-//! payload (`progrape_driver::regs::write_dma_block`).
+//! payload (`progrape_iface::write_dma_block`).
 //!
 //! # The payload
 //!
@@ -26,7 +26,7 @@
 //!
 //! ```no_run
 //! use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
-//! use progrape_driver::regs::ChipGeometry;
+//! use progrape_iface::ChipGeometry;
 //! use progrape_mock::pgr_engine::PgrEngine;
 //! use progrape_mock::{MockBoard, MockConfig, config_image};
 //!
@@ -59,7 +59,7 @@ pub use pgr::emu::pack;
 use pgr::emu::{DeviceWords, Emulator, Evaluator};
 use pgr::ir::Role;
 use progrape_bitstreams::pgb::Bitstream;
-use progrape_driver::regs::ChipGeometry;
+use progrape_iface::ChipGeometry;
 
 use crate::engine::{Engine, EngineError, Identity, Job};
 pub use pack::{BusLayout, HostCodec, PackError};

@@ -1,7 +1,7 @@
 //! The board's timing model: what a transfer or a run costs in simulated time.
 //!
 //! Calibrated on the seed paper's PROGRAPE-3 measurements (the figures are in
-//! `progrape_driver::regs::timing` and `docs/bioler3-interface.md`, section 8):
+//! `progrape_iface::timing` and `docs/bioler3-interface.md`, section 8):
 //! PIO writes 220 MB/s raw, DMA 400 MB/s for 64 KiB transfers and 110 MB/s for 512-byte
 //! ones, PCI 64/66 peak 533 MB/s, pipelines at 133.3 MHz.
 //!
@@ -21,12 +21,9 @@
 //! `max over active chips of (NJ * NVMP + latency)` pipeline clocks. Register reads cost
 //! nothing in the model.
 
-use progrape_driver::regs::timing as seed;
+use progrape_iface::timing as seed;
 
 use crate::MockError;
-
-/// Bytes a write-combining mapping sends in one transaction (one cache line).
-const WC_LINE_BYTES: f64 = 64.0;
 
 /// Rates, per-transfer costs and the pipeline clock of the modelled board.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,8 +84,7 @@ impl TimingModel {
         TimingModel {
             pio_setup_s: 0.0,
             pio_bytes_per_s: seed::PCI_PEAK_BYTES_PER_S,
-            pio_transaction_s: WC_LINE_BYTES / seed::PIO_WRITE_BYTES_PER_S
-                - WC_LINE_BYTES / seed::PCI_PEAK_BYTES_PER_S,
+            pio_transaction_s: seed::pio_transaction_seconds(),
             pio_access_bytes: 8,
             dma_setup_s,
             dma_bytes_per_s,

@@ -8,9 +8,9 @@ use std::time::Duration;
 use common::*;
 use progrape_driver::Error;
 use progrape_driver::bus::{Bar, Device, InterruptMode, ResetOutcome, WaitOutcome};
-use progrape_driver::regs::{
-    self, BoardStatus, Caps, CfgCtrl, CfgStatus, DmaCtrl, DmaStatus, Irq, PipeCtrl, PipeStatus,
-    Reg, ResetBits,
+use progrape_iface::{
+    self as regs, BoardStatus, Caps, CfgCtrl, CfgStatus, DmaCtrl, DmaStatus, Irq, PipeCtrl,
+    PipeStatus, Reg, ResetBits,
 };
 use progrape_mock::{MockConfig, config_image};
 

@@ -16,7 +16,7 @@ use progrape_driver::board::{
     Board, BoardOptions, ChipLoad, ConfigStep, Design, DmaFault, Recovery, Timeouts,
 };
 use progrape_driver::bus::InterruptMode;
-use progrape_driver::regs::DmaBlockError;
+use progrape_iface::DmaBlockError;
 use progrape_mock::{Fault, MockBoard, MockConfig, Persistence, TimingModel, config_image};
 
 /// i-particles per chip: chip 2 stays idle.

@@ -7,9 +7,9 @@ use std::time::Duration;
 use common::*;
 use progrape_driver::Error;
 use progrape_driver::bus::{Device, DmaBuffer, WaitOutcome, poll32};
-use progrape_driver::regs::{
-    self, BoardStatus, CfgStatus, DmaBlockError, DmaCtrl, DmaStatus, Irq, PipeCtrl, PipeStatus,
-    Reg, ResetBits,
+use progrape_iface::{
+    self as regs, BoardStatus, CfgStatus, DmaBlockError, DmaCtrl, DmaStatus, Irq, PipeCtrl,
+    PipeStatus, Reg, ResetBits,
 };
 use progrape_mock::{Fault, MockBoard, MockConfig, Persistence};
 

@@ -12,7 +12,7 @@ use std::cell::Cell;
 
 use common::*;
 use progrape_driver::bus::Device;
-use progrape_driver::regs::{self, DmaStatus, PipeStatus, Reg};
+use progrape_iface::{self as regs, DmaStatus, PipeStatus, Reg};
 use progrape_mock::{MockBoard, MockConfig, MockStats};
 
 const CYCLES: usize = 10_000;

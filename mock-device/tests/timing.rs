@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use progrape_driver::bus::Device;
-use progrape_driver::regs::{self, DmaStatus, PipeStatus, Reg};
+use progrape_iface::{self as regs, DmaStatus, PipeStatus, Reg};
 use progrape_mock::{MockBoard, MockConfig, MockError, TimingModel, fit_transfer, run_cycles};
 
 fn close(a: f64, b: f64, rel: f64) -> bool {

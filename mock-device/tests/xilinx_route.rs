@@ -6,7 +6,7 @@
 use progrape_bitstreams::pgb::Bitstream;
 use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
 use progrape_driver::bus::{Bar, Device};
-use progrape_driver::regs::{CfgStatus, ChipGeometry, Reg};
+use progrape_iface::{CfgStatus, ChipGeometry, Reg};
 use progrape_mock::pgr_engine::PgrEngine;
 use progrape_mock::xilinx_route::{mock_bit_file, with_xilinx_route};
 use progrape_mock::{MockBoard, MockConfig, config_image};

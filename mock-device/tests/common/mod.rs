@@ -5,8 +5,8 @@
 #![allow(dead_code)]
 
 use progrape_driver::bus::{Bar, Device, DmaBuffer};
-use progrape_driver::regs::{
-    self, CfgCtrl, CfgStatus, ChipGeometry, DmaBlockError, DmaCtrl, DmaStatus, PipeCtrl,
+use progrape_iface::{
+    self as regs, CfgCtrl, CfgStatus, ChipGeometry, DmaBlockError, DmaCtrl, DmaStatus, PipeCtrl,
     PipeStatus, Reg,
 };
 use progrape_mock::{Engine, EngineError, Identity, Job, MockBoard, MockConfig, config_image};

@@ -2,13 +2,14 @@
 //! `docs/bioler3-interface.md`, read as a document: the BAR0 table of section 3 (offset,
 //! name, access of every register, and no register missing on either side), the list of
 //! registers that may read all ones (section 2), and the block header table of section 6
-//! (every field written where the table puts it). The mock device decodes registers with
-//! the driver's own code, so without this an offset error in `regs.rs` would be invisible.
+//! (every field written where the table puts it). The driver and the mock device both
+//! decode registers with this crate's code, so without this an offset error in it would be
+//! invisible.
 
 use std::collections::BTreeSet;
 
-use progrape_driver::regs::{
-    self, Access, ChipReg, DMA_BLOCK_MAGIC, NCHIP, Reg, parse_dma_block, write_dma_block,
+use progrape_iface::{
+    self as regs, Access, ChipReg, DMA_BLOCK_MAGIC, NCHIP, Reg, parse_dma_block, write_dma_block,
 };
 
 const DOC: &str = include_str!("../../docs/bioler3-interface.md");
@@ -234,4 +235,185 @@ fn the_block_fields_are_where_the_header_table_puts_them() {
     covered.extend_from_slice(&buf[poff..poff + 8 * w]);
     assert_eq!(at(fixed("crc")), regs::crc32c_reference(&covered));
     assert!(parse_dma_block(&buf, seq, w as u32).is_ok());
+}
+
+/// The row of the first table after `heading` whose first cell is `key`.
+fn row(heading: &str, key: &str) -> Vec<String> {
+    table_after(heading)
+        .into_iter()
+        .find(|r| r[0].trim_matches('`') == key)
+        .unwrap_or_else(|| panic!("no row `{key}` in the table after `{heading}`"))
+}
+
+/// The text between `start` and the next `end` in the interface text.
+fn between<'a>(start: &str, end: &str) -> &'a str {
+    let from = DOC
+        .find(start)
+        .unwrap_or_else(|| panic!("`{start}` not in the interface text"));
+    let rest = &DOC[from + start.len()..];
+    &rest[..rest.find(end).unwrap_or(rest.len())]
+}
+
+/// A size written as `4 KiB`, `2 MiB`, `64 KiB`.
+fn size(text: &str) -> u64 {
+    let (n, unit) = text.trim().split_once(' ').expect("a size with a unit");
+    let n: u64 = n.parse().expect("a number");
+    match unit {
+        "KiB" => n << 10,
+        "MiB" => n << 20,
+        other => panic!("unit `{other}`"),
+    }
+}
+
+#[test]
+fn bar_sizes_and_windows_are_the_texts() {
+    assert_eq!(size(&row("## 2. BARs", "BAR0")[1]), regs::BAR0_SIZE);
+    assert_eq!(size(&row("## 2. BARs", "BAR1")[1]), regs::BAR1_SIZE);
+    let bar1 = &row("## 2. BARs", "BAR1")[2];
+    assert!(
+        bar1.contains("packed j-memory window at 0x000000 (1 MiB)"),
+        "{bar1}"
+    );
+    assert!(
+        bar1.contains("packed i-register window at 0x100000 (64 KiB)"),
+        "{bar1}"
+    );
+    assert_eq!(regs::JMEM_BASE, 0);
+    assert_eq!(regs::JMEM_WINDOW_SIZE, 1 << 20);
+    assert_eq!(regs::IREG_BASE, 0x10_0000);
+    assert_eq!(regs::IREG_WINDOW_SIZE, 64 << 10);
+    // Section 5's formulas, at a few points: j-memory `(j * JWORDS + w) * 4`, i-registers
+    // `0x100000 + c * 0x4000 + (slot * IWORDS + w) * 4`.
+    let text = between("**i-registers**, offset `", "`");
+    assert_eq!(text, "0x100000 + c * 0x4000 + (slot * IWORDS[c] + w) * 4");
+    assert_eq!(regs::IREG_CHIP_STRIDE, 0x4000);
+    assert_eq!(
+        between("**j-memory**, offset `", "`"),
+        "0x000000 + (j * JWORDS + w) * 4"
+    );
+    for (jwords, j, w) in [(1, 0, 0), (4, 7, 3), (16, 16383, 15)] {
+        assert_eq!(
+            regs::jmem_packed_offset(jwords, j, w).expect("in the window"),
+            ((j * jwords + w) * 4) as u64
+        );
+    }
+    for (c, iwords, slot, w) in [(0, 1, 0, 0), (2, 3, 5, 2), (3, 16, 255, 15)] {
+        assert_eq!(
+            regs::ireg_packed_offset(c, iwords, slot, w).expect("in the window"),
+            0x10_0000 + c as u64 * 0x4000 + ((slot * iwords + w) * 4) as u64
+        );
+    }
+}
+
+#[test]
+fn block_lengths_magics_and_crc_vectors_are_the_texts() {
+    let head = "## 6. The DMA result block";
+    assert_eq!(row(head, "0")[3], "`0x4B4C4247`, the bytes `G B L K`");
+    assert_eq!(DMA_BLOCK_MAGIC, 0x4B4C_4247);
+    assert_eq!(
+        row(head, "28 + 8 W")[3],
+        "`0x444E4547`, the bytes `G E N D`"
+    );
+    assert_eq!(regs::DMA_TRAILER_MAGIC, 0x444E_4547);
+    assert_eq!(row(head, "24")[1], "8 W");
+    assert_eq!(regs::DMA_HEADER_LEN, 24);
+    assert!(DOC.contains("The block is `32 + 8 W` bytes."));
+    for w in [0, 1, 8, 100] {
+        assert_eq!(regs::dma_block_len(w), 32 + 8 * w);
+    }
+    assert!(DOC.contains("(4 chips x 256 slots x 8 words)\nis 65 568 bytes"));
+    assert_eq!(
+        regs::dma_block_len(NCHIP * regs::MAX_SLOTS_PER_CHIP * regs::FDIM),
+        65_568
+    );
+
+    // CRC-32C: the parameters and every check value of the text.
+    let crc = between("**Checksum: CRC-32C**", "We chose");
+    assert!(crc.contains("reflected polynomial\n`0x82F63B78`, initial value `0xFFFFFFFF`"));
+    assert_eq!(regs::CRC32C_INIT, 0xFFFF_FFFF);
+    let value_after = |what: &str| hex(between(what, "`").trim_start_matches([' ', '\n', '`']));
+    let upto32: Vec<u8> = (0..32).collect();
+    for (what, data) in [
+        ("`\"123456789\"` gives `", &b"123456789"[..]),
+        ("32 zero\nbytes `", &[0u8; 32][..]),
+        ("32 bytes of `0xFF` `", &[0xFF; 32][..]),
+        ("the bytes 0..31 `", &upto32[..]),
+    ] {
+        let want = value_after(what);
+        assert_eq!(regs::crc32c(data), want, "{what}");
+        assert_eq!(regs::crc32c_reference(data), want, "{what}");
+    }
+}
+
+#[test]
+fn limits_and_timings_are_the_texts() {
+    let head = "## 7. Limits";
+    assert!(row(head, "j-memory depth")[1].contains("at most 16 384 j-particles per chip"));
+    assert_eq!(regs::JMEM_MAX_DEPTH, 16_384);
+    assert!(row(head, "j-particle size")[1].starts_with("1..16 32-bit words"));
+    assert_eq!(regs::JDIM, 16);
+    assert!(row(head, "i-particle size")[1].starts_with("1..16 32-bit words"));
+    assert_eq!(regs::IDIM, 16);
+    assert!(row(head, "results per i-particle")[1].starts_with("1..8 64-bit words"));
+    assert_eq!(regs::FDIM, 8);
+    assert_eq!(row(head, "slots per chip")[1], "`NPIPE * NVMP` <= 256");
+    assert_eq!(regs::MAX_SLOTS_PER_CHIP, 256);
+    let dma = &row(head, "DMA address")[1];
+    assert!(dma.starts_with("64-byte aligned, below 4 GiB"), "{dma}");
+    assert!(dma.contains("its DMA mask is 32 bits"), "{dma}");
+    assert_eq!(regs::DMA_ADDR_ALIGN, 64);
+    assert_eq!(regs::DMA_MASK, (1 << 32) - 1);
+    let len = &row(head, "DMA length")[1];
+    assert!(
+        len.starts_with("a multiple of 8 bytes, at most 1 MiB"),
+        "{len}"
+    );
+    assert_eq!(regs::DMA_LEN_ALIGN, 8);
+    assert_eq!(regs::DMA_MAX_LEN, 1 << 20);
+    assert_eq!(
+        row(head, "reset / INIT / DONE / DMA")[1],
+        "at most 10 ms / 10 ms / 100 ms / 50 ms"
+    );
+    use std::time::Duration;
+    let t = |ms| Duration::from_millis(ms);
+    assert_eq!(
+        [
+            regs::timing::RESET_MAX,
+            regs::timing::INIT_MAX,
+            regs::timing::DONE_MAX,
+            regs::timing::DMA_MAX
+        ],
+        [t(10), t(10), t(100), t(50)]
+    );
+    assert_eq!(row(head, "design id")[1], "non-zero, bits 31 and 63 clear");
+    assert_eq!(regs::DESIGN_ID_MASK, 0x7FFF_FFFF_7FFF_FFFF);
+
+    let head = "## 8. Timings to model";
+    assert!(row(head, "PIO write, host to board, raw")[1].starts_with("220 MB/s"));
+    assert_eq!(regs::timing::PIO_WRITE_BYTES_PER_S, 220e6);
+    assert_eq!(
+        row(head, "DMA read, board to host, 64 KiB transfers")[1],
+        "about 400 MB/s"
+    );
+    assert_eq!(regs::timing::DMA_RATE_64K, 400e6);
+    assert!(
+        row(head, "DMA read, 512-byte transfers (the SPH case)")[1].starts_with("about 110 MB/s")
+    );
+    assert_eq!(regs::timing::DMA_RATE_512, 110e6);
+    assert!(row(head, "PCI 64/66 peak")[1].starts_with("533 MB/s"));
+    assert_eq!(regs::timing::PCI_PEAK_BYTES_PER_S, 533e6);
+    assert_eq!(row(head, "pipeline clock")[1], "133.3 MHz");
+    assert_eq!((regs::timing::PIPE_CLOCK_HZ / 1e5).round(), 1333.0);
+    // The derived figures the text quotes: the DMA fit and the PIO rates by access width.
+    let (t0, rate) = regs::timing::dma_model();
+    assert!(DOC.contains("= 408.5 MB/s` and `t0 = 3.40 us`"));
+    assert_eq!(format!("{:.1} {:.2}", rate / 1e6, t0 * 1e6), "408.5 3.40");
+    assert!(DOC.contains("`64 / 220e6 - 64 / 533e6 = 170.8 ns`"));
+    assert_eq!(
+        format!("{:.1}", regs::timing::pio_transaction_seconds() * 1e9),
+        "170.8"
+    );
+    assert!(DOC.contains("64-bit stores give 43 MB/s and 32-bit stores"));
+    let mbs = |a| (regs::timing::pio_rate_at(a) / 1e6).round();
+    assert_eq!([mbs(4), mbs(8), mbs(64)], [22.0, 43.0, 220.0]);
 }
