@@ -364,11 +364,11 @@ pub enum Error {
         /// The chip.
         chip: usize,
         /// The step of the configuration sequence that failed.
-        step: crate::board::ConfigStep,
+        step: crate::outcome::ConfigStep,
         /// What was seen, with register values.
         detail: String,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
     },
 
     /// A chip holds a design the driver cannot use (its design block is not a valid
@@ -442,16 +442,16 @@ pub enum Error {
         /// Its last value.
         value: u32,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
     },
 
     /// The pipelines reported an error, or a run ended without DONE.
-    #[error("the run failed, PIPE_STATUS {status:#06x} ({}); {recovery}", crate::board::pipe_status_text(*status))]
+    #[error("the run failed, PIPE_STATUS {status:#06x} ({}); {recovery}", crate::outcome::pipe_status_text(*status))]
     RunFailed {
         /// PIPE_STATUS (or the block's status) as read.
         status: u32,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
     },
 
     /// The DMA engine refused the request (a driver or backend bug, or no results).
@@ -460,7 +460,7 @@ pub enum Error {
         /// DMA_STATUS as read.
         status: u32,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
     },
 
     /// No valid result block after every retry; nothing was returned as data.
@@ -469,9 +469,9 @@ pub enum Error {
         /// DMA transfers tried.
         attempts: u32,
         /// What was wrong with the last one.
-        last: crate::board::DmaFault,
+        last: crate::outcome::DmaFault,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
     },
 
     /// A PIO write of particles failed part way: the memory holds some new and some old
@@ -486,7 +486,7 @@ pub enum Error {
         /// `j-memory` or `i-registers`.
         memory: &'static str,
         /// What the driver did about it.
-        recovery: crate::board::Recovery,
+        recovery: crate::outcome::Recovery,
         /// The device error.
         source: Box<Error>,
     },

@@ -13,6 +13,7 @@
 pub mod board;
 pub mod bus;
 pub mod error;
+pub mod outcome;
 pub mod regs;
 pub mod sysfs;
 pub mod vfio;

@@ -28,11 +28,9 @@ use std::time::{Duration, Instant};
 
 use crate::bus::{Bar, Device, DmaBuffer, InterruptMode, WaitOutcome};
 use crate::error::{Error, Result};
-use crate::regs::{
-    self, BoardStatus, Caps, CfgStatus, ChipGeometry, DmaBlockError, Irq, NCHIP, PipeStatus, Reg,
-    ResetBits,
-};
+use crate::regs::{self, BoardStatus, Caps, CfgStatus, ChipGeometry, Irq, NCHIP, Reg, ResetBits};
 
+pub use crate::outcome::{ConfigStep, DmaFault, Recovery, pipe_status_text};
 pub use compute::PIO_BURST_WORDS;
 pub use config::{CONFIG_FIFO_WORDS, ChipLoad};
 
@@ -115,114 +113,6 @@ pub struct Design {
     pub id: u64,
     /// Pipelines, slots, j-memory depth and word counts.
     pub geometry: ChipGeometry,
-}
-
-/// What the driver did after a failure (9.8).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Recovery {
-    /// `RESET = PIPE | DMA`: the run and the DMA were aborted; configuration, j-memory
-    /// and i-registers are kept (the j and i counts are cleared), so the run may be tried
-    /// again after setting the counts.
-    Pipelines,
-    /// `RESET = BOARD` (or a bus reset): every chip is unconfigured and must be loaded
-    /// again.
-    Board,
-    /// The reset did not complete either: the board is in an unknown state.
-    Failed,
-}
-
-impl fmt::Display for Recovery {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Recovery::Pipelines => {
-                "the pipelines and DMA engine were reset (configuration and j-memory kept; \
-                 set the counts and run again)"
-            }
-            Recovery::Board => "the board was reset: configure it again",
-            Recovery::Failed => {
-                "resetting the board failed as well: open it again, or reset it by the bus"
-            }
-        })
-    }
-}
-
-/// A step of the configuration sequence (9.2), named in [`Error::ConfigFailed`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ConfigStep {
-    /// Writing PROG to [`Reg::cfg_ctrl`].
-    Prog,
-    /// Waiting for [`CfgStatus::INIT`].
-    WaitInit,
-    /// Streaming the payload through [`Reg::cfg_data`].
-    Data,
-    /// Checking [`Reg::cfg_count`] against the payload length.
-    Count,
-    /// The chip flagged [`CfgStatus::CRC_ERROR`].
-    Crc,
-    /// Waiting for [`CfgStatus::DONE`].
-    WaitDone,
-    /// Checking the loaded design's id and geometry against what was expected.
-    Verify,
-}
-
-impl fmt::Display for ConfigStep {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            ConfigStep::Prog => "PROG",
-            ConfigStep::WaitInit => "wait for INIT",
-            ConfigStep::Data => "configuration data",
-            ConfigStep::Count => "byte count",
-            ConfigStep::Crc => "CRC check",
-            ConfigStep::WaitDone => "wait for DONE",
-            ConfigStep::Verify => "design check",
-        })
-    }
-}
-
-/// What was wrong with a DMA transfer whose block was not taken ([`Error::ResultsRefused`]).
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum DmaFault {
-    /// The block failed a check of [`regs::parse_dma_block`] (stale, torn, corrupt).
-    #[error("{0}")]
-    Block(DmaBlockError),
-    /// The transfer stopped with a bus error ([`regs::DmaStatus::ERR_BUS`]).
-    #[error("bus error, DMA_STATUS {status:#06x}")]
-    Bus {
-        /// DMA_STATUS as read.
-        status: u32,
-    },
-    /// The engine went idle without DONE.
-    #[error("the transfer ended without DONE, DMA_STATUS {status:#06x}")]
-    NotDone {
-        /// DMA_STATUS as read.
-        status: u32,
-    },
-    /// [`Reg::DMA_BYTES`] is not the block's length: a short transfer.
-    #[error("the transfer wrote {bytes} bytes, the block has {needed}")]
-    Length {
-        /// Bytes the engine wrote.
-        bytes: u32,
-        /// The block's length.
-        needed: usize,
-    },
-    /// The block's result count is not the run's.
-    #[error("the block holds {found} results, the run had {expected}")]
-    Results {
-        /// The header's count.
-        found: u32,
-        /// The i-particles of the run.
-        expected: usize,
-    },
-}
-
-/// The names of the bits set in a PIPE_STATUS value, for messages.
-pub fn pipe_status_text(status: u32) -> String {
-    let s = PipeStatus::from_bits_truncate(status);
-    if s.is_empty() {
-        return "no bit set".to_string();
-    }
-    let names: Vec<&str> = s.iter_names().map(|(n, _)| n).collect();
-    names.join(" | ")
 }
 
 /// A failure inside a protocol, before the recovery has been decided.
@@ -932,7 +822,7 @@ mod tests {
     #[test]
     fn status_text_names_bits() {
         assert_eq!(pipe_status_text(0), "no bit set");
-        let t = pipe_status_text((PipeStatus::DONE | PipeStatus::ERR_CHIP2).bits());
+        let t = pipe_status_text((regs::PipeStatus::DONE | regs::PipeStatus::ERR_CHIP2).bits());
         assert_eq!(t, "DONE | ERR_CHIP2");
     }
 
