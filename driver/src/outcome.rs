@@ -11,6 +11,10 @@ use crate::regs::{DmaBlockError, PipeStatus};
 /// What the driver did after a failure (9.8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Recovery {
+    /// `RESET = DMA`: only the DMA engine was reset, after a DMA failure; the run's
+    /// results, the counts, configuration, j-memory and i-registers are kept, so the
+    /// results may be read again without running again.
+    Dma,
     /// `RESET = PIPE | DMA`: the run and the DMA were aborted; configuration, j-memory
     /// and i-registers are kept (the j and i counts are cleared), so the run may be tried
     /// again after setting the counts.
@@ -25,6 +29,10 @@ pub enum Recovery {
 impl fmt::Display for Recovery {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
+            Recovery::Dma => {
+                "the DMA engine was reset (the run's results are kept on the board: read them \
+                 again)"
+            }
             Recovery::Pipelines => {
                 "the pipelines and DMA engine were reset (configuration and j-memory kept; \
                  set the counts and run again)"

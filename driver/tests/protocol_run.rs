@@ -333,7 +333,7 @@ fn refused(board: &mut Board, check: impl Fn(&DmaFault) -> bool) {
         } => {
             assert_eq!(*attempts, 4);
             assert!(check(last), "{last:?}");
-            assert_eq!(*recovery, Recovery::Pipelines);
+            assert_eq!(*recovery, Recovery::Dma);
         }
         other => panic!("expected a refusal, got {other:?}"),
     }
@@ -351,7 +351,7 @@ fn a_stale_block_is_retried_then_refused() {
             // An intact block of an earlier transfer.
             attempt(s, seq, block(seq + 100, &PAYLOAD, DONE));
         }
-        s.recover_pipelines();
+        s.recover_dma();
     });
     refused(&mut board, |f| {
         matches!(
@@ -373,7 +373,7 @@ fn a_torn_block_is_retried_then_refused() {
             b[regs::DMA_HEADER_LEN + 9] ^= 0x40;
             attempt(s, seq, b);
         }
-        s.recover_pipelines();
+        s.recover_dma();
     });
     refused(&mut board, |f| {
         matches!(f, DmaFault::Block(DmaBlockError::Checksum { .. }))
@@ -389,7 +389,7 @@ fn a_short_transfer_is_retried_then_refused() {
                 .read(Reg::DMA_STATUS, DMA_DONE)
                 .read(Reg::DMA_BYTES, (BLOCK_LEN - 8) as u32);
         }
-        s.recover_pipelines();
+        s.recover_dma();
     });
     refused(&mut board, |f| {
         matches!(
@@ -411,7 +411,7 @@ fn a_dma_bus_error_is_retried_then_refused() {
                 .dma_start(IOVA, BLOCK_LEN, seq)
                 .read(Reg::DMA_STATUS, bus);
         }
-        s.recover_pipelines();
+        s.recover_dma();
     });
     refused(
         &mut board,
@@ -439,12 +439,12 @@ fn a_refused_dma_request_is_not_retried() {
         s.clear_header()
             .dma_start(IOVA, BLOCK_LEN, 1)
             .read(Reg::DMA_STATUS, align)
-            .recover_pipelines();
+            .recover_dma();
     });
     let mut out = [UNTOUCHED; 6];
     let err = board.read_results(&mut out).expect_err("refused");
     assert!(
-        matches!(err, Error::DmaRefused { status, recovery: Recovery::Pipelines } if status == align),
+        matches!(err, Error::DmaRefused { status, recovery: Recovery::Dma } if status == align),
         "{err:?}"
     );
     assert_eq!(out, [UNTOUCHED; 6]);
@@ -452,6 +452,7 @@ fn a_refused_dma_request_is_not_retried() {
 
 #[test]
 fn a_run_error_in_the_block_is_never_data() {
+    // (A run's error is the pipelines': they are reset, unlike after a DMA failure.)
     let failed = DONE | PipeStatus::ERR_CHIP0.bits();
     let mut board = after_run(|s| {
         attempt(s, 1, block(1, &PAYLOAD, failed));
@@ -472,12 +473,12 @@ fn a_dma_that_never_finishes_times_out_and_resets() {
         s.clear_header()
             .dma_start(IOVA, BLOCK_LEN, 1)
             .read_repeatedly(Reg::DMA_STATUS, DmaStatus::BUSY.bits())
-            .recover_pipelines();
+            .recover_dma();
     });
     let mut out = [UNTOUCHED; 6];
     let err = board.read_results(&mut out).expect_err("stuck");
     assert!(
-        matches!(&err, Error::Stalled { register, recovery: Recovery::Pipelines, .. } if register == "DMA_STATUS@0x314"),
+        matches!(&err, Error::Stalled { register, recovery: Recovery::Dma, .. } if register == "DMA_STATUS@0x314"),
         "{err:?}"
     );
     assert_eq!(out, [UNTOUCHED; 6]);

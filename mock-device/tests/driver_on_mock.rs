@@ -336,8 +336,9 @@ fn dma_faults_once_are_retried_to_the_right_results() {
     }
 }
 
-/// A DMA fault every time: no data, the documented error, the pipelines reset; once the
-/// fault is gone a caller who sets the counts and runs again gets the right results.
+/// A DMA fault every time: no data, the documented error, a DMA-only reset that keeps the
+/// run's results on the board; once the fault is gone the same results are read again
+/// without running again, and a new run works too.
 #[test]
 fn persistent_dma_faults_refuse_the_results() {
     for (offer, ask, polls, _) in [MODES[0], MODES[4]] {
@@ -356,7 +357,7 @@ fn persistent_dma_faults_refuse_the_results() {
                     recovery,
                 } => {
                     assert_eq!(*attempts, 4, "{err}");
-                    assert_eq!(*recovery, Recovery::Pipelines, "{err}");
+                    assert_eq!(*recovery, Recovery::Dma, "{err}");
                     let ok = match fault {
                         Fault::DmaError => matches!(last, DmaFault::Bus { .. }),
                         Fault::TornBlock => {
@@ -372,9 +373,13 @@ fn persistent_dma_faults_refuse_the_results() {
                 err.to_string().contains("no valid result block after 4"),
                 "{err}"
             );
-            // The reset dropped the results: a second read is refused at once.
-            assert!(matches!(rig.read_fails(), Error::BadRequest { .. }));
+            assert!(err.to_string().contains("results are kept"), "{err}");
+            // The DMA reset kept the results: with the fault gone they read back whole,
+            // no run in between.
+            let runs = rig.mock.stats().runs;
             rig.mock.clear_faults();
+            rig.check_results();
+            assert_eq!(rig.mock.stats().runs, runs, "no run between the reads");
             rig.set_counts().expect("counts");
             rig.board.run().expect("run after recovery");
             rig.check_results();
@@ -408,14 +413,15 @@ fn stuck_busy_bits() {
         rig.check_results();
 
         // A DMA that never finishes, once: Stalled on DMA_STATUS, buffer untouched; the
-        // pipeline reset lost the results, so run again.
+        // DMA-only reset kept the results, so they read back without a run.
         rig.mock.inject(Fault::StuckDmaBusy, Persistence::Once);
         let err = rig.read_fails();
         assert!(
-            matches!(&err, Error::Stalled { register, recovery: Recovery::Pipelines, .. }
+            matches!(&err, Error::Stalled { register, recovery: Recovery::Dma, .. }
                 if register == "DMA_STATUS@0x314"),
             "{err:?}"
         );
+        rig.check_results();
         rig.set_counts().expect("counts");
         rig.board.run().expect("run");
         rig.check_results();

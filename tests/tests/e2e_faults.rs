@@ -57,14 +57,14 @@ fn check_outcome(fault: Fault, p: Persistence, r: &Result<ChunkResults, RunError
     match (fault, p, r) {
         // Bad DMA blocks once: retried, the right data (checked by the caller).
         (Fault::DmaError | Fault::TornBlock | Fault::StaleBlock, Once, Ok(_)) => {}
-        // Always: refused after 1 + 3 attempts, pipelines reset.
+        // Always: refused after 1 + 3 attempts, the DMA engine reset (results kept).
         (
             Fault::DmaError | Fault::TornBlock | Fault::StaleBlock,
             Always,
             Err(RunError::Driver(Error::ResultsRefused {
                 attempts: 4,
                 last,
-                recovery: Recovery::Pipelines,
+                recovery: Recovery::Dma,
             })),
         ) => {
             let expected = match fault {
@@ -74,10 +74,18 @@ fn check_outcome(fault: Fault, p: Persistence, r: &Result<ChunkResults, RunError
             assert!(expected, "{what}: last fault {last:?}");
         }
         (
-            Fault::StuckRunBusy | Fault::StuckDmaBusy,
+            Fault::StuckRunBusy,
             _,
             Err(RunError::Driver(Error::Stalled {
                 recovery: Recovery::Pipelines,
+                ..
+            })),
+        ) => {}
+        (
+            Fault::StuckDmaBusy,
+            _,
+            Err(RunError::Driver(Error::Stalled {
+                recovery: Recovery::Dma,
                 ..
             })),
         ) => {}

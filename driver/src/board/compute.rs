@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use super::{BAR1, Board, Design, Fail, Waited, chips_of};
+use super::{BAR1, Board, Design, Fail, Scope, Waited, chips_of};
 use crate::error::{Error, Result};
 use crate::regs::{self, NCHIP, PipeCtrl, PipeStatus, Reg};
 
@@ -121,7 +121,7 @@ impl Board {
                 .iter()
                 .try_for_each(|(c, _)| self.wr(Reg::nj(*c)?, value))
         };
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail(Scope::Pipelines, Fail::Dev(e)))?;
         for (c, _) in designs {
             self.nj[c] = nj;
         }
@@ -185,7 +185,7 @@ impl Board {
         let r = Reg::ni(chip)
             .map_err(Error::from)
             .and_then(|reg| self.wr(reg, ni as u32));
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail(Scope::Pipelines, Fail::Dev(e)))?;
         self.ni[chip] = ni;
         Ok(())
     }
@@ -233,7 +233,7 @@ impl Board {
         let r = self
             .ensure_irq_mask()
             .and_then(|()| self.wr(Reg::PIPE_CTRL, PipeCtrl::RUN.bits()));
-        r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+        r.map_err(|e| self.fail(Scope::Pipelines, Fail::Dev(e)))?;
         self.run_ni = self.ni;
         self.running = Some(timeout);
         Ok(())
@@ -263,7 +263,7 @@ impl Board {
             Ok(Waited::Ok(v)) => v,
             Ok(Waited::TimedOut(value)) => {
                 return Err(self.fail(
-                    false,
+                    Scope::Pipelines,
                     Fail::Stalled {
                         what,
                         timeout,
@@ -272,11 +272,11 @@ impl Board {
                     },
                 ));
             }
-            Err(e) => return Err(self.fail(false, Fail::Dev(e))),
+            Err(e) => return Err(self.fail(Scope::Pipelines, Fail::Dev(e))),
         };
         let s = PipeStatus::from_bits_retain(status);
         if s.intersects(PipeStatus::ERRORS) || !s.contains(PipeStatus::DONE) {
-            return Err(self.fail(false, Fail::Run(status)));
+            return Err(self.fail(Scope::Pipelines, Fail::Run(status)));
         }
         tracing::debug!(status = format_args!("{status:#x}"), "run done");
         self.results_ready = true;

@@ -1,6 +1,6 @@
 //! Loading the compute FPGAs (interface text 9.2).
 
-use super::{BAR0, Board, ConfigStep, Design, Fail, Waited};
+use super::{BAR0, Board, ConfigStep, Design, Fail, Scope, Waited};
 use crate::error::{Error, Result};
 use crate::regs::{self, CfgCtrl, CfgStatus, NCHIP, Reg};
 
@@ -77,7 +77,7 @@ impl Board {
                 let r = Reg::ni(load.chip)
                     .map_err(Error::from)
                     .and_then(|reg| self.wr(reg, 0));
-                r.map_err(|e| self.fail(false, Fail::Dev(e)))?;
+                r.map_err(|e| self.fail(Scope::Pipelines, Fail::Dev(e)))?;
                 self.ni[load.chip] = 0;
             }
             self.nj[load.chip] = 0;
@@ -89,7 +89,7 @@ impl Board {
             // CFG_DATA_ALL, then each chip's checks. A CRC error is tried again per chip.
             for load in loads {
                 if let Err(f) = self.prog_and_init(load.chip) {
-                    return Err(self.fail(true, f));
+                    return Err(self.fail(Scope::Board, f));
                 }
             }
             tracing::debug!(
@@ -97,7 +97,7 @@ impl Board {
                 "configuration: data to all chips"
             );
             if let Err(f) = self.stream(loads[0].chip, Reg::CFG_DATA_ALL, loads[0].payload) {
-                return Err(self.fail(true, f));
+                return Err(self.fail(Scope::Board, f));
             }
             for load in loads {
                 match self.finish_chip(load) {
@@ -136,7 +136,7 @@ impl Board {
                         Err(again) => f = again,
                     }
                 }
-                f => return Err(self.fail(true, f)),
+                f => return Err(self.fail(Scope::Board, f)),
             }
         }
     }

@@ -115,6 +115,17 @@ pub struct Design {
     pub geometry: ChipGeometry,
 }
 
+/// The narrowest reset a failure needs (9.8); [`Board::recover`] widens it when it fails.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Scope {
+    /// A DMA failure: `RESET = DMA` keeps the run's results.
+    Dma,
+    /// A run, PIO or wait failure: `RESET = PIPE | DMA`.
+    Pipelines,
+    /// A configuration failure: `RESET = BOARD`.
+    Board,
+}
+
 /// A failure inside a protocol, before the recovery has been decided.
 #[derive(Debug)]
 pub(crate) enum Fail {
@@ -542,10 +553,11 @@ impl Board {
         }
     }
 
-    /// Error recovery (9.8): notes the status registers, then `RESET = PIPE | DMA` (or
-    /// `BOARD` straight away when `whole`), `BOARD` if that fails, a bus reset if that
-    /// fails. A vanished board is reported as such and not touched further.
-    fn recover(&mut self, whole: bool, cause: &Fail) -> std::result::Result<Recovery, Error> {
+    /// Error recovery (9.8): notes the status registers, then the reset `scope` names
+    /// (`RESET = DMA` after a DMA failure, which keeps the run's results; `PIPE | DMA`;
+    /// or `BOARD` straight away), the next wider one if that fails, a bus reset if
+    /// `BOARD` fails. A vanished board is reported as such and not touched further.
+    fn recover(&mut self, scope: Scope, cause: &Fail) -> std::result::Result<Recovery, Error> {
         const DURING: &str = "noting the status after a failure";
         // The snapshot is for the log only: a read that fails (other than a vanished
         // board) must not replace the real cause, nor stop the reset.
@@ -568,10 +580,19 @@ impl Board {
             status = format_args!("{:#x}", snapshot[0]),
             pipe_status = format_args!("{:#x}", snapshot[1]),
             dma_status = format_args!("{:#x}", snapshot[2]),
-            whole,
+            ?scope,
             "protocol failure, resetting the board"
         );
-        if !whole {
+        if scope == Scope::Dma {
+            match self.reset_bits(ResetBits::DMA) {
+                Ok(()) => return Ok(Recovery::Dma),
+                Err(Fail::Dev(e @ Error::BoardVanished { .. })) => return Err(e),
+                Err(f) => {
+                    tracing::warn!(failure = ?f, "DMA reset failed, resetting the pipelines")
+                }
+            }
+        }
+        if scope != Scope::Board {
             match self.reset_bits(ResetBits::PIPE | ResetBits::DMA) {
                 Ok(()) => return Ok(Recovery::Pipelines),
                 Err(Fail::Dev(e @ Error::BoardVanished { .. })) => return Err(e),
@@ -619,7 +640,7 @@ impl Board {
             return e;
         }
         let fail = Fail::Dev(e);
-        match self.recover(false, &fail) {
+        match self.recover(Scope::Pipelines, &fail) {
             Ok(recovery) => match fail {
                 Fail::Dev(source) => Error::WriteFailed {
                     what,
@@ -633,12 +654,13 @@ impl Board {
         }
     }
 
-    /// Recovers from `fail` and turns it into the error to return.
-    fn fail(&mut self, whole: bool, fail: Fail) -> Error {
+    /// Recovers from `fail` with a reset of `scope` (at least) and turns it into the error
+    /// to return.
+    fn fail(&mut self, scope: Scope, fail: Fail) -> Error {
         if let Fail::Dev(e @ Error::BoardVanished { .. }) = fail {
             return e;
         }
-        match self.recover(whole, &fail) {
+        match self.recover(scope, &fail) {
             Ok(recovery) => fail.into_error(recovery),
             Err(vanished) => vanished,
         }

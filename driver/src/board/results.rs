@@ -1,6 +1,6 @@
 //! Reading a run's results by DMA (interface text 9.6).
 
-use super::{Board, DmaFault, Fail, Waited};
+use super::{Board, DmaFault, Fail, Scope, Waited};
 use crate::error::{Error, Result};
 use crate::regs::{self, DMA_HEADER_LEN, DmaBlockError, DmaCtrl, DmaStatus, NCHIP, Reg};
 
@@ -25,9 +25,11 @@ impl Board {
     /// `DMA_LEN`, a fresh `DMA_SEQ` and `DMA_CTRL = START`, wait for the engine, check
     /// `DMA_STATUS` and `DMA_BYTES`, copy the block out and check it with
     /// [`regs::parse_dma_block`]. A stale, torn or short block or a bus error is tried
-    /// again [`super::BoardOptions::dma_retries`] times, then the pipelines are reset and
-    /// [`Error::ResultsRefused`] returned. A run error in the block, a refused request or
-    /// a timeout resets at once. `out` is written only from a block that passed every
+    /// again [`super::BoardOptions::dma_retries`] times, then the DMA engine alone is
+    /// reset and [`Error::ResultsRefused`] returned: the run's results stay on the board,
+    /// and a later call may read them ([`super::Recovery::Dma`]). A refused request or a
+    /// timeout resets the DMA engine at once; a run error in the block resets the
+    /// pipelines (the run failed, not the transfer). `out` is written only from a block that passed every
     /// check; on any error it is left as it was.
     ///
     /// The DMA buffer is allocated at the first call and reused; it grows only when a run
@@ -50,7 +52,10 @@ impl Board {
         self.ensure_dma_buffer(needed)?;
         match self.dma_attempts(words, results, needed, out) {
             Ok(()) => Ok(words),
-            Err(f) => Err(self.fail(false, f)),
+            // A run error the block reports is the run's: the pipelines are reset. Any
+            // other failure is the DMA's alone, and a DMA reset keeps the results.
+            Err(f @ Fail::Run(_)) => Err(self.fail(Scope::Pipelines, f)),
+            Err(f) => Err(self.fail(Scope::Dma, f)),
         }
     }
 

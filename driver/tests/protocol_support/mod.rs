@@ -275,6 +275,11 @@ impl Script {
         self.snapshot().reset(ResetBits::PIPE | ResetBits::DMA)
     }
 
+    /// Recovery by a DMA-only reset (after a DMA failure: the results are kept).
+    pub fn recover_dma(&mut self) -> &mut Self {
+        self.snapshot().reset(ResetBits::DMA)
+    }
+
     /// Recovery by a whole-board reset.
     pub fn recover_board(&mut self) -> &mut Self {
         self.snapshot().reset(ResetBits::BOARD)
