@@ -193,7 +193,7 @@ expect() { # expect LOG CHECK...
 MAIN_LOG="$CACHE/main.log"
 OFF_LOG="$CACHE/iommu-off.log"
 GROUP_LOG="$CACHE/group.log"
-expect "$MAIN_LOG" discover error-not-bound open identity liveness bounds burst-64-bit-stores burst-wc-fallback msi-enable dma-map \
+expect "$MAIN_LOG" discover error-not-bound open identity iommu-info liveness bounds burst-64-bit-stores burst-wc-fallback msi-enable dma-map \
     dma-round-trip msi-delivered dma-unmapped-blocked dma-unmap reset error-busy \
     error-busy-other-process close-and-reopen syscall-bar-access vanish-eio reopen-board intx-enable \
     intx-ack-then-unmask intx-unmask-first-is-spurious error-permission error-memlock \

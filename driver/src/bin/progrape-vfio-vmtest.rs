@@ -226,6 +226,7 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
             Err(e) => Err(e2s(e)),
         },
     );
+    r.check("iommu-info", iommu_info(&dev));
     r.check("liveness", liveness(&dev));
     r.check("bounds", bounds(&dev));
     r.check("burst-64-bit-stores", burst_width(&dev));
@@ -920,4 +921,41 @@ fn burst_wc_fallback(addr: PciAddress, dev: &VfioPci) -> Check {
         Some(BurstPath::Uncached) => Ok(format!("bursts uncached: {why}")),
         other => Err(format!("burst path {other:?} ({why})")),
     }
+}
+
+/// What the IOMMU reported at open (VFIO_IOMMU_GET_INFO): 4 KiB among its page sizes, the
+/// usable IOVA ranges without the x86 MSI window, and a DMA buffer placed inside them in
+/// whole granules.
+fn iommu_info(dev: &VfioPci) -> Check {
+    let info = dev.iommu_info();
+    let pgsizes = info.pgsizes.ok_or("no page sizes reported")?;
+    if pgsizes & 0x1000 == 0 {
+        return Err(format!("page sizes {pgsizes:#x} lack 4 KiB"));
+    }
+    let ranges = info
+        .ranges
+        .as_ref()
+        .ok_or("no IOVA range capability (kernel before 5.4?)")?;
+    const MSI: u64 = 0xfee0_0000;
+    if ranges.iter().any(|&(s, e)| s <= MSI && MSI <= e) {
+        return Err(format!(
+            "the MSI window is inside a usable range: {ranges:x?}"
+        ));
+    }
+    let granule = dev.dma_granule();
+    let buf = dev.alloc_dma_buffer(1).map_err(e2s)?;
+    let (iova, len) = (buf.iova().0, buf.size() as u64);
+    let inside = ranges
+        .iter()
+        .any(|&(s, e)| s <= iova && iova + len - 1 <= e);
+    if !inside || iova % granule != 0 || len % granule != 0 {
+        return Err(format!(
+            "buffer {iova:#x}+{len:#x} (granule {granule:#x}) not inside {ranges:x?}"
+        ));
+    }
+    Ok(format!(
+        "page sizes {pgsizes:#x}, {} usable ranges {ranges:x?}, granule {granule:#x}, a buffer \
+         at {iova:#x}+{len:#x}",
+        ranges.len()
+    ))
 }

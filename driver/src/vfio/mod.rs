@@ -32,7 +32,7 @@ use vfio_ioctls::{VfioContainer, VfioDevice, VfioError};
 use vmm_sys_util::eventfd::EventFd;
 
 pub use dma::{UnmappedBuffer, VfioDmaBuffer};
-use iova::{IovaAllocator, PAGE_SIZE};
+use iova::{IommuInfo, IovaAllocator, TYPE1_INFO_LEN};
 
 use crate::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome, check_access,
@@ -51,6 +51,8 @@ const REGION_FLAG_MMAP: u32 = 1 << 2;
 /// `VFIO_DEVICE_RESET` = `_IO(VFIO_TYPE, VFIO_BASE + 11)` with VFIO_TYPE `;` (59) and
 /// VFIO_BASE 100 (linux/vfio.h).
 const VFIO_DEVICE_RESET: libc::c_ulong = (59 << 8) | 111;
+/// `VFIO_IOMMU_GET_INFO` = `_IO(VFIO_TYPE, VFIO_BASE + 12)`.
+const VFIO_IOMMU_GET_INFO: libc::c_ulong = (59 << 8) | 112;
 /// PCI command register: memory space and bus master enable bits.
 const PCI_COMMAND: u64 = 0x04;
 const PCI_COMMAND_MEMORY: u16 = 1 << 1;
@@ -214,6 +216,7 @@ pub struct VfioPci {
     bars: Vec<Option<BarAccess>>,
     irq: Mutex<Option<IrqState>>,
     shared: Arc<Shared>,
+    iommu: IommuInfo,
     info: PciDeviceInfo,
     group: u32,
     msi: bool,
@@ -310,14 +313,18 @@ impl VfioPci {
             .map_err(|e| classify_open_error(e, &info, group, opts))?;
         let device = VfioDevice::new(&info.path, container.clone(), false)
             .map_err(|e| classify_open_error(e, &info, group, opts))?;
+        // The container has its IOMMU now (set when the group was added): ask it what it maps.
+        let iommu = iommu_info(&container);
+        let allocator = allocator_for(opts, &reserved, &iommu, host_page_size());
+        tracing::info!(
+            bdf = %address, pgsizes = ?iommu.pgsizes.map(|p| format!("{p:#x}")),
+            ranges = ?iommu.ranges.as_ref().map(Vec::len), granule = allocator.granule(),
+            "IOMMU"
+        );
         let shared = Arc::new(Shared {
             device,
             container,
-            iova: Mutex::new(IovaAllocator::new(
-                opts.iova_base,
-                opts.dma_mask_bits,
-                &reserved,
-            )),
+            iova: Mutex::new(allocator),
             pinned: AtomicU64::new(0),
             bdf,
         });
@@ -330,6 +337,7 @@ impl VfioPci {
             bars,
             irq: Mutex::new(None),
             shared,
+            iommu,
             info,
             group,
             msi: opts.msi,
@@ -366,6 +374,17 @@ impl VfioPci {
     /// One past the highest IOVA handed out (from the DMA mask).
     pub fn iova_limit(&self) -> u64 {
         self.shared.allocator().limit()
+    }
+
+    /// What the IOMMU reported at open: its page sizes and usable IOVA ranges.
+    pub fn iommu_info(&self) -> &IommuInfo {
+        &self.iommu
+    }
+
+    /// The granule DMA buffers are sized and aligned in: the larger of the host's page and
+    /// the IOMMU's smallest page.
+    pub fn dma_granule(&self) -> u64 {
+        self.shared.allocator().granule()
     }
 
     /// Whether BAR `bar` is mmap'd (else it goes through system calls).
@@ -446,12 +465,13 @@ impl VfioPci {
     /// Allocates a DMA buffer with its concrete type (for [`VfioDmaBuffer::unmap`]).
     pub fn alloc_dma_buffer(&self, size: usize) -> Result<VfioDmaBuffer> {
         let limit = self.iova_limit();
-        let len = (size as u64).div_ceil(PAGE_SIZE).saturating_mul(PAGE_SIZE);
+        let granule = self.dma_granule();
+        let len = (size as u64).div_ceil(granule).saturating_mul(granule);
         if size == 0 || len > limit {
             return Err(Error::BadDmaSize { size, max: limit });
         }
         let len_usize = len as usize;
-        let iova = self.shared.allocator().alloc(len, PAGE_SIZE)?;
+        let iova = self.shared.allocator().alloc(len, granule)?;
         let map = match dma_memory(len_usize) {
             Ok(m) => m,
             Err(source) => {
@@ -598,6 +618,61 @@ impl VfioPci {
                 .map_err(|e| vanished_on_eio(e, bar, offset)),
         }
     }
+}
+
+/// Asks the container's type1 IOMMU for its page sizes and usable IOVA ranges
+/// (`VFIO_IOMMU_GET_INFO`, twice: the first call says how large the capability chain is).
+/// A failure is logged and gives an empty answer: the allocator then keeps to the DMA
+/// mask and the reserved regions of sysfs alone.
+fn iommu_info(container: &VfioContainer) -> IommuInfo {
+    let fd = container.as_raw_fd();
+    let mut buf = vec![0u64; TYPE1_INFO_LEN / 8];
+    for _ in 0..2 {
+        let len = buf.len() * 8;
+        let argsz = u32::try_from(len).unwrap_or(u32::MAX);
+        // The u64 buffer is aligned for the struct; argsz is its first field (bytes 0..4).
+        let mut head = [0u8; 8];
+        head[..4].copy_from_slice(&argsz.to_ne_bytes());
+        buf[0] = u64::from_ne_bytes(head);
+        // SAFETY: VFIO_IOMMU_GET_INFO writes at most `argsz` bytes into the buffer it is
+        // given, and `buf` holds `len` = argsz bytes, aligned for the struct.
+        let rc = unsafe { libc::ioctl(fd, VFIO_IOMMU_GET_INFO, buf.as_mut_ptr()) };
+        if rc != 0 {
+            tracing::warn!(error = %std::io::Error::last_os_error(), "VFIO_IOMMU_GET_INFO failed");
+            return IommuInfo::default();
+        }
+        let bytes: Vec<u8> = buf.iter().flat_map(|w| w.to_ne_bytes()).collect();
+        let needed = u32::from_ne_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]) as usize;
+        if needed <= len {
+            return iova::parse_type1_info(&bytes[..needed.max(TYPE1_INFO_LEN)]);
+        }
+        buf = vec![0u64; needed.div_ceil(8)];
+    }
+    IommuInfo::default()
+}
+
+/// The host's page size (`sysconf(_SC_PAGESIZE)`), 4 KiB if it cannot be read.
+fn host_page_size() -> u64 {
+    // SAFETY: sysconf only reads a system constant.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    u64::try_from(p).ok().filter(|&p| p > 0).unwrap_or(4096)
+}
+
+/// The IOVA allocator of a device: under the DMA mask, without the reserved regions, inside
+/// the IOMMU's usable ranges, in granules of the larger of the host page and the IOMMU's
+/// smallest page.
+fn allocator_for(
+    opts: &VfioOptions,
+    reserved: &[sysfs::ReservedRegion],
+    iommu: &IommuInfo,
+    host_page: u64,
+) -> IovaAllocator {
+    let granule = host_page.max(iommu.min_page().unwrap_or(iova::PAGE_SIZE));
+    let mut a = IovaAllocator::with_granule(opts.iova_base, opts.dma_mask_bits, reserved, granule);
+    if let Some(ranges) = &iommu.ranges {
+        a.restrict_to(ranges);
+    }
+    a
 }
 
 /// Fresh anonymous memory for a DMA buffer, marked `MADV_DONTFORK`: a child of `fork(2)`
@@ -1014,6 +1089,43 @@ mod tests {
     fn the_default_dma_mask_is_the_interfaces() {
         let bits = VfioOptions::default().dma_mask_bits;
         assert_eq!((1u64 << bits) - 1, crate::regs::DMA_MASK);
+    }
+
+    #[test]
+    fn the_allocator_takes_the_larger_page_and_the_usable_ranges() {
+        let opts = VfioOptions {
+            dma_mask_bits: 32,
+            iova_base: 1 << 20,
+            ..VfioOptions::default()
+        };
+        let msi = sysfs::ReservedRegion {
+            start: 0xfee0_0000,
+            end: 0xfeef_ffff,
+            kind: "msi".into(),
+        };
+        // An IOMMU of 4 KiB pages on a 64 KiB-page host (aarch64 with 64K pages, say).
+        let iommu = IommuInfo {
+            pgsizes: Some(0x4020_1000),
+            ranges: Some(vec![(0, 0x7fff_ffff)]),
+        };
+        let mut a = allocator_for(&opts, std::slice::from_ref(&msi), &iommu, 65536);
+        assert_eq!(a.granule(), 65536);
+        assert_eq!(a.free_bytes(), 0x8000_0000 - (1 << 20));
+        let x = a.alloc(1, 0).expect("room");
+        assert_eq!(x, Iova(1 << 20));
+        // A 4 KiB host with an IOMMU whose smallest page is 16 KiB; no range capability:
+        // the mask and the reserved regions alone.
+        let iommu = IommuInfo {
+            pgsizes: Some(0x4000 | 0x20_0000),
+            ranges: None,
+        };
+        let a = allocator_for(&opts, &[msi], &iommu, 4096);
+        assert_eq!(a.granule(), 16384);
+        assert_eq!(a.free_bytes(), (1 << 32) - (1 << 20) - (1 << 20));
+        // Nothing reported at all: 4 KiB.
+        let a = allocator_for(&opts, &[], &IommuInfo::default(), 4096);
+        assert_eq!(a.granule(), 4096);
+        assert!(host_page_size() >= 4096);
     }
 
     #[test]
