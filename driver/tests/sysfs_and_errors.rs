@@ -398,3 +398,28 @@ fn write_combining_is_chosen_only_for_a_prefetchable_bar_with_a_wc_file() {
         "{other:?}"
     );
 }
+
+/// Off x86-64 the VFIO backend refuses to open (its MMIO ordering relies on x86's strong
+/// ordering and `sfence`); the message names the architecture and the way out.
+#[test]
+fn the_platform_refusal_says_what_runs_instead() {
+    let e = Error::UnsupportedPlatform { arch: "aarch64" };
+    assert_eq!(
+        e.to_string(),
+        "the VFIO backend runs on x86-64 only (this is aarch64): its MMIO ordering needs the \
+         architecture's device barriers, which are not written yet; use the mock device"
+    );
+    // On this (x86-64) machine the check passes and the open goes on to sysfs.
+    #[cfg(target_arch = "x86_64")]
+    {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let opts = VfioOptions {
+            sysfs_root: tmp.path().to_path_buf(),
+            ..VfioOptions::default()
+        };
+        assert!(matches!(
+            VfioPci::open(addr("0000:01:00.0"), &opts),
+            Err(Error::DeviceNotFound { .. })
+        ));
+    }
+}

@@ -4,8 +4,6 @@
 use super::*;
 
 impl State {
-    // ---- runs ----
-
     pub(super) fn start_run(&mut self) {
         if self.run.is_some() {
             tracing::warn!("mock board: PIPE_CTRL.RUN while a run is busy; ignored");

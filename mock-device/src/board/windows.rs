@@ -3,8 +3,6 @@
 use super::*;
 
 impl State {
-    // ---- BAR1 ----
-
     pub(super) fn read_window(&self, offset: u64) -> u32 {
         match regs::decode_bar1(offset) {
             Some(Bar1Target::Ireg { chip, index }) => {
