@@ -61,6 +61,24 @@ pub struct BenchArgs {
     /// figures (paper), or our schedule on the same modelled board and its gain (progrape).
     #[arg(long, value_enum)]
     timing: Option<timing::Schedule>,
+    /// Particles of the Fig. 7 row of --timing (SPH algorithm B; the paper's 500000).
+    #[arg(long, default_value_t = crate::fig7::PAPER_N, value_parser = parse_fig7_n,
+          requires = "timing")]
+    fig7_n: usize,
+}
+
+/// The Fig. 7 particle count: 1000 to 4 000 000.
+fn parse_fig7_n(text: &str) -> Result<usize, String> {
+    let n: usize = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a particle count (a whole number such as 500000)"))?;
+    if !(1000..=4_000_000).contains(&n) {
+        return Err(format!(
+            "{n} particles for Fig. 7: give 1000 to 4000000 (the paper's figure is 500000)"
+        ));
+    }
+    Ok(n)
 }
 
 /// A particle count: 1 to the session's limit.
@@ -681,7 +699,7 @@ fn print_table(rows: &[Row]) {
 /// `bench`.
 pub fn bench(ctx: &Ctx, args: &BenchArgs) -> Result<(), CtlError> {
     if let Some(t) = args.timing {
-        return timing::run(ctx, t);
+        return timing::run(ctx, t, args.fig7_n);
     }
     let threads = match args.threads {
         0 => std::thread::available_parallelism().map_or(1, |t| t.get()),

@@ -15,6 +15,7 @@
 mod admin;
 mod bench;
 mod device;
+mod fig7;
 mod pack;
 mod plot;
 mod progress;

@@ -31,7 +31,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::admin::load_error;
-use crate::{CtlError, Ctx, SCHEMA, print_json};
+use crate::{CtlError, Ctx, SCHEMA, fig7, print_json, progress};
 
 /// Which schedule `--timing` shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -64,6 +64,8 @@ pub struct DesignTiming {
     pub fbytes: usize,
     /// Operations per interaction as the paper counts them.
     pub flops: f64,
+    /// j-memory depth in j-particles.
+    pub jmem_depth: usize,
 }
 
 impl DesignTiming {
@@ -85,10 +87,11 @@ impl DesignTiming {
             ibytes: g.iwords as usize * 4,
             fbytes: g.fwords as usize * 8,
             flops,
+            jmem_depth: g.jmem_depth as usize,
         })
     }
 
-    fn slots(&self) -> usize {
+    pub(crate) fn slots(&self) -> usize {
         NCHIP * self.npipe * self.nvmp
     }
 }
@@ -130,7 +133,7 @@ impl Breakdown {
 }
 
 /// Per-byte conversion costs implied by the seed: (write, read) seconds per byte.
-fn conversion_per_byte(t: &TimingModel) -> (f64, f64) {
+pub(crate) fn conversion_per_byte(t: &TimingModel) -> (f64, f64) {
     let w = (1.0 / PIO_WITH_CONVERSION - 1.0 / t.pio_rate_at(t.pio_access_bytes)).max(0.0);
     let r = ((512.0 / DMA512_WITH_CONVERSION - t.dma_seconds(512)) / 512.0).max(0.0);
     (w, r)
@@ -201,7 +204,7 @@ pub fn board_at(clock_hz: f64) -> TimingModel {
 }
 
 /// Time of `n` register writes.
-fn regs(t: &TimingModel, n: usize) -> f64 {
+pub(crate) fn regs(t: &TimingModel, n: usize) -> f64 {
     n as f64 * t.pio_seconds_at(4, 4)
 }
 
@@ -249,7 +252,7 @@ fn pct(x: f64) -> String {
 }
 
 /// `bench --timing`.
-pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
+pub fn run(ctx: &Ctx, which: Schedule, fig7_n: usize) -> Result<(), CtlError> {
     let grav = DesignTiming::of_shipped("gravity_g5", 38.0)?;
     let sph = DesignTiming::of_shipped("sph_density", 80.0)?;
     let design = |p: &PaperPoint| if p.figure == "Fig. 6" { sph } else { grav };
@@ -279,6 +282,7 @@ pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
     let fig4 = curve(&grav, 133.3e6, &[1000, 2000, 4000, 8000, 10_000, 16_000]);
     let fig6 = curve(&sph, 133.3e6, &[1000, 2000, 4000, 6000, 8000]);
     let fig6_slow = curve(&sph, 66.6e6, &[1000, 2000, 4000, 6000, 8000]);
+    let f7 = Fig7::compute(fig7_n, which, !ctx.json)?;
     if ctx.json {
         let pts: Vec<_> = out
             .iter()
@@ -298,7 +302,7 @@ pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
             "timing": match which { Schedule::Paper => "paper", Schedule::Progrape => "progrape" },
             "points": pts,
             "fig4": c(&fig4), "fig6": c(&fig6), "fig6_66mhz": c(&fig6_slow),
-            "fig7": "not modelled: needs the SPH runtime's algorithm B",
+            "fig7": f7.json(),
         }));
         return Ok(());
     }
@@ -371,10 +375,7 @@ pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
                     );
                 }
             }
-            println!(
-                "\nFig. 7 (SPH algorithm B, N = 5e5): not modelled here (needs the SPH runtime's \
-                 algorithm B)"
-            );
+            f7.print_paper();
         }
         Schedule::Progrape => {
             println!(
@@ -406,9 +407,260 @@ pub fn run(ctx: &Ctx, which: Schedule) -> Result<(), CtlError> {
                 pct(out[1].3.fpga_share()),
                 pct(out[2].3.fpga_share())
             );
+            f7.print_ours();
         }
     }
     Ok(())
+}
+
+/// The Fig. 7 rows: the paper's schedule on its group size, ours over a sweep.
+struct Fig7 {
+    n: usize,
+    paper_lists: fig7::Lists,
+    paper: fig7::StepTime,
+    /// Our schedule per group size, with its lists' statistics and bound.
+    ours: Vec<(fig7::Lists, fig7::StepTime, fig7::Bound, fig7::Layout)>,
+    /// Index of the fastest step in `ours`.
+    best: usize,
+    host_step_s: f64,
+}
+
+impl Fig7 {
+    fn compute(n: usize, which: Schedule, show: bool) -> Result<Fig7, CtlError> {
+        let t = board_at(133.3e6);
+        let d1 = DesignTiming::of_shipped("sph_density", 80.0)?;
+        let d2 = DesignTiming::of_shipped("sph_force", 0.0)?;
+        let sizes: &[usize] = match which {
+            Schedule::Paper => &[],
+            Schedule::Progrape => &fig7::OUR_N_GROUPS,
+        };
+        let pb = progress::bar(1 + sizes.len() as u64, "Fig. 7 group lists", show);
+        let p = fig7::lattice(n);
+        let paper_lists = fig7::Lists::of(&p, fig7::PAPER_N_GROUP)?;
+        pb.inc(1);
+        let paper = fig7::paper(&t, [&d1, &d2], &paper_lists);
+        let host_step_s = fig7::host_step_seconds(&p)?;
+        let mut ours = Vec::new();
+        for &g in sizes {
+            let l = if g == fig7::PAPER_N_GROUP {
+                paper_lists.clone()
+            } else {
+                fig7::Lists::of(&p, g)?
+            };
+            pb.inc(1);
+            let (s, layout) = fig7::ours(&t, [&d1, &d2], &l, l.plan_s + host_step_s);
+            let b = fig7::bound(&t, &s);
+            ours.push((l, s, b, layout));
+        }
+        pb.finish_and_clear();
+        let best = (0..ours.len())
+            .min_by(|&a, &b| ours[a].1.board_s().total_cmp(&ours[b].1.board_s()))
+            .unwrap_or(0);
+        Ok(Fig7 {
+            n,
+            paper_lists,
+            paper,
+            ours,
+            best,
+            host_step_s,
+        })
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let p = &self.paper;
+        let ours: Vec<_> = self
+            .ours
+            .iter()
+            .map(|(l, s, b, layout)| {
+                json!({"n_group": l.n_group, "layout": layout, "groups": l.groups.len(), "j_per_i": l.j_per_i(),
+                       "pairs_per_i": l.pairs_per_i(), "plan_s": l.plan_s, "step": s,
+                       "shares": s.shares(), "bound": b})
+            })
+            .collect();
+        let best = self.ours.get(self.best).map(|(l, s, b, layout)| {
+            json!({"n_group": l.n_group, "layout": layout, "step_s": s.total_s, "board_s": s.board_s(),
+                   "bound": b, "gain_step": self.paper.total_s / s.total_s,
+                   "gain_board": self.paper.board_s() / s.board_s()})
+        });
+        json!({
+            "n": self.n,
+            "particles": format!("cubic lattice, jitter {} of the spacing, {} neighbours within 2h",
+                                 fig7::JITTER, fig7::NEIGHBOURS),
+            "paper_figures": {"n": fig7::PAPER_N, "step_s": fig7::PAPER_STEP_S,
+                              "shares": fig7::PAPER_SHARES,
+                              "write_share_of_transfer": fig7::PAPER_WRITE_SHARE},
+            "paper": {"n_group": self.paper_lists.n_group, "groups": self.paper_lists.groups.len(),
+                      "j_per_i": self.paper_lists.j_per_i(),
+                      "pairs_per_i": self.paper_lists.pairs_per_i(),
+                      "step": p, "shares": p.shares(),
+                      "write_share_of_transfer": self.write_share(),
+                      "ratio_to_paper": p.total_s / self.paper_step_s()},
+            "host_step_s": self.host_step_s,
+            "progrape": ours,
+            "best": best,
+        })
+    }
+
+    /// The paper's step time at this N (the seed's 8 s scaled with N).
+    fn paper_step_s(&self) -> f64 {
+        fig7::PAPER_STEP_S * self.n as f64 / fig7::PAPER_N as f64
+    }
+
+    /// Writes' share of the paper schedule's transfer time (conversion split by bytes).
+    fn write_share(&self) -> f64 {
+        let p = &self.paper;
+        let t = board_at(133.3e6);
+        let (cw, _) = conversion_per_byte(&t);
+        let write = p.write_s + cw * p.pio_bytes as f64;
+        write / p.transfer_s()
+    }
+
+    fn lists_line(l: &fig7::Lists) -> String {
+        format!(
+            "n_group {}: {} groups, j sent per i {:.2}, pairs per i {:.0}",
+            l.n_group,
+            l.groups.len(),
+            l.j_per_i(),
+            l.pairs_per_i()
+        )
+    }
+
+    fn print_paper(&self) {
+        let p = &self.paper;
+        let sh = p.shares();
+        let w = self.write_share();
+        println!(
+            "\nFig. 7 (SPH algorithm B, both stages, 133.3 MHz, N = {}; {}): one step",
+            self.n,
+            Self::lists_line(&self.paper_lists)
+        );
+        println!(
+            "particles: a cubic lattice (jitter {} of the spacing), {} neighbours within 2h; \
+             paper's schedule: stage 1 on 2 chips, stage 2 on 2 (4 pipelines each), PIO j-lists \
+             and i, one 512-byte DMA per batch of 4, conversion at the seed's rates, no overlap; \
+             host = the seed's 17% of 8 s (scaled with N)",
+            fig7::JITTER,
+            fig7::NEIGHBOURS
+        );
+        println!(
+            "{:<6} {:>8} | {:>8} {:>6} {:>6} | {:>6} {:>6} | {:>6}",
+            "", "step s", "transfer", "write", "read", "FPGA", "host", "ratio"
+        );
+        if self.n == fig7::PAPER_N {
+            println!(
+                "{:<6} {:>8.2} | {:>8} {:>6} {:>6} | {:>6} {:>6} | {:>6}",
+                "paper",
+                fig7::PAPER_STEP_S,
+                pct(fig7::PAPER_SHARES[0]),
+                pct(fig7::PAPER_WRITE_SHARE),
+                pct(1.0 - fig7::PAPER_WRITE_SHARE),
+                pct(fig7::PAPER_SHARES[1]),
+                pct(fig7::PAPER_SHARES[2]),
+                "-"
+            );
+        }
+        println!(
+            "{:<6} {:>8.2} | {:>8} {:>6} {:>6} | {:>6} {:>6} | {:>6.2}",
+            "model",
+            p.total_s,
+            pct(sh[0]),
+            pct(w),
+            pct(1.0 - w),
+            pct(sh[1]),
+            pct(sh[2]),
+            p.total_s / self.paper_step_s()
+        );
+        println!(
+            "model parts: writes {:.2} s, reads {:.2} s, conversion {:.2} s (in the transfer), \
+             FPGA {:.2} s, host {:.2} s",
+            p.write_s, p.read_s, p.conversion_s, p.fpga_s, p.host_s
+        );
+    }
+
+    fn print_ours(&self) {
+        let p = &self.paper;
+        println!(
+            "\nFig. 7 (SPH algorithm B, both stages, 133.3 MHz, N = {}, cubic lattice): our \
+             schedule against n_group (chips 4+4: each stage on all 4 chips, configured twice \
+             a step, as the runtime does; 2|2: the paper's layout, modelled only; results in \
+             blocks of the words used; conversion overlapped); host = our plan + host step, \
+             CPU time of one thread, measured now",
+            self.n
+        );
+        println!(
+            "{:>7} {:>6} {:>6} {:>5} {:>7} | {:>7} {:>6} {:>6} | {:>6} {:>7} | {:>6} {:>6} {:>6}",
+            "n_group",
+            "chips",
+            "groups",
+            "j/i",
+            "pairs/i",
+            "board s",
+            "xfer",
+            "FPGA",
+            "host s",
+            "step s",
+            "bus s",
+            "pipe s",
+            "ratio"
+        );
+        for (k, (l, s, b, layout)) in self.ours.iter().enumerate() {
+            println!(
+                "{:>7} {:>6} {:>6} {:>5.2} {:>7.0} | {:>7.3} {:>6.3} {:>6.3} | {:>6.3} {:>7.3} | {:>6.3} {:>6.3} {:>6.2}{}",
+                l.n_group,
+                layout.name(),
+                l.groups.len(),
+                l.j_per_i(),
+                l.pairs_per_i(),
+                s.board_s(),
+                s.transfer_s(),
+                s.fpga_s,
+                s.host_s,
+                s.total_s,
+                b.bus_s,
+                b.pipelines_s,
+                b.ratio,
+                if k == self.best { "  <- best" } else { "" }
+            );
+        }
+        if let Some((l, s, b, layout)) = self.ours.get(self.best) {
+            println!(
+                "paper's schedule: {:.2} s a step (board {:.2} s, host {:.2} s; {}); ours, n_group \
+                 {}, chips {}: {:.2} s a step (board {:.2} s, host {:.2} s): gain {:.2}x a step, {:.2}x on the board",
+                p.total_s,
+                p.board_s(),
+                p.host_s,
+                Self::lists_line(&self.paper_lists),
+                l.n_group,
+                layout.name(),
+                s.total_s,
+                s.board_s(),
+                s.host_s,
+                p.total_s / s.total_s,
+                p.board_s() / s.board_s()
+            );
+            println!(
+                "bound: bus {:.3} s (every transfer at the bus's costs: writes {:.3}, reads {:.3}, \
+                 configuration {:.3}), pipelines {:.3} s: {} bound {:.3} s; our board time {:.3} s \
+                 = {:.2}x the bound (streaming bound of the same bytes at the peak rates {:.3} s: \
+                 {:.2}x)",
+                b.bus_s,
+                s.write_s,
+                s.read_s,
+                s.config_s,
+                b.pipelines_s,
+                if b.bus_s >= b.pipelines_s {
+                    "bus"
+                } else {
+                    "pipeline"
+                },
+                b.bound_s,
+                s.board_s(),
+                b.ratio,
+                b.streaming_bus_s.max(b.pipelines_s),
+                s.board_s() / b.streaming_bus_s.max(b.pipelines_s)
+            );
+        }
+    }
 }
 
 #[cfg(test)]
@@ -424,6 +676,7 @@ mod tests {
             ibytes: 16,
             fbytes: 32,
             flops: 38.0,
+            jmem_depth: 16384,
         }
     }
 

@@ -240,7 +240,7 @@ fn bench_sph_mantissa_sweep_compiles_other_widths() {
 
 #[test]
 fn timing_paper_within_20_percent_and_progrape_gains() {
-    let o = ctl(&["--json", "bench", "--timing", "paper"]);
+    let o = ctl(&["--json", "bench", "--timing", "paper", "--fig7-n", "20000"]);
     assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
     let v = json(&o);
     let pts = v["points"].as_array().expect("points");
@@ -253,11 +253,93 @@ fn timing_paper_within_20_percent_and_progrape_gains() {
         assert!((model / paper - 1.0).abs() <= 0.2, "{p}");
         assert!(p["gain"].as_f64().is_some_and(|g| g > 1.0), "{p}");
     }
-    let o = ctl(&["bench", "--timing", "progrape"]);
+    let o = ctl(&["bench", "--timing", "progrape", "--fig7-n", "20000"]);
     let (out, _) = text(&o);
     assert_eq!(o.status.code(), Some(0));
     assert!(
         out.contains("gain") && out.contains("Fig. 4") && out.contains("Fig. 6"),
         "{out}"
+    );
+}
+
+/// The Fig. 7 row (SPH algorithm B on the timing model) on a small lattice, the same code
+/// path as the paper's N = 5e5 (docs/ctl.md): its parts, shares and our schedule's bound.
+#[test]
+fn timing_fig7_row_has_the_papers_parts_and_shares() {
+    let o = ctl(&[
+        "--json", "bench", "--timing", "progrape", "--fig7-n", "20000",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+    let v = json(&o);
+    let f = &v["fig7"];
+    let num = |x: &serde_json::Value| x.as_f64().unwrap_or_else(|| panic!("a number: {x}"));
+    assert_eq!(f["n"], 20000);
+    assert_eq!(f["paper_figures"]["step_s"], 8.0);
+    assert_eq!(f["paper_figures"]["n"], 500_000);
+    // The paper's schedule: every part charged, the step their sum, no configuration.
+    let p = &f["paper"];
+    assert_eq!(p["n_group"], 128);
+    let s = &p["step"];
+    for part in ["write_s", "read_s", "fpga_s", "conversion_s", "host_s"] {
+        assert!(num(&s[part]) > 0.0, "{part}: {s}");
+    }
+    assert_eq!(num(&s["config_s"]), 0.0);
+    let sum: f64 = ["write_s", "read_s", "fpga_s", "conversion_s", "host_s"]
+        .iter()
+        .map(|k| num(&s[k]))
+        .sum();
+    assert!((sum / num(&s["total_s"]) - 1.0).abs() < 1e-9, "{s}");
+    // Shares as the seed's (61 % transfer, 22 % FPGA, 17 % host), loosely at this N.
+    let sh: Vec<f64> = p["shares"]
+        .as_array()
+        .expect("shares")
+        .iter()
+        .map(num)
+        .collect();
+    assert!((sh.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{sh:?}");
+    assert!(sh[0] > sh[1] && sh[0] > sh[2], "transfer dominates: {sh:?}");
+    assert!((0.45..0.75).contains(&sh[0]), "{sh:?}");
+    assert!((0.10..0.35).contains(&sh[1]), "{sh:?}");
+    assert!((0.10..0.30).contains(&sh[2]), "{sh:?}");
+    let w = num(&p["write_share_of_transfer"]);
+    assert!(
+        (0.5..0.8).contains(&w),
+        "writes {w} of the transfer (seed: 63 %)"
+    );
+    // Our schedule over the sweep: larger groups, more pairs; never under its bound.
+    let rows = f["progrape"].as_array().expect("rows");
+    assert_eq!(rows.len(), 7);
+    let pairs: Vec<f64> = rows.iter().map(|r| num(&r["pairs_per_i"])).collect();
+    assert!(pairs.windows(2).all(|w| w[0] < w[1]), "{pairs:?}");
+    for r in rows {
+        let b = &r["bound"];
+        assert!(num(&b["ratio"]) >= 1.0, "{r}");
+        let bound = num(&b["bus_s"]).max(num(&b["pipelines_s"]));
+        assert!((num(&b["bound_s"]) - bound).abs() < 1e-12, "{r}");
+        assert!(num(&b["streaming_bus_s"]) <= num(&b["bus_s"]), "{r}");
+    }
+    let best = &f["best"];
+    assert!(num(&best["gain_board"]) > 1.0, "{best}");
+    assert!(num(&best["gain_step"]) > 1.0, "{best}");
+    assert!(
+        rows.iter()
+            .all(|r| num(&r["step"]["total_s"]) - num(&r["step"]["host_s"])
+                >= num(&best["board_s"]) - 1e-12),
+        "best is the fastest board time"
+    );
+
+    let o = ctl(&["bench", "--timing", "paper", "--fig7-n", "20000"]);
+    let (out, _) = text(&o);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        out.contains("Fig. 7") && out.contains("model ") && !out.contains("not modelled"),
+        "{out}"
+    );
+    let o = ctl(&["bench", "--timing", "paper", "--fig7-n", "10"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("give 1000 to 4000000"),
+        "{:?}",
+        text(&o)
     );
 }

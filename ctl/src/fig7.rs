@@ -1,0 +1,615 @@
+//! Fig. 7 of the seed: SPH with neighbour algorithm B at N = 5 x 10^5 on the timing model,
+//! the paper's schedule beside the paper's figures, and our schedule on the same board.
+//!
+//! The work is that of the real group lists (`progrape::sph::Sph::plan`, algorithm B) of a
+//! jittered cubic lattice ([`lattice`]), about 50 neighbours within `2h`, both stages. Per
+//! stage and group the schedule writes the group's j-list by PIO (in chunks of the
+//! j-memory's depth), then runs its i-particles in batches of the chips' slots: PIO of the
+//! batch's i-particles, the register writes, a run of `nj * nvmp + latency` clocks and one
+//! DMA of the results. Nothing overlaps on the board (the protocol has no double buffer).
+//!
+//! - **paper** (the seed's section 4.3, Fig. 7): stage 1 on two chips and stage 2 on the
+//!   other two (4 pipelines each, both designs loaded once), every batch's results in one
+//!   DMA of 512 bytes (`chips x pipelines x FDIM` words), the host conversion at the seed's
+//!   own rates (PIO 145 MB/s, 512-byte DMA 37 MB/s) in the transfer time, and the host's
+//!   share taken from the seed: 17 % of its 8 s at N = 5 x 10^5 (scaled with N for other
+//!   N). The groups are n_group = 128 (the seed: 100 - 200 was best on its system).
+//! - **progrape**: the runtime's schedule (`Device::Board`): each stage's design on all
+//!   four chips (8 slots a batch; the board is configured twice a step, at the full
+//!   XC2VP70 bitstream's size through the 32-bit configuration port) or, where that
+//!   configuration costs more than it saves (small N), the paper's 2 + 2 layout (modelled
+//!   only: the runtime loads one design on all four chips), results in one
+//!   block of the words used (`32 + 8 W` bytes), the host conversion overlapped with the
+//!   board (only the first group's and the last batch's exposed), and the group size
+//!   chosen from a sweep. Its host part is measured in this run on this machine: the plan
+//!   (cell list, groups, j-lists) and the host step between the stages, as this thread's CPU
+//!   time.
+//!
+//! The bound of our schedule is the larger of its bus time (every PIO, register write,
+//! DMA and configuration it makes, at the modelled bus's costs) and its pipeline time
+//! (its runs); the board time over that bound says how far the no-overlap protocol keeps
+//! it from the slower of the two. The streaming bound (its bytes at the bus's peak rates,
+//! no per-transfer cost) is printed beside it.
+
+use std::time::Instant;
+
+use progrape::sph::{Algorithm, Density, Particles, Sph};
+use progrape_driver::regs::{FDIM, NCHIP};
+use progrape_mock::TimingModel;
+use serde::Serialize;
+
+use crate::CtlError;
+use crate::timing::{
+    DesignTiming, REG_WRITES_PER_BATCH, REG_WRITES_PER_JLOAD, conversion_per_byte, regs,
+};
+
+/// The seed's Fig. 7 particle count.
+pub const PAPER_N: usize = 500_000;
+/// The seed's time per step at N = 5 x 10^5 (section 4.3: about 8 s).
+pub const PAPER_STEP_S: f64 = 8.0;
+/// The seed's shares of that time: transfer, FPGA, host (61 %, 22 %, 17 %).
+pub const PAPER_SHARES: [f64; 3] = [0.61, 0.22, 0.17];
+/// The seed's share of writes in the transfer time (section 4.4: 63 %, reads 37 %).
+pub const PAPER_WRITE_SHARE: f64 = 0.63;
+/// The group size of the paper's row (the seed: 100 - 200 best on its system).
+pub const PAPER_N_GROUP: usize = 128;
+/// Chips per stage in the seed's Fig. 7 run (stage 1 on two, stage 2 on the other two).
+pub const PAPER_CHIPS_PER_STAGE: usize = 2;
+/// Group sizes our schedule tries.
+pub const OUR_N_GROUPS: [usize; 7] = [32, 48, 64, 96, 128, 192, 256];
+/// Neighbours within `2h` of a particle inside the lattice (itself included).
+pub const NEIGHBOURS: f64 = 50.0;
+/// Displacement of each lattice point, uniform in +-JITTER/2 of the spacing per axis.
+pub const JITTER: f64 = 0.2;
+/// Bytes of one XC2VP70 configuration bitstream (26 098 976 bits, Xilinx DS083).
+pub const XC2VP70_CONFIG_BYTES: usize = 26_098_976 / 8;
+
+/// `n` particles on a cubic lattice of `ceil(n^(1/3))` points a side in the unit cube
+/// (the first `n` points, z slowest), each moved by up to `JITTER / 2` of the spacing per
+/// axis, equal masses, small random velocities, and one h giving [`NEIGHBOURS`]
+/// neighbours within `2h` inside. A lattice rather than a random gas: SPH runs start from
+/// a lattice or a relaxed glass, both with the same neighbour count everywhere inside
+/// (a random gas has clumps and holes that lengthen and shorten the lists), and a lattice
+/// costs nothing to make at N = 5 x 10^5 where a glass needs a relaxation run; the jitter
+/// keeps pairs off the exact kernel radius.
+pub fn lattice(n: usize) -> Particles {
+    let side = ((n as f64).cbrt().ceil() as usize).max(1);
+    let side = if side.pow(3) < n { side + 1 } else { side };
+    let a = 1.0 / side as f64;
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut r = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut x = Vec::with_capacity(n);
+    let mut v = Vec::with_capacity(n);
+    for k in 0..n {
+        let c = [k % side, (k / side) % side, k / (side * side)];
+        x.push(c.map(|c| (c as f64 + 0.5 + JITTER * (r() - 0.5)) * a));
+        v.push([r() - 0.5, r() - 0.5, r() - 0.5]);
+    }
+    let h = 0.5 * a * (3.0 * NEIGHBOURS / (4.0 * std::f64::consts::PI)).cbrt();
+    Particles {
+        x,
+        v,
+        m: vec![1.0 / n.max(1) as f64; n],
+        u: vec![1.0; n],
+        h: vec![h; n],
+    }
+}
+
+/// What one step's lists ask of the pipelines: `(i-particles, j-list length)` per group.
+#[derive(Debug, Clone)]
+pub struct Lists {
+    /// Particles.
+    pub n: usize,
+    /// The group size asked for.
+    pub n_group: usize,
+    /// `(|i|, |j|)` of each group.
+    pub groups: Vec<(usize, usize)>,
+    /// Seconds the plan took (one thread, this machine).
+    pub plan_s: f64,
+}
+
+impl Lists {
+    /// The plan of algorithm B with `n_group` for `p`, timed.
+    pub fn of(p: &Particles, n_group: usize) -> Result<Lists, CtlError> {
+        let sph = Sph::new(5.0 / 3.0, Algorithm::B { n_group })
+            .map_err(|e| CtlError::Setup(e.to_string()))?;
+        let t = Clock::start();
+        let plan = sph.plan(p).map_err(|e| CtlError::Setup(e.to_string()))?;
+        let plan_s = t.seconds();
+        Ok(Lists {
+            n: p.len(),
+            n_group,
+            groups: plan.groups.iter().map(|g| (g.i.len(), g.j.len())).collect(),
+            plan_s,
+        })
+    }
+
+    /// j-particles sent per i-particle and stage.
+    pub fn j_per_i(&self) -> f64 {
+        self.groups.iter().map(|g| g.1).sum::<usize>() as f64 / self.n as f64
+    }
+
+    /// Pairs per i-particle and stage.
+    pub fn pairs_per_i(&self) -> f64 {
+        self.groups.iter().map(|g| g.0 * g.1).sum::<usize>() as f64 / self.n as f64
+    }
+}
+
+/// One stage's modelled costs.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct StageCost {
+    write_s: f64,
+    read_s: f64,
+    fpga_s: f64,
+    /// Host conversion of everything written and read, seconds.
+    conversion_s: f64,
+    /// Conversion that cannot hide behind the board: the first group's inputs, the last
+    /// batch's results.
+    edges_s: f64,
+    pio_bytes: usize,
+    dma_bytes: usize,
+}
+
+/// One stage over `lists` on `chips` chips; `dma(nb)` is the DMA size of a batch of `nb`.
+fn stage(
+    t: &TimingModel,
+    d: &DesignTiming,
+    lists: &Lists,
+    chips: usize,
+    dma: impl Fn(usize) -> usize,
+) -> StageCost {
+    let (cw, cr) = conversion_per_byte(t);
+    let per_chip = d.npipe * d.nvmp;
+    let slots = chips * per_chip;
+    let depth = d.jmem_depth.max(1);
+    let mut c = StageCost::default();
+    let mut last = 0.0;
+    for (g, &(ni, nj)) in lists.groups.iter().enumerate() {
+        let mut left_j = nj;
+        while left_j > 0 {
+            let nk = left_j.min(depth);
+            left_j -= nk;
+            c.write_s += regs(t, REG_WRITES_PER_JLOAD) + t.pio_seconds(nk * d.jbytes);
+            c.pio_bytes += nk * d.jbytes;
+            c.conversion_s += cw * (nk * d.jbytes) as f64;
+            if g == 0 {
+                c.edges_s += cw * (nk * d.jbytes) as f64;
+            }
+            let mut left_i = ni;
+            while left_i > 0 {
+                let nb = left_i.min(slots);
+                left_i -= nb;
+                let mut rest = nb;
+                while rest > 0 {
+                    let on_chip = rest.min(per_chip);
+                    rest -= on_chip;
+                    c.write_s += t.pio_seconds(on_chip * d.ibytes);
+                }
+                c.write_s += regs(t, REG_WRITES_PER_BATCH);
+                c.pio_bytes += nb * d.ibytes;
+                c.fpga_s += t.run_seconds((nk * d.nvmp) as u64 + d.latency);
+                let bytes = dma(nb);
+                c.read_s += t.dma_seconds(bytes);
+                c.dma_bytes += bytes;
+                c.conversion_s += cw * (nb * d.ibytes) as f64 + cr * (nb * d.fbytes) as f64;
+                if g == 0 {
+                    c.edges_s += cw * (nb * d.ibytes) as f64;
+                }
+                last = cr * (nb * d.fbytes) as f64;
+            }
+        }
+    }
+    c.edges_s += last;
+    c
+}
+
+/// The modelled time of one step (both stages and the host), by part.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepTime {
+    /// Particles.
+    pub n: usize,
+    /// Group size asked for.
+    pub n_group: usize,
+    /// PIO writes (j-lists, i-particles, registers), seconds.
+    pub write_s: f64,
+    /// DMA reads of the results, seconds.
+    pub read_s: f64,
+    /// Configuring the chips, seconds.
+    pub config_s: f64,
+    /// Host format conversion not hidden behind the board, seconds.
+    pub conversion_s: f64,
+    /// Pipelines computing, seconds.
+    pub fpga_s: f64,
+    /// Host work (neighbour search, the step between the stages), seconds.
+    pub host_s: f64,
+    /// The step.
+    pub total_s: f64,
+    /// Bytes written by PIO (j, i; registers and configuration not counted).
+    pub pio_bytes: usize,
+    /// Bytes read by DMA.
+    pub dma_bytes: usize,
+}
+
+impl StepTime {
+    fn new(n_group: usize, s: [StageCost; 2], n: usize) -> StepTime {
+        StepTime {
+            n,
+            n_group,
+            write_s: s[0].write_s + s[1].write_s,
+            read_s: s[0].read_s + s[1].read_s,
+            fpga_s: s[0].fpga_s + s[1].fpga_s,
+            pio_bytes: s[0].pio_bytes + s[1].pio_bytes,
+            dma_bytes: s[0].dma_bytes + s[1].dma_bytes,
+            ..StepTime::default()
+        }
+    }
+
+    fn close(mut self) -> StepTime {
+        self.total_s = self.write_s
+            + self.read_s
+            + self.config_s
+            + self.conversion_s
+            + self.fpga_s
+            + self.host_s;
+        self
+    }
+
+    /// Transfer time as the seed counts it: writes, reads, configuration and the
+    /// conversion in them.
+    pub fn transfer_s(&self) -> f64 {
+        self.write_s + self.read_s + self.config_s + self.conversion_s
+    }
+
+    /// The board's part: the step without the host work.
+    pub fn board_s(&self) -> f64 {
+        self.total_s - self.host_s
+    }
+
+    /// Shares of the step: transfer, FPGA, host.
+    pub fn shares(&self) -> [f64; 3] {
+        [
+            self.transfer_s() / self.total_s,
+            self.fpga_s / self.total_s,
+            self.host_s / self.total_s,
+        ]
+    }
+}
+
+/// The paper's host time for `n` particles: the seed's 17 % of 8 s at N = 5 x 10^5,
+/// scaled with N.
+pub fn paper_host_s(n: usize) -> f64 {
+    PAPER_SHARES[2] * PAPER_STEP_S * n as f64 / PAPER_N as f64
+}
+
+/// The paper's schedule (module text). The conversion at the seed's rates is charged in
+/// full, split between writes and reads as it arises.
+pub fn paper(t: &TimingModel, d: [&DesignTiming; 2], lists: &Lists) -> StepTime {
+    let s = d.map(|d| {
+        let block = NCHIP * d.npipe * d.nvmp * FDIM * 8;
+        stage(t, d, lists, PAPER_CHIPS_PER_STAGE, |_| block)
+    });
+    let mut out = StepTime::new(lists.n_group, s, lists.n);
+    out.conversion_s = s[0].conversion_s + s[1].conversion_s;
+    out.host_s = paper_host_s(lists.n);
+    out.close()
+}
+
+/// Seconds to configure the four chips once with one XC2VP70 bitstream (`CFG_DATA_ALL`,
+/// 32-bit stores).
+pub fn config_seconds(t: &TimingModel) -> f64 {
+    t.pio_seconds_at(XC2VP70_CONFIG_BYTES, 4)
+}
+
+/// Where our schedule runs the two stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// Each stage's design on all four chips, the board configured twice a step (what
+    /// the runtime's `Device::Board` does).
+    PerStage,
+    /// Stage 1 on two chips, stage 2 on the other two, both loaded once (the paper's
+    /// layout; modelled only: the runtime loads one design on all four chips).
+    Split,
+}
+
+impl Layout {
+    /// The name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::PerStage => "4+4",
+            Layout::Split => "2|2",
+        }
+    }
+}
+
+/// Our schedule (module text) in `layout` with `host_s` of host work per step.
+pub fn ours_in(
+    t: &TimingModel,
+    d: [&DesignTiming; 2],
+    lists: &Lists,
+    host_s: f64,
+    layout: Layout,
+) -> StepTime {
+    let chips = match layout {
+        Layout::PerStage => NCHIP,
+        Layout::Split => PAPER_CHIPS_PER_STAGE,
+    };
+    let s = d.map(|d| {
+        stage(t, d, lists, chips, |nb| {
+            (32 + nb * d.fbytes).next_multiple_of(8)
+        })
+    });
+    let mut out = StepTime::new(lists.n_group, s, lists.n);
+    if layout == Layout::PerStage {
+        out.config_s = 2.0 * config_seconds(t);
+    }
+    let board = out.write_s + out.read_s + out.config_s + out.fpga_s;
+    let conv = s[0].conversion_s + s[1].conversion_s;
+    let edges = s[0].edges_s + s[1].edges_s;
+    out.conversion_s = ((conv - board).max(0.0) + edges).min(conv);
+    out.host_s = host_s;
+    out.close()
+}
+
+/// Our schedule in the faster layout.
+pub fn ours(
+    t: &TimingModel,
+    d: [&DesignTiming; 2],
+    lists: &Lists,
+    host_s: f64,
+) -> (StepTime, Layout) {
+    let a = ours_in(t, d, lists, host_s, Layout::PerStage);
+    let b = ours_in(t, d, lists, host_s, Layout::Split);
+    if a.total_s <= b.total_s {
+        (a, Layout::PerStage)
+    } else {
+        (b, Layout::Split)
+    }
+}
+
+/// The bound of a schedule: its bus time and its pipeline time, and the streaming bus
+/// time of its bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Bound {
+    /// Every transfer the schedule makes at the modelled bus's costs, seconds.
+    pub bus_s: f64,
+    /// Its runs, seconds.
+    pub pipelines_s: f64,
+    /// The larger.
+    pub bound_s: f64,
+    /// Its bytes at the peak rates (PIO in 64-byte lines, DMA streaming), seconds.
+    pub streaming_bus_s: f64,
+    /// The board time over the bound.
+    pub ratio: f64,
+}
+
+/// The bound of `s` on the board `t`.
+pub fn bound(t: &TimingModel, s: &StepTime) -> Bound {
+    let bus_s = s.write_s + s.read_s + s.config_s;
+    let bound_s = bus_s.max(s.fpga_s);
+    Bound {
+        bus_s,
+        pipelines_s: s.fpga_s,
+        bound_s,
+        streaming_bus_s: (s.pio_bytes + XC2VP70_CONFIG_BYTES * usize::from(s.config_s > 0.0) * 2)
+            as f64
+            / t.pio_rate_at(64)
+            + s.dma_bytes as f64 / t.dma_bytes_per_s,
+        ratio: s.board_s() / bound_s,
+    }
+}
+
+/// Seconds of our host step between the stages for `p` (one thread, this machine), on a
+/// stand-in density (the host step's cost does not depend on the values).
+pub fn host_step_seconds(p: &Particles) -> Result<f64, CtlError> {
+    let n = p.len();
+    let d = Density {
+        rho: vec![1.0; n],
+        rho_divv: vec![0.01; n],
+        rho_curl: vec![[0.01; 3]; n],
+        nnb: vec![NEIGHBOURS; n],
+    };
+    let sph = Sph::new(
+        5.0 / 3.0,
+        Algorithm::B {
+            n_group: PAPER_N_GROUP,
+        },
+    )
+    .map_err(|e| CtlError::Setup(e.to_string()))?;
+    let t = Clock::start();
+    let s = sph
+        .host_step(p, &d)
+        .map_err(|e| CtlError::Setup(e.to_string()))?;
+    std::hint::black_box(s);
+    Ok(t.seconds())
+}
+
+/// This thread's CPU time where the kernel reports it (`/proc/thread-self/schedstat`),
+/// else the wall clock: on a shared machine the wall clock counts other processes too.
+struct Clock {
+    wall: Instant,
+    cpu: Option<f64>,
+}
+
+impl Clock {
+    fn cpu_seconds() -> Option<f64> {
+        let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+        Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+    }
+
+    fn start() -> Clock {
+        Clock {
+            wall: Instant::now(),
+            cpu: Clock::cpu_seconds(),
+        }
+    }
+
+    fn seconds(&self) -> f64 {
+        match (self.cpu, Clock::cpu_seconds()) {
+            (Some(a), Some(b)) => b - a,
+            _ => self.wall.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::timing::board_at;
+
+    fn design() -> DesignTiming {
+        DesignTiming {
+            npipe: 2,
+            nvmp: 1,
+            latency: 27,
+            jbytes: 32,
+            ibytes: 28,
+            fbytes: 24,
+            flops: 80.0,
+            jmem_depth: 100,
+        }
+    }
+
+    fn toy() -> Lists {
+        Lists {
+            n: 13,
+            n_group: 8,
+            groups: vec![(9, 150), (4, 40)],
+            plan_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_stage_charges_every_list_chunk_and_batch() {
+        let t = board_at(133.3e6);
+        let d = design();
+        let c = stage(&t, &d, &toy(), 2, |_| 512);
+        // Group 1: j chunks of 100 and 50, each with batches of 4, 4, 1 i; group 2: one
+        // chunk of 40, one batch of 4.
+        let runs = [100.0, 100.0, 100.0, 50.0, 50.0, 50.0, 40.0];
+        let fpga: f64 = runs.iter().map(|nj| (nj + 27.0) / 133.3e6).sum();
+        assert!((c.fpga_s - fpga).abs() < 1e-15, "{c:?}");
+        assert!((c.read_s - 7.0 * t.dma_seconds(512)).abs() < 1e-15);
+        let i_bursts =
+            2.0 * (4.0 * t.pio_seconds(2 * 28) + t.pio_seconds(28)) + 2.0 * t.pio_seconds(2 * 28);
+        let write = 3.0 * regs(&t, REG_WRITES_PER_JLOAD)
+            + t.pio_seconds(100 * 32)
+            + t.pio_seconds(50 * 32)
+            + t.pio_seconds(40 * 32)
+            + 7.0 * regs(&t, REG_WRITES_PER_BATCH)
+            + i_bursts;
+        assert!(
+            (c.write_s - write).abs() < 1e-15,
+            "{} vs {write}",
+            c.write_s
+        );
+        assert_eq!(c.pio_bytes, 190 * 32 + 2 * 9 * 28 + 4 * 28);
+        assert_eq!(c.dma_bytes, 7 * 512);
+    }
+
+    #[test]
+    fn ours_hides_conversion_and_never_loses_pipeline_time() {
+        let t = board_at(133.3e6);
+        let d = design();
+        let l = toy();
+        let p = paper(&t, [&d, &d], &l);
+        let o = ours_in(&t, [&d, &d], &l, 0.0, Layout::PerStage);
+        // Four chips a stage: fewer runs, the same pairs.
+        assert!(
+            o.fpga_s < p.fpga_s && o.fpga_s > 0.5 * p.fpga_s,
+            "{o:?} {p:?}"
+        );
+        assert!(o.conversion_s < p.conversion_s);
+        assert!((o.config_s - 2.0 * config_seconds(&t)).abs() < 1e-15);
+        let b = bound(&t, &o);
+        assert!(b.bound_s <= o.board_s() && b.ratio >= 1.0);
+        assert!(b.streaming_bus_s < b.bus_s);
+        let sh = p.shares();
+        assert!((sh.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // On this small a list the configuration outweighs the runs saved: the split
+        // layout is chosen, and it is never slower than the paper's schedule.
+        let (best, layout) = ours(&t, [&d, &d], &l, 0.0);
+        assert_eq!(layout, Layout::Split);
+        let split = ours_in(&t, [&d, &d], &l, 0.0, Layout::Split);
+        assert_eq!(best, split);
+        assert_eq!(split.fpga_s, p.fpga_s);
+        assert!(split.total_s < p.total_s - p.host_s);
+        assert_eq!(split.config_s, 0.0);
+    }
+
+    /// The stage cost of our schedule is what the mock board charges the runtime for
+    /// stage 1 of algorithm B (`Device::Board`, the design loaded beforehand).
+    #[test]
+    fn our_stage_matches_the_mock_clock() {
+        use progrape::sph::Device;
+        use progrape::{MockOptions, OpenOptions, Session, Target};
+        let p = lattice(1500);
+        let sph = Sph::new(5.0 / 3.0, Algorithm::B { n_group: 64 }).expect("settings");
+        let plan = sph.plan(&p).expect("plan");
+        let lists = Lists {
+            n: p.len(),
+            n_group: 64,
+            groups: plan.groups.iter().map(|g| (g.i.len(), g.j.len())).collect(),
+            plan_s: 0.0,
+        };
+        let mut s = Session::open_with(
+            Target::Mock(MockOptions::default()),
+            &OpenOptions::default(),
+        )
+        .expect("mock");
+        s.load_shipped("sph_density").expect("load");
+        let m = s.mock().expect("mock").clone();
+        let t0 = m.elapsed_seconds();
+        sph.density(&mut Device::Board(&mut s), &p, &plan)
+            .expect("stage 1");
+        let mock = m.elapsed_seconds() - t0;
+        let d = DesignTiming::of_shipped("sph_density", 80.0).expect("design");
+        let c = stage(&m.timing(), &d, &lists, NCHIP, |nb| {
+            (32 + nb * d.fbytes).next_multiple_of(8)
+        });
+        let model = c.write_s + c.read_s + c.fpga_s;
+        eprintln!(
+            "stage 1, N = 1500, {} groups: model {model:.6} s, mock {mock:.6} s",
+            lists.groups.len()
+        );
+        assert!(
+            (model / mock - 1.0).abs() < 0.05,
+            "model {model} s, mock {mock} s"
+        );
+    }
+
+    #[test]
+    fn the_lattice_has_the_neighbour_count() {
+        let p = lattice(4096);
+        assert_eq!(p.len(), 4096);
+        p.validate().expect("valid particles");
+        // Inside (away from the faces), about NEIGHBOURS within 2h.
+        let two_h = 2.0 * p.h[0];
+        let inside: Vec<usize> = (0..p.len())
+            .filter(|&k| {
+                p.x[k]
+                    .iter()
+                    .all(|&c| c > two_h + 0.07 && c < 1.0 - two_h - 0.07)
+            })
+            .collect();
+        assert!(inside.len() > 100);
+        let mean = inside
+            .iter()
+            .map(|&k| {
+                p.x.iter()
+                    .filter(|y| {
+                        let d: f64 = (0..3).map(|a| (p.x[k][a] - y[a]).powi(2)).sum();
+                        d.sqrt() < two_h
+                    })
+                    .count() as f64
+            })
+            .sum::<f64>()
+            / inside.len() as f64;
+        assert!((mean / NEIGHBOURS - 1.0).abs() < 0.1, "mean {mean}");
+    }
+}
