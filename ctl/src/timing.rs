@@ -1,5 +1,5 @@
-//! `bench --timing paper|progrape`: the seed paper's system-level figures (Figs. 4 and 6)
-//! beside the mock's timing model (`progrape_mock::TimingModel`) set up as the paper's
+//! `bench --timing paper|progrape`: the seed paper's system-level figures (Figs. 4 and 6
+//! here, Fig. 7 in [`crate::fig7`]) beside the mock's timing model (`progrape_mock::TimingModel`) set up as the paper's
 //! system, and our schedule on the same modelled board.
 //!
 //! The modelled board is the mock's: PIO writes at 220 MB/s, a DMA of `n` bytes in
