@@ -419,7 +419,14 @@ struct Fig7 {
     paper_lists: fig7::Lists,
     paper: fig7::StepTime,
     /// Our schedule per group size, with its lists' statistics and bound.
-    ours: Vec<(fig7::Lists, fig7::StepTime, fig7::Bound, fig7::Layout)>,
+    /// The last: the paper's schedule on the same lists.
+    ours: Vec<(
+        fig7::Lists,
+        fig7::StepTime,
+        fig7::Bound,
+        fig7::Layout,
+        fig7::StepTime,
+    )>,
     /// Index of the fastest step in `ours`.
     best: usize,
     host_step_s: f64,
@@ -450,7 +457,8 @@ impl Fig7 {
             pb.inc(1);
             let (s, layout) = fig7::ours(&t, [&d1, &d2], &l, l.plan_s + host_step_s);
             let b = fig7::bound(&t, &s);
-            ours.push((l, s, b, layout));
+            let same = fig7::paper(&t, [&d1, &d2], &l);
+            ours.push((l, s, b, layout, same));
         }
         pb.finish_and_clear();
         let best = (0..ours.len())
@@ -471,13 +479,14 @@ impl Fig7 {
         let ours: Vec<_> = self
             .ours
             .iter()
-            .map(|(l, s, b, layout)| {
+            .map(|(l, s, b, layout, same)| {
                 json!({"n_group": l.n_group, "layout": layout, "groups": l.groups.len(), "j_per_i": l.j_per_i(),
                        "pairs_per_i": l.pairs_per_i(), "plan_s": l.plan_s, "step": s,
-                       "shares": s.shares(), "bound": b})
+                       "shares": s.shares(), "bound": b, "paper_same_lists": same,
+                       "gain_board_same_lists": same.board_s() / s.board_s()})
             })
             .collect();
-        let best = self.ours.get(self.best).map(|(l, s, b, layout)| {
+        let best = self.ours.get(self.best).map(|(l, s, b, layout, _)| {
             json!({"n_group": l.n_group, "layout": layout, "step_s": s.total_s, "board_s": s.board_s(),
                    "bound": b, "gain_step": self.paper.total_s / s.total_s,
                    "gain_board": self.paper.board_s() / s.board_s()})
@@ -588,7 +597,7 @@ impl Fig7 {
             self.n
         );
         println!(
-            "{:>7} {:>6} {:>6} {:>5} {:>7} | {:>7} {:>6} {:>6} | {:>6} {:>7} | {:>6} {:>6} {:>6}",
+            "{:>7} {:>6} {:>6} {:>5} {:>7} | {:>7} {:>6} {:>6} | {:>6} {:>7} | {:>6} {:>6} {:>6} | {:>7} {:>5}",
             "n_group",
             "chips",
             "groups",
@@ -601,11 +610,13 @@ impl Fig7 {
             "step s",
             "bus s",
             "pipe s",
-            "ratio"
+            "ratio",
+            "paper s",
+            "gain"
         );
-        for (k, (l, s, b, layout)) in self.ours.iter().enumerate() {
+        for (k, (l, s, b, layout, same)) in self.ours.iter().enumerate() {
             println!(
-                "{:>7} {:>6} {:>6} {:>5.2} {:>7.0} | {:>7.3} {:>6.3} {:>6.3} | {:>6.3} {:>7.3} | {:>6.3} {:>6.3} {:>6.2}{}",
+                "{:>7} {:>6} {:>6} {:>5.2} {:>7.0} | {:>7.3} {:>6.3} {:>6.3} | {:>6.3} {:>7.3} | {:>6.3} {:>6.3} {:>6.2} | {:>7.3} {:>5.2}{}",
                 l.n_group,
                 layout.name(),
                 l.groups.len(),
@@ -619,10 +630,16 @@ impl Fig7 {
                 b.bus_s,
                 b.pipelines_s,
                 b.ratio,
+                same.board_s(),
+                same.board_s() / s.board_s(),
                 if k == self.best { "  <- best" } else { "" }
             );
         }
-        if let Some((l, s, b, layout)) = self.ours.get(self.best) {
+        println!(
+            "(paper s, gain: the paper's schedule on the same lists, board time, and our gain on \
+             the board over it)"
+        );
+        if let Some((l, s, b, layout, _)) = self.ours.get(self.best) {
             println!(
                 "paper's schedule: {:.2} s a step (board {:.2} s, host {:.2} s; {}); ours, n_group \
                  {}, chips {}: {:.2} s a step (board {:.2} s, host {:.2} s): gain {:.2}x a step, {:.2}x on the board",

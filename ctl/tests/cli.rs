@@ -317,6 +317,9 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
         let bound = num(&b["bus_s"]).max(num(&b["pipelines_s"]));
         assert!((num(&b["bound_s"]) - bound).abs() < 1e-12, "{r}");
         assert!(num(&b["streaming_bus_s"]) <= num(&b["bus_s"]), "{r}");
+        // Ours is faster than the paper's schedule on the same lists.
+        assert!(num(&r["gain_board_same_lists"]) > 1.0, "{r}");
+        assert_eq!(r["paper_same_lists"]["n_group"], r["n_group"]);
     }
     let best = &f["best"];
     assert!(num(&best["gain_board"]) > 1.0, "{best}");
