@@ -16,9 +16,11 @@
 //!   N). The groups are n_group = 128 (the seed: 100 - 200 was best on its system).
 //! - **progrape**: the runtime's schedule (`Device::Board`): each stage's design on all
 //!   four chips (8 slots a batch; the board is configured twice a step, at the full
-//!   XC2VP70 bitstream's size through the 32-bit configuration port) or, where that
-//!   configuration costs more than it saves (small N), the paper's 2 + 2 layout (modelled
-//!   only: the runtime loads one design on all four chips), results in one
+//!   XC2VP70 bitstream's size through the 32-bit configuration port), or the paper's
+//!   2 + 2 layout, or that layout with both stages in the same runs (stage 1 of a group on
+//!   chips 0 and 1 beside stage 2 of an earlier group on chips 2 and 3, trailing by the
+//!   groups its lists reach): whichever is fastest (the last two are modelled only: the
+//!   runtime loads one design on all four chips); results in one
 //!   block of the words used (`32 + 8 W` bytes), the host conversion overlapped with the
 //!   board (only the first group's and the last batch's exposed), and the group size
 //!   chosen from a sweep. Its host part is measured in this run on this machine: the plan
@@ -109,6 +111,9 @@ pub struct Lists {
     pub n_group: usize,
     /// `(|i|, |j|)` of each group.
     pub groups: Vec<(usize, usize)>,
+    /// Groups stage 2 must trail stage 1 by when both run at once: group g's list holds
+    /// members of groups up to `g + lag - 1` at most (at least 1).
+    pub lag: usize,
     /// Seconds the plan took (one thread, this machine).
     pub plan_s: f64,
 }
@@ -125,6 +130,7 @@ impl Lists {
             n: p.len(),
             n_group,
             groups: plan.groups.iter().map(|g| (g.i.len(), g.j.len())).collect(),
+            lag: lag(&plan.groups),
             plan_s,
         })
     }
@@ -138,6 +144,30 @@ impl Lists {
     pub fn pairs_per_i(&self) -> f64 {
         self.groups.iter().map(|g| g.0 * g.1).sum::<usize>() as f64 / self.n as f64
     }
+}
+
+/// The lag of [`Lists::lag`] for `groups` (members and lists as global positions).
+pub fn lag(groups: &[progrape::sph::Group]) -> usize {
+    let n = groups.iter().map(|g| g.i.len()).sum::<usize>();
+    let mut group_of = vec![0usize; n];
+    for (k, g) in groups.iter().enumerate() {
+        for &i in &g.i {
+            if let Some(slot) = group_of.get_mut(i as usize) {
+                *slot = k;
+            }
+        }
+    }
+    groups
+        .iter()
+        .enumerate()
+        .map(|(k, g)| {
+            g.j.iter()
+                .filter_map(|&j| group_of.get(j as usize))
+                .max()
+                .map_or(1, |&m| (m + 1).saturating_sub(k).max(1))
+        })
+        .max()
+        .unwrap_or(1)
 }
 
 /// One stage's modelled costs.
@@ -201,6 +231,91 @@ fn stage(
                     c.edges_s += cw * (nb * d.ibytes) as f64;
                 }
                 last = cr * (nb * d.fbytes) as f64;
+            }
+        }
+    }
+    c.edges_s += last;
+    c
+}
+
+/// Both stages at once: stage 1 of group `k` on chips 0 and 1 in the same runs as stage 2
+/// of group `k - lag` on chips 2 and 3 (per-chip designs, `NJ` and `NI`; j-lists written
+/// to each pair through `JMEM_CHIPMASK`; one DMA of both pairs' results per run). A run
+/// lasts as long as the longer side's list.
+fn concurrent(t: &TimingModel, d: [&DesignTiming; 2], lists: &Lists) -> StageCost {
+    let (cw, cr) = conversion_per_byte(t);
+    let g = lists.groups.len();
+    let lag = lists.lag.max(1);
+    let mut c = StageCost::default();
+    let mut last = 0.0;
+    for k in 0..g + lag {
+        // (design, |i|, |j|) of each side active in this step.
+        let sides: Vec<(&DesignTiming, usize, usize)> =
+            [(0usize, Some(k)), (1, k.checked_sub(lag))]
+                .into_iter()
+                .filter_map(|(s, grp)| {
+                    let (ni, nj) = *lists.groups.get(grp?)?;
+                    Some((d[s], ni, nj))
+                })
+                .collect();
+        let chunks = sides
+            .iter()
+            .map(|(d, _, nj)| nj.div_ceil(d.jmem_depth.max(1)))
+            .max()
+            .unwrap_or(0);
+        for ch in 0..chunks {
+            // Each side's chunk `ch` (if it has one).
+            let part: Vec<(&DesignTiming, usize, usize)> = sides
+                .iter()
+                .filter_map(|&(d, ni, nj)| {
+                    let depth = d.jmem_depth.max(1);
+                    let nk = nj.saturating_sub(ch * depth).min(depth);
+                    (nk > 0).then_some((d, ni, nk))
+                })
+                .collect();
+            for &(d, _, nk) in &part {
+                c.write_s += regs(t, REG_WRITES_PER_JLOAD) + t.pio_seconds(nk * d.jbytes);
+                c.pio_bytes += nk * d.jbytes;
+                c.conversion_s += cw * (nk * d.jbytes) as f64;
+                if k == 0 {
+                    c.edges_s += cw * (nk * d.jbytes) as f64;
+                }
+            }
+            let per_side = PAPER_CHIPS_PER_STAGE;
+            let batches = part
+                .iter()
+                .map(|(d, ni, _)| ni.div_ceil(per_side * d.npipe * d.nvmp))
+                .max()
+                .unwrap_or(0);
+            for b in 0..batches {
+                let mut clocks = 0u64;
+                let mut words = 0usize;
+                let mut results = 0usize;
+                for &(d, ni, nk) in &part {
+                    let per_chip = d.npipe * d.nvmp;
+                    let slots = per_side * per_chip;
+                    let nb = ni.saturating_sub(b * slots).min(slots);
+                    if nb == 0 {
+                        continue;
+                    }
+                    let mut rest = nb;
+                    while rest > 0 {
+                        let on_chip = rest.min(per_chip);
+                        rest -= on_chip;
+                        c.write_s += t.pio_seconds(on_chip * d.ibytes);
+                    }
+                    c.pio_bytes += nb * d.ibytes;
+                    c.conversion_s += cw * (nb * d.ibytes) as f64 + cr * (nb * d.fbytes) as f64;
+                    clocks = clocks.max((nk * d.nvmp) as u64 + d.latency);
+                    words += nb * d.fbytes / 8;
+                    results = nb * d.fbytes;
+                }
+                c.write_s += regs(t, REG_WRITES_PER_BATCH);
+                c.fpga_s += t.run_seconds(clocks);
+                let bytes = (32 + 8 * words).next_multiple_of(8);
+                c.read_s += t.dma_seconds(bytes);
+                c.dma_bytes += bytes;
+                last = cr * results as f64;
             }
         }
     }
@@ -315,6 +430,9 @@ pub enum Layout {
     /// Stage 1 on two chips, stage 2 on the other two, both loaded once (the paper's
     /// layout; modelled only: the runtime loads one design on all four chips).
     Split,
+    /// The split layout with both stages in the same runs, stage 2 trailing stage 1 by
+    /// [`Lists::lag`] groups (modelled only).
+    Concurrent,
 }
 
 impl Layout {
@@ -323,6 +441,7 @@ impl Layout {
         match self {
             Layout::PerStage => "4+4",
             Layout::Split => "2|2",
+            Layout::Concurrent => "2&2",
         }
     }
 }
@@ -337,13 +456,17 @@ pub fn ours_in(
 ) -> StepTime {
     let chips = match layout {
         Layout::PerStage => NCHIP,
-        Layout::Split => PAPER_CHIPS_PER_STAGE,
+        Layout::Split | Layout::Concurrent => PAPER_CHIPS_PER_STAGE,
     };
-    let s = d.map(|d| {
-        stage(t, d, lists, chips, |nb| {
-            (32 + nb * d.fbytes).next_multiple_of(8)
+    let s = if layout == Layout::Concurrent {
+        [concurrent(t, d, lists), StageCost::default()]
+    } else {
+        d.map(|d| {
+            stage(t, d, lists, chips, |nb| {
+                (32 + nb * d.fbytes).next_multiple_of(8)
+            })
         })
-    });
+    };
     let mut out = StepTime::new(lists.n_group, s, lists.n);
     if layout == Layout::PerStage {
         out.config_s = 2.0 * config_seconds(t);
@@ -363,13 +486,16 @@ pub fn ours(
     lists: &Lists,
     host_s: f64,
 ) -> (StepTime, Layout) {
-    let a = ours_in(t, d, lists, host_s, Layout::PerStage);
-    let b = ours_in(t, d, lists, host_s, Layout::Split);
-    if a.total_s <= b.total_s {
-        (a, Layout::PerStage)
-    } else {
-        (b, Layout::Split)
-    }
+    [Layout::PerStage, Layout::Split, Layout::Concurrent]
+        .map(|l| (ours_in(t, d, lists, host_s, l), l))
+        .into_iter()
+        .min_by(|a, b| a.0.total_s.total_cmp(&b.0.total_s))
+        .unwrap_or_else(|| {
+            (
+                ours_in(t, d, lists, host_s, Layout::PerStage),
+                Layout::PerStage,
+            )
+        })
 }
 
 /// The bound of a schedule: its bus time and its pipeline time, and the streaming bus
@@ -480,6 +606,7 @@ mod tests {
             n: 13,
             n_group: 8,
             groups: vec![(9, 150), (4, 40)],
+            lag: 1,
             plan_s: 0.0,
         }
     }
@@ -531,15 +658,65 @@ mod tests {
         assert!(b.streaming_bus_s < b.bus_s);
         let sh = p.shares();
         assert!((sh.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        // On this small a list the configuration outweighs the runs saved: the split
-        // layout is chosen, and it is never slower than the paper's schedule.
+        // On this small a list the configuration outweighs the runs saved: a 2 + 2
+        // layout is chosen; the split one is never slower than the paper's schedule, the
+        // concurrent one never slower than the split one.
         let (best, layout) = ours(&t, [&d, &d], &l, 0.0);
-        assert_eq!(layout, Layout::Split);
+        assert_ne!(layout, Layout::PerStage);
         let split = ours_in(&t, [&d, &d], &l, 0.0, Layout::Split);
-        assert_eq!(best, split);
+        let both = ours_in(&t, [&d, &d], &l, 0.0, Layout::Concurrent);
+        assert!(best.total_s <= split.total_s && best.total_s <= both.total_s);
         assert_eq!(split.fpga_s, p.fpga_s);
         assert!(split.total_s < p.total_s - p.host_s);
+        assert!(both.fpga_s <= split.fpga_s && both.read_s < split.read_s);
         assert_eq!(split.config_s, 0.0);
+        assert_eq!(both.config_s, 0.0);
+        assert_eq!(both.pio_bytes, split.pio_bytes);
+    }
+
+    #[test]
+    fn concurrent_runs_pair_the_stages_with_the_lag() {
+        let t = board_at(133.3e6);
+        let d = DesignTiming {
+            jmem_depth: 16384,
+            ..design()
+        };
+        let l = Lists {
+            n: 8,
+            n_group: 4,
+            groups: vec![(4, 100), (4, 60)],
+            lag: 1,
+            plan_s: 0.0,
+        };
+        let c = concurrent(&t, [&d, &d], &l);
+        // Runs: stage 1 of group 0; stage 1 of group 1 with stage 2 of group 0; stage 2
+        // of group 1.
+        let fpga = (100.0 + 100.0 + 60.0 + 3.0 * 27.0) / 133.3e6;
+        assert!((c.fpga_s - fpga).abs() < 1e-15, "{c:?}");
+        let dma = |nb: usize| t.dma_seconds(32 + nb * 24);
+        assert!((c.read_s - dma(4) - dma(8) - dma(4)).abs() < 1e-15);
+        assert_eq!(c.pio_bytes, 2 * (160 * 32 + 8 * 28));
+        let lagged = Lists { lag: 2, ..l };
+        let c2 = concurrent(&t, [&d, &d], &lagged);
+        // No pairing left: four runs.
+        assert!((c2.fpga_s - (2.0 * 100.0 + 2.0 * 60.0 + 4.0 * 27.0) / 133.3e6).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_lag_covers_every_list() {
+        use progrape::sph::Group;
+        let g = |i: &[u32], j: &[u32]| Group {
+            i: i.to_vec(),
+            j: j.to_vec(),
+        };
+        let groups = [
+            g(&[0, 1], &[0, 1, 2]),
+            g(&[2, 3], &[1, 2, 3, 4]),
+            g(&[4], &[3, 4]),
+        ];
+        assert_eq!(lag(&groups), 2);
+        let own = [g(&[0, 1], &[0, 1]), g(&[2], &[1, 2])];
+        assert_eq!(lag(&own), 1);
     }
 
     /// The stage cost of our schedule is what the mock board charges the runtime for
@@ -555,6 +732,7 @@ mod tests {
             n: p.len(),
             n_group: 64,
             groups: plan.groups.iter().map(|g| (g.i.len(), g.j.len())).collect(),
+            lag: lag(&plan.groups),
             plan_s: 0.0,
         };
         let mut s = Session::open_with(

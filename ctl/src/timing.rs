@@ -427,7 +427,9 @@ struct Fig7 {
         fig7::Layout,
         fig7::StepTime,
     )>,
-    /// Index of the fastest step in `ours`.
+    /// Our schedule in the runtime's layout (each stage on all four chips), per row.
+    runtime: Vec<fig7::StepTime>,
+    /// Index of the fastest board time in `ours`.
     best: usize,
     host_step_s: f64,
 }
@@ -448,6 +450,7 @@ impl Fig7 {
         let paper = fig7::paper(&t, [&d1, &d2], &paper_lists);
         let host_step_s = fig7::host_step_seconds(&p)?;
         let mut ours = Vec::new();
+        let mut runtime = Vec::new();
         for &g in sizes {
             let l = if g == fig7::PAPER_N_GROUP {
                 paper_lists.clone()
@@ -458,6 +461,14 @@ impl Fig7 {
             let (s, layout) = fig7::ours(&t, [&d1, &d2], &l, l.plan_s + host_step_s);
             let b = fig7::bound(&t, &s);
             let same = fig7::paper(&t, [&d1, &d2], &l);
+            let rt = fig7::ours_in(
+                &t,
+                [&d1, &d2],
+                &l,
+                l.plan_s + host_step_s,
+                fig7::Layout::PerStage,
+            );
+            runtime.push(rt);
             ours.push((l, s, b, layout, same));
         }
         pb.finish_and_clear();
@@ -469,6 +480,7 @@ impl Fig7 {
             paper_lists,
             paper,
             ours,
+            runtime,
             best,
             host_step_s,
         })
@@ -485,6 +497,11 @@ impl Fig7 {
                        "shares": s.shares(), "bound": b, "paper_same_lists": same,
                        "gain_board_same_lists": same.board_s() / s.board_s()})
             })
+            .collect();
+        let runtime: Vec<_> = self
+            .runtime
+            .iter()
+            .map(|s| json!({"n_group": s.n_group, "step": s, "bound": fig7::bound(&board_at(133.3e6), s)}))
             .collect();
         let best = self.ours.get(self.best).map(|(l, s, b, layout, _)| {
             json!({"n_group": l.n_group, "layout": layout, "step_s": s.total_s, "board_s": s.board_s(),
@@ -506,6 +523,7 @@ impl Fig7 {
                       "ratio_to_paper": p.total_s / self.paper_step_s()},
             "host_step_s": self.host_step_s,
             "progrape": ours,
+            "progrape_runtime_layout": runtime,
             "best": best,
         })
     }
@@ -590,10 +608,12 @@ impl Fig7 {
         let p = &self.paper;
         println!(
             "\nFig. 7 (SPH algorithm B, both stages, 133.3 MHz, N = {}, cubic lattice): our \
-             schedule against n_group (chips 4+4: each stage on all 4 chips, configured twice \
-             a step, as the runtime does; 2|2: the paper's layout, modelled only; results in \
-             blocks of the words used; conversion overlapped); host = our plan + host step, \
-             CPU time of one thread, measured now",
+             schedule against n_group, in the fastest layout (chips 4+4: each stage on all 4 \
+             chips, configured twice a step, as the runtime does; 2|2: the paper's layout; 2&2: \
+             stage 1 on chips 0-1 and stage 2 on chips 2-3 in the same runs, stage 2 trailing \
+             by the groups its lists reach; 2|2 and 2&2 are modelled only); results in blocks \
+             of the words used; conversion overlapped; host = our plan + host step, CPU time \
+             of one thread, measured now",
             self.n
         );
         println!(
@@ -655,6 +675,24 @@ impl Fig7 {
                 p.total_s / s.total_s,
                 p.board_s() / s.board_s()
             );
+            if let Some(rt) = self
+                .runtime
+                .iter()
+                .min_by(|a, b| a.board_s().total_cmp(&b.board_s()))
+            {
+                let rb = fig7::bound(&board_at(133.3e6), rt);
+                println!(
+                    "in the runtime's layout (4+4) alone: n_group {}: {:.2} s a step (board {:.2} s): \
+                     gain {:.2}x a step, {:.2}x on the board; {:.2}x its bound ({:.3} s)",
+                    rt.n_group,
+                    rt.total_s,
+                    rt.board_s(),
+                    p.total_s / rt.total_s,
+                    p.board_s() / rt.board_s(),
+                    rb.ratio,
+                    rb.bound_s
+                );
+            }
             println!(
                 "bound: bus {:.3} s (every transfer at the bus's costs: writes {:.3}, reads {:.3}, \
                  configuration {:.3}), pipelines {:.3} s: {} bound {:.3} s; our board time {:.3} s \

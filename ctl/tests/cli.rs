@@ -321,7 +321,25 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
         assert!(num(&r["gain_board_same_lists"]) > 1.0, "{r}");
         assert_eq!(r["paper_same_lists"]["n_group"], r["n_group"]);
     }
+    let rt = f["progrape_runtime_layout"]
+        .as_array()
+        .expect("runtime rows");
+    assert_eq!(rt.len(), 7);
+    for (r, o) in rt.iter().zip(rows) {
+        assert_eq!(r["n_group"], o["n_group"]);
+        assert!(num(&r["bound"]["ratio"]) >= 1.0, "{r}");
+        // Configured twice a step.
+        assert!(num(&r["step"]["config_s"]) > 0.0, "{r}");
+        assert!(
+            num(&o["step"]["total_s"]) <= num(&r["step"]["total_s"]),
+            "the fastest layout"
+        );
+    }
     let best = &f["best"];
+    assert!(
+        ["per_stage", "split", "concurrent"].contains(&best["layout"].as_str().unwrap_or("")),
+        "{best}"
+    );
     assert!(num(&best["gain_board"]) > 1.0, "{best}");
     assert!(num(&best["gain_step"]) > 1.0, "{best}");
     assert!(
