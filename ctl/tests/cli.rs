@@ -364,3 +364,39 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
         text(&o)
     );
 }
+
+/// Progress bars: drawn on stderr when it is a terminal (util-linux `script` gives the
+/// command a pseudo-terminal), never with --json or when stderr is not a terminal.
+#[test]
+fn progress_bars_only_on_a_terminal() {
+    let have_script = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("script").is_file()));
+    if !have_script {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "script (util-linux) is needed under CI"
+        );
+        eprintln!("SKIPPED: script (util-linux) missing: no pseudo-terminal for the bar test");
+        return;
+    }
+    let bin = env!("CARGO_BIN_EXE_progrape-ctl");
+    let on_tty = |args: &str| -> String {
+        let o = Command::new("script")
+            .args(["-qec", &format!("{bin} {args} >/dev/null"), "/dev/null"])
+            .env_remove("PROGRAPE_DEVICE")
+            .output()
+            .expect("script runs");
+        assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let tty = on_tty("bench --timing progrape --fig7-n 20000");
+    assert!(
+        tty.contains("Fig. 7 group lists [") && tty.contains("8/8"),
+        "{tty}"
+    );
+    let tty = on_tty("--json bench --timing progrape --fig7-n 20000");
+    assert!(!tty.contains("group lists"), "{tty}");
+    let o = ctl(&["bench", "--timing", "progrape", "--fig7-n", "20000"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(!text(&o).1.contains("group lists"), "{:?}", text(&o));
+}
