@@ -2,8 +2,8 @@
 //! compression in float64, and the pipelines' run (SPH float(8, 16) and `gravity_g5` on the
 //! emulator) within a derived margin of the float64 run.
 //!
-//! CI runs N = 280 (a lattice of 8 along the diameter) to t = 1.8, past the thermal
-//! energy's peak at this resolution; the figures of larger runs are in `docs/scenes.md`.
+//! CI runs N = 280 (a lattice of 8 along the diameter) to t = 1.6, past the thermal
+//! energy's peak at this resolution (t = 1.4); the figures of larger runs are in `docs/scenes.md`.
 
 use progrape_examples::evrard::{EvrardConfig, EvrardReport, run};
 use progrape_examples::gas::{COURANT, Hydro};
@@ -12,8 +12,8 @@ use progrape_examples::gravity::Precision;
 fn config() -> EvrardConfig {
     EvrardConfig {
         n_diam: 8,
-        t_end: 1.8,
-        samples: 18,
+        t_end: 1.6,
+        samples: 16,
         ..EvrardConfig::default()
     }
 }

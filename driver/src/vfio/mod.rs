@@ -32,7 +32,7 @@ use vfio_ioctls::{VfioContainer, VfioDevice, VfioError};
 use vmm_sys_util::eventfd::EventFd;
 
 pub use dma::{UnmappedBuffer, VfioDmaBuffer};
-use iova::{IovaAllocator, PAGE_SIZE};
+use iova::{IommuInfo, IovaAllocator, TYPE1_INFO_LEN};
 
 use crate::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome, check_access,
@@ -51,6 +51,8 @@ const REGION_FLAG_MMAP: u32 = 1 << 2;
 /// `VFIO_DEVICE_RESET` = `_IO(VFIO_TYPE, VFIO_BASE + 11)` with VFIO_TYPE `;` (59) and
 /// VFIO_BASE 100 (linux/vfio.h).
 const VFIO_DEVICE_RESET: libc::c_ulong = (59 << 8) | 111;
+/// `VFIO_IOMMU_GET_INFO` = `_IO(VFIO_TYPE, VFIO_BASE + 12)`.
+const VFIO_IOMMU_GET_INFO: libc::c_ulong = (59 << 8) | 112;
 /// PCI command register: memory space and bus master enable bits.
 const PCI_COMMAND: u64 = 0x04;
 const PCI_COMMAND_MEMORY: u16 = 1 << 1;
@@ -74,6 +76,12 @@ pub struct VfioOptions {
     /// [`Device::enable_interrupts`] take INTx even then (for tests of the INTx path, and
     /// for a platform whose MSI is broken).
     pub msi: bool,
+    /// Send PIO bursts ([`Device::write_burst`]) through the BAR's write-combining mapping
+    /// (`resource<N>_wc` in sysfs) where the platform offers one for a prefetchable BAR,
+    /// followed by a store fence; registers and FIFOs always go through vfio-pci's
+    /// uncached mapping. `false`, or no such file, keeps bursts on the uncached mapping too.
+    /// Which one a BAR uses is logged at open and told by [`VfioPci::burst_path`].
+    pub write_combining: bool,
 }
 
 impl Default for VfioOptions {
@@ -84,6 +92,7 @@ impl Default for VfioOptions {
             sysfs_root: PathBuf::from(sysfs::SYSFS_ROOT),
             mmap_bars: true,
             msi: true,
+            write_combining: true,
         }
     }
 }
@@ -147,8 +156,12 @@ impl Shared {
 
 /// How one BAR is reached.
 enum BarAccess {
-    /// mmap'd: volatile loads and stores.
-    Mapped { map: MmapRaw, len: u64 },
+    /// mmap'd: volatile loads and stores; PIO bursts through `wc` when there is one.
+    Mapped {
+        map: MmapRaw,
+        len: u64,
+        wc: Option<WcMap>,
+    },
     /// Not mmap-able (I/O ports, small or sparse BARs): `pread`/`pwrite` on the device at
     /// the region's offset. vfio-pci of older kernels (6.1 was seen doing it) splits an
     /// 8-byte access into two 4-byte ones, low word first.
@@ -163,6 +176,36 @@ impl BarAccess {
     }
 }
 
+/// A write-combining mapping of a BAR, from sysfs (`resource<N>_wc`).
+struct WcMap {
+    map: MmapRaw,
+    path: PathBuf,
+}
+
+/// Which path [`Device::write_burst`] takes into a BAR (see [`VfioOptions::write_combining`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum BurstPath {
+    /// Through the write-combining mapping of this sysfs file, then `sfence`: the CPU
+    /// merges the stores into bursts of up to a cache line.
+    WriteCombining(PathBuf),
+    /// Through vfio-pci's uncached mapping: one bus transaction per 64-bit (or 32-bit)
+    /// store.
+    Uncached,
+    /// Through `pwrite` on the device: one system call per burst, which vfio-pci splits
+    /// into 4-byte (older kernels) or 8-byte accesses.
+    Syscall,
+}
+
+impl std::fmt::Display for BurstPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BurstPath::WriteCombining(p) => write!(f, "write-combining ({})", p.display()),
+            BurstPath::Uncached => f.write_str("uncached (the VFIO region mapping)"),
+            BurstPath::Syscall => f.write_str("pwrite system calls"),
+        }
+    }
+}
+
 struct IrqState {
     mode: InterruptMode,
     eventfd: Option<EventFd>,
@@ -173,6 +216,7 @@ pub struct VfioPci {
     bars: Vec<Option<BarAccess>>,
     irq: Mutex<Option<IrqState>>,
     shared: Arc<Shared>,
+    iommu: IommuInfo,
     info: PciDeviceInfo,
     group: u32,
     msi: bool,
@@ -269,26 +313,31 @@ impl VfioPci {
             .map_err(|e| classify_open_error(e, &info, group, opts))?;
         let device = VfioDevice::new(&info.path, container.clone(), false)
             .map_err(|e| classify_open_error(e, &info, group, opts))?;
+        // The container has its IOMMU now (set when the group was added): ask it what it maps.
+        let iommu = iommu_info(&container);
+        let allocator = allocator_for(opts, &reserved, &iommu, host_page_size());
+        tracing::info!(
+            bdf = %address, pgsizes = ?iommu.pgsizes.map(|p| format!("{p:#x}")),
+            ranges = ?iommu.ranges.as_ref().map(Vec::len), granule = allocator.granule(),
+            "IOMMU"
+        );
         let shared = Arc::new(Shared {
             device,
             container,
-            iova: Mutex::new(IovaAllocator::new(
-                opts.iova_base,
-                opts.dma_mask_bits,
-                &reserved,
-            )),
+            iova: Mutex::new(allocator),
             pinned: AtomicU64::new(0),
             bdf,
         });
 
         let mut bars = Vec::with_capacity(6);
         for index in 0..6u32 {
-            bars.push(map_bar(&shared, index, opts.mmap_bars));
+            bars.push(map_bar(&shared, index, opts, address));
         }
         let dev = VfioPci {
             bars,
             irq: Mutex::new(None),
             shared,
+            iommu,
             info,
             group,
             msi: opts.msi,
@@ -327,9 +376,29 @@ impl VfioPci {
         self.shared.allocator().limit()
     }
 
+    /// What the IOMMU reported at open: its page sizes and usable IOVA ranges.
+    pub fn iommu_info(&self) -> &IommuInfo {
+        &self.iommu
+    }
+
+    /// The granule DMA buffers are sized and aligned in: the larger of the host's page and
+    /// the IOMMU's smallest page.
+    pub fn dma_granule(&self) -> u64 {
+        self.shared.allocator().granule()
+    }
+
     /// Whether BAR `bar` is mmap'd (else it goes through system calls).
     pub fn bar_is_mapped(&self, bar: Bar) -> bool {
         matches!(self.bar(bar), Ok(BarAccess::Mapped { .. }))
+    }
+
+    /// The path PIO bursts into BAR `bar` take; `None` if there is no such BAR.
+    pub fn burst_path(&self, bar: Bar) -> Option<BurstPath> {
+        Some(match self.bar(bar).ok()? {
+            BarAccess::Mapped { wc: Some(wc), .. } => BurstPath::WriteCombining(wc.path.clone()),
+            BarAccess::Mapped { wc: None, .. } => BurstPath::Uncached,
+            BarAccess::Syscall { .. } => BurstPath::Syscall,
+        })
     }
 
     /// Registers an eventfd for the kernel's device request (VFIO_PCI_REQ_IRQ_INDEX): without
@@ -396,12 +465,13 @@ impl VfioPci {
     /// Allocates a DMA buffer with its concrete type (for [`VfioDmaBuffer::unmap`]).
     pub fn alloc_dma_buffer(&self, size: usize) -> Result<VfioDmaBuffer> {
         let limit = self.iova_limit();
-        let len = (size as u64).div_ceil(PAGE_SIZE).saturating_mul(PAGE_SIZE);
+        let granule = self.dma_granule();
+        let len = (size as u64).div_ceil(granule).saturating_mul(granule);
         if size == 0 || len > limit {
             return Err(Error::BadDmaSize { size, max: limit });
         }
         let len_usize = len as usize;
-        let iova = self.shared.allocator().alloc(len, PAGE_SIZE)?;
+        let iova = self.shared.allocator().alloc(len, granule)?;
         let map = match dma_memory(len_usize) {
             Ok(m) => m,
             Err(source) => {
@@ -550,6 +620,61 @@ impl VfioPci {
     }
 }
 
+/// Asks the container's type1 IOMMU for its page sizes and usable IOVA ranges
+/// (`VFIO_IOMMU_GET_INFO`, twice: the first call says how large the capability chain is).
+/// A failure is logged and gives an empty answer: the allocator then keeps to the DMA
+/// mask and the reserved regions of sysfs alone.
+fn iommu_info(container: &VfioContainer) -> IommuInfo {
+    let fd = container.as_raw_fd();
+    let mut buf = vec![0u64; TYPE1_INFO_LEN / 8];
+    for _ in 0..2 {
+        let len = buf.len() * 8;
+        let argsz = u32::try_from(len).unwrap_or(u32::MAX);
+        // The u64 buffer is aligned for the struct; argsz is its first field (bytes 0..4).
+        let mut head = [0u8; 8];
+        head[..4].copy_from_slice(&argsz.to_ne_bytes());
+        buf[0] = u64::from_ne_bytes(head);
+        // SAFETY: VFIO_IOMMU_GET_INFO writes at most `argsz` bytes into the buffer it is
+        // given, and `buf` holds `len` = argsz bytes, aligned for the struct.
+        let rc = unsafe { libc::ioctl(fd, VFIO_IOMMU_GET_INFO, buf.as_mut_ptr()) };
+        if rc != 0 {
+            tracing::warn!(error = %std::io::Error::last_os_error(), "VFIO_IOMMU_GET_INFO failed");
+            return IommuInfo::default();
+        }
+        let bytes: Vec<u8> = buf.iter().flat_map(|w| w.to_ne_bytes()).collect();
+        let needed = u32::from_ne_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]) as usize;
+        if needed <= len {
+            return iova::parse_type1_info(&bytes[..needed.max(TYPE1_INFO_LEN)]);
+        }
+        buf = vec![0u64; needed.div_ceil(8)];
+    }
+    IommuInfo::default()
+}
+
+/// The host's page size (`sysconf(_SC_PAGESIZE)`), 4 KiB if it cannot be read.
+fn host_page_size() -> u64 {
+    // SAFETY: sysconf only reads a system constant.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    u64::try_from(p).ok().filter(|&p| p > 0).unwrap_or(4096)
+}
+
+/// The IOVA allocator of a device: under the DMA mask, without the reserved regions, inside
+/// the IOMMU's usable ranges, in granules of the larger of the host page and the IOMMU's
+/// smallest page.
+fn allocator_for(
+    opts: &VfioOptions,
+    reserved: &[sysfs::ReservedRegion],
+    iommu: &IommuInfo,
+    host_page: u64,
+) -> IovaAllocator {
+    let granule = host_page.max(iommu.min_page().unwrap_or(iova::PAGE_SIZE));
+    let mut a = IovaAllocator::with_granule(opts.iova_base, opts.dma_mask_bits, reserved, granule);
+    if let Some(ranges) = &iommu.ranges {
+        a.restrict_to(ranges);
+    }
+    a
+}
+
 /// Fresh anonymous memory for a DMA buffer, marked `MADV_DONTFORK`: a child of `fork(2)`
 /// (a `Command` spawned by the program) must not share the pinned pages, or a
 /// copy-on-write after the fork would leave the device writing pages the parent no longer
@@ -599,6 +724,22 @@ unsafe fn store_burst(base: *mut u8, words: &[u32]) {
     }
 }
 
+/// The fence after write-combined stores: `sfence` on x86-64 (it orders them before every
+/// later store, the doorbell's included). Elsewhere the backend refuses to open
+/// ([`Error::UnsupportedPlatform`]), so the sequentially consistent fence is only a
+/// placeholder that keeps the code building.
+#[inline]
+fn wc_fence() {
+    // SAFETY: `sfence` only orders stores; SSE, which it needs, is part of the x86-64
+    // baseline, so every x86-64 CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        std::arch::x86_64::_mm_sfence()
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    std::sync::atomic::fence(Ordering::SeqCst);
+}
+
 /// A BAR access by system call that failed with EIO: vfio-pci answers so when the BAR's
 /// memory space is disabled (a surprise removal, a failed reset, someone clearing the
 /// command register): the board is gone, and the protocols must not try to reset it.
@@ -614,15 +755,21 @@ fn vanished_on_eio(e: Error, bar: Bar, offset: u64) -> Error {
 }
 
 /// Maps BAR `index` if vfio-pci allows mmap, else falls back to system calls; `None` if the
-/// device has no such BAR.
-fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
+/// device has no such BAR. A mapped BAR also gets the write-combining mapping for its PIO
+/// bursts where sysfs offers one ([`wc_map`]). Logs which path the bursts take.
+fn map_bar(
+    shared: &Shared,
+    index: u32,
+    opts: &VfioOptions,
+    address: PciAddress,
+) -> Option<BarAccess> {
     let len = shared.device.get_region_size(index);
     if len == 0 {
         return None;
     }
     let region_offset = shared.device.get_region_offset(index);
     let flags = shared.device.get_region_flags(index);
-    if mmap && flags & REGION_FLAG_MMAP != 0 {
+    if opts.mmap_bars && flags & REGION_FLAG_MMAP != 0 {
         if let Ok(size) = usize::try_from(len) {
             // `len` is required: fstat on a VFIO device descriptor reports size 0.
             match MmapOptions::new()
@@ -630,7 +777,10 @@ fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
                 .len(size)
                 .map_raw(&shared.device)
             {
-                Ok(map) => return Some(BarAccess::Mapped { map, len }),
+                Ok(map) => {
+                    let wc = wc_map(shared, index, len, opts, address);
+                    return Some(BarAccess::Mapped { map, len, wc });
+                }
                 Err(e) => tracing::warn!(
                     bdf = %shared.bdf, bar = index, error = %e,
                     "BAR mmap failed; using read/write system calls"
@@ -638,7 +788,53 @@ fn map_bar(shared: &Shared, index: u32, mmap: bool) -> Option<BarAccess> {
             }
         }
     }
+    tracing::info!(bdf = %shared.bdf, bar = index, "PIO bursts through pwrite system calls");
     Some(BarAccess::Syscall { region_offset, len })
+}
+
+/// The write-combining mapping of BAR `index` for PIO bursts, if the options ask for one
+/// and sysfs offers it ([`sysfs::wc_resource`]); else `None` (the bursts then take
+/// vfio-pci's uncached mapping). Logs the choice and, for a fallback, why.
+fn wc_map(
+    shared: &Shared,
+    index: u32,
+    len: u64,
+    opts: &VfioOptions,
+    address: PciAddress,
+) -> Option<WcMap> {
+    let uncached = |why: &str| {
+        tracing::info!(
+            bdf = %shared.bdf, bar = index, why,
+            "PIO bursts through the uncached VFIO region mapping"
+        );
+        None
+    };
+    if !opts.write_combining {
+        return uncached("write-combining turned off in the options");
+    }
+    let path = match sysfs::wc_resource(&opts.sysfs_root, address, index, len) {
+        sysfs::WcResource::Available(p) => p,
+        sysfs::WcResource::Unavailable(why) => return uncached(&why),
+    };
+    let size = usize::try_from(len).ok()?;
+    // The kernel refuses the mapping (EINVAL) when the BAR is claimed exclusively, as with
+    // CONFIG_IO_STRICT_DEVMEM once vfio-pci has requested the region, and (EPERM) without
+    // CAP_SYS_ADMIN: then the uncached mapping it is.
+    let mapped = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(&path)
+        .and_then(|file| MmapOptions::new().len(size).map_raw(&file));
+    match mapped {
+        Ok(map) => {
+            tracing::info!(
+                bdf = %shared.bdf, bar = index, path = %path.display(),
+                "PIO bursts through the write-combining mapping"
+            );
+            Some(WcMap { map, path })
+        }
+        Err(e) => uncached(&format!("mapping {} failed: {e}", path.display())),
+    }
 }
 
 impl Drop for VfioPci {
@@ -690,6 +886,18 @@ impl Device for VfioPci {
         let bytes = (words.len() as u64).saturating_mul(4);
         check_access(bar, offset, bytes, 4, access.len())?;
         match access {
+            BarAccess::Mapped { wc: Some(wc), .. } => {
+                let base = wc.map.as_mut_ptr().wrapping_add(offset as usize);
+                // SAFETY: the write-combining mapping covers the same BAR with the same
+                // length, so the checked range `offset..offset + 4 * words.len()` is inside
+                // it and 4-byte aligned; it lives as long as `self`; only volatile stores.
+                unsafe { store_burst(base, words) };
+                // Write-combined stores may leave the CPU late and in any order: drain
+                // them before the doorbell (a count or RUN written through the uncached
+                // mapping) so that the board never starts on a half-written window.
+                wc_fence();
+                Ok(())
+            }
             BarAccess::Mapped { map, .. } => {
                 let base = map.as_mut_ptr().wrapping_add(offset as usize);
                 // SAFETY: the whole range `offset..offset + 4 * words.len()` is inside the
@@ -881,6 +1089,43 @@ mod tests {
     fn the_default_dma_mask_is_the_interfaces() {
         let bits = VfioOptions::default().dma_mask_bits;
         assert_eq!((1u64 << bits) - 1, crate::regs::DMA_MASK);
+    }
+
+    #[test]
+    fn the_allocator_takes_the_larger_page_and_the_usable_ranges() {
+        let opts = VfioOptions {
+            dma_mask_bits: 32,
+            iova_base: 1 << 20,
+            ..VfioOptions::default()
+        };
+        let msi = sysfs::ReservedRegion {
+            start: 0xfee0_0000,
+            end: 0xfeef_ffff,
+            kind: "msi".into(),
+        };
+        // An IOMMU of 4 KiB pages on a 64 KiB-page host (aarch64 with 64K pages, say).
+        let iommu = IommuInfo {
+            pgsizes: Some(0x4020_1000),
+            ranges: Some(vec![(0, 0x7fff_ffff)]),
+        };
+        let mut a = allocator_for(&opts, std::slice::from_ref(&msi), &iommu, 65536);
+        assert_eq!(a.granule(), 65536);
+        assert_eq!(a.free_bytes(), 0x8000_0000 - (1 << 20));
+        let x = a.alloc(1, 0).expect("room");
+        assert_eq!(x, Iova(1 << 20));
+        // A 4 KiB host with an IOMMU whose smallest page is 16 KiB; no range capability:
+        // the mask and the reserved regions alone.
+        let iommu = IommuInfo {
+            pgsizes: Some(0x4000 | 0x20_0000),
+            ranges: None,
+        };
+        let a = allocator_for(&opts, &[msi], &iommu, 4096);
+        assert_eq!(a.granule(), 16384);
+        assert_eq!(a.free_bytes(), (1 << 32) - (1 << 20) - (1 << 20));
+        // Nothing reported at all: 4 KiB.
+        let a = allocator_for(&opts, &[], &IommuInfo::default(), 4096);
+        assert_eq!(a.granule(), 4096);
+        assert!(host_page_size() >= 4096);
     }
 
     #[test]
