@@ -96,17 +96,11 @@ pub struct SedovReport {
     pub seconds_per_step: f64,
 }
 
-/// The cubic spline of the pipelines, `W(r, h) = w(q) / (pi h^3)`, `q = r / h < 2`.
+/// The cubic spline of the pipelines, `W(r, h) = w(q) / (pi h^3)`, `q = r / h < 2`
+/// (`w` of [`progrape::reference::spline_w`]).
 pub fn kernel(r: f64, h: f64) -> f64 {
     let q = r / h;
-    let w = if q < 1.0 {
-        1.0 - 1.5 * q * q + 0.75 * q * q * q
-    } else if q < 2.0 {
-        0.25 * (2.0 - q).powi(3)
-    } else {
-        0.0
-    };
-    w / (std::f64::consts::PI * h * h * h)
+    progrape::reference::spline_w(q * q) / (std::f64::consts::PI * h * h * h)
 }
 
 fn norm(x: [f64; 3]) -> f64 {
