@@ -5,6 +5,8 @@
 //! - [`sedov`]: the Sedov-Taylor point blast, its similarity constant computed here by
 //!   integrating the similarity equations (not typed in).
 //! - [`ics`]: initial conditions (a Plummer sphere, lattices).
+//! - [`sod`]: Sod's shock tube in 3D SPH at a chosen mantissa width; [`sod_momentum`]: the
+//!   SPH force's momentum conservation, measured and bounded.
 //!
 //! The scenes themselves are the binaries in `src/bin/`.
 
@@ -14,3 +16,5 @@ pub mod plot;
 pub mod plummer;
 pub mod riemann;
 pub mod sedov;
+pub mod sod;
+pub mod sod_momentum;
