@@ -603,3 +603,93 @@ pub fn write_csv(dir: &Path, r: &SodReport) -> Result<(), String> {
         &rows,
     )
 }
+
+/// The mock's PGR engine with its arithmetic switched off: the timing model of the mock
+/// board does not depend on what the chips compute, so the schedule's cost is modelled
+/// without computing it twice.
+struct TimingOnly(progrape_mock::pgr_engine::PgrEngine);
+
+impl progrape_mock::Engine for TimingOnly {
+    fn load(
+        &mut self,
+        payload: &[u8],
+    ) -> Result<progrape_mock::Identity, progrape_mock::EngineError> {
+        self.0.load(payload)
+    }
+
+    fn compute(
+        &mut self,
+        _job: &progrape_mock::Job<'_>,
+        results: &mut [u64],
+    ) -> Result<(), progrape_mock::EngineError> {
+        results.fill(0);
+        Ok(())
+    }
+}
+
+/// The modelled board time of one step of the tube of `cfg` at t = 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoardCost {
+    /// Modelled seconds of stage 1 (`sph_density`, 16 bits, as shipped).
+    pub density_s: f64,
+    /// Modelled seconds of stage 2 (`sph_force`).
+    pub force_s: f64,
+    /// Pairs the two stages evaluate.
+    pub pairs: u64,
+    /// Particles the pipelines see (gas, walls, images).
+    pub n_all: usize,
+}
+
+/// Both stages of one evaluation on the mock board's timing model (calibrated on the
+/// seed's PROGRAPE-3: `progrape_mock::TimingModel`), with the plan of the scene; the host
+/// step's inputs come from a float64 stage 1 (the timing-only chips return zeros).
+pub fn board_cost(cfg: &SodConfig) -> Result<BoardCost, String> {
+    let tube = Tube::sod(cfg)?;
+    let sph = Sph::new(
+        GAMMA,
+        Algorithm::B {
+            n_group: cfg.n_group,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let e = |e: progrape::sph::SphError| e.to_string();
+    let (all, origin) = with_images(&tube)?;
+    let plan = sph.plan(&all).map_err(e)?;
+    let plan1 = keep_i_below(&plan, tube.p.len());
+    let plan2 = keep_i_below(&plan, tube.n_gas);
+    let mut native = Device::Native {
+        threads: cfg.threads,
+    };
+    let mut d = sph.density(&mut native, &all, &plan1).map_err(e)?;
+    for (k, &o) in origin.iter().enumerate() {
+        let k = tube.p.len() + k;
+        d.rho[k] = d.rho[o];
+        d.rho_divv[k] = d.rho_divv[o];
+        d.rho_curl[k] = d.rho_curl[o];
+        d.nnb[k] = d.nnb[o];
+    }
+    let inputs = sph.host_step(&all, &d).map_err(e)?;
+    let mock = progrape_mock::MockBoard::new(
+        progrape_mock::MockConfig {
+            parallel_chips: false,
+            ..progrape_mock::MockConfig::default()
+        },
+        |_| Box::new(TimingOnly(progrape_mock::pgr_engine::PgrEngine::new())),
+    )
+    .map_err(|e| e.to_string())?;
+    let mut s = progrape::Session::on_mock_board(mock.clone(), &progrape::OpenOptions::default())
+        .map_err(|e| e.to_string())?;
+    let t0 = mock.elapsed_seconds();
+    sph.density(&mut Device::Board(&mut s), &all, &plan1)
+        .map_err(e)?;
+    let t1 = mock.elapsed_seconds();
+    sph.force(&mut Device::Board(&mut s), &all, &plan2, &inputs)
+        .map_err(e)?;
+    let t2 = mock.elapsed_seconds();
+    Ok(BoardCost {
+        density_s: t1 - t0,
+        force_s: t2 - t1,
+        pairs: plan1.pairs() + plan2.pairs(),
+        n_all: all.len(),
+    })
+}

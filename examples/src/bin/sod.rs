@@ -20,7 +20,9 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use progrape_examples::plot::{Axes, Series, plot};
 use progrape_examples::riemann::Riemann;
-use progrape_examples::sod::{GAMMA, QUANTITIES, SodConfig, Width, exact, run, write_csv};
+use progrape_examples::sod::{
+    GAMMA, QUANTITIES, SodConfig, Width, board_cost, exact, run, write_csv,
+};
 
 #[derive(Debug, Parser)]
 #[command(about = "Sod's shock tube in 3D SPH at each mantissa width, against the exact solution")]
@@ -154,6 +156,17 @@ fn main_(args: &Args) -> Result<(), String> {
     for (what, rho, u) in PAPER {
         println!("{what:8} {rho:>10.4e} {:>10} {:>10} {u:>10.4e}", "-", "-");
     }
+    let b = board_cost(&cfg)?;
+    println!(
+        "modelled board time per step at t = 0 (mock timing model of a Bioler-3, sph_density \
+         and sph_force at 16 bits, {} particles with walls and images, {:.3e} pairs): stage 1 \
+         {:.4} s, stage 2 {:.4} s, step {:.4} s",
+        b.n_all,
+        b.pairs as f64,
+        b.density_s,
+        b.force_s,
+        b.density_s + b.force_s
+    );
     let riemann = Riemann::sod(GAMMA);
     let files = [
         "sod_density.png",
