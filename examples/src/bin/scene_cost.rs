@@ -3,7 +3,8 @@
 //! seed's PROGRAPE-3: transfers, runs and DMA of the schedule; `mock-device`), with an
 //! engine that computes nothing (the model does not depend on the results).
 //!
-//! The states: Plummer N = 1024 (one `gravity_g5` evaluation, i = j = all); Sedov at N =
+//! The states: Plummer N = 1024 (one `gravity_g5` evaluation, i = j = all); Sod's tube at
+//! t = 0 with its walls and periodic images (`sod::board_cost`, the Sod scene's); Sedov at N =
 //! 16^3 and Evrard at N = 912 advanced in float64 to the middle of their runs (Sedov to
 //! half its end time, Evrard to t = 1.0, near maximum compression, where the lists are
 //! longest), then both SPH stages with algorithm B (groups of 16) and, for Evrard, one
@@ -116,6 +117,16 @@ fn main_(args: &Args) -> Result<(), String> {
         1024 * 1024,
         "-",
         g
+    );
+
+    let sod = progrape_examples::sod::board_cost(&progrape_examples::sod::SodConfig::default())?;
+    println!(
+        "{:10} {:>6} {:>12} {:>14.3e} {:>14}",
+        "sod",
+        sod.n_all,
+        sod.pairs,
+        sod.density_s + sod.force_s,
+        "-"
     );
 
     let scfg = SedovConfig {
