@@ -240,7 +240,7 @@ fn bench_sph_mantissa_sweep_compiles_other_widths() {
 
 #[test]
 fn timing_paper_within_20_percent_and_progrape_gains() {
-    let o = ctl(&["--json", "bench", "--timing", "paper"]);
+    let o = ctl(&["--json", "bench", "--timing", "paper", "--fig7-n", "20000"]);
     assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
     let v = json(&o);
     let pts = v["points"].as_array().expect("points");
@@ -253,11 +253,150 @@ fn timing_paper_within_20_percent_and_progrape_gains() {
         assert!((model / paper - 1.0).abs() <= 0.2, "{p}");
         assert!(p["gain"].as_f64().is_some_and(|g| g > 1.0), "{p}");
     }
-    let o = ctl(&["bench", "--timing", "progrape"]);
+    let o = ctl(&["bench", "--timing", "progrape", "--fig7-n", "20000"]);
     let (out, _) = text(&o);
     assert_eq!(o.status.code(), Some(0));
     assert!(
         out.contains("gain") && out.contains("Fig. 4") && out.contains("Fig. 6"),
         "{out}"
     );
+}
+
+/// The Fig. 7 row (SPH algorithm B on the timing model) on a small lattice, the same code
+/// path as the paper's N = 5e5 (docs/ctl.md): its parts, shares and our schedule's bound.
+#[test]
+fn timing_fig7_row_has_the_papers_parts_and_shares() {
+    let o = ctl(&[
+        "--json", "bench", "--timing", "progrape", "--fig7-n", "20000",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+    let v = json(&o);
+    let f = &v["fig7"];
+    let num = |x: &serde_json::Value| x.as_f64().unwrap_or_else(|| panic!("a number: {x}"));
+    assert_eq!(f["n"], 20000);
+    assert_eq!(f["paper_figures"]["step_s"], 8.0);
+    assert_eq!(f["paper_figures"]["n"], 500_000);
+    // The paper's schedule: every part charged, the step their sum, no configuration.
+    let p = &f["paper"];
+    assert_eq!(p["n_group"], 128);
+    let s = &p["step"];
+    for part in ["write_s", "read_s", "fpga_s", "conversion_s", "host_s"] {
+        assert!(num(&s[part]) > 0.0, "{part}: {s}");
+    }
+    assert_eq!(num(&s["config_s"]), 0.0);
+    let sum: f64 = ["write_s", "read_s", "fpga_s", "conversion_s", "host_s"]
+        .iter()
+        .map(|k| num(&s[k]))
+        .sum();
+    assert!((sum / num(&s["total_s"]) - 1.0).abs() < 1e-9, "{s}");
+    // Shares as the seed's (61 % transfer, 22 % FPGA, 17 % host), loosely at this N.
+    let sh: Vec<f64> = p["shares"]
+        .as_array()
+        .expect("shares")
+        .iter()
+        .map(num)
+        .collect();
+    assert!((sh.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{sh:?}");
+    assert!(sh[0] > sh[1] && sh[0] > sh[2], "transfer dominates: {sh:?}");
+    assert!((0.45..0.75).contains(&sh[0]), "{sh:?}");
+    assert!((0.10..0.35).contains(&sh[1]), "{sh:?}");
+    assert!((0.10..0.30).contains(&sh[2]), "{sh:?}");
+    let w = num(&p["write_share_of_transfer"]);
+    assert!(
+        (0.5..0.8).contains(&w),
+        "writes {w} of the transfer (seed: 63 %)"
+    );
+    // Our schedule over the sweep: larger groups, more pairs; never under its bound.
+    let rows = f["progrape"].as_array().expect("rows");
+    assert_eq!(rows.len(), 7);
+    let pairs: Vec<f64> = rows.iter().map(|r| num(&r["pairs_per_i"])).collect();
+    assert!(pairs.windows(2).all(|w| w[0] < w[1]), "{pairs:?}");
+    for r in rows {
+        let b = &r["bound"];
+        assert!(num(&b["ratio"]) >= 1.0, "{r}");
+        let bound = num(&b["bus_s"]).max(num(&b["pipelines_s"]));
+        assert!((num(&b["bound_s"]) - bound).abs() < 1e-12, "{r}");
+        assert!(num(&b["streaming_bus_s"]) <= num(&b["bus_s"]), "{r}");
+        // Ours is faster than the paper's schedule on the same lists.
+        assert!(num(&r["gain_board_same_lists"]) > 1.0, "{r}");
+        assert_eq!(r["paper_same_lists"]["n_group"], r["n_group"]);
+    }
+    let rt = f["progrape_runtime_layout"]
+        .as_array()
+        .expect("runtime rows");
+    assert_eq!(rt.len(), 7);
+    for (r, o) in rt.iter().zip(rows) {
+        assert_eq!(r["n_group"], o["n_group"]);
+        assert!(num(&r["bound"]["ratio"]) >= 1.0, "{r}");
+        // Configured twice a step.
+        assert!(num(&r["step"]["config_s"]) > 0.0, "{r}");
+        assert!(
+            num(&o["step"]["total_s"]) <= num(&r["step"]["total_s"]),
+            "the fastest layout"
+        );
+    }
+    let best = &f["best"];
+    assert!(
+        ["per_stage", "split", "concurrent"].contains(&best["layout"].as_str().unwrap_or("")),
+        "{best}"
+    );
+    assert!(num(&best["gain_board"]) > 1.0, "{best}");
+    assert!(num(&best["gain_step"]) > 1.0, "{best}");
+    assert!(
+        rows.iter()
+            .all(|r| num(&r["step"]["total_s"]) - num(&r["step"]["host_s"])
+                >= num(&best["board_s"]) - 1e-12),
+        "best is the fastest board time"
+    );
+
+    let o = ctl(&["bench", "--timing", "paper", "--fig7-n", "20000"]);
+    let (out, _) = text(&o);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        out.contains("Fig. 7") && out.contains("model ") && !out.contains("not modelled"),
+        "{out}"
+    );
+    let o = ctl(&["bench", "--timing", "paper", "--fig7-n", "10"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("give 1000 to 4000000"),
+        "{:?}",
+        text(&o)
+    );
+}
+
+/// Progress bars: drawn on stderr when it is a terminal (util-linux `script` gives the
+/// command a pseudo-terminal), never with --json or when stderr is not a terminal.
+#[test]
+fn progress_bars_only_on_a_terminal() {
+    let have_script = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("script").is_file()));
+    if !have_script {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "script (util-linux) is needed under CI"
+        );
+        eprintln!("SKIPPED: script (util-linux) missing: no pseudo-terminal for the bar test");
+        return;
+    }
+    let bin = env!("CARGO_BIN_EXE_progrape-ctl");
+    let on_tty = |args: &str| -> String {
+        let o = Command::new("script")
+            .args(["-qec", &format!("{bin} {args} >/dev/null"), "/dev/null"])
+            .env_remove("PROGRAPE_DEVICE")
+            .output()
+            .expect("script runs");
+        assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let tty = on_tty("bench --timing progrape --fig7-n 20000");
+    assert!(
+        tty.contains("Fig. 7 group lists [") && tty.contains("8/8"),
+        "{tty}"
+    );
+    let tty = on_tty("--json bench --timing progrape --fig7-n 20000");
+    assert!(!tty.contains("group lists"), "{tty}");
+    let o = ctl(&["bench", "--timing", "progrape", "--fig7-n", "20000"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(!text(&o).1.contains("group lists"), "{:?}", text(&o));
 }

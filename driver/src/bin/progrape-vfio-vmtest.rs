@@ -28,7 +28,7 @@ use progrape_driver::bus::{
 };
 use progrape_driver::regs::{self, Reg};
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo};
-use progrape_driver::vfio::{VfioDmaBuffer, VfioOptions, VfioPci};
+use progrape_driver::vfio::{BurstPath, VfioDmaBuffer, VfioOptions, VfioPci};
 
 const EDU_VENDOR: u16 = 0x1234;
 const EDU_DEVICE: u16 = 0x11e8;
@@ -226,9 +226,11 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
             Err(e) => Err(e2s(e)),
         },
     );
+    r.check("iommu-info", iommu_info(&dev));
     r.check("liveness", liveness(&dev));
     r.check("bounds", bounds(&dev));
     r.check("burst-64-bit-stores", burst_width(&dev));
+    r.check("burst-wc-fallback", burst_wc_fallback(addr, &dev));
     let mode = dev.enable_interrupts();
     r.check(
         "msi-enable",
@@ -897,5 +899,63 @@ fn burst_width(dev: &VfioPci) -> Check {
     }
     Ok(format!(
         "a 2-word burst at 0x80 read back {back:#x}: one 64-bit store"
+    ))
+}
+
+/// edu's BAR0 is not prefetchable, so the kernel offers no `resource0_wc`: the selection
+/// says why, and the bursts take the uncached VFIO mapping (the 64-bit store check above ran
+/// through it).
+fn burst_wc_fallback(addr: PciAddress, dev: &VfioPci) -> Check {
+    let root = std::path::Path::new(sysfs::SYSFS_ROOT);
+    let len = dev.bar_size(BAR0).ok_or("no BAR0")?;
+    let why = match sysfs::wc_resource(root, addr, 0, len) {
+        sysfs::WcResource::Available(p) => {
+            return Err(format!("{} offered for edu's BAR0", p.display()));
+        }
+        sysfs::WcResource::Unavailable(why) => why,
+    };
+    if !why.contains("not prefetchable") {
+        return Err(format!("unexpected reason: {why}"));
+    }
+    match dev.burst_path(BAR0) {
+        Some(BurstPath::Uncached) => Ok(format!("bursts uncached: {why}")),
+        other => Err(format!("burst path {other:?} ({why})")),
+    }
+}
+
+/// What the IOMMU reported at open (VFIO_IOMMU_GET_INFO): 4 KiB among its page sizes, the
+/// usable IOVA ranges without the x86 MSI window, and a DMA buffer placed inside them in
+/// whole granules.
+fn iommu_info(dev: &VfioPci) -> Check {
+    let info = dev.iommu_info();
+    let pgsizes = info.pgsizes.ok_or("no page sizes reported")?;
+    if pgsizes & 0x1000 == 0 {
+        return Err(format!("page sizes {pgsizes:#x} lack 4 KiB"));
+    }
+    let ranges = info
+        .ranges
+        .as_ref()
+        .ok_or("no IOVA range capability (kernel before 5.4?)")?;
+    const MSI: u64 = 0xfee0_0000;
+    if ranges.iter().any(|&(s, e)| s <= MSI && MSI <= e) {
+        return Err(format!(
+            "the MSI window is inside a usable range: {ranges:x?}"
+        ));
+    }
+    let granule = dev.dma_granule();
+    let buf = dev.alloc_dma_buffer(1).map_err(e2s)?;
+    let (iova, len) = (buf.iova().0, buf.size() as u64);
+    let inside = ranges
+        .iter()
+        .any(|&(s, e)| s <= iova && iova + len - 1 <= e);
+    if !inside || iova % granule != 0 || len % granule != 0 {
+        return Err(format!(
+            "buffer {iova:#x}+{len:#x} (granule {granule:#x}) not inside {ranges:x?}"
+        ));
+    }
+    Ok(format!(
+        "page sizes {pgsizes:#x}, {} usable ranges {ranges:x?}, granule {granule:#x}, a buffer \
+         at {iova:#x}+{len:#x}",
+        ranges.len()
     ))
 }

@@ -1,8 +1,8 @@
-//! Mutation kills for the DMA block code of `driver/src/regs.rs` (docs/testing.md,
+//! Mutation kills for the DMA block code of `iface/src/regs.rs` (re-exported by the driver as `progrape_driver::regs`) (docs/testing.md,
 //! "Mutation testing"): each test pins a boundary that the module's own tests left open,
 //! so that a comparison moved by one (`<` for `<=`, `>` for `>=`) fails here.
 
-use progrape_driver::regs::{
+use progrape_iface::{
     DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_MAX_LEN, DMA_TRAILER_LEN, DmaBlockError, RegError,
     check_dma_request, dma_block_len, parse_dma_block, write_dma_block,
 };
