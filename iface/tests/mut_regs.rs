@@ -1,6 +1,7 @@
-//! Mutation kills for the DMA block code of `iface/src/regs.rs` (re-exported by the driver as `progrape_driver::regs`) (docs/testing.md,
-//! "Mutation testing"): each test pins a boundary that the module's own tests left open,
-//! so that a comparison moved by one (`<` for `<=`, `>` for `>=`) fails here.
+//! Mutation kills for the DMA block code of `iface/src/regs.rs` (the driver re-exports it
+//! as `progrape_driver::regs`; docs/testing.md, "Mutation testing"): each test pins a
+//! boundary that the module's own tests left open, so that a comparison moved by one (`<`
+//! for `<=`, `>` for `>=`) fails here.
 
 use progrape_iface::{
     DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_MAX_LEN, DMA_TRAILER_LEN, DmaBlockError, RegError,
