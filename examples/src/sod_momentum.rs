@@ -242,3 +242,87 @@ pub fn check(p: &Particles, w: Width, threads: usize) -> Result<MomentumCheck, S
         a,
     })
 }
+
+/// A short run's momentum drift against its bound.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MomentumDrift {
+    /// `|P_c(t) - P_c(0)|` per component after the run.
+    pub drift: [f64; 3],
+    /// Its bound: the evaluations' bounds times their half steps, the kicks' float64
+    /// roundings and the two diagnostics' own error.
+    pub bound: [f64; 3],
+    /// `sum_i m |v_i|` per component at the end (the scale of P).
+    pub scale: [f64; 3],
+    /// Steps taken.
+    pub steps: usize,
+}
+
+/// `steps` kick-drift-kick steps of `dt` on `w` (the force at the drifted positions and
+/// half-kicked velocities), the total momentum measured before and after.
+pub fn drift(
+    p: &Particles,
+    w: Width,
+    steps: usize,
+    dt: f64,
+    threads: usize,
+) -> Result<MomentumDrift, String> {
+    let mut p = p.clone();
+    let m = p.m[0];
+    let n = p.len() as f64;
+    let e = 2f64.powi(-53);
+    // A diagnostic's error per component: the products m v (one rounding each) and the
+    // compensated sum.
+    let momentum = |p: &Particles| -> ([f64; 3], [f64; 3]) {
+        let mut total = [0.0; 3];
+        let mut err = [0.0; 3];
+        for c in 0..3 {
+            total[c] = neumaier(p.v.iter().map(|v| m * v[c]));
+            let s = neumaier(p.v.iter().map(|v| m * v[c].abs()));
+            err[c] = e * s + 2.0 * e * total[c].abs() + 4.0 * n * e * e * s;
+        }
+        (total, err)
+    };
+    let (p0, err0) = momentum(&p);
+    let mut bound = err0;
+    let mut ev = check(&p, w, threads)?;
+    let kick = |p: &mut Particles, a: &[[f64; 3]], bound: &mut [f64; 3]| {
+        for (v, a) in p.v.iter_mut().zip(a) {
+            for c in 0..3 {
+                let d = 0.5 * dt * a[c];
+                v[c] += d;
+                // The product and the sum, one rounding each.
+                bound[c] += m * e * (d.abs() + v[c].abs());
+            }
+        }
+    };
+    for _ in 0..steps {
+        for (b, eb) in bound.iter_mut().zip(&ev.bound) {
+            *b += 0.5 * dt * eb;
+        }
+        kick(&mut p, &ev.a, &mut bound);
+        for (x, v) in p.x.iter_mut().zip(&p.v) {
+            for c in 0..3 {
+                x[c] += dt * v[c];
+            }
+        }
+        ev = check(&p, w, threads)?;
+        for (b, eb) in bound.iter_mut().zip(&ev.bound) {
+            *b += 0.5 * dt * eb;
+        }
+        kick(&mut p, &ev.a, &mut bound);
+    }
+    let (p1, err1) = momentum(&p);
+    let mut drift = [0.0; 3];
+    let mut scale = [0.0; 3];
+    for c in 0..3 {
+        drift[c] = (p1[c] - p0[c]).abs();
+        bound[c] += err1[c];
+        scale[c] = p.v.iter().map(|v| m * v[c].abs()).sum();
+    }
+    Ok(MomentumDrift {
+        drift,
+        bound,
+        scale,
+        steps,
+    })
+}

@@ -48,3 +48,36 @@ fn momentum_of_one_evaluation_within_the_rounding_bound() {
     let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     assert!(norm(m.total) > norm(f.bound));
 }
+
+/// Three kick-drift-kick steps: the total momentum's change within the sum of the
+/// evaluations' bounds (times their half steps) and the kicks' float64 roundings.
+#[test]
+fn momentum_over_three_steps_within_the_rounding_bound() {
+    let p = random_gas(400, 12);
+    for w in [Width::F64, Width::Mantissa(16)] {
+        // dt: a tenth of h over the largest signal speed (|v| < 0.9, c < 1.3).
+        let dt = 0.1 * p.h[0] / 2.2;
+        let r = progrape_examples::sod_momentum::drift(&p, w, 3, dt, 0).unwrap();
+        eprintln!(
+            "{}: {} steps of {dt:.2e}: |P(t) - P(0)| = {:.3e} {:.3e} {:.3e}; bound {:.3e} {:.3e} {:.3e}; sum m |v| {:.3e}",
+            w.name(),
+            r.steps,
+            r.drift[0],
+            r.drift[1],
+            r.drift[2],
+            r.bound[0],
+            r.bound[1],
+            r.bound[2],
+            r.scale[0]
+        );
+        for c in 0..3 {
+            assert!(
+                r.drift[c] <= r.bound[c],
+                "{}: component {c}: drift {:.3e} above the bound {:.3e}",
+                w.name(),
+                r.drift[c],
+                r.bound[c]
+            );
+        }
+    }
+}
