@@ -100,10 +100,12 @@ impl Width {
         let n: u32 = s
             .trim_start_matches('m')
             .parse()
-            .map_err(|_| format!("width `{s}`: give a mantissa width (4 .. 23) or f64"))?;
-        if !(4..=23).contains(&n) {
+            .map_err(|_| format!("width `{s}`: give a mantissa width (4 .. 22) or f64"))?;
+        if !(4..=22).contains(&n) {
             return Err(format!(
-                "mantissa width {n}: the SPH pipelines take 4 .. 23 bits (23 is float32's)"
+                "mantissa width {n}: the SPH pipelines take 4 .. 22 bits (at 23, float32's \
+                 width, a value takes 33 bits and sph_force's j-particle 24 words, beyond \
+                 the board's 16)"
             ));
         }
         Ok(Width::Mantissa(n))

@@ -103,3 +103,15 @@ fn mantissa_8_oscillates_on_the_plateau_more_than_mantissa_16() {
         );
     }
 }
+
+/// The widest mantissa the board takes for the SPH pipelines is 22 bits: at 23 a value
+/// takes 33 bits and `sph_force`'s j-particle 24 words, beyond the board's 16 (JDIM).
+#[test]
+fn pipelines_build_up_to_mantissa_22() {
+    use progrape_examples::sod::pipelines;
+    assert!(pipelines(22).is_ok());
+    let e = pipelines(23).unwrap_err();
+    assert!(e.contains("JDIM"), "{e}");
+    assert!(Width::parse("23").is_err());
+    assert_eq!(Width::parse("22"), Ok(Width::Mantissa(22)));
+}

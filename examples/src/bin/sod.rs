@@ -27,8 +27,9 @@ use progrape_examples::sod::{
 #[derive(Debug, Parser)]
 #[command(about = "Sod's shock tube in 3D SPH at each mantissa width, against the exact solution")]
 struct Args {
-    /// Widths, comma separated: mantissa bits (4 .. 23) or f64 (native float64).
-    #[arg(long, value_delimiter = ',', default_value = "8,12,16,20,23,f64")]
+    /// Widths, comma separated: mantissa bits (4 .. 22; at 23 sph_force's j-particle
+    /// exceeds the board's 16 words) or f64 (native float64).
+    #[arg(long, value_delimiter = ',', default_value = "8,12,16,20,22,f64")]
     mantissa: Vec<String>,
     /// Lattice spacing on the low-density side (the dense side's is half of it); 0.5 / dr
     /// must be whole.
