@@ -1,9 +1,12 @@
 //! Host-side figures of the runtime, ratios from one run (`cargo bench -p progrape --bench
 //! host`; `PGR_BENCH_QUICK=1` for a short run):
 //!
-//! - conversion of f64 particles to device words (the host codec: `Emulator::encode` and
-//!   the bus packing), in GB/s of f64 input on one core, beside a memcpy of the same bytes
-//!   (the target is 4 GB/s; a PCI 64/66 bus takes 533 MB/s);
+//! - conversion of f64 particles to the j-memory's words (the host codec's batched
+//!   converter, `HostCodec::encode`; the j-load `Session::prepare_j`, which adds the
+//!   wrap-around extremes; the reference path `HostCodec::encode_reference`), in GB/s of
+//!   f64 input on one core, beside a memcpy of the same bytes (the target is 4 GB/s; a PCI
+//!   64/66 bus takes 533 MB/s), for `gravity_g5` (fixed point and logarithms) and
+//!   `sph_density` (floats);
 //! - the board path on the mock (`Session::run`: conversion, PIO, four chips, DMA, sums)
 //!   against the emulator called directly on the same words, for `gravity_g5` and
 //!   `sph_density`, both on the same cores.
@@ -13,6 +16,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use pgr::ir::Role;
 use progrape::{Evaluator, HostArrays, MockOptions, Session, Target, accumulate, run_direct};
 
 fn next(s: &mut u64) -> f64 {
@@ -67,33 +71,67 @@ fn session(name: &str, threads: usize) -> Session {
     s
 }
 
+/// The f64 values of `h`'s arrays, one after the other (what a memcpy of the input moves).
+fn flat(h: &HostArrays) -> Vec<f64> {
+    h.values.values().flatten().copied().collect()
+}
+
 fn conversion(quick: bool) {
     let n = if quick { 1 << 14 } else { 1 << 20 };
-    let reps = if quick { 3 } else { 7 };
-    let s = session("gravity_g5", 1);
-    let j = gravity(n);
-    let bytes = (4 * n * 8) as f64; // x (3) and m per j-particle
-    let depth = s.geometry().expect("geometry").jmem_depth();
-    let t_conv = best(reps, || {
-        black_box(s.prepare_j(black_box(&j), depth).expect("conversion"));
-    });
-    let src: Vec<f64> = j.values["x"]
-        .iter()
-        .chain(&j.values["m"])
-        .copied()
-        .collect();
-    let mut dst = vec![0.0f64; src.len()];
-    let t_copy = best(reps, || {
-        dst.copy_from_slice(black_box(&src));
-        black_box(&dst);
-    });
-    let (g_conv, g_copy) = (bytes / t_conv / 1e9, bytes / t_copy / 1e9);
-    println!(
-        "conversion, gravity_g5 j-particles (x, m), {n} particles, one core: {g_conv:.2} GB/s of \
-         f64 input; memcpy of the same bytes {g_copy:.2} GB/s; ratio {:.3} (target 4 GB/s: {})",
-        g_conv / g_copy,
-        if g_conv >= 4.0 { "met" } else { "NOT met" }
-    );
+    let reps = if quick { 5 } else { 9 };
+    for (name, role, data) in [
+        ("gravity_g5", Role::J, gravity(n)),
+        ("sph_density", Role::J, gas(n)),
+    ] {
+        let s = session(name, 1);
+        let codec = s.codec().expect("codec");
+        let src = flat(&data);
+        let bytes = (src.len() * 8) as f64;
+        let depth = s.geometry().expect("geometry").jmem_depth();
+        assert!(
+            codec.encode_batched(role, &data).is_some(),
+            "{name}: the batched converter fell back to the reference path"
+        );
+        assert_eq!(
+            codec.encode(role, &data).expect("batched"),
+            codec.encode_reference(role, &data).expect("reference"),
+            "{name}: the batched words differ from the reference's"
+        );
+        let t_fast = best(reps, || {
+            black_box(codec.encode(role, black_box(&data)).expect("conversion"));
+        });
+        let t_load = best(reps, || {
+            black_box(s.prepare_j(black_box(&data), depth).expect("conversion"));
+        });
+        let t_ref = best(reps.min(3), || {
+            black_box(
+                codec
+                    .encode_reference(role, black_box(&data))
+                    .expect("conversion"),
+            );
+        });
+        let mut dst = vec![0.0f64; src.len()];
+        let t_copy = best(reps, || {
+            dst.copy_from_slice(black_box(&src));
+            black_box(&dst);
+        });
+        let gb = |t: f64| bytes / t / 1e9;
+        let g_fast = gb(t_fast);
+        println!(
+            "conversion, {name} j-particles, {n} particles ({:.1} MB of f64), one core: \
+             batched {g_fast:.2} GB/s of f64 input (target 4 GB/s: {}); j-load with the \
+             wrap-around extremes (Session::prepare_j) {:.2} GB/s; reference path {:.3} GB/s \
+             (batched / reference {:.0}x); memcpy of the same bytes {:.2} GB/s (batched / \
+             memcpy {:.3})",
+            bytes / 1e6,
+            if g_fast >= 4.0 { "met" } else { "NOT met" },
+            gb(t_load),
+            gb(t_ref),
+            t_ref / t_fast,
+            gb(t_copy),
+            g_fast / gb(t_copy)
+        );
+    }
 }
 
 fn board_vs_direct(name: &str, n: usize, threads: usize, reps: usize) {

@@ -120,7 +120,12 @@ pub enum Error {
 
 impl From<PackError> for Error {
     fn from(e: PackError) -> Self {
-        Error::Pack(Box::new(e))
+        match e {
+            // A host value the conversion refused: the emulator's error, whichever path
+            // converted.
+            PackError::Emu(e) => Error::Emu(Box::new(e)),
+            e => Error::Pack(Box::new(e)),
+        }
     }
 }
 

@@ -15,7 +15,7 @@ use std::ops::Range;
 use std::sync::Arc;
 
 use pgr::emu::pack::HostCodec;
-use pgr::emu::{DeviceWords, Evaluator, HostArrays};
+use pgr::emu::{DeviceWords, Evaluator, Extremes, HostArrays};
 use pgr::format::Format;
 use pgr::ir::Role;
 use progrape_driver::regs::NCHIP;
@@ -167,8 +167,8 @@ pub fn run_direct(
     Ok(out)
 }
 
-/// A j-set converted for the board once ([`Session::prepare_j`]): the device words (for
-/// the range checks of every run) and the j-memory words, in chunks of at most the
+/// A j-set converted for the board once ([`Session::prepare_j`]): the extremes of its
+/// fixed-point inputs (for the wrap-around check of every run) and the j-memory words, in chunks of at most the
 /// j-memory's depth. Cheap to clone (shared), so several boards load the same conversion.
 #[derive(Debug, Clone)]
 pub struct JSet {
@@ -178,7 +178,7 @@ pub struct JSet {
 #[derive(Debug)]
 struct JInner {
     n: usize,
-    dev: DeviceWords,
+    ext: Extremes,
     words: Vec<u32>,
     jwords: usize,
     chunks: Vec<Range<usize>>,
@@ -200,9 +200,15 @@ impl JSet {
         &self.inner.chunks
     }
 
-    /// The device words of every j-particle.
-    pub fn device_words(&self) -> &DeviceWords {
-        &self.inner.dev
+    /// What the wrap-around check of every run needs of the j-particles
+    /// ([`pgr::emu::Emulator::check_extremes`]).
+    pub fn extremes(&self) -> &Extremes {
+        &self.inner.ext
+    }
+
+    /// The j-memory words of every j-particle, particle after particle.
+    pub fn words(&self) -> &[u32] {
+        &self.inner.words
     }
 
     fn chunk_words(&self, k: usize) -> &[u32] {
@@ -257,13 +263,12 @@ impl Session {
             });
         }
         let codec = self.codec()?;
-        let dev = codec.emulator().encode(Role::J, j, codec.params())?;
-        let mut words = Vec::with_capacity(j.n * g.jwords());
-        codec.layout().pack32(Role::J, &dev, &mut words)?;
+        let words = codec.encode(Role::J, j)?;
+        let ext = codec.extremes(Role::J, &words, j.n)?;
         Ok(JSet {
             inner: Arc::new(JInner {
                 n: j.n,
-                dev,
+                ext,
                 words,
                 jwords: g.jwords(),
                 chunks: chunks(j.n, chunk),
@@ -340,7 +345,7 @@ impl Session {
     /// As [`Session::run_i`], returning every chunk's results.
     pub fn run_i_chunks(&mut self, i: &HostArrays) -> Result<ChunkResults> {
         self.check_count("i-particles", i.n)?;
-        let g = self.geometry()?;
+        self.geometry()?;
         let set = match &self.resident {
             Some(r) => r.set.clone(),
             None => {
@@ -349,13 +354,10 @@ impl Session {
                 });
             }
         };
-        let iw = g.iwords();
         let codec = self.codec()?;
-        let (emu, params, layout) = (codec.emulator(), codec.params(), codec.layout());
-        let i_dev = emu.encode(Role::I, i, params)?;
-        emu.check_differences(&i_dev, set.device_words())?;
-        let mut i_words = Vec::with_capacity(i.n * iw);
-        layout.pack32(Role::I, &i_dev, &mut i_words)?;
+        let i_words = codec.encode(Role::I, i)?;
+        let i_ext = codec.extremes(Role::I, &i_words, i.n)?;
+        codec.emulator().check_extremes(&i_ext, set.extremes())?;
         let r = self.run_on_board(&set, &i_words, i.n);
         if r.is_err() {
             // The driver may have reset the board: load j again at the next run.

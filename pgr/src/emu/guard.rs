@@ -48,6 +48,7 @@ use crate::prim::fix::{AddSub, PgFixAccum};
 use crate::prim::float::{FloatFixAccum, UnaryOp};
 
 /// One operand: which role and word of a particle it reads, and how to read the word.
+#[derive(Clone, Copy)]
 struct Operand {
     role: Role,
     word: usize,
@@ -65,11 +66,15 @@ impl Operand {
         (((w << shift) as i64) >> shift) as i128
     }
 
-    /// (min, index of min, max, index of max) over the particles of `words`.
-    fn extremes(&self, words: &DeviceWords) -> Option<(i128, usize, i128, usize)> {
+    /// (min, index of min, max, index of max) over `n` particles whose word is `word(p)`.
+    fn extremes_by(
+        &self,
+        n: usize,
+        word: impl Fn(usize) -> u128,
+    ) -> Option<(i128, usize, i128, usize)> {
         let mut best: Option<(i128, usize, i128, usize)> = None;
-        for p in 0..words.n {
-            let v = self.value(words.words[p * words.per_particle + self.word]);
+        for p in 0..n {
+            let v = self.value(word(p));
             best = Some(match best {
                 None => (v, p, v, p),
                 Some((lo, il, hi, ih)) => {
@@ -106,13 +111,11 @@ impl Emulator {
         })
     }
 
-    /// Refuse a run in which a fixed-point sum or difference of an i-input and a j-input
-    /// wraps around for some pair: the board would return the
-    /// force of a periodic image instead. `i` and `j` are device words as
-    /// [`Emulator::encode`] gives them. [`Emulator::run`] calls it; the raw
-    /// [`Emulator::run_words`] does not, since it models the board.
-    pub fn check_differences(&self, i: &DeviceWords, j: &DeviceWords) -> Result<(), EmuError> {
-        for node in &self.pipeline.nodes {
+    /// Every fixed-point add or subtract whose operands are an i-input and a j-input:
+    /// the node, its operation and width, and the two operands.
+    fn difference_nodes(&self) -> Vec<(usize, AddSub, u32, Operand, Operand)> {
+        let mut out = Vec::new();
+        for (id, node) in self.pipeline.nodes.iter().enumerate() {
             let Some(PrimOp::FixAddSub { op, fix, .. }) = node.op() else {
                 continue;
             };
@@ -125,8 +128,60 @@ impl Emulator {
             if a.role == b.role {
                 continue;
             }
-            let words = |o: &Operand| if o.role == Role::I { i } else { j };
-            let (Some(ea), Some(eb)) = (a.extremes(words(&a)), b.extremes(words(&b))) else {
+            out.push((id, *op, fix.bits(), a, b));
+        }
+        out
+    }
+
+    /// The [`Extremes`] of `role` over `n` particles whose element `k` of particle `p` is
+    /// `word(p, k)` (a device word, low bits). Only the elements that
+    /// [`Emulator::check_differences`] reads are visited, once each.
+    pub fn extremes_with(
+        &self,
+        role: Role,
+        n: usize,
+        word: impl Fn(usize, usize) -> u128,
+    ) -> Extremes {
+        let mut elems = vec![None; self.per_particle(role)];
+        let mut seen = vec![false; elems.len()];
+        for (_, _, _, a, b) in self.difference_nodes() {
+            for o in [a, b] {
+                if o.role != role || seen.get(o.word) != Some(&false) {
+                    continue;
+                }
+                seen[o.word] = true;
+                elems[o.word] = o.extremes_by(n, |p| word(p, o.word));
+            }
+        }
+        Extremes { elems }
+    }
+
+    /// The [`Extremes`] of `role` in device words as [`Emulator::encode`] gives them.
+    pub fn extremes(&self, role: Role, words: &DeviceWords) -> Extremes {
+        self.extremes_with(role, words.n, |p, k| {
+            words.words[p * words.per_particle + k]
+        })
+    }
+
+    /// Refuse a run in which a fixed-point sum or difference of an i-input and a j-input
+    /// wraps around for some pair: the board would return the
+    /// force of a periodic image instead. `i` and `j` are device words as
+    /// [`Emulator::encode`] gives them. [`Emulator::run`] calls it; the raw
+    /// [`Emulator::run_words`] does not, since it models the board.
+    pub fn check_differences(&self, i: &DeviceWords, j: &DeviceWords) -> Result<(), EmuError> {
+        self.check_extremes(&self.extremes(Role::I, i), &self.extremes(Role::J, j))
+    }
+
+    /// [`Emulator::check_differences`] on the [`Extremes`] of the i- and the j-particles
+    /// (for a host that keeps those of a j-set across many i-sets).
+    pub fn check_extremes(&self, i: &Extremes, j: &Extremes) -> Result<(), EmuError> {
+        for (id, op, bits, a, b) in self.difference_nodes() {
+            let node = &self.pipeline.nodes[id];
+            let ext = |o: &Operand| {
+                let e = if o.role == Role::I { i } else { j };
+                e.elems.get(o.word).copied().flatten()
+            };
+            let (Some(ea), Some(eb)) = (ext(&a), ext(&b)) else {
                 continue;
             };
             let (alo, ial, ahi, iah) = ea;
@@ -136,7 +191,7 @@ impl Emulator {
                 AddSub::Sub => (alo - bhi, (ial, ibh), ahi - blo, (iah, ibl)),
                 AddSub::Add => (alo + blo, (ial, ibl), ahi + bhi, (iah, ibh)),
             };
-            let half = 1i128 << (fix.bits() - 1);
+            let half = 1i128 << (bits - 1);
             let bad = if hi >= half {
                 Some((hi, hi_pair))
             } else if lo < -half {
@@ -156,12 +211,24 @@ impl Emulator {
                     i_particle: ip,
                     j_particle: jp,
                     value,
-                    bits: fix.bits(),
+                    bits,
                 });
             }
         }
         Ok(())
     }
+}
+
+/// What [`Emulator::check_differences`] needs of one role's particles: for every element
+/// that a fixed-point i/j add or subtract reads, its smallest and largest value and the
+/// particles holding them ([`Emulator::extremes`], [`Emulator::extremes_with`]). A host
+/// that converts a j-set once keeps its extremes and checks each i-set against them
+/// ([`Emulator::check_extremes`]) in `O(ni)`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Extremes {
+    /// Per element of the role: (min, its particle, max, its particle); `None` for an
+    /// element no such node reads, or no particle.
+    elems: Vec<Option<(i128, usize, i128, usize)>>,
 }
 
 // ---------------------------------------------------------------------------------------

@@ -129,7 +129,7 @@ use crate::ir::{IfaceVar, Node, Pipeline, Role};
 
 use bind::Unit;
 pub(crate) use bind::const_pattern;
-pub use guard::{RangeEvent, RangeKind, RangeReport};
+pub use guard::{Extremes, RangeEvent, RangeKind, RangeReport};
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).
 pub const BIAS_NOTE: &str = include_str!("bias.md");

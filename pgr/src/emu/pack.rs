@@ -24,7 +24,7 @@
 
 use std::collections::BTreeMap;
 
-use super::{DeviceWords, EmuError, Emulator, HostArrays};
+use super::{DeviceWords, EmuError, Emulator, Extremes, HostArrays};
 use crate::ir::{Interface, Packing, Pipeline, Role};
 
 /// Why words could not be packed or unpacked, or host values converted.
@@ -343,14 +343,31 @@ impl BusLayout {
     }
 }
 
+mod fast;
+
 /// The host side of a pipeline on the board: host `f64` arrays to window words, result
-/// words to host `f64`, both through `pgr::emu` so that the host converts exactly as the
-/// emulator does.
+/// words to host `f64`, converting exactly as the emulator does.
+///
+/// [`HostCodec::encode`] is the batched converter (`pack/fast.rs`: a tight loop per
+/// format over whole arrays, vectorised with AVX2 where the processor has it);
+/// [`HostCodec::encode_reference`], its plain twin, is [`Emulator::encode`] then
+/// [`BusLayout::pack32`]. The two give the same words bit for bit and the same errors.
 #[derive(Debug, Clone)]
 pub struct HostCodec {
     emu: Emulator,
     layout: BusLayout,
     params: BTreeMap<String, f64>,
+    /// The batched conversion of i and j at `params` (None: the reference path).
+    plans: [Option<fast::Plan>; 2],
+}
+
+fn plans(
+    emu: &Emulator,
+    layout: &BusLayout,
+    params: &BTreeMap<String, f64>,
+) -> [Option<fast::Plan>; 2] {
+    let iface = &emu.pipeline().interface;
+    [Role::I, Role::J].map(|r| fast::Plan::new(iface, layout.packing(r), r, params))
 }
 
 impl HostCodec {
@@ -360,10 +377,12 @@ impl HostCodec {
         let layout = BusLayout::new(&pipeline.interface)?;
         layout.check_emulator(&emu)?;
         let params = emu.params(&[])?;
+        let plans = plans(&emu, &layout, &params);
         Ok(HostCodec {
             emu,
             layout,
             params,
+            plans,
         })
     }
 
@@ -371,6 +390,7 @@ impl HostCodec {
     /// `overrides` applied. An unknown name is refused and nothing changes.
     pub fn set_params(&mut self, overrides: &[(String, f64)]) -> Result<(), PackError> {
         self.params = self.emu.params(overrides)?;
+        self.plans = plans(&self.emu, &self.layout, &self.params);
         Ok(())
     }
 
@@ -390,12 +410,61 @@ impl HostCodec {
     }
 
     /// Host arrays of `role` (i or j) to the window's 32-bit words, particle after
-    /// particle: what `Board::write_i` / `Board::write_j` take.
+    /// particle: what `Board::write_i` / `Board::write_j` take. The batched converter;
+    /// bit for bit [`HostCodec::encode_reference`], errors included (an error names the
+    /// particle and the variable, as [`Emulator::encode`] does).
     pub fn encode(&self, role: Role, data: &HostArrays) -> Result<Vec<u32>, PackError> {
+        match self.encode_batched(role, data) {
+            Some(words) => Ok(words),
+            None => self.encode_reference(role, data),
+        }
+    }
+
+    /// The batched converter alone: `None` where [`HostCodec::encode`] hands the call to
+    /// the reference path (a pipeline with an element wider than 32 bits, a missing or
+    /// short array, a value the reference refuses). For tests and benchmarks that must
+    /// know which path ran.
+    pub fn encode_batched(&self, role: Role, data: &HostArrays) -> Option<Vec<u32>> {
+        let plan = self.plans.get(idx(role))?.as_ref()?;
+        plan.encode(&self.emu.pipeline().interface, data)
+    }
+
+    /// The plain twin of [`HostCodec::encode`]: [`Emulator::encode`] to device words, then
+    /// [`BusLayout::pack32`].
+    pub fn encode_reference(&self, role: Role, data: &HostArrays) -> Result<Vec<u32>, PackError> {
         let dev = self.emu.encode(role, data, &self.params)?;
         let mut out = Vec::with_capacity(dev.n * self.layout.words(role));
         self.layout.pack32(role, &dev, &mut out)?;
         Ok(out)
+    }
+
+    /// What [`Emulator::check_extremes`] needs of `n` particles of `role` (i or j) in
+    /// window words (as [`HostCodec::encode`] gives them): read from the words' slots.
+    pub fn extremes(&self, role: Role, words: &[u32], n: usize) -> Result<Extremes, PackError> {
+        self.layout.input_role(role)?;
+        let p = self.layout.packing(role);
+        let per = p.words as usize;
+        if words.len() != n.saturating_mul(per) {
+            return Err(PackError::Count {
+                role: role_name(role),
+                got: words.len(),
+                n,
+                per,
+                needed: n.saturating_mul(per),
+            });
+        }
+        Ok(self.emu.extremes_with(role, n, |particle, k| {
+            let s = &p.slots[k];
+            let w = &words[particle * per + s.word as usize..];
+            if s.width <= 32 {
+                (u128::from(w[0]) >> s.bit) & mask(s.width)
+            } else {
+                (0..s.width.div_ceil(32) as usize)
+                    .map(|k| u128::from(w[k]) << (32 * k))
+                    .fold(0, |a, b| a | b)
+                    & mask(s.width)
+            }
+        }))
     }
 
     /// `n` i-particles' result words (as `Board::read_results` gives them) to accumulator

@@ -1,0 +1,399 @@
+//! The batched host conversion behind [`HostCodec::encode`](super::HostCodec::encode):
+//! whole arrays of one variable at a time, in blocks, by a tight loop per format that the
+//! compiler vectorises (AVX2 where the processor has it, through
+//! [`dispatch!`](crate::simd::dispatch); the same loop as compiled for the crate's target
+//! otherwise), written straight into the window's 32-bit words.
+//!
+//! Its plain twin is the reference path ([`Emulator::encode`](super::Emulator::encode),
+//! then [`BusLayout::pack32`](super::BusLayout::pack32)); tests prove them equal bit for
+//! bit (`pack.rs`, on random and edge values and on every level).
+//!
+//! # Why the bits are the reference's
+//!
+//! Each loop computes the scaled value `(host + offset) * scale` with the very operations
+//! of [`host_to_device`], then the pattern. Any element whose pattern it cannot vouch for
+//! is marked *slow* and converted by [`host_to_device`] itself; an element that
+//! [`host_to_device`] refuses (NaN, infinity, out of range, a negative log input) makes
+//! the whole call fall back to the reference path, which reports the error naming the
+//! particle exactly as before.
+//!
+//! - `fix(N)`, `ufix(N)`: accepted strictly inside the range by half a unit
+//!   (`min - 1/2 < v < max + 1/2`), where round-to-nearest-even cannot leave it; rounded by
+//!   adding and reading `1.5 * 2^52` (exact round-to-nearest-even for `|v| < 2^51`).
+//! - `log(N, F)`: `2^F log2 v` from the exponent and `ln m = 2 atanh((m - 1) / (m + 1))`
+//!   for the mantissa `m` in `[sqrt(1/2), sqrt(2))`, a series to the 15th power (error
+//!   below `1e-14`), with no table so that the loop vectorises. The
+//!   reference truncates `(2^F ln v) / ln 2` (libm `ln`, within an ulp): the two truncate
+//!   alike unless the value lies within about `2^-40` relative of an integer, so an
+//!   element within `2^-24 + 2^-40 t` of an integer (one in millions) is slow, as are
+//!   zero's neighbours `t < 1`, the top of the field, negative, subnormal and non-finite
+//!   values.
+//! - `float(E, M)`: binary64 bits rounded to `M` bits to nearest even by
+//!   integer addition (a carry bumps the exponent), flushed below `2^emin`; subnormal
+//!   inputs, non-finite values and those that round above the largest are slow.
+//!
+//! A plan exists only when every element of the role is at most 64 bits wide (one 32-bit
+//! word, or two: low half first), fixed point at most 51 bits, a logarithm field at most
+//! 50 and a mantissa at most 51 (every shipped pipeline's i and j qualify); otherwise [`HostCodec::encode`](super::HostCodec::encode) uses the
+//! reference path.
+
+use std::collections::BTreeMap;
+
+use super::super::{HostArrays, host_to_device};
+use crate::format::Format;
+use crate::ir::{Interface, Packing, Role};
+
+/// Particles per block (the buffers live on the stack).
+const BLOCK: usize = 256;
+/// `1.5 * 2^52`: `(v + MAGIC)` has `round_ties_even(v)` in its low bits for `|v| < 2^51`.
+const MAGIC: f64 = 6_755_399_441_055_744.0;
+const SIGN: u64 = 1 << 63;
+const FRAC: u64 = (1 << 52) - 1;
+const ONE: u64 = 0x3ff << 52;
+/// The bits and the value of `2^52`.
+const TWO52: u64 = 0x433 << 52;
+const TWO52F: f64 = 4_503_599_627_370_496.0;
+
+/// How one element's scaled values become patterns.
+#[derive(Debug, Clone, Copy)]
+enum Conv {
+    /// Fixed point: fast strictly inside `(lo, hi)`, pattern masked to `mask`.
+    Fix { lo: f64, hi: f64, mask: u64 },
+    /// Logarithm: `tscale = 2^F`, fast below `top` (`log_mask + 1`), `nonzero` flag.
+    Log {
+        tscale: f64,
+        top: f64,
+        log_mask: u64,
+        nonzero: u64,
+    },
+    /// Float: `man` stored bits, exponent mask and range, the sign's and the flag's bits.
+    Float {
+        man: u32,
+        emask: u64,
+        emin: i64,
+        emax: i64,
+        sign_shift: u32,
+        nonzero: u64,
+    },
+}
+
+/// Where one element's pattern goes in a particle's words.
+#[derive(Debug, Clone, Copy)]
+struct Place {
+    word: usize,
+    bit: u32,
+    /// Wider than 32 bits: the low half in `word`, the high half in `word + 1`.
+    split: bool,
+}
+
+/// One variable of the role: its host array, conversion and places.
+#[derive(Debug, Clone)]
+struct Column {
+    /// Interface variable index.
+    var: usize,
+    /// Host name without `[]`.
+    host: String,
+    /// `x[]` (per particle) rather than `eps2` (one for all, or per particle).
+    per_particle: bool,
+    scale: f64,
+    offset: f64,
+    conv: Conv,
+    /// One per element (the variable's length).
+    places: Vec<Place>,
+}
+
+/// The batched conversion of one role at one set of host parameters.
+#[derive(Debug, Clone)]
+pub(super) struct Plan {
+    columns: Vec<Column>,
+    /// 32-bit words per particle.
+    words: usize,
+}
+
+impl Plan {
+    /// The plan of `role`, or `None` when some element does not fit the batched loops or
+    /// a scale does not evaluate (the reference path then decides, and reports).
+    pub(super) fn new(
+        iface: &Interface,
+        packing: &Packing,
+        role: Role,
+        params: &BTreeMap<String, f64>,
+    ) -> Option<Plan> {
+        if packing.word_bits != 32 {
+            return None;
+        }
+        let mut columns = Vec::new();
+        let mut k = 0;
+        for (vi, v) in iface
+            .vars
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.role == role)
+        {
+            let (scale, offset) = v.scale_at(params).ok()?;
+            let (host, per_particle) = match v.host.strip_suffix("[]") {
+                Some(b) => (b, true),
+                None => (v.host.as_str(), false),
+            };
+            let width = v.format.width();
+            let split = width > 32;
+            let mut places = Vec::new();
+            for _ in 0..v.len {
+                let slot = packing.slots.get(k)?;
+                k += 1;
+                if slot.width != width
+                    || width > 64
+                    || (split && slot.bit != 0)
+                    || (!split && slot.bit + width > 32)
+                {
+                    return None;
+                }
+                places.push(Place {
+                    word: slot.word as usize,
+                    bit: slot.bit,
+                    split,
+                });
+            }
+            let conv = match v.format {
+                // The rounding by `MAGIC` holds below 2^51.
+                Format::Fix(f) if f.bits() > 51 => return None,
+                Format::Log(l) if l.log_bits() > 50 => return None,
+                Format::Float(f) if f.man_bits() > 51 => return None,
+                Format::Fix(f) => {
+                    let (lo, hi) = if v.unsigned {
+                        (-0.5, f.mask() as f64 + 0.5)
+                    } else {
+                        (f.min_value() as f64 - 0.5, f.max_value() as f64 + 0.5)
+                    };
+                    Conv::Fix {
+                        lo,
+                        hi,
+                        mask: f.mask(),
+                    }
+                }
+                Format::Log(l) => Conv::Log {
+                    tscale: (1u64 << l.frac()) as f64,
+                    top: (l.log_mask() + 1) as f64,
+                    log_mask: l.log_mask(),
+                    nonzero: l.nonzero_bit(),
+                },
+                Format::Float(f) => Conv::Float {
+                    man: f.man_bits(),
+                    emask: (1u64 << f.exp_bits()) - 1,
+                    emin: f.emin().into(),
+                    emax: f.emax().into(),
+                    sign_shift: f.width() - 1,
+                    nonzero: 1u64 << (f.width() - 2),
+                },
+            };
+            columns.push(Column {
+                var: vi,
+                host: host.to_string(),
+                per_particle,
+                scale,
+                offset,
+                conv,
+                places,
+            });
+        }
+        if k != packing.slots.len() {
+            return None;
+        }
+        Some(Plan {
+            columns,
+            words: packing.words as usize,
+        })
+    }
+
+    /// The window words of `data`, or `None` when the reference path must decide (an
+    /// array missing or of the wrong length, a value the reference refuses).
+    pub(super) fn encode(&self, iface: &Interface, data: &HostArrays) -> Option<Vec<u32>> {
+        let n = data.n;
+        let words = self.words;
+        let mut out = vec![0u32; n.checked_mul(words)?];
+        let longest = self
+            .columns
+            .iter()
+            .map(|c| c.places.len())
+            .max()
+            .unwrap_or(0);
+        let mut pats = vec![0u64; BLOCK * longest];
+        let mut slow = vec![0u64; BLOCK * longest];
+        for c in &self.columns {
+            let var = &iface.vars[c.var];
+            let len = c.places.len();
+            let vals = data.values.get(&c.host)?;
+            if !c.per_particle && vals.len() == len {
+                // One value for all particles.
+                for (e, place) in c.places.iter().enumerate() {
+                    let w = host_to_device(var, vals[e], c.scale, c.offset).ok()? as u64;
+                    for d in out.chunks_exact_mut(words) {
+                        put(*place, d, w);
+                    }
+                }
+                continue;
+            }
+            if vals.len() != n * len {
+                return None;
+            }
+            for (src, dst) in vals.chunks(BLOCK * len).zip(out.chunks_mut(BLOCK * words)) {
+                let (pats, slow) = (&mut pats[..src.len()], &mut slow[..src.len()]);
+                if crate::simd::dispatch!(convert(c, src, pats, slow)) {
+                    for ((p, &s), &x) in pats.iter_mut().zip(slow.iter()).zip(src) {
+                        if s != 0 {
+                            *p = host_to_device(var, x, c.scale, c.offset).ok()? as u64;
+                        }
+                    }
+                }
+                scatter(&c.places, words, pats, dst);
+            }
+        }
+        Some(out)
+    }
+}
+
+/// A pattern into its place in one particle's words.
+#[inline(always)]
+fn put(at: Place, d: &mut [u32], p: u64) {
+    if at.split {
+        d[at.word] |= p as u32;
+        d[at.word + 1] |= (p >> 32) as u32;
+    } else {
+        d[at.word] |= (p as u32) << at.bit;
+    }
+}
+
+/// A block's patterns (particle after particle, the variable's elements in order) into
+/// the block's words.
+#[inline(always)]
+fn scatter(places: &[Place], words: usize, pats: &[u64], dst: &mut [u32]) {
+    if places.iter().any(|p| p.split || p.word >= words) {
+        for (d, ps) in dst
+            .chunks_exact_mut(words)
+            .zip(pats.chunks_exact(places.len()))
+        {
+            for (&at, &p) in places.iter().zip(ps) {
+                put(at, d, p);
+            }
+        }
+        return;
+    }
+    match places.len() {
+        1 => scatter_n::<1>(places, words, pats, dst),
+        2 => scatter_n::<2>(places, words, pats, dst),
+        3 => scatter_n::<3>(places, words, pats, dst),
+        4 => scatter_n::<4>(places, words, pats, dst),
+        len => {
+            for e in 0..len {
+                let Place { word, bit, .. } = places[e];
+                for (d, ps) in dst.chunks_exact_mut(words).zip(pats.chunks_exact(len)) {
+                    d[word] |= (ps[e] as u32) << bit;
+                }
+            }
+        }
+    }
+}
+
+/// [`scatter`] for `N` places of at most 32 bits, each inside the particle's words.
+#[inline(always)]
+fn scatter_n<const N: usize>(places: &[Place], words: usize, pats: &[u64], dst: &mut [u32]) {
+    let mut at = [(0usize, 0u32); N];
+    for (a, p) in at.iter_mut().zip(places) {
+        *a = (p.word.min(words - 1), p.bit);
+    }
+    for (d, ps) in dst.chunks_exact_mut(words).zip(pats.chunks_exact(N)) {
+        for k in 0..N {
+            d[at[k].0] |= (ps[k] as u32) << at[k].1;
+        }
+    }
+}
+
+/// One block of one variable's values: patterns into `pats`, 1 in `slow` where the
+/// reference must convert; whether any is slow.
+#[inline(always)]
+fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
+    let (scale, offset) = (c.scale, c.offset);
+    match c.conv {
+        Conv::Fix { lo, hi, mask } => {
+            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+                let v = (x + offset) * scale;
+                let ok = v > lo && v < hi;
+                *p = (v + MAGIC).to_bits() & mask;
+                *s = u64::from(!ok);
+            }
+        }
+        Conv::Log {
+            tscale,
+            top,
+            log_mask,
+            nonzero,
+        } => {
+            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+                let v = (x + offset) * scale;
+                let b = v.to_bits();
+                // The biased exponent with the sign above it: 1..=2046 for positive normals.
+                let eb = b >> 52;
+                let normal = eb.wrapping_sub(1) < 2046;
+                // v = 2^e m, m in [sqrt(1/2), sqrt(2)).
+                let m1 = f64::from_bits((b & FRAC) | ONE);
+                let big = m1 > std::f64::consts::SQRT_2;
+                let m = if big { m1 * 0.5 } else { m1 };
+                // e + 1023 exactly, from the bits of 2^52 + that integer.
+                let ef =
+                    f64::from_bits(TWO52 | ((eb & 0x7ff) + u64::from(big))) - (TWO52F + 1023.0);
+                // ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| < 0.1716: the series to
+                // z^15 leaves under 1e-14.
+                let z = (m - 1.0) / (m + 1.0);
+                let z2 = z * z;
+                let series = 1.0
+                    + z2 * (1.0 / 3.0
+                        + z2 * (1.0 / 5.0
+                            + z2 * (1.0 / 7.0
+                                + z2 * (1.0 / 9.0
+                                    + z2 * (1.0 / 11.0 + z2 * (1.0 / 13.0 + z2 * (1.0 / 15.0)))))));
+                let log2m = 2.0 * z * series * std::f64::consts::LOG2_E;
+                let t = (ef + log2m) * tscale;
+                let kb = (t - 0.5) + MAGIC;
+                let d = t - (kb - MAGIC);
+                let delta = 5.960_464_477_539_063e-8 + t * 9.094_947_017_729_282e-13;
+                let ok = normal & (t >= 1.0) & (t < top) & (d > delta) & (d < 1.0 - delta);
+                let zero = b & !SIGN == 0;
+                *p = if zero {
+                    0
+                } else {
+                    nonzero | (kb.to_bits() & log_mask)
+                };
+                *s = u64::from(!(ok | zero));
+            }
+        }
+        Conv::Float {
+            man,
+            emask,
+            emin,
+            emax,
+            sign_shift,
+            nonzero,
+        } => {
+            let drop = 52 - man;
+            let half = 1u64 << (drop - 1);
+            let mmask = (1u64 << man) - 1;
+            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+                let v = (x + offset) * scale;
+                let b = v.to_bits();
+                let a = b & !SIGN;
+                let eb = a >> 52;
+                let q = (a + (half - 1) + ((a >> drop) & 1)) >> drop;
+                let e = (q >> man) as i64 - 1023;
+                let zero = a == 0 || e < emin;
+                let ok = a == 0 || (eb != 0 && eb != 0x7ff && e <= emax);
+                let pat = ((b >> 63) << sign_shift)
+                    | nonzero
+                    | (((e as u64) & emask) << man)
+                    | (q & mmask);
+                *p = if zero { 0 } else { pat };
+                *s = u64::from(!ok);
+            }
+        }
+    }
+    slow.iter().fold(0u64, |a, &s| a | s) != 0
+}

@@ -1,0 +1,331 @@
+//! The batched host conversion (`HostCodec::encode`, `pack/fast.rs`) gives the words of
+//! its plain twin (`HostCodec::encode_reference`: `Emulator::encode` then `pack32`) bit for
+//! bit, and the same errors, on every shipped pipeline's i- and j-variables: random values
+//! over each format's range, edge values (format limits, rounding ties, log values next to
+//! integers, subnormals, zeros) one at a time among random ones, and refused values (NaN,
+//! infinities, out of range, negative log inputs) whose error names the particle. Run on
+//! every SIMD level this processor has.
+
+// `PackError` carries the emulator's unboxed errors (see `pgr::emu`).
+#![allow(clippy::result_large_err)]
+
+mod emu_common;
+
+use emu_common::*;
+use pgr::emu::HostArrays;
+use pgr::emu::pack::{HostCodec, PackError};
+use pgr::format::Format;
+use pgr::ir::{IfaceVar, Role};
+
+const SHIPPED: [&str; 6] = [
+    "gravity_g5",
+    "gravity_g5u",
+    "gravity_lns17",
+    "gravity_f32",
+    "sph_density",
+    "sph_force",
+];
+
+fn codec(name: &str) -> HostCodec {
+    HostCodec::new(&pipeline(name, &[])).expect("codec")
+}
+
+fn vars(c: &HostCodec, role: Role) -> Vec<IfaceVar> {
+    c.emulator()
+        .pipeline()
+        .interface
+        .vars
+        .iter()
+        .filter(|v| v.role == role)
+        .cloned()
+        .collect()
+}
+
+fn base(v: &IfaceVar) -> String {
+    v.host.trim_end_matches("[]").to_string()
+}
+
+/// A random device-unit value the format holds (in range, away from the limits).
+fn random_device(rng: &mut Rng, v: &IfaceVar) -> f64 {
+    match v.format {
+        Format::Fix(f) if v.unsigned => rng.range(0.0, f.mask() as f64),
+        Format::Fix(f) => rng.range(f.min_value() as f64 + 1.0, f.max_value() as f64 - 1.0),
+        Format::Log(l) => {
+            let top = l.log_mask() as f64 / (1u64 << l.frac()) as f64;
+            rng.range(0.01, top - 0.01).exp2()
+        }
+        Format::Float(f) => {
+            let e = rng.range(f.emin() as f64 - 3.0, f.emax() as f64 - 1.0);
+            let s = if rng.f() < 0.5 { -1.0 } else { 1.0 };
+            s * e.exp2()
+        }
+    }
+}
+
+/// Device-unit values at the edges of the format (some refused).
+fn edge_device(v: &IfaceVar) -> Vec<f64> {
+    let mut e = vec![0.0, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, 1.0, 3.0];
+    match v.format {
+        Format::Fix(f) => {
+            let (lo, hi) = if v.unsigned {
+                (0.0, f.mask() as f64)
+            } else {
+                (f.min_value() as f64, f.max_value() as f64)
+            };
+            for b in [lo, hi] {
+                for d in [-1.0, -0.5, -0.49, -1e-6, 0.0, 1e-6, 0.49, 0.5, 1.0] {
+                    e.push(b + d);
+                }
+            }
+            e.extend([-1e-300, 1e-300, 0.4999999999, -0.4999999999]);
+        }
+        Format::Log(l) => {
+            let frac = (1u64 << l.frac()) as f64;
+            let top = (l.log_mask() + 1) as f64;
+            for t in [
+                1.0,
+                2.0,
+                255.0,
+                256.0,
+                257.0,
+                1000.0,
+                top - 2.0,
+                top - 1.0,
+                top,
+                top + 1.0,
+            ] {
+                for d in [-1e-4, -1e-7, -1e-10, -1e-13, 0.0, 1e-13, 1e-10, 1e-7, 1e-4] {
+                    e.push(((t + d) / frac).exp2());
+                }
+            }
+            e.extend([0.999, 0.99999, 1.0 - 1e-12, 1.0 + 1e-12, 0.25, -1.0]);
+            e.extend([f64::MIN_POSITIVE, 5e-324, 1e300]);
+            for k in 0..64 {
+                e.push(f64::from(1u32 << (k % 31)) * (1.0 + f64::EPSILON * f64::from(k)));
+            }
+        }
+        Format::Float(f) => {
+            let (emin, emax) = (f.emin(), f.emax());
+            let m = f.man_bits() as i32;
+            for ex in [
+                emin - 2,
+                emin - 1,
+                emin,
+                emin + 1,
+                0,
+                emax - 1,
+                emax,
+                emax + 1,
+            ] {
+                let p = (ex as f64).exp2();
+                for frac in [
+                    1.0,
+                    1.0 + (-m as f64).exp2(),
+                    1.0 + (-m as f64 - 1.0).exp2(),
+                    1.0 + 3.0 * (-m as f64 - 1.0).exp2(),
+                    1.0 + (-m as f64 - 1.0).exp2() + (-52.0f64).exp2(),
+                    2.0 - (-m as f64 - 1.0).exp2(),
+                    2.0 - (-52.0f64).exp2(),
+                ] {
+                    e.push(p * frac);
+                    e.push(-p * frac);
+                }
+            }
+            e.extend([
+                f64::MIN_POSITIVE,
+                5e-324,
+                -5e-324,
+                1e-310,
+                f64::MAX,
+                -f64::MAX,
+            ]);
+        }
+    }
+    e
+}
+
+/// Refused host values (in device units, the NaN and infinities in any units).
+fn refused_device(v: &IfaceVar) -> Vec<f64> {
+    let mut e = vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    match v.format {
+        Format::Fix(f) if v.unsigned => e.extend([-1.0, f.mask() as f64 + 1.0]),
+        Format::Fix(f) => e.extend([f.min_value() as f64 - 1.0, f.max_value() as f64 + 1.0]),
+        Format::Log(l) => e.extend([
+            -1.0,
+            0.25,
+            ((l.log_mask() + 2) as f64 / (1u64 << l.frac()) as f64).exp2(),
+        ]),
+        Format::Float(f) => e.extend([f.max_value() * 2.0, -f.max_value() * 2.0]),
+    }
+    e
+}
+
+/// Host arrays of `n` random particles of `role` (device values mapped back to host units).
+fn random_host(c: &HostCodec, role: Role, n: usize, rng: &mut Rng) -> HostArrays {
+    let mut h = HostArrays::new(n);
+    for v in vars(c, role) {
+        let (scale, offset) = v.scale_at(c.params()).expect("scale");
+        let per = v.host.ends_with("[]");
+        let count = if per || rng.f() < 0.5 { n } else { 1 } * v.len as usize;
+        let vals = (0..count)
+            .map(|_| random_device(rng, &v) / scale - offset)
+            .collect();
+        h.values.insert(base(&v), vals);
+    }
+    h
+}
+
+fn params(name: &str) -> Vec<Vec<(String, f64)>> {
+    let p = |k: &str, v: f64| (k.to_string(), v);
+    match name {
+        "gravity_g5" | "gravity_g5u" => vec![vec![], vec![p("xsize", 64.0), p("mmin", 1e-7)]],
+        "gravity_lns17" => vec![
+            vec![],
+            vec![p("xmin", -10.0), p("xmax", 6.0), p("mmin", 1e-3)],
+        ],
+        _ => vec![vec![]],
+    }
+}
+
+fn check_same(
+    c: &HostCodec,
+    role: Role,
+    h: &HostArrays,
+    what: &str,
+) -> Result<Vec<u32>, PackError> {
+    let fast = c.encode(role, h);
+    let reference = c.encode_reference(role, h);
+    // Debug text, not `==`: an error holding a NaN value is not equal to itself.
+    assert_eq!(format!("{fast:?}"), format!("{reference:?}"), "{what}");
+    fast
+}
+
+#[test]
+fn batched_equals_reference_on_random_values() {
+    each_simd_level("batched_equals_reference_on_random_values", |level| {
+        for name in SHIPPED {
+            for ps in params(name) {
+                let mut c = codec(name);
+                c.set_params(&ps).expect("params");
+                let mut rng = Rng(0xC0DE ^ name.len() as u64);
+                for role in [Role::I, Role::J] {
+                    for n in [0, 1, 7, 255, 256, 257, 1000] {
+                        let h = random_host(&c, role, n, &mut rng);
+                        let what = format!("{name} {ps:?} {role:?} n={n} at {level:?}");
+                        let batched = c.encode_batched(role, &h);
+                        assert!(
+                            batched.is_some(),
+                            "{what}: the batched path fell back on valid values"
+                        );
+                        let words = check_same(&c, role, &h, &what).expect("valid values convert");
+                        assert_eq!(batched.as_ref(), Some(&words), "{what}");
+                    }
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn batched_equals_reference_on_edge_values() {
+    each_simd_level("batched_equals_reference_on_edge_values", |level| {
+        for name in SHIPPED {
+            for ps in params(name) {
+                let mut c = codec(name);
+                c.set_params(&ps).expect("params");
+                let mut rng = Rng(0xED6E);
+                for role in [Role::I, Role::J] {
+                    for v in vars(&c, role) {
+                        let (scale, offset) = v.scale_at(c.params()).expect("scale");
+                        for e in edge_device(&v) {
+                            let mut h = random_host(&c, role, 40, &mut rng);
+                            let vals = h.values.get_mut(&base(&v)).expect("array");
+                            let at = (rng.next_u64() as usize) % vals.len();
+                            vals[at] = e / scale - offset;
+                            let what = format!(
+                                "{name} {ps:?} {role:?} `{}` = {e:e} device units at {at}, {level:?}",
+                                v.name
+                            );
+                            let r = check_same(&c, role, &h, &what);
+                            if r.is_ok() {
+                                assert!(
+                                    c.encode_batched(role, &h).is_some(),
+                                    "{what}: a value the reference takes made the batched path fall back"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn refused_values_give_the_reference_error_naming_the_particle() {
+    for name in SHIPPED {
+        let c = codec(name);
+        let mut rng = Rng(0xBAD);
+        for role in [Role::I, Role::J] {
+            for v in vars(&c, role) {
+                if !v.host.ends_with("[]") {
+                    continue;
+                }
+                let (scale, offset) = v.scale_at(c.params()).expect("scale");
+                for e in refused_device(&v) {
+                    let mut h = random_host(&c, role, 300, &mut rng);
+                    let vals = h.values.get_mut(&base(&v)).expect("array");
+                    let at = 3 * (v.len as usize) * 97 + (v.len as usize - 1);
+                    vals[at] = if e.is_finite() { e / scale - offset } else { e };
+                    let what = format!("{name} {role:?} `{}` = {e:e}", v.name);
+                    let err = check_same(&c, role, &h, &what).expect_err(&what);
+                    let msg = err.to_string();
+                    assert!(
+                        msg.contains(&format!("particle {}", 3 * 97)),
+                        "{what}: the error does not name particle {}: {msg}",
+                        3 * 97
+                    );
+                    assert!(c.encode_batched(role, &h).is_none(), "{what}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn missing_and_short_arrays_are_the_reference_errors() {
+    let c = codec("gravity_g5");
+    let mut rng = Rng(7);
+    let h = random_host(&c, Role::J, 10, &mut rng);
+    let mut short = h.clone();
+    short.values.get_mut("x").expect("x").pop();
+    let mut missing = h.clone();
+    missing.values.remove("m");
+    for bad in [short, missing] {
+        let e = check_same(&c, Role::J, &bad, "bad arrays").expect_err("refused");
+        assert!(matches!(e, PackError::Emu(_)), "{e}");
+    }
+}
+
+#[test]
+fn extremes_from_words_equal_those_from_device_words() {
+    for name in SHIPPED {
+        let c = codec(name);
+        let mut rng = Rng(0xE);
+        for role in [Role::I, Role::J] {
+            for n in [0, 1, 100] {
+                let h = random_host(&c, role, n, &mut rng);
+                let words = c.encode(role, &h).expect("words");
+                let dev = c
+                    .emulator()
+                    .encode(role, &h, c.params())
+                    .expect("device words");
+                assert_eq!(
+                    c.extremes(role, &words, n).expect("extremes"),
+                    c.emulator().extremes(role, &dev),
+                    "{name} {role:?} n={n}"
+                );
+            }
+        }
+    }
+}
