@@ -78,7 +78,7 @@ fn flat(h: &HostArrays) -> Vec<f64> {
 
 fn conversion(quick: bool) {
     let n = if quick { 1 << 14 } else { 1 << 20 };
-    let reps = if quick { 5 } else { 9 };
+    let reps = if quick { 15 } else { 9 };
     for (name, role, data) in [
         ("gravity_g5", Role::J, gravity(n)),
         ("sph_density", Role::J, gas(n)),
