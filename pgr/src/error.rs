@@ -75,6 +75,19 @@ pub enum ConvertError {
         /// The target format.
         format: String,
     },
+    /// The value is zero or negative (or so small that it rounds to zero), and the
+    /// variable is declared `pfloat(E, M)`: strictly positive (a smoothing length).
+    #[error(
+        "{value} is not positive, but this variable is declared pfloat: it must be > 0 (and at least the format's smallest magnitude, {min})"
+    )]
+    NotPositive {
+        /// The value, after scaling.
+        value: f64,
+        /// The target format.
+        format: String,
+        /// The smallest positive value of the format.
+        min: f64,
+    },
 }
 
 impl ConvertError {

@@ -766,15 +766,14 @@ fn density_pair(t: &mut Tape, a: &[V]) -> [V; 6] {
     let hij = t.scale2(hs, 0.5);
     let hinv = t.recip(hij);
     let hinv2 = t.mul(hinv, hinv);
-    let hinv3 = t.mul(hinv2, hinv);
-    let hinv5 = t.mul(hinv3, hinv2);
+    let mh = t.mul(mj, hinv);
+    let mh3 = t.mul(mh, hinv2);
     let q2 = t.mul(r2, hinv2);
     let wv = t.table(w, w_dq2, q2);
     let dwv = t.table(dw, dw_dq2, q2);
-    let wh = t.mul(wv, hinv3);
-    let gw = t.mul(dwv, hinv5);
-    let mw = t.mul(mj, wh);
-    let mgw = t.mul(mj, gw);
+    let gw = t.mul(dwv, hinv2);
+    let mw = t.mul(mh3, wv);
+    let mgw = t.mul(mh3, gw);
     let vx: [V; 3] = std::array::from_fn(|c| t.mul(dv[c], dx[c]));
     let vxy = t.add(vx[0], vx[1]);
     let vdotr = t.add(vxy, vx[2]);
@@ -894,12 +893,12 @@ fn force_pair(t: &mut Tape, a: &[V], eta: V) -> [V; 4] {
     let hij = t.scale2(hs, 0.5);
     let hinv = t.recip(hij);
     let hinv2 = t.mul(hinv, hinv);
-    let hinv3 = t.mul(hinv2, hinv);
-    let hinv5 = t.mul(hinv3, hinv2);
+    let mh = t.mul(mj, hinv);
+    let mh3 = t.mul(mh, hinv2);
     let q2 = t.mul(r2, hinv2);
     let dwv = t.table(dw, dw_dq2, q2);
-    let gw = t.mul(dwv, hinv5);
-    let mgw = t.mul(mj, gw);
+    let gw = t.mul(dwv, hinv2);
+    let mgw = t.mul(mh3, gw);
     let hij2 = t.mul(hij, hij);
     let eh2 = t.mul(hij2, eta);
     let den = t.add(r2, eh2);
@@ -1624,5 +1623,81 @@ fn sph_chain_bounds_fail_two_bits_narrower() {
                 );
             }
         }
+    }
+}
+
+/// The float64 twin of the pipelines (`density_pair`, `force_pair`) against the emulator
+/// built at exponent 11 and mantissa 52 (binary64's precision, every operation rounded to
+/// nearest even as binary64 rounds): a mistake shared by the PGDL and its twin would pass
+/// the error model above, but the twin must also agree with the emulator here, where the
+/// kernel units are the spline evaluated in binary64 and rounded once (the identity at 53
+/// bits), as the twin's table is, and the sums run in the same order: measured equal bit
+/// for bit on all four sets (0 difference); asserted below 1e-14 of the terms' magnitudes
+/// (stage 1) and 1e-13 of the rms (stage 2), so that a reordering of the sums would still
+/// pass. Stage 2 runs on the emulated stage 1's inputs in both.
+#[test]
+fn sph_twin_equals_the_emulator_at_binary64() {
+    let defs = [("NEXP", "11"), ("NMAN", "52")];
+    let e1 = emulator(&pipeline("sph_density", &defs));
+    let e2 = emulator(&pipeline("sph_force", &defs));
+    for (label, g0) in gases() {
+        let g = g0.clone().rounded(53);
+        let h1 = HostArrays::new(g.n)
+            .with("x", g.x.clone())
+            .with("v", g.v.clone())
+            .with("m", g.m.clone())
+            .with("h", g.h.clone());
+        let got1 = run_gas(&e1, &h1);
+        let s1 = stage1_model(&g, 53);
+        let mut worst1: f64 = 0.0;
+        for (c, name) in s1.names.iter().enumerate() {
+            for i in 0..g.n {
+                let (got, want, mag) = (got1.values[*name][i], s1.val[c][i], s1.mag[c][i]);
+                if mag == 0.0 {
+                    assert_eq!(got, want, "{label} {name} {i}");
+                    continue;
+                }
+                worst1 = worst1.max((got - want).abs() / mag);
+            }
+        }
+        let mut inp = Vec::with_capacity(g.n);
+        let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
+        for k in 0..g.n {
+            let o = |s: &str| got1.values[s][k];
+            let (x, _) = derive(
+                o("rho"),
+                o("divv"),
+                [o("rotx"), o("roty"), o("rotz")],
+                g.ui[k],
+                g.h[k],
+            );
+            rho.push(x[0]);
+            pr.push(x[1]);
+            c.push(x[2]);
+            f.push(x[3]);
+            inp.push(x);
+        }
+        let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
+        let got2 = run_gas(&e2, &h2);
+        let mid = stage2_plain(&g, &inp, 0.01);
+        let mut worst2: f64 = 0.0;
+        for (k, (name, comp)) in [("a", 0), ("a", 1), ("a", 2), ("dudt", 0)]
+            .into_iter()
+            .enumerate()
+        {
+            let width = if name == "a" { 3 } else { 1 };
+            let want = &mid[k];
+            let rms = (want.iter().map(|v| v * v).sum::<f64>() / g.n as f64).sqrt();
+            assert!(rms > 0.0, "{label}: {name} is zero");
+            for i in 0..g.n {
+                let got = got2.values[name][width * i + comp];
+                worst2 = worst2.max((got - want[i]).abs() / rms);
+            }
+        }
+        println!(
+            "{label}: binary64 twin vs emulator(11, 52): stage 1 {worst1:.2e} of the terms' magnitudes, stage 2 {worst2:.2e} of the rms"
+        );
+        assert!(worst1 < 1e-14, "{label}: stage 1 {worst1:e}");
+        assert!(worst2 < 1e-13, "{label}: stage 2 {worst2:e}");
     }
 }

@@ -170,24 +170,26 @@ fn g5_mixed_set_names_exactly_the_bad_particles() {
 #[test]
 fn sph_mixed_set_names_exactly_the_bad_particles() {
     // 20 particles, so that the fast evaluator's 8 lanes of i end with a short block;
-    // h = 0 for particles 3 and 17: only their own density (self pair, W(0) / h^3) is
-    // refused. A far heavy particle makes no event (its terms are 0 beyond 2h).
+    // h = 1e-20 for particles 3 and 17 (h <= 0 is refused at conversion: `pfloat`): only
+    // their own density is refused, at `hinv2` (1e40 saturates; their self pair's m h^-3
+    // depends on it). A far heavy particle makes no event (its terms are 0 beyond 2h).
     let emu = emulator(&pipeline("sph_density", &[]));
     let mut rng = Rng(12);
     let mut p = sph_particles(&mut rng, 20);
     let h = p.values.get_mut("h").unwrap();
-    h[3] = 0.0;
-    h[17] = 0.0;
+    h[3] = 1e-20;
+    h[17] = 1e-20;
     p.values.get_mut("x").unwrap()[3 * 9] = 1e30;
     let r = reports(&emu, &p, &p, "sph mixed");
     assert_eq!(
         summary(&emu, &r),
         [
-            (3, Some(3), "hinv".into(), RangeKind::FloatSaturation),
-            (17, Some(17), "hinv".into(), RangeKind::FloatSaturation),
+            (3, Some(3), "hinv2".into(), RangeKind::FloatSaturation),
+            (17, Some(17), "hinv2".into(), RangeKind::FloatSaturation),
         ]
     );
-    // sph_force takes h = 0 without error: every term of it is an exact 0.
+    // sph_force: every term of the self pair is an exact 0 (r_ij = 0, v_ij = 0, mu = 0
+    // for a pair that does not approach), so nothing is reported.
     let f = emulator(&pipeline("sph_force", &[]));
     assert!(reports(&f, &p, &p, "sph_force mixed").is_empty());
 }

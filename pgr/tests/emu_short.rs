@@ -66,18 +66,18 @@ fn sph_density_short_runs_equal_reference() {
         let i = sph_particles(&mut rng, ni);
         let j = sph_particles(&mut rng, 23);
         assert!(same(&emu, &i, &j, "sph_density").is_empty());
-        // The last i and the first j at one place with h = 0: h_ij = 0 saturates 1 / h_ij
-        // and then the density term of that pair only, so exactly that particle is
-        // reported, whichever lane or thread it is in.
+        // The last i and the first j at one place with h = 1e-20 (h <= 0 is refused at
+        // conversion): h_ij^-2 = 1e40 saturates, and then the density term of that pair
+        // only, so exactly that particle is reported, whichever lane or thread it is in.
         let mut bi = i.clone();
-        bi.values.get_mut("h").unwrap()[ni - 1] = 0.0;
+        bi.values.get_mut("h").unwrap()[ni - 1] = 1e-20;
         let mut bj = j.clone();
-        bj.values.get_mut("h").unwrap()[0] = 0.0;
+        bj.values.get_mut("h").unwrap()[0] = 1e-20;
         let at: Vec<f64> = bi.values["x"][3 * (ni - 1)..3 * ni].to_vec();
         bj.values.get_mut("x").unwrap()[..3].copy_from_slice(&at);
         assert_eq!(
-            same(&emu, &bi, &bj, "sph_density h = 0"),
-            [(ni - 1, Some(0), "hinv".into(), RangeKind::FloatSaturation)]
+            same(&emu, &bi, &bj, "sph_density h = 1e-20"),
+            [(ni - 1, Some(0), "hinv2".into(), RangeKind::FloatSaturation)]
         );
     }
 }
@@ -167,7 +167,18 @@ fn sph_short_runs_across_widths_equal_reference() {
                 let i = sph_particles(&mut rng, ni);
                 let j = sph_particles(&mut rng, 300);
                 let what = format!("{name} NEXP {exp} NMAN {man}");
-                assert!(same(&emu, &i, &j, &what).is_empty(), "{what}: range events");
+                let ev = same(&emu, &i, &j, &what);
+                // At exponent 6 (magnitudes down to 2^-32 ~ 2e-10) the smallest terms of
+                // these random pairs (a product of two small separations) flush to zero:
+                // genuine flushes, reported as such (and alike by both evaluators).
+                if exp == "6" {
+                    assert!(
+                        ev.iter().all(|e| e.3 == RangeKind::FloatFlush),
+                        "{what}: {ev:?}"
+                    );
+                } else {
+                    assert!(ev.is_empty(), "{what}: range events {ev:?}");
+                }
             }
         }
     }

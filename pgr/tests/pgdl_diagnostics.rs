@@ -214,7 +214,7 @@ fn bad_directives() {
     let e = err(&with_line(5, "/MEM xj[3] <= x[] : fixed(NPOS);"));
     assert_eq!(
         e.kind.to_string(),
-        "expected a format: fix(N), ufix(N), log(N, F) or float(E, M), found `fixed`"
+        "expected a format: fix(N), ufix(N), log(N, F), float(E, M) or pfloat(E, M), found `fixed`"
     );
     let e = err(&with_line(4, "/NPIPE 0;"));
     assert_eq!(

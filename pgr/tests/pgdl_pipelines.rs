@@ -236,10 +236,16 @@ fn sph_density_interface_and_counts() {
         iface.var("sdivv").unwrap().scale.eval(&params).unwrap(),
         -std::f64::consts::FRAC_1_PI
     );
-    // 6 sub, r^2 5, h_ij 1, 1/h 10, h^-2 1, h^-3 and h^-5 2, q^2 1, W 1, m W 1, F 1,
-    // m F 1, v.r 5, div term 1, curl 9 + 3, six accumulations
-    assert_eq!(p.op_count().total, 54);
+    // 6 sub, r^2 5, h_ij 1, 1/h 10, h^-2 1, h^-3 1, m h^-3 1, q^2 1, h^-2 F 1, m h^-3 W 1,
+    // m h^-3 F 1, v.r 5, div term 1, curl 9 + 3, six accumulations
+    assert_eq!(p.op_count().total, 53);
     assert_eq!(p.timing().latency, 27);
+    // h is `pfloat`: refused at conversion unless > 0, and so in the text form.
+    assert!(iface.var("hi").unwrap().unsigned && iface.var("hj").unwrap().unsigned);
+    assert!(!iface.var("mj").unwrap().unsigned);
+    let text = iface.to_text();
+    assert_eq!(text.matches("\tpfloat(8, 16)\t").count(), 2, "{text}");
+    assert_eq!(&pgr::ir::Interface::from_text(&text).unwrap(), iface);
     // the mantissa is a macro: a sweep sets it from outside
     let p23 = pgr::pgdl::parse_file_with(path("sph_density.pgdl"), &[("NMAN", "23")]).unwrap();
     assert!(
@@ -248,7 +254,7 @@ fn sph_density_interface_and_counts() {
             .iter()
             .all(|v| v.format.to_string() == "float(8, 23)")
     );
-    assert_eq!(p23.op_count().total, 54);
+    assert_eq!(p23.op_count().total, 53);
     let p8 = pgr::pgdl::parse_file_with(path("sph_density.pgdl"), &[("NMAN", "8")]).unwrap();
     assert_eq!(p8.interface.var("xj").unwrap().format.width(), 18);
     let p52 = pgr::pgdl::parse_file_with(path("sph_density.pgdl"), &[("NMAN", "52")]).unwrap();

@@ -1197,10 +1197,38 @@ fn scan_loop(
             (Rep::U, _, _) => c.any_u_in(src_u(plan, ws, t, q0, n)),
             (Rep::F, _, _) => c.any_f_in(src_f(plan, ws, t, q0, n)),
         };
-        if hit {
+        if hit || flush_any(em, plan, ws, id, q0, n) {
             fired.push(id);
         }
     }
+}
+
+/// The inputs of float node `id` over the block (the second is the first for one-input
+/// nodes).
+#[inline(always)]
+fn float_inputs<'a>(
+    em: &Emulator,
+    plan: &'a Plan,
+    ws: &'a Workspace,
+    id: usize,
+    q0: usize,
+    n: usize,
+) -> (&'a [f64], &'a [f64]) {
+    let ins = &em.pipeline.nodes[id].inputs;
+    let a = ins.first().map_or(&[][..], |&x| src_f(plan, ws, x, q0, n));
+    let b = ins.get(1).map_or(a, |&x| src_f(plan, ws, x, q0, n));
+    (a, b)
+}
+
+/// Whether some element of the block is a flush to zero at node `id` (`guard::Flush`).
+#[inline(always)]
+fn flush_any(em: &Emulator, plan: &Plan, ws: &Workspace, id: usize, q0: usize, n: usize) -> bool {
+    let fl = em.checks[id].flush();
+    if fl == guard::Flush::Never {
+        return false;
+    }
+    let (a, b) = float_inputs(em, plan, ws, id, q0, n);
+    fl.any(src_f(plan, ws, id, q0, n), a, b)
 }
 
 /// A block where some check fired (`fired`): the elements where one fired are checked
@@ -1232,6 +1260,14 @@ fn exact_checks(
             Rep::F => {
                 for (m, &x) in mark.iter_mut().zip(src_f(plan, ws, t, q0, n)) {
                     *m |= c.hit_f(x);
+                }
+                let fl = c.flush();
+                if fl != guard::Flush::Never {
+                    let (a, b) = float_inputs(em, plan, ws, id, q0, n);
+                    let z = src_f(plan, ws, id, q0, n);
+                    for k in 0..n {
+                        mark[k] |= fl.flushed(z[k], a[k], b[k]);
+                    }
                 }
             }
         }
@@ -1534,7 +1570,7 @@ mod gate_tests {
         for n in ["q2", "hinv", "r2"] {
             assert!(early.iter().any(|e| e == n), "{n} not early: {early:?}");
         }
-        for n in ["wh", "mgw", "vdotr", "frx", "hinv5"] {
+        for n in ["mw", "mgw", "vdotr", "frx", "mh3"] {
             assert!(late.iter().any(|e| e == n), "{n} not late: {late:?}");
         }
     }

@@ -23,6 +23,15 @@
 //!   pair's `1/r^3` times a zero separation), so it only taints what depends on it, and
 //!   the pair is an event when a tainted non-zero term reaches an accumulator (see
 //!   [`pair_event`]). A float accumulator that ends at `max` is an event too;
+//! * float products, quotients, squares, reciprocals, sums and differences: a result
+//!   flushed to zero (below the format's smallest magnitude) whose exact value is not
+//!   zero (the product of two non-zero values, the sum of two that do not cancel). Soft
+//!   as well: it taints what depends on it, a sum or difference whose result is not zero
+//!   is clean again (the other operand dominated; the flush moved it by less than the
+//!   smallest magnitude), and the pair is an event when a tainted term reaches an
+//!   accumulator, zero or not ([`RangeKind::FloatFlush`]). The SPH pipelines
+//!   formed `h^-5` alone before they were reordered: at `h > 5e7` it flushed, and every
+//!   gradient term came out an exact, unreported 0;
 //! * fixed-point accumulators: their sum wraps exactly modulo `2^NACC`, so the result is
 //!   wrong exactly when the true sum of the terms leaves the signed range; each keeps an
 //!   `i128` shadow sum, compared at the end.
@@ -45,7 +54,7 @@ use super::{DeviceWords, EmuError, Emulator, role_idx};
 use crate::format::Format;
 use crate::ir::{NodeKind, PrimOp, Role};
 use crate::prim::fix::{AddSub, PgFixAccum};
-use crate::prim::float::{FloatFixAccum, UnaryOp};
+use crate::prim::float::{BinaryOp, FloatFixAccum, UnaryOp};
 
 /// One operand: which role and word of a particle it reads, and how to read the word.
 struct Operand {
@@ -184,6 +193,10 @@ pub enum RangeKind {
     /// A float-to-fixed conversion (`pg_conv_floattofix`, the input of
     /// `pg_float_fixaccum`) was clipped to the fixed-point range.
     ConversionSaturation,
+    /// A float operation's result was flushed to zero although its exact value is not
+    /// zero (an underflow below the format's smallest magnitude), and an accumulator's
+    /// term depends on it.
+    FloatFlush,
 }
 
 impl RangeKind {
@@ -194,6 +207,9 @@ impl RangeKind {
             RangeKind::AccumulatorOverflow => "overflowed its fixed-point accumulator",
             RangeKind::FloatSaturation => "saturated at the float format's largest magnitude",
             RangeKind::ConversionSaturation => "was clipped by its float-to-fixed conversion",
+            RangeKind::FloatFlush => {
+                "flushed to zero below the float format's smallest magnitude (its exact value is not zero)"
+            }
         }
     }
 }
@@ -251,14 +267,57 @@ impl Val {
     }
 }
 
+/// When a zero result of a float operation is a flush (its exact value is not zero), by
+/// the operation's inputs `a`, `b` (see [`Flush::flushed`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Flush {
+    /// Never (the operation cannot underflow, or is not checked).
+    Never,
+    /// `a * b`: both non-zero.
+    Product,
+    /// `a / b`, `a * a`, `1 / a`: `a` non-zero.
+    First,
+    /// `a + b`: `a != -b`.
+    Sum,
+    /// `a - b`: `a != b`.
+    Difference,
+}
+
+impl Flush {
+    /// Whether the result `z` of inputs `a`, `b` is a flush to zero.
+    #[inline(always)]
+    pub(super) fn flushed(self, z: f64, a: f64, b: f64) -> bool {
+        z == 0.0
+            && match self {
+                Flush::Never => false,
+                Flush::Product => a != 0.0 && b != 0.0,
+                Flush::First => a != 0.0,
+                Flush::Sum => a != -b,
+                Flush::Difference => a != b,
+            }
+    }
+
+    /// Whether some element of a block is a flush (OR-reduced, no early exit).
+    #[inline(always)]
+    pub(super) fn any(self, z: &[f64], a: &[f64], b: &[f64]) -> bool {
+        if self == Flush::Never {
+            return false;
+        }
+        let b = if b.len() == z.len() { b } else { a };
+        z.iter().zip(a).zip(b).fold(0u64, |acc, ((&z, &a), &b)| {
+            acc | u64::from(self.flushed(z, a, b))
+        }) != 0
+    }
+}
+
 /// The range check of one node, defined once for both evaluators.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Check {
     /// Nothing to check.
     None,
-    /// The float result saturates when its magnitude reaches `max` (soft: it matters only
-    /// when it reaches a non-zero accumulator term).
-    FloatMax { max: f64 },
+    /// The float result saturates when its magnitude reaches `max`, and is flushed when
+    /// `flush` says so (both soft: they matter only when they reach an accumulator term).
+    FloatMax { max: f64, flush: Flush },
     /// `pg_conv_ltof` input (a log pattern): non-zero with an integer part `e` at or above
     /// `limit = min(NFIX - 1, 64 - NMAN)`: a magnitude of `2^(NFIX-1)` or more, or a seed
     /// `1.m 2^NMAN` whose shift by `e` leaves the unit's 64-bit register.
@@ -289,7 +348,7 @@ impl Check {
     #[inline(always)]
     pub(super) fn hit_f(&self, x: f64) -> bool {
         match *self {
-            Check::FloatMax { max } => x.abs() >= max,
+            Check::FloatMax { max, .. } => x.abs() >= max,
             Check::ToFix { hi, sym, trunc } => {
                 let r = if trunc {
                     x.trunc()
@@ -330,7 +389,7 @@ impl Check {
     #[inline(always)]
     pub(super) fn any_f_in(&self, xs: &[f64]) -> bool {
         let thr = match *self {
-            Check::FloatMax { max } => max,
+            Check::FloatMax { max, .. } => max,
             Check::ToFix { hi, .. } => hi - 1.0,
             _ => return false,
         };
@@ -341,6 +400,14 @@ impl Check {
         match v {
             Val::U(x) => self.hit_u(x),
             Val::F(x) => self.hit_f(x),
+        }
+    }
+
+    /// The flush rule of the check ([`Flush::Never`] for checks on non-float nodes).
+    pub(super) fn flush(&self) -> Flush {
+        match *self {
+            Check::FloatMax { flush, .. } => flush,
+            _ => Flush::Never,
         }
     }
 
@@ -380,6 +447,14 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
         .map(|u| match u {
             Unit::FBin(p) => Check::FloatMax {
                 max: p.format.max_value(),
+                flush: match p.op {
+                    BinaryOp::Mult => Flush::Product,
+                    BinaryOp::Div => Flush::First,
+                    BinaryOp::Add => Flush::Sum,
+                    BinaryOp::Sub => Flush::Difference,
+                    // |x| + |y| underflows only when both are tiny: not checked.
+                    BinaryOp::UnsignedAdd => Flush::Never,
+                },
             },
             // Results that cannot reach `max` from inputs below it are not scanned (a
             // saturated input still taints them): roots, magnitudes, negations, scalings
@@ -397,15 +472,22 @@ pub(super) fn checks(units: &[Unit]) -> Vec<Check> {
             }
             Unit::FUn(p) => Check::FloatMax {
                 max: p.format.max_value(),
+                flush: match p.op {
+                    UnaryOp::Square | UnaryOp::Recipro => Flush::First,
+                    _ => Flush::Never,
+                },
             },
             Unit::FixToFloat(p) => Check::FloatMax {
                 max: p.format.max_value(),
+                flush: Flush::Never,
             },
             Unit::LogToFloat(p) => Check::FloatMax {
                 max: p.format.max_value(),
+                flush: Flush::Never,
             },
             Unit::FAccum(p) => Check::FloatMax {
                 max: p.acc.max_value(),
+                flush: Flush::Never,
             },
             Unit::LtoF(p) => {
                 let log = p.log();
@@ -470,7 +552,16 @@ pub(super) fn pair_event(
         if t != CLEAN {
             let clean_zero =
                 |x: usize| taint[x] == CLEAN && matches!(value(x), Val::F(v) if v == 0.0);
+            // A non-zero sum with a flushed operand: the other operand dominated it, and the
+            // flush moved the result by less than the format's smallest magnitude.
             match u {
+                Unit::FBin(p)
+                    if matches!(p.op, BinaryOp::Add | BinaryOp::Sub | BinaryOp::UnsignedAdd)
+                        && is_flush(&value, t)
+                        && value(id).f() != 0.0 =>
+                {
+                    t = CLEAN
+                }
                 Unit::FBin(p)
                     if p.op == crate::prim::float::BinaryOp::Mult
                         && ins.iter().any(|&x| clean_zero(x)) =>
@@ -499,6 +590,9 @@ pub(super) fn pair_event(
                 (_, Val::F(f)) => f != 0.0,
                 (_, Val::U(w)) => w != 0,
             };
+            if t != CLEAN && is_flush(&value, t) {
+                return Some((t as usize, RangeKind::FloatFlush));
+            }
             if t != CLEAN && nonzero {
                 return Some((t as usize, RangeKind::FloatSaturation));
             }
@@ -512,10 +606,22 @@ pub(super) fn pair_event(
             }
         } else if t == CLEAN && *check != Check::None && check.hit(value(id)) {
             t = id as u32;
+        } else if t == CLEAN && check.flush() != Flush::Never {
+            let a = ins.first().map_or(0.0, |&x| value(x).f());
+            let b = ins.get(1).map_or(a, |&x| value(x).f());
+            if check.flush().flushed(value(id).f(), a, b) {
+                t = id as u32;
+            }
         }
         taint[id] = t;
     }
     None
+}
+
+/// Whether taint `t` (a node) is a flush: the node's value is zero (a saturated node's
+/// is `max`).
+fn is_flush(value: &impl Fn(usize) -> Val, t: u32) -> bool {
+    matches!(value(t as usize), Val::F(v) if v == 0.0)
 }
 
 /// The exact signed term a fixed-point accumulator adds for input `x`.
@@ -629,6 +735,18 @@ pub(super) fn advice(em: &Emulator, e: &RangeEvent) -> String {
              or heavy j-particles at this scaling; change {scales} so that the terms are \
              smaller, or split the j-particles over runs and add the results"
         ),
+        RangeKind::FloatFlush => {
+            let min = match node.map(|n| n.format) {
+                Some(Format::Float(f)) => format!(" ({:.3e})", f.min_positive()),
+                _ => String::new(),
+            };
+            format!(
+                "a result depends on a value flushed to zero below the format's smallest \
+                 magnitude{min}: the inputs are too small or too large for the format (order \
+                 the pipeline's products so that each follows a physical size, or change \
+                 {scales} so that the values are nearer 1)"
+            )
+        }
         RangeKind::FloatSaturation => {
             let max = match node.map(|n| n.format) {
                 Some(Format::Float(f)) => format!(" ({:.3e})", f.max_value()),
@@ -767,7 +885,10 @@ mod tests {
     fn float_max_check() {
         let f = Float::new(8, 16).unwrap();
         let max = f.max_value();
-        let c = Check::FloatMax { max };
+        let c = Check::FloatMax {
+            max,
+            flush: Flush::Product,
+        };
         let below = f.pattern_to_value(f.value_to_pattern(max) - 1);
         assert!(c.hit_f(max) && c.hit_f(-max) && !c.hit_f(below) && !c.hit_f(0.0));
         assert!(c.any_f(&[0.0, -max, 1.0]) && !c.any_f(&[below, -below, 0.0]));

@@ -796,7 +796,18 @@ fn convert(format: Format, unsigned: bool, scaled: f64) -> Result<u128, ConvertE
             }
             l.from_f64(scaled)?.into()
         }
-        Format::Float(f) => f.from_f64_flush(scaled, Round::NearestEven)?,
+        Format::Float(f) => {
+            let w = f.from_f64_flush(scaled, Round::NearestEven)?;
+            // `pfloat`: strictly positive (a value that flushes to zero is not).
+            if unsigned && (scaled <= 0.0 || w == 0) {
+                return Err(ConvertError::NotPositive {
+                    value: scaled,
+                    format: format!("p{f}"),
+                    min: f.min_positive(),
+                });
+            }
+            w
+        }
     })
 }
 

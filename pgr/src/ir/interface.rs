@@ -57,8 +57,10 @@ pub struct IfaceVar {
     pub len: u32,
     /// The device format.
     pub format: Format,
-    /// The host converts to an unsigned integer (`ufix(N)`: `0 <= v < 2^N`, as GRAPE's
-    /// positions); otherwise to the signed range of the format.
+    /// The host's sign restriction: for `ufix(N)` the host converts to an unsigned
+    /// integer (`0 <= v < 2^N`, as GRAPE's positions); for `pfloat(E, M)` it refuses every
+    /// value that is not strictly positive (`v <= 0`, or so small it flushes to zero), as
+    /// a smoothing length must be. Otherwise the signed range of the format.
     pub unsigned: bool,
     /// The scale (1 when not declared).
     pub scale: Expr,
@@ -224,6 +226,7 @@ impl Interface {
                 .map_or("-".to_string(), ToString::to_string);
             let fmt = match (v.unsigned, v.format) {
                 (true, Format::Fix(f)) => format!("u{f}"),
+                (true, Format::Float(f)) => format!("p{f}"),
                 (_, f) => f.to_string(),
             };
             s += &format!(
@@ -285,12 +288,14 @@ impl Interface {
                             ));
                         }
                     };
-                    let (format, unsigned) = match format.strip_prefix('u') {
-                        Some(f) if f.starts_with("fix(") => {
-                            (parse_format(f).map_err(|m| err(i, m))?, true)
-                        }
-                        _ => (parse_format(format).map_err(|m| err(i, m))?, false),
+                    let signed = |p: char, kind: &str| {
+                        format.strip_prefix(p).filter(|f| f.starts_with(kind))
                     };
+                    let (format, unsigned) =
+                        match signed('u', "fix(").or_else(|| signed('p', "float(")) {
+                            Some(f) => (parse_format(f).map_err(|m| err(i, m))?, true),
+                            None => (parse_format(format).map_err(|m| err(i, m))?, false),
+                        };
                     let scale = Expr::parse_text(scale).map_err(|m| err(i, m))?;
                     let offset = if *offset == "-" {
                         None

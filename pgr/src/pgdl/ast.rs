@@ -58,7 +58,8 @@ pub struct Decl {
     pub host_span: Span,
     /// The device format.
     pub format: Format,
-    /// Declared `ufix(N)`: the host converts to an unsigned integer of N bits.
+    /// Declared `ufix(N)`: the host converts to an unsigned integer of N bits; or declared
+    /// `pfloat(E, M)`: the host refuses values that are not strictly positive.
     pub unsigned: bool,
     /// Where the format is.
     pub format_span: Span,

@@ -25,7 +25,9 @@
 //! ```
 //!
 //! Formats are `fix(N)`, `ufix(N)` (a declaration only: `fix(N)` that the host fills with
-//! an unsigned integer, PGPG's `ufix` for positions), `log(N, F)` (N bits in all, F fractional bits of the log) and
+//! an unsigned integer, PGPG's `ufix` for positions), `pfloat(E, M)` (a declaration only:
+//! `float(E, M)` whose host values must be strictly positive, e.g. a smoothing length; the
+//! host conversion refuses `v <= 0`), `log(N, F)` (N bits in all, F fractional bits of the log) and
 //! `float(E, M)` (exponent and stored mantissa widths, as [`crate::format::Float`]
 //! writes them; the primitives take PGR's `NFLO, NMAN` = total width and mantissa).
 //! A call naming a vector variable applies element by element; scalars broadcast. Calls

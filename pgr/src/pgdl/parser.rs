@@ -379,15 +379,22 @@ impl Parser<'_> {
     }
 
     /// A format; `ufix(N)` is `fix(N)` converted on the host as an unsigned integer
-    /// (PGPG's `ufix`), reported by the flag.
+    /// (PGPG's `ufix`), `pfloat(E, M)` is `float(E, M)` whose host values must be strictly
+    /// positive (progrape: a smoothing length); both reported by the flag.
     fn format(&mut self) -> PResult<(Format, bool, Span)> {
-        let (kind, kspan) = self.ident("a format: fix(N), ufix(N), log(N, F) or float(E, M)")?;
-        let unsigned = kind == "ufix";
-        let kind = if unsigned { "fix".to_string() } else { kind };
+        let (kind, kspan) =
+            self.ident("a format: fix(N), ufix(N), log(N, F), float(E, M) or pfloat(E, M)")?;
+        let unsigned = kind == "ufix" || kind == "pfloat";
+        let kind = match kind.as_str() {
+            "ufix" => "fix".to_string(),
+            "pfloat" => "float".to_string(),
+            _ => kind,
+        };
         if !matches!(kind.as_str(), "fix" | "log" | "float") {
             return Err((
                 ErrorKind::Syntax {
-                    expected: "a format: fix(N), ufix(N), log(N, F) or float(E, M)".into(),
+                    expected: "a format: fix(N), ufix(N), log(N, F), float(E, M) or pfloat(E, M)"
+                        .into(),
                     found: format!("`{kind}`"),
                 },
                 kspan,
