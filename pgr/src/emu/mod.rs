@@ -129,7 +129,7 @@ use crate::ir::{IfaceVar, Node, Pipeline, Role};
 
 use bind::Unit;
 pub(crate) use bind::const_pattern;
-pub use guard::{RangeEvent, RangeKind, RangeReport};
+pub use guard::{Extremes, RangeEvent, RangeKind, RangeReport};
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).
 pub const BIAS_NOTE: &str = include_str!("bias.md");
@@ -796,7 +796,18 @@ fn convert(format: Format, unsigned: bool, scaled: f64) -> Result<u128, ConvertE
             }
             l.from_f64(scaled)?.into()
         }
-        Format::Float(f) => f.from_f64_flush(scaled, Round::NearestEven)?,
+        Format::Float(f) => {
+            let w = f.from_f64_flush(scaled, Round::NearestEven)?;
+            // `pfloat`: strictly positive (a value that flushes to zero is not).
+            if unsigned && (scaled <= 0.0 || w == 0) {
+                return Err(ConvertError::NotPositive {
+                    value: scaled,
+                    format: format!("p{f}"),
+                    min: f.min_positive(),
+                });
+            }
+            w
+        }
     })
 }
 
