@@ -55,8 +55,15 @@ fn random_device(rng: &mut Rng, v: &IfaceVar) -> f64 {
             rng.range(0.01, top - 0.01).exp2()
         }
         Format::Float(f) => {
-            let e = rng.range(f.emin() as f64 - 3.0, f.emax() as f64 - 1.0);
-            let s = if rng.f() < 0.5 { -1.0 } else { 1.0 };
+            // Some flush to zero, except for `pfloat`, which refuses them.
+            let lo = if v.unsigned { 1.0 } else { -3.0 };
+            let e = rng.range(f.emin() as f64 + lo, f.emax() as f64 - 1.0);
+            // `pfloat` (unsigned) holds positive values only.
+            let s = if !v.unsigned && rng.f() < 0.5 {
+                -1.0
+            } else {
+                1.0
+            };
             s * e.exp2()
         }
     }
@@ -155,6 +162,7 @@ fn refused_device(v: &IfaceVar) -> Vec<f64> {
             0.25,
             ((l.log_mask() + 2) as f64 / (1u64 << l.frac()) as f64).exp2(),
         ]),
+        Format::Float(f) if v.unsigned => e.extend([f.max_value() * 2.0, 0.0, -1.0, 1e-300]),
         Format::Float(f) => e.extend([f.max_value() * 2.0, -f.max_value() * 2.0]),
     }
     e

@@ -30,7 +30,8 @@
 //!   values.
 //! - `float(E, M)`: binary64 bits rounded to `M` bits to nearest even by
 //!   integer addition (a carry bumps the exponent), flushed below `2^emin`; subnormal
-//!   inputs, non-finite values and those that round above the largest are slow.
+//!   inputs, non-finite values and those that round above the largest are slow, and for
+//!   `pfloat` every value that is not positive after rounding (the reference refuses it).
 //!
 //! A plan exists only when every element of the role is at most 64 bits wide (one 32-bit
 //! word, or two: low half first), fixed point at most 51 bits, a logarithm field at most
@@ -74,6 +75,8 @@ enum Conv {
         emax: i64,
         sign_shift: u32,
         nonzero: u64,
+        /// `pfloat`: zero, negative and flushed values are refused.
+        positive: bool,
     },
 }
 
@@ -184,6 +187,7 @@ impl Plan {
                     emax: f.emax().into(),
                     sign_shift: f.width() - 1,
                     nonzero: 1u64 << (f.width() - 2),
+                    positive: v.unsigned,
                 },
             };
             columns.push(Column {
@@ -373,6 +377,7 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
             emax,
             sign_shift,
             nonzero,
+            positive,
         } => {
             let drop = 52 - man;
             let half = 1u64 << (drop - 1);
@@ -385,7 +390,8 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
                 let q = (a + (half - 1) + ((a >> drop) & 1)) >> drop;
                 let e = (q >> man) as i64 - 1023;
                 let zero = a == 0 || e < emin;
-                let ok = a == 0 || (eb != 0 && eb != 0x7ff && e <= emax);
+                let ok = (a == 0 || (eb != 0 && eb != 0x7ff && e <= emax))
+                    & !(positive & ((b >> 63 == 1) | zero));
                 let pat = ((b >> 63) << sign_shift)
                     | nonzero
                     | (((e as u64) & emask) << man)
