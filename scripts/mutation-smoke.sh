@@ -14,8 +14,8 @@ cd "$(dirname "$0")/.."
 # lines it names via the g flag) | replacement | cargo test arguments (one test binary and,
 # after --, a name filter: only the tests that catch the bug run) | what the bug is
 MUTANTS=(
-  "pgr/src/emu/eval.rs|k.rne \&\& k.p <= 26 \&\& p.input|k.rne \&\& k.p <= 52 \&\& p.input|-p pgr --test emu_exact -- mantissa_sweep|fast evaluator: float accumulators skip TwoSum up to p = 52 (the audit's mutation)"
-  "pgr/src/prim/float/mod.rs|if k.rne \&\& k.p <= 26 \&\& self.input|if k.rne \&\& k.p <= 27 \&\& self.input|-p pgr --test float_widths -- sums_next_to_midpoints|pg_float_accum: plain binary64 sums one bit too far (p = 27)"
+  "pgr/src/emu/eval.rs|k.rne \&\& k.p <= 26 \&\& p.input|k.rne \&\& k.p <= 52 \&\& p.input|--workspace --test emu_exact -- mantissa_sweep|fast evaluator: float accumulators skip TwoSum up to p = 52 (the audit's mutation)"
+  "pgr/src/prim/float/mod.rs|if k.rne \&\& k.p <= 26 \&\& self.input|if k.rne \&\& k.p <= 27 \&\& self.input|--workspace --test float_widths -- sums_next_to_midpoints|pg_float_accum: plain binary64 sums one bit too far (p = 27)"
   "iface/src/regs.rs|CRC32C_INIT, \&buf\[0..20\]|CRC32C_INIT, \&buf[0..16]|-p progrape-iface --lib -- dma_block|DMA block CRC over 16 header bytes instead of 20, writer and parser alike"
 )
 
