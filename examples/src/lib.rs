@@ -22,3 +22,15 @@ pub mod sedov;
 pub mod sedov_scene;
 pub mod sod;
 pub mod sod_momentum;
+
+/// A scene binary's exit: success, or the error on stderr after the scene's name and exit
+/// status 2.
+pub fn exit_with(scene: &str, result: Result<(), String>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{scene}: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

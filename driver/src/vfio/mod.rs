@@ -730,9 +730,9 @@ unsafe fn store_burst(base: *mut u8, words: &[u32]) {
 /// placeholder that keeps the code building.
 #[inline]
 fn wc_fence() {
+    #[cfg(target_arch = "x86_64")]
     // SAFETY: `sfence` only orders stores; SSE, which it needs, is part of the x86-64
     // baseline, so every x86-64 CPU has it.
-    #[cfg(target_arch = "x86_64")]
     unsafe {
         std::arch::x86_64::_mm_sfence()
     };

@@ -60,14 +60,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    let args = Args::parse();
-    match main_(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("evrard: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    progrape_examples::exit_with("evrard", main_(&Args::parse()))
 }
 
 fn gravity(name: &str) -> Result<Precision, String> {

@@ -59,14 +59,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    let args = Args::parse();
-    match main_(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("plummer: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    progrape_examples::exit_with("plummer", main_(&Args::parse()))
 }
 
 fn main_(args: &Args) -> Result<(), String> {

@@ -54,14 +54,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    let args = Args::parse();
-    match main_(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("sedov: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    progrape_examples::exit_with("sedov", main_(&Args::parse()))
 }
 
 fn main_(args: &Args) -> Result<(), String> {

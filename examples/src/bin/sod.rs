@@ -56,14 +56,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    let args = Args::parse();
-    match main_(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("sod: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    progrape_examples::exit_with("sod", main_(&Args::parse()))
 }
 
 /// The seed paper's section 4.1: L1 errors of density and internal energy.
