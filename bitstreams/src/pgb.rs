@@ -10,6 +10,7 @@
 //! header     part str | name str | design id u64 |
 //!            npipe u32 | nvmp u32 | jmem depth u32 | jwords u32 | iwords u32 | fwords u32 |
 //!            interface str
+//! program    (version 2 only) host program: data (u32 length + bytes), the PGDL program
 //! payloads   count u32, then per payload: target str | data (u32 length + bytes)
 //! trailer    SHA-256 of every byte before it (32 bytes)
 //! ```
@@ -37,9 +38,15 @@ use crate::xilinx::{BIOLER3_PART, BitFile, XilinxError};
 /// through a text-mode transfer fail the magic check instead of the checksum.
 pub const MAGIC: [u8; 8] = [0x89, b'P', b'G', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
 
-/// The only format version this reader knows (see the versioning rule in
-/// `docs/bitstream-format.md`).
-pub const VERSION: u16 = 1;
+/// The newest format version, which this reader knows with [`VERSION_1`] (see the
+/// versioning rule in `docs/bitstream-format.md`). Version 2 is version 1 with the host
+/// program (the pipeline's PGDL, [`Bitstream::host_program`]) after the interface text, so
+/// that a container for the board needs no mock payload; the writer uses it for every
+/// container with a Xilinx payload and version 1 otherwise.
+pub const VERSION: u16 = 2;
+
+/// Version 1: no host program section; the host converts with the mock payload's program.
+pub const VERSION_1: u16 = 1;
 
 /// Length of the preamble: magic, version, flags, file length.
 pub const PREAMBLE_LEN: usize = 8 + 2 + 2 + 8;
@@ -120,18 +127,18 @@ pub enum PgbError {
     },
     /// The format version is not one this reader knows.
     #[error(
-        "the .pgb file has format version {found}, but this build reads only version \
-         {supported}: use a progrape of the version that wrote it, or rebuild the \
+        "the .pgb file has format version {found}, but this build reads only versions 1 \
+         to {supported}: use a progrape of the version that wrote it, or rebuild the \
          container (cargo run -p progrape-bitstreams --bin build-pgb)"
     )]
     UnknownVersion {
         /// The version in the file.
         found: u16,
-        /// The version this reader knows.
+        /// The newest version this reader knows.
         supported: u16,
     },
-    /// Flags that version 1 does not define.
-    #[error("the .pgb flags field is {found:#06x}; version 1 defines no flags (must be 0)")]
+    /// Flags that versions 1 and 2 do not define.
+    #[error("the .pgb flags field is {found:#06x}; versions 1 and 2 define no flags (must be 0)")]
     UnknownFlags {
         /// The flags in the file.
         found: u16,
@@ -290,6 +297,33 @@ pub enum PgbError {
         #[source]
         source: pgr::pgdl::Error,
     },
+    /// The host program section (version 2) with bytes after its PGDL source.
+    #[error(
+        "the host program has {extra} bytes after its PGDL source at byte {offset}: it is \
+         malformed"
+    )]
+    HostTrailing {
+        /// Where they start.
+        offset: usize,
+        /// How many.
+        extra: usize,
+    },
+    /// The host program (version 2) builds another interface than the header's.
+    #[error(
+        "the host program's PGDL builds a pipeline whose interface differs from the \
+         header's (first difference on interface line {line}): the container is \
+         inconsistent"
+    )]
+    HostInterfaceMismatch {
+        /// First differing line (1-based).
+        line: usize,
+    },
+    /// A version 2 container whose mock payload is another program than its host program.
+    #[error(
+        "the mock payload's PGDL program differs from the host program: the mock device \
+         would compute another pipeline than the host converts for; rebuild the container"
+    )]
+    ProgramMismatch,
     /// The mock payload builds another interface than the header's.
     #[error(
         "the mock payload's PGDL builds a pipeline whose interface differs from the \
@@ -527,8 +561,13 @@ pub struct BuildOptions {
     /// ([`derive_design_id`]). A container with a Xilinx payload should give the id built
     /// into that design, which is what the board reports.
     pub design_id: Option<u64>,
-    /// A Xilinx `.bit` file for the board, if any.
+    /// A Xilinx `.bit` file for the board, if any. A container with one is written in
+    /// version 2, with the host program section.
     pub xilinx: Option<Vec<u8>>,
+    /// Whether the container has a mock payload (`true` by default). Without one it loads
+    /// on a board only (through [`BuildOptions::xilinx`], which it then needs), the host
+    /// converting with the host program section.
+    pub mock: bool,
 }
 
 impl Default for BuildOptions {
@@ -538,6 +577,7 @@ impl Default for BuildOptions {
             jmem_depth: limits::JMEM_MAX_DEPTH,
             design_id: None,
             xilinx: None,
+            mock: true,
         }
     }
 }
@@ -552,13 +592,16 @@ pub struct Bitstream {
     geometry: Geometry,
     interface: Interface,
     interface_text: String,
+    /// The host program section: `Some` exactly in a version 2 container.
+    host: Option<MockProgram>,
     payloads: Vec<Payload>,
 }
 
 impl Bitstream {
     /// Builds the container of the pipeline `name` from its PGDL source and macro
-    /// overrides: the mock payload, plus the Xilinx payload of `opts` if given. Refuses
-    /// what [`Bitstream::parse`] would refuse.
+    /// overrides: the mock payload (unless [`BuildOptions::mock`] is off), plus the Xilinx
+    /// payload of `opts` if given, in which case the container is version 2 and carries
+    /// the program as its host program too. Refuses what [`Bitstream::parse`] would refuse.
     pub fn from_pipeline(
         name: &str,
         pgdl_source: &str,
@@ -580,7 +623,11 @@ impl Bitstream {
             Some(id) => id,
             None => derive_design_id(name, &interface_text, &mock)?,
         };
-        let mut payloads = vec![Payload::Mock(mock)];
+        let host = opts.xilinx.as_ref().map(|_| mock.clone());
+        let mut payloads = Vec::new();
+        if opts.mock {
+            payloads.push(Payload::Mock(mock));
+        }
         if let Some(bit) = &opts.xilinx {
             payloads.push(Payload::Xilinx(bit.clone()));
         }
@@ -591,6 +638,7 @@ impl Bitstream {
             geometry,
             interface,
             interface_text,
+            host,
             payloads,
         };
         b.validate(&opts.part)?;
@@ -678,6 +726,16 @@ impl Bitstream {
                 });
             }
         }
+        if let Some(h) = &self.host {
+            let built = h.build(&self.name)?.interface.to_text();
+            if built != self.interface_text {
+                let line = first_difference(&built, &self.interface_text);
+                return Err(PgbError::HostInterfaceMismatch { line });
+            }
+            if self.mock().is_some_and(|m| m != h) {
+                return Err(PgbError::ProgramMismatch);
+            }
+        }
         if self.payloads.is_empty() {
             return Err(PgbError::NoPayload);
         }
@@ -723,7 +781,7 @@ impl Bitstream {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut out = Vec::with_capacity(4096);
         out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.extend_from_slice(&self.version().to_le_bytes());
         out.extend_from_slice(&0u16.to_le_bytes());
         out.extend_from_slice(&0u64.to_le_bytes()); // the length, patched below
         put_str(&mut out, &self.part, "FPGA part")?;
@@ -734,6 +792,11 @@ impl Bitstream {
             put_u32(&mut out, v);
         }
         put_str(&mut out, &self.interface_text, "interface text")?;
+        if let Some(h) = &self.host {
+            let mut data = Vec::new();
+            h.encode(&mut data)?;
+            put_bytes(&mut out, &data, "host program")?;
+        }
         put_u32(&mut out, len_u32(self.payloads.len(), "payload count")?);
         for p in &self.payloads {
             put_str(&mut out, p.target().name(), "payload target")?;
@@ -748,6 +811,28 @@ impl Bitstream {
         }
         seal_body(&mut out);
         Ok(out)
+    }
+
+    /// The format version the container is (and writes back as): [`VERSION`] when it has
+    /// a host program section, else [`VERSION_1`].
+    pub fn version(&self) -> u16 {
+        if self.host.is_some() {
+            VERSION
+        } else {
+            VERSION_1
+        }
+    }
+
+    /// The program the host converts particles with, whatever device computes: the host
+    /// program section of a version 2 container, else the mock payload's program. `None`
+    /// only for a version 1 container without a mock payload, which no host can drive.
+    pub fn host_program(&self) -> Option<&MockProgram> {
+        self.host.as_ref().or_else(|| self.mock())
+    }
+
+    /// Rebuilds the pipeline from [`Bitstream::host_program`].
+    pub fn host_pipeline(&self) -> Option<Result<Pipeline>> {
+        self.host_program().map(|m| m.build(&self.name))
     }
 
     /// The FPGA part the container is for.
@@ -872,7 +957,7 @@ fn check_envelope(bytes: &[u8]) -> Result<u64> {
         return Err(truncated("format version", 8, 2));
     }
     let version = u16::from_le_bytes([bytes[8], bytes[9]]);
-    if version != VERSION {
+    if version != VERSION && version != VERSION_1 {
         return Err(PgbError::UnknownVersion {
             found: version,
             supported: VERSION,
@@ -953,6 +1038,8 @@ struct Raw<'a> {
     design_id: u64,
     geometry: Geometry,
     interface: &'a str,
+    /// The host program section's data and its offset (version 2).
+    host: Option<(&'a [u8], usize)>,
     payloads: Vec<(usize, &'a str, &'a [u8], usize)>,
     end: usize,
 }
@@ -964,7 +1051,7 @@ impl Raw<'_> {
         let mut payloads = Vec::new();
         for (index, target, data, offset) in self.payloads {
             let payload = match Target::from_name(target) {
-                Some(Target::Mock) => Payload::Mock(read_mock(data, offset)?),
+                Some(Target::Mock) => Payload::Mock(read_program(data, offset, &MOCK_FIELDS)?),
                 Some(Target::Xilinx) => Payload::Xilinx(data.to_vec()),
                 None => {
                     return Err(PgbError::UnknownTarget {
@@ -982,6 +1069,10 @@ impl Raw<'_> {
             geometry: self.geometry,
             interface,
             interface_text: self.interface.to_owned(),
+            host: match self.host {
+                Some((data, offset)) => Some(read_program(data, offset, &HOST_FIELDS)?),
+                None => None,
+            },
             payloads,
         })
     }
@@ -1065,6 +1156,12 @@ fn read_structure(body: &[u8], file_len: usize, declared: u64) -> Result<Raw<'_>
         fwords: r.u32("fwords")?,
     };
     let interface = r.str("interface text length", "interface text")?;
+    let host = if body[8..10] == VERSION.to_le_bytes() {
+        let offset = r.pos + 4;
+        Some((r.bytes("host program length", "host program")?, offset))
+    } else {
+        None
+    };
     let count = r.u32("payload count")?;
     let mut payloads = Vec::new();
     for index in 0..usize::try_from(count).unwrap_or(usize::MAX) {
@@ -1079,13 +1176,50 @@ fn read_structure(body: &[u8], file_len: usize, declared: u64) -> Result<Raw<'_>
         design_id,
         geometry,
         interface,
+        host,
         payloads,
         end: r.pos,
     })
 }
 
-/// Decodes a mock payload that starts at `offset` in the file.
-fn read_mock(data: &[u8], offset: usize) -> Result<MockProgram> {
+/// The field names of an encoded program, for messages: a mock payload's or the host
+/// program section's.
+struct ProgramFields {
+    host: bool,
+    count: &'static str,
+    name_len: &'static str,
+    name: &'static str,
+    value_len: &'static str,
+    value: &'static str,
+    source_len: &'static str,
+    source: &'static str,
+}
+
+const MOCK_FIELDS: ProgramFields = ProgramFields {
+    host: false,
+    count: "mock override count",
+    name_len: "mock override name length",
+    name: "mock override name",
+    value_len: "mock override value length",
+    value: "mock override value",
+    source_len: "mock PGDL source length",
+    source: "mock PGDL source",
+};
+
+const HOST_FIELDS: ProgramFields = ProgramFields {
+    host: true,
+    count: "host override count",
+    name_len: "host override name length",
+    name: "host override name",
+    value_len: "host override value length",
+    value: "host override value",
+    source_len: "host PGDL source length",
+    source: "host PGDL source",
+};
+
+/// Decodes a program (a mock payload or the host program section) that starts at
+/// `offset` in the file.
+fn read_program(data: &[u8], offset: usize, f: &ProgramFields) -> Result<MockProgram> {
     let mut r = Reader {
         buf: data,
         pos: 0,
@@ -1093,18 +1227,20 @@ fn read_mock(data: &[u8], offset: usize) -> Result<MockProgram> {
         file_len: 0,
         declared: 0,
     };
-    let count = r.u32("mock override count")?;
+    let count = r.u32(f.count)?;
     let mut overrides = Vec::new();
     for _ in 0..count {
-        let n = r.str("mock override name length", "mock override name")?;
-        let v = r.str("mock override value length", "mock override value")?;
+        let n = r.str(f.name_len, f.name)?;
+        let v = r.str(f.value_len, f.value)?;
         overrides.push((n.to_owned(), v.to_owned()));
     }
-    let source = r.str("mock PGDL source length", "mock PGDL source")?;
+    let source = r.str(f.source_len, f.source)?;
     if r.pos != data.len() {
-        return Err(PgbError::MockTrailing {
-            offset: offset + r.pos,
-            extra: data.len() - r.pos,
+        let (offset, extra) = (offset + r.pos, data.len() - r.pos);
+        return Err(if f.host {
+            PgbError::HostTrailing { offset, extra }
+        } else {
+            PgbError::MockTrailing { offset, extra }
         });
     }
     Ok(MockProgram {

@@ -6,7 +6,9 @@ mod pgb_common;
 
 use std::error::Error as _;
 
-use pgb_common::{bioler3_bit, bit_file, build, g5_bytes, layout, put_u32, replace, source};
+use pgb_common::{
+    bioler3_bit, bit_file, build, g5_board_bytes, g5_bytes, layout, put_u32, replace, source,
+};
 use progrape_bitstreams::pgb::{
     self, Bitstream, BuildOptions, Geometry, Payload, PgbError, Target, limits, reseal,
 };
@@ -286,12 +288,27 @@ fn unknown_version() {
         e,
         PgbError::UnknownVersion {
             found: 99,
-            supported: 1
+            supported: 2
         }
     );
     let msg = e.to_string();
     assert!(msg.contains("format version 99"), "{msg}");
-    assert!(msg.contains("reads only version 1"), "{msg}");
+    assert!(msg.contains("reads only versions 1 to 2"), "{msg}");
+    // Version 0 and 3 are refused too, and so is a version 1 file relabelled 2 (its
+    // payload count is then read as the host program's length).
+    for v in [0u16, 3] {
+        let mut b = g5_bytes();
+        b[8..10].copy_from_slice(&v.to_le_bytes());
+        assert!(
+            matches!(refused(&b), PgbError::UnknownVersion { found, .. } if found == v),
+            "version {v}"
+        );
+    }
+    let mut b = g5_bytes();
+    b[8..10].copy_from_slice(&2u16.to_le_bytes());
+    reseal(&mut b);
+    let e = refused(&b);
+    assert!(matches!(e, PgbError::Truncated { .. }), "{e}");
     let mut b = g5_bytes();
     b[10] = 1;
     assert_eq!(refused(&b), PgbError::UnknownFlags { found: 1 });
@@ -710,4 +727,170 @@ fn limits_agree_with_the_driver_register_map() {
         )
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     }
+}
+
+#[test]
+fn version_2_carries_the_host_program_without_a_mock_payload() {
+    let bytes = g5_board_bytes();
+    assert_eq!(&bytes[8..10], &2u16.to_le_bytes());
+    let b = Bitstream::parse(&bytes).unwrap_or_else(|e| panic!("{}", chain(&e)));
+    assert_eq!(b.version(), pgb::VERSION);
+    assert_eq!(b.to_bytes().expect("writes"), bytes);
+    let targets: Vec<Target> = b.payloads().iter().map(Payload::target).collect();
+    assert_eq!(targets, [Target::Xilinx]);
+    assert!(b.mock().is_none() && b.mock_pipeline().is_none());
+    // The host program is the PGDL the mock-only container carries, and builds the same
+    // pipeline; the design id (derived from it) is the same too.
+    let plain = Bitstream::parse(&g5_bytes()).expect("v1");
+    assert_eq!(plain.version(), pgb::VERSION_1);
+    assert_eq!(plain.host_program(), plain.mock());
+    assert_eq!(b.host_program(), plain.mock());
+    assert_eq!(
+        b.host_pipeline().expect("a host program").expect("builds"),
+        plain.mock_pipeline().expect("mock").expect("builds")
+    );
+    assert_eq!(b.design_id(), plain.design_id());
+    assert_eq!(b.interface_text(), plain.interface_text());
+    // The layout of the spec: the section right after the interface text.
+    let l = layout(&bytes);
+    let h = l.host_program.expect("a version 2 layout");
+    let mut prog = Vec::new();
+    prog.extend_from_slice(&0u32.to_le_bytes());
+    let src = source("gravity_g5");
+    prog.extend_from_slice(&(src.len() as u32).to_le_bytes());
+    prog.extend_from_slice(src.as_bytes());
+    assert_eq!(&bytes[h..h + 4], &(prog.len() as u32).to_le_bytes());
+    assert_eq!(&bytes[h + 4..l.payload_count], &prog[..]);
+
+    // With the mock payload as well: both programs, equal, in a version 2 file.
+    let both = build(
+        "gravity_g5",
+        &BuildOptions {
+            xilinx: Some(bioler3_bit()),
+            ..BuildOptions::default()
+        },
+    );
+    assert_eq!(both.version(), 2);
+    assert_eq!(both.host_program(), both.mock());
+    // No payload at all is refused when building.
+    let none = Bitstream::from_pipeline(
+        "gravity_g5",
+        &source("gravity_g5"),
+        &[],
+        &BuildOptions {
+            mock: false,
+            ..BuildOptions::default()
+        },
+    )
+    .expect_err("nothing to load");
+    assert_eq!(none, PgbError::NoPayload);
+}
+
+#[test]
+fn version_2_truncated_and_corrupt_host_programs() {
+    let good = g5_board_bytes();
+    let l = layout(&good);
+    let h = l.host_program.expect("v2");
+    for cut in 20..good.len() {
+        let PgbError::Truncated { field, .. } = refused(&good[..cut]) else {
+            panic!("cut at {cut}");
+        };
+        let expected = match cut {
+            c if c >= h && c < h + 4 => "host program length",
+            c if c >= h + 4 && c < l.payload_count => "host program",
+            c if c >= l.payload_count && c < l.payload_count + 4 => "payload count",
+            _ => continue,
+        };
+        assert_eq!(field, expected, "cut at {cut}");
+    }
+    // The host program builds another interface.
+    let mut b = good.clone();
+    replace(&mut b, h, b"/NPIPE 16;", b"/NPIPE 15;");
+    reseal(&mut b);
+    assert_eq!(refused(&b), PgbError::HostInterfaceMismatch { line: 3 });
+    assert!(refused(&b).to_string().contains("host program"));
+    // It does not build.
+    let mut b = good.clone();
+    replace(&mut b, h, b"/NPIPE 16;", b"/NPIPE ??;");
+    reseal(&mut b);
+    assert!(matches!(refused(&b), PgbError::MockBuild { .. }));
+    // Not UTF-8.
+    let mut b = good.clone();
+    replace(&mut b, h, b"/NPIPE", b"\xff\xfePIPE");
+    reseal(&mut b);
+    assert!(matches!(
+        refused(&b),
+        PgbError::NonUtf8 {
+            field: "host PGDL source",
+            ..
+        }
+    ));
+    // Bytes after its source: the section one byte longer than its program.
+    let mut b = good.clone();
+    let n = u32::from_le_bytes(b[h..h + 4].try_into().expect("4 bytes"));
+    put_u32(&mut b, h, n + 1);
+    b.insert(l.payload_count, b'\n');
+    reseal(&mut b);
+    assert_eq!(
+        refused(&b),
+        PgbError::HostTrailing {
+            offset: l.payload_count,
+            extra: 1
+        }
+    );
+    // A section that claims more than the file holds.
+    let mut b = good.clone();
+    put_u32(&mut b, h, u32::MAX);
+    reseal(&mut b);
+    assert!(matches!(
+        refused(&b),
+        PgbError::Truncated {
+            field: "host program",
+            ..
+        }
+    ));
+    // A mock payload that is another program than the host's (a comment changed: the
+    // same interface, so only the comparison catches it).
+    let both = build(
+        "gravity_g5",
+        &BuildOptions {
+            xilinx: Some(bioler3_bit()),
+            ..BuildOptions::default()
+        },
+    )
+    .to_bytes()
+    .expect("writes");
+    let lb = layout(&both);
+    let mut b = both.clone();
+    replace(
+        &mut b,
+        lb.first_payload,
+        b"// gravity_g5:",
+        b"// GRAVITY_G5:",
+    );
+    reseal(&mut b);
+    assert_eq!(refused(&b), PgbError::ProgramMismatch);
+    // A flipped byte anywhere in a version 2 file is still caught by the checksum.
+    for at in 20..good.len() {
+        let mut b = good.clone();
+        b[at] ^= 0x20;
+        assert!(
+            matches!(refused(&b), PgbError::ChecksumMismatch { .. }),
+            "byte {at}"
+        );
+    }
+}
+
+#[test]
+fn the_version_2_fuzz_seed_is_a_valid_board_container() {
+    // fuzz/seeds/pgb/gravity_f32_board.pgb starts the `pgb` fuzz target at a version 2
+    // file (host program, Xilinx payload, no mock payload).
+    let path = format!(
+        "{}/../fuzz/seeds/pgb/gravity_f32_board.pgb",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let b = Bitstream::parse(&bytes).unwrap_or_else(|e| panic!("{path}: {}", chain(&e)));
+    assert_eq!(b.version(), 2);
+    assert!(b.mock().is_none() && b.host_program().is_some() && b.xilinx().is_some());
 }

@@ -4,7 +4,7 @@
 //! Each input is tried twice: as it is (which exercises the envelope: magic, version,
 //! length, checksum), and resealed with a fresh length field and SHA-256 trailer
 //! (`pgb::reseal`), so that the fuzzer also reaches the structure, the header checks, the
-//! interface text, the mock's PGDL and the embedded `.bit`.
+//! interface text, the host program (version 2), the mock's PGDL and the embedded `.bit`.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -15,6 +15,7 @@ fn check(data: &[u8]) {
         let again = b.to_bytes();
         assert_eq!(again.as_deref().ok(), Some(data));
         let _ = b.xilinx();
+        let _ = b.host_pipeline();
         let _ = b.geometry().check();
     }
 }

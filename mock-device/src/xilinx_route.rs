@@ -41,8 +41,22 @@ pub fn mock_bit_file(payload: &[u8], design: &str) -> Result<Vec<u8>, MockError>
 /// The container `pgb` (the bytes of a `.pgb` with a `mock` payload and no `xilinx` one)
 /// with a `xilinx` payload added: [`mock_bit_file`] of `pgb` itself, so that a mock chip
 /// streamed the `.bit` data loads the same pipeline and reports the same design id and
-/// geometry as the container's header. Returns the new container's bytes.
+/// geometry as the container's header. Returns the new container's bytes (format version
+/// 2: the program is also its host program).
 pub fn with_xilinx_route(pgb: &[u8]) -> Result<Vec<u8>, MockError> {
+    routed(pgb, true)
+}
+
+/// A container for the board only, made from `pgb` (as for [`with_xilinx_route`]): format
+/// version 2 with the host program and the `xilinx` payload of [`mock_bit_file`] of
+/// `pgb`, and **no** mock payload. A board (or a mock on the board's route) is configured
+/// from the `.bit` data, the mock chips computing with the mock payload of `pgb` inside
+/// that frame, while the host converts with the host program: the same PGDL.
+pub fn board_container(pgb: &[u8]) -> Result<Vec<u8>, MockError> {
+    routed(pgb, false)
+}
+
+fn routed(pgb: &[u8], keep_mock: bool) -> Result<Vec<u8>, MockError> {
     let bad = |reason: String| MockError::BadConfig { reason };
     let bs = Bitstream::parse(pgb).map_err(|e| bad(format!("not a loadable .pgb: {e}")))?;
     if bs.xilinx_bytes().is_some() {
@@ -61,6 +75,7 @@ pub fn with_xilinx_route(pgb: &[u8]) -> Result<Vec<u8>, MockError> {
         jmem_depth: bs.geometry().jmem_depth,
         design_id: Some(bs.design_id()),
         xilinx: Some(mock_bit_file(pgb, bs.name())?),
+        mock: keep_mock,
     };
     Bitstream::from_pipeline(bs.name(), &mock.source, &overrides, &opts)
         .and_then(|b| b.to_bytes())

@@ -117,8 +117,8 @@ fn read_container(pipeline: &str) -> Result<Container> {
     };
     let bs = Bitstream::parse(&bytes).map_err(|e| bad(e.to_string()))?;
     let p = bs
-        .mock_pipeline()
-        .ok_or_else(|| bad("it has no emulator program (`mock` payload)".into()))?
+        .host_pipeline()
+        .ok_or_else(|| bad("it has no host program (no `mock` payload, version 1)".into()))?
         .map_err(|e| bad(format!("its pipeline does not build: {e}")))?;
     Ok(Container {
         name: bs.name().to_string(),

@@ -50,6 +50,13 @@ pub struct MockOptions {
     /// Threads each mock chip's emulator uses (0: all cores). The mock's four chips compute
     /// side by side (`MockConfig::parallel_chips`), each on its own thread besides these.
     pub threads: usize,
+    /// Configure the mock chips as a board is configured: from the container's `xilinx`
+    /// payload (the data field of its `.bit` file, which for a mock chip holds the mock's
+    /// frame: `progrape_mock::xilinx_route`), the host converting with the container's host
+    /// program ([`Bitstream::host_program`]), so that a container for the board without a
+    /// mock payload runs on the mock. Off by default: the mock takes its frame around the
+    /// whole container and needs its mock payload.
+    pub xilinx_route: bool,
 }
 
 /// How a [`Session`] opens its device.
@@ -383,43 +390,45 @@ impl Session {
             reason,
         };
         let bs = Bitstream::parse(&bytes).map_err(|e| bad(e.to_string()))?;
-        // What the chips are configured with: the mock takes its frame around the whole
-        // container; the board the `.bit` file's configuration data (field `e`), whatever
-        // else the container holds (`progrape_mock::xilinx_route` runs this same route on
-        // mock chips).
-        let image = match self.backend {
-            Backend::Mock(_) => config_image(&bytes)?,
-            Backend::Vfio(_) => bs
-                .xilinx()
-                .ok_or_else(|| Error::NoPayload {
-                    name: bs.name().to_string(),
-                    payload: "Xilinx",
-                    device: self.device.to_string(),
-                })?
+        let no_payload = |payload| Error::NoPayload {
+            name: bs.name().to_string(),
+            payload,
+            device: self.device.to_string(),
+        };
+        // What the chips are configured with: the board takes the `.bit` file's
+        // configuration data (field `e`), whatever else the container holds, and so does
+        // the mock on the board's route; the mock otherwise takes its frame around the
+        // whole container, which its chips read the mock payload from.
+        let board_route = match self.backend {
+            Backend::Vfio(_) => true,
+            Backend::Mock(_) => self.opts.mock.xilinx_route,
+        };
+        let image = if board_route {
+            bs.xilinx()
+                .ok_or_else(|| no_payload("Xilinx"))?
                 .map_err(|e| bad(format!("its Xilinx payload: {e}")))?
                 .payload
-                .to_vec(),
+                .to_vec()
+        } else {
+            if bs.mock().is_none() {
+                return Err(no_payload("mock"));
+            }
+            config_image(&bytes)?
         };
-        // The host side is the emulator's conversion, whichever device computes: on a
-        // board the mock payload is not loaded anywhere, it is only the host's program.
-        let pipeline = match bs.mock_pipeline() {
-            Some(p) => p.map_err(|e| bad(format!("its pipeline does not build: {e}")))?,
-            None if matches!(self.backend, Backend::Vfio(_)) => {
-                return Err(bad(
-                    "it has no mock payload: the board is configured from its Xilinx payload, \
-                     but the host converts particles with the PGDL program that the mock \
-                     payload carries (docs/bitstream-format.md); rebuild the container with it"
+        // The host side is the emulator's conversion, whichever device computes, built
+        // from the container's host program: its own section (format version 2), else the
+        // mock payload's program (docs/bitstream-format.md, 2a).
+        let pipeline = bs
+            .host_pipeline()
+            .ok_or_else(|| {
+                bad(
+                    "it carries no host program: a version 1 container without a mock \
+                     payload has no PGDL for the host to convert particles with; rebuild it \
+                     (build-pgb or progrape-ctl pack write version 2, which carries one)"
                         .to_string(),
-                ));
-            }
-            None => {
-                return Err(Error::NoPayload {
-                    name: bs.name().to_string(),
-                    payload: "mock",
-                    device: self.device.to_string(),
-                });
-            }
-        };
+                )
+            })?
+            .map_err(|e| bad(format!("its pipeline does not build: {e}")))?;
         let codec = HostCodec::new(&pipeline)?;
         let design = design_of(&bs)?;
         self.loaded = Some(Loaded {

@@ -26,6 +26,21 @@ pub fn g5_bytes() -> Vec<u8> {
         .expect("writes")
 }
 
+/// The bytes of the gravity_g5 container for the board: version 2, a Xilinx payload and
+/// the host program, no mock payload.
+pub fn g5_board_bytes() -> Vec<u8> {
+    build(
+        "gravity_g5",
+        &BuildOptions {
+            xilinx: Some(bioler3_bit()),
+            mock: false,
+            ..BuildOptions::default()
+        },
+    )
+    .to_bytes()
+    .expect("writes")
+}
+
 /// A synthetic `.bit` for `part` with `data_len` bytes of configuration data.
 pub fn bit_file(part: &str, data_len: usize) -> Vec<u8> {
     let mut data = vec![0xFFu8; 8];
@@ -66,6 +81,8 @@ pub struct Layout {
     pub fwords: usize,
     /// The interface text's length field.
     pub interface: usize,
+    /// The host program section's length field (version 2 only).
+    pub host_program: Option<usize>,
     pub payload_count: usize,
     /// The first payload's target length field.
     pub first_payload: usize,
@@ -78,7 +95,14 @@ pub fn layout(b: &[u8]) -> Layout {
     let design_id = name + 4 + u32_at(b, name);
     let npipe = design_id + 8;
     let interface = npipe + 24;
-    let payload_count = interface + 4 + u32_at(b, interface);
+    let after_interface = interface + 4 + u32_at(b, interface);
+    // Version 2 puts the host program (a u32 length and its bytes) after the interface.
+    let version = u16::from_le_bytes([b[8], b[9]]);
+    let host_program = (version == 2).then_some(after_interface);
+    let payload_count = match host_program {
+        Some(h) => h + 4 + u32_at(b, h),
+        None => after_interface,
+    };
     Layout {
         part,
         name,
@@ -90,6 +114,7 @@ pub fn layout(b: &[u8]) -> Layout {
         iwords: npipe + 16,
         fwords: npipe + 20,
         interface,
+        host_program,
         payload_count,
         first_payload: payload_count + 4,
         checksum: b.len() - 32,
