@@ -16,7 +16,7 @@
 use std::fmt;
 use std::time::{Duration, Instant};
 
-use crate::error::{Error, Result};
+use crate::error::{TransportError, TransportResult};
 
 /// A PCI base address register index, 0 to 5.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -84,66 +84,66 @@ pub trait DmaBuffer: Send {
     /// Size in bytes (a whole number of pages for the VFIO backend).
     fn size(&self) -> usize;
     /// Copies `out.len()` bytes starting at `offset` out of the buffer.
-    fn read(&self, offset: usize, out: &mut [u8]) -> Result<()>;
+    fn read(&self, offset: usize, out: &mut [u8]) -> TransportResult<()>;
     /// Copies `data` into the buffer at `offset`.
-    fn write(&self, offset: usize, data: &[u8]) -> Result<()>;
+    fn write(&self, offset: usize, data: &[u8]) -> TransportResult<()>;
 }
 
 /// A PCI device as the driver sees it.
 ///
 /// Offsets are bytes from the start of a BAR; 32-bit accesses must be 4-byte aligned and
 /// 64-bit ones 8-byte aligned. Every access outside the BAR is an
-/// [`Error::OutOfBounds`], never a wild access.
+/// [`TransportError::OutOfBounds`], never a wild access.
 #[cfg_attr(any(test, feature = "mockall"), mockall::automock)]
 pub trait Device: Send {
     /// Size of a BAR in bytes, `None` if the device has no such BAR.
     fn bar_size(&self, bar: Bar) -> Option<u64>;
     /// Reads a 32-bit register.
-    fn read32(&self, bar: Bar, offset: u64) -> Result<u32>;
+    fn read32(&self, bar: Bar, offset: u64) -> TransportResult<u32>;
     /// Writes a 32-bit register.
-    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<()>;
+    fn write32(&self, bar: Bar, offset: u64, value: u32) -> TransportResult<()>;
     /// Reads a 64-bit register: one 8-byte access where the backend can, else two 4-byte
     /// ones, low word first (the VFIO backend on a BAR it cannot mmap).
-    fn read64(&self, bar: Bar, offset: u64) -> Result<u64>;
+    fn read64(&self, bar: Bar, offset: u64) -> TransportResult<u64>;
     /// Writes a 64-bit register: one 8-byte access where the backend can, else two 4-byte
     /// ones, low word first.
-    fn write64(&self, bar: Bar, offset: u64, value: u64) -> Result<()>;
+    fn write64(&self, bar: Bar, offset: u64, value: u64) -> TransportResult<()>;
     /// PIO burst: writes `words` to consecutive 32-bit registers from `offset` on (a memory
     /// window such as the j-memory). The whole range is checked before the first write.
-    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()>;
+    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()>;
     /// FIFO write: writes `words` in order, every one to the SAME 32-bit register at
     /// `offset` (a data port such as a configuration FIFO), as `words.len()` consecutive
     /// 32-bit writes. The default is one [`Device::write32`] per word; a backend that maps
     /// the BAR overrides it with a loop of volatile stores (one call instead of one per
     /// word). A failure stops at the word that failed; the words before it were written.
-    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()> {
+    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         for &w in words {
             self.write32(bar, offset, w)?;
         }
         Ok(())
     }
     /// Allocates a DMA buffer of at least `size` bytes, zeroed and mapped for the device.
-    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>>;
+    fn alloc_dma(&self, size: usize) -> TransportResult<Box<dyn DmaBuffer>>;
     /// Sets up the best interrupt the device offers (MSI, then INTx) and says which, or
     /// [`InterruptMode::Polling`] if it has none. Calling it again returns the same mode.
-    fn enable_interrupts(&self) -> Result<InterruptMode>;
-    /// Waits up to `timeout` for an interrupt. [`Error::InterruptsUnavailable`] if
+    fn enable_interrupts(&self) -> TransportResult<InterruptMode>;
+    /// Waits up to `timeout` for an interrupt. [`TransportError::InterruptsUnavailable`] if
     /// interrupts are not enabled (poll instead). With INTx the line stays masked after
     /// the interrupt until [`Device::unmask_interrupt`].
-    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome>;
+    fn wait_interrupt(&self, timeout: Duration) -> TransportResult<WaitOutcome>;
     /// Unmasks INTx after an interrupt, once the protocol has cleared the board's interrupt
     /// status (acknowledge, then unmask: in the other order the still-asserted line would
     /// signal again at once, a spurious wake-up). Nothing to do for MSI or polling, the
     /// default.
-    fn unmask_interrupt(&self) -> Result<()> {
+    fn unmask_interrupt(&self) -> TransportResult<()> {
         Ok(())
     }
     /// Resets the device through the bus if it can be; see [`ResetOutcome`].
-    fn reset(&self) -> Result<ResetOutcome>;
+    fn reset(&self) -> TransportResult<ResetOutcome>;
 }
 
 /// Polls a 32-bit register until `value & mask == expected` and returns the value read;
-/// [`Error::Timeout`] naming `what` once `timeout` has passed.
+/// [`TransportError::Timeout`] naming `what` once `timeout` has passed.
 ///
 /// The polling fallback for devices without interrupts (and for busy bits). The pause
 /// between reads starts at 1 µs and doubles up to 1 ms, so short waits stay short and long
@@ -156,7 +156,7 @@ pub fn poll32(
     expected: u32,
     timeout: Duration,
     what: &'static str,
-) -> Result<u32> {
+) -> TransportResult<u32> {
     const MAX_PAUSE: Duration = Duration::from_millis(1);
     let start = Instant::now();
     let mut pause = Duration::from_micros(1);
@@ -166,7 +166,7 @@ pub fn poll32(
             return Ok(value);
         }
         if start.elapsed() >= timeout {
-            return Err(Error::Timeout { what, timeout });
+            return Err(TransportError::Timeout { what, timeout });
         }
         std::thread::sleep(pause);
         pause = (pause * 2).min(MAX_PAUSE);
@@ -175,10 +175,16 @@ pub fn poll32(
 
 /// Checks an access of `width` bytes at `offset` against a BAR of `len` bytes: in bounds
 /// and aligned to `align` (a power of two). Shared by the backends.
-pub fn check_access(bar: Bar, offset: u64, width: u64, align: u64, len: u64) -> Result<()> {
+pub fn check_access(
+    bar: Bar,
+    offset: u64,
+    width: u64,
+    align: u64,
+    len: u64,
+) -> TransportResult<()> {
     let end = offset.checked_add(width);
     if end.is_none_or(|e| e > len) {
-        return Err(Error::OutOfBounds {
+        return Err(TransportError::OutOfBounds {
             bar: bar.0,
             offset,
             width,
@@ -186,7 +192,7 @@ pub fn check_access(bar: Bar, offset: u64, width: u64, align: u64, len: u64) -> 
         });
     }
     if offset % align != 0 {
-        return Err(Error::Misaligned {
+        return Err(TransportError::Misaligned {
             bar: bar.0,
             offset,
             width: align,
@@ -240,7 +246,7 @@ mod tests {
         )
         .err();
         match err {
-            Some(e @ Error::Timeout { .. }) => {
+            Some(e @ TransportError::Timeout { .. }) => {
                 assert_eq!(
                     e.to_string(),
                     "timed out after 5ms waiting for the busy bit to clear"
@@ -254,9 +260,9 @@ mod tests {
     fn poll32_passes_register_errors_through() {
         let mut dev = MockDevice::new();
         dev.expect_read32()
-            .returning(|_, _| Err(Error::NoSuchBar { bar: 3 }));
+            .returning(|_, _| Err(TransportError::NoSuchBar { bar: 3 }));
         let err = poll32(&dev, Bar(3), 0, 1, 1, Duration::from_secs(1), "x");
-        assert!(matches!(err, Err(Error::NoSuchBar { bar: 3 })));
+        assert!(matches!(err, Err(TransportError::NoSuchBar { bar: 3 })));
     }
 
     /// A device that records its 32-bit writes and has only what `write_fifo`'s default
@@ -270,36 +276,36 @@ mod tests {
         fn bar_size(&self, _: Bar) -> Option<u64> {
             Some(0x1000)
         }
-        fn read32(&self, _: Bar, _: u64) -> Result<u32> {
+        fn read32(&self, _: Bar, _: u64) -> TransportResult<u32> {
             Ok(0)
         }
-        fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<()> {
+        fn write32(&self, bar: Bar, offset: u64, value: u32) -> TransportResult<()> {
             let mut w = self.writes.lock().unwrap_or_else(|p| p.into_inner());
             if w.len() == self.fail_at {
-                return Err(Error::NoSuchBar { bar: bar.0 });
+                return Err(TransportError::NoSuchBar { bar: bar.0 });
             }
             w.push((bar, offset, value));
             Ok(())
         }
-        fn read64(&self, _: Bar, _: u64) -> Result<u64> {
+        fn read64(&self, _: Bar, _: u64) -> TransportResult<u64> {
             Ok(0)
         }
-        fn write64(&self, _: Bar, _: u64, _: u64) -> Result<()> {
+        fn write64(&self, _: Bar, _: u64, _: u64) -> TransportResult<()> {
             Ok(())
         }
-        fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
+        fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> TransportResult<()> {
             Ok(())
         }
-        fn alloc_dma(&self, _: usize) -> Result<Box<dyn DmaBuffer>> {
-            Err(Error::NoSuchBar { bar: 9 })
+        fn alloc_dma(&self, _: usize) -> TransportResult<Box<dyn DmaBuffer>> {
+            Err(TransportError::NoSuchBar { bar: 9 })
         }
-        fn enable_interrupts(&self) -> Result<InterruptMode> {
+        fn enable_interrupts(&self) -> TransportResult<InterruptMode> {
             Ok(InterruptMode::Polling)
         }
-        fn wait_interrupt(&self, _: Duration) -> Result<WaitOutcome> {
+        fn wait_interrupt(&self, _: Duration) -> TransportResult<WaitOutcome> {
             Ok(WaitOutcome::TimedOut)
         }
-        fn reset(&self) -> Result<ResetOutcome> {
+        fn reset(&self) -> TransportResult<ResetOutcome> {
             Ok(ResetOutcome::Unsupported)
         }
     }
@@ -324,7 +330,7 @@ mod tests {
         let d: &dyn Device = &dev;
         assert!(matches!(
             d.write_fifo(Bar(0), 0x108, &[1, 2, 3, 4]),
-            Err(Error::NoSuchBar { bar: 0 })
+            Err(TransportError::NoSuchBar { bar: 0 })
         ));
         assert_eq!(dev.writes.lock().map(|w| w.len()).unwrap_or(0), 2);
     }
@@ -335,20 +341,20 @@ mod tests {
         let e = check_access(Bar(1), 0xffd, 4, 4, 0x1000).err();
         assert!(matches!(
             e,
-            Some(Error::OutOfBounds {
+            Some(TransportError::OutOfBounds {
                 bar: 1,
                 offset: 0xffd,
                 ..
             })
         ));
         let e = check_access(Bar(0), 0x1000, 4, 4, 0x1000).err();
-        assert!(matches!(e, Some(Error::OutOfBounds { .. })));
+        assert!(matches!(e, Some(TransportError::OutOfBounds { .. })));
         let e = check_access(Bar(0), u64::MAX - 1, 4, 4, u64::MAX).err();
-        assert!(matches!(e, Some(Error::OutOfBounds { .. })));
+        assert!(matches!(e, Some(TransportError::OutOfBounds { .. })));
         let e = check_access(Bar(2), 0x6, 4, 4, 0x1000).err();
         assert!(matches!(
             e,
-            Some(Error::Misaligned {
+            Some(TransportError::Misaligned {
                 bar: 2,
                 offset: 6,
                 width: 4

@@ -1,4 +1,17 @@
-//! The driver's error type.
+//! The driver's error types, in two layers.
+//!
+//! - [`TransportError`]: what the bus, VFIO and sysfs layers report ([`crate::bus`],
+//!   [`crate::vfio`], [`crate::sysfs`]): a device that cannot be found, opened, mapped or
+//!   reached, an access outside a BAR, a wait that timed out, a board gone from the bus.
+//!   It knows nothing of the board protocols.
+//! - [`Error`]: what the board protocols report ([`crate::board`]), which holds a
+//!   [`TransportError`] as [`Error::Transport`] (`#[from]`, so `?` lifts it). This is the
+//!   error callers of [`crate::board::Board`] see; [`Error::transport`] reaches the
+//!   transport cause, and [`Error::is_vanished`] answers the common question.
+//!
+//! The protocol error depends on the transport error, never the other way round, and
+//! neither depends on the protocols' code (the recovery records are in
+//! [`crate::outcome`]).
 //!
 //! Each variant carries the context a user needs (PCI address, IOMMU group, sizes) and its
 //! message says what to do about it. Messages never repeat their `#[source]`: print the chain
@@ -20,13 +33,17 @@ pub const VANISHED_EIO: &str = "failed with EIO (the BAR is disabled)";
 pub const VANISHED_REQUESTED: &str =
     "is being taken back by the kernel (an unbind or a removal: drop the board to let it finish)";
 
-/// The result type of this crate.
+/// The result type of the board protocols.
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Everything that can go wrong in the driver.
+/// The result type of the transport layer (bus, VFIO, sysfs).
+pub type TransportResult<T> = std::result::Result<T, TransportError>;
+
+/// What can go wrong below the board protocols: finding, opening, mapping and reaching the
+/// device.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum TransportError {
     /// No such PCI device in sysfs.
     #[error(
         "no PCI device {bdf} (no {path}): check the address with `lspci -D` (the form is \
@@ -291,7 +308,6 @@ pub enum Error {
         bdf: String,
     },
 
-    // ---- The board protocols (`crate::board`) ----
     /// A register read `0xFFFF_FFFF`, or a BAR access failed with EIO: the board has gone
     /// from the bus (or its BAR was disabled).
     #[error(
@@ -309,9 +325,19 @@ pub enum Error {
         during: &'static str,
     },
 
-    /// The board's device was released for a reopen that failed.
+    /// The board's device was released (`Board::reopen_with`) for a reopen that failed.
     #[error("the board is closed (opening it again failed): open it again once the cause is fixed")]
     BoardClosed,
+}
+
+/// Everything that can go wrong in the driver: the board protocols' errors, and the
+/// transport's ([`Error::Transport`]).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The bus, VFIO or sysfs failed (or the board is gone from the bus).
+    #[error(transparent)]
+    Transport(#[from] TransportError),
 
     /// The ID register does not hold the Bioler-3 magic.
     #[error(
@@ -511,17 +537,95 @@ pub enum Error {
     },
 }
 
+impl TransportError {
+    /// The operating system's error number behind this error, if there is one.
+    pub fn raw_os_error(&self) -> Option<i32> {
+        match self {
+            TransportError::Sysfs { source, .. }
+            | TransportError::VfioUnavailable { source }
+            | TransportError::PermissionDenied { source, .. }
+            | TransportError::Io { source, .. } => source.raw_os_error(),
+            TransportError::DeviceBusy { .. } => Some(libc::EBUSY),
+            TransportError::MemlockTooLow { .. } => Some(libc::ENOMEM),
+            _ => None,
+        }
+    }
+}
+
 impl Error {
     /// The operating system's error number behind this error, if there is one.
     pub fn raw_os_error(&self) -> Option<i32> {
         match self {
-            Error::Sysfs { source, .. }
-            | Error::VfioUnavailable { source }
-            | Error::PermissionDenied { source, .. }
-            | Error::Io { source, .. } => source.raw_os_error(),
-            Error::DeviceBusy { .. } => Some(libc::EBUSY),
-            Error::MemlockTooLow { .. } => Some(libc::ENOMEM),
+            Error::Transport(t) => t.raw_os_error(),
+            Error::WriteFailed { source, .. } => source.raw_os_error(),
             _ => None,
         }
+    }
+
+    /// The transport error behind this error, if it is one (directly, or as the cause of
+    /// a failed particle write).
+    pub fn transport(&self) -> Option<&TransportError> {
+        match self {
+            Error::Transport(t) => Some(t),
+            Error::WriteFailed { source, .. } => source.transport(),
+            _ => None,
+        }
+    }
+
+    /// Whether the board has gone from the bus ([`TransportError::BoardVanished`]).
+    pub fn is_vanished(&self) -> bool {
+        matches!(self.transport(), Some(TransportError::BoardVanished { .. }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_transport_error_lifts_into_the_board_error_unchanged() {
+        fn open() -> TransportResult<()> {
+            Err(TransportError::DeviceBusy {
+                group: 3,
+                bdf: "0000:00:01.0".into(),
+            })
+        }
+        fn board() -> Result<()> {
+            open()?;
+            Ok(())
+        }
+        let e = board().expect_err("busy");
+        assert!(matches!(
+            e,
+            Error::Transport(TransportError::DeviceBusy { group: 3, .. })
+        ));
+        // Transparent: the same message and OS error as the transport's.
+        let t = open().expect_err("busy");
+        assert_eq!(e.to_string(), t.to_string());
+        assert_eq!(e.raw_os_error(), Some(libc::EBUSY));
+        assert!(e.transport().is_some() && !e.is_vanished());
+    }
+
+    #[test]
+    fn a_vanished_board_is_found_behind_a_failed_write() {
+        let gone = TransportError::BoardVanished {
+            register: "STATUS@0x024".into(),
+            sign: VANISHED_ALL_ONES,
+            during: "writing",
+        };
+        let e = Error::WriteFailed {
+            what: "j-particles",
+            memory: "j-memory",
+            recovery: crate::outcome::Recovery::Failed,
+            source: Box::new(gone.into()),
+        };
+        assert!(e.is_vanished());
+        assert!(matches!(
+            e.transport(),
+            Some(TransportError::BoardVanished { .. })
+        ));
+        // A protocol error has no transport cause.
+        let p = Error::NotConfigured { chip: 1 };
+        assert!(p.transport().is_none() && !p.is_vanished() && p.raw_os_error().is_none());
     }
 }

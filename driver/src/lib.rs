@@ -18,7 +18,7 @@ pub mod regs;
 pub mod sysfs;
 pub mod vfio;
 
-pub use error::{Error, Result};
+pub use error::{Error, Result, TransportError, TransportResult};
 
 /// Forwards the `log` records of `vfio-ioctls` (and any other `log` user) to `tracing`.
 ///

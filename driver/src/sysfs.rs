@@ -11,7 +11,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use crate::error::{Error, Result};
+use crate::error::{TransportError, TransportResult};
 
 /// The sysfs root of a running system.
 pub const SYSFS_ROOT: &str = "/sys";
@@ -40,11 +40,11 @@ impl fmt::Display for PciAddress {
 }
 
 impl FromStr for PciAddress {
-    type Err = Error;
+    type Err = TransportError;
 
     /// Parses `dddd:bb:dd.f`, or `bb:dd.f` (domain 0).
-    fn from_str(text: &str) -> Result<Self> {
-        let bad = || Error::BadPciAddress {
+    fn from_str(text: &str) -> TransportResult<Self> {
+        let bad = || TransportError::BadPciAddress {
             text: text.to_string(),
         };
         let parts: Vec<&str> = text.trim().split(':').collect();
@@ -88,10 +88,10 @@ pub struct PciDeviceInfo {
 
 impl PciDeviceInfo {
     /// Reads the device at `address` under the sysfs root `root`.
-    pub fn read(root: &Path, address: PciAddress) -> Result<Self> {
+    pub fn read(root: &Path, address: PciAddress) -> TransportResult<Self> {
         let path = root.join("bus/pci/devices").join(address.to_string());
         if !path.exists() {
-            return Err(Error::DeviceNotFound {
+            return Err(TransportError::DeviceNotFound {
                 bdf: address.to_string(),
                 path,
             });
@@ -101,10 +101,13 @@ impl PciDeviceInfo {
         let driver = link_name(&path.join("driver"))?;
         let iommu_group = match link_name(&path.join("iommu_group"))? {
             None => None,
-            Some(name) => Some(name.parse::<u32>().map_err(|_| Error::SysfsParse {
-                path: path.join("iommu_group"),
-                value: name,
-            })?),
+            Some(name) => Some(
+                name.parse::<u32>()
+                    .map_err(|_| TransportError::SysfsParse {
+                        path: path.join("iommu_group"),
+                        value: name,
+                    })?,
+            ),
         };
         Ok(PciDeviceInfo {
             address,
@@ -123,15 +126,15 @@ impl PciDeviceInfo {
 }
 
 /// All PCI devices with the given vendor and device ids, in address order.
-pub fn find_by_id(root: &Path, vendor: u16, device: u16) -> Result<Vec<PciAddress>> {
+pub fn find_by_id(root: &Path, vendor: u16, device: u16) -> TransportResult<Vec<PciAddress>> {
     let dir = root.join("bus/pci/devices");
-    let entries = fs::read_dir(&dir).map_err(|source| Error::Sysfs {
+    let entries = fs::read_dir(&dir).map_err(|source| TransportError::Sysfs {
         path: dir.clone(),
         source,
     })?;
     let mut found = Vec::new();
     for entry in entries {
-        let entry = entry.map_err(|source| Error::Sysfs {
+        let entry = entry.map_err(|source| TransportError::Sysfs {
             path: dir.clone(),
             source,
         })?;
@@ -153,15 +156,18 @@ pub fn find_by_id(root: &Path, vendor: u16, device: u16) -> Result<Vec<PciAddres
 }
 
 /// The members of IOMMU group `group` with their drivers, in address order.
-pub fn group_members(root: &Path, group: u32) -> Result<Vec<(PciAddress, Option<String>)>> {
+pub fn group_members(
+    root: &Path,
+    group: u32,
+) -> TransportResult<Vec<(PciAddress, Option<String>)>> {
     let dir = root.join(format!("kernel/iommu_groups/{group}/devices"));
-    let entries = fs::read_dir(&dir).map_err(|source| Error::Sysfs {
+    let entries = fs::read_dir(&dir).map_err(|source| TransportError::Sysfs {
         path: dir.clone(),
         source,
     })?;
     let mut members = Vec::new();
     for entry in entries {
-        let entry = entry.map_err(|source| Error::Sysfs {
+        let entry = entry.map_err(|source| TransportError::Sysfs {
             path: dir.clone(),
             source,
         })?;
@@ -180,7 +186,7 @@ pub fn group_members(root: &Path, group: u32) -> Result<Vec<(PciAddress, Option<
 
 /// The group members that keep the group from being viable: bound to a driver other than
 /// vfio-pci, as `bdf (driver)`. (The kernel also accepts `pci-stub` and bridges' `pcieport`.)
-pub fn non_vfio_members(root: &Path, group: u32) -> Result<Vec<String>> {
+pub fn non_vfio_members(root: &Path, group: u32) -> TransportResult<Vec<String>> {
     Ok(group_members(root, group)?
         .into_iter()
         .filter_map(|(a, d)| match d.as_deref() {
@@ -202,16 +208,16 @@ pub struct ReservedRegion {
 }
 
 /// Reads `kernel/iommu_groups/<group>/reserved_regions`; an absent file means none.
-pub fn reserved_regions(root: &Path, group: u32) -> Result<Vec<ReservedRegion>> {
+pub fn reserved_regions(root: &Path, group: u32) -> TransportResult<Vec<ReservedRegion>> {
     let path = root.join(format!("kernel/iommu_groups/{group}/reserved_regions"));
     let text = match fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => return Err(Error::Sysfs { path, source }),
+        Err(source) => return Err(TransportError::Sysfs { path, source }),
     };
     let mut out = Vec::new();
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let bad = || Error::SysfsParse {
+        let bad = || TransportError::SysfsParse {
             path: path.clone(),
             value: line.to_string(),
         };
@@ -285,27 +291,27 @@ fn parse_hex_u64(s: &str) -> Option<u64> {
     u64::from_str_radix(s.trim_start_matches("0x"), 16).ok()
 }
 
-fn read_hex_u16(path: &Path) -> Result<u16> {
-    let text = fs::read_to_string(path).map_err(|source| Error::Sysfs {
+fn read_hex_u16(path: &Path) -> TransportResult<u16> {
+    let text = fs::read_to_string(path).map_err(|source| TransportError::Sysfs {
         path: path.to_path_buf(),
         source,
     })?;
     let t = text.trim();
-    u16::from_str_radix(t.trim_start_matches("0x"), 16).map_err(|_| Error::SysfsParse {
+    u16::from_str_radix(t.trim_start_matches("0x"), 16).map_err(|_| TransportError::SysfsParse {
         path: path.to_path_buf(),
         value: t.to_string(),
     })
 }
 
 /// The last component of the symlink at `path`, `None` if there is no link.
-fn link_name(path: &Path) -> Result<Option<String>> {
+fn link_name(path: &Path) -> TransportResult<Option<String>> {
     match fs::read_link(path) {
         Ok(target) => Ok(target
             .file_name()
             .and_then(|n| n.to_str())
             .map(str::to_string)),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(source) => Err(Error::Sysfs {
+        Err(source) => Err(TransportError::Sysfs {
             path: path.to_path_buf(),
             source,
         }),

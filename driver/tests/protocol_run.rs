@@ -7,12 +7,12 @@ mod protocol_support;
 
 use std::time::Duration;
 
-use progrape_driver::Error;
 use progrape_driver::board::{Board, DmaFault, PIO_BURST_WORDS, Recovery};
 use progrape_driver::bus::{InterruptMode, WaitOutcome};
 use progrape_driver::regs::{
     self, DmaBlockError, DmaStatus, Irq, PipeCtrl, PipeStatus, Reg, ResetBits,
 };
+use progrape_driver::{Error, TransportError};
 use protocol_support::{Script, caps, gravity, quick_options, wide};
 
 const IOVA: u64 = 0x10_0000;
@@ -686,7 +686,7 @@ fn a_board_gone_during_recovery_is_reported_as_gone() {
     board.set_nj(0xF, 10).expect("nj");
     let err = board.run().expect_err("gone");
     assert!(
-        matches!(&err, Error::BoardVanished { register, .. } if register == "STATUS@0x024"),
+        matches!(&err, Error::Transport(TransportError::BoardVanished { register, .. }) if register == "STATUS@0x024"),
         "{err:?}"
     );
 }
@@ -719,7 +719,7 @@ fn a_device_error_during_a_write_resets_and_is_returned() {
         .times(1)
         .in_sequence(&mut s.seq)
         .return_once(|_, _, _| {
-            Err(Error::OutOfBounds {
+            Err(TransportError::OutOfBounds {
                 bar: 1,
                 offset: 0,
                 width: 16,
@@ -736,7 +736,10 @@ fn a_device_error_during_a_write_resets_and_is_returned() {
             recovery: Recovery::Pipelines,
             source,
         } => assert!(
-            matches!(**source, Error::OutOfBounds { bar: 1, .. }),
+            matches!(
+                **source,
+                Error::Transport(TransportError::OutOfBounds { bar: 1, .. })
+            ),
             "{source:?}"
         ),
         other => panic!("expected a failed write, got {other:?}"),
@@ -765,7 +768,7 @@ fn a_snapshot_read_error_after_a_failure_does_not_hide_the_cause() {
         .times(1)
         .in_sequence(&mut s.seq)
         .return_once(|_, _| {
-            Err(Error::OutOfBounds {
+            Err(TransportError::OutOfBounds {
                 bar: 0,
                 offset: 0x24,
                 width: 4,

@@ -4,10 +4,10 @@
 
 mod protocol_support;
 
-use progrape_driver::Error;
 use progrape_driver::board::{ChipLoad, ConfigStep, Recovery};
 use progrape_driver::bus::InterruptMode;
 use progrape_driver::regs::{self, CfgCtrl, CfgStatus, Reg, ResetBits};
+use progrape_driver::{Error, TransportError};
 use protocol_support::{Script, caps, gravity, quick_options, wide};
 
 const INIT: u32 = CfgStatus::INIT.bits();
@@ -82,7 +82,9 @@ fn vanished_board_is_reported_and_not_touched() {
     s.read(Reg::ID, 0xFFFF_FFFF);
     let err = s.open(quick_options()).expect_err("gone");
     match &err {
-        Error::BoardVanished { register, .. } => assert_eq!(register, "ID@0x000"),
+        Error::Transport(TransportError::BoardVanished { register, .. }) => {
+            assert_eq!(register, "ID@0x000")
+        }
         other => panic!("expected a vanished board, got {other:?}"),
     }
     assert!(err.to_string().contains("the board is gone"), "{err}");
@@ -96,7 +98,7 @@ fn board_vanishing_while_chips_are_read_is_reported() {
         .read(Reg::cfg_status(1).expect("chip"), 0xFFFF_FFFF);
     let err = s.open(quick_options()).expect_err("gone");
     assert!(
-        matches!(&err, Error::BoardVanished { register, .. } if register == "CFG_STATUS[1]@0x114"),
+        matches!(&err, Error::Transport(TransportError::BoardVanished { register, .. }) if register == "CFG_STATUS[1]@0x114"),
         "{err:?}"
     );
 }
@@ -109,7 +111,7 @@ fn an_all_ones_design_id_half_means_the_board_is_gone() {
         .read(Reg::design_id_lo(0).expect("chip"), 0xFFFF_FFFF);
     let err = s.open(quick_options()).expect_err("gone");
     assert!(
-        matches!(&err, Error::BoardVanished { register, .. } if register == "DESIGN_ID_LO[0]@0x400"),
+        matches!(&err, Error::Transport(TransportError::BoardVanished { register, .. }) if register == "DESIGN_ID_LO[0]@0x400"),
         "{err:?}"
     );
 }
@@ -230,7 +232,10 @@ fn scratch_reading_all_ones_means_the_board_is_gone() {
         .write(Reg::SCRATCH, 0x5A5A_C3C3)
         .read(Reg::SCRATCH, 0xFFFF_FFFF);
     let err = s.open(quick_options()).expect_err("gone");
-    assert!(matches!(err, Error::BoardVanished { .. }), "{err:?}");
+    assert!(
+        matches!(err, Error::Transport(TransportError::BoardVanished { .. })),
+        "{err:?}"
+    );
 }
 
 #[test]
@@ -463,7 +468,7 @@ fn a_failed_fifo_write_fails_the_data_step_and_resets() {
         .expect_write_fifo()
         .times(1)
         .in_sequence(&mut s.seq)
-        .return_once(|_, _, _| Err(Error::NoSuchBar { bar: 0 }));
+        .return_once(|_, _, _| Err(TransportError::NoSuchBar { bar: 0 }));
     s.recover_board();
     let mut board = s.open(quick_options()).expect("open");
     let err = board.configure(&[load(3, gravity(1))]).expect_err("data");
@@ -478,7 +483,10 @@ fn a_board_gone_during_configuration_is_not_reset() {
         .read(Reg::cfg_status(0).expect("chip"), 0xFFFF_FFFF);
     let mut board = s.open(quick_options()).expect("open");
     let err = board.configure(&[load(0, gravity(1))]).expect_err("gone");
-    assert!(matches!(err, Error::BoardVanished { .. }), "{err:?}");
+    assert!(
+        matches!(err, Error::Transport(TransportError::BoardVanished { .. })),
+        "{err:?}"
+    );
 }
 
 #[test]
@@ -560,7 +568,7 @@ fn a_board_vanishing_during_a_reset_wait_is_reported_at_the_first_read() {
     let mut board = s.open(opts).expect("open");
     let err = board.reset(ResetBits::PIPE).expect_err("gone");
     assert!(
-        matches!(&err, Error::BoardVanished { register, .. } if register.starts_with("STATUS")),
+        matches!(&err, Error::Transport(TransportError::BoardVanished { register, .. }) if register.starts_with("STATUS")),
         "{err:?}"
     );
 }

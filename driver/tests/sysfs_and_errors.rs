@@ -6,7 +6,7 @@ use std::fs;
 use std::os::unix::fs::symlink;
 use std::path::Path;
 
-use progrape_driver::Error;
+use progrape_driver::TransportError;
 use progrape_driver::sysfs::{self, PciAddress, PciDeviceInfo, ReservedRegion};
 use progrape_driver::vfio::{VfioOptions, VfioPci, preflight};
 
@@ -83,7 +83,7 @@ fn pci_addresses_parse_and_print() {
         "1:2:3:4.0",
     ] {
         match bad.parse::<PciAddress>() {
-            Err(e @ Error::BadPciAddress { .. }) => assert_eq!(
+            Err(e @ TransportError::BadPciAddress { .. }) => assert_eq!(
                 e.to_string(),
                 format!(
                     "`{bad}` is not a PCI address: write it as dddd:bb:dd.f, e.g. 0000:03:00.0"
@@ -123,7 +123,7 @@ fn discovery_reads_ids_driver_and_group() {
 fn a_missing_device_says_how_to_find_it() {
     let tmp = fake_tree();
     match PciDeviceInfo::read(tmp.path(), addr("0000:09:00.0")) {
-        Err(e @ Error::DeviceNotFound { .. }) => {
+        Err(e @ TransportError::DeviceNotFound { .. }) => {
             let msg = e.to_string();
             assert!(msg.starts_with("no PCI device 0000:09:00.0 (no "), "{msg}");
             assert!(msg.contains("lspci -D"), "{msg}");
@@ -138,7 +138,7 @@ fn bad_sysfs_content_is_reported_with_its_path() {
     let dev = tmp.path().join("bus/pci/devices/0000:03:00.0");
     fs::write(dev.join("vendor"), "banana\n").expect("write");
     match PciDeviceInfo::read(tmp.path(), addr("0000:03:00.0")) {
-        Err(Error::SysfsParse { path, value }) => {
+        Err(TransportError::SysfsParse { path, value }) => {
             assert_eq!(path, dev.join("vendor"));
             assert_eq!(value, "banana");
         }
@@ -197,7 +197,7 @@ fn reserved_regions_parse() {
     .expect("write");
     assert!(matches!(
         sysfs::reserved_regions(tmp.path(), 9),
-        Err(Error::SysfsParse { .. })
+        Err(TransportError::SysfsParse { .. })
     ));
 }
 
@@ -211,7 +211,7 @@ fn preflight_names_the_fix() {
     let unbound = PciDeviceInfo::read(root, addr("0000:04:00.0")).expect("device");
     match preflight(&unbound) {
         Err(
-            e @ Error::NotBoundToVfio {
+            e @ TransportError::NotBoundToVfio {
                 driver: None,
                 vendor: 0x1234,
                 device: 0x11e8,
@@ -252,7 +252,7 @@ fn preflight_names_the_fix() {
     no_iommu_unbound.driver = None;
     for info in [no_iommu, no_iommu_unbound] {
         match preflight(&info) {
-            Err(e @ Error::IommuOff { .. }) => {
+            Err(e @ TransportError::IommuOff { .. }) => {
                 let msg = e.to_string();
                 assert!(msg.contains("0000:05:00.0 has no IOMMU group"), "{msg}");
                 assert!(msg.contains("intel_iommu=on"), "{msg}");
@@ -271,21 +271,21 @@ fn open_stops_at_the_sysfs_checks() {
     };
     assert!(matches!(
         VfioPci::open(addr("0000:04:00.0"), &opts),
-        Err(Error::NotBoundToVfio { .. })
+        Err(TransportError::NotBoundToVfio { .. })
     ));
     assert!(matches!(
         VfioPci::open(addr("0000:05:00.0"), &opts),
-        Err(Error::IommuOff { .. })
+        Err(TransportError::IommuOff { .. })
     ));
     assert!(matches!(
         VfioPci::open(addr("0000:0a:00.0"), &opts),
-        Err(Error::DeviceNotFound { .. })
+        Err(TransportError::DeviceNotFound { .. })
     ));
 }
 
 #[test]
 fn messages_of_the_vfio_errors() {
-    let e = Error::GroupNotViable {
+    let e = TransportError::GroupNotViable {
         group: 7,
         bdf: "0000:03:00.0".into(),
         others: vec!["0000:03:00.1 (e1000e)".into()],
@@ -298,7 +298,7 @@ fn messages_of_the_vfio_errors() {
          another slot"
     );
 
-    let e = Error::PermissionDenied {
+    let e = TransportError::PermissionDenied {
         group: 7,
         bdf: "0000:03:00.0".into(),
         source: std::io::Error::from_raw_os_error(libc::EACCES),
@@ -317,7 +317,7 @@ fn messages_of_the_vfio_errors() {
     let source = e.source().map(|s| s.to_string()).unwrap_or_default();
     assert!(source.contains("Permission denied"), "{source}");
 
-    let e = Error::DeviceBusy {
+    let e = TransportError::DeviceBusy {
         group: 3,
         bdf: "0000:00:01.0".into(),
     };
@@ -328,7 +328,7 @@ fn messages_of_the_vfio_errors() {
     );
     assert_eq!(e.raw_os_error(), Some(libc::EBUSY));
 
-    let e = Error::MemlockTooLow {
+    let e = TransportError::MemlockTooLow {
         requested: 1 << 20,
         pinned: 0,
         limit: None,
@@ -340,7 +340,7 @@ fn messages_of_the_vfio_errors() {
         assert!(msg.contains(piece), "{piece} missing: {msg}");
     }
 
-    let e = Error::VfioUnavailable {
+    let e = TransportError::VfioUnavailable {
         source: std::io::ErrorKind::NotFound.into(),
     };
     assert!(e.to_string().contains("modprobe vfio-pci"));
@@ -403,7 +403,7 @@ fn write_combining_is_chosen_only_for_a_prefetchable_bar_with_a_wc_file() {
 /// ordering and `sfence`); the message names the architecture and the way out.
 #[test]
 fn the_platform_refusal_says_what_runs_instead() {
-    let e = Error::UnsupportedPlatform { arch: "aarch64" };
+    let e = TransportError::UnsupportedPlatform { arch: "aarch64" };
     assert_eq!(
         e.to_string(),
         "the VFIO backend runs on x86-64 only (this is aarch64): its MMIO ordering needs the \
@@ -419,7 +419,7 @@ fn the_platform_refusal_says_what_runs_instead() {
         };
         assert!(matches!(
             VfioPci::open(addr("0000:01:00.0"), &opts),
-            Err(Error::DeviceNotFound { .. })
+            Err(TransportError::DeviceNotFound { .. })
         ));
     }
 }

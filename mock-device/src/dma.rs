@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use progrape_driver::bus::{DmaBuffer, Iova};
 use progrape_driver::vfio::iova::{IovaAllocator, PAGE_SIZE};
-use progrape_driver::{Error, Result};
+use progrape_driver::{TransportError, TransportResult};
 
 /// The mapped buffers of one board and its IOVA allocator.
 #[derive(Debug)]
@@ -56,15 +56,15 @@ impl DmaSpace {
         self.regions.len()
     }
 
-    fn alloc(&mut self, size: usize) -> Result<(Iova, usize)> {
+    fn alloc(&mut self, size: usize) -> TransportResult<(Iova, usize)> {
         let limit = self.iova.limit();
         let len = (size as u64).div_ceil(PAGE_SIZE).saturating_mul(PAGE_SIZE);
         if size == 0 || len > limit || usize::try_from(len).is_err() {
-            return Err(Error::BadDmaSize { size, max: limit });
+            return Err(TransportError::BadDmaSize { size, max: limit });
         }
         if self.mapped_bytes.saturating_add(len) > self.memlock {
             let needed = self.mapped_bytes.saturating_add(len);
-            return Err(Error::MemlockTooLow {
+            return Err(TransportError::MemlockTooLow {
                 requested: len,
                 pinned: self.mapped_bytes,
                 limit: Some(self.memlock),
@@ -119,7 +119,7 @@ pub struct MockDmaBuffer {
 
 impl MockDmaBuffer {
     /// Allocates and maps a zeroed buffer of at least `size` bytes (rounded up to pages).
-    pub(crate) fn new(space: &SharedDma, size: usize) -> Result<Self> {
+    pub(crate) fn new(space: &SharedDma, size: usize) -> TransportResult<Self> {
         let (iova, size) = lock(space).alloc(size)?;
         Ok(MockDmaBuffer {
             space: space.clone(),
@@ -128,9 +128,9 @@ impl MockDmaBuffer {
         })
     }
 
-    fn check(&self, offset: usize, len: usize) -> Result<()> {
+    fn check(&self, offset: usize, len: usize) -> TransportResult<()> {
         if offset.checked_add(len).is_none_or(|e| e > self.size) {
-            return Err(Error::DmaOutOfBounds {
+            return Err(TransportError::DmaOutOfBounds {
                 offset,
                 len,
                 size: self.size,
@@ -149,7 +149,7 @@ impl DmaBuffer for MockDmaBuffer {
         self.size
     }
 
-    fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+    fn read(&self, offset: usize, out: &mut [u8]) -> TransportResult<()> {
         self.check(offset, out.len())?;
         let space = lock(&self.space);
         // The buffer stays mapped while `self` lives; the bounds were checked above.
@@ -162,7 +162,7 @@ impl DmaBuffer for MockDmaBuffer {
         Ok(())
     }
 
-    fn write(&self, offset: usize, data: &[u8]) -> Result<()> {
+    fn write(&self, offset: usize, data: &[u8]) -> TransportResult<()> {
         self.check(offset, data.len())?;
         let mut space = lock(&self.space);
         if let Some(dst) = space

@@ -6,7 +6,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use progrape_driver::Error;
+use progrape_driver::TransportError;
 use progrape_driver::bus::{Bar, Device, InterruptMode, ResetOutcome, WaitOutcome};
 use progrape_iface::{
     self as regs, BoardStatus, Caps, CfgCtrl, CfgStatus, DmaCtrl, DmaStatus, Irq, PipeCtrl,
@@ -55,23 +55,23 @@ fn identify() {
     // Bounds and alignment.
     assert!(matches!(
         dev.read32(BAR0, 0x1000),
-        Err(Error::OutOfBounds { .. })
+        Err(TransportError::OutOfBounds { .. })
     ));
     assert!(matches!(
         dev.read32(BAR0, 0x2),
-        Err(Error::Misaligned { .. })
+        Err(TransportError::Misaligned { .. })
     ));
     assert!(matches!(
         dev.read32(Bar(3), 0),
-        Err(Error::NoSuchBar { bar: 3 })
+        Err(TransportError::NoSuchBar { bar: 3 })
     ));
     assert!(matches!(
         dev.read64(BAR0, 0x4),
-        Err(Error::Misaligned { .. })
+        Err(TransportError::Misaligned { .. })
     ));
     assert!(matches!(
         dev.write_burst(BAR1, regs::BAR1_SIZE - 4, &[1, 2]),
-        Err(Error::OutOfBounds { .. })
+        Err(TransportError::OutOfBounds { .. })
     ));
     // 64-bit access: two 32-bit ones, low word first.
     assert_eq!(
@@ -467,7 +467,7 @@ fn interrupts_msi_intx_and_polling() {
     let dev: &dyn Device = &b;
     assert!(matches!(
         dev.wait_interrupt(Duration::from_millis(1)),
-        Err(Error::InterruptsUnavailable { .. })
+        Err(TransportError::InterruptsUnavailable { .. })
     ));
     assert_eq!(dev.enable_interrupts().ok(), Some(InterruptMode::Msi));
     assert_eq!(dev.enable_interrupts().ok(), Some(InterruptMode::Msi));
@@ -571,7 +571,7 @@ fn interrupts_msi_intx_and_polling() {
     assert_eq!(dev.enable_interrupts().ok(), Some(InterruptMode::Polling));
     assert!(matches!(
         dev.wait_interrupt(Duration::from_millis(1)),
-        Err(Error::InterruptsUnavailable { .. })
+        Err(TransportError::InterruptsUnavailable { .. })
     ));
 }
 
@@ -665,20 +665,23 @@ fn dma_buffers_and_allocator() {
     assert_eq!(out, [1, 2, 3, 4, 5, 6]);
     assert!(matches!(
         a.write(4091, &[0; 6]),
-        Err(Error::DmaOutOfBounds { .. })
+        Err(TransportError::DmaOutOfBounds { .. })
     ));
     assert!(matches!(
         a.read(usize::MAX, &mut out),
-        Err(Error::DmaOutOfBounds { .. })
+        Err(TransportError::DmaOutOfBounds { .. })
     ));
-    assert!(matches!(dev.alloc_dma(0), Err(Error::BadDmaSize { .. })));
+    assert!(matches!(
+        dev.alloc_dma(0),
+        Err(TransportError::BadDmaSize { .. })
+    ));
     assert!(matches!(
         dev.alloc_dma(1 << 33),
-        Err(Error::BadDmaSize { .. })
+        Err(TransportError::BadDmaSize { .. })
     ));
     assert!(matches!(
         dev.alloc_dma(60 * 1024),
-        Err(Error::MemlockTooLow { .. })
+        Err(TransportError::MemlockTooLow { .. })
     ));
     let s = b.stats();
     assert_eq!((s.dma_buffers_live, s.dma_bytes_mapped), (2, 12288));
@@ -704,7 +707,7 @@ fn dma_buffers_and_allocator() {
     let big = b.alloc_dma_buffer(0x10_0000).expect("the whole space");
     assert!(matches!(
         b.alloc_dma_buffer(4096),
-        Err(Error::IovaExhausted { .. })
+        Err(TransportError::IovaExhausted { .. })
     ));
     drop(big);
     assert!(b.alloc_dma_buffer(4096).is_ok());
@@ -919,11 +922,11 @@ fn write_fifo_feeds_one_register_in_one_transfer() {
     );
     assert!(matches!(
         dev.write_fifo(BAR0, 0x1000, &[1]),
-        Err(Error::OutOfBounds { .. })
+        Err(TransportError::OutOfBounds { .. })
     ));
     assert!(matches!(
         dev.write_fifo(BAR0, 0x102, &[1]),
-        Err(Error::Misaligned { .. })
+        Err(TransportError::Misaligned { .. })
     ));
 }
 

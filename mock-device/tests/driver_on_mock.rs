@@ -11,11 +11,11 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use progrape_driver::Error;
 use progrape_driver::board::{
     Board, BoardOptions, ChipLoad, ConfigStep, Design, DmaFault, Recovery, Timeouts,
 };
 use progrape_driver::bus::InterruptMode;
+use progrape_driver::{Error, TransportError};
 use progrape_iface::DmaBlockError;
 use progrape_mock::{Fault, MockBoard, MockConfig, Persistence, TimingModel, config_image};
 
@@ -523,7 +523,7 @@ fn a_vanish_glitch_is_reported_and_the_step_can_be_repeated() {
             let mut out = vec![UNTOUCHED; rig.words()];
             match do_step(&mut rig, step, &mut out) {
                 Ok(()) => {}
-                Err(e @ Error::BoardVanished { .. }) => {
+                Err(e @ Error::Transport(TransportError::BoardVanished { .. })) => {
                     vanished += 1;
                     assert!(out.iter().all(|&w| w == UNTOUCHED), "step {step}: {e}");
                     assert!(e.to_string().contains("the board is gone"), "{e}");
@@ -553,10 +553,19 @@ fn a_vanished_board_is_reported_and_not_reset() {
         rig.board.run().expect("run");
         rig.mock.inject(Fault::Vanish, Persistence::Always);
         let err = rig.read_fails();
-        assert!(matches!(err, Error::BoardVanished { .. }), "{err:?}");
-        assert!(matches!(rig.board.run(), Err(Error::BoardVanished { .. })));
+        assert!(
+            matches!(err, Error::Transport(TransportError::BoardVanished { .. })),
+            "{err:?}"
+        );
+        assert!(matches!(
+            rig.board.run(),
+            Err(Error::Transport(TransportError::BoardVanished { .. }))
+        ));
         let err = rig.configure().expect_err("gone");
-        assert!(matches!(err, Error::BoardVanished { .. }), "{err:?}");
+        assert!(
+            matches!(err, Error::Transport(TransportError::BoardVanished { .. })),
+            "{err:?}"
+        );
         rig.mock.clear_faults();
         // Nothing was reset: the chips are configured (the failed configure wrote into a
         // vanished board) and a new run reads back correctly.
@@ -606,4 +615,83 @@ fn ten_thousand_runs_without_growth() {
     assert_eq!(last.dma_bytes_mapped, first.dma_bytes_mapped);
     assert_eq!(last.dma_bytes_mapped_peak, first.dma_bytes_mapped_peak);
     assert_eq!(last.internal_bytes, first.internal_bytes);
+}
+
+/// What RUN latches (docs/bioler3-interface.md 3.1): i-particles and counts written while
+/// a run is busy are for the next run and leave the running one alone; a j-memory write
+/// while busy is refused by the driver and, done behind its back, dropped by the board
+/// with ERR_JMEM.
+#[test]
+fn run_latches_the_i_registers_and_counts_and_refuses_j_writes_while_busy() {
+    for (offer, ask, polls, _) in MODES {
+        let what = format!("{offer:?} asked {ask} polls {polls}");
+        let mut rig = Rig::open(cfg(offer, polls), ask);
+        rig.full_cycle();
+        let first = rig.expected();
+        // Start a run of the first batch, then write a second batch while it runs.
+        rig.board.start_run().expect("start");
+        assert!(rig.board.run_in_progress());
+        let second: Vec<Vec<Vec<u32>>> = (0..4)
+            .map(|c| particles(7 + 50 * c as u32, NI[3 - c], rig.d.iwords as usize))
+            .collect();
+        for c in 0..4 {
+            let flat: Vec<u32> = second[c].iter().flatten().copied().collect();
+            rig.board.write_i(c, 0, &flat).expect("i while busy");
+            rig.board.set_ni(c, NI[3 - c]).expect("ni while busy");
+        }
+        let e = rig
+            .board
+            .write_j(0xF, &[0; 3])
+            .expect_err("j while a run is busy");
+        assert!(
+            e.to_string().contains("a run is in progress"),
+            "{what}: {e}"
+        );
+        rig.board.wait_run().expect("the first batch's run");
+        let mut out = vec![UNTOUCHED; first.len()];
+        assert_eq!(rig.read(&mut out).expect("results"), first.len(), "{what}");
+        assert_eq!(out, first, "{what}: the running batch kept its i-particles");
+        // The next run computes the batch written during the first.
+        rig.board.run().expect("the second batch's run");
+        let want: Vec<u64> = second
+            .iter()
+            .flat_map(|is| expected(&rig.js, is, &rig.d))
+            .collect();
+        let mut out = vec![UNTOUCHED; want.len()];
+        assert_eq!(rig.read(&mut out).expect("results"), want.len(), "{what}");
+        assert_eq!(out, want, "{what}: the staged batch");
+    }
+    // Behind the driver's back: a j-memory write while BUSY is dropped, flagged ERR_JMEM,
+    // and the next run is refused until the pipelines are reset.
+    let mut rig = Rig::open(cfg(InterruptMode::Polling, 3), false);
+    rig.full_cycle();
+    let dev: &dyn progrape_driver::bus::Device = &rig.mock;
+    w(dev, progrape_iface::Reg::PIPE_CTRL, 1);
+    assert_ne!(r(dev, progrape_iface::Reg::PIPE_STATUS) & 1, 0, "BUSY");
+    dev.write_burst(progrape_driver::board::BAR1, 0, &[0xAAAA_AAAA; 3])
+        .expect("the write itself");
+    let status =
+        progrape_iface::PipeStatus::from_bits_retain(r(dev, progrape_iface::Reg::PIPE_STATUS));
+    assert!(
+        status.contains(progrape_iface::PipeStatus::ERR_JMEM),
+        "{status:?}"
+    );
+    while r(dev, progrape_iface::Reg::PIPE_STATUS) & 1 != 0 {}
+    // The run's block reports the flag: the driver refuses the results (the caller's
+    // buffer untouched) and resets the pipelines, which clears it.
+    let e = rig.read_fails();
+    assert!(
+        matches!(
+            e,
+            Error::RunFailed {
+                status,
+                recovery: Recovery::Pipelines,
+            } if status & progrape_iface::PipeStatus::ERR_JMEM.bits() != 0
+        ),
+        "{e:?}"
+    );
+    // The dropped write changed nothing: after the counts again, the same results.
+    rig.set_counts().expect("counts again");
+    rig.board.run().expect("runs after the reset");
+    rig.check_results();
 }

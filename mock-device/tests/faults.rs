@@ -5,7 +5,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use progrape_driver::Error;
+use progrape_driver::TransportError;
 use progrape_driver::bus::{Device, DmaBuffer, WaitOutcome, poll32};
 use progrape_iface::{
     self as regs, BoardStatus, CfgStatus, DmaBlockError, DmaCtrl, DmaStatus, Irq, PipeCtrl,
@@ -151,7 +151,7 @@ fn stuck_run_busy() {
         Duration::from_millis(3),
         "the run to finish",
     );
-    assert!(matches!(e, Err(Error::Timeout { .. })));
+    assert!(matches!(e, Err(TransportError::Timeout { .. })));
     // No results while busy.
     let buf = b.alloc_dma(4096).expect("buffer");
     assert_eq!(start_dma(&b, buf.as_ref(), 1), DmaStatus::ERR_NO_RESULTS);

@@ -1,6 +1,6 @@
 //! [`Board::reopen_with`] on a device that, like a VFIO group, can be open only once per
 //! process: the old device and its DMA buffer must be released before the new open, or
-//! the open fails with [`Error::DeviceBusy`] (as the VM test's `error-busy` check shows the
+//! the open fails with [`TransportError::DeviceBusy`] (as the VM test's `error-busy` check shows the
 //! kernel does). The VM test (`reopen-board`) checks the same on the real vfio-pci.
 
 mod common;
@@ -14,7 +14,7 @@ use progrape_driver::board::{Board, BoardOptions, ChipLoad, Design};
 use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome,
 };
-use progrape_driver::{Error, Result};
+use progrape_driver::{Error, TransportError, TransportResult as Result};
 use progrape_mock::{MockBoard, MockConfig, config_image};
 
 /// The group: how many handles (device or DMA buffer) hold it open.
@@ -28,7 +28,7 @@ impl Group {
     /// Opens the device: refused while anything holds the group.
     fn open(&self, mock: &MockBoard) -> Result<Box<dyn Device>> {
         if self.0.load(Ordering::SeqCst) != 0 {
-            return Err(Error::DeviceBusy {
+            return Err(TransportError::DeviceBusy {
                 group: 7,
                 bdf: "0000:03:00.0".into(),
             });
@@ -167,7 +167,10 @@ fn reopen_releases_the_device_and_its_dma_buffer_before_opening_again() {
         "the device and the result buffer hold the group"
     );
     // What a reopen that opened first would meet: the group is busy.
-    assert!(matches!(group.open(&mock), Err(Error::DeviceBusy { .. })));
+    assert!(matches!(
+        group.open(&mock),
+        Err(TransportError::DeviceBusy { .. })
+    ));
     b.reopen_with(|| group.open(&mock)).expect("reopen");
     assert_eq!(group.holders(), 1, "only the new device holds the group");
     // The same chips, still configured on the hardware, are read back.
@@ -181,13 +184,16 @@ fn a_failed_reopen_leaves_a_closed_board_that_can_be_reopened() {
     let mut b = used_board(&mock, &group);
     let err = b
         .reopen_with(|| {
-            Err(Error::DeviceBusy {
+            Err::<Box<dyn Device>, _>(Error::Transport(TransportError::DeviceBusy {
                 group: 7,
                 bdf: "0000:03:00.0".into(),
-            })
+            }))
         })
         .expect_err("the open fails");
-    assert!(matches!(err, Error::DeviceBusy { .. }), "{err:?}");
+    assert!(
+        matches!(err, Error::Transport(TransportError::DeviceBusy { .. })),
+        "{err:?}"
+    );
     assert_eq!(
         group.holders(),
         0,
@@ -195,11 +201,17 @@ fn a_failed_reopen_leaves_a_closed_board_that_can_be_reopened() {
     );
     let err = b.set_ni(0, 1).expect_err("a closed board");
     assert!(
-        matches!(err, Error::NotConfigured { .. } | Error::BoardClosed),
+        matches!(
+            err,
+            Error::NotConfigured { .. } | Error::Transport(TransportError::BoardClosed)
+        ),
         "{err:?}"
     );
     let err = b.identify().expect_err("a closed board");
-    assert!(matches!(err, Error::BoardClosed), "{err:?}");
+    assert!(
+        matches!(err, Error::Transport(TransportError::BoardClosed)),
+        "{err:?}"
+    );
     assert!(err.to_string().contains("open it again"), "{err}");
     b.reopen_with(|| group.open(&mock)).expect("second reopen");
     assert!(b.designs().iter().all(Option::is_some));

@@ -118,6 +118,14 @@ pub enum Error {
     Mock(#[from] progrape_mock::MockError),
 }
 
+/// A transport failure (sysfs, VFIO, the bus) is a driver failure to the runtime's callers:
+/// [`Error::Driver`] holding `progrape_driver::Error::Transport`.
+impl From<progrape_driver::TransportError> for Error {
+    fn from(e: progrape_driver::TransportError) -> Self {
+        Error::Driver(e.into())
+    }
+}
+
 impl From<PackError> for Error {
     fn from(e: PackError) -> Self {
         match e {

@@ -368,6 +368,26 @@ impl Session {
         r
     }
 
+    /// Writes the i-particles `batch` into the chips' slots (chip 0's first) and sets each
+    /// chip's i count.
+    fn write_batch(
+        &mut self,
+        batch: Range<usize>,
+        i_words: &[u32],
+        iw: usize,
+        slots: usize,
+    ) -> Result<()> {
+        for c in 0..NCHIP {
+            let lo = (batch.start + c * slots).min(batch.end);
+            let hi = (lo + slots).min(batch.end);
+            if hi > lo {
+                self.board.write_i(c, 0, &i_words[lo * iw..hi * iw])?;
+            }
+            self.board.set_ni(c, hi - lo)?;
+        }
+        Ok(())
+    }
+
     fn run_on_board(&mut self, set: &JSet, i_words: &[u32], ni: usize) -> Result<ChunkResults> {
         let g = self.geometry()?;
         let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
@@ -389,29 +409,41 @@ impl Session {
                     res.chunk = Some(k);
                 }
             }
-            let mut first = 0;
-            while first < ni {
-                let batch = (ni - first).min(NCHIP * slots);
-                for c in 0..NCHIP {
-                    let lo = (first + c * slots).min(first + batch);
-                    let hi = (lo + slots).min(first + batch);
-                    if hi > lo {
-                        self.board.write_i(c, 0, &i_words[lo * iw..hi * iw])?;
-                    }
-                    self.board.set_ni(c, hi - lo)?;
+            // Batches of at most 4 x slots i-particles. With overlap, batch k+1 is
+            // written while batch k runs (the board latched batch k's i-registers and
+            // counts at RUN); its results are read after its run, before the next RUN.
+            let batches: Vec<Range<usize>> = (0..ni.div_ceil(NCHIP * slots))
+                .map(|b| b * NCHIP * slots..((b + 1) * NCHIP * slots).min(ni))
+                .collect();
+            let overlap = self.options().overlap_pio;
+            for (b, batch) in batches.iter().enumerate() {
+                if b == 0 || !overlap {
+                    self.write_batch(batch.clone(), i_words, iw, slots)?;
                 }
-                self.board.run()?;
+                self.board.start_run()?;
+                if overlap && let Some(next) = batches.get(b + 1) {
+                    let w = self.write_batch(next.clone(), i_words, iw, slots);
+                    if let Err(e) = w {
+                        // A device error reset the pipelines (no run in flight); a
+                        // refusal left the run going: end it before returning.
+                        if self.board.run_in_progress() {
+                            let _ = self.board.wait_run();
+                        }
+                        return Err(e);
+                    }
+                }
+                self.board.wait_run()?;
                 let n = self.board.read_results(&mut results)?;
-                if n != batch * fw {
+                if n != batch.len() * fw {
                     return Err(Error::BadRequest {
                         reason: format!(
-                            "the board returned {n} result words for {batch} i-particles of \
-                             {fw} words: a driver bug, please report it"
+                            "the board returned {n} result words for {} i-particles of \
+                             {fw} words: a driver bug, please report it",
+                            batch.len()
                         ),
                     });
                 }
                 all.extend_from_slice(&results[..n]);
-                first += batch;
             }
             let codec = self.codec()?;
             out.words.push(codec.result_words(&all, ni)?);

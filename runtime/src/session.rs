@@ -72,6 +72,11 @@ pub struct OpenOptions {
     pub sysfs_root: PathBuf,
     /// Most i- and j-particles one run takes.
     pub max_particles: usize,
+    /// Write each batch's i-particles while the previous batch runs (on by default): the
+    /// board copies the i-registers and counts into the pipelines at `RUN`
+    /// (docs/bioler3-interface.md 3.1), so the PIO of batch k+1 overlaps the run of batch
+    /// k. Off: every batch is written, run and read in turn. The results are the same.
+    pub overlap_pio: bool,
 }
 
 impl Default for OpenOptions {
@@ -82,6 +87,7 @@ impl Default for OpenOptions {
             allow_mock: true,
             sysfs_root: PathBuf::from(sysfs::SYSFS_ROOT),
             max_particles: DEFAULT_MAX_PARTICLES,
+            overlap_pio: true,
         }
     }
 }
@@ -305,7 +311,8 @@ impl Session {
         match &self.backend {
             Backend::Mock(m) => {
                 let m = m.clone();
-                self.board.reopen_with(move || Ok(Box::new(m)))?;
+                self.board
+                    .reopen_with(move || Ok::<_, progrape_driver::Error>(Box::new(m)))?;
             }
             Backend::Vfio(a) => {
                 let (a, vopts) = (
@@ -316,7 +323,7 @@ impl Session {
                     },
                 );
                 self.board
-                    .reopen_with(move || Ok(Box::new(VfioPci::open(a, &vopts)?)))?;
+                    .reopen_with(move || VfioPci::open(a, &vopts).map(|d| Box::new(d) as _))?;
             }
         }
         Ok(())

@@ -135,3 +135,66 @@ fn each_route_refuses_the_container_it_cannot_configure() {
     let (i, j) = gravity_set(3, 10, 20);
     s.run(&i, &j).expect("runs");
 }
+
+/// The runtime writes batch k+1's i-particles while batch k runs
+/// (`OpenOptions::overlap_pio`, docs/bioler3-interface.md 3.1): the same bits as writing,
+/// running and reading each batch in turn, and less time on the mock's timing model (the
+/// board's run and the host's PIO proceed side by side).
+#[test]
+fn overlapping_the_next_batch_with_the_run_gives_the_same_bits_in_less_modelled_time() {
+    use progrape::OpenOptions;
+    use progrape_mock::MockConfig;
+    // 4 chips x 16 pipelines x 4 virtual pipelines = 256 i-particles a batch: 1500 i is 6
+    // batches; 4000 j is one j-memory load.
+    let (i, j) = gravity_set(11, 1500, 4000);
+    for busy_polls in [0, 3] {
+        let mut results = Vec::new();
+        let mut modelled = Vec::new();
+        for overlap_pio in [false, true] {
+            let mut s = Session::open_with(
+                Target::Mock(MockOptions {
+                    threads: 1,
+                    config: MockConfig {
+                        busy_polls,
+                        ..MockConfig::default()
+                    },
+                    ..MockOptions::default()
+                }),
+                &OpenOptions {
+                    overlap_pio,
+                    ..OpenOptions::default()
+                },
+            )
+            .expect("the mock opens");
+            s.load_shipped("gravity_g5").expect("loads");
+            s.set_params(&[("mmin", 1e-3)]).expect("params");
+            s.set_j(&j).expect("j");
+            // The j-memory load is the same either way: time the i batches only.
+            s.run_i(
+                &HostArrays::new(1)
+                    .with("x", vec![0.0; 3])
+                    .with("eps2", vec![1e-4]),
+            )
+            .expect("j loaded");
+            let mock = s.mock().expect("mock").clone();
+            let t0 = mock.elapsed_seconds();
+            results.push(s.run_i(&i).expect("run"));
+            modelled.push(mock.elapsed_seconds() - t0);
+        }
+        if let Some(d) = results[1].first_bit_difference(&results[0]) {
+            panic!("busy_polls {busy_polls}: overlap vs in turn: {d}");
+        }
+        let saved = 1.0 - modelled[1] / modelled[0];
+        eprintln!(
+            "gravity_g5, 1500 i x 4000 j, busy_polls {busy_polls}: modelled {:.3} ms in turn, \
+             {:.3} ms with the PIO overlapped ({:.1} % less)",
+            modelled[0] * 1e3,
+            modelled[1] * 1e3,
+            saved * 100.0
+        );
+        assert!(
+            modelled[1] < modelled[0],
+            "busy_polls {busy_polls}: {modelled:?}"
+        );
+    }
+}

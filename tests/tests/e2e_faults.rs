@@ -8,8 +8,8 @@ mod e2e_common;
 
 use e2e_common::*;
 use pgr::emu::HostArrays;
-use progrape_driver::Error;
 use progrape_driver::board::{BoardOptions, ConfigStep, DmaFault, Recovery};
+use progrape_driver::{Error, TransportError};
 use progrape_mock::{Fault, MockConfig, Persistence};
 
 const N: usize = 40;
@@ -101,7 +101,11 @@ fn check_outcome(fault: Fault, p: Persistence, r: &Result<ChunkResults, RunError
                 ..
             })),
         ) if *c == chip => {}
-        (Fault::Vanish, _, Err(RunError::Driver(Error::BoardVanished { .. }))) => {}
+        (
+            Fault::Vanish,
+            _,
+            Err(RunError::Driver(Error::Transport(TransportError::BoardVanished { .. }))),
+        ) => {}
         (_, _, other) => panic!("{what}: unexpected outcome {other:?}"),
     }
 }

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use progrape_driver::Error;
+use progrape_driver::TransportError;
 use progrape_driver::board::{Board, BoardOptions};
 use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, poll32,
@@ -97,7 +97,7 @@ fn find_edu() -> Result<PciAddress, String> {
         .ok_or_else(|| "no edu device (1234:11e8) in sysfs".to_string())
 }
 
-fn e2s(e: Error) -> String {
+fn e2s(e: impl std::fmt::Display + std::fmt::Debug) -> String {
     format!("{e} [{e:?}]")
 }
 
@@ -154,7 +154,7 @@ fn phase_unbound(r: &mut Report, addr: PciAddress) {
     let bdf = addr.to_string();
     let out = match VfioPci::open(addr, &opts()) {
         Ok(_) => Err("opened a device not bound to vfio-pci".to_string()),
-        Err(e @ Error::NotBoundToVfio { driver: None, .. }) => contains_all(
+        Err(e @ TransportError::NotBoundToVfio { driver: None, .. }) => contains_all(
             &e.to_string(),
             &[
                 "no driver",
@@ -170,7 +170,9 @@ fn phase_unbound(r: &mut Report, addr: PciAddress) {
 fn phase_iommu_off(r: &mut Report, addr: PciAddress) {
     let out = match VfioPci::open(addr, &opts()) {
         Ok(_) => Err("opened a device without IOMMU".to_string()),
-        Err(e @ Error::IommuOff { .. }) => contains_all(&e.to_string(), &["intel_iommu=on"]),
+        Err(e @ TransportError::IommuOff { .. }) => {
+            contains_all(&e.to_string(), &["intel_iommu=on"])
+        }
         Err(e) => Err(format!("wrong error: {}", e2s(e))),
     };
     r.check("error-iommu-off", out);
@@ -179,9 +181,9 @@ fn phase_iommu_off(r: &mut Report, addr: PciAddress) {
 fn phase_group(r: &mut Report, addr: PciAddress) {
     let out = match VfioPci::open(addr, &opts()) {
         Ok(_) => Err("opened a device whose group is not viable".to_string()),
-        Err(e @ Error::GroupNotViable { .. }) => {
+        Err(e @ TransportError::GroupNotViable { .. }) => {
             let others = match &e {
-                Error::GroupNotViable { others, .. } => others.clone(),
+                TransportError::GroupNotViable { others, .. } => others.clone(),
                 _ => Vec::new(),
             };
             if others.iter().any(|o| o.ends_with("(virtio-pci)")) {
@@ -254,7 +256,7 @@ fn phase_main(r: &mut Report, addr: PciAddress) {
     // A second open of the same group while the first is held.
     let busy = match VfioPci::open(addr, &opts()) {
         Ok(_) => Err("a second open succeeded".to_string()),
-        Err(e @ Error::DeviceBusy { .. }) => contains_all(
+        Err(e @ TransportError::DeviceBusy { .. }) => contains_all(
             &e.to_string(),
             &[
                 &format!("IOMMU group {group} of {addr} is busy"),
@@ -355,15 +357,15 @@ fn liveness(dev: &VfioPci) -> Check {
 
 fn bounds(dev: &VfioPci) -> Check {
     match dev.read32(BAR0, 0x10_0000) {
-        Err(Error::OutOfBounds { .. }) => {}
+        Err(TransportError::OutOfBounds { .. }) => {}
         other => return Err(format!("read past BAR0: {other:?}")),
     }
     match dev.write64(BAR0, 0x84, 0) {
-        Err(Error::Misaligned { .. }) => {}
+        Err(TransportError::Misaligned { .. }) => {}
         other => return Err(format!("misaligned 64-bit write: {other:?}")),
     }
     match dev.read32(Bar(3), 0) {
-        Err(Error::NoSuchBar { bar: 3 }) => {}
+        Err(TransportError::NoSuchBar { bar: 3 }) => {}
         other => return Err(format!("BAR3: {other:?}")),
     }
     Ok("past the end, misaligned, missing BAR all refused".into())
@@ -551,7 +553,7 @@ fn child(case: &str) -> ExitCode {
         match case {
             "busy" => match VfioPci::open(addr, &opts()) {
                 Ok(_) => Err("opened a group another process holds".into()),
-                Err(e @ Error::DeviceBusy { .. }) => contains_all(
+                Err(e @ TransportError::DeviceBusy { .. }) => contains_all(
                     &e.to_string(),
                     &[&format!("IOMMU group {group}"), "is busy"],
                 ),
@@ -559,7 +561,7 @@ fn child(case: &str) -> ExitCode {
             },
             "permission" => match VfioPci::open(addr, &opts()) {
                 Ok(_) => Err("opened the group without permission".into()),
-                Err(e @ Error::PermissionDenied { .. }) => contains_all(
+                Err(e @ TransportError::PermissionDenied { .. }) => contains_all(
                     &e.to_string(),
                     &[
                         &format!("no permission to open /dev/vfio/{group}"),
@@ -578,7 +580,7 @@ fn child(case: &str) -> ExitCode {
                 let out = match dev.alloc_dma_buffer(1 << 20) {
                     Ok(_) => Err("pinned 1 MiB with a 64 KiB memlock limit".into()),
                     Err(
-                        e @ Error::MemlockTooLow {
+                        e @ TransportError::MemlockTooLow {
                             requested: 0x10_0000,
                             pinned: 0x4000,
                             limit: Some(CHILD_MEMLOCK),
@@ -627,7 +629,7 @@ struct EduBoard {
 }
 
 impl EduBoard {
-    fn open(addr: PciAddress) -> Result<Box<dyn Device>, Error> {
+    fn open(addr: PciAddress) -> Result<Box<dyn Device>, TransportError> {
         let dev = VfioPci::open(addr, &opts())?;
         let dma = dev.alloc_dma_buffer(4096)?;
         Ok(Box::new(EduBoard {
@@ -642,7 +644,7 @@ impl Device for EduBoard {
     fn bar_size(&self, bar: Bar) -> Option<u64> {
         self.dev.bar_size(bar)
     }
-    fn read32(&self, bar: Bar, offset: u64) -> Result<u32, Error> {
+    fn read32(&self, bar: Bar, offset: u64) -> Result<u32, TransportError> {
         if bar != BAR0 {
             return self.dev.read32(bar, offset);
         }
@@ -659,31 +661,31 @@ impl Device for EduBoard {
             _ => 0,
         })
     }
-    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<(), Error> {
+    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<(), TransportError> {
         if bar == BAR0 && offset == u64::from(Reg::SCRATCH.offset()) {
             self.scratch.store(value, Ordering::SeqCst);
         }
         Ok(())
     }
-    fn read64(&self, bar: Bar, offset: u64) -> Result<u64, Error> {
+    fn read64(&self, bar: Bar, offset: u64) -> Result<u64, TransportError> {
         self.dev.read64(bar, offset)
     }
-    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<(), Error> {
+    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<(), TransportError> {
         Ok(())
     }
-    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<(), Error> {
+    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<(), TransportError> {
         Ok(())
     }
-    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>, Error> {
+    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>, TransportError> {
         self.dev.alloc_dma(size)
     }
-    fn enable_interrupts(&self) -> Result<InterruptMode, Error> {
+    fn enable_interrupts(&self) -> Result<InterruptMode, TransportError> {
         Ok(InterruptMode::Polling)
     }
-    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome, Error> {
+    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome, TransportError> {
         self.dev.wait_interrupt(timeout)
     }
-    fn reset(&self) -> Result<ResetOutcome, Error> {
+    fn reset(&self) -> Result<ResetOutcome, TransportError> {
         Ok(ResetOutcome::Unsupported)
     }
 }
@@ -697,7 +699,7 @@ fn reopen_board(addr: PciAddress) -> Check {
     };
     let mut board = Board::open(EduBoard::open(addr).map_err(e2s)?, board_opts).map_err(e2s)?;
     match VfioPci::open(addr, &opts()) {
-        Err(Error::DeviceBusy { .. }) => {}
+        Err(TransportError::DeviceBusy { .. }) => {}
         Ok(_) => return Err("a second open succeeded while the board holds the group".into()),
         Err(e) => return Err(format!("second open: {}", e2s(e))),
     }
@@ -821,12 +823,12 @@ fn vanish_eio(addr: PciAddress) -> Check {
     let msg = match (read, write) {
         (
             Err(
-                e @ Error::BoardVanished {
+                e @ TransportError::BoardVanished {
                     sign: progrape_driver::error::VANISHED_EIO,
                     ..
                 },
             ),
-            Err(Error::BoardVanished { .. }),
+            Err(TransportError::BoardVanished { .. }),
         ) => e.to_string(),
         (r, w) => return Err(format!("memory space off: read {r:?}, write {w:?}")),
     };
@@ -853,7 +855,7 @@ fn request_irq(addr: PciAddress) -> Check {
     let noticed = loop {
         match dev.read32(BAR0, REG_ID) {
             Err(
-                e @ Error::BoardVanished {
+                e @ TransportError::BoardVanished {
                     sign: progrape_driver::error::VANISHED_REQUESTED,
                     ..
                 },

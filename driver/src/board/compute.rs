@@ -39,7 +39,18 @@ impl Board {
     /// layouts, a slice that is not whole particles, more particles than the smallest
     /// j-memory of the chips holds ([`Error::TooManyParticles`]). A device error resets
     /// the pipelines and is returned.
+    ///
+    /// Refused too while a run is in progress ([`Board::start_run`] without
+    /// [`Board::wait_run`]): the pipelines stream the j-memory until the run ends, and the
+    /// board drops such writes (`ERR_JMEM`, docs/bioler3-interface.md 3.1).
     pub fn write_j(&mut self, chip_mask: u32, words: &[u32]) -> Result<usize> {
+        if self.running.is_some() {
+            return Err(Error::BadRequest {
+                reason: "a run is in progress and the pipelines read the j-memory until it \
+                         ends: wait for the run (Board::wait_run) before writing j-particles"
+                    .to_string(),
+            });
+        }
         let designs = self.designs_of(chip_mask)?;
         // chips_of refuses an empty mask, so there is a first design.
         let jwords = designs.first().map_or(1, |(_, d)| d.geometry.jwords());
@@ -134,6 +145,11 @@ impl Board {
     /// one PIO burst into the packed i-register window. Returns `n`; set the count with
     /// [`Board::set_ni`]. Refused before anything is written: an unconfigured
     /// chip, a slice that is not whole particles, slots past the design's.
+    ///
+    /// Allowed while a run is in progress: the board copied the i-registers (and the
+    /// counts) into the pipelines at `RUN`, so what is written now is for the next run,
+    /// and the host may write the next batch while this one computes
+    /// (docs/bioler3-interface.md 3.1).
     pub fn write_i(&mut self, chip: usize, first_slot: usize, words: &[u32]) -> Result<usize> {
         let g = self.design_of(chip)?.geometry;
         let iwords = g.iwords();
@@ -158,7 +174,7 @@ impl Board {
         tracing::debug!(chip, first_slot, n, iwords, "writing i-particles");
         // At most 256 slots x 16 words: far below PIO_BURST_WORDS, one burst.
         let r = self.dev.write_burst(BAR1, off, words);
-        r.map_err(|e| self.fail_write("i-particles", "i-registers", e))?;
+        r.map_err(|e| self.fail_write("i-particles", "i-registers", e.into()))?;
         Ok(n)
     }
 
@@ -237,6 +253,11 @@ impl Board {
         self.run_ni = self.ni;
         self.running = Some(timeout);
         Ok(())
+    }
+
+    /// Whether a run was started ([`Board::start_run`]) and not yet waited for.
+    pub fn run_in_progress(&self) -> bool {
+        self.running.is_some()
     }
 
     /// Four times the modelled run time at the board's clock, plus the margin.

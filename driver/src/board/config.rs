@@ -1,7 +1,7 @@
 //! Loading the compute FPGAs (interface text 9.2).
 
 use super::{BAR0, Board, ConfigStep, Design, Fail, Scope, Waited};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, TransportError};
 use crate::regs::{self, CfgCtrl, CfgStatus, NCHIP, Reg};
 
 /// Most configuration words in one [`crate::bus::Device::write_fifo`] call (64 KiB): an
@@ -201,7 +201,7 @@ impl Board {
             words.clear();
             words.extend(regs::config_words(bytes).map_err(Error::from)?);
             if let Err(e) = self.dev.write_fifo(BAR0, data, &words) {
-                return Err(step_failure(chip)(ConfigStep::Data)(e));
+                return Err(step_failure(chip)(ConfigStep::Data)(e.into()));
             }
         }
         Ok(())
@@ -275,7 +275,7 @@ impl Board {
         }
 
         let design = self.read_design_block(chip).map_err(|e| match e {
-            e @ Error::BoardVanished { .. } => Fail::Dev(e),
+            e @ Error::Transport(TransportError::BoardVanished { .. }) => Fail::Dev(e),
             e => fail(ConfigStep::Verify, e.to_string()),
         })?;
         if design != load.expected {
@@ -302,7 +302,7 @@ impl Board {
 fn step_failure(chip: usize) -> impl Fn(ConfigStep) -> Box<dyn FnOnce(Error) -> Fail> {
     move |step| {
         Box::new(move |e: Error| match e {
-            e @ Error::BoardVanished { .. } => Fail::Dev(e),
+            e @ Error::Transport(TransportError::BoardVanished { .. }) => Fail::Dev(e),
             e => Fail::Config {
                 chip,
                 step,

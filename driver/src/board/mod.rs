@@ -14,7 +14,7 @@
 //! Every wait has a timeout ([`Timeouts`]). A timeout or a device error resets the board
 //! (9.8: pipelines and DMA first, the whole board if that fails) and returns an error that
 //! says which reset was done ([`Recovery`]); a register that reads `0xFFFF_FFFF` means the
-//! board is gone ([`Error::BoardVanished`]) and nothing more is touched. Requests the
+//! board is gone ([`TransportError::BoardVanished`]) and nothing more is touched. Requests the
 //! loaded design cannot take are refused before any register is written. Results reach the
 //! caller's buffer only from a block that passed every check of
 //! [`regs::parse_dma_block`].
@@ -27,7 +27,7 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use crate::bus::{Bar, Device, DmaBuffer, InterruptMode, WaitOutcome};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, TransportError};
 use crate::regs::{self, BoardStatus, Caps, CfgStatus, ChipGeometry, Irq, NCHIP, Reg, ResetBits};
 
 pub use crate::outcome::{ConfigStep, DmaFault, Recovery, pipe_status_text};
@@ -155,6 +155,12 @@ pub(crate) enum Fail {
 impl From<Error> for Fail {
     fn from(e: Error) -> Self {
         Fail::Dev(e)
+    }
+}
+
+impl From<TransportError> for Fail {
+    fn from(e: TransportError) -> Self {
+        Fail::Dev(e.into())
     }
 }
 
@@ -296,19 +302,22 @@ impl Board {
     /// The device and the result DMA buffer are released FIRST, then `open` is called:
     /// Linux lets a process open a VFIO group once, and a DMA buffer holds the group open
     /// as long as it lives, so opening before releasing would always fail with
-    /// [`Error::DeviceBusy`] on a real board. If `open` or [`Board::open`] fails, the board
-    /// stays released: every later call fails with [`Error::BoardClosed`] until a
+    /// [`TransportError::DeviceBusy`] on a real board. If `open` or [`Board::open`] fails, the board
+    /// stays released: every later call fails with [`TransportError::BoardClosed`] until a
     /// `reopen_with` succeeds.
-    pub fn reopen_with(&mut self, open: impl FnOnce() -> Result<Box<dyn Device>>) -> Result<()> {
+    pub fn reopen_with<E: Into<Error>>(
+        &mut self,
+        open: impl FnOnce() -> std::result::Result<Box<dyn Device>, E>,
+    ) -> Result<()> {
         tracing::debug!("releasing the device before opening it again");
         self.release();
-        let dev = open()?;
+        let dev = open().map_err(Into::into)?;
         *self = Board::open(dev, self.opts)?;
         Ok(())
     }
 
     /// Drops the result buffer, then the device (in that order: the buffer belongs to the
-    /// device), and forgets what was loaded; the board answers [`Error::BoardClosed`] from
+    /// device), and forgets what was loaded; the board answers [`TransportError::BoardClosed`] from
     /// then on.
     fn release(&mut self) {
         self.dma = None;
@@ -568,7 +577,7 @@ impl Board {
         {
             *v = match self.rd(reg, DURING) {
                 Ok(x) => x,
-                Err(e @ Error::BoardVanished { .. }) => return Err(e),
+                Err(e @ Error::Transport(TransportError::BoardVanished { .. })) => return Err(e),
                 Err(e) => {
                     tracing::warn!(register = %reg, error = %e, "status unreadable after a failure");
                     u32::MAX
@@ -586,7 +595,9 @@ impl Board {
         if scope == Scope::Dma {
             match self.reset_bits(ResetBits::DMA) {
                 Ok(()) => return Ok(Recovery::Dma),
-                Err(Fail::Dev(e @ Error::BoardVanished { .. })) => return Err(e),
+                Err(Fail::Dev(e @ Error::Transport(TransportError::BoardVanished { .. }))) => {
+                    return Err(e);
+                }
                 Err(f) => {
                     tracing::warn!(failure = ?f, "DMA reset failed, resetting the pipelines")
                 }
@@ -595,7 +606,9 @@ impl Board {
         if scope != Scope::Board {
             match self.reset_bits(ResetBits::PIPE | ResetBits::DMA) {
                 Ok(()) => return Ok(Recovery::Pipelines),
-                Err(Fail::Dev(e @ Error::BoardVanished { .. })) => return Err(e),
+                Err(Fail::Dev(e @ Error::Transport(TransportError::BoardVanished { .. }))) => {
+                    return Err(e);
+                }
                 Err(f) => {
                     tracing::warn!(failure = ?f, "pipeline reset failed, resetting the board")
                 }
@@ -603,7 +616,9 @@ impl Board {
         }
         match self.reset_bits(ResetBits::BOARD) {
             Ok(()) => return Ok(Recovery::Board),
-            Err(Fail::Dev(e @ Error::BoardVanished { .. })) => return Err(e),
+            Err(Fail::Dev(e @ Error::Transport(TransportError::BoardVanished { .. }))) => {
+                return Err(e);
+            }
             Err(f) => tracing::warn!(failure = ?f, "board reset failed, trying a bus reset"),
         }
         self.forget(ResetBits::BOARD);
@@ -614,7 +629,7 @@ impl Board {
                     tracing::warn!(id = format_args!("{id:#x}"), "wrong ID after a bus reset");
                     Ok(Recovery::Failed)
                 }
-                Err(e @ Error::BoardVanished { .. }) => Err(e),
+                Err(e @ Error::Transport(TransportError::BoardVanished { .. })) => Err(e),
                 Err(e) => {
                     tracing::warn!(error = %e, "ID unreadable after a bus reset");
                     Ok(Recovery::Failed)
@@ -636,7 +651,7 @@ impl Board {
         memory: &'static str,
         e: Error,
     ) -> Error {
-        if let e @ Error::BoardVanished { .. } = e {
+        if let e @ Error::Transport(TransportError::BoardVanished { .. }) = e {
             return e;
         }
         let fail = Fail::Dev(e);
@@ -657,7 +672,7 @@ impl Board {
     /// Recovers from `fail` with a reset of `scope` (at least) and turns it into the error
     /// to return.
     fn fail(&mut self, scope: Scope, fail: Fail) -> Error {
-        if let Fail::Dev(e @ Error::BoardVanished { .. }) = fail {
+        if let Fail::Dev(e @ Error::Transport(TransportError::BoardVanished { .. })) = fail {
             return e;
         }
         match self.recover(scope, &fail) {
@@ -678,7 +693,7 @@ impl Board {
 
     /// Writes a BAR0 register.
     fn wr(&self, reg: Reg, value: u32) -> Result<()> {
-        self.dev.write32(BAR0, reg.offset().into(), value)
+        Ok(self.dev.write32(BAR0, reg.offset().into(), value)?)
     }
 
     /// Polls `reg` until `value & mask == expected`, checking EVERY read for a vanished
@@ -766,65 +781,66 @@ impl Board {
                     }
                     return Ok(Waited::TimedOut(v));
                 }
-                Err(Error::InterruptsUnavailable { .. }) => {
+                Err(TransportError::InterruptsUnavailable { .. }) => {
                     tracing::warn!("interrupts went away, polling instead");
                     self.irq = InterruptMode::Polling;
                     let left = deadline.saturating_duration_since(Instant::now());
                     return self.wait_bits(reg, busy, 0, left, what, DURING);
                 }
-                Err(e) => return Err(e),
+                Err(e) => return Err(e.into()),
             }
         }
     }
 }
 
 /// The device of a board whose device was released ([`Board::reopen_with`]): every access
-/// fails with [`Error::BoardClosed`].
+/// fails with [`TransportError::BoardClosed`].
 struct Closed;
 
 impl Device for Closed {
     fn bar_size(&self, _: Bar) -> Option<u64> {
         None
     }
-    fn read32(&self, _: Bar, _: u64) -> Result<u32> {
-        Err(Error::BoardClosed)
+    fn read32(&self, _: Bar, _: u64) -> crate::error::TransportResult<u32> {
+        Err(TransportError::BoardClosed)
     }
-    fn write32(&self, _: Bar, _: u64, _: u32) -> Result<()> {
-        Err(Error::BoardClosed)
+    fn write32(&self, _: Bar, _: u64, _: u32) -> crate::error::TransportResult<()> {
+        Err(TransportError::BoardClosed)
     }
-    fn read64(&self, _: Bar, _: u64) -> Result<u64> {
-        Err(Error::BoardClosed)
+    fn read64(&self, _: Bar, _: u64) -> crate::error::TransportResult<u64> {
+        Err(TransportError::BoardClosed)
     }
-    fn write64(&self, _: Bar, _: u64, _: u64) -> Result<()> {
-        Err(Error::BoardClosed)
+    fn write64(&self, _: Bar, _: u64, _: u64) -> crate::error::TransportResult<()> {
+        Err(TransportError::BoardClosed)
     }
-    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
-        Err(Error::BoardClosed)
+    fn write_burst(&self, _: Bar, _: u64, _: &[u32]) -> crate::error::TransportResult<()> {
+        Err(TransportError::BoardClosed)
     }
-    fn write_fifo(&self, _: Bar, _: u64, _: &[u32]) -> Result<()> {
-        Err(Error::BoardClosed)
+    fn write_fifo(&self, _: Bar, _: u64, _: &[u32]) -> crate::error::TransportResult<()> {
+        Err(TransportError::BoardClosed)
     }
-    fn alloc_dma(&self, _: usize) -> Result<Box<dyn DmaBuffer>> {
-        Err(Error::BoardClosed)
+    fn alloc_dma(&self, _: usize) -> crate::error::TransportResult<Box<dyn DmaBuffer>> {
+        Err(TransportError::BoardClosed)
     }
-    fn enable_interrupts(&self) -> Result<InterruptMode> {
-        Err(Error::BoardClosed)
+    fn enable_interrupts(&self) -> crate::error::TransportResult<InterruptMode> {
+        Err(TransportError::BoardClosed)
     }
-    fn wait_interrupt(&self, _: Duration) -> Result<WaitOutcome> {
-        Err(Error::BoardClosed)
+    fn wait_interrupt(&self, _: Duration) -> crate::error::TransportResult<WaitOutcome> {
+        Err(TransportError::BoardClosed)
     }
-    fn reset(&self) -> Result<crate::bus::ResetOutcome> {
-        Err(Error::BoardClosed)
+    fn reset(&self) -> crate::error::TransportResult<crate::bus::ResetOutcome> {
+        Err(TransportError::BoardClosed)
     }
 }
 
 /// The error of a register that read all ones.
 fn vanished(reg: Reg, during: &'static str) -> Error {
-    Error::BoardVanished {
+    TransportError::BoardVanished {
         register: reg.to_string(),
         sign: crate::error::VANISHED_ALL_ONES,
         during,
     }
+    .into()
 }
 
 /// The chips selected by a chip mask, refusing an empty mask or bits past chip 3.

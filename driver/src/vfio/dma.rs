@@ -13,7 +13,7 @@ use memmap2::MmapRaw;
 
 use super::Shared;
 use crate::bus::{DmaBuffer, Iova};
-use crate::error::{Error, Result};
+use crate::error::{TransportError, TransportResult};
 
 /// A DMA buffer mapped for a [`super::VfioPci`]. Keeps the device and its container alive,
 /// so it may outlive the `VfioPci` handle; dropping it unmaps it (errors are logged; call
@@ -48,24 +48,24 @@ impl VfioDmaBuffer {
 
     /// Unmaps the buffer from the device, reporting any error, and hands back its memory
     /// (now out of the device's reach) for inspection. The IOVA range is freed.
-    pub fn unmap(mut self) -> Result<UnmappedBuffer> {
+    pub fn unmap(mut self) -> TransportResult<UnmappedBuffer> {
         // `map` is `Some` until this call, which consumes the buffer; taking it first keeps
         // Drop from unmapping a second time whatever happens below.
         let map = self.map.take();
         self.unmap_iommu()?;
         map.map(|map| UnmappedBuffer { map, len: self.len })
-            .ok_or(Error::DmaOutOfBounds {
+            .ok_or(TransportError::DmaOutOfBounds {
                 offset: 0,
                 len: self.len,
                 size: 0,
             })
     }
 
-    fn unmap_iommu(&self) -> Result<()> {
+    fn unmap_iommu(&self) -> TransportResult<()> {
         self.shared
             .container
             .vfio_dma_unmap(self.iova.0, self.len)
-            .map_err(|source| Error::Vfio {
+            .map_err(|source| TransportError::Vfio {
                 op: "DMA unmap",
                 bdf: self.shared.bdf.clone(),
                 source,
@@ -98,8 +98,8 @@ impl DmaBuffer for VfioDmaBuffer {
         self.len
     }
 
-    fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
-        let map = self.map.as_ref().ok_or(Error::DmaOutOfBounds {
+    fn read(&self, offset: usize, out: &mut [u8]) -> TransportResult<()> {
+        let map = self.map.as_ref().ok_or(TransportError::DmaOutOfBounds {
             offset,
             len: out.len(),
             size: 0,
@@ -115,8 +115,8 @@ impl DmaBuffer for VfioDmaBuffer {
         Ok(())
     }
 
-    fn write(&self, offset: usize, data: &[u8]) -> Result<()> {
-        let map = self.map.as_ref().ok_or(Error::DmaOutOfBounds {
+    fn write(&self, offset: usize, data: &[u8]) -> TransportResult<()> {
+        let map = self.map.as_ref().ok_or(TransportError::DmaOutOfBounds {
             offset,
             len: data.len(),
             size: 0,
@@ -144,7 +144,7 @@ impl UnmappedBuffer {
     }
 
     /// Copies bytes out of the memory.
-    pub fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+    pub fn read(&self, offset: usize, out: &mut [u8]) -> TransportResult<()> {
         check_range(offset, out.len(), self.len)?;
         // SAFETY: in bounds (checked above) of a mapping that lives as long as `self.map`;
         // volatile raw-pointer reads only.
@@ -153,9 +153,9 @@ impl UnmappedBuffer {
     }
 }
 
-fn check_range(offset: usize, len: usize, size: usize) -> Result<()> {
+fn check_range(offset: usize, len: usize, size: usize) -> TransportResult<()> {
     if offset.checked_add(len).is_none_or(|end| end > size) {
-        return Err(Error::DmaOutOfBounds { offset, len, size });
+        return Err(TransportError::DmaOutOfBounds { offset, len, size });
     }
     Ok(())
 }

@@ -13,7 +13,7 @@
 use std::collections::BTreeMap;
 
 use crate::bus::Iova;
-use crate::error::{Error, Result};
+use crate::error::{TransportError, TransportResult};
 use crate::sysfs::ReservedRegion;
 
 /// The smallest granule the allocator works in (4 KiB, the x86 IOMMU page and the x86
@@ -199,9 +199,9 @@ impl IovaAllocator {
     }
 
     /// Allocates `size` bytes (rounded up to pages) aligned to `align` (rounded up to a
-    /// power of two, at least a page). [`Error::IovaExhausted`] if no free range fits.
-    pub fn alloc(&mut self, size: u64, align: u64) -> Result<Iova> {
-        let exhausted = |s: &Self, size| Error::IovaExhausted {
+    /// power of two, at least a page). [`TransportError::IovaExhausted`] if no free range fits.
+    pub fn alloc(&mut self, size: u64, align: u64) -> TransportResult<Iova> {
+        let exhausted = |s: &Self, size| TransportError::IovaExhausted {
             size,
             limit: s.limit,
             free: s.free_bytes(),
@@ -301,7 +301,7 @@ mod tests {
         let mut a = IovaAllocator::new(0, 20, &[]);
         assert!(a.alloc(MIB / 2, 0).is_ok());
         match a.alloc(MIB, 0) {
-            Err(e @ Error::IovaExhausted { .. }) => assert_eq!(
+            Err(e @ TransportError::IovaExhausted { .. }) => assert_eq!(
                 e.to_string(),
                 "no free IOVA range of 0x100000 bytes below 0x100000 (the device's DMA mask); \
                  0x80000 bytes are free in pieces: use smaller buffers or free some first"
@@ -312,7 +312,7 @@ mod tests {
         assert_eq!(a.alloc(MIB / 2, 0).ok(), Some(Iova(MIB / 2)));
         assert!(matches!(
             a.alloc(1, 0),
-            Err(Error::IovaExhausted { free: 0, .. })
+            Err(TransportError::IovaExhausted { free: 0, .. })
         ));
     }
 

@@ -37,7 +37,7 @@ use iova::{IommuInfo, IovaAllocator, TYPE1_INFO_LEN};
 use crate::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome, check_access,
 };
-use crate::error::{Error, Result};
+use crate::error::{TransportError, TransportResult};
 use crate::sysfs::{self, PciAddress, PciDeviceInfo};
 
 // Region and interrupt indices of vfio-pci (linux/vfio.h: VFIO_PCI_*_INDEX) and the region
@@ -123,15 +123,15 @@ impl Shared {
         self.pinned.fetch_sub(len as u64, Ordering::Relaxed);
     }
 
-    fn io_err(&self, op: &'static str, source: std::io::Error) -> Error {
-        Error::Io {
+    fn io_err(&self, op: &'static str, source: std::io::Error) -> TransportError {
+        TransportError::Io {
             op,
             bdf: self.bdf.clone(),
             source,
         }
     }
 
-    fn pread_exact(&self, op: &'static str, buf: &mut [u8], offset: u64) -> Result<()> {
+    fn pread_exact(&self, op: &'static str, buf: &mut [u8], offset: u64) -> TransportResult<()> {
         let off = libc::off_t::try_from(offset)
             .map_err(|_| self.io_err(op, std::io::ErrorKind::InvalidInput.into()))?;
         let n = nix::sys::uio::pread(self.fd(), buf, off)
@@ -142,7 +142,7 @@ impl Shared {
         Ok(())
     }
 
-    fn pwrite_all(&self, op: &'static str, buf: &[u8], offset: u64) -> Result<()> {
+    fn pwrite_all(&self, op: &'static str, buf: &[u8], offset: u64) -> TransportResult<()> {
         let off = libc::off_t::try_from(offset)
             .map_err(|_| self.io_err(op, std::io::ErrorKind::InvalidInput.into()))?;
         let n = nix::sys::uio::pwrite(self.fd(), buf, off)
@@ -241,30 +241,30 @@ fn classify_open_error(
     info: &PciDeviceInfo,
     group: u32,
     opts: &VfioOptions,
-) -> Error {
+) -> TransportError {
     let bdf = info.address.to_string();
     match e {
-        VfioError::OpenContainer(source) => Error::VfioUnavailable { source },
+        VfioError::OpenContainer(source) => TransportError::VfioUnavailable { source },
         VfioError::OpenGroup(source, _) => match source.raw_os_error() {
             Some(libc::EACCES) | Some(libc::EPERM) => {
-                Error::PermissionDenied { group, bdf, source }
+                TransportError::PermissionDenied { group, bdf, source }
             }
-            Some(libc::EBUSY) => Error::DeviceBusy { group, bdf },
-            _ => Error::Io {
+            Some(libc::EBUSY) => TransportError::DeviceBusy { group, bdf },
+            _ => TransportError::Io {
                 op: "opening the VFIO group",
                 bdf,
                 source,
             },
         },
-        VfioError::GroupViable => Error::GroupNotViable {
+        VfioError::GroupViable => TransportError::GroupNotViable {
             group,
             others: sysfs::non_vfio_members(&opts.sysfs_root, group).unwrap_or_default(),
             bdf,
         },
         VfioError::GroupGetDeviceFD(ref errno) if errno.errno() == libc::EBUSY => {
-            Error::DeviceBusy { group, bdf }
+            TransportError::DeviceBusy { group, bdf }
         }
-        source => Error::Vfio {
+        source => TransportError::Vfio {
             op: "open",
             bdf,
             source,
@@ -275,13 +275,13 @@ fn classify_open_error(
 /// The checks [`VfioPci::open`] makes on sysfs before touching VFIO: the device has an IOMMU
 /// group (checked first: without an IOMMU vfio-pci cannot bind) and is bound to vfio-pci.
 /// Returns the group.
-pub fn preflight(info: &PciDeviceInfo) -> Result<u32> {
+pub fn preflight(info: &PciDeviceInfo) -> TransportResult<u32> {
     let bdf = info.address.to_string();
     let group = info
         .iommu_group
-        .ok_or_else(|| Error::IommuOff { bdf: bdf.clone() })?;
+        .ok_or_else(|| TransportError::IommuOff { bdf: bdf.clone() })?;
     if !info.bound_to_vfio() {
-        return Err(Error::NotBoundToVfio {
+        return Err(TransportError::NotBoundToVfio {
             bdf,
             vendor: info.vendor,
             device: info.device,
@@ -293,14 +293,14 @@ pub fn preflight(info: &PciDeviceInfo) -> Result<u32> {
 
 impl VfioPci {
     /// Opens the device at `address`. See the module text for what is checked and set up.
-    pub fn open(address: PciAddress, opts: &VfioOptions) -> Result<Self> {
+    pub fn open(address: PciAddress, opts: &VfioOptions) -> TransportResult<Self> {
         // The MMIO ordering of this backend (volatile stores, `fence(SeqCst)` after a burst)
         // is right on x86-64, where uncached stores stay in order and `mfence` drains
         // write-combining buffers. On aarch64 and others a store to device memory needs
         // the architecture's own barriers (`dsb`/`dmb osh*`) before the doorbell, which
         // are not written yet: refuse rather than misorder.
         #[cfg(not(target_arch = "x86_64"))]
-        return Err(Error::UnsupportedPlatform {
+        return Err(TransportError::UnsupportedPlatform {
             arch: std::env::consts::ARCH,
         });
         let info = PciDeviceInfo::read(&opts.sysfs_root, address)?;
@@ -421,7 +421,7 @@ impl VfioPci {
     }
 
     /// Whether the kernel has asked for the device back (an unbind from vfio-pci, or a
-    /// removal): then every register read fails with [`Error::BoardVanished`], and the
+    /// removal): then every register read fails with [`TransportError::BoardVanished`], and the
     /// device must be dropped (closing it lets the unbind finish).
     pub fn removal_requested(&self) -> bool {
         if self.removal.load(Ordering::Relaxed) {
@@ -437,9 +437,9 @@ impl VfioPci {
         false
     }
 
-    fn check_request(&self, bar: Bar, offset: u64) -> Result<()> {
+    fn check_request(&self, bar: Bar, offset: u64) -> TransportResult<()> {
         if self.removal_requested() {
-            return Err(Error::BoardVanished {
+            return Err(TransportError::BoardVanished {
                 register: format!("{bar}+{offset:#x}"),
                 sign: crate::error::VANISHED_REQUESTED,
                 during: "a register read",
@@ -449,26 +449,26 @@ impl VfioPci {
     }
 
     /// Reads PCI configuration space at `offset` (through vfio-pci, which filters it).
-    pub fn read_config(&self, offset: u64, out: &mut [u8]) -> Result<()> {
+    pub fn read_config(&self, offset: u64, out: &mut [u8]) -> TransportResult<()> {
         let base = self.shared.device.get_region_offset(CONFIG_REGION);
         self.shared
             .pread_exact("reading PCI config space", out, base + offset)
     }
 
     /// Writes PCI configuration space at `offset` (vfio-pci may ignore some fields).
-    pub fn write_config(&self, offset: u64, data: &[u8]) -> Result<()> {
+    pub fn write_config(&self, offset: u64, data: &[u8]) -> TransportResult<()> {
         let base = self.shared.device.get_region_offset(CONFIG_REGION);
         self.shared
             .pwrite_all("writing PCI config space", data, base + offset)
     }
 
     /// Allocates a DMA buffer with its concrete type (for [`VfioDmaBuffer::unmap`]).
-    pub fn alloc_dma_buffer(&self, size: usize) -> Result<VfioDmaBuffer> {
+    pub fn alloc_dma_buffer(&self, size: usize) -> TransportResult<VfioDmaBuffer> {
         let limit = self.iova_limit();
         let granule = self.dma_granule();
         let len = (size as u64).div_ceil(granule).saturating_mul(granule);
         if size == 0 || len > limit {
-            return Err(Error::BadDmaSize { size, max: limit });
+            return Err(TransportError::BadDmaSize { size, max: limit });
         }
         let len_usize = len as usize;
         let iova = self.shared.allocator().alloc(len, granule)?;
@@ -501,7 +501,7 @@ impl VfioPci {
         ))
     }
 
-    fn dma_map_error(&self, e: VfioError, len: u64) -> Error {
+    fn dma_map_error(&self, e: VfioError, len: u64) -> TransportError {
         match e {
             VfioError::IommuDmaMap(errno) if errno.errno() == libc::ENOMEM => {
                 let pinned = self.pinned_bytes();
@@ -509,14 +509,14 @@ impl VfioPci {
                     nix::sys::resource::getrlimit(nix::sys::resource::Resource::RLIMIT_MEMLOCK)
                         .ok()
                         .map(|(soft, _)| soft);
-                Error::MemlockTooLow {
+                TransportError::MemlockTooLow {
                     requested: len,
                     pinned,
                     limit,
                     needed_kib: (pinned + len).div_ceil(1024),
                 }
             }
-            source => Error::Vfio {
+            source => TransportError::Vfio {
                 op: "DMA map",
                 bdf: self.shared.bdf.clone(),
                 source,
@@ -524,7 +524,7 @@ impl VfioPci {
         }
     }
 
-    fn enable_bus_master(&self) -> Result<()> {
+    fn enable_bus_master(&self) -> TransportResult<()> {
         let mut cmd = [0u8; 2];
         self.read_config(PCI_COMMAND, &mut cmd)?;
         let old = u16::from_le_bytes(cmd);
@@ -535,26 +535,26 @@ impl VfioPci {
         Ok(())
     }
 
-    fn bar(&self, bar: Bar) -> Result<&BarAccess> {
+    fn bar(&self, bar: Bar) -> TransportResult<&BarAccess> {
         self.bars
             .get(usize::from(bar.0))
             .and_then(Option::as_ref)
-            .ok_or(Error::NoSuchBar { bar: bar.0 })
+            .ok_or(TransportError::NoSuchBar { bar: bar.0 })
     }
 
     fn irq_state(&self) -> MutexGuard<'_, Option<IrqState>> {
         self.irq.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn vfio_err(&self, op: &'static str, source: VfioError) -> Error {
-        Error::Vfio {
+    fn vfio_err(&self, op: &'static str, source: VfioError) -> TransportError {
+        TransportError::Vfio {
             op,
             bdf: self.shared.bdf.clone(),
             source,
         }
     }
 
-    fn read_reg<const N: usize>(&self, bar: Bar, offset: u64) -> Result<[u8; N]> {
+    fn read_reg<const N: usize>(&self, bar: Bar, offset: u64) -> TransportResult<[u8; N]> {
         self.check_request(bar, offset)?;
         let width = N as u64;
         let access = self.bar(bar)?;
@@ -589,7 +589,12 @@ impl VfioPci {
         Ok(out)
     }
 
-    fn write_reg<const N: usize>(&self, bar: Bar, offset: u64, bytes: [u8; N]) -> Result<()> {
+    fn write_reg<const N: usize>(
+        &self,
+        bar: Bar,
+        offset: u64,
+        bytes: [u8; N],
+    ) -> TransportResult<()> {
         let width = N as u64;
         let access = self.bar(bar)?;
         check_access(bar, offset, width, width, access.len())?;
@@ -726,7 +731,7 @@ unsafe fn store_burst(base: *mut u8, words: &[u32]) {
 
 /// The fence after write-combined stores: `sfence` on x86-64 (it orders them before every
 /// later store, the doorbell's included). Elsewhere the backend refuses to open
-/// ([`Error::UnsupportedPlatform`]), so the sequentially consistent fence is only a
+/// ([`TransportError::UnsupportedPlatform`]), so the sequentially consistent fence is only a
 /// placeholder that keeps the code building.
 #[inline]
 fn wc_fence() {
@@ -743,9 +748,9 @@ fn wc_fence() {
 /// A BAR access by system call that failed with EIO: vfio-pci answers so when the BAR's
 /// memory space is disabled (a surprise removal, a failed reset, someone clearing the
 /// command register): the board is gone, and the protocols must not try to reset it.
-fn vanished_on_eio(e: Error, bar: Bar, offset: u64) -> Error {
+fn vanished_on_eio(e: TransportError, bar: Bar, offset: u64) -> TransportError {
     if e.raw_os_error() == Some(libc::EIO) {
-        return Error::BoardVanished {
+        return TransportError::BoardVanished {
             register: format!("{bar}+{offset:#x}"),
             sign: crate::error::VANISHED_EIO,
             during: "a register access by system call",
@@ -865,23 +870,23 @@ impl Device for VfioPci {
         self.bar(bar).ok().map(BarAccess::len)
     }
 
-    fn read32(&self, bar: Bar, offset: u64) -> Result<u32> {
+    fn read32(&self, bar: Bar, offset: u64) -> TransportResult<u32> {
         self.read_reg::<4>(bar, offset).map(u32::from_le_bytes)
     }
 
-    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<()> {
+    fn write32(&self, bar: Bar, offset: u64, value: u32) -> TransportResult<()> {
         self.write_reg::<4>(bar, offset, value.to_le_bytes())
     }
 
-    fn read64(&self, bar: Bar, offset: u64) -> Result<u64> {
+    fn read64(&self, bar: Bar, offset: u64) -> TransportResult<u64> {
         self.read_reg::<8>(bar, offset).map(u64::from_le_bytes)
     }
 
-    fn write64(&self, bar: Bar, offset: u64, value: u64) -> Result<()> {
+    fn write64(&self, bar: Bar, offset: u64, value: u64) -> TransportResult<()> {
         self.write_reg::<8>(bar, offset, value.to_le_bytes())
     }
 
-    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()> {
+    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         let access = self.bar(bar)?;
         let bytes = (words.len() as u64).saturating_mul(4);
         check_access(bar, offset, bytes, 4, access.len())?;
@@ -918,7 +923,7 @@ impl Device for VfioPci {
         }
     }
 
-    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()> {
+    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         let access = self.bar(bar)?;
         check_access(bar, offset, 4, 4, access.len())?;
         match access {
@@ -952,11 +957,11 @@ impl Device for VfioPci {
         }
     }
 
-    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>> {
+    fn alloc_dma(&self, size: usize) -> TransportResult<Box<dyn DmaBuffer>> {
         Ok(Box::new(self.alloc_dma_buffer(size)?))
     }
 
-    fn enable_interrupts(&self) -> Result<InterruptMode> {
+    fn enable_interrupts(&self) -> TransportResult<InterruptMode> {
         let mut state = self.irq_state();
         if let Some(s) = state.as_ref() {
             return Ok(s.mode);
@@ -997,14 +1002,14 @@ impl Device for VfioPci {
         Ok(mode)
     }
 
-    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome> {
+    fn wait_interrupt(&self, timeout: Duration) -> TransportResult<WaitOutcome> {
         let state = self.irq_state();
         let Some(IrqState {
             mode,
             eventfd: Some(efd),
         }) = state.as_ref()
         else {
-            return Err(Error::InterruptsUnavailable {
+            return Err(TransportError::InterruptsUnavailable {
                 bdf: self.shared.bdf.clone(),
             });
         };
@@ -1027,7 +1032,7 @@ impl Device for VfioPci {
                 Ok(0) if left.is_zero() => return Ok(WaitOutcome::TimedOut),
                 Ok(0) | Err(nix::errno::Errno::EINTR) => continue,
                 Ok(_) if self.removal_requested() => {
-                    return Err(Error::BoardVanished {
+                    return Err(TransportError::BoardVanished {
                         register: "the interrupt eventfd".to_string(),
                         sign: crate::error::VANISHED_REQUESTED,
                         during: "waiting for an interrupt",
@@ -1050,7 +1055,7 @@ impl Device for VfioPci {
         Ok(WaitOutcome::Interrupt { count })
     }
 
-    fn unmask_interrupt(&self) -> Result<()> {
+    fn unmask_interrupt(&self) -> TransportResult<()> {
         let state = self.irq_state();
         if let Some(IrqState {
             mode: InterruptMode::Intx,
@@ -1065,7 +1070,7 @@ impl Device for VfioPci {
         Ok(())
     }
 
-    fn reset(&self) -> Result<ResetOutcome> {
+    fn reset(&self) -> TransportResult<ResetOutcome> {
         // SAFETY: VFIO_DEVICE_RESET takes no argument; the descriptor is the open device's.
         let rc = unsafe { libc::ioctl(self.shared.device.as_raw_fd(), VFIO_DEVICE_RESET) };
         if rc == 0 {
@@ -1166,13 +1171,13 @@ mod tests {
 
     #[test]
     fn eio_on_a_bar_system_call_is_a_vanished_board_and_other_errors_pass() {
-        let io = |errno| Error::Io {
+        let io = |errno| TransportError::Io {
             op: "reading a register",
             bdf: "0000:03:00.0".into(),
             source: std::io::Error::from_raw_os_error(errno),
         };
         match vanished_on_eio(io(libc::EIO), Bar(1), 0x40) {
-            e @ Error::BoardVanished {
+            e @ TransportError::BoardVanished {
                 sign: crate::error::VANISHED_EIO,
                 ..
             } => {
@@ -1184,7 +1189,7 @@ mod tests {
         }
         assert!(matches!(
             vanished_on_eio(io(libc::EINVAL), Bar(0), 0),
-            Error::Io { .. }
+            TransportError::Io { .. }
         ));
     }
 }

@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use mockall::{Sequence, mock};
-use progrape_driver::Result;
+use progrape_driver::TransportResult as Result;
 use progrape_driver::board::{BAR0, BAR1, Board, BoardOptions, Design, Timeouts};
 use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome,
@@ -368,7 +368,7 @@ impl Script {
     }
 
     /// Opens a board on the scripted device.
-    pub fn open(mut self, opts: BoardOptions) -> Result<Board> {
+    pub fn open(mut self, opts: BoardOptions) -> progrape_driver::Result<Board> {
         self.hand_over();
         Board::open(Box::new(self.dev), opts)
     }

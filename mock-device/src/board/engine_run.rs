@@ -4,11 +4,19 @@
 use super::*;
 
 impl State {
+    /// The host waits for the last run (a status read, an interrupt wait, a DMA start or
+    /// the next run): the modelled clock reaches the run's end if it was not there yet.
+    pub(super) fn observe_run(&mut self) {
+        self.now = self.now.max(self.run_done_at);
+    }
+
     pub(super) fn start_run(&mut self) {
         if self.run.is_some() {
             tracing::warn!("mock board: PIPE_CTRL.RUN while a run is busy; ignored");
             return;
         }
+        // The pipelines start when the last run has finished.
+        self.observe_run();
         // ERR_JMEM survives the run's clearing and refuses it: the j-memory is not what the
         // host wrote.
         self.pipe_status &= PipeStatus::ERR_JMEM;
@@ -120,7 +128,8 @@ impl State {
         let Some(r) = self.run.take() else {
             return;
         };
-        self.now = self.now.max(r.done_at);
+        // The clock moves to the end when the host waits for it (observe_run).
+        self.run_done_at = r.done_at;
         self.pipe_status.remove(PipeStatus::BUSY);
         self.run_cycles = self.run_pending_cycles.min(RUN_CYCLES_MAX);
         if self.run_chip_faults != 0 {
@@ -165,6 +174,7 @@ impl State {
             tracing::warn!("mock board: DMA_CTRL.START while a DMA is busy; ignored");
             return;
         }
+        self.observe_run();
         self.dma_status = DmaStatus::empty();
         self.dma_bytes = 0;
         let mut err = DmaStatus::empty();

@@ -7,7 +7,7 @@ use std::time::Duration;
 use progrape_driver::bus::{
     Bar, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome, check_access,
 };
-use progrape_driver::{Error, Result};
+use progrape_driver::{TransportError, TransportResult};
 use progrape_iface::{
     self as regs, Access, BAR0_SIZE, BAR1_SIZE, Bar1Target, BoardStatus, CFG_COUNT_MAX, Caps,
     CfgCtrl, CfgStatus, ChipReg, DMA_ADDR_ALIGN, DMA_HEADER_LEN, DMA_LEN_ALIGN, DMA_MASK,
@@ -279,6 +279,11 @@ struct State {
     pipe_status: PipeStatus,
     run: Option<InFlight>,
     run_pending_cycles: u64,
+    /// When the last finished run finished on the modelled clock. The run's status bits
+    /// may change before (a run with `busy_polls: 0` is done at once), but the clock moves
+    /// there only when the host waits for the run ([`State::observe_run`]), so that PIO
+    /// between starting a run and waiting for it overlaps the run, as on the board.
+    run_done_at: f64,
     /// Chips that failed during the run in flight (bit per chip).
     run_chip_faults: u8,
     run_cycles: u64,
@@ -378,6 +383,7 @@ impl MockBoard {
             pipe_status: PipeStatus::empty(),
             run: None,
             run_pending_cycles: 0,
+            run_done_at: 0.0,
             run_chip_faults: 0,
             run_cycles: 0,
             jmem_chipmask: 0xF,
@@ -485,13 +491,13 @@ impl MockBoard {
     }
 
     /// Allocates a DMA buffer and returns it with its concrete type.
-    pub fn alloc_dma_buffer(&self, size: usize) -> Result<MockDmaBuffer> {
+    pub fn alloc_dma_buffer(&self, size: usize) -> TransportResult<MockDmaBuffer> {
         MockDmaBuffer::new(&self.dma_space, size)
     }
 }
 
-fn check(bar: Bar, offset: u64, width: u64) -> Result<()> {
-    let len = bar_len(bar).ok_or(Error::NoSuchBar { bar: bar.0 })?;
+fn check(bar: Bar, offset: u64, width: u64) -> TransportResult<()> {
+    let len = bar_len(bar).ok_or(TransportError::NoSuchBar { bar: bar.0 })?;
     check_access(bar, offset, width, width, len)
 }
 
@@ -500,12 +506,12 @@ impl Device for MockBoard {
         bar_len(bar)
     }
 
-    fn read32(&self, bar: Bar, offset: u64) -> Result<u32> {
+    fn read32(&self, bar: Bar, offset: u64) -> TransportResult<u32> {
         check(bar, offset, 4)?;
         Ok(self.lock().read(bar, offset))
     }
 
-    fn write32(&self, bar: Bar, offset: u64, value: u32) -> Result<()> {
+    fn write32(&self, bar: Bar, offset: u64, value: u32) -> TransportResult<()> {
         check(bar, offset, 4)?;
         let mut st = self.lock();
         if st.vanished() {
@@ -516,7 +522,7 @@ impl Device for MockBoard {
         Ok(())
     }
 
-    fn read64(&self, bar: Bar, offset: u64) -> Result<u64> {
+    fn read64(&self, bar: Bar, offset: u64) -> TransportResult<u64> {
         check(bar, offset, 8)?;
         let mut st = self.lock();
         let lo = st.read(bar, offset);
@@ -524,7 +530,7 @@ impl Device for MockBoard {
         Ok(u64::from(lo) | (u64::from(hi) << 32))
     }
 
-    fn write64(&self, bar: Bar, offset: u64, value: u64) -> Result<()> {
+    fn write64(&self, bar: Bar, offset: u64, value: u64) -> TransportResult<()> {
         check(bar, offset, 8)?;
         let mut st = self.lock();
         if st.vanished() {
@@ -536,8 +542,8 @@ impl Device for MockBoard {
         Ok(())
     }
 
-    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()> {
-        let len = bar_len(bar).ok_or(Error::NoSuchBar { bar: bar.0 })?;
+    fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
+        let len = bar_len(bar).ok_or(TransportError::NoSuchBar { bar: bar.0 })?;
         let bytes = (words.len() as u64).saturating_mul(4);
         check_access(bar, offset, bytes, 4, len)?;
         let mut st = self.lock();
@@ -552,7 +558,7 @@ impl Device for MockBoard {
         Ok(())
     }
 
-    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> Result<()> {
+    fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         check(bar, offset, 4)?;
         let mut st = self.lock();
         if st.vanished() {
@@ -567,11 +573,11 @@ impl Device for MockBoard {
         Ok(())
     }
 
-    fn alloc_dma(&self, size: usize) -> Result<Box<dyn DmaBuffer>> {
+    fn alloc_dma(&self, size: usize) -> TransportResult<Box<dyn DmaBuffer>> {
         Ok(Box::new(self.alloc_dma_buffer(size)?))
     }
 
-    fn enable_interrupts(&self) -> Result<InterruptMode> {
+    fn enable_interrupts(&self) -> TransportResult<InterruptMode> {
         let mut st = self.lock();
         let mode = st.cfg.interrupts;
         if mode != InterruptMode::Polling {
@@ -580,10 +586,10 @@ impl Device for MockBoard {
         Ok(mode)
     }
 
-    fn wait_interrupt(&self, timeout: Duration) -> Result<WaitOutcome> {
+    fn wait_interrupt(&self, timeout: Duration) -> TransportResult<WaitOutcome> {
         let mut st = self.lock();
         let Some(mode) = st.irq_mode else {
-            return Err(Error::InterruptsUnavailable {
+            return Err(TransportError::InterruptsUnavailable {
                 bdf: MOCK_BDF.to_string(),
             });
         };
@@ -605,6 +611,7 @@ impl Device for MockBoard {
             return Ok(WaitOutcome::Interrupt { count });
         }
         st.finish_in_flight();
+        st.observe_run();
         match mode {
             InterruptMode::Msi if st.msi_pending > 0 => {
                 let count = std::mem::take(&mut st.msi_pending);
@@ -621,7 +628,7 @@ impl Device for MockBoard {
         }
     }
 
-    fn unmask_interrupt(&self) -> Result<()> {
+    fn unmask_interrupt(&self) -> TransportResult<()> {
         let mut st = self.lock();
         if st.irq_mode == Some(InterruptMode::Intx) {
             st.intx_masked = false;
@@ -630,10 +637,10 @@ impl Device for MockBoard {
         Ok(())
     }
 
-    fn reset(&self) -> Result<ResetOutcome> {
+    fn reset(&self) -> TransportResult<ResetOutcome> {
         let mut st = self.lock();
         if st.faults.is_persistent(Fault::Vanish) {
-            return Err(Error::Io {
+            return Err(TransportError::Io {
                 op: "resetting the device",
                 bdf: MOCK_BDF.to_string(),
                 source: io::Error::from_raw_os_error(libc::ENODEV),

@@ -64,12 +64,14 @@ impl State {
             Reg::STATUS => {
                 self.tick_run();
                 self.tick_dma();
+                self.observe_run();
                 self.board_status().bits()
             }
             Reg::INT_STATUS => self.int_status.bits(),
             Reg::INT_MASK => self.int_mask.bits(),
             Reg::PIPE_STATUS => {
                 self.tick_run();
+                self.observe_run();
                 self.pipe_status.bits()
             }
             Reg::JMEM_CHIPMASK => self.jmem_chipmask,

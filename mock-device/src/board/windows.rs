@@ -39,6 +39,16 @@ impl State {
     pub(super) fn write_window(&mut self, offset: u64, value: u32) {
         match regs::decode_bar1(offset) {
             Some(Bar1Target::Jmem { index }) => {
+                // The pipelines stream the j-memory during a run: a write while BUSY is
+                // dropped and flagged (docs/bioler3-interface.md 3.1, what RUN latches).
+                if self.run.is_some() {
+                    if !self.pipe_status.contains(PipeStatus::ERR_JMEM) {
+                        tracing::warn!("mock board: j-memory write while a run is busy; dropped");
+                        self.pipe_status |= PipeStatus::ERR_JMEM;
+                        self.raise(Irq::ERROR);
+                    }
+                    return;
+                }
                 if self.jmem_stride().is_err() {
                     if !self.pipe_status.contains(PipeStatus::ERR_JMEM) {
                         tracing::warn!(
@@ -63,6 +73,9 @@ impl State {
                     }
                 }
             }
+            // The i-registers (like NI and NJ) are copied into the pipelines at RUN: a
+            // write while BUSY is for the next run and leaves the running one alone (the
+            // mock's chips computed the run from the copy when it started).
             Some(Bar1Target::Ireg { chip, index }) => {
                 let ch = &mut self.chips[chip];
                 if let Some(g) = ch.identity.map(|id| id.geometry) {
