@@ -15,7 +15,10 @@ profile="${PROFILE:-release}"
 if [ "$profile" = release ]; then
     cargo build --release -p progrape --lib
 else
-    cargo build -p progrape --lib
+    # --workspace: the feature resolution of `cargo test --workspace`, whose artifacts CI has
+    # already built (`-p progrape` resolves features for one package and compiles dependencies
+    # again, about 50 s in CI).
+    cargo build --workspace --lib
 fi
 target="${CARGO_TARGET_DIR:-target}/$profile"
 version="$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)"
