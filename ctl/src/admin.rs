@@ -142,6 +142,7 @@ fn describe(s: &mut Session) -> Result<Value, CtlError> {
     let loaded = s.bitstream().ok().cloned();
     let info = *s.board().info();
     let irq = format!("{:?}", s.board().interrupt_mode());
+    let burst = s.board().burst_path().map(|p| p.to_string());
     let chips: Vec<Value> = designs
         .iter()
         .enumerate()
@@ -170,6 +171,7 @@ fn describe(s: &mut Session) -> Result<Value, CtlError> {
         "hw_revision": (info.board_id >> 16) & 0xFF,
         "caps": caps_text(info.caps),
         "interrupts": irq,
+        "pio_burst": burst,
         "clock_khz": info.clock_khz,
         "fpga_parts": {
             "compute": format!("{NCHIP} x {BIOLER3_PART} (Xilinx Virtex-II Pro XC2VP70)"),
@@ -228,6 +230,9 @@ fn print_info(v: &Value) {
         v["hw_revision"]
     );
     println!("caps        {}; interrupts: {}", s("caps"), s("interrupts"));
+    if let Some(p) = v["pio_burst"].as_str() {
+        println!("PIO bursts  {p}");
+    }
     let khz = v["clock_khz"].as_f64().unwrap_or(0.0);
     println!("clock       {:.1} MHz", khz / 1000.0);
     println!(

@@ -171,10 +171,45 @@ pub fn open(spec: &DeviceSpec, threads: usize, allow_mock: bool) -> Result<Sessi
             Target::Vfio(a)
         }
     };
-    Session::open_with(target, &opts).map_err(|e| match e {
+    let s = Session::open_with(target, &opts).map_err(|e| match e {
         progrape::Error::NoBoard { .. } => CtlError::Setup(format!("{e}; {ACCESS_HINT}")),
         e => CtlError::Setup(e.to_string()),
-    })
+    })?;
+    if let Some(mock) = s.mock() {
+        arm_test_fault(mock)?;
+    }
+    Ok(s)
+}
+
+/// The environment variable of the mock's fault-injection hook (for tests of the binary):
+/// `wrong-result:C` makes every run of chip C compute one wrong bit
+/// (`progrape_mock::Fault::WrongResult`), so that `selftest` must fail. Ignored on a real
+/// board.
+pub const MOCK_FAULT_ENV: &str = "PROGRAPE_MOCK_FAULT";
+
+fn arm_test_fault(mock: &progrape_mock::MockBoard) -> Result<(), CtlError> {
+    let Ok(v) = std::env::var(MOCK_FAULT_ENV) else {
+        return Ok(());
+    };
+    let chip = v
+        .strip_prefix("wrong-result:")
+        .and_then(|c| c.parse::<usize>().ok())
+        .filter(|&c| c < regs::NCHIP)
+        .ok_or_else(|| {
+            CtlError::Setup(format!(
+                "{MOCK_FAULT_ENV}={v:?} is not a fault this hook knows: use wrong-result:C with \
+                 C a chip 0 to 3, or unset it"
+            ))
+        })?;
+    tracing::warn!(
+        chip,
+        "mock fault armed from {MOCK_FAULT_ENV}: chip {chip} computes wrong"
+    );
+    mock.inject(
+        progrape_mock::Fault::WrongResult { chip },
+        progrape_mock::Persistence::Always,
+    );
+    Ok(())
 }
 
 /// The refusal of a spec naming several boards.

@@ -18,7 +18,8 @@ fn ctl() -> Command {
     // The tests choose their device; a PROGRAPE_DEVICE of the caller must not leak in.
     c.env_remove("PROGRAPE_DEVICE")
         .env_remove("PROGRAPE_SYSFS_ROOT")
-        .env_remove("PROGRAPE_VFIO_DIR");
+        .env_remove("PROGRAPE_VFIO_DIR")
+        .env_remove("PROGRAPE_MOCK_FAULT");
     c
 }
 
@@ -313,6 +314,13 @@ fn info_load_reset_selftest_on_the_mock() {
     let v = json(&out);
     assert_eq!(v["clock_khz"], 133_333);
     assert_eq!(v["version"], "2.0");
+    // The PIO burst path: the mock has no bus and says what its model charges.
+    assert!(
+        v["pio_burst"]
+            .as_str()
+            .is_some_and(|p| p.contains("software device") && p.contains("-byte stores")),
+        "{v}"
+    );
     let chips = v["chips"].as_array().expect("chips");
     assert_eq!(chips.len(), 4);
     for c in chips {
@@ -557,4 +565,49 @@ fn load_refuses_corrupt_truncated_and_foreign_containers() {
     assert_eq!(v["ok"], false);
     assert_eq!(v["error"]["exit_code"], 3);
     assert_eq!(v["error"]["kind"], "input");
+}
+
+/// `selftest` exits 1 (a check failed) when a chip computes one wrong bit, injected through
+/// the mock's fault hook (`PROGRAPE_MOCK_FAULT=wrong-result:C`); a bad hook value is a
+/// setup error (exit 2).
+#[test]
+fn selftest_fails_with_exit_code_1_when_a_chip_computes_wrong() {
+    let (code, out, err) = run(ctl().env("PROGRAPE_MOCK_FAULT", "wrong-result:1").args([
+        "--device",
+        "mock",
+        "selftest",
+        "--pipeline",
+        "gravity_g5",
+        "--json",
+    ]));
+    assert_eq!(code, Some(1), "{out}\n{err}");
+    let v = json(&out);
+    assert_eq!(v["ok"], false);
+    let rows = v["pipelines"].as_array().expect("rows");
+    assert!(rows[0]["difference"].is_string(), "{v}");
+    assert!(err.contains("not healthy"), "{err}");
+    // The text form names the difference too.
+    let (code, out, _) = run(ctl().env("PROGRAPE_MOCK_FAULT", "wrong-result:1").args([
+        "--device",
+        "mock",
+        "selftest",
+        "--pipeline",
+        "gravity_g5",
+    ]));
+    assert_eq!(code, Some(1));
+    assert!(out.contains("DIFFERS"), "{out}");
+    // The same command without the fault passes.
+    let (code, _, err) =
+        run(ctl().args(["--device", "mock", "selftest", "--pipeline", "gravity_g5"]));
+    assert_eq!(code, Some(0), "{err}");
+    // A value the hook does not know is refused, not ignored.
+    let (code, _, err) = run(ctl().env("PROGRAPE_MOCK_FAULT", "wrong-result:9").args([
+        "--device",
+        "mock",
+        "selftest",
+        "--pipeline",
+        "gravity_g5",
+    ]));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("PROGRAPE_MOCK_FAULT"), "{err}");
 }

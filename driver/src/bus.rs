@@ -14,6 +14,7 @@
 //! crate's tests and with the `mockall` feature) for protocol tests.
 
 use std::fmt;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use crate::error::{TransportError, TransportResult};
@@ -71,6 +72,43 @@ pub enum ResetOutcome {
     Done,
     /// The device cannot be reset this way: the protocol must reset it through its registers.
     Unsupported,
+}
+
+/// Which path [`Device::write_burst`] takes into a BAR (for the VFIO backend see
+/// `VfioOptions::write_combining`), as [`Device::burst_path`] reports it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum BurstPath {
+    /// Through the write-combining mapping of this sysfs file, then `sfence`: the CPU
+    /// merges the stores into bursts of up to a cache line.
+    WriteCombining(PathBuf),
+    /// Through vfio-pci's uncached mapping: one bus transaction per 64-bit (or 32-bit)
+    /// store.
+    Uncached,
+    /// Through `pwrite` on the device: one system call per burst, which vfio-pci splits
+    /// into 4-byte (older kernels) or 8-byte accesses.
+    Syscall,
+    /// No bus: a software device (the mock board) whose timing model charges stores of
+    /// this many bytes.
+    Modelled {
+        /// Bytes per store the model charges.
+        access_bytes: usize,
+    },
+}
+
+impl std::fmt::Display for BurstPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BurstPath::WriteCombining(p) => write!(f, "write-combining ({})", p.display()),
+            BurstPath::Uncached => f.write_str("uncached (the VFIO region mapping)"),
+            BurstPath::Syscall => f.write_str("pwrite system calls"),
+            BurstPath::Modelled { access_bytes } => {
+                write!(
+                    f,
+                    "none (software device; modelled as {access_bytes}-byte stores)"
+                )
+            }
+        }
+    }
 }
 
 /// Host memory mapped for the device's DMA.
@@ -140,6 +178,11 @@ pub trait Device: Send {
     }
     /// Resets the device through the bus if it can be; see [`ResetOutcome`].
     fn reset(&self) -> TransportResult<ResetOutcome>;
+    /// The path PIO bursts into BAR `bar` take (for `progrape-ctl info`): `None` if the
+    /// backend does not say (or has no such BAR).
+    fn burst_path(&self, _bar: Bar) -> Option<BurstPath> {
+        None
+    }
 }
 
 /// Polls a 32-bit register until `value & mask == expected` and returns the value read;

@@ -32,6 +32,13 @@ pub enum Fault {
         /// The chip, 0 to 3.
         chip: usize,
     },
+    /// The next run of chip `chip` (if it takes part) computes a wrong result: bit 20 of
+    /// its first result word is flipped after the engine computed it, so the DMA block is
+    /// intact and only a comparison with the emulator sees it (`progrape-ctl selftest`).
+    WrongResult {
+        /// The chip, 0 to 3.
+        chip: usize,
+    },
     /// The board is gone: every register and window read returns `0xFFFF_FFFF`, writes are
     /// ignored, waits time out, a bus reset fails with `ENODEV`. As [`Persistence::Once`]:
     /// only the next read returns all ones (a link glitch), the board is otherwise intact.

@@ -255,6 +255,12 @@ impl Board {
         Ok(())
     }
 
+    /// The path the PIO bursts into the windows (BAR1) take: write-combining or uncached
+    /// on a real board ([`crate::bus::BurstPath`]).
+    pub fn burst_path(&self) -> Option<crate::bus::BurstPath> {
+        self.dev.burst_path(BAR1)
+    }
+
     /// Whether a run was started ([`Board::start_run`]) and not yet waited for.
     pub fn run_in_progress(&self) -> bool {
         self.running.is_some()

@@ -34,6 +34,7 @@ use vmm_sys_util::eventfd::EventFd;
 pub use dma::{UnmappedBuffer, VfioDmaBuffer};
 use iova::{IommuInfo, IovaAllocator, TYPE1_INFO_LEN};
 
+pub use crate::bus::BurstPath;
 use crate::bus::{
     Bar, Device, DmaBuffer, InterruptMode, Iova, ResetOutcome, WaitOutcome, check_access,
 };
@@ -180,30 +181,6 @@ impl BarAccess {
 struct WcMap {
     map: MmapRaw,
     path: PathBuf,
-}
-
-/// Which path [`Device::write_burst`] takes into a BAR (see [`VfioOptions::write_combining`]).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum BurstPath {
-    /// Through the write-combining mapping of this sysfs file, then `sfence`: the CPU
-    /// merges the stores into bursts of up to a cache line.
-    WriteCombining(PathBuf),
-    /// Through vfio-pci's uncached mapping: one bus transaction per 64-bit (or 32-bit)
-    /// store.
-    Uncached,
-    /// Through `pwrite` on the device: one system call per burst, which vfio-pci splits
-    /// into 4-byte (older kernels) or 8-byte accesses.
-    Syscall,
-}
-
-impl std::fmt::Display for BurstPath {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            BurstPath::WriteCombining(p) => write!(f, "write-combining ({})", p.display()),
-            BurstPath::Uncached => f.write_str("uncached (the VFIO region mapping)"),
-            BurstPath::Syscall => f.write_str("pwrite system calls"),
-        }
-    }
 }
 
 struct IrqState {
@@ -866,6 +843,10 @@ impl Drop for VfioPci {
 }
 
 impl Device for VfioPci {
+    fn burst_path(&self, bar: Bar) -> Option<BurstPath> {
+        VfioPci::burst_path(self, bar)
+    }
+
     fn bar_size(&self, bar: Bar) -> Option<u64> {
         self.bar(bar).ok().map(BarAccess::len)
     }

@@ -97,6 +97,11 @@ impl State {
             tracing::warn!(chip = c, error = %e, "mock chip: run failed");
             self.run_chip_faults |= 1 << c;
         }
+        for c in 0..NCHIP {
+            if self.chips[c].run_ni > 0 && self.faults.fire(Fault::WrongResult { chip: c }) {
+                self.chips[c].results[0] ^= 1 << 20;
+            }
+        }
         let stuck = self.faults.fire(Fault::StuckRunBusy);
         self.pipe_status = PipeStatus::BUSY;
         self.run_pending_cycles = cycles;

@@ -542,6 +542,13 @@ impl Device for MockBoard {
         Ok(())
     }
 
+    fn burst_path(&self, bar: Bar) -> Option<progrape_driver::bus::BurstPath> {
+        bar_len(bar)?;
+        Some(progrape_driver::bus::BurstPath::Modelled {
+            access_bytes: self.lock().cfg.timing.pio_access_bytes,
+        })
+    }
+
     fn write_burst(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         let len = bar_len(bar).ok_or(TransportError::NoSuchBar { bar: bar.0 })?;
         let bytes = (words.len() as u64).saturating_mul(4);
