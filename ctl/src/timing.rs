@@ -790,13 +790,18 @@ mod against_the_mock {
 
     /// The model's board part of our schedule is what the mock board itself charges for a
     /// run of the runtime (PIO, runs, DMA on its timing model), within the register
-    /// writes the model leaves out.
+    /// writes the model leaves out. The model's schedule writes, runs and reads each batch
+    /// in turn, so the runtime runs so too here (`overlap_pio` off: with it on, the mock
+    /// credits the PIO written during a run, which this model does not count yet).
     #[test]
     fn our_schedule_matches_the_mock_clock() {
         for (name, flops, n) in [("gravity_g5", 38.0, 1000), ("sph_density", 80.0, 200)] {
             let mut s = Session::open_with(
                 Target::Mock(MockOptions::default()),
-                &OpenOptions::default(),
+                &OpenOptions {
+                    overlap_pio: false,
+                    ..OpenOptions::default()
+                },
             )
             .expect("mock");
             s.load_shipped(name).expect("load");
