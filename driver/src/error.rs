@@ -21,14 +21,14 @@ use std::io;
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// [`Error::BoardVanished`]'s sign of a register that read all ones.
+/// [`TransportError::BoardVanished`]'s sign of a register that read all ones.
 pub const VANISHED_ALL_ONES: &str = "read 0xffffffff";
-/// [`Error::BoardVanished`]'s sign of a BAR access by system call that failed with EIO
+/// [`TransportError::BoardVanished`]'s sign of a BAR access by system call that failed with EIO
 /// (vfio-pci's answer when the BAR's memory space is disabled, as after a surprise removal
 /// or a failed reset).
 pub const VANISHED_EIO: &str = "failed with EIO (the BAR is disabled)";
 
-/// [`Error::BoardVanished`]'s sign of a device the kernel asked back (vfio-pci's device
+/// [`TransportError::BoardVanished`]'s sign of a device the kernel asked back (vfio-pci's device
 /// request: an unbind or a removal).
 pub const VANISHED_REQUESTED: &str =
     "is being taken back by the kernel (an unbind or a removal: drop the board to let it finish)";
