@@ -1,0 +1,316 @@
+//! Kills for the mutation audit of the board protocol (`driver/src/board/`; docs/testing.md):
+//! the waits' timeouts. A run or a DMA that never finishes must be given up after a time
+//! derived from the modelled transfer (interface text 9.5 step 2: "the modelled run time
+//! (`NJ * NVMP + latency` clocks at `CLOCK_KHZ`) times a safety factor plus a fixed
+//! margin"; 9.6 step 4: the DMA limit plus the modelled time), and the error must say how
+//! long was waited. The protocol tests only checked that a stall is reported, so any
+//! arithmetic of the timeouts passed them. Here the board waits on MSI and the scripted
+//! device answers every wait with "timed out" at once, so a test takes no time whatever the
+//! timeout, and the timeout the driver computed is read from [`Error::Stalled`].
+
+mod protocol_support;
+
+use std::time::Duration;
+
+use progrape_driver::Error;
+use progrape_driver::board::{Board, Design, DmaFault, Recovery};
+use progrape_driver::bus::{InterruptMode, WaitOutcome};
+use progrape_driver::regs::{
+    self, ChipGeometry, DmaStatus, Irq, PipeCtrl, PipeStatus, Reg, ResetBits,
+};
+use protocol_support::{Script, caps, quick_options};
+
+const IOVA: u64 = 0x10_0000;
+const BUSY: u32 = PipeStatus::BUSY.bits();
+const DONE: u32 = PipeStatus::DONE.bits();
+/// `CLOCK_KHZ` as `Script::board_checks` reports it.
+const CLOCK_HZ: f64 = 133_333_000.0;
+/// The design on chip 0: 64 pipelines x 4 virtual pipelines (256 slots; `NJ * NVMP`
+/// differs from `NJ + NVMP`), the largest j-memory (16 384 particles), 16-word particles,
+/// 8 result words per slot.
+fn design() -> Design {
+    Design {
+        id: 5,
+        geometry: ChipGeometry::new(64, 4, 16_384, 16, 16, 8).expect("valid geometry"),
+    }
+}
+
+/// Opens a board on MSI with `design()` on chip 0 alone; `then` scripts what follows.
+fn open_msi(then: impl FnOnce(&mut Script)) -> Board {
+    let mut s = Script::new();
+    s.board_checks(caps(true))
+        .chips(&[Some(design()), None, None, None]);
+    s.dev
+        .expect_enable_interrupts()
+        .times(1)
+        .in_sequence(&mut s.seq)
+        .return_once(|| Ok(InterruptMode::Msi));
+    s.reset(ResetBits::PIPE | ResetBits::DMA);
+    then(&mut s);
+    let mut opts = quick_options();
+    opts.interrupts = true;
+    let board = s.open(opts).expect("open");
+    assert_eq!(board.interrupt_mode(), InterruptMode::Msi);
+    board
+}
+
+/// One wait on the interrupt that ends without one.
+fn no_interrupt(s: &mut Script) {
+    s.dev
+        .expect_wait_interrupt()
+        .times(1)
+        .in_sequence(&mut s.seq)
+        .return_once(|_| Ok(WaitOutcome::TimedOut));
+}
+
+/// One wait on the interrupt that gets one, acknowledged and unmasked.
+fn interrupt(s: &mut Script, irq: Irq) {
+    s.dev
+        .expect_wait_interrupt()
+        .times(1)
+        .in_sequence(&mut s.seq)
+        .return_once(|_| Ok(WaitOutcome::Interrupt { count: 1 }));
+    s.read(Reg::INT_STATUS, irq.bits())
+        .write(Reg::INT_STATUS, irq.bits());
+    s.dev
+        .expect_unmask_interrupt()
+        .times(1)
+        .in_sequence(&mut s.seq)
+        .return_once(|| Ok(()));
+}
+
+/// The interrupt sources the first run enables.
+fn irq_mask(s: &mut Script) {
+    s.write(Reg::INT_STATUS, Irq::all().bits()).write(
+        Reg::INT_MASK,
+        (Irq::RUN_DONE | Irq::DMA_DONE | Irq::ERROR).bits(),
+    );
+}
+
+/// The stall's timeout, after checking what else it says.
+fn stalled(err: &Error, register: &str, value: u32, recovery: Recovery) -> Duration {
+    match err {
+        Error::Stalled {
+            timeout,
+            register: r,
+            value: v,
+            recovery: rc,
+            ..
+        } => {
+            assert_eq!(r, register, "{err}");
+            assert_eq!(*v, value, "{err}");
+            assert_eq!(*rc, recovery, "{err}");
+            *timeout
+        }
+        other => panic!("expected a stall, got {other:?}"),
+    }
+}
+
+/// Two runs that never finish, with 1 000 and 16 000 j-particles. The run's modelled
+/// length is `NJ * NVMP` clocks plus a pipeline latency allowance; the timeout is that times
+/// a safety factor plus the margin (`quick_options`: 20 ms). The difference of the two
+/// timeouts is the factor times the 15 000 x 4 extra clocks (the allowance cancels): the
+/// factor must be a real safety factor (2 to 8; the driver documents 4). Then the allowance
+/// from the first timeout must be some latency (1 to 10^6 clocks; the seed's pipelines
+/// have tens to hundreds of stages).
+#[test]
+fn a_run_timeout_is_the_modelled_run_times_a_safety_factor_plus_the_margin() {
+    let (nj1, nj2) = (1_000u32, 16_000u32);
+    let mut board = open_msi(|s| {
+        s.write(Reg::ni(0).expect("chip"), 1)
+            .write(Reg::nj(0).expect("chip"), nj1);
+        irq_mask(s);
+        s.write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits());
+        no_interrupt(s);
+        s.read(Reg::PIPE_STATUS, BUSY).recover_pipelines();
+        s.write(Reg::ni(0).expect("chip"), 1)
+            .write(Reg::nj(0).expect("chip"), nj2)
+            .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits());
+        no_interrupt(s);
+        s.read(Reg::PIPE_STATUS, BUSY).recover_pipelines();
+    });
+    let mut timeouts = Vec::new();
+    for nj in [nj1, nj2] {
+        board.set_ni(0, 1).expect("ni");
+        board.set_nj(0b0001, nj as usize).expect("nj");
+        let err = board.run().expect_err("never finishes");
+        timeouts.push(stalled(
+            &err,
+            "PIPE_STATUS@0x204",
+            BUSY,
+            Recovery::Pipelines,
+        ));
+    }
+    let margin = quick_options().timeouts.run_margin;
+    let nvmp = design().geometry.nvmp() as f64;
+    assert_eq!(nvmp, 4.0);
+    let extra = timeouts[1].as_secs_f64() - timeouts[0].as_secs_f64();
+    let factor = extra / (f64::from(nj2 - nj1) * nvmp / CLOCK_HZ);
+    assert!(
+        (2.0..=8.0).contains(&factor),
+        "run timeouts {timeouts:?}: {extra:e} s for 60 000 more clocks is a factor {factor} \
+         of the modelled time, not a safety factor of 2 to 8"
+    );
+    let first = timeouts[0]
+        .checked_sub(margin)
+        .unwrap_or_else(|| panic!("run timeout {:?} below the margin {margin:?}", timeouts[0]));
+    let latency = first.as_secs_f64() / factor * CLOCK_HZ - f64::from(nj1) * nvmp;
+    assert!(
+        (1.0..=1e6).contains(&latency),
+        "run timeout {:?}: a latency allowance of {latency} clocks",
+        timeouts[0]
+    );
+}
+
+/// A result DMA that never finishes is given up after the DMA limit plus (a safety factor
+/// times) the modelled transfer of the block (`regs::timing::dma_seconds`), here a block of
+/// 256 slots x 8 words, 16 KiB: at least the limit plus the model, at most the limit plus 8
+/// times the model.
+#[test]
+fn a_dma_timeout_is_the_limit_plus_the_modelled_transfer() {
+    let slots = 256u32;
+    let words = slots as usize * 8;
+    let len = regs::dma_block_len(words);
+    let size = len.div_ceil(4096) * 4096;
+    let mut board = open_msi(|s| {
+        s.write(Reg::ni(0).expect("chip"), slots)
+            .write(Reg::nj(0).expect("chip"), 10);
+        irq_mask(s);
+        s.write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits());
+        interrupt(s, Irq::RUN_DONE);
+        s.read(Reg::PIPE_STATUS, DONE)
+            .alloc(size, IOVA)
+            .clear_header()
+            .dma_start(IOVA, len, 1);
+        no_interrupt(s);
+        s.read(Reg::DMA_STATUS, DmaStatus::BUSY.bits())
+            .recover_dma();
+    });
+    board.set_ni(0, slots as usize).expect("ni");
+    board.set_nj(0b0001, 10).expect("nj");
+    board.run().expect("run");
+    let mut out = vec![7u64; words];
+    let err = board.read_results(&mut out).expect_err("never finishes");
+    let timeout = stalled(
+        &err,
+        "DMA_STATUS@0x314",
+        DmaStatus::BUSY.bits(),
+        Recovery::Dma,
+    );
+    assert!(
+        out.iter().all(|&w| w == 7),
+        "the caller's buffer was written"
+    );
+    let limit = quick_options().timeouts.dma.as_secs_f64();
+    let model = regs::timing::dma_seconds(len);
+    assert!(model > 1e-5, "the model of {len} bytes: {model} s");
+    let t = timeout.as_secs_f64();
+    assert!(
+        t >= limit + model * 0.999 && t <= limit + 8.0 * model,
+        "DMA timeout {timeout:?} for {len} bytes: not the limit {limit} s plus 1 to 8 times \
+         the modelled {model:e} s"
+    );
+}
+
+/// A result block of exactly the DMA buffer's size (4096 bytes: 127 slots of 4 words) fits
+/// the buffer: the next read reuses it instead of allocating again (every allocation pins
+/// and maps pages; the protocol tests' blocks were all smaller than the buffer).
+#[test]
+fn a_block_of_exactly_the_buffer_size_reuses_the_buffer() {
+    let d = Design {
+        id: 6,
+        geometry: ChipGeometry::new(64, 4, 1024, 16, 16, 4).expect("valid geometry"),
+    };
+    let slots = 127u32;
+    let payload: Vec<u64> = (0..u64::from(slots) * 4).map(|k| k * 7 + 1).collect();
+    let len = regs::dma_block_len(payload.len());
+    assert_eq!(len, 4096);
+    let block = |seq: u32| {
+        let mut b = vec![0u8; len];
+        regs::write_dma_block(&mut b, seq, DONE, slots, &payload).expect("fits");
+        b
+    };
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), None, None, None])
+        .write(Reg::ni(0).expect("chip"), slots)
+        .write(Reg::nj(0).expect("chip"), 10)
+        .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits())
+        .read(Reg::PIPE_STATUS, DONE)
+        .alloc(4096, IOVA);
+    for seq in 1..=2 {
+        s.clear_header()
+            .dma_start(IOVA, len, seq)
+            .read(Reg::DMA_STATUS, DmaStatus::DONE.bits())
+            .read(Reg::DMA_BYTES, len as u32)
+            .dma_copy(block(seq));
+    }
+    let mut board = s.open(quick_options()).expect("open");
+    board.set_ni(0, slots as usize).expect("ni");
+    board.set_nj(0b0001, 10).expect("nj");
+    board.run().expect("run");
+    for _ in 0..2 {
+        let mut out = vec![0u64; payload.len()];
+        assert_eq!(
+            board.read_results(&mut out).expect("results"),
+            payload.len()
+        );
+        assert_eq!(out, payload);
+    }
+}
+
+/// A block whose header counts other results than the run had (here 1 instead of 2: a
+/// block of another run's shape that happens to carry as many words) is never data: every
+/// attempt is refused with `DmaFault::Results`, then the DMA alone is reset, and the
+/// caller's buffer is left as it was. (The protocol tests' blocks always carried the right
+/// count, so accepting any count passed them.)
+#[test]
+fn a_block_with_another_result_count_is_refused() {
+    let d = protocol_support::gravity(1);
+    let payload: [u64; 6] = [11, 12, 13, 21, 22, 23];
+    let len = regs::dma_block_len(payload.len());
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), None, None, None])
+        .write(Reg::ni(0).expect("chip"), 2)
+        .write(Reg::nj(0).expect("chip"), 10)
+        .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits())
+        .read(Reg::PIPE_STATUS, DONE)
+        .alloc(4096, IOVA);
+    for seq in 1..=4 {
+        let mut b = vec![0u8; len];
+        regs::write_dma_block(&mut b, seq, DONE, 1, &payload).expect("fits");
+        s.clear_header()
+            .dma_start(IOVA, len, seq)
+            .read(Reg::DMA_STATUS, DmaStatus::DONE.bits())
+            .read(Reg::DMA_BYTES, len as u32)
+            .dma_copy(b);
+    }
+    s.recover_dma();
+    let mut board = s.open(quick_options()).expect("open");
+    board.set_ni(0, 2).expect("ni");
+    board.set_nj(0b0001, 10).expect("nj");
+    board.run().expect("run");
+    let mut out = [7u64; 6];
+    let err = board.read_results(&mut out).expect_err("refused");
+    match &err {
+        Error::ResultsRefused {
+            attempts,
+            last,
+            recovery,
+        } => {
+            assert_eq!(*attempts, 4, "{err}");
+            assert!(
+                matches!(
+                    last,
+                    DmaFault::Results {
+                        found: 1,
+                        expected: 2
+                    }
+                ),
+                "{last:?}"
+            );
+            assert_eq!(*recovery, Recovery::Dma, "{err}");
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    assert_eq!(out, [7; 6], "nothing of a refused block reaches the caller");
+}
