@@ -1312,12 +1312,16 @@ pub(super) fn run_fast(
         // `u32` buffers: twice the elements of a `u64` block in the same bytes (and no
         // longer than the run: a huge `block` must not allocate huge buffers).
         let block = block.saturating_mul(2).min(j.n.max(1));
+        // The generated per-pipeline loop where there is one (unchecked AVX2 runs of the
+        // shipped integer pipelines, `super::fused`); its threads use this thread's level.
+        let fused = super::fused::Fused::new(em, j, checked);
         over_threads(i.n, nres, threads, &mut out, |first, out| {
             let mut events = Vec::new();
             let mut ws = narrow::Ws::new(&nar, em, block, checked);
             for (k, o) in out.chunks_mut(nres).enumerate() {
                 let ip = first + k;
-                events.extend(narrow::one_i(&nar, em, &mut ws, row(ip), j.n, o, ip));
+                let f = fused.as_ref();
+                events.extend(narrow::one_i(&nar, em, &mut ws, row(ip), j.n, o, ip, f));
             }
             Ok(events)
         })

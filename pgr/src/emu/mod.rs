@@ -115,7 +115,10 @@
 
 mod bind;
 mod eval;
+pub mod fused;
 mod guard;
+#[cfg(target_arch = "x86_64")]
+mod lanes_avx2;
 mod narrow;
 #[cfg(target_arch = "x86_64")]
 mod narrow_avx2;
@@ -391,6 +394,8 @@ pub struct Emulator {
     acc_nodes: Vec<usize>,
     /// The range check of every node (`guard`).
     checks: Vec<guard::Check>,
+    /// The generated fused kernel of the pipeline, if it has one (`fused`).
+    fused: Option<usize>,
 }
 
 fn role_idx(r: Role) -> usize {
@@ -460,13 +465,16 @@ impl Emulator {
             acc_nodes.push(id);
         }
         let checks = guard::checks(&units);
-        Ok(Emulator {
+        let mut em = Emulator {
             pipeline: pipeline.clone(),
             checks,
             units,
             elems,
             acc_nodes,
-        })
+            fused: None,
+        };
+        em.fused = fused::find(&em);
+        Ok(em)
     }
 
     /// The pipeline.

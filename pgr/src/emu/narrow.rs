@@ -429,6 +429,8 @@ pub(super) struct Ws {
     /// Exact sums of the accumulators (`guard`'s overflow shadow).
     shadow: Vec<i128>,
     ival: Vec<u128>,
+    /// The fused kernel's sums, in the order of the results.
+    sums: Vec<u64>,
     block: usize,
     /// Whether the range checks run (`run_words_checked`).
     checked: bool,
@@ -443,6 +445,7 @@ impl Ws {
             acc: vec![0; plan.acc_ids.len()],
             shadow: vec![0; plan.acc_ids.len()],
             ival: vec![0; em.pipeline.nodes.len()],
+            sums: Vec::with_capacity(em.acc_nodes.len()),
             block,
             checked,
         }
@@ -549,14 +552,14 @@ fn blocks(
     plan: &Narrow,
     em: &Emulator,
     ws: &mut Ws,
-    nj: usize,
+    (start, nj): (usize, usize),
     checked: bool,
 ) -> Option<(usize, usize)> {
     let tok = crate::simd::tokens();
     let blk = ws.block;
     let cols = &plan.cols[..];
     let mut event: Option<(usize, usize)> = None;
-    let mut j0 = 0;
+    let mut j0 = start;
     while j0 < nj {
         let len = blk.min(nj - j0);
         let mut hit: Option<(usize, usize)> = None;
@@ -671,7 +674,10 @@ fn blocks(
 
 /// The results of i-particle `ip` (device words `iw`) against all `nj` j-particles into
 /// `out` (one word per result), and its first range event (as the reference reports it:
-/// the first pair's, else the first overflowed accumulator's).
+/// the first pair's, else the first overflowed accumulator's). With `fused` (unchecked
+/// runs only: `Fused::new`), its kernel runs the full groups of 8 j and the ops below the
+/// rest.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn one_i(
     plan: &Narrow,
     em: &Emulator,
@@ -680,6 +686,7 @@ pub(super) fn one_i(
     nj: usize,
     out: &mut [u128],
     ip: usize,
+    fused: Option<&super::fused::Fused<'_>>,
 ) -> Option<RangeEvent> {
     let checked = ws.checked;
     let nodes = &em.pipeline.nodes;
@@ -700,7 +707,21 @@ pub(super) fn one_i(
     }
     ws.acc.fill(0);
     ws.shadow.fill(0);
-    let pair = blocks(plan, em, ws, nj, checked);
+    let mut start = 0;
+    if let Some(f) = fused.filter(|_| !checked) {
+        // The kernel's sums are in the order of the results (`em.acc_nodes`).
+        let mut sums = std::mem::take(&mut ws.sums);
+        sums.clear();
+        sums.resize(em.acc_nodes.len(), 0);
+        start = f.run(&ws.ival, &mut sums).min(nj);
+        for (r, id) in plan.acc_ids.iter().enumerate() {
+            if let Some(p) = em.acc_nodes.iter().position(|a| a == id) {
+                ws.acc[r] = sums[p];
+            }
+        }
+        ws.sums = sums;
+    }
+    let pair = blocks(plan, em, ws, (start, nj), checked);
     let acc_of = |id: &usize| plan.acc_ids.iter().position(|a| a == id);
     for (o, id) in out.iter_mut().zip(&em.acc_nodes) {
         *o = acc_of(id).map_or(0, |r| u128::from(ws.acc[r]));

@@ -55,6 +55,11 @@ impl PgFixAddSub {
         self.op
     }
 
+    /// The width in bits.
+    pub fn nbit(&self) -> u32 {
+        self.nbit
+    }
+
     /// Reference: one pair.
     pub fn eval_ref(&self, x: u64, y: u64) -> u64 {
         let m = mask(self.nbit);

@@ -56,6 +56,11 @@ impl PgLogMulDiv {
         self.op
     }
 
+    /// The log width in bits.
+    pub fn nlog(&self) -> u32 {
+        self.nlog
+    }
+
     /// Reference: one pair, as PGR's emulator.
     pub fn eval_ref(&self, x: u64, y: u64) -> u64 {
         let n = self.nlog;
@@ -218,6 +223,11 @@ impl PgLogShift {
         self.round
     }
 
+    /// The log width in bits.
+    pub fn nlog(&self) -> u32 {
+        self.nlog
+    }
+
     /// Reference: one value, as PGR's emulator (or, with [`LogRound::Nearest`], the root
     /// rounded: the quotient, plus one when the dropped bits are above half, or exactly
     /// half and the quotient odd).
@@ -357,6 +367,11 @@ impl PgLogExpAdd {
     /// The exponent added.
     pub fn nexad(&self) -> i32 {
         self.nexad
+    }
+
+    /// The log width and mantissa (fraction) bits.
+    pub fn widths(&self) -> (u32, u32) {
+        (self.nlog, self.nman)
     }
 
     /// Reference: one value, as PGR's emulator.

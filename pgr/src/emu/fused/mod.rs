@@ -1,0 +1,437 @@
+//! The fused path: for each shipped integer pipeline, one loop per i-particle over the j
+//! in groups of 8, every unit of the pipeline applied to the same 8 pairs with the
+//! intermediate values in AVX2 registers (the narrow evaluator instead runs each unit
+//! over a block of j and keeps its outputs in buffers). PGR itself generated a C emulator
+//! per pipeline; this is the same idea for the emulator's AVX2 level.
+//!
+//! # Generation
+//!
+//! The loops are Rust source generated from the pipelines by [`emit`] (from the node
+//! kinds and their wiring; the units' constants and tables are read at run time from the
+//! emulator's units) and committed as `generated.rs`; the test `generated_is_current`
+//! compiles every shipped `.pgdl`, emits again and fails when the file differs
+//! (`PGR_REGENERATE=1` rewrites it). A pipeline is fused when its [`signature`] (node
+//! kinds, operations and wiring, the accumulators' order) equals the signature a kernel
+//! was generated from, so an edited pipeline falls back to the narrow evaluator instead
+//! of running a stale kernel; any other PGDL runs the narrow or general evaluators as
+//! before, and those stay the reference twins.
+//!
+//! # Scope
+//!
+//! * The pipelines the narrow evaluator takes whose per-block units all have an 8-lane
+//!   step in `lanes_avx2` (fixed-point add/sub, log mul/div/sdiv, shift, expadd, the two
+//!   log adders, `ftol`, and an `ltof` read only by a fixed-point accumulator, PGR's
+//!   truncating shift): `gravity_g5` and `gravity_lns17`. `gravity_g5u` (the rounding
+//!   `ltof`) is not fused.
+//! * Unchecked runs ([`Emulator::run_words`], which the mock device and the runtime use)
+//!   on the AVX2 level only. Checked runs (the range report) keep the narrow evaluator; on
+//!   the AVX-512 level the narrow evaluator's 16-lane gathers run (the fused loops are
+//!   8-lane AVX2 code; no AVX-512 machine was at hand to compare them).
+//! * The j beyond the last full group of 8 run through the narrow evaluator, onto the
+//!   same accumulators (their wrapping sums are associative).
+//!
+//! [`set_enabled`] (or `PGR_FUSED=0` in the environment) turns the fused path off, for
+//! comparisons.
+
+#![allow(unsafe_code)]
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use super::bind::Unit;
+use super::{DeviceWords, Emulator};
+use crate::prim::fix::AddSub;
+use crate::prim::log::MulDiv;
+
+#[cfg(target_arch = "x86_64")]
+#[rustfmt::skip]
+mod generated;
+#[cfg(target_arch = "x86_64")]
+mod rt;
+
+/// 0: not read yet, 1: on, 2: off.
+static ENABLED: AtomicU8 = AtomicU8::new(0);
+
+/// Turns the fused path on or off for every later run in this process (it is on unless
+/// `PGR_FUSED=0` is set); for benchmarks and tests that compare it with the narrow
+/// evaluator.
+pub fn set_enabled(on: bool) {
+    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// Whether the fused path is on ([`set_enabled`], else `PGR_FUSED`).
+pub fn enabled() -> bool {
+    match ENABLED.load(Ordering::Relaxed) {
+        1 => true,
+        2 => false,
+        _ => {
+            let on = std::env::var("PGR_FUSED").map_or(true, |v| v != "0");
+            set_enabled(on);
+            on
+        }
+    }
+}
+
+/// The name of the generated kernel this emulator's pipeline matches, if any.
+pub fn kernel_name(em: &Emulator) -> Option<&'static str> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        em.fused.map(|k| generated::KERNELS[k].0)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = em;
+        None
+    }
+}
+
+/// The index of the generated kernel of `em`'s pipeline (the one whose signature it
+/// has), computed once when the emulator is built.
+pub(super) fn find(em: &Emulator) -> Option<usize> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let sig = signature(em)?;
+        generated::KERNELS.iter().position(|k| k.1 == sig)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = em;
+        None
+    }
+}
+
+/// A fused run prepared for one call: the kernel, the units' lane constants and the j
+/// columns.
+pub(super) struct Fused<'a> {
+    #[cfg(target_arch = "x86_64")]
+    inner: rt::Prepared<'a>,
+    #[cfg(not(target_arch = "x86_64"))]
+    _em: &'a Emulator,
+}
+
+impl<'a> Fused<'a> {
+    /// The fused run of `em` on `j`, when the pipeline has a kernel, the path is on, the
+    /// run is unchecked and this thread's level is AVX2.
+    pub(super) fn new(em: &'a Emulator, j: &DeviceWords, checked: bool) -> Option<Fused<'a>> {
+        if checked || !enabled() {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            let tok = crate::simd::tokens();
+            let crate::simd::Tokens::Avx2(t) = tok else {
+                return None;
+            };
+            rt::Prepared::new(t, em, em.fused?, j).map(|inner| Fused { inner })
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = j;
+            None
+        }
+    }
+
+    /// Runs the kernel for one i-particle (the i-only node values `ival`, by node id)
+    /// over the first `nj / 8 * 8` j; adds the accumulators' sums (masked to their
+    /// widths) to `sums` (in the order of the emulator's results) and returns the number
+    /// of j done.
+    pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.inner.run(ival, sums)
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (ival, sums);
+            0
+        }
+    }
+}
+
+/// Which nodes depend on j (j inputs, accumulators and everything reading them).
+fn dep_j(em: &Emulator) -> Vec<bool> {
+    let mut d = vec![false; em.pipeline.nodes.len()];
+    for (id, node) in em.pipeline.nodes.iter().enumerate() {
+        d[id] = match &em.units[id] {
+            Unit::InputJ(_) => true,
+            Unit::InputI(_) | Unit::Const(_) => false,
+            u if u.is_accumulator() => true,
+            _ => node.inputs.iter().any(|&x| d[x]),
+        };
+    }
+    d
+}
+
+/// The lane kind of a per-block unit, as the generated code names its step (`None`: no
+/// 8-lane step).
+fn kind(u: &Unit) -> Option<String> {
+    Some(match u {
+        Unit::InputJ(k) => format!("j{k}"),
+        Unit::FixAddSub(p) => match p.op() {
+            AddSub::Add => "fix_add".into(),
+            AddSub::Sub => "fix_sub".into(),
+        },
+        Unit::LogMulDiv(p) => match p.op() {
+            MulDiv::Mul => "log_mul".into(),
+            MulDiv::Div => "log_div".into(),
+            MulDiv::Sdiv => "log_sdiv".into(),
+        },
+        Unit::LogShift(_) => "log_shift".into(),
+        Unit::LogExpAdd(_) => "log_expadd".into(),
+        Unit::LogAdd(_) => "log_add".into(),
+        Unit::LogAddItp(_) => "log_add_itp".into(),
+        Unit::FtoL(_) => "ftol".into(),
+        Unit::LtoF(_) => "ltof".into(),
+        Unit::FixAccum(_) => "fix_accum".into(),
+        _ => return None,
+    })
+}
+
+/// The structure the generated code relies on, one line per node: an i-only node (its
+/// value comes from the per-i-particle evaluation) or a per-block node's kind and inputs;
+/// then the accumulators of the results in order. `None` where the pipeline has a
+/// per-block unit without an 8-lane step, an `ltof` not read by exactly one accumulator,
+/// an accumulator not fed by an `ltof`, or a node reading an accumulator.
+pub(super) fn signature(em: &Emulator) -> Option<String> {
+    let nodes = &em.pipeline.nodes;
+    let dj = dep_j(em);
+    let readers = |id: usize| -> Vec<usize> {
+        (0..nodes.len())
+            .filter(|&r| nodes[r].inputs.contains(&id))
+            .collect()
+    };
+    let mut s = String::new();
+    for (id, node) in nodes.iter().enumerate() {
+        let u = &em.units[id];
+        if node.inputs.iter().any(|&x| em.units[x].is_accumulator()) {
+            return None;
+        }
+        if !dj[id] {
+            s.push_str(&format!("{id} i\n"));
+            continue;
+        }
+        let k = kind(u)?;
+        match u {
+            Unit::LtoF(_) => match readers(id)[..] {
+                [r] if matches!(em.units[r], Unit::FixAccum(_)) => {}
+                _ => return None,
+            },
+            Unit::FixAccum(_) => {
+                let &[a] = &node.inputs[..] else { return None };
+                if !matches!(em.units[a], Unit::LtoF(_)) {
+                    return None;
+                }
+            }
+            _ => {}
+        }
+        s.push_str(&format!("{id} {k} {:?}\n", node.inputs));
+    }
+    if em
+        .acc_nodes
+        .iter()
+        .any(|&a| !matches!(em.units[a], Unit::FixAccum(_)))
+    {
+        return None;
+    }
+    s.push_str(&format!("acc {:?}\n", em.acc_nodes));
+    Some(s)
+}
+
+/// The Rust source of the fused kernel of `em`'s pipeline, a function `name` (see the
+/// module docs), or `None` when the pipeline cannot be fused ([`signature`]).
+pub fn emit(em: &Emulator, name: &str) -> Option<String> {
+    let sig = signature(em)?;
+    let nodes = &em.pipeline.nodes;
+    let dj = dep_j(em);
+    let mut pre = String::new();
+    let mut body = String::new();
+    let mut post = String::new();
+    let v = |x: usize| {
+        if dj[x] {
+            format!("v{x}")
+        } else {
+            format!("i{x}")
+        }
+    };
+    let mut broadcast = vec![false; nodes.len()];
+    for (id, node) in nodes.iter().enumerate() {
+        if !dj[id] {
+            continue;
+        }
+        for &x in &node.inputs {
+            if !dj[x] && !broadcast[x] {
+                broadcast[x] = true;
+                pre.push_str(&format!("    let i{x} = bcast(ival, {x});\n"));
+            }
+        }
+        let a = node.inputs.first().map_or(String::new(), |&x| v(x));
+        let b = node.inputs.get(1).map_or(String::new(), |&x| v(x));
+        let k = kind(&em.units[id])?;
+        let lanes = |variant: &str| {
+            format!(
+                "    let Some(Lanes::{variant}(u{id})) = u.get({id}) else {{\n        return false;\n    }};\n"
+            )
+        };
+        let line = match k.as_str() {
+            "fix_add" | "fix_sub" => {
+                pre.push_str(&lanes("Fix"));
+                let op = &k[4..];
+                format!("        let v{id} = u{id}.{op}({a}, {b});\n")
+            }
+            "log_mul" | "log_div" | "log_sdiv" => {
+                pre.push_str(&lanes("MulDiv"));
+                let op = &k[4..];
+                format!("        let v{id} = u{id}.{op}({a}, {b});\n")
+            }
+            "log_shift" => {
+                pre.push_str(&lanes("Shift"));
+                format!("        let v{id} = u{id}.step({a});\n")
+            }
+            "log_expadd" => {
+                pre.push_str(&lanes("ExpAdd"));
+                format!("        let v{id} = u{id}.step({a});\n")
+            }
+            "log_add" | "log_add_itp" => {
+                pre.push_str(&lanes("Add"));
+                format!("        let v{id} = u{id}.step({a}, {b});\n")
+            }
+            "ftol" => {
+                pre.push_str(&lanes("FtoL"));
+                format!("        let v{id} = u{id}.step({a});\n")
+            }
+            "ltof" => {
+                pre.push_str(&lanes("LtoFAcc"));
+                format!("        let t{id} = u{id}.step({a}).0;\n")
+            }
+            "fix_accum" => {
+                let l = node.inputs[0];
+                let r = em.acc_nodes.iter().position(|&x| x == id)?;
+                pre.push_str(&format!("    let mut s{id} = [zero(), zero()];\n"));
+                post.push_str(&format!(
+                    "    sums[{r}] = sums[{r}].wrapping_add(hsum64(add64(s{id}[0], s{id}[1]))) & u{l}.acc_mask();\n"
+                ));
+                format!("        s{id} = [add64(s{id}[0], t{l}[0]), add64(s{id}[1], t{l}[1])];\n")
+            }
+            j => {
+                let k: usize = j.strip_prefix('j')?.parse().ok()?;
+                pre.push_str(&format!("    let c{id} = col(cols, {k}, n);\n"));
+                format!("        let v{id} = load8(c{id}, k);\n")
+            }
+        };
+        body.push_str(&line);
+    }
+    let nacc = em.acc_nodes.len();
+    let sig_lines: String = sig.lines().map(|l| format!("// {l}\n")).collect();
+    Some(format!(
+        "/// The fused kernel of `{name}` (signature: [`SIG_{upper}`]).\n\
+         #[target_feature(enable = \"avx2\")]\n\
+         pub(super) fn {name}(\n    u: &[Lanes<'_>],\n    ival: &[u128],\n    cols: &[Vec<u32>],\n    n: usize,\n    sums: &mut [u64],\n) -> bool {{\n\
+         \x20   if sums.len() != {nacc} {{\n        return false;\n    }}\n\
+         {pre}\
+         \x20   let mut k = 0;\n    while k + 8 <= n {{\n\
+         {body}\
+         \x20       k += 8;\n    }}\n\
+         {post}\
+         \x20   true\n}}\n\n\
+         /// The signature `{name}` was generated from.\n\
+         {sig_lines}\
+         pub(super) const SIG_{upper}: &str = {sig:?};\n",
+        upper = name.to_uppercase(),
+    ))
+}
+
+/// The shipped pipelines that are fused, by file stem.
+pub const SHIPPED: [&str; 2] = ["gravity_g5", "gravity_lns17"];
+
+/// The whole `generated.rs` for the emulators of the [`SHIPPED`] pipelines (name and
+/// emulator each); `None` if one cannot be fused.
+pub fn emit_file(ems: &[(&str, &Emulator)]) -> Option<String> {
+    let mut s = String::from(
+        "//! Fused kernels of the shipped pipelines, generated by `pgr::emu::fused::emit_file`\n\
+         //! from `bitstreams/pgdl/*.pgdl`: do not edit (the test `generated_is_current`\n\
+         //! checks this file; `PGR_REGENERATE=1` rewrites it).\n\n\
+         use super::rt::{Lanes, add64, bcast, col, hsum64, load8, zero};\n\n\
+         /// A generated kernel (see [`super::rt::Prepared::run`]).\n\
+         pub(super) type Kernel = unsafe fn(&[Lanes<'_>], &[u128], &[Vec<u32>], usize, &mut [u64]) -> bool;\n\n\
+         /// Every kernel: name, signature, function.\n\
+         pub(super) const KERNELS: &[(&str, &str, Kernel)] = &[\n",
+    );
+    for (name, _) in ems {
+        s.push_str(&format!(
+            "    (\"{name}\", SIG_{}, {name}),\n",
+            name.to_uppercase()
+        ));
+    }
+    s.push_str("];\n");
+    for (name, em) in ems {
+        s.push('\n');
+        s.push_str(&emit(em, name)?);
+    }
+    Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> Vec<(&'static str, Emulator)> {
+        SHIPPED
+            .iter()
+            .map(|&name| {
+                let path = format!(
+                    "{}/../bitstreams/pgdl/{name}.pgdl",
+                    env!("CARGO_MANIFEST_DIR")
+                );
+                let p = crate::pgdl::parse_file_with(&path, &[])
+                    .unwrap_or_else(|e| panic!("{}", e.render()));
+                (name, Emulator::new(&p).unwrap_or_else(|e| panic!("{e}")))
+            })
+            .collect()
+    }
+
+    /// `generated.rs` is what [`emit_file`] makes of the shipped pipelines today.
+    #[test]
+    fn generated_is_current() {
+        let ems = shipped();
+        let refs: Vec<(&str, &Emulator)> = ems.iter().map(|(n, e)| (*n, e)).collect();
+        let want = emit_file(&refs).expect("every SHIPPED pipeline can be fused");
+        let path = format!("{}/src/emu/fused/generated.rs", env!("CARGO_MANIFEST_DIR"));
+        if std::env::var("PGR_REGENERATE").is_ok_and(|v| v == "1") {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let have = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            have == want,
+            "{path} is stale: run `PGR_REGENERATE=1 cargo test -p pgr --lib generated_is_current`"
+        );
+    }
+
+    /// Every shipped pipeline that is fused finds its kernel; the others (and an edited
+    /// pipeline) do not.
+    #[test]
+    fn shipped_pipelines_find_their_kernels() {
+        for (name, em) in shipped() {
+            assert_eq!(kernel_name(&em), Some(name), "{name}");
+        }
+        // gravity_g5u has gravity_g5's wiring, but its rounding `ltof` has no 8-lane
+        // step: the kernel is found and then refused when the run is prepared.
+        let g5u = {
+            let path = format!(
+                "{}/../bitstreams/pgdl/gravity_g5u.pgdl",
+                env!("CARGO_MANIFEST_DIR")
+            );
+            Emulator::new(&crate::pgdl::parse_file_with(&path, &[]).unwrap()).unwrap()
+        };
+        assert_eq!(kernel_name(&g5u), Some("gravity_g5"));
+        #[cfg(target_arch = "x86_64")]
+        assert!(rt::lanes(&g5u).is_none());
+        for name in ["gravity_f32", "sph_density", "sph_force"] {
+            let path = format!(
+                "{}/../bitstreams/pgdl/{name}.pgdl",
+                env!("CARGO_MANIFEST_DIR")
+            );
+            let p = crate::pgdl::parse_file_with(&path, &[]).unwrap();
+            let em = Emulator::new(&p).unwrap();
+            assert_eq!(kernel_name(&em), None, "{name}");
+        }
+    }
+}

@@ -1,0 +1,534 @@
+//! One step of each narrow unit on 8 lanes of an AVX2 register: the building blocks of
+//! the AVX2 loops of `narrow_avx2` (one unit over a block) and of the fused per-pipeline
+//! loops of `fused` (every unit of a pipeline on the same 8 pairs, the intermediate
+//! values in registers).
+//!
+//! Each `*Lanes` value holds a unit's constants as plain integers (made anywhere, checked
+//! once when it is made: `new` returns `None` for the shapes the step does not cover, and
+//! the caller then runs the primitive's scalar `eval_narrow`); its step methods are
+//! compiled for AVX2 and are the primitive's `eval_narrow` datapath written on 8 lanes
+//! (the argument is beside each step). The steps are `#[inline]` functions with the same
+//! target features as their callers, so that they inline into one loop.
+
+#![allow(unsafe_code)]
+
+use std::arch::x86_64::*;
+
+use crate::prim::fix::{PgFixAccum, PgFixAddSub};
+use crate::prim::log::{LogRound, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift};
+
+/// A broadcast constant.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn splat(v: u32) -> __m256i {
+    _mm256_set1_epi32(v as i32)
+}
+
+/// A shift count for the `*_sll` / `*_srl` / `*_sra` forms.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn count(v: u32) -> __m128i {
+    _mm_cvtsi32_si128(v as i32)
+}
+
+/// 8 `u32`s from `s[k..k + 8]` (fewer than 8 there: zeros, never read out of bounds).
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn load8(s: &[u32], k: usize) -> __m256i {
+    match s.get(k..k + 8) {
+        // SAFETY: the slice has 8 u32s = 32 bytes; loadu has no alignment requirement.
+        Some(v) => unsafe { _mm256_loadu_si256(v.as_ptr() as *const __m256i) },
+        None => _mm256_setzero_si256(),
+    }
+}
+
+/// Stores 8 `u32`s into `z[k..k + 8]` (nothing if they are not all there).
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn store8(z: &mut [u32], k: usize, v: __m256i) {
+    if let Some(o) = z.get_mut(k..k + 8) {
+        // SAFETY: the slice has 8 u32s = 32 bytes; storeu has no alignment requirement.
+        unsafe { _mm256_storeu_si256(o.as_mut_ptr() as *mut __m256i, v) }
+    }
+}
+
+/// The wrapping sum of the four `u64` lanes of `v`.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn hsum64(v: __m256i) -> u64 {
+    let mut l = [0u64; 4];
+    // SAFETY: `l` is 4 u64s = 32 bytes; storeu has no alignment requirement.
+    unsafe { _mm256_storeu_si256(l.as_mut_ptr() as *mut __m256i, v) };
+    l.iter().fold(0u64, |a, &b| a.wrapping_add(b))
+}
+
+/// The largest of the four `u64` lanes of `v`.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn hmax64(v: __m256i) -> u64 {
+    let mut l = [0u64; 4];
+    // SAFETY: as in `hsum64`.
+    unsafe { _mm256_storeu_si256(l.as_mut_ptr() as *mut __m256i, v) };
+    l.iter().copied().max().unwrap_or(0)
+}
+
+/// `pg_fix_addsub` (`eval_narrow`): `(a +- b) & mask(nbit)`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct FixLanes {
+    m: u32,
+}
+
+impl FixLanes {
+    pub(super) fn new(p: &PgFixAddSub) -> Option<FixLanes> {
+        let n = p.nbit();
+        (p.narrow_ok() && (1..=32).contains(&n)).then(|| FixLanes {
+            m: if n == 32 { u32::MAX } else { (1 << n) - 1 },
+        })
+    }
+
+    /// What the generated code calls for `pg_fix_addsub(ADD, ..)` (no shipped pipeline
+    /// has one; the tests run it).
+    #[allow(dead_code)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn add(&self, a: __m256i, b: __m256i) -> __m256i {
+        _mm256_and_si256(_mm256_add_epi32(a, b), splat(self.m))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn sub(&self, a: __m256i, b: __m256i) -> __m256i {
+        _mm256_and_si256(_mm256_sub_epi32(a, b), splat(self.m))
+    }
+}
+
+/// `pg_log_muldiv` (`eval_narrow`): the flags `((a ^ b) & sign) | (a & b & nonzero)` and
+/// the logarithms' sum or difference in the `NLOG - 2` low bits.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct MulDivLanes {
+    lmask: u32,
+    sbit: u32,
+    nbit: u32,
+}
+
+impl MulDivLanes {
+    pub(super) fn new(p: &PgLogMulDiv) -> Option<MulDivLanes> {
+        let n = p.nlog();
+        (p.narrow_ok() && (3..=32).contains(&n)).then(|| MulDivLanes {
+            lmask: (1u32 << (n - 2)) - 1,
+            sbit: 1 << (n - 1),
+            nbit: 1 << (n - 2),
+        })
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn flags(&self, a: __m256i, b: __m256i) -> __m256i {
+        _mm256_or_si256(
+            _mm256_and_si256(_mm256_xor_si256(a, b), splat(self.sbit)),
+            _mm256_and_si256(_mm256_and_si256(a, b), splat(self.nbit)),
+        )
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn mul(&self, a: __m256i, b: __m256i) -> __m256i {
+        let l = splat(self.lmask);
+        let s = _mm256_add_epi32(_mm256_and_si256(a, l), _mm256_and_si256(b, l));
+        _mm256_or_si256(self.flags(a, b), _mm256_and_si256(s, l))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn div(&self, a: __m256i, b: __m256i) -> __m256i {
+        let l = splat(self.lmask);
+        let s = _mm256_sub_epi32(_mm256_and_si256(a, l), _mm256_and_si256(b, l));
+        _mm256_or_si256(self.flags(a, b), _mm256_and_si256(s, l))
+    }
+
+    /// `diff & (diff >> 31).wrapping_sub(1)`: the difference where its top bit is clear
+    /// (both fields are below 2^30), else 0; `andnot` with the top bit spread.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn sdiv(&self, a: __m256i, b: __m256i) -> __m256i {
+        let l = splat(self.lmask);
+        let d = _mm256_sub_epi32(_mm256_and_si256(a, l), _mm256_and_si256(b, l));
+        let d = _mm256_andnot_si256(_mm256_srai_epi32::<31>(d), d);
+        _mm256_or_si256(self.flags(a, b), d)
+    }
+}
+
+/// `pg_log_shift` (`eval_narrow`): the non-zero flag kept, the sign dropped, the field
+/// shifted left (wrapping in `NLOG - 2` bits) or right (truncating, or rounding to nearest
+/// even with [`LogRound::Nearest`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ShiftLanes {
+    lmask: u32,
+    nbit: u32,
+    s: u32,
+    left: bool,
+    nearest: bool,
+}
+
+impl ShiftLanes {
+    pub(super) fn new(p: &PgLogShift) -> Option<ShiftLanes> {
+        let n = p.nlog();
+        let sh = p.nshift();
+        let s = sh.unsigned_abs();
+        (p.narrow_ok() && (3..=32).contains(&n) && (1..=2).contains(&s)).then(|| ShiftLanes {
+            lmask: (1u32 << (n - 2)) - 1,
+            nbit: 1 << (n - 2),
+            s,
+            left: sh > 0,
+            nearest: sh < 0 && p.round() == LogRound::Nearest,
+        })
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn step(&self, a: __m256i) -> __m256i {
+        let l = splat(self.lmask);
+        let c = count(self.s);
+        let flag = _mm256_and_si256(a, splat(self.nbit));
+        let field = if self.left {
+            // (a << s) & lmask
+            _mm256_and_si256(_mm256_sll_epi32(a, c), l)
+        } else if self.nearest {
+            // (l + bias + ((l >> s) & 1)) >> s, bias = 2^(s-1) - 1; below 2^31.
+            let f = _mm256_and_si256(a, l);
+            let odd = _mm256_and_si256(_mm256_srl_epi32(f, c), splat(1));
+            let bias = splat((1u32 << (self.s - 1)) - 1);
+            _mm256_srl_epi32(_mm256_add_epi32(_mm256_add_epi32(f, bias), odd), c)
+        } else {
+            // (a & lmask) >> s
+            _mm256_srl_epi32(_mm256_and_si256(a, l), c)
+        };
+        _mm256_or_si256(flag, field)
+    }
+}
+
+/// `pg_log_expadd` (`eval_narrow`): `sum = ((a & ifield) + eadd) & field`, the non-zero
+/// flag cleared where the sum's top bit (at the flag's position) is set.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ExpAddLanes {
+    eadd: u32,
+    keep: u32,
+    field: u32,
+    ifield: u32,
+    flag: u32,
+}
+
+impl ExpAddLanes {
+    pub(super) fn new(p: &PgLogExpAdd) -> Option<ExpAddLanes> {
+        let (n, m) = p.widths();
+        if !p.narrow_ok() || !(3..=32).contains(&n) || m + 2 >= n {
+            return None;
+        }
+        let e = n - 2 - m;
+        let mask = |b: u32| if b >= 64 { u64::MAX } else { (1u64 << b) - 1 };
+        Some(ExpAddLanes {
+            eadd: (((i64::from(p.nexad()) as u64) & mask(e + 1)) << m) as u32,
+            keep: ((1u64 << (n - 1)) | mask(m)) as u32,
+            field: (mask(e + 1) << m) as u32,
+            ifield: (mask(e) << m) as u32,
+            flag: 1u32 << (n - 2),
+        })
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn step(&self, a: __m256i) -> __m256i {
+        let flag = splat(self.flag);
+        let sum = _mm256_and_si256(
+            _mm256_add_epi32(_mm256_and_si256(a, splat(self.ifield)), splat(self.eadd)),
+            splat(self.field),
+        );
+        // a & flag & !sum
+        let nz = _mm256_andnot_si256(sum, _mm256_and_si256(a, flag));
+        _mm256_or_si256(
+            _mm256_or_si256(
+                _mm256_and_si256(a, splat(self.keep)),
+                _mm256_andnot_si256(flag, sum),
+            ),
+            nz,
+        )
+    }
+}
+
+/// A log adder (`pg_log_unsigned_add` and `_itp`: `prim::log::add::add_narrow`) of width
+/// `n` with a table of `2^tin` entries.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct AddLanes<'a> {
+    up: u32,
+    vmask: u32,
+    lmask: u32,
+    sbit: u32,
+    /// `tin >= 31`: every difference is inside the table.
+    all: bool,
+    tl: u32,
+    table: &'a [u32],
+}
+
+impl<'a> AddLanes<'a> {
+    /// `None` where the table is not indexable by the masked difference (the caller runs
+    /// the scalar code; `narrow_fits` rules that out for an adder that passed `narrow_ok`).
+    pub(super) fn new(n: u32, tin: u32, table: &'a [u32]) -> Option<AddLanes<'a>> {
+        let lmask = (if tin >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << tin) - 1
+        }) & (u32::MAX >> 1);
+        if table.len() <= lmask as usize || !(2..=32).contains(&n) {
+            return None;
+        }
+        let all = tin >= 31;
+        Some(AddLanes {
+            up: 33 - n,
+            vmask: (1u32 << (n - 1)) - 1,
+            lmask,
+            sbit: 1u32 << (n - 1),
+            all,
+            tl: if all { 0 } else { 1u32 << tin },
+            table,
+        })
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn step(&self, a: __m256i, b: __m256i) -> __m256i {
+        let up = count(self.up);
+        let vm = splat(self.vmask);
+        // The non-zero flags (bit n-2) moved to bit 31 and spread over the lane.
+        let ma = _mm256_srai_epi32::<31>(_mm256_sll_epi32(a, up));
+        let mb = _mm256_srai_epi32::<31>(_mm256_sll_epi32(b, up));
+        let x1 = _mm256_and_si256(_mm256_and_si256(a, vm), ma);
+        let y1 = _mm256_and_si256(_mm256_and_si256(b, vm), mb);
+        // Sign: x's if x is non-zero, else y's if y is non-zero.
+        let sign = _mm256_or_si256(
+            _mm256_and_si256(ma, a),
+            _mm256_andnot_si256(ma, _mm256_and_si256(mb, b)),
+        );
+        let big = _mm256_max_epu32(x1, y1);
+        // Both below 2^31: the difference's magnitude without overflow.
+        let d = _mm256_abs_epi32(_mm256_sub_epi32(x1, y1));
+        // `d < 2^tin`: d < 2^31 always, so with tin >= 31 the test always holds; below, a
+        // signed compare of non-negative values.
+        let inside = if self.all {
+            _mm256_set1_epi32(-1)
+        } else {
+            _mm256_cmpgt_epi32(splat(self.tl), d)
+        };
+        let idx = _mm256_and_si256(d, splat(self.lmask));
+        let z0 = _mm256_setzero_si256();
+        let base = self.table.as_ptr() as *const i32;
+        // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked in `new`),
+        // so each of the (masked) lanes loads an element of `table`; scale 4 = size of u32.
+        let tv = unsafe { _mm256_mask_i32gather_epi32::<4>(z0, base, idx, inside) };
+        _mm256_or_si256(
+            _mm256_and_si256(sign, splat(self.sbit)),
+            _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
+        )
+    }
+}
+
+/// `pg_conv_ftol` (`eval_narrow`, with `narrow_ok`): the leading-zero count (which AVX2
+/// lacks) from the exponent of the input converted to binary32, corrected where the
+/// conversion rounded up to the next power of two; the table load as a gather.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct FtoLLanes<'a> {
+    body: u32,
+    sh: u32,
+    down: u32,
+    amask: u32,
+    nz_shift: u32,
+    nz_bit: u32,
+    sg_shift: u32,
+    sbit: u32,
+    man: u32,
+    table: &'a [u32],
+}
+
+impl<'a> FtoLLanes<'a> {
+    /// `None` for the shapes the step does not cover (the caller runs the scalar code).
+    /// `p.narrow_ok()` must hold (it scans the table, so the caller checks it once): it
+    /// bounds every entry by 2^NMAN, which the datapath relies on as the scalar one does.
+    pub(super) fn new(p: &'a PgConvFtoL) -> Option<FtoLLanes<'a>> {
+        let (nfix, nman, nlog) = (p.nfix(), p.log().frac(), p.log().bits());
+        let table = p.narrow_table();
+        let ta = nman + 2;
+        if ta > 31 || nfix > 32 || !(2..=32).contains(&nlog) || nfix < 2 {
+            return None;
+        }
+        let amask = ((1u64 << ta) - 1) as u32 & (u32::MAX >> 1);
+        if table.len() <= amask as usize {
+            return None;
+        }
+        Some(FtoLLanes {
+            body: ((1u64 << (nfix - 1)) - 1) as u32,
+            sh: 32 - nfix,
+            down: 31 - ta,
+            amask,
+            nz_shift: 33 - nlog,
+            nz_bit: 1u32 << (nlog - 2),
+            sg_shift: 32 - nlog,
+            sbit: 1u32 << (nlog - 1),
+            man: nman,
+            table,
+        })
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn step(&self, xi: __m256i) -> __m256i {
+        let sh = count(self.sh);
+        // The input sign-extended from NFIX bits.
+        let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
+        let abs = _mm256_and_si256(_mm256_abs_epi32(v), splat(self.body));
+        let a1 = _mm256_or_si256(abs, splat(1));
+        // floor(log2(a1)) for 1 <= a1 < 2^31: the binary32 exponent, less one where the
+        // rounding carried into the next power of two (then a1 >> e is 0).
+        let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a1));
+        let e0 = _mm256_sub_epi32(_mm256_srli_epi32::<23>(f), splat(127));
+        let carried = _mm256_cmpeq_epi32(_mm256_srlv_epi32(a1, e0), _mm256_setzero_si256());
+        let penc = _mm256_add_epi32(e0, carried);
+        let lz = _mm256_sub_epi32(splat(31), penc);
+        let adr = _mm256_and_si256(
+            _mm256_srl_epi32(_mm256_sllv_epi32(abs, lz), count(self.down)),
+            splat(self.amask),
+        );
+        let base = self.table.as_ptr() as *const i32;
+        // SAFETY: every index is `adr & amask <= amask < table.len()` (checked in `new`);
+        // scale 4 = size of u32.
+        let tv = unsafe { _mm256_i32gather_epi32::<4>(base, adr) };
+        let nz = _mm256_and_si256(
+            _mm256_srl_epi32(
+                _mm256_add_epi32(abs, splat(i32::MAX as u32)),
+                count(self.nz_shift),
+            ),
+            splat(self.nz_bit),
+        );
+        let sign = _mm256_and_si256(_mm256_srl_epi32(v, count(self.sg_shift)), splat(self.sbit));
+        _mm256_or_si256(
+            _mm256_or_si256(sign, nz),
+            _mm256_add_epi32(_mm256_sll_epi32(penc, count(self.man)), tv),
+        )
+    }
+}
+
+/// A `pg_conv_ltof` read only by a `pg_fix_accum` (`eval_narrow_accum`, PGR's truncating
+/// final shift): the signed terms of 8 inputs as two vectors of 4 `u64`s, and their
+/// magnitudes (for the range checks' shadow sums).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LtoFAccLanes<'a> {
+    mmask: u32,
+    emask: u32,
+    man: u32,
+    up_sign: u32,
+    up_nz: u32,
+    fmask: u64,
+    /// Accumulator width: the caller masks its wrapping sums to it.
+    nacc: u32,
+    table: &'a [u32],
+}
+
+impl<'a> LtoFAccLanes<'a> {
+    /// `None` for the shapes the step does not cover (the caller runs the scalar code):
+    /// anything `narrow_accum_ok` refuses, and the rounding option (`LogRound::Nearest`),
+    /// whose carry this step does not form.
+    pub(super) fn new(l: &'a PgConvLtoF, p: &PgFixAccum) -> Option<LtoFAccLanes<'a>> {
+        let (nlog, nman, nfix) = (l.log().bits(), l.log().frac(), l.nfix());
+        let table = l.narrow_table();
+        let mmask = ((1u64 << nman) - 1) as u32 & (u32::MAX >> 1);
+        if l.round() != LogRound::Pgr
+            || !l.narrow_accum_ok(p)
+            || table.len() <= mmask as usize
+            || !(3..=32).contains(&nlog)
+        {
+            return None;
+        }
+        let ib = l.log().int_bits();
+        Some(LtoFAccLanes {
+            mmask,
+            emask: if ib >= 32 {
+                u32::MAX
+            } else {
+                ((1u64 << ib) - 1) as u32
+            },
+            man: nman,
+            up_sign: 32 - nlog,
+            up_nz: 33 - nlog,
+            fmask: if nfix > 64 {
+                u64::MAX
+            } else {
+                (1u64 << (nfix - 1)) - 1
+            },
+            nacc: p.nacc(),
+            table,
+        })
+    }
+
+    /// The mask of the accumulator's width.
+    pub(super) fn acc_mask(&self) -> u64 {
+        if self.nacc >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.nacc) - 1
+        }
+    }
+
+    /// The terms of inputs `v` (lanes 0-3, lanes 4-7) and their magnitudes: the table
+    /// loads as a gather, the 64-bit shifts as `vpsllvq` (which gives 0 for a count of 64
+    /// or more, the `e < 64` case of the scalar code).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn step(&self, v: __m256i) -> ([__m256i; 2], [__m256i; 2]) {
+        let sh_man = count(self.man);
+        let idx = _mm256_and_si256(v, splat(self.mmask));
+        let base = self.table.as_ptr() as *const i32;
+        // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked in `new`);
+        // scale 4 = size of u32.
+        let tv = unsafe { _mm256_i32gather_epi32::<4>(base, idx) };
+        // Sign (bit nlog-1) and non-zero flag (bit nlog-2) spread over their lanes.
+        let neg = _mm256_srai_epi32::<31>(_mm256_sll_epi32(v, count(self.up_sign)));
+        let nz = _mm256_srai_epi32::<31>(_mm256_sll_epi32(v, count(self.up_nz)));
+        // The exponent field: bits nman .. nman + int_bits of the input.
+        let e = _mm256_and_si256(_mm256_srl_epi32(v, sh_man), splat(self.emask));
+        let tnz = _mm256_and_si256(tv, nz);
+        let fm = _mm256_set1_epi64x(self.fmask as i64);
+        let (t0, m0) = ltof_half(
+            _mm256_castsi256_si128(tnz),
+            _mm256_castsi256_si128(e),
+            _mm256_castsi256_si128(neg),
+            sh_man,
+            fm,
+        );
+        let (t1, m1) = ltof_half(
+            _mm256_extracti128_si256::<1>(tnz),
+            _mm256_extracti128_si256::<1>(e),
+            _mm256_extracti128_si256::<1>(neg),
+            sh_man,
+            fm,
+        );
+        ([t0, t1], [m0, m1])
+    }
+}
+
+/// Four lanes of [`LtoFAccLanes::step`] widened to 64 bits: table entry `t4` (zero where
+/// the input is zero), exponent `e4`, sign mask `n4`; the signed term and the magnitude.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn ltof_half(
+    t4: __m128i,
+    e4: __m128i,
+    n4: __m128i,
+    sh_man: __m128i,
+    fm: __m256i,
+) -> (__m256i, __m256i) {
+    let t64 = _mm256_cvtepu32_epi64(t4);
+    let e64 = _mm256_cvtepu32_epi64(e4);
+    let n64 = _mm256_cvtepi32_epi64(n4);
+    // `(t << e) >> nman & fmask`; a count of 64 or more shifts everything out.
+    let seed = _mm256_sllv_epi64(t64, e64);
+    let mag = _mm256_and_si256(_mm256_srl_epi64(seed, sh_man), fm);
+    (_mm256_sub_epi64(_mm256_xor_si256(mag, n64), n64), mag)
+}
