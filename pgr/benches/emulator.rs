@@ -14,6 +14,10 @@
 //! counted, and the best of five slices of the time budget; the all-cores rate (top level
 //! only) is per wall second.
 //!
+//! Pipelines with a fused kernel (`pgr::emu::fused`: `gravity_g5`, `gravity_lns17`) get a
+//! second row, "node by node", with the kernel turned off (the narrow evaluator's loops),
+//! measured in the same run.
+//!
 //! Baselines:
 //! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
 //!   (approximate reciprocal square root and one Newton step, i in registers, j streamed);
@@ -645,6 +649,9 @@ fn baseline(
 struct Row {
     name: String,
     fast1: f64,
+    /// With the fused kernel turned off (pipelines that have one): the narrow
+    /// evaluator's node-by-node loops, measured in the same run.
+    unfused: Option<f64>,
     fast_all: Option<f64>,
     reference: Option<f64>,
     /// The fast evaluator's results, flattened like the baselines' outputs.
@@ -681,6 +688,14 @@ fn emu_rates(
     let fast1 = rate(work, || {
         black_box(run(one));
     });
+    let unfused = pgr::emu::fused::kernel_name(emu).map(|_| {
+        pgr::emu::fused::set_enabled(false);
+        let r = rate(work, || {
+            black_box(run(one));
+        });
+        pgr::emu::fused::set_enabled(true);
+        r
+    });
     let only = std::env::var("PGR_BENCH_ONLY").is_ok();
     let fast_all = (top && !only).then(|| {
         rate_wall(work, || {
@@ -710,6 +725,7 @@ fn emu_rates(
     Row {
         name: name.to_string(),
         fast1,
+        unfused,
         fast_all,
         reference,
         got: flatten(&host),
@@ -926,6 +942,19 @@ fn main() {
                 r.fast1 / g64.rate,
                 vec_err(&r.got, &want, 3)
             );
+            if let Some(u) = r.unfused {
+                println!(
+                    "{:<27} {:>9.2} {:>9} {:>9} {:>8.4} {:>8.3} {:>8.3}   (fused kernel off; fused / this = {:.2})",
+                    format!("{} node by node", r.name),
+                    u / 1e6,
+                    "-",
+                    "-",
+                    u / pg.rate,
+                    u / exact32.rate,
+                    u / g64.rate,
+                    r.fast1 / u
+                );
+            }
             if *name == "gravity_g5" {
                 summary.push(format!(
                     "target [{level:?}]: fast gravity_g5 / PG-class f32 kernel (1 thread) = {:.4} \

@@ -20,14 +20,14 @@ use crate::prim::log::{LogRound, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDi
 /// A broadcast constant.
 #[target_feature(enable = "avx2")]
 #[inline]
-fn splat(v: u32) -> __m256i {
+pub(in crate::emu) fn splat(v: u32) -> __m256i {
     _mm256_set1_epi32(v as i32)
 }
 
 /// A shift count for the `*_sll` / `*_srl` / `*_sra` forms.
 #[target_feature(enable = "avx2")]
 #[inline]
-fn count(v: u32) -> __m128i {
+pub(in crate::emu) fn count(v: u32) -> __m128i {
     _mm_cvtsi32_si128(v as i32)
 }
 
@@ -259,14 +259,14 @@ impl ExpAddLanes {
 /// `n` with a table of `2^tin` entries.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct AddLanes<'a> {
-    up: u32,
-    vmask: u32,
-    lmask: u32,
-    sbit: u32,
+    pub(in crate::emu) up: u32,
+    pub(in crate::emu) vmask: u32,
+    pub(in crate::emu) lmask: u32,
+    pub(in crate::emu) sbit: u32,
     /// `tin >= 31`: every difference is inside the table.
-    all: bool,
-    tl: u32,
-    table: &'a [u32],
+    pub(in crate::emu) all: bool,
+    pub(in crate::emu) tl: u32,
+    pub(in crate::emu) table: &'a [u32],
 }
 
 impl<'a> AddLanes<'a> {
@@ -292,12 +292,16 @@ impl<'a> AddLanes<'a> {
             table,
         })
     }
+}
 
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn step(&self, a: __m256i, b: __m256i) -> __m256i {
-        let up = count(self.up);
-        let vm = splat(self.vmask);
+/// The step of [`AddLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `add_step!(lanes, a, b)`.
+macro_rules! add_step {
+    ($c:expr, $a:expr, $b:expr) => {{
+        let c = &$c;
+        let (a, b): (__m256i, __m256i) = ($a, $b);
+        let up = $crate::emu::lanes_avx2::count(c.up);
+        let vm = $crate::emu::lanes_avx2::splat(c.vmask);
         // The non-zero flags (bit n-2) moved to bit 31 and spread over the lane.
         let ma = _mm256_srai_epi32::<31>(_mm256_sll_epi32(a, up));
         let mb = _mm256_srai_epi32::<31>(_mm256_sll_epi32(b, up));
@@ -313,39 +317,40 @@ impl<'a> AddLanes<'a> {
         let d = _mm256_abs_epi32(_mm256_sub_epi32(x1, y1));
         // `d < 2^tin`: d < 2^31 always, so with tin >= 31 the test always holds; below, a
         // signed compare of non-negative values.
-        let inside = if self.all {
+        let inside = if c.all {
             _mm256_set1_epi32(-1)
         } else {
-            _mm256_cmpgt_epi32(splat(self.tl), d)
+            _mm256_cmpgt_epi32($crate::emu::lanes_avx2::splat(c.tl), d)
         };
-        let idx = _mm256_and_si256(d, splat(self.lmask));
+        let idx = _mm256_and_si256(d, $crate::emu::lanes_avx2::splat(c.lmask));
         let z0 = _mm256_setzero_si256();
-        let base = self.table.as_ptr() as *const i32;
+        let base = c.table.as_ptr() as *const i32;
         // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked in `new`),
         // so each of the (masked) lanes loads an element of `table`; scale 4 = size of u32.
         let tv = unsafe { _mm256_mask_i32gather_epi32::<4>(z0, base, idx, inside) };
         _mm256_or_si256(
-            _mm256_and_si256(sign, splat(self.sbit)),
+            _mm256_and_si256(sign, $crate::emu::lanes_avx2::splat(c.sbit)),
             _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
         )
-    }
+    }};
 }
+pub(in crate::emu) use add_step;
 
 /// `pg_conv_ftol` (`eval_narrow`, with `narrow_ok`): the leading-zero count (which AVX2
 /// lacks) from the exponent of the input converted to binary32, corrected where the
 /// conversion rounded up to the next power of two; the table load as a gather.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct FtoLLanes<'a> {
-    body: u32,
-    sh: u32,
-    down: u32,
-    amask: u32,
-    nz_shift: u32,
-    nz_bit: u32,
-    sg_shift: u32,
-    sbit: u32,
-    man: u32,
-    table: &'a [u32],
+    pub(in crate::emu) body: u32,
+    pub(in crate::emu) sh: u32,
+    pub(in crate::emu) down: u32,
+    pub(in crate::emu) amask: u32,
+    pub(in crate::emu) nz_shift: u32,
+    pub(in crate::emu) nz_bit: u32,
+    pub(in crate::emu) sg_shift: u32,
+    pub(in crate::emu) sbit: u32,
+    pub(in crate::emu) man: u32,
+    pub(in crate::emu) table: &'a [u32],
 }
 
 impl<'a> FtoLLanes<'a> {
@@ -376,59 +381,76 @@ impl<'a> FtoLLanes<'a> {
             table,
         })
     }
+}
 
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn step(&self, xi: __m256i) -> __m256i {
-        let sh = count(self.sh);
+/// The step of [`FtoLLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `ftol_step!(lanes, x)`.
+macro_rules! ftol_step {
+    ($c:expr, $x:expr) => {{
+        let c = &$c;
+        let xi: __m256i = $x;
+        let sh = $crate::emu::lanes_avx2::count(c.sh);
         // The input sign-extended from NFIX bits.
         let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
-        let abs = _mm256_and_si256(_mm256_abs_epi32(v), splat(self.body));
-        let a1 = _mm256_or_si256(abs, splat(1));
+        let abs = _mm256_and_si256(_mm256_abs_epi32(v), $crate::emu::lanes_avx2::splat(c.body));
+        let a1 = _mm256_or_si256(abs, $crate::emu::lanes_avx2::splat(1));
         // floor(log2(a1)) for 1 <= a1 < 2^31: the binary32 exponent, less one where the
         // rounding carried into the next power of two (then a1 >> e is 0).
         let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a1));
-        let e0 = _mm256_sub_epi32(_mm256_srli_epi32::<23>(f), splat(127));
+        let e0 = _mm256_sub_epi32(
+            _mm256_srli_epi32::<23>(f),
+            $crate::emu::lanes_avx2::splat(127),
+        );
         let carried = _mm256_cmpeq_epi32(_mm256_srlv_epi32(a1, e0), _mm256_setzero_si256());
         let penc = _mm256_add_epi32(e0, carried);
-        let lz = _mm256_sub_epi32(splat(31), penc);
+        let lz = _mm256_sub_epi32($crate::emu::lanes_avx2::splat(31), penc);
         let adr = _mm256_and_si256(
-            _mm256_srl_epi32(_mm256_sllv_epi32(abs, lz), count(self.down)),
-            splat(self.amask),
+            _mm256_srl_epi32(
+                _mm256_sllv_epi32(abs, lz),
+                $crate::emu::lanes_avx2::count(c.down),
+            ),
+            $crate::emu::lanes_avx2::splat(c.amask),
         );
-        let base = self.table.as_ptr() as *const i32;
+        let base = c.table.as_ptr() as *const i32;
         // SAFETY: every index is `adr & amask <= amask < table.len()` (checked in `new`);
         // scale 4 = size of u32.
         let tv = unsafe { _mm256_i32gather_epi32::<4>(base, adr) };
         let nz = _mm256_and_si256(
             _mm256_srl_epi32(
-                _mm256_add_epi32(abs, splat(i32::MAX as u32)),
-                count(self.nz_shift),
+                _mm256_add_epi32(abs, $crate::emu::lanes_avx2::splat(i32::MAX as u32)),
+                $crate::emu::lanes_avx2::count(c.nz_shift),
             ),
-            splat(self.nz_bit),
+            $crate::emu::lanes_avx2::splat(c.nz_bit),
         );
-        let sign = _mm256_and_si256(_mm256_srl_epi32(v, count(self.sg_shift)), splat(self.sbit));
+        let sign = _mm256_and_si256(
+            _mm256_srl_epi32(v, $crate::emu::lanes_avx2::count(c.sg_shift)),
+            $crate::emu::lanes_avx2::splat(c.sbit),
+        );
         _mm256_or_si256(
             _mm256_or_si256(sign, nz),
-            _mm256_add_epi32(_mm256_sll_epi32(penc, count(self.man)), tv),
+            _mm256_add_epi32(
+                _mm256_sll_epi32(penc, $crate::emu::lanes_avx2::count(c.man)),
+                tv,
+            ),
         )
-    }
+    }};
 }
+pub(in crate::emu) use ftol_step;
 
 /// A `pg_conv_ltof` read only by a `pg_fix_accum` (`eval_narrow_accum`, PGR's truncating
 /// final shift): the signed terms of 8 inputs as two vectors of 4 `u64`s, and their
 /// magnitudes (for the range checks' shadow sums).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct LtoFAccLanes<'a> {
-    mmask: u32,
-    emask: u32,
-    man: u32,
-    up_sign: u32,
-    up_nz: u32,
-    fmask: u64,
+    pub(in crate::emu) mmask: u32,
+    pub(in crate::emu) emask: u32,
+    pub(in crate::emu) man: u32,
+    pub(in crate::emu) up_sign: u32,
+    pub(in crate::emu) up_nz: u32,
+    pub(in crate::emu) fmask: u64,
     /// Accumulator width: the caller masks its wrapping sums to it.
-    nacc: u32,
-    table: &'a [u32],
+    pub(in crate::emu) nacc: u32,
+    pub(in crate::emu) table: &'a [u32],
 }
 
 impl<'a> LtoFAccLanes<'a> {
@@ -475,34 +497,45 @@ impl<'a> LtoFAccLanes<'a> {
             (1u64 << self.nacc) - 1
         }
     }
+}
 
-    /// The terms of inputs `v` (lanes 0-3, lanes 4-7) and their magnitudes: the table
-    /// loads as a gather, the 64-bit shifts as `vpsllvq` (which gives 0 for a count of 64
-    /// or more, the `e < 64` case of the scalar code).
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn step(&self, v: __m256i) -> ([__m256i; 2], [__m256i; 2]) {
-        let sh_man = count(self.man);
-        let idx = _mm256_and_si256(v, splat(self.mmask));
-        let base = self.table.as_ptr() as *const i32;
+/// The step of [`LtoFAccLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `ltof_acc_step!(lanes,
+/// x)`, the terms of inputs `x` (lanes 0-3, lanes 4-7) and their magnitudes as `([terms;
+/// 2], [magnitudes; 2])`: the table loads as a gather, the 64-bit shifts as `vpsllvq`
+/// (which gives 0 for a count of 64 or more, the `e < 64` case of the scalar code).
+macro_rules! ltof_acc_step {
+    ($c:expr, $x:expr) => {{
+        let c = &$c;
+        let v: __m256i = $x;
+        let sh_man = $crate::emu::lanes_avx2::count(c.man);
+        let idx = _mm256_and_si256(v, $crate::emu::lanes_avx2::splat(c.mmask));
+        let base = c.table.as_ptr() as *const i32;
         // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked in `new`);
         // scale 4 = size of u32.
         let tv = unsafe { _mm256_i32gather_epi32::<4>(base, idx) };
         // Sign (bit nlog-1) and non-zero flag (bit nlog-2) spread over their lanes.
-        let neg = _mm256_srai_epi32::<31>(_mm256_sll_epi32(v, count(self.up_sign)));
-        let nz = _mm256_srai_epi32::<31>(_mm256_sll_epi32(v, count(self.up_nz)));
+        let neg = _mm256_srai_epi32::<31>(_mm256_sll_epi32(
+            v,
+            $crate::emu::lanes_avx2::count(c.up_sign),
+        ));
+        let nz =
+            _mm256_srai_epi32::<31>(_mm256_sll_epi32(v, $crate::emu::lanes_avx2::count(c.up_nz)));
         // The exponent field: bits nman .. nman + int_bits of the input.
-        let e = _mm256_and_si256(_mm256_srl_epi32(v, sh_man), splat(self.emask));
+        let e = _mm256_and_si256(
+            _mm256_srl_epi32(v, sh_man),
+            $crate::emu::lanes_avx2::splat(c.emask),
+        );
         let tnz = _mm256_and_si256(tv, nz);
-        let fm = _mm256_set1_epi64x(self.fmask as i64);
-        let (t0, m0) = ltof_half(
+        let fm = _mm256_set1_epi64x(c.fmask as i64);
+        let (t0, m0) = $crate::emu::lanes_avx2::ltof_half(
             _mm256_castsi256_si128(tnz),
             _mm256_castsi256_si128(e),
             _mm256_castsi256_si128(neg),
             sh_man,
             fm,
         );
-        let (t1, m1) = ltof_half(
+        let (t1, m1) = $crate::emu::lanes_avx2::ltof_half(
             _mm256_extracti128_si256::<1>(tnz),
             _mm256_extracti128_si256::<1>(e),
             _mm256_extracti128_si256::<1>(neg),
@@ -510,14 +543,15 @@ impl<'a> LtoFAccLanes<'a> {
             fm,
         );
         ([t0, t1], [m0, m1])
-    }
+    }};
 }
+pub(in crate::emu) use ltof_acc_step;
 
 /// Four lanes of [`LtoFAccLanes::step`] widened to 64 bits: table entry `t4` (zero where
 /// the input is zero), exponent `e4`, sign mask `n4`; the signed term and the magnitude.
 #[target_feature(enable = "avx2")]
 #[inline]
-fn ltof_half(
+pub(in crate::emu) fn ltof_half(
     t4: __m128i,
     e4: __m128i,
     n4: __m128i,

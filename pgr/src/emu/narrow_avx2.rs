@@ -17,7 +17,10 @@
 
 use std::arch::x86_64::*;
 
-use super::lanes_avx2::{AddLanes, FtoLLanes, LtoFAccLanes, hmax64, hsum64, load8, store8};
+use super::lanes_avx2::{
+    AddLanes, FtoLLanes, LtoFAccLanes, add_step, ftol_step, hmax64, hsum64, load8, ltof_acc_step,
+    store8,
+};
 use crate::prim::fix::PgFixAccum;
 use crate::prim::log::{PgConvFtoL, PgConvLtoF};
 use crate::simd::Avx2Token;
@@ -61,7 +64,7 @@ fn log_add_avx2(
     let full = len / 8 * 8;
     let mut k = 0;
     while k < full {
-        store8(z, k, lanes.step(load8(x, k), load8(y, k)));
+        store8(z, k, add_step!(lanes, load8(x, k), load8(y, k)));
         k += 8;
     }
     scalar(&x[full..len], &y[full..len], &mut z[full..len]);
@@ -105,7 +108,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let mut k = 0;
     while k < full {
         let v = load8(x, k);
-        let (terms, mags) = lanes.step(v);
+        let (terms, mags) = ltof_acc_step!(lanes, v);
         for (term, mag) in terms.into_iter().zip(mags) {
             sum = _mm256_add_epi64(sum, term);
             if CHECK {
@@ -157,7 +160,7 @@ fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
     let full = len / 8 * 8;
     let mut k = 0;
     while k < full {
-        store8(z, k, lanes.step(load8(x, k)));
+        store8(z, k, ftol_step!(lanes, load8(x, k)));
         k += 8;
     }
     p.eval_narrow(&x[full..len], &mut z[full..len]);

@@ -5,7 +5,7 @@ use std::arch::x86_64::*;
 use super::super::lanes_avx2::{
     AddLanes, ExpAddLanes, FixLanes, FtoLLanes, LtoFAccLanes, MulDivLanes, ShiftLanes,
 };
-pub(super) use super::super::lanes_avx2::{hsum64, load8};
+pub(super) use super::super::lanes_avx2::{add_step, ftol_step, hsum64, load8, ltof_acc_step};
 use super::generated::KERNELS;
 use crate::emu::bind::Unit;
 use crate::emu::{DeviceWords, Emulator};
