@@ -15,8 +15,8 @@
 //! only) is per wall second.
 //!
 //! Pipelines with a fused kernel (`pgr::emu::fused`: `gravity_g5`, `gravity_lns17`) get a
-//! second row, "node by node", with the kernel turned off (the narrow evaluator's loops),
-//! measured in the same run.
+//! second row, "fused", with the kernel turned on (it is off by default: the "fast 1T"
+//! figure is the narrow evaluator's), measured in the same run.
 //!
 //! Baselines:
 //! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
@@ -649,9 +649,9 @@ fn baseline(
 struct Row {
     name: String,
     fast1: f64,
-    /// With the fused kernel turned off (pipelines that have one): the narrow
-    /// evaluator's node-by-node loops, measured in the same run.
-    unfused: Option<f64>,
+    /// With the fused kernel turned on (pipelines that have one; the default is the
+    /// narrow evaluator's node-by-node loops), measured in the same run.
+    fused: Option<f64>,
     fast_all: Option<f64>,
     reference: Option<f64>,
     /// The fast evaluator's results, flattened like the baselines' outputs.
@@ -688,12 +688,13 @@ fn emu_rates(
     let fast1 = rate(work, || {
         black_box(run(one));
     });
-    let unfused = pgr::emu::fused::kernel_name(emu).map(|_| {
-        pgr::emu::fused::set_enabled(false);
+    let fused = pgr::emu::fused::kernel_name(emu).map(|_| {
+        let was = pgr::emu::fused::enabled();
+        pgr::emu::fused::set_enabled(true);
         let r = rate(work, || {
             black_box(run(one));
         });
-        pgr::emu::fused::set_enabled(true);
+        pgr::emu::fused::set_enabled(was);
         r
     });
     let only = std::env::var("PGR_BENCH_ONLY").is_ok();
@@ -725,7 +726,7 @@ fn emu_rates(
     Row {
         name: name.to_string(),
         fast1,
-        unfused,
+        fused,
         fast_all,
         reference,
         got: flatten(&host),
@@ -942,17 +943,17 @@ fn main() {
                 r.fast1 / g64.rate,
                 vec_err(&r.got, &want, 3)
             );
-            if let Some(u) = r.unfused {
+            if let Some(u) = r.fused {
                 println!(
-                    "{:<27} {:>9.2} {:>9} {:>9} {:>8.4} {:>8.3} {:>8.3}   (fused kernel off; fused / this = {:.2})",
-                    format!("{} node by node", r.name),
+                    "{:<27} {:>9.2} {:>9} {:>9} {:>8.4} {:>8.3} {:>8.3}   (PGR_FUSED=1; this / fast 1T = {:.2})",
+                    format!("{} fused", r.name),
                     u / 1e6,
                     "-",
                     "-",
                     u / pg.rate,
                     u / exact32.rate,
                     u / g64.rate,
-                    r.fast1 / u
+                    u / r.fast1
                 );
             }
             if *name == "gravity_g5" {

@@ -73,10 +73,11 @@
 //!   loops). Integer pipelines whose units all fit 32 bits (`gravity_g5`, `gravity_lns17`)
 //!   take the narrow variant instead (`emu/narrow.rs`): 32-bit lanes, table loads as
 //!   vector gathers, an ltof fused into its accumulator, buffers shared by liveness.
-//!   In unchecked runs on the AVX2 level, `gravity_g5` and `gravity_lns17` run a fused
-//!   kernel instead ([`fused`]: one loop per i-particle over groups of 8 j, every unit on
-//!   the same 8 pairs with the intermediates in registers, generated from the pipelines
-//!   and committed), the rest of fewer than 8 j through the narrow loops.
+//!   With [`fused::set_enabled`] (or `PGR_FUSED=1`), unchecked runs on the AVX2 level of
+//!   `gravity_g5` and `gravity_lns17` run a fused kernel instead ([`fused`]: one loop per
+//!   i-particle over groups of 8 j, every unit on the same 8 pairs with the intermediates
+//!   in registers, generated from the pipelines and committed), the rest of fewer than 8
+//!   j through the narrow loops; it is off by default because it measured no faster.
 //!   In unchecked runs ([`Emulator::run_words`]) of pipelines whose float accumulators all
 //!   take products of a kernel table or mask (the SPH stages), the pairs whose every term
 //!   is an exact `+0` (beyond 2h) are dropped per block before the remaining nodes run

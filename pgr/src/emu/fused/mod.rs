@@ -30,8 +30,22 @@
 //! * The j beyond the last full group of 8 run through the narrow evaluator, onto the
 //!   same accumulators (their wrapping sums are associative).
 //!
-//! [`set_enabled`] (or `PGR_FUSED=0` in the environment) turns the fused path off, for
-//! comparisons.
+//! # Measured: not faster on AVX2 (Zen), so off by default
+//!
+//! On the development machine (AMD EPYC, AVX2 only; `cargo bench -p pgr --bench
+//! emulator`, rows `gravity_g5` and `gravity_g5 node by node` of one run) the fused
+//! kernel ran 0.58 times the narrow evaluator's speed with the table-driven steps as
+//! out-of-line methods (vectors passed through memory), 0.88 with them inlined, 1.01 with
+//! two groups of 8 j per iteration (the shipped form) and 0.62 with four (spills). A
+//! profile (`perf record -e cpu-clock`) shows why: 78 % of the narrow evaluator's
+//! `gravity_g5` time is in its three table-driven units, ten gathers per 8 pairs (3
+//! `ftol`, 3 log adders, 4 `ltof` + accumulator), whose latency the short
+//! independent iterations of a per-unit loop overlap; the fused body is a chain five
+//! gathers deep, hundreds of instructions long, with its constants and live values
+//! spilled, and buffers between nodes (all in L1) were never the cost. So the fused path
+//! is opt-in: [`set_enabled`] or `PGR_FUSED=1` turns it on (tests and the benchmark
+//! compare both), and the default stays the narrow evaluator. It may pay on a processor
+//! with cheaper gathers (AVX-512 machines; not measured here).
 
 #![allow(unsafe_code)]
 
@@ -51,20 +65,20 @@ mod rt;
 /// 0: not read yet, 1: on, 2: off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
 
-/// Turns the fused path on or off for every later run in this process (it is on unless
-/// `PGR_FUSED=0` is set); for benchmarks and tests that compare it with the narrow
-/// evaluator.
+/// Turns the fused path on or off for every later run in this process (it is off unless
+/// `PGR_FUSED=1` is set: see the module docs for why); for benchmarks and tests that
+/// compare it with the narrow evaluator.
 pub fn set_enabled(on: bool) {
     ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
 }
 
-/// Whether the fused path is on ([`set_enabled`], else `PGR_FUSED`).
+/// Whether the fused path is on ([`set_enabled`], else `PGR_FUSED=1`).
 pub fn enabled() -> bool {
     match ENABLED.load(Ordering::Relaxed) {
         1 => true,
         2 => false,
         _ => {
-            let on = std::env::var("PGR_FUSED").map_or(true, |v| v != "0");
+            let on = std::env::var("PGR_FUSED").is_ok_and(|v| v == "1");
             set_enabled(on);
             on
         }
@@ -322,9 +336,7 @@ pub fn emit(em: &Emulator, name: &str) -> Option<String> {
     // The main loop takes GROUPS groups of 8 j per iteration, each group's values under
     // its own names, so that the processor overlaps the groups' table loads (gathers); the
     // second loop takes the last groups of 8.
-    let wide: String = (0..GROUPS)
-        .map(|g| rename(&body, g))
-        .collect();
+    let wide: String = (0..GROUPS).map(|g| rename(&body, g)).collect();
     let step = 8 * GROUPS;
     let nacc = em.acc_nodes.len();
     let sig_lines: String = sig.lines().map(|l| format!("// {l}\n")).collect();
@@ -371,7 +383,7 @@ fn rename(body: &str, g: usize) -> String {
             out.push_str(&body[p..q]);
             out.push_str(&format!("_{g}"));
             p = q;
-        } else if body[p..].starts_with(", k)") {
+        } else if g > 0 && body[p..].starts_with(", k)") {
             out.push_str(&format!(", k + {})", 8 * g));
             p += 4;
         } else {
