@@ -205,7 +205,7 @@ fn kind(u: &Unit) -> Option<String> {
 /// then the accumulators of the results in order. `None` where the pipeline has a
 /// per-block unit without an 8-lane step, an `ltof` not read by exactly one accumulator,
 /// an accumulator not fed by an `ltof`, or a node reading an accumulator.
-pub(super) fn signature(em: &Emulator) -> Option<String> {
+pub fn signature(em: &Emulator) -> Option<String> {
     let nodes = &em.pipeline.nodes;
     let dj = dep_j(em);
     let readers = |id: usize| -> Vec<usize> {
