@@ -15,8 +15,8 @@
 //! only) is per wall second.
 //!
 //! Pipelines with a fused kernel (`pgr::emu::fused`: `gravity_g5`, `gravity_lns17`) get a
-//! second row, "fused", with the kernel turned on (it is off by default: the "fast 1T"
-//! figure is the narrow evaluator's), measured in the same run.
+//! second row on the AVX2 level, "fused", with the kernel turned on (it is off by default:
+//! the "fast 1T" figure is the narrow evaluator's), measured in the same run.
 //!
 //! Baselines:
 //! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
@@ -688,7 +688,9 @@ fn emu_rates(
     let fast1 = rate(work, || {
         black_box(run(one));
     });
-    let fused = pgr::emu::fused::kernel_name(emu).map(|_| {
+    // The fused kernels run on the AVX2 level only.
+    let avx2 = pgr::simd::level() == Level::Avx2;
+    let fused = pgr::emu::fused::kernel_name(emu).filter(|_| avx2).map(|_| {
         let was = pgr::emu::fused::enabled();
         pgr::emu::fused::set_enabled(true);
         let r = rate(work, || {

@@ -37,7 +37,7 @@
 //! kernel ran 0.58 times the narrow evaluator's speed with the table-driven steps as
 //! out-of-line methods (vectors passed through memory), 0.88 with them inlined, 1.01 with
 //! two groups of 8 j per iteration (the shipped form) and 0.62 with four (spills). A
-//! profile (`perf record -e cpu-clock`) shows why: 78 % of the narrow evaluator's
+//! profile (`perf record -e cpu-clock`) shows why: 77 % of the narrow evaluator's
 //! `gravity_g5` time is in its three table-driven units, ten gathers per 8 pairs (3
 //! `ftol`, 3 log adders, 4 `ltof` + accumulator), whose latency the short
 //! independent iterations of a per-unit loop overlap; the fused body is a chain five
