@@ -389,10 +389,13 @@ fn the_stages_work_over_the_whole_range_of_h() {
                 assert!(scale > 0.0, "{name} is zero on the unit lattice");
                 let diff: Vec<f64> = vals.iter().zip(want).map(|(g, w)| g * s - w).collect();
                 let rel = rms(&diff) / scale;
+                // A flushed term shows as an exact zero; a sum that cancels to rounding noise
+                // on the unit lattice (a central particle's a: 1.6e-5 of the rms with the
+                // kernel units' compositions) may cancel exactly at another scale.
                 let zeros = vals
                     .iter()
                     .zip(want)
-                    .filter(|(g, w)| **g == 0.0 && **w != 0.0)
+                    .filter(|(g, w)| **g == 0.0 && w.abs() > 1e-4 * scale)
                     .count();
                 assert_eq!(
                     zeros, 0,

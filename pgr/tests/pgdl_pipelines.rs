@@ -237,9 +237,10 @@ fn sph_density_interface_and_counts() {
         -std::f64::consts::FRAC_1_PI
     );
     // 6 sub, r^2 5, h_ij 1, 1/h 10, h^-2 1, h^-3 1, m h^-3 1, q^2 1, h^-2 F 1, m h^-3 W 1,
-    // m h^-3 F 1, v.r 5, div term 1, curl 9 + 3, six accumulations
-    assert_eq!(p.op_count().total, 53);
-    assert_eq!(p.timing().latency, 27);
+    // m h^-3 F 1, v.r 5, div term 1, curl 9 + 3, six accumulations: 53, and the kernel units
+    // w 17 and w'/q 25 (prim::float::kernel)
+    assert_eq!(p.op_count().total, 53 + 17 + 25);
+    assert_eq!(p.timing().latency, 42);
     // h is `pfloat`: refused at conversion unless > 0, and so in the text form.
     assert!(iface.var("hi").unwrap().unsigned && iface.var("hj").unwrap().unsigned);
     assert!(!iface.var("mj").unwrap().unsigned);
@@ -254,7 +255,7 @@ fn sph_density_interface_and_counts() {
             .iter()
             .all(|v| v.format.to_string() == "float(8, 23)")
     );
-    assert_eq!(p23.op_count().total, 53);
+    assert_eq!(p23.op_count().total, 95);
     let p8 = pgr::pgdl::parse_file_with(path("sph_density.pgdl"), &[("NMAN", "8")]).unwrap();
     assert_eq!(p8.interface.var("xj").unwrap().format.width(), 18);
     let p52 = pgr::pgdl::parse_file_with(path("sph_density.pgdl"), &[("NMAN", "52")]).unwrap();
@@ -276,8 +277,8 @@ fn sph_force_interface_and_counts() {
     );
     // 6 sub, r^2 5, v.r 5, h_ij 1, 1/h 10, h powers 3, q^2 1, F 1, m F 1,
     // mu 1 + 1 + 1 + 1 + 10, means 3, Pi 1 + 1 + 1 + 1 + 10 (ALPHA = 1, BETA = 2 are
-    // scalings), accel 2 + 1 + 3 + 3, du/dt 1 + 1 + 1 + 1
-    assert_eq!(p.op_count().total, 77);
+    // scalings), accel 2 + 1 + 3 + 3, du/dt 1 + 1 + 1 + 1: 77, and the kernel unit w'/q 25
+    assert_eq!(p.op_count().total, 77 + 25);
     assert_eq!(p.timing().latency, 50);
     assert_eq!(Interface::from_text(&iface.to_text()).unwrap(), *iface);
 }

@@ -423,9 +423,7 @@ impl Unit {
                 }
             }
             Unit::FKernel { kernel, float } => {
-                let v = float.pattern_to_value(a);
-                let r = float.round_value(kernel.eval(v), Round::NearestEven);
-                float.value_to_pattern(r)
+                crate::prim::float::kernel::kernel_ref(*kernel, float, a)
             }
             // Accumulators are stepped by `acc_ref`.
             Unit::FixAccum(_) | Unit::FAccum(_) | Unit::FFixAccum(_) => 0,
@@ -463,66 +461,16 @@ pub(crate) fn compz_fast(abs: bool, x: &[f64], z: &mut [u64]) {
     }
 }
 
-/// Fast kernel table: the same function and rounding as the reference, on values.
-///
-/// Branch-free, so that it vectorises: both pieces of [`Kernel::eval`] are computed with
-/// the same binary64 operations in the same order (`powi(2)` is `t * t` and `powi(3)` is
-/// `t * (t * t)`, as the compiler and the runtime library expand them), the piece is chosen
-/// by selects, and the rounding is the fast float rounding, which equals
-/// [`Float::round_value`] in nearest-even mode on the finite values the kernel gives.
+/// Fast kernel unit: [`crate::prim::float::kernel::kernel_fast`] (the same bits as the
+/// reference). The emulator passes slices of equal lengths.
 pub(crate) fn kernel_fast(kernel: Kernel, float: &Float, x: &[f64], z: &mut [f64]) {
-    use crate::prim::float::fast::{K, fin};
-    let k = K::new(float, Round::NearestEven);
-    macro_rules! lp {
-        ($dw:expr) => {
-            for (r, &a) in z.iter_mut().zip(x) {
-                let q = a.max(0.0).sqrt();
-                let t = 2.0 - q;
-                let (inner, outer) = if $dw {
-                    (-3.0 + 2.25 * q, -0.75 * (t * t) / q)
-                } else {
-                    (1.0 - 1.5 * q * q + 0.75 * q * q * q, 0.25 * (t * (t * t)))
-                };
-                let v = if q < 1.0 {
-                    inner
-                } else if q < 2.0 {
-                    outer
-                } else {
-                    0.0
-                };
-                *r = fin(v, 0.0, &k, true);
-            }
-        };
-    }
-    crate::simd::dispatch512!(match kernel {
-        Kernel::W => lp!(false),
-        Kernel::DW => lp!(true),
-    })
+    let _ = crate::prim::float::kernel::kernel_fast(kernel, float, x, z);
 }
 
-/// [`kernel_fast`] of both kernels of one input at once: `zw` the table `W`, `zdw` the
-/// table `DW`, with one square root of each input for both (the same `q`, and then the same
-/// operations as [`kernel_fast`] for each, so the same bits).
+/// [`kernel_fast`] of both kernels of one input at once (`zw` the unit `W`, `zdw` the unit
+/// `DW`): [`crate::prim::float::kernel::kernel_pair_fast`].
 pub(crate) fn kernel_pair_fast(float: &Float, x: &[f64], zw: &mut [f64], zdw: &mut [f64]) {
-    use crate::prim::float::fast::{K, fin};
-    let k = K::new(float, Round::NearestEven);
-    crate::simd::dispatch512!({
-        for ((w, dw), &a) in zw.iter_mut().zip(zdw.iter_mut()).zip(x) {
-            let q = a.max(0.0).sqrt();
-            let t = 2.0 - q;
-            let (wi, wo) = (1.0 - 1.5 * q * q + 0.75 * q * q * q, 0.25 * (t * (t * t)));
-            let (di, d_o) = (-3.0 + 2.25 * q, -0.75 * (t * t) / q);
-            let (vw, vd) = if q < 1.0 {
-                (wi, di)
-            } else if q < 2.0 {
-                (wo, d_o)
-            } else {
-                (0.0, 0.0)
-            };
-            *w = fin(vw, 0.0, &k, true);
-            *dw = fin(vd, 0.0, &k, true);
-        }
-    })
+    let _ = crate::prim::float::kernel::kernel_pair_fast(float, x, zw, zdw);
 }
 
 /// The log units' rounding option of a resolved call (the catalogue accepts only 0 and 6).

@@ -88,9 +88,9 @@
 //!   built ([`EmuError::Unsupported`], naming node, line and primitive):
 //!   `pg_fix_unsigned_mult`, the signed `pg_log_add`, the `_itp` variants of
 //!   `pg_conv_ftol` / `pg_conv_ltof`, `pg_float_unsigned_sub`. None of the shipped pipelines
-//!   uses them. `pg_float_mask`, `pg_float_compz(_abs)` and the kernel tables
-//!   (`pg_float_wtable` / `pg_float_dwtable`: [`Kernel::eval`](crate::pgdl::catalog::Kernel::eval)
-//!   rounded to nearest even) are evaluated here, with the same definition in both
+//!   uses them. `pg_float_mask`, `pg_float_compz(_abs)` and the kernel units
+//!   (`pg_float_wtable` / `pg_float_dwtable`: the float composition of
+//!   [`crate::prim::float::kernel`]) are evaluated here, with the same definition in both
 //!   evaluators.
 //! * Fixed-point results are decoded as two's-complement integers to `f64` (exact up to
 //!   2^53 in magnitude, rounded beyond).

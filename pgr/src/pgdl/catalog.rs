@@ -493,12 +493,12 @@ pub const SIGNATURES: &[Signature] = &[
     Signature {
         name: "pg_float_wtable",
         args: FLOAT_TAB,
-        doc: "z = w(q) of the cubic spline kernel, q = sqrt(q2) (progrape)",
+        doc: "z = w(q) of the cubic spline kernel, q = sqrt(q2), as a fixed composition of the format's float operations (progrape; prim::float::kernel)",
     },
     Signature {
         name: "pg_float_dwtable",
         args: FLOAT_TAB,
-        doc: "z = w'(q)/q of the cubic spline kernel, q = sqrt(q2) (progrape)",
+        doc: "z = w'(q)/q of the cubic spline kernel, q = sqrt(q2), as a fixed composition of the format's float operations (progrape; prim::float::kernel)",
     },
 ];
 
@@ -555,8 +555,9 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The function of `q2 = (r/h)^2`, in `f64`. A kernel unit's result is this value
-    /// rounded to the output format (an ideal function-evaluation unit).
+    /// The exact function of `q2 = (r/h)^2`, in `f64` (the float64 twin's kernel). A kernel
+    /// unit computes it as a fixed sequence of the format's float operations
+    /// ([`crate::prim::float::kernel`], whose doc is the definition the HDL builds).
     pub fn eval(self, q2: f64) -> f64 {
         let q = q2.max(0.0).sqrt();
         match self {
@@ -1349,8 +1350,16 @@ impl PrimOp {
             | PrimOp::LogToFloat { .. }
             | PrimOp::FloatCompare { .. }
             | PrimOp::FloatCompz { .. }
-            | PrimOp::FloatMask { .. }
-            | PrimOp::FloatKernel { .. } => 0,
+            | PrimOp::FloatMask { .. } => 0,
+            // The composition of `prim::float::kernel`: a square root (10), then for `w`
+            // 4 inner and 3 outer operations (the multiplication by 0.25 is a scaling), for
+            // `w'/q` 2 inner and 3 outer operations and a division (10).
+            PrimOp::FloatKernel {
+                kernel: Kernel::W, ..
+            } => 17,
+            PrimOp::FloatKernel {
+                kernel: Kernel::DW, ..
+            } => 25,
         }
     }
 }

@@ -89,6 +89,7 @@
 pub mod reference;
 
 pub(crate) mod fast;
+pub mod kernel;
 mod logconv;
 
 pub use logconv::{FloatToLog, LogToFloat};
