@@ -23,3 +23,8 @@ if ! diff <(grep -v pipelines "$out/plummer.txt") <(grep -v pipelines "$out/plum
     exit 1
 fi
 echo "C example: ok (mock and mock:2 agree line for line)"
+# The SPH calls (progrape_sph_*): a lattice step on the mock against float64, adapt_h, the
+# error paths (runtime/tests/c/sph.c).
+cc -O2 -Wall -Werror runtime/tests/c/sph.c $(pkg-config --cflags --libs progrape) -lm -o "$out/sph"
+PROGRAPE_DEVICE=mock "$out/sph" mock | tee "$out/sph.txt" | tail -1
+grep -q "sph: all ok" "$out/sph.txt"

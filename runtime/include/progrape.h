@@ -47,9 +47,30 @@
 #define PROGRAPE_ERR_INTERNAL 5
 
 /*
+ `algorithm` of [`progrape_sph_open`]: every i against every j.
+ */
+#define PROGRAPE_SPH_DIRECT 0
+
+/*
+ `algorithm` of [`progrape_sph_open`]: one j-list per i-particle (the seed's algorithm A).
+ */
+#define PROGRAPE_SPH_A 1
+
+/*
+ `algorithm` of [`progrape_sph_open`]: one j-list per group of about `n_group`
+ i-particles (the seed's algorithm B).
+ */
+#define PROGRAPE_SPH_B 2
+
+/*
  An open gravity pipeline on a device (opaque).
  */
 typedef struct PrograpeGravity PrograpeGravity;
+
+/*
+ An SPH scheme on a device (opaque).
+ */
+typedef struct PrograpeSph PrograpeSph;
 
 #ifdef __cplusplus
 extern "C" {
@@ -147,6 +168,100 @@ int progrape_gravity_pipelines(PrograpeGravity *g, size_t *out);
  `g` must be a live handle, `out` writable.
  */
 int progrape_gravity_jmem_depth(PrograpeGravity *g, size_t *out);
+
+/*
+ Opens `device` (`auto`, `mock`, `vfio:ADDR` for one board, `emulator`, `native`; NULL
+ or "" for `PROGRAPE_DEVICE`, else `auto`) for SPH with an ideal gas of index `gamma`
+ (> 1) and the neighbour algorithm `algorithm` ([`PROGRAPE_SPH_DIRECT`],
+ [`PROGRAPE_SPH_A`], [`PROGRAPE_SPH_B`] with groups of about `n_group` particles; the
+ seed found 100 - 200 best), and stores the handle in `*out`. The stages use the
+ shipped `sph_density` / `sph_force` pipelines. SPH runs on one board: `mock:K` with K
+ > 1 and several vfio addresses are refused.
+
+ # Safety
+ `device` must be null or a NUL-terminated string; `out` a valid pointer to a handle
+ pointer.
+ */
+int progrape_sph_open(const char *device,
+                      double gamma,
+                      int algorithm,
+                      size_t n_group,
+                      PrograpeSph **out);
+
+/*
+ Closes a handle (NULL is ignored). The handle must not be used again.
+
+ # Safety
+ `s` must be null or a handle from [`progrape_sph_open`] not yet closed.
+ */
+int progrape_sph_close(PrograpeSph *s);
+
+/*
+ Stage 1 alone (the neighbour search of the handle's algorithm, then `sph_density`) for
+ `n` particles: density `rho` (`n`), `div v` (`divv`, `n`), `curl v` (`curlv`, `3 n`)
+ and the neighbour count within `2 h_ij` including the particle itself (`nnb`, `n`).
+ Any output may be NULL to skip it. Nothing is written on error.
+
+ # Safety
+ `s` a live handle; `x`, `v` point to `3 n` doubles, `m`, `u`, `h` to `n`; the outputs
+ null or writable arrays of the lengths above.
+ */
+int progrape_sph_density(PrograpeSph *s,
+                         size_t n,
+                         const double *x,
+                         const double *v,
+                         const double *m,
+                         const double *u,
+                         const double *h,
+                         double *rho,
+                         double *divv,
+                         double *curlv,
+                         double *nnb);
+
+/*
+ One force evaluation (neighbour search, stage 1, the host step between the stages,
+ stage 2) for `n` particles: accelerations into `a` (`3 n`) and `du/dt` into `dudt`
+ (`n`); stage 1's results into `rho`, `divv`, `curlv`, `nnb` as
+ [`progrape_sph_density`] (each may be NULL). Nothing is written on error.
+
+ # Safety
+ As [`progrape_sph_density`]; `a` and `dudt` writable for `3 n` and `n` doubles.
+ */
+int progrape_sph_step(PrograpeSph *s,
+                      size_t n,
+                      const double *x,
+                      const double *v,
+                      const double *m,
+                      const double *u,
+                      const double *h,
+                      double *a,
+                      double *dudt,
+                      double *rho,
+                      double *divv,
+                      double *curlv,
+                      double *nnb);
+
+/*
+ Adapts the smoothing lengths `h` (`n`, read and, on success, written) to `target`
+ neighbours within `tol`, for at most `max_iter` rounds of stage 1 (see
+ `progrape::sph::Sph::adapt_h`); `*rounds` (if not NULL) gets the rounds taken. On error
+ (a particle still off after `max_iter` rounds, bad input) `h` keeps the caller's values.
+
+ # Safety
+ `s` a live handle; `x`, `v` point to `3 n` doubles, `m`, `u` to `n`, `h` to `n`
+ writable doubles; `rounds` null or writable.
+ */
+int progrape_sph_adapt_h(PrograpeSph *s,
+                         size_t n,
+                         const double *x,
+                         const double *v,
+                         const double *m,
+                         const double *u,
+                         double *h,
+                         double target,
+                         double tol,
+                         size_t max_iter,
+                         size_t *rounds);
 
 #ifdef __cplusplus
 }  // extern "C"

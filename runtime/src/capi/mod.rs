@@ -19,6 +19,7 @@
 
 pub mod g5;
 pub mod gravity;
+pub mod sph;
 
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char, c_int};
