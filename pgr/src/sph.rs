@@ -65,6 +65,7 @@ impl std::fmt::Display for HostStepFault {
 }
 
 /// Checks the preconditions of [`force_inputs`] (see the module text).
+#[inline]
 pub fn check_inputs(
     gamma: f64,
     rho: f64,
@@ -93,6 +94,7 @@ pub fn check_inputs(
 
 /// The host step for one particle (see the module text): the ideal-gas pressure term,
 /// the sound speed and the switch of eq. 12, with `f = 0` for cold static gas.
+#[inline]
 pub fn force_inputs(
     gamma: f64,
     rho: f64,

@@ -1,6 +1,6 @@
 //! SPH host work and modelled board time per step (`cargo bench -p progrape --bench sph`,
 //! arguments: particle counts, default `100000 500000`; `--quick`: on the mock, B with
-//! n_group 128 only).
+//! n_group 128 only; `--host-only`: parts 1 and 1b only).
 //!
 //! Uniform gas in the unit cube, about 50 neighbours within `2h` (10 % spread in h).
 //! One core throughout (the mock's chips in line, no threads). Per N it prints:
@@ -125,6 +125,7 @@ fn modelled(sph: &Sph, p: &Particles, inputs: &[ForceInputs]) -> (f64, f64, f64,
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let host_only = std::env::args().any(|a| a == "--host-only");
     let args: Vec<usize> = std::env::args()
         .skip(1)
         .filter_map(|a| a.parse().ok())
@@ -175,6 +176,29 @@ fn main() {
             best_b.0,
             best_b.1 * 1e3
         );
+
+        // 1b. Where B's plan goes (n_group 512; the separation check is what is left).
+        {
+            let (_, t_val) = best(3, || p.validate().expect("valid"));
+            let h_max = p.h.iter().copied().fold(0.0, f64::max);
+            let x_max = p.x.iter().flatten().map(|c| c.abs()).fold(0.0, f64::max);
+            let (cells, t_cells) = best(3, || CellList::new(&p.x, radius(h_max, h_max, x_max)));
+            let h: Vec<f64> = cells.order.iter().map(|&k| p.h[k as usize]).collect();
+            let (_, t_groups) = best(3, || progrape::sph::index::groups_b(&cells, 512));
+            let (_, t_lists) = best(3, || {
+                progrape::sph::index::lists_b(&cells, &h, h_max, x_max, 512)
+            });
+            println!(
+                "  B's plan, n_group 512: checks {:.1} ms, cell list {:.1} ms, groups {:.1} ms, groups + j-lists {:.1} ms",
+                t_val * 1e3,
+                t_cells * 1e3,
+                t_groups * 1e3,
+                t_lists * 1e3
+            );
+        }
+        if host_only {
+            continue;
+        }
 
         // 2. Per-particle fixed-radius queries: kiddo against the cell list.
         let h_max = p.h.iter().copied().fold(0.0, f64::max);

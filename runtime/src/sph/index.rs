@@ -44,8 +44,11 @@ pub struct CellList {
 }
 
 fn cell_coord(x: f64, origin: f64, inv_w: f64, dim: usize) -> usize {
-    let c = ((x - origin) * inv_w).floor();
-    if c <= 0.0 {
+    // `c as usize` truncates, which is the floor for c > 0 (and saturates far beyond
+    // `dim`); NaN gives 0, as the floor of NaN did. No libm `floor` call on targets
+    // without SSE4.1's rounding instruction.
+    let c = (x - origin) * inv_w;
+    if c.is_nan() || c <= 0.0 {
         0
     } else {
         (c as usize).min(dim - 1)
@@ -226,6 +229,15 @@ pub fn groups_b(cells: &CellList, n_group: usize) -> Vec<Vec<u32>> {
     groups
 }
 
+/// Particles a sphere of radius `r` holds at the cell list's mean density (at most all).
+fn expected(cells: &CellList, r: f64) -> usize {
+    let cell_volume = cells.width.powi(3);
+    let ncell = (cells.dims[0] * cells.dims[1] * cells.dims[2]) as f64;
+    let mean = cells.len() as f64 / (ncell * cell_volume);
+    let v = 4.2 * r * r * r * mean;
+    (v.max(0.0) as usize).min(cells.len())
+}
+
 /// Algorithm B: one list per group of [`groups_b`].
 pub fn lists_b(cells: &CellList, h: &[f64], h_max: f64, x_max: f64, n_group: usize) -> Vec<Group> {
     let groups = groups_b(cells, n_group);
@@ -248,8 +260,11 @@ pub fn lists_b(cells: &CellList, h: &[f64], h_max: f64, x_max: f64, n_group: usi
             let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
             r2 = r2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         }
-        let mut j = Vec::new();
-        cells.sphere(c, r2.sqrt() + radius(hg, h_max, x_max), &mut j);
+        let r = r2.sqrt() + radius(hg, h_max, x_max);
+        // Room for the sphere's expected share of a uniform gas, so that the list grows
+        // without copies in the common case.
+        let mut j = Vec::with_capacity(expected(cells, r));
+        cells.sphere(c, r, &mut j);
         out.push(Group { i, j });
     }
     out

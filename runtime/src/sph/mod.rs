@@ -564,31 +564,37 @@ impl Sph {
     /// Refuses two particles at different places with the same rounded position (the
     /// cells are those of the rounded positions, so only pairs within a cell compare).
     fn check_separation(&self, p: &Particles, cells: &CellList) -> Result<()> {
-        let mut cell: Vec<([f64; 3], usize)> = Vec::new();
+        let mut cell: Vec<(u64, usize)> = Vec::new();
+        // One key per rounded position: bit-equal positions get equal keys; equal keys
+        // are then compared in full.
+        let key = |x: &[f64; 3]| {
+            let b = x.map(f64::to_bits);
+            b[0] ^ b[1].rotate_left(21) ^ b[2].rotate_left(42)
+        };
         for (a, b) in cells.cells() {
             if b - a < 2 {
                 continue;
             }
             cell.clear();
-            cell.extend((a..b).map(|s| (cells.x[s], cells.order[s] as usize)));
-            cell.sort_unstable_by(|u, v| {
-                u.0.iter()
-                    .zip(&v.0)
-                    .map(|(x, y)| x.total_cmp(y))
-                    .find(|o| o.is_ne())
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            });
-            for w in cell.windows(2) {
-                let ((ra, a), (rb, b)) = (w[0], w[1]);
-                if ra == rb && p.x[a] != p.x[b] {
-                    let d = [0, 1, 2].map(|c| p.x[a][c] - p.x[b][c]);
-                    let (a, b) = (a.min(b), a.max(b));
-                    return Err(SphError::Unseparated {
-                        a,
-                        b,
-                        distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
-                        mantissa: PIPELINE_MANTISSA,
-                    });
+            cell.extend((a..b).map(|s| (key(&cells.x[s]), s)));
+            cell.sort_unstable();
+            // Every pair within a run of equal keys (almost always one position, or a
+            // true duplicate; a collision of different positions only costs compares).
+            for run in cell.chunk_by(|u, v| u.0 == v.0).filter(|r| r.len() > 1) {
+                for (q, &(_, sa)) in run.iter().enumerate() {
+                    for &(_, sb) in &run[q + 1..] {
+                        let (a, b) = (cells.order[sa] as usize, cells.order[sb] as usize);
+                        if cells.x[sa] == cells.x[sb] && p.x[a] != p.x[b] {
+                            let d = [0, 1, 2].map(|c| p.x[a][c] - p.x[b][c]);
+                            let (a, b) = (a.min(b), a.max(b));
+                            return Err(SphError::Unseparated {
+                                a,
+                                b,
+                                distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
+                                mantissa: PIPELINE_MANTISSA,
+                            });
+                        }
+                    }
                 }
             }
         }
@@ -716,20 +722,19 @@ impl Sph {
     /// sound speed and the switch of eq. 12 (`f = 0` for cold static gas).
     pub fn host_step(&self, p: &Particles, d: &Density) -> Result<Vec<ForceInputs>> {
         let g = self.eos.gamma;
-        (0..p.len())
-            .map(|k| {
-                pgr::sph::check_inputs(g, d.rho[k], d.rho_divv[k], d.rho_curl[k], p.u[k], p.h[k])
-                    .map_err(|fault| SphError::HostStep { index: k, fault })?;
-                Ok(pgr::sph::force_inputs(
-                    g,
-                    d.rho[k],
-                    d.rho_divv[k],
-                    d.rho_curl[k],
-                    p.u[k],
-                    p.h[k],
-                ))
-            })
-            .collect()
+        let n = p.len();
+        // First every check (the first bad particle is named), then a straight loop of
+        // the same operations the compiler can vectorise: the same bits as one call of
+        // `force_inputs` per particle.
+        for k in 0..n {
+            pgr::sph::check_inputs(g, d.rho[k], d.rho_divv[k], d.rho_curl[k], p.u[k], p.h[k])
+                .map_err(|fault| SphError::HostStep { index: k, fault })?;
+        }
+        let (rho, divv, curl) = (&d.rho[..n], &d.rho_divv[..n], &d.rho_curl[..n]);
+        let (u, h) = (&p.u[..n], &p.h[..n]);
+        Ok((0..n)
+            .map(|k| pgr::sph::force_inputs(g, rho[k], divv[k], curl[k], u[k], h[k]))
+            .collect())
     }
 
     /// Stage 2 over the plan: acceleration and `du/dt` from the host step's inputs.
