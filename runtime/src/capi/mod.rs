@@ -9,8 +9,8 @@
 //!   (a bug) comes back as [`PROGRAPE_ERR_INTERNAL`] with its message;
 //! - a failed call writes none of its outputs, and the device keeps its state.
 //!
-//! Adding calls for another physics (SPH, by the runtime's `sph` module): a new file beside
-//! `gravity.rs` with its own opaque handle (`PrograpeSph`), using `ffi`, the slice
+//! Each physics has its own file and opaque handle: [`gravity`] (`PrograpeGravity`) and
+//! [`sph`] (`PrograpeSph`, the runtime's `sph` module), both using `ffi`, the slice
 //! helpers and the status codes here; cbindgen picks every `progrape_*` item of this
 //! module tree into `progrape.h`.
 
