@@ -94,12 +94,27 @@ fn gravity_f32_chip() {
 }
 
 #[test]
-fn sph_pipelines_are_refused_with_the_node_named() {
-    for name in ["sph_density", "sph_force"] {
-        let p = pipeline(name);
-        let e = hdl::emit_vhdl(&p).expect_err(name).to_string();
-        assert!(e.contains("line ") && e.contains("pg_float"), "{name}: {e}");
-    }
+fn gravity_g5u_pipe() {
+    pipe_cosim("gravity_g5u", 4, 32);
+}
+
+#[test]
+fn gravity_g5u_chip() {
+    chip_cosim("gravity_g5u", 2, 2, 16);
+}
+
+/// A pipeline using a unit without hardware (here a float conversion) is refused with the
+/// node and its line named.
+#[test]
+fn units_without_hardware_are_refused_with_the_node_named() {
+    let src = "/NPIPE 1;\n/NVMP 1;\n/MEM xj <= x[] : float(8, 16);\n/REG sx => a[] : fix(32);\n\
+               pg_conv_floattofix(xj, k, 26, 16, 32, 2);\npg_fix_accum(k, sx, 32, 32, 1);\n";
+    let p = pgr::pgdl::parse_str("refused.pgdl", src).expect("parses");
+    let e = hdl::emit_vhdl(&p).expect_err("refused").to_string();
+    assert!(
+        e.contains("line 5") && e.contains("pg_conv_floattofix"),
+        "{e}"
+    );
 }
 
 /// `pgr emit vhdl` and `pgr emit testbench` as a user runs them: the files land in the

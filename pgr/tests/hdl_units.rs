@@ -22,6 +22,13 @@ fn sweep() -> bool {
     std::env::var("PGR_HDL_SWEEP").is_ok_and(|v| v == "1")
 }
 
+/// The log units' rounding options for the `k`-th configuration of a list: PGR's (0) always,
+/// the progrape option RM 6 for the first (the configuration `gravity_g5u` uses) and, with
+/// the sweep, for every one.
+fn log_rounds(k: usize) -> &'static [u32] {
+    if sweep() || k == 0 { &[0, 6] } else { &[0] }
+}
+
 fn random_count() -> usize {
     if sweep() { 20_000 } else { 300 }
 }
@@ -107,12 +114,15 @@ fn log_field_units() {
             });
         }
         for shift in [2, 1, -1, -2] {
-            ops.push(PrimOp::LogShift {
-                round: 0,
-                shift,
-                log: log(n, 1.min(n - 3)),
-                stages: 0,
-            });
+            // Cheap (no table): both options at every width.
+            for round in [0, 6] {
+                ops.push(PrimOp::LogShift {
+                    round,
+                    shift,
+                    log: log(n, 1.min(n - 3)),
+                    stages: 0,
+                });
+            }
         }
     }
     for (n, m, e, st) in [
@@ -138,28 +148,32 @@ fn log_table_units() {
     } else {
         &[(17, 8), (12, 5)]
     };
-    for &(n, m) in adds {
-        ops.push(PrimOp::LogAdd {
-            round: 0,
-            unsigned: true,
-            log: log(n, m),
-            interp_cut: None,
-            stages: 4,
-        });
+    for (k, &(n, m)) in adds.iter().enumerate() {
+        for &round in log_rounds(k) {
+            ops.push(PrimOp::LogAdd {
+                round,
+                unsigned: true,
+                log: log(n, m),
+                interp_cut: None,
+                stages: 4,
+            });
+        }
     }
     let itps: &[(u32, u32, u32)] = if sweep() {
         &[(17, 8, 6), (17, 8, 4), (20, 10, 5), (14, 6, 3), (17, 8, 8)]
     } else {
         &[(17, 8, 6), (14, 6, 3)]
     };
-    for &(n, m, c) in itps {
-        ops.push(PrimOp::LogAdd {
-            round: 0,
-            unsigned: true,
-            log: log(n, m),
-            interp_cut: Some(c),
-            stages: 9,
-        });
+    for (k, &(n, m, c)) in itps.iter().enumerate() {
+        for &round in log_rounds(k) {
+            ops.push(PrimOp::LogAdd {
+                round,
+                unsigned: true,
+                log: log(n, m),
+                interp_cut: Some(c),
+                stages: 9,
+            });
+        }
     }
     let ftols: &[(u32, u32, u32)] = if sweep() {
         &[
@@ -192,14 +206,16 @@ fn log_table_units() {
     } else {
         &[(17, 8, 57), (12, 5, 20), (17, 8, 64)]
     };
-    for &(n, m, f) in ltofs {
-        ops.push(PrimOp::LogToFix {
-            round: 0,
-            log: log(n, m),
-            fix: fix(f),
-            interp_cut: None,
-            stages: 5,
-        });
+    for (k, &(n, m, f)) in ltofs.iter().enumerate() {
+        for &round in log_rounds(k) {
+            ops.push(PrimOp::LogToFix {
+                round,
+                log: log(n, m),
+                fix: fix(f),
+                interp_cut: None,
+                stages: 5,
+            });
+        }
     }
     assert!(cosim("logtable", &ops) > 0 || !have_ghdl("logtable"));
 }
@@ -283,4 +299,48 @@ fn float_units() {
         });
     }
     assert!(cosim("float", &ops) > 0 || !have_ghdl("float"));
+}
+
+/// The SPH units besides the arithmetic: `pg_float_mask`, `pg_float_compz(_abs)` and the
+/// float accumulator, in the formats of `float_units` and the SPH pipelines' float(8, 16).
+#[test]
+fn float_select_and_accum_units() {
+    use pgr::format::Float;
+    let mut ops = Vec::new();
+    let formats: &[(u32, u32, u32)] = if sweep() {
+        &[
+            (8, 16, 6),
+            (8, 23, 6),
+            (8, 23, 0),
+            (5, 10, 6),
+            (5, 10, 0),
+            (3, 4, 6),
+            (11, 30, 6),
+        ]
+    } else {
+        &[(8, 16, 6), (8, 23, 6), (5, 10, 0)]
+    };
+    for &(e, m, rm) in formats {
+        let float = Float::new(e, m).unwrap();
+        ops.push(PrimOp::FloatMask { float, stages: 1 });
+        ops.push(PrimOp::FloatCompz {
+            abs: false,
+            float,
+            stages: 0,
+        });
+        ops.push(PrimOp::FloatCompz {
+            abs: true,
+            float,
+            stages: 1,
+        });
+        for stages in [1, 2] {
+            ops.push(PrimOp::FloatAccum {
+                unsigned: false,
+                float,
+                round: rm,
+                stages,
+            });
+        }
+    }
+    assert!(cosim("fselacc", &ops) > 0 || !have_ghdl("fselacc"));
 }

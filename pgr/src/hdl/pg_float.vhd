@@ -30,6 +30,14 @@ package pg_float_pkg is
                     EW, MW : positive; rne : boolean) return std_logic_vector;
   -- floor(sqrt(n)).
   function fl_isqrt(n : unsigned) return unsigned;
+  -- The larger of two integers.
+  function fl_imax(a, b : integer) return integer;
+  -- x (float(XEW, XMW)) + y (float(YEW, YMW)) rounded once into float(ZEW, ZMW)
+  -- (prim::float::reference::add_exact, then round_to): both significands widened to the
+  -- larger precision P, the smaller operand aligned in 2P + 4 bits with a sticky bit.
+  function fl_add2(x : std_logic_vector; XEW, XMW : positive;
+                   y : std_logic_vector; YEW, YMW : positive;
+                   ZEW, ZMW : positive; rne : boolean) return std_logic_vector;
 end package;
 
 package body pg_float_pkg is
@@ -133,6 +141,67 @@ package body pg_float_pkg is
       bit_v := shift_right(bit_v, 2);
     end loop;
     return root;
+  end function;
+
+  function fl_imax(a, b : integer) return integer is
+  begin
+    if a > b then return a; end if;
+    return b;
+  end function;
+
+  function fl_add2(x : std_logic_vector; XEW, XMW : positive;
+                   y : std_logic_vector; YEW, YMW : positive;
+                   ZEW, ZMW : positive; rne : boolean) return std_logic_vector is
+    constant P : positive := fl_imax(XMW, YMW) + 1;
+    alias xv : std_logic_vector(x'length-1 downto 0) is x;
+    alias yv : std_logic_vector(y'length-1 downto 0) is y;
+    variable xnz, ynz : boolean;
+    variable sa, sb, st : std_logic;
+    variable ea, eb, d : integer;
+    variable a, b, tmp : unsigned(P-1 downto 0);
+    variable a2, bb, b2, sm : unsigned(2*P+3 downto 0);
+    variable sticky : boolean;
+    variable z : std_logic_vector(ZEW+ZMW+1 downto 0) := (others => '0');
+  begin
+    xnz := fl_nz(xv, XEW, XMW);
+    ynz := fl_nz(yv, YEW, YMW);
+    sa := xv(XEW+XMW+1);
+    sb := yv(YEW+YMW+1);
+    a := shift_left(resize(fl_sig(xv, XMW), P), P-1-XMW);
+    ea := fl_elsb(xv, XEW, XMW) - (P-1-XMW);
+    b := shift_left(resize(fl_sig(yv, YMW), P), P-1-YMW);
+    eb := fl_elsb(yv, YEW, YMW) - (P-1-YMW);
+    if not xnz and not ynz then
+      return z;
+    elsif not ynz then
+      return fl_round(sa, ea, a, false, ZEW, ZMW, rne);
+    elsif not xnz then
+      return fl_round(sb, eb, b, false, ZEW, ZMW, rne);
+    end if;
+    if not (ea > eb or (ea = eb and a >= b)) then
+      d := ea; ea := eb; eb := d;
+      tmp := a; a := b; b := tmp;
+      st := sa; sa := sb; sb := st;
+    end if;
+    d := ea - eb;
+    a2 := shift_left(resize(a, 2*P+4), P+2);
+    bb := shift_left(resize(b, 2*P+4), P+1);
+    if d > 2*P+1 then
+      b2 := (others => '0');
+      b2(0) := '1';
+    else
+      sticky := false;
+      for k in 0 to 2*P+3 loop
+        if k < d and bb(k) = '1' then sticky := true; end if;
+      end loop;
+      b2 := shift_left(shift_right(bb, d), 1);
+      if sticky then b2(0) := '1'; end if;
+    end if;
+    if sa = sb then sm := a2 + b2; else sm := a2 - b2; end if;
+    if sm = 0 then
+      return z;
+    end if;
+    return fl_round(sa, ea - (P+2), sm, false, ZEW, ZMW, rne);
   end function;
 end package body;
 
@@ -419,4 +488,89 @@ begin
     end if;
   end process;
   s <= std_logic_vector(bank(sel));
+end architecture;
+
+library ieee;
+use ieee.std_logic_1164.all;
+use ieee.numeric_std.all;
+use work.pg_float_pkg.all;
+
+-- pg_float_mask: z = x when the flag y is 1, else the canonical zero (the pattern passes
+-- unchanged; emu::bind's FMask).
+entity pg_float_mask is
+  generic (EW, MW : positive; NST : natural);
+  port (clk : in std_logic;
+        x   : in std_logic_vector(EW+MW+1 downto 0);
+        y   : in std_logic_vector(0 downto 0);
+        z   : out std_logic_vector(EW+MW+1 downto 0));
+end entity;
+
+architecture rtl of pg_float_mask is
+  signal c : std_logic_vector(EW+MW+1 downto 0);
+begin
+  c <= x when y(0) = '1' else (others => '0');
+  dl : entity work.pg_delay generic map (EW+MW+2, NST) port map (clk, c, z);
+end architecture;
+
+library ieee;
+use ieee.std_logic_1164.all;
+use ieee.numeric_std.all;
+use work.pg_float_pkg.all;
+
+-- pg_float_compz(_abs): 1 iff x > 0 (x /= 0 with ABS): the non-zero flag, and the sign
+-- clear unless ABS (emu::bind's FCompz reads the flag of the pattern).
+entity pg_float_compz is
+  generic (EW, MW : positive; ABSV : boolean; NST : natural);
+  port (clk : in std_logic;
+        x   : in std_logic_vector(EW+MW+1 downto 0);
+        z   : out std_logic_vector(0 downto 0));
+end entity;
+
+architecture rtl of pg_float_compz is
+  signal c : std_logic_vector(0 downto 0);
+begin
+  c(0) <= '1' when x(EW+MW) = '1' and (ABSV or x(EW+MW+1) = '0') else '0';
+  dl : entity work.pg_delay generic map (1, NST) port map (clk, c, z);
+end architecture;
+
+library ieee;
+use ieee.std_logic_1164.all;
+use ieee.numeric_std.all;
+use work.pg_float_pkg.all;
+
+-- pg_float_accum: a float sum in float(AEW, AMW) adding terms of float(EW, MW), each sum
+-- rounded once (RNE or truncation) into the sum's format (prim::float::FloatAccum,
+-- reference::accum_step); NST - 1 input registers and the sum register; NVMP rotating
+-- sums as pg_fix_accum.
+entity pg_float_accum is
+  generic (EW, MW, AEW, AMW : positive; RNE : boolean; NST : positive; NVMP : positive);
+  port (clk, clr, en : in std_logic;
+        f   : in std_logic_vector(EW+MW+1 downto 0);
+        sel : in natural range 0 to NVMP-1;
+        s   : out std_logic_vector(AEW+AMW+1 downto 0));
+end entity;
+
+architecture rtl of pg_float_accum is
+  constant W : positive := EW + MW + 2;
+  constant AW : positive := AEW + AMW + 2;
+  type bank_t is array (0 to NVMP-1) of std_logic_vector(AW-1 downto 0);
+  signal bank : bank_t := (others => (others => '0'));
+  signal term, td : std_logic_vector(W downto 0);
+begin
+  term <= en & f;
+  dl : entity work.pg_delay generic map (W+1, NST-1) port map (clk, term, td);
+  process (clk)
+  begin
+    if rising_edge(clk) then
+      if clr = '1' then
+        bank <= (others => (others => '0'));
+      elsif td(W) = '1' then
+        for k in 0 to NVMP-2 loop
+          bank(k) <= bank(k+1);
+        end loop;
+        bank(NVMP-1) <= fl_add2(bank(0), AEW, AMW, td(W-1 downto 0), EW, MW, AEW, AMW, RNE);
+      end if;
+    end if;
+  end process;
+  s <= bank(sel);
 end architecture;

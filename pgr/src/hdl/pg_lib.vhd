@@ -172,9 +172,10 @@ use ieee.std_logic_1164.all;
 use ieee.numeric_std.all;
 
 -- pg_log_shift: |x|^(2^NSHIFT): the sign cleared, the flag kept, the log field shifted
--- left (wrapping) or right (truncating) (prim::log::PgLogShift).
+-- left (wrapping) or right (truncating; with RNE, the progrape option RM 6, rounded to
+-- nearest, ties to even) (prim::log::PgLogShift).
 entity pg_log_shift is
-  generic (NLOG : positive; NSHIFT : integer; NST : natural);
+  generic (NLOG : positive; NSHIFT : integer; RNE : boolean := false; NST : natural);
   port (clk : in std_logic;
         x   : in std_logic_vector(NLOG-1 downto 0);
         z   : out std_logic_vector(NLOG-1 downto 0));
@@ -188,8 +189,21 @@ begin
   up : if NSHIFT > 0 generate
     body_out <= shift_left(body_in, NSHIFT);
   end generate;
-  down : if NSHIFT <= 0 generate
+  down : if NSHIFT <= 0 and not RNE generate
     body_out <= shift_right(body_in, -NSHIFT);
+  end generate;
+  near : if NSHIFT <= 0 and RNE generate
+    process (body_in)
+      variable l : unsigned(NLOG-2 downto 0);
+      variable odd : boolean;
+    begin
+      l := resize(body_in, NLOG-1);
+      odd := l(-NSHIFT) = '1';
+      l := l + to_unsigned(2**(-NSHIFT-1) - 1, NLOG-1);
+      if odd then l := l + 1; end if;
+      l := shift_right(l, -NSHIFT);
+      body_out <= l(NLOG-3 downto 0);
+    end process;
   end generate;
   c <= '0' & x(NLOG-2) & std_logic_vector(body_out);
   dl : entity work.pg_delay generic map (NLOG, NST) port map (clk, c, z);

@@ -97,12 +97,35 @@ pub fn unit_vectors(op: &PrimOp, n: usize, seed: u64) -> Option<Vec<(Vec<u64>, u
         }
         PrimOp::FloatUnary { float, .. }
         | PrimOp::FloatExpAdd { float, .. }
-        | PrimOp::FloatFixAccum { float, .. } => vec![Format::Float(float)],
+        | PrimOp::FloatFixAccum { float, .. }
+        | PrimOp::FloatCompz { float, .. }
+        | PrimOp::FloatAccum { float, .. }
+        | PrimOp::FloatKernel { float, .. } => vec![Format::Float(float)],
+        PrimOp::FloatMask { float, .. } => {
+            vec![Format::Float(float), crate::pgdl::catalog::flag_format()]
+        }
         _ => return None,
     };
     let mut rng = Rng::new(seed);
     let mut ins: Vec<Vec<u64>> = Vec::new();
     let c: Vec<Vec<u64>> = formats.iter().map(|&f| corners(f)).collect();
+    if let PrimOp::FloatAccum { float: fl, .. } = *op {
+        // First a run of terms of similar magnitude (exponents within P + 4 of 0, both
+        // signs): the sum's alignment, carries, cancellation and rounding, before the
+        // corners drive it to saturation.
+        let (mw, ew, w) = (fl.man_bits(), fl.exp_bits(), fl.width());
+        let span = i64::from(mw) + 4;
+        for _ in 0..n.max(64) {
+            let e = (rng.below(2 * span as u64 + 1) as i64 - span)
+                .clamp(i64::from(fl.emin()), i64::from(fl.emax()));
+            ins.push(vec![
+                ((rng.next_u64() & 1) << (w - 1))
+                    | (1u64 << (w - 2))
+                    | (((e as u64) & mask(ew)) << mw)
+                    | (rng.next_u64() & mask(mw)),
+            ]);
+        }
+    }
     if formats.len() == 1 {
         ins.extend(c[0].iter().map(|&a| vec![a]));
         // Every power of two and its neighbours, and every exponent of a log.
@@ -436,8 +459,9 @@ fn role_formats(p: &Pipeline, role: Role) -> Vec<Format> {
 }
 
 /// Random input elements: mostly values a host would send (fixed-point elements near a
-/// shared base per element index, log elements positive and non-zero), some random bit
-/// patterns, some corners.
+/// shared base per element index, log elements positive and non-zero, float elements
+/// non-zero of either sign with magnitudes in [1/4, 4)), some random bit patterns, some
+/// corners.
 fn draw(rng: &mut Rng, formats: &[Format], base: &[u64]) -> Vec<u128> {
     let mode = rng.below(10);
     formats
@@ -457,7 +481,14 @@ fn draw(rng: &mut Rng, formats: &[Format], base: &[u64]) -> Vec<u128> {
                     base[k % base.len()].wrapping_add(rng.next_u64() & mask(spread as u32))
                 }
                 (_, Format::Log(l)) => l.nonzero_bit() | (rng.next_u64() & l.log_mask()),
-                (_, Format::Float(_)) => rng.next_u64(),
+                // A host-like float: non-zero, either sign, magnitude in [1/4, 4).
+                (_, Format::Float(fl)) => {
+                    let e = rng.below(4) as i64 - 2;
+                    ((rng.next_u64() & 1) << (w - 1))
+                        | (1u64 << (w - 2))
+                        | (((e as u64) & mask(fl.exp_bits())) << fl.man_bits())
+                        | (rng.next_u64() & mask(fl.man_bits()))
+                }
             };
             u128::from(v & m)
         })

@@ -5,11 +5,13 @@
 use std::fmt::Write;
 
 use crate::format::{Float, Round};
-use crate::pgdl::catalog::{FloatBin, FloatUn, MulDiv, PrimOp};
+use crate::pgdl::catalog::{FloatBin, FloatUn, Kernel, MulDiv, PrimOp};
 use crate::prim::fix::{AddSub, PgFixAccum, PgFixAddSub, PgFixMult};
-use crate::prim::float::{BinaryOp, FloatBinary, FloatCompare, FloatFixAccum, FloatUnary, UnaryOp};
+use crate::prim::float::{
+    BinaryOp, FloatAccum, FloatBinary, FloatCompare, FloatFixAccum, FloatUnary, UnaryOp,
+};
 use crate::prim::log::{
-    PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
+    LogRound, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift, PgLogUnsignedAdd,
     PgLogUnsignedAddItp,
 };
 
@@ -128,15 +130,17 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             shift,
             log,
             stages,
-            round: 0,
+            round,
         } => {
-            PgLogShift::new(shift, log.bits()).map_err(perr)?;
+            let r = log_round(round)?;
+            PgLogShift::with_round(shift, log.bits(), r).map_err(perr)?;
             let n = log.bits();
             lib(
                 "pg_log_shift",
                 vec![
                     ("NLOG", n.to_string()),
                     ("NSHIFT", shift.to_string()),
+                    ("RNE", (r == LogRound::Nearest).to_string()),
                     ("NST", stages.to_string()),
                 ],
                 vec![n],
@@ -165,19 +169,21 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             log,
             interp_cut,
             stages,
-            round: 0,
+            round,
         } => {
             let (n, m) = (log.bits(), log.frac());
+            let r = log_round(round)?;
+            let tag = if r == LogRound::Nearest { "_r6" } else { "" };
             let (entity, source) = match interp_cut {
                 None => {
-                    let u = PgLogUnsignedAdd::new(n, m, stages).map_err(perr)?;
-                    let name = format!("pg_log_unsigned_add_l{n}_m{m}");
+                    let u = PgLogUnsignedAdd::with_round(n, m, stages, r).map_err(perr)?;
+                    let name = format!("pg_log_unsigned_add_l{n}_m{m}{tag}");
                     let src = log_add_plain(&name, n, &u);
                     (name, src)
                 }
                 Some(cut) => {
-                    let u = PgLogUnsignedAddItp::new(n, m, stages, cut).map_err(perr)?;
-                    let name = format!("pg_log_unsigned_add_itp_l{n}_m{m}_c{cut}");
+                    let u = PgLogUnsignedAddItp::with_round(n, m, stages, cut, r).map_err(perr)?;
+                    let name = format!("pg_log_unsigned_add_itp_l{n}_m{m}_c{cut}{tag}");
                     let src = log_add_itp(&name, n, m, &u);
                     (name, src)
                 }
@@ -217,11 +223,13 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             fix,
             interp_cut: None,
             stages,
-            round: 0,
+            round,
         } => {
             let (n, m, f) = (log.bits(), log.frac(), fix.bits());
-            let u = PgConvLtoF::new(n, m, f, stages).map_err(perr)?;
-            let name = format!("pg_conv_ltof_l{n}_m{m}_f{f}");
+            let r = log_round(round)?;
+            let u = PgConvLtoF::with_round(n, m, f, stages, r).map_err(perr)?;
+            let tag = if r == LogRound::Nearest { "_r6" } else { "" };
+            let name = format!("pg_conv_ltof_l{n}_m{m}_f{f}{tag}");
             let source = ltof(&name, &u, n, m, f);
             UnitHw {
                 entity: name,
@@ -374,14 +382,104 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
             u.accumulator = true;
             u
         }
+        PrimOp::FloatKernel {
+            kernel,
+            float,
+            stages,
+        } => {
+            let w = float_width(&float)?;
+            let (e, m) = (float.exp_bits(), float.man_bits());
+            let base = match kernel {
+                Kernel::W => "pg_float_wtable",
+                Kernel::DW => "pg_float_dwtable",
+            };
+            let name = format!("{base}_e{e}_m{m}");
+            let source = kernel_unit(&name, kernel, &float);
+            UnitHw {
+                entity: name,
+                generics: vec![("NST", stages.to_string())],
+                inputs: vec![w],
+                output: w,
+                latency: stages,
+                accumulator: false,
+                source: Some(source),
+            }
+        }
+        PrimOp::FloatMask { float, stages } => {
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_mask",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w, 1],
+                w,
+                stages,
+            )
+        }
+        PrimOp::FloatCompz { abs, float, stages } => {
+            let w = float_width(&float)?;
+            lib(
+                "pg_float_compz",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("ABSV", abs.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w],
+                1,
+                stages,
+            )
+        }
+        PrimOp::FloatAccum {
+            float,
+            round,
+            stages,
+            ..
+        } => {
+            if stages == 0 {
+                return Err(
+                    "an accumulator of 0 stages has no register for its sum; give NST >= 1".into(),
+                );
+            }
+            let rne = rne_of(round)?;
+            let w = float_width(&float)?;
+            // The catalogue gives one format for terms and sum; the entity takes both.
+            let mut u = lib(
+                "pg_float_accum",
+                vec![
+                    ("EW", float.exp_bits().to_string()),
+                    ("MW", float.man_bits().to_string()),
+                    ("AEW", float.exp_bits().to_string()),
+                    ("AMW", float.man_bits().to_string()),
+                    ("RNE", rne.to_string()),
+                    ("NST", stages.to_string()),
+                ],
+                vec![w],
+                w,
+                stages,
+            );
+            u.accumulator = true;
+            u
+        }
         _ => {
             return Err(format!(
                 "`{}` has no hardware definition in the generator yet (the fixed-point, \
-                 logarithmic and float arithmetic units have; the float conversions, masks, \
-                 float accumulators and the kernel tables do not)",
+                 logarithmic and float arithmetic units have; the float conversions, the \
+                 signed log adder and the interpolating conversions do not)",
                 op.name()
             ));
         }
+    })
+}
+
+/// The log units' rounding option (PGDL's `RM`: 0 PGR's datapath, 6 nearest / centred).
+fn log_round(code: u32) -> Result<LogRound, String> {
+    LogRound::from_code(code).ok_or_else(|| {
+        format!("rounding option {code}: the log units take 0 (PGR's) or 6 (nearest)")
     })
 }
 
@@ -503,14 +601,34 @@ fn log_add_itp(name: &str, n: u32, nman: u32, u: &PgLogUnsignedAddItp) -> String
     let cw = signed_bits(&c0).max(signed_bits(&c1));
     // c1 * dx with dx unsigned of NCUT bits (a signed NCUT+1 bits).
     let pw = cw + ncut + 1;
+    let centred = u.round() == LogRound::Nearest;
+    let datapath = if centred {
+        // prim::log::add's centred_value: v = c0 - rne(c1 dx, NMAN), f = rne(v, 2), clamped to
+        // [0, 2^NMAN]; rne(v, s) = (v + 2^(s-1) - 1 + bit s of v) >> s (arithmetic).
+        "    p := resize(c1v * dx, PW+2);
+    if p(NMAN) = '1' then
+      p := p + to_signed(2**(NMAN-1), PW+2);
+    else
+      p := p + to_signed(2**(NMAN-1) - 1, PW+2);
+    end if;
+    v := resize(c0v, PW+2) - shift_right(p, NMAN);
+    if v(2) = '1' then f := shift_right(v + 2, 2); else f := shift_right(v + 1, 2); end if;
+    if f < 0 then f := (others => '0'); end if;
+    if f > to_signed(2**NMAN, PW+2) then f := to_signed(2**NMAN, PW+2); end if;
+"
+    } else {
+        "    p := resize(c1v * dx, PW+2);
+    f := shift_right(resize(c0v, PW+2) - shift_right(p, NMAN), 2);
+    if f < 0 then f := (others => '0'); end if;
+"
+    };
     let mut s = String::from(HEADER);
     let _ = write!(
         s,
         "
--- pg_log_unsigned_add_itp, {log}, NCUT {ncut}: {rows} rows of Chebyshev coefficients
--- (c0, c1) generated by prim::log::PgLogUnsignedAddItp (the emulator's own ROM), first-order
--- interpolation of the low NCUT bits: f = (c0 - ((c1 * dx) >> NMAN)) >> 2, 0 if negative,
--- masked to NMAN bits, 2^NMAN when the address is 0.
+-- pg_log_unsigned_add_itp, {log}, NCUT {ncut}: {rows} rows of coefficients (c0, c1)
+-- generated by prim::log::PgLogUnsignedAddItp (the emulator's own ROM), first-order
+-- interpolation of the low NCUT bits: {what}, 2^NMAN when the address is 0.
 entity {name} is
   generic (NST : natural);
   port (clk  : in std_logic;
@@ -526,23 +644,20 @@ architecture rtl of {name} is
 {rom0}{rom1}{core}  process (low, hi_zero)
     variable c0v, c1v : signed(CW-1 downto 0);
     variable dx : signed(NCUT downto 0);
-    variable p, f : signed(PW-1 downto 0);
+    variable p, v, f : signed(PW+1 downto 0);
     variable adr : natural;
   begin
     adr := to_integer(low(TIN-1 downto NCUT));
     c0v := to_signed(ROM0(adr), CW);
     c1v := to_signed(ROM1(adr), CW);
     dx := signed('0' & std_logic_vector(low(NCUT-1 downto 0)));
-    p := resize(c1v * dx, PW);
-    f := shift_right(resize(c0v, PW) - shift_right(p, NMAN), 2);
-    if f < 0 then f := (others => '0'); end if;
-    if not hi_zero then
+{datapath}    if not hi_zero then
       t <= (others => '0');
     elsif low = 0 then
       t <= (others => '0');
       t(NMAN) <= '1';
     else
-      t <= '0' & unsigned(f(NMAN-1 downto 0));
+      {tassign}
     end if;
   end process;
   dl : entity work.pg_delay generic map (N, NST) port map (clk, c, z);
@@ -551,6 +666,19 @@ end architecture;
         log = u.log(),
         rows = c0.len(),
         n1 = n - 1,
+        tassign = if centred {
+            "t <= unsigned(f(NMAN downto 0));"
+        } else {
+            "t <= '0' & unsigned(f(NMAN-1 downto 0));"
+        },
+        what = if centred {
+            "the centred rows (RM 6), f = rne(c0 - rne(c1 * dx, NMAN), 2) clamped to [0, 2^NMAN], \
+             rne rounding to nearest with ties to even"
+        } else {
+            "PGR's Chebyshev rows, f = (c0 - ((c1 * dx) >> NMAN)) >> 2, 0 if negative, masked \
+             to NMAN bits"
+        },
+        datapath = datapath,
         rom0 = rom_const("ROM0", "rom0_t", &c0),
         rom1 = rom_const("ROM1", "rom1_t", &c1),
         core = log_add_core(n, tin, nman + 1),
@@ -635,7 +763,7 @@ fn ltof(name: &str, u: &PgConvLtoF, nlog: u32, nman: u32, nfix: u32) -> String {
         "
 -- pg_conv_ltof, {log} to sign-magnitude fix({nfix}): table 2^NMAN | T(m) of 2^NMAN
 -- entries generated by prim::log::PgConvLtoF (the emulator's own table), shifted in a
--- 64-bit register.
+-- 64-bit register, the NMAN low bits dropped ({how}).
 entity {name} is
   generic (NST : natural);
   port (clk : in std_logic;
@@ -652,7 +780,7 @@ architecture rtl of {name} is
 begin
   process (x)
     variable e_f : unsigned(E-1 downto 0);
-    variable seed : unsigned(63 downto 0);
+    variable seed, q : unsigned(63 downto 0);
     variable m : natural;
   begin
     e_f := unsigned(x(NLOG-3 downto NMAN));
@@ -663,9 +791,9 @@ begin
     else
       seed := (others => '0');
     end if;
-    seed := shift_right(seed, NMAN);
-    c(NFIX-1) <= x(NLOG-1);
-    c(NFIX-2 downto 0) <= std_logic_vector(resize(seed, NFIX-1));
+    q := shift_right(seed, NMAN);
+{round}    c(NFIX-1) <= x(NLOG-1);
+    c(NFIX-2 downto 0) <= std_logic_vector(resize(q, NFIX-1));
   end process;
   dl : entity work.pg_delay generic map (NFIX, NST) port map (clk, c, z);
 end architecture;
@@ -674,6 +802,136 @@ end architecture;
         l1 = nlog - 1,
         f1 = nfix - 1,
         rom = rom_const("ROM", "rom_t", &table),
+        how = if u.round() == LogRound::Nearest {
+            "RM 6: rounded to nearest, ties to even"
+        } else {
+            "truncated"
+        },
+        round = if u.round() == LogRound::Nearest && nman > 0 {
+            // RM 6: the dropped NMAN bits rounded to nearest, ties to even.
+            "    if seed(NMAN-1) = '1'
+       and (seed(NMAN-1 downto 0) /= shift_left(to_unsigned(1, NMAN), NMAN-1) or q(0) = '1') then
+      q := q + 1;
+    end if;
+"
+        } else {
+            ""
+        },
+    );
+    s
+}
+
+/// A kernel unit (`pg_float_wtable` / `pg_float_dwtable`) of one format: the composition of
+/// float primitives that `prim::float::kernel` defines (its module documentation), each
+/// step an instance of `pg_float_bin` / `pg_float_un` with nearest-even rounding and no
+/// registers, both pieces side by side, selected by the exponent of `a = |x|`, then the
+/// unit's `NST` registers.
+fn kernel_unit(name: &str, kernel: Kernel, f: &Float) -> String {
+    let w = f.width();
+    let c = |v: f64| {
+        let p = f.value_to_pattern(f.round_value(v, Round::NearestEven));
+        format!("\"{}\"", super::pipe::bits_lit(p, w))
+    };
+    // (signal, OP of pg_float_bin (0 add, 1 sub, 3 mult, 4 div), x, y)
+    let steps: Vec<(&str, u32, String, String)> = match kernel {
+        Kernel::W => vec![
+            ("s1", 3, "C_Q3".into(), "q".into()),
+            ("s2", 1, "s1".into(), "C_P3H".into()),
+            ("s3", 3, "a".into(), "s2".into()),
+            ("zi", 0, "C_ONE".into(), "s3".into()),
+            ("t", 1, "C_TWO".into(), "q".into()),
+            ("t2", 3, "t".into(), "t".into()),
+            ("t3", 3, "t2".into(), "t".into()),
+            ("zo", 3, "C_Q1".into(), "t3".into()),
+        ],
+        Kernel::DW => vec![
+            ("d1", 3, "C_N9Q".into(), "q".into()),
+            ("zi", 1, "d1".into(), "C_THREE".into()),
+            ("t", 1, "C_TWO".into(), "q".into()),
+            ("t2", 3, "t".into(), "t".into()),
+            ("d2", 3, "C_M3Q".into(), "t2".into()),
+            ("zo", 4, "d2".into(), "q".into()),
+        ],
+    };
+    let (what, consts): (&str, Vec<(&str, f64)>) = match kernel {
+        Kernel::W => (
+            "w(q): inner 1 + a (0.75 q - 1.5), outer (2 - q)^3 / 4",
+            vec![
+                ("C_Q3", 0.75),
+                ("C_P3H", 1.5),
+                ("C_ONE", 1.0),
+                ("C_TWO", 2.0),
+                ("C_Q1", 0.25),
+            ],
+        ),
+        Kernel::DW => (
+            "w'(q)/q: inner 2.25 q - 3, outer -0.75 (2 - q)^2 / q",
+            vec![
+                ("C_N9Q", 2.25),
+                ("C_THREE", 3.0),
+                ("C_TWO", 2.0),
+                ("C_M3Q", -0.75),
+            ],
+        ),
+    };
+    let mut s = String::from(HEADER);
+    let _ = write!(
+        s,
+        "use work.pg_float_pkg.all;
+
+-- {name}: the SPH kernel unit {what}, of a = |x| = q^2 in {f}
+-- (prim::float::kernel): q = sqrt(a), every step a float primitive of the format with
+-- nearest-even rounding; inner piece when a < 1 (zero or a negative exponent), outer when
+-- the exponent is 0 or 1, zero from a >= 4 on; the constants are rounded to the format.
+entity {name} is
+  generic (NST : natural);
+  port (clk : in std_logic;
+        x   : in std_logic_vector({w1} downto 0);
+        z   : out std_logic_vector({w1} downto 0));
+end entity;
+
+architecture rtl of {name} is
+  constant EW : positive := {e};
+  constant MW : positive := {m};
+  constant W : positive := {w};
+",
+        f = f,
+        w1 = w - 1,
+        e = f.exp_bits(),
+        m = f.man_bits(),
+    );
+    for (n, v) in &consts {
+        let _ = writeln!(
+            s,
+            "  constant {n} : std_logic_vector(W-1 downto 0) := {}; -- {v}",
+            c(*v)
+        );
+    }
+    let sigs: Vec<&str> = steps.iter().map(|st| st.0).collect();
+    let _ = writeln!(
+        s,
+        "  signal a, q, c, {} : std_logic_vector(W-1 downto 0);
+  signal ex : integer;
+begin
+  a <= '0' & x(W-2 downto 0) when fl_nz(x, EW, MW) else (others => '0');
+  ex <= to_integer(signed(a(EW+MW-1 downto MW)));
+  sq : entity work.pg_float_un generic map (EW, MW, 0, 0, true, 0) port map (clk, a, q);",
+        sigs.join(", ")
+    );
+    for (sig, op, x, y) in &steps {
+        let _ = writeln!(
+            s,
+            "  u_{sig} : entity work.pg_float_bin generic map (EW, MW, {op}, true, 0) port map (clk, {x}, {y}, {sig});"
+        );
+    }
+    let _ = write!(
+        s,
+        "  c <= zi when a(W-2) = '0' or ex < 0 else
+       zo when ex < 2 else
+       (others => '0');
+  dl : entity work.pg_delay generic map (W, NST) port map (clk, c, z);
+end architecture;
+"
     );
     s
 }
@@ -707,11 +965,10 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             PgLogMulDiv::new(o, log.bits(), stages).ok()?.eval_ref(a, b)
         }
         PrimOp::LogShift {
-            shift,
-            log,
-            round: 0,
-            ..
-        } => PgLogShift::new(shift, log.bits()).ok()?.eval_ref(a),
+            shift, log, round, ..
+        } => PgLogShift::with_round(shift, log.bits(), LogRound::from_code(round)?)
+            .ok()?
+            .eval_ref(a),
         PrimOp::LogExpAdd { n, log, stages } => PgLogExpAdd::new(n, log.bits(), log.frac(), stages)
             .ok()?
             .eval_ref(a),
@@ -720,19 +977,30 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             log,
             interp_cut: None,
             stages,
-            round: 0,
-        } => PgLogUnsignedAdd::new(log.bits(), log.frac(), stages)
-            .ok()?
-            .eval_ref(a, b),
+            round,
+        } => PgLogUnsignedAdd::with_round(
+            log.bits(),
+            log.frac(),
+            stages,
+            LogRound::from_code(round)?,
+        )
+        .ok()?
+        .eval_ref(a, b),
         PrimOp::LogAdd {
             unsigned: true,
             log,
             interp_cut: Some(cut),
             stages,
-            round: 0,
-        } => PgLogUnsignedAddItp::new(log.bits(), log.frac(), stages, cut)
-            .ok()?
-            .eval_ref(a, b),
+            round,
+        } => PgLogUnsignedAddItp::with_round(
+            log.bits(),
+            log.frac(),
+            stages,
+            cut,
+            LogRound::from_code(round)?,
+        )
+        .ok()?
+        .eval_ref(a, b),
         PrimOp::FixToLog {
             fix,
             log,
@@ -746,10 +1014,16 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
             fix,
             interp_cut: None,
             stages,
-            round: 0,
-        } => PgConvLtoF::new(log.bits(), log.frac(), fix.bits(), stages)
-            .ok()?
-            .eval_ref(a),
+            round,
+        } => PgConvLtoF::with_round(
+            log.bits(),
+            log.frac(),
+            fix.bits(),
+            stages,
+            LogRound::from_code(round)?,
+        )
+        .ok()?
+        .eval_ref(a),
         PrimOp::FloatBinary {
             op: o,
             float,
@@ -812,6 +1086,29 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         )
         .ok()?
         .eval_ref(a, &[u128::from(b)]),
+        PrimOp::FloatMask { float, .. } => {
+            if b & 1 == 1 {
+                (u128::from(a) & float.mask()) as u64
+            } else {
+                float.zero() as u64
+            }
+        }
+        PrimOp::FloatCompz { abs, float, .. } => {
+            let d = float.decode(u128::from(a));
+            u64::from(d.nonzero && (abs || !d.sign))
+        }
+        PrimOp::FloatAccum {
+            float,
+            round,
+            stages,
+            ..
+        } => FloatAccum {
+            input: float,
+            acc: float,
+            round: Round::from_pgr_code(round).ok()?,
+            latency: stages,
+        }
+        .eval_ref(u128::from(a), &[u128::from(b)]) as u64,
         _ => return None,
     })
 }
