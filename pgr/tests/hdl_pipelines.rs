@@ -13,6 +13,10 @@ fn pipeline(name: &str) -> pgr::ir::Pipeline {
     pgr::pgdl::parse_file(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
+fn sweep() -> bool {
+    std::env::var("PGR_HDL_SWEEP").is_ok_and(|v| v == "1")
+}
+
 fn pipe_cosim(name: &str, runs: usize, nj: usize) {
     if !have_ghdl(name) {
         return;
@@ -21,11 +25,23 @@ fn pipe_cosim(name: &str, runs: usize, nj: usize) {
     let d = hdl::emit_vhdl(&p).expect("emit");
     let dir = scratch(&format!("pipe_{name}"));
     let v = hdl::pipe_vectors(&p, runs, nj, 0x5eed).expect("vectors");
+    // The sums must move: count the j-particles that changed some result.
+    let moved: usize = v
+        .iter()
+        .map(|r| r.partial.windows(2).filter(|w| w[0] != w[1]).count())
+        .sum();
+    assert!(
+        moved * 4 >= runs * (nj - 1),
+        "{name}: only {moved} of {} j-particles changed a sum",
+        runs * (nj - 1)
+    );
     let vf = dir.join("vectors.txt");
     std::fs::write(&vf, hdl::pipe_vector_file(&p, &v)).unwrap();
     let tb = hdl::pipe_testbench(&p, runs, nj, &vf.display().to_string());
     let (checks, _) = run_bench(&dir, &d.files, &tb, &format!("tb_{name}_pipe"));
-    eprintln!("{name}: pipeline co-simulation, {runs} runs x {nj} j: {checks} result comparisons");
+    eprintln!(
+        "{name}: pipeline co-simulation, {runs} runs x {nj} j ({moved} changed a sum): {checks} result comparisons"
+    );
     assert!(checks > 0);
 }
 
@@ -101,6 +117,34 @@ fn gravity_g5u_pipe() {
 #[test]
 fn gravity_g5u_chip() {
     chip_cosim("gravity_g5u", 2, 2, 16);
+}
+
+#[test]
+fn sph_density_pipe() {
+    if sweep() {
+        pipe_cosim("sph_density", 8, 64);
+    } else {
+        pipe_cosim("sph_density", 4, 16);
+    }
+}
+
+#[test]
+fn sph_force_pipe() {
+    if sweep() {
+        pipe_cosim("sph_force", 8, 64);
+    } else {
+        pipe_cosim("sph_force", 4, 16);
+    }
+}
+
+#[test]
+fn sph_density_chip() {
+    chip_cosim("sph_density", 2, 1, if sweep() { 32 } else { 8 });
+}
+
+#[test]
+fn sph_force_chip() {
+    chip_cosim("sph_force", 2, 1, if sweep() { 32 } else { 8 });
 }
 
 /// A pipeline using a unit without hardware (here a float conversion) is refused with the
@@ -191,17 +235,20 @@ fn emit_cli_benches_pass() {
             "{tb}: {text}"
         );
     }
-    // An SPH pipeline (kernel tables, float accumulators) is refused with the node named.
-    let f32 = format!(
+    // An SPH pipeline (kernel units, float accumulators) is generated too.
+    let sph = format!(
         "{}/../bitstreams/pgdl/sph_density.pgdl",
         env!("CARGO_MANIFEST_DIR")
     );
     let out = std::process::Command::new(pgr)
-        .args(["emit", "vhdl", &f32, "-o"])
-        .arg(dir.join("f32"))
+        .args(["emit", "vhdl", &sph, "-o"])
+        .arg(dir.join("sph"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("pg_float") && err.contains("line "), "{err}");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("sph").join("sph_density_units.vhd").is_file());
 }

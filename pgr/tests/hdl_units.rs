@@ -344,3 +344,70 @@ fn float_select_and_accum_units() {
     }
     assert!(cosim("fselacc", &ops) > 0 || !have_ghdl("fselacc"));
 }
+
+/// The SPH kernel units (`pg_float_wtable`, `pg_float_dwtable`: `prim::float::kernel`'s
+/// composition of float primitives) at several formats, on the corners, every exponent, and
+/// inputs spread over the support `[0, 4)` and just around its piece boundaries 1 and 4.
+#[test]
+fn float_kernel_units() {
+    use pgr::format::Float;
+    use pgr::pgdl::catalog::Kernel;
+    if !have_ghdl("kernel") {
+        return;
+    }
+    let formats: &[(u32, u32)] = if sweep() {
+        &[(8, 16), (8, 23), (5, 10), (3, 4), (2, 3), (11, 30), (8, 8)]
+    } else {
+        &[(8, 16), (5, 10)]
+    };
+    let mut total = 0;
+    for (k, &(e, m)) in formats.iter().enumerate() {
+        let float = Float::new(e, m).unwrap();
+        for (kk, kernel) in [Kernel::W, Kernel::DW].into_iter().enumerate() {
+            let op = PrimOp::FloatKernel {
+                kernel,
+                float,
+                stages: 3,
+            };
+            let u = hdl::unit_of(&op).unwrap_or_else(|e| panic!("{op}: {e}"));
+            let mut v = hdl::unit_vectors(&op, random_count(), 0x2000 + (k * 2 + kk) as u64)
+                .expect("vectors");
+            // Values of the support and around 1 and 4 (and their neighbouring patterns).
+            let mut rng = hdl::Rng::new(0x77 + k as u64);
+            let mut xs: Vec<f64> = (0..random_count())
+                .map(|_| 4.0 * (rng.below(1 << 20) as f64) / f64::from(1 << 20))
+                .collect();
+            xs.extend([0.0, 1.0, 2.0, 3.999, 4.0, 0.25, 0.5]);
+            for x in xs {
+                let p =
+                    float.value_to_pattern(float.round_value(x, pgr::format::Round::NearestEven));
+                for q in [
+                    p.wrapping_sub(1),
+                    p,
+                    p + 1,
+                    p | (1u128 << (float.width() - 1)),
+                ] {
+                    let q = (q & float.mask()) as u64;
+                    v.push((vec![q], hdl::eval_ref(&op, &[q]).unwrap()));
+                }
+            }
+            let dir = scratch(&format!("unit_kernel_{k}_{kk}"));
+            let vf = dir.join("vectors.txt");
+            std::fs::write(&vf, hdl::unit_vector_file(&u, &v)).unwrap();
+            let tb = hdl::unit_testbench(&u, v.len(), &vf.display().to_string());
+            let (checks, _) = run_bench(&dir, &hdl::unit_files(&u), &tb, "tb_unit");
+            assert_eq!(checks as usize, v.len(), "{op}: every vector compared");
+            let nonzero = v.iter().filter(|(_, z)| *z != 0).count();
+            assert!(
+                nonzero > v.len() / 4,
+                "{op}: only {nonzero} non-zero results"
+            );
+            eprintln!(
+                "{op} (latency {}): {checks} vectors bit-exact ({nonzero} non-zero)",
+                u.latency
+            );
+            total += checks;
+        }
+    }
+    eprintln!("kernel: {} units, {total} vectors", formats.len() * 2);
+}

@@ -9,11 +9,14 @@
 //!   formats and latency as generics (`pg_fix_addsub`, `pg_fix_mult`, `pg_fix_accum`,
 //!   `pg_log_muldiv`, `pg_log_shift`, `pg_log_expadd`) and the delay line `pg_delay`;
 //! * `pg_float.vhd`: the float package and units (`pg_float_bin`, `pg_float_un`,
-//!   `pg_float_cmp`, `pg_float_fixaccum`);
+//!   `pg_float_cmp`, `pg_float_compz`, `pg_float_mask`, `pg_float_fixaccum`,
+//!   `pg_float_accum`);
 //! * `<name>_units.vhd`: one entity per configuration of a unit with a table
 //!   (`pg_log_unsigned_add(_itp)`, `pg_conv_ftol`, `pg_conv_ltof`), the table a ROM
 //!   constant taken from the primitive's descriptor in [`crate::prim`], the very table the
-//!   emulator reads;
+//!   emulator reads; and one per format of an SPH kernel unit (`pg_float_wtable`,
+//!   `pg_float_dwtable`), the composition of float units that
+//!   [`crate::prim::float::kernel`] defines;
 //! * `<name>_pipe.vhd`: one physical pipeline, the IR's nodes as instances, the
 //!   delay-balancing registers of [`Pipeline::timing`] (one tapped chain per producer),
 //!   the valid bit delayed to every accumulator, and `NVMP` sums per accumulator;
@@ -27,12 +30,12 @@
 //!
 //! # Limits
 //!
-//! The float conversions, `pg_float_compz`, `pg_float_mask`, `pg_float_accum`, the SPH
-//! kernel units, the signed `pg_log_add`, the `_itp` conversions and the log units'
-//! rounding option (`RM 6`) have no hardware definition here yet: [`emit_vhdl`] refuses a
-//! pipeline that uses one with [`HdlError::Unsupported`], naming the node and line (so
-//! `sph_density`, `sph_force` and `gravity_g5u` are refused; `gravity_g5`, `gravity_lns17`
-//! and `gravity_f32` are generated).
+//! The float conversions (`pg_conv_fixtofloat`, `_floattofix`, `_floattolog`,
+//! `_logtofloat`), the signed `pg_log_add`, `pg_float_unsigned_sub` and the `_itp`
+//! conversions have no hardware definition here yet: [`emit_vhdl`] refuses a pipeline that
+//! uses one with [`HdlError::Unsupported`], naming the node and line. Every shipped pipeline
+//! (`gravity_g5`, `gravity_g5u`, `gravity_lns17`, `gravity_f32`, `sph_density`,
+//! `sph_force`) is generated.
 
 mod pipe;
 mod tb;

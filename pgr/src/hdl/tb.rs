@@ -460,10 +460,14 @@ fn role_formats(p: &Pipeline, role: Role) -> Vec<Format> {
 
 /// Random input elements: mostly values a host would send (fixed-point elements near a
 /// shared base per element index, log elements positive and non-zero, float elements
-/// non-zero of either sign with magnitudes in [1/4, 4)), some random bit patterns, some
-/// corners.
+/// positive in [1/2, 2)), some random bit patterns, some corners.
 fn draw(rng: &mut Rng, formats: &[Format], base: &[u64]) -> Vec<u128> {
     let mode = rng.below(10);
+    draw_mode(rng, formats, base, mode)
+}
+
+/// [`draw`] in a given mode: 0 corners, 1 and 2 random bits, else host-like.
+fn draw_mode(rng: &mut Rng, formats: &[Format], base: &[u64], mode: u64) -> Vec<u128> {
     formats
         .iter()
         .enumerate()
@@ -481,11 +485,12 @@ fn draw(rng: &mut Rng, formats: &[Format], base: &[u64]) -> Vec<u128> {
                     base[k % base.len()].wrapping_add(rng.next_u64() & mask(spread as u32))
                 }
                 (_, Format::Log(l)) => l.nonzero_bit() | (rng.next_u64() & l.log_mask()),
-                // A host-like float: non-zero, either sign, magnitude in [1/4, 4).
+                // A host-like float: positive, in [1/2, 2) (positions, velocities and
+                // smoothing lengths of one neighbourhood: SPH pairs inside and outside the
+                // kernel's support, both pieces).
                 (_, Format::Float(fl)) => {
-                    let e = rng.below(4) as i64 - 2;
-                    ((rng.next_u64() & 1) << (w - 1))
-                        | (1u64 << (w - 2))
+                    let e = rng.below(2) as i64 - 1;
+                    (1u64 << (w - 2))
                         | (((e as u64) & mask(fl.exp_bits())) << fl.man_bits())
                         | (rng.next_u64() & mask(fl.man_bits()))
                 }
@@ -507,9 +512,14 @@ pub fn pipe_vectors(
     let fj = role_formats(p, Role::J);
     let mut rng = Rng::new(seed);
     let mut out = Vec::new();
-    for _ in 0..runs {
+    for run in 0..runs {
         let base: Vec<u64> = (0..4).map(|_| rng.next_u64()).collect();
-        let i = draw(&mut rng, &fi, &base);
+        // Every other run's i-particle is host-like for sure.
+        let i = if run % 2 == 0 {
+            draw_mode(&mut rng, &fi, &base, 9)
+        } else {
+            draw(&mut rng, &fi, &base)
+        };
         let js: Vec<Vec<u128>> = (0..nj).map(|_| draw(&mut rng, &fj, &base)).collect();
         let iw = DeviceWords {
             n: 1,

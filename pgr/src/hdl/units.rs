@@ -1086,6 +1086,9 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         )
         .ok()?
         .eval_ref(a, &[u128::from(b)]),
+        PrimOp::FloatKernel { kernel, float, .. } => {
+            crate::prim::float::kernel::kernel_ref(kernel, &float, u128::from(a)) as u64
+        }
         PrimOp::FloatMask { float, .. } => {
             if b & 1 == 1 {
                 (u128::from(a) & float.mask()) as u64
