@@ -46,6 +46,20 @@ pub enum ShippedError {
         /// The file.
         path: PathBuf,
     },
+    /// `--npipe` / `--nvmp` for a source without the directive.
+    #[error("{path}: no `{directive}` directive to set; add one to the PGDL source")]
+    NoDirective {
+        /// The PGDL file.
+        path: PathBuf,
+        /// The directive.
+        directive: &'static str,
+    },
+    /// A j-memory depth that is not `2^JMEM_AW`.
+    #[error("j-memory depth {depth}: the chip's j-memory has 2^JMEM_AW rows; give a power of two")]
+    JmemDepth {
+        /// The depth given.
+        depth: u32,
+    },
     /// A pipeline whose container cannot be built.
     #[error("{path}: cannot build its container")]
     Build {
@@ -55,6 +69,99 @@ pub enum ShippedError {
         #[source]
         source: Box<PgbError>,
     },
+}
+
+/// What `build-pgb --bit` builds: the container of one pipeline carrying a vendor `.bit`
+/// as its `xilinx` payload besides the mock payload, its header describing the synthesised
+/// chip.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BitOptions {
+    /// The `.bit` file's bytes (checked: a parsable header, the part, whole words).
+    pub bit: Vec<u8>,
+    /// Physical pipelines of the synthesised chip (its `NPIPE` generic); `None`: the
+    /// PGDL's `/NPIPE`.
+    pub npipe: Option<u32>,
+    /// Virtual pipelines (`NVMP`); `None`: the PGDL's `/NVMP`.
+    pub nvmp: Option<u32>,
+    /// j-memory depth, `2^JMEM_AW` (a power of two); `None`: 4096, the chip entity's
+    /// default `JMEM_AW = 12`.
+    pub jmem_depth: Option<u32>,
+    /// The FPGA part; `None`: the Bioler-3's.
+    pub part: Option<String>,
+    /// The design id built into the design; `None`: derived as for the mock containers.
+    pub design_id: Option<u64>,
+}
+
+/// The default j-memory depth of a `.bit` container: the chip entity's `JMEM_AW = 12`.
+pub const BIT_JMEM_DEPTH: u32 = 4096;
+
+/// `src` with its directive `/NAME ...;` replaced by `/NAME value;` (the first line that
+/// starts with it), or `None` when it has none.
+fn set_directive(src: &str, name: &str, value: u32) -> Option<String> {
+    let mut found = false;
+    let lines: Vec<String> = src
+        .lines()
+        .map(|l| {
+            let t = l.trim_start();
+            let is_it = t
+                .strip_prefix(name)
+                .is_some_and(|rest| rest.starts_with([' ', '\t', ';']));
+            if is_it && !found {
+                found = true;
+                format!("{name} {value};")
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect();
+    found.then(|| lines.join("\n") + "\n")
+}
+
+/// The container of the pipeline `pgdl` (a `.pgdl` file; its stem is the name, its
+/// overrides those of [`OVERRIDES`]) with the `.bit` of `o` as its `xilinx` payload. With
+/// `npipe` / `nvmp` the source's directives are rewritten, so that the mock payload, the
+/// interface and the header all describe the synthesised chip.
+pub fn build_with_bit(pgdl: &Path, o: &BitOptions) -> Result<Bitstream, ShippedError> {
+    let name = pgdl
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .ok_or_else(|| ShippedError::BadName {
+            path: pgdl.to_path_buf(),
+        })?
+        .to_owned();
+    let mut source = std::fs::read_to_string(pgdl).map_err(|source| ShippedError::Io {
+        path: pgdl.to_path_buf(),
+        action: "read",
+        source,
+    })?;
+    for (directive, v) in [("/NPIPE", o.npipe), ("/NVMP", o.nvmp)] {
+        if let Some(v) = v {
+            source =
+                set_directive(&source, directive, v).ok_or_else(|| ShippedError::NoDirective {
+                    path: pgdl.to_path_buf(),
+                    directive,
+                })?;
+        }
+    }
+    let jmem_depth = o.jmem_depth.unwrap_or(BIT_JMEM_DEPTH);
+    if !jmem_depth.is_power_of_two() {
+        return Err(ShippedError::JmemDepth { depth: jmem_depth });
+    }
+    let mut opts = BuildOptions {
+        jmem_depth,
+        design_id: o.design_id,
+        xilinx: Some(o.bit.clone()),
+        ..BuildOptions::default()
+    };
+    if let Some(part) = &o.part {
+        opts.part = part.clone();
+    }
+    Bitstream::from_pipeline(&name, &source, overrides_of(&name), &opts).map_err(|source| {
+        ShippedError::Build {
+            path: pgdl.to_path_buf(),
+            source: Box::new(source),
+        }
+    })
 }
 
 /// One shipped container.
