@@ -252,3 +252,44 @@ fn emit_cli_benches_pass() {
     );
     assert!(dir.join("sph").join("sph_density_units.vhd").is_file());
 }
+
+/// GHDL's synthesis takes the chip entity (`ghdl --synth`, the first step of the free
+/// resource-estimate flow), at one pipeline and one slot and at NPIPE 2 x NVMP 3: GHDL 2.0
+/// stopped with an internal assertion on the result port's `mod NVMP` with NVMP = 1.
+#[test]
+fn chip_entity_synthesises() {
+    if !have_ghdl("chip_synth") {
+        return;
+    }
+    let p = pipeline("gravity_g5");
+    let d = hdl::emit_vhdl(&p).expect("emit");
+    let dir = scratch("chip_synth");
+    let mut names = Vec::new();
+    for f in &d.files {
+        std::fs::write(dir.join(&f.name), &f.text).unwrap();
+        names.push(f.name.clone());
+    }
+    let ghdl = |args: &[&str]| {
+        std::process::Command::new("ghdl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap()
+    };
+    let mut a = vec!["-a", "--std=93"];
+    a.extend(names.iter().map(String::as_str));
+    let o = ghdl(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for gens in [["-gNPIPE=1", "-gNVMP=1"], ["-gNPIPE=2", "-gNVMP=3"]] {
+        let mut args = vec!["--synth", "--std=93", "--out=verilog", "-gJMEM_AW=4"];
+        args.extend(gens);
+        args.push(&d.chip);
+        let o = ghdl(&args);
+        let v = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && v.contains("module gravity_g5_chip"),
+            "{gens:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}

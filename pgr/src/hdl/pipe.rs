@@ -495,8 +495,20 @@ begin
 
   -- NPIPE pipelines; pipeline pp takes slot pp * NVMP + v in turn (v = vq, registered with
   -- the j-memory read).
-  rsel <= to_integer(unsigned(rd_slot)) mod NVMP;
-  rpipe <= (to_integer(unsigned(rd_slot)) / NVMP) mod NPIPE;
+  -- (GHDL 2.0's synthesis stops with an internal assertion on `mod 1`, a result of zero
+  -- bits: a count of 1 is a case of its own.)
+  sel_v : if NVMP > 1 generate
+    rsel <= to_integer(unsigned(rd_slot)) mod NVMP;
+  end generate;
+  sel_1 : if NVMP = 1 generate
+    rsel <= 0;
+  end generate;
+  pipe_p : if NPIPE > 1 generate
+    rpipe <= (to_integer(unsigned(rd_slot)) / NVMP) mod NPIPE;
+  end generate;
+  pipe_1 : if NPIPE = 1 generate
+    rpipe <= 0;
+  end generate;
   pipes : for pp in 0 to NPIPE-1 generate
   begin
     ivec(pp) <= ireg(pp * NVMP + vq);
