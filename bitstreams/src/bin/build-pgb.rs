@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use progrape_bitstreams::shipped::{self, BUILD_COMMAND, BitOptions};
 
-/// Builds bitstreams/pgdl/<name>.pgdl into bitstreams/<name>.pgb (the mock payload), or,
+/// Builds `bitstreams/pgdl/<name>.pgdl` into `bitstreams/<name>.pgb` (the mock payload), or,
 /// with --bit, one container with a vendor .bit as its xilinx payload.
 #[derive(Parser, Debug)]
 #[command(name = "build-pgb")]
