@@ -13,6 +13,10 @@ fn pipeline(name: &str) -> pgr::ir::Pipeline {
     pgr::pgdl::parse_file(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
+fn sweep() -> bool {
+    std::env::var("PGR_HDL_SWEEP").is_ok_and(|v| v == "1")
+}
+
 fn pipe_cosim(name: &str, runs: usize, nj: usize) {
     if !have_ghdl(name) {
         return;
@@ -21,11 +25,23 @@ fn pipe_cosim(name: &str, runs: usize, nj: usize) {
     let d = hdl::emit_vhdl(&p).expect("emit");
     let dir = scratch(&format!("pipe_{name}"));
     let v = hdl::pipe_vectors(&p, runs, nj, 0x5eed).expect("vectors");
+    // The sums must move: count the j-particles that changed some result.
+    let moved: usize = v
+        .iter()
+        .map(|r| r.partial.windows(2).filter(|w| w[0] != w[1]).count())
+        .sum();
+    assert!(
+        moved * 4 >= runs * (nj - 1),
+        "{name}: only {moved} of {} j-particles changed a sum",
+        runs * (nj - 1)
+    );
     let vf = dir.join("vectors.txt");
     std::fs::write(&vf, hdl::pipe_vector_file(&p, &v)).unwrap();
     let tb = hdl::pipe_testbench(&p, runs, nj, &vf.display().to_string());
     let (checks, _) = run_bench(&dir, &d.files, &tb, &format!("tb_{name}_pipe"));
-    eprintln!("{name}: pipeline co-simulation, {runs} runs x {nj} j: {checks} result comparisons");
+    eprintln!(
+        "{name}: pipeline co-simulation, {runs} runs x {nj} j ({moved} changed a sum): {checks} result comparisons"
+    );
     assert!(checks > 0);
 }
 
@@ -94,12 +110,55 @@ fn gravity_f32_chip() {
 }
 
 #[test]
-fn sph_pipelines_are_refused_with_the_node_named() {
-    for name in ["sph_density", "sph_force"] {
-        let p = pipeline(name);
-        let e = hdl::emit_vhdl(&p).expect_err(name).to_string();
-        assert!(e.contains("line ") && e.contains("pg_float"), "{name}: {e}");
+fn gravity_g5u_pipe() {
+    pipe_cosim("gravity_g5u", 4, 32);
+}
+
+#[test]
+fn gravity_g5u_chip() {
+    chip_cosim("gravity_g5u", 2, 2, 16);
+}
+
+#[test]
+fn sph_density_pipe() {
+    if sweep() {
+        pipe_cosim("sph_density", 8, 64);
+    } else {
+        pipe_cosim("sph_density", 4, 16);
     }
+}
+
+#[test]
+fn sph_force_pipe() {
+    if sweep() {
+        pipe_cosim("sph_force", 8, 64);
+    } else {
+        pipe_cosim("sph_force", 4, 16);
+    }
+}
+
+#[test]
+fn sph_density_chip() {
+    chip_cosim("sph_density", 2, 1, if sweep() { 32 } else { 8 });
+}
+
+#[test]
+fn sph_force_chip() {
+    chip_cosim("sph_force", 2, 1, if sweep() { 32 } else { 8 });
+}
+
+/// A pipeline using a unit without hardware (here a float conversion) is refused with the
+/// node and its line named.
+#[test]
+fn units_without_hardware_are_refused_with_the_node_named() {
+    let src = "/NPIPE 1;\n/NVMP 1;\n/MEM xj <= x[] : float(8, 16);\n/REG sx => a[] : fix(32);\n\
+               pg_conv_floattofix(xj, k, 26, 16, 32, 2);\npg_fix_accum(k, sx, 32, 32, 1);\n";
+    let p = pgr::pgdl::parse_str("refused.pgdl", src).expect("parses");
+    let e = hdl::emit_vhdl(&p).expect_err("refused").to_string();
+    assert!(
+        e.contains("line 5") && e.contains("pg_conv_floattofix"),
+        "{e}"
+    );
 }
 
 /// `pgr emit vhdl` and `pgr emit testbench` as a user runs them: the files land in the
@@ -176,17 +235,61 @@ fn emit_cli_benches_pass() {
             "{tb}: {text}"
         );
     }
-    // An SPH pipeline (kernel tables, float accumulators) is refused with the node named.
-    let f32 = format!(
+    // An SPH pipeline (kernel units, float accumulators) is generated too.
+    let sph = format!(
         "{}/../bitstreams/pgdl/sph_density.pgdl",
         env!("CARGO_MANIFEST_DIR")
     );
     let out = std::process::Command::new(pgr)
-        .args(["emit", "vhdl", &f32, "-o"])
-        .arg(dir.join("f32"))
+        .args(["emit", "vhdl", &sph, "-o"])
+        .arg(dir.join("sph"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("pg_float") && err.contains("line "), "{err}");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("sph").join("sph_density_units.vhd").is_file());
+}
+
+/// GHDL's synthesis takes the chip entity (`ghdl --synth`, the first step of the free
+/// resource-estimate flow), at one pipeline and one slot and at NPIPE 2 x NVMP 3: GHDL 2.0
+/// stopped with an internal assertion on the result port's `mod NVMP` with NVMP = 1.
+#[test]
+fn chip_entity_synthesises() {
+    if !have_ghdl("chip_synth") {
+        return;
+    }
+    let p = pipeline("gravity_g5");
+    let d = hdl::emit_vhdl(&p).expect("emit");
+    let dir = scratch("chip_synth");
+    let mut names = Vec::new();
+    for f in &d.files {
+        std::fs::write(dir.join(&f.name), &f.text).unwrap();
+        names.push(f.name.clone());
+    }
+    let ghdl = |args: &[&str]| {
+        std::process::Command::new("ghdl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap()
+    };
+    let mut a = vec!["-a", "--std=93"];
+    a.extend(names.iter().map(String::as_str));
+    let o = ghdl(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for gens in [["-gNPIPE=1", "-gNVMP=1"], ["-gNPIPE=2", "-gNVMP=3"]] {
+        let mut args = vec!["--synth", "--std=93", "--out=verilog", "-gJMEM_AW=4"];
+        args.extend(gens);
+        args.push(&d.chip);
+        let o = ghdl(&args);
+        let v = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && v.contains("module gravity_g5_chip"),
+            "{gens:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }
