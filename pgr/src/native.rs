@@ -45,6 +45,8 @@
 
 #![allow(unsafe_code)]
 
+pub mod mixed;
+
 use crate::simd::Level;
 
 /// Errors of [`gravity_f32`].

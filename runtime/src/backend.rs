@@ -11,8 +11,9 @@
 //! - [`EmulatorBackend`] (`emulator`): the emulator called directly on the converted words,
 //!   j in chunks of the design's j-memory depth and summed as the board sums them, so its
 //!   bits equal the board's.
-//! - [`NativeBackend`] (`native`): the `f64` kernels of [`crate::reference`], multithreaded:
-//!   the physics the pipelines approximate, not their bits.
+//! - [`NativeBackend`] (`native`): host kernels of the physics the pipelines approximate,
+//!   not their bits, multithreaded: gravity on [`pgr::native::mixed`] (Phantom-GRAPE's
+//!   scheme, `f32` pairs and `f64` sums), SPH on the `f64` kernels of [`crate::reference`].
 //!
 //! The typed gravity API and the C ABI sit on this trait; an SPH API goes beside the
 //! gravity one on the same trait.
@@ -393,11 +394,114 @@ impl Backend for EmulatorBackend {
     }
 }
 
-/// Host `f64` kernels of the shipped pipelines' physics ([`crate::reference`]).
+/// Host kernels of the shipped pipelines' physics: gravity on [`pgr::native::mixed`]
+/// (`f32` pairs with the processor's refined rsqrt, `f64` sums, Phantom-GRAPE's scheme),
+/// SPH on the `f64` kernels of [`crate::reference`]; i split over threads.
 pub struct NativeBackend {
     threads: usize,
     loaded: Option<Container>,
-    j: Option<HostArrays>,
+    j: Option<NativeJ>,
+}
+
+/// A j-set of the native backend.
+enum NativeJ {
+    /// Gravity: prepared once for the kernel.
+    Gravity(pgr::native::mixed::JSet),
+    /// The other pipelines: the host arrays.
+    Host(HostArrays),
+}
+
+/// Whether `name` is one of the gravity pipelines (their physics is the same).
+fn is_gravity(name: &str) -> bool {
+    matches!(
+        name,
+        "gravity_g5" | "gravity_g5u" | "gravity_lns17" | "gravity_f32"
+    )
+}
+
+fn mixed_error(e: pgr::native::mixed::MixedError) -> Error {
+    Error::BadRequest {
+        reason: e.to_string(),
+    }
+}
+
+/// An input array of `i` of `width` values per particle, or `width` for all.
+fn host_input<'a>(i: &'a HostArrays, name: &str, width: usize, all: bool) -> Result<&'a [f64]> {
+    let v = i.values.get(name).ok_or_else(|| Error::BadRequest {
+        reason: format!("the native gravity needs the array `{name}`"),
+    })?;
+    if v.len() == width * i.n || (all && v.len() == width) {
+        Ok(v)
+    } else {
+        Err(Error::BadRequest {
+            reason: format!(
+                "`{name}` holds {} values, {} particles need {}",
+                v.len(),
+                i.n,
+                width * i.n
+            ),
+        })
+    }
+}
+
+/// Gravity of the native backend: `a` and `p` on `i` (`x`, `eps2`) from `j`, i split into
+/// blocks of whole kernel steps over `threads` threads (0: all cores).
+fn native_gravity(
+    j: &pgr::native::mixed::JSet,
+    i: &HostArrays,
+    threads: usize,
+) -> Result<HostArrays> {
+    use pgr::native::mixed::{IBLOCK, gravity};
+    let x = host_input(i, "x", 3, false)?;
+    let e2 = host_input(i, "eps2", 1, true)?;
+    let n = i.n;
+    let (mut a, mut p) = (vec![0.0; 3 * n], vec![0.0; n]);
+    let steps = n.div_ceil(IBLOCK);
+    let t = cores(threads).clamp(1, steps.max(1));
+    let per = steps.div_ceil(t).max(1) * IBLOCK;
+    let results: Vec<std::result::Result<(), pgr::native::mixed::MixedError>> =
+        std::thread::scope(|s| {
+            let handles: Vec<_> = a
+                .chunks_mut(3 * per)
+                .zip(p.chunks_mut(per))
+                .enumerate()
+                .map(|(k, (ac, pc))| {
+                    let lo = k * per;
+                    let hi = lo + pc.len();
+                    let xs = &x[3 * lo..3 * hi];
+                    let es = if e2.len() == 1 { e2 } else { &e2[lo..hi] };
+                    s.spawn(move || gravity(j, xs, es, ac, pc))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a native gravity thread panicked"))
+                .collect()
+        });
+    for (k, r) in results.into_iter().enumerate() {
+        // Name the particle in the caller's numbering.
+        r.map_err(|e| match e {
+            pgr::native::mixed::MixedError::NotFinite {
+                role: "i",
+                index,
+                what,
+                value,
+            } => mixed_error(pgr::native::mixed::MixedError::NotFinite {
+                role: "i",
+                index: index + k * per,
+                what,
+                value,
+            }),
+            pgr::native::mixed::MixedError::NegativeEps2 { index, value } => {
+                mixed_error(pgr::native::mixed::MixedError::NegativeEps2 {
+                    index: if e2.len() == 1 { 0 } else { index + k * per },
+                    value,
+                })
+            }
+            e => mixed_error(e),
+        })?;
+    }
+    Ok(HostArrays::new(n).with("a", a).with("p", p))
 }
 
 impl NativeBackend {
@@ -417,7 +521,7 @@ impl NativeBackend {
 
 impl Backend for NativeBackend {
     fn describe(&self) -> String {
-        format!("native float64 kernels ({} threads)", cores(self.threads))
+        format!("native host kernels ({} threads)", cores(self.threads))
     }
 
     fn load(&mut self, pipeline: &str) -> Result<()> {
@@ -452,8 +556,14 @@ impl Backend for NativeBackend {
     }
 
     fn set_j(&mut self, j: &HostArrays) -> Result<()> {
-        self.loaded()?;
-        self.j = Some(j.clone());
+        let l = self.loaded()?;
+        self.j = Some(if is_gravity(&l.name) {
+            let x = host_input(j, "x", 3, false)?;
+            let m = host_input(j, "m", 1, false)?;
+            NativeJ::Gravity(pgr::native::mixed::JSet::new(x, m).map_err(mixed_error)?)
+        } else {
+            NativeJ::Host(j.clone())
+        });
         Ok(())
     }
 
@@ -462,12 +572,16 @@ impl Backend for NativeBackend {
         let j = self.j.as_ref().ok_or_else(|| Error::BadRequest {
             reason: "no j-particles: set them first".into(),
         })?;
-        reference::for_pipeline(&l.name, i, j, self.threads).unwrap_or_else(|| {
-            Err(Error::WrongPipeline {
-                name: l.name.clone(),
-                reason: "no float64 kernel".into(),
-            })
-        })
+        match j {
+            NativeJ::Gravity(j) => native_gravity(j, i, self.threads),
+            NativeJ::Host(j) => reference::for_pipeline(&l.name, i, j, self.threads)
+                .unwrap_or_else(|| {
+                    Err(Error::WrongPipeline {
+                        name: l.name.clone(),
+                        reason: "no float64 kernel".into(),
+                    })
+                }),
+        }
     }
 
     fn pipelines(&self) -> Result<usize> {

@@ -1,6 +1,6 @@
 //! The backends behind one API: mock (one and several boards) and the emulator give the
 //! same bits; j set once serves many i batches without being sent again; native is the
-//! float64 physics.
+//! physics (its gravity within f32 ulps of float64).
 
 use progrape::backend::{self, BackendOptions};
 use progrape::{DeviceSpec, HostArrays, MockOptions, Session, Target};
@@ -127,12 +127,50 @@ fn mock_boards_and_emulator_give_the_same_bits_for_sph_float_accumulators() {
 }
 
 #[test]
-fn native_is_the_float64_physics() {
+fn native_is_the_physics_within_f32_ulps() {
     let (i, j) = gravity_set(8, 40, 60);
     let params = [("xsize", 2.0), ("mmin", 1e-4)];
     let native = run("native", "gravity_g5", &params, &i, &j);
     let want = progrape::reference::gravity(&i, &j, 1).expect("reference");
-    assert_bits("native vs reference", &native, &want);
+    // The native gravity is f32 pairs with f64 sums (pgr::native::mixed): within a few
+    // f32 ulps of the float64 reference, particle by particle, and not equal to it.
+    for name in ["a", "p"] {
+        let (g, w) = (&native.values[name], &want.values[name]);
+        assert_eq!(g.len(), w.len(), "{name}");
+        let k = if name == "a" { 3 } else { 1 };
+        for (q, (gp, wp)) in g.chunks(k).zip(w.chunks(k)).enumerate() {
+            let e: f64 = gp.iter().zip(wp).map(|(x, y)| (x - y).powi(2)).sum();
+            let n: f64 = wp.iter().map(|y| y * y).sum();
+            assert!(
+                (e / n).sqrt() < 1e-6,
+                "native {name} of i-particle {q}: {gp:?} vs float64 {wp:?}"
+            );
+        }
+    }
+    assert_ne!(
+        native.values["a"], want.values["a"],
+        "native gravity is not float64 pairs"
+    );
+    // The native backend's j-set serves several i batches, and a batch split over threads
+    // equals the batch computed on one thread.
+    let mut nb = backend::open(
+        &DeviceSpec::Native,
+        &BackendOptions {
+            threads: 3,
+            ..opts()
+        },
+    )
+    .expect("native");
+    nb.load("gravity_g5").expect("load");
+    nb.set_j(&j).expect("j");
+    let three = nb.run_i(&i).expect("i");
+    assert_eq!(three, native, "3 threads vs {}", opts().threads);
+    assert_eq!(nb.run_i(&i).expect("again"), native, "second batch");
+    // A bad i-particle in the third thread's part is named in the caller's numbering.
+    let mut bad = i.clone();
+    bad.values.get_mut("x").expect("x")[3 * 37 + 1] = f64::NAN;
+    let e = nb.run_i(&bad).expect_err("NaN").to_string();
+    assert!(e.contains("i-particle 37 "), "{e}");
     let board = run("emulator", "gravity_g5", &params, &i, &j);
     let (a, b) = (&board.values["a"], &want.values["a"]);
     let rel = a

@@ -163,7 +163,10 @@ fn every_backend_through_the_api() {
     }
     assert_eq!(out[0], out[1], "mock:2");
     assert_eq!(out[0], out[2], "emulator");
-    assert_ne!(out[0], out[3], "native is float64, not the pipeline's bits");
+    assert_ne!(
+        out[0], out[3],
+        "native is the physics, not the pipeline's bits"
+    );
     let d = (out[0].a[0][0] - out[3].a[0][0]).abs() / out[3].a[0][0].abs();
     assert!(d < 0.05, "{d}");
 }

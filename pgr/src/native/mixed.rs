@@ -1,0 +1,585 @@
+//! Direct-summation gravity for `f64` callers: `f32` pair arithmetic, `f64` sums.
+//!
+//! This is the kernel of the runtime's `native` backend (the GRAPE-5 calls without a
+//! board). It computes, for every i-particle,
+//!
+//! ```text
+//! a_i = sum_j m_j (x_j - x_i) / (r^2 + eps_i^2)^(3/2)
+//! p_i = sum_j m_j / (r^2 + eps_i^2)^(1/2)
+//! ```
+//!
+//! (G = 1, the potential positive with the self term, as GRAPE-5 returns them), with one
+//! softening for all i or one per i-particle.
+//!
+//! # Method
+//!
+//! The j-set is prepared once ([`JSet::new`]): positions relative to the centre of the
+//! j-particles' bounding box, rounded to `f32` with the masses, as `[x, y, z, m]` rows.
+//! i-positions are taken relative to the same origin and rounded to `f32`. Per pair the
+//! kernel forms the separation, `r^2 + eps^2` by fused multiply-adds, the processor's
+//! approximate reciprocal square root `y0` and one Newton-Raphson step. It does this in a
+//! scaled form: `z = y0 (3 - r^2 y0^2)` is `2 / r` to within a few `f32` ulps, and the sums
+//! of `m z^3 dx` and `m z` get the factors 1/8 and 1/2 exactly at the end. A pair with
+//! `r^2 + eps^2 == 0` contributes nothing. The pair terms are summed in `f32` over blocks
+//! of [`JBLOCK`] j-particles, and the block sums are added in `f64`. This is Phantom-GRAPE's
+//! scheme (Tanikawa et al. 2012, 2013: i in registers, j streamed and broadcast, refined
+//! rsqrt) with the long sums in `f64`.
+//!
+//! # Levels and the twin
+//!
+//! The AVX2 + FMA kernel takes 16 i-particles at a time (two registers of 8 lanes). It runs
+//! when [`super::kernel_level`] is [`Level::Avx2`] or higher, so `PGR_SIMD` and
+//! [`crate::simd::force`] cap it. On other levels the plain twin [`gravity_scalar`] runs.
+//! The twin is the same arithmetic in the same order for one pair at a time, with the same
+//! seed instruction (`rsqrtss`, which equals `vrsqrtps` lane by lane) and the same fused
+//! multiply-adds (`f32::mul_add`). The tests prove that the two give the same bits.
+//!
+//! # Errors
+//!
+//! Non-finite inputs, positions that do not fit `f32` after the shift, and negative
+//! softenings are refused with a [`MixedError`] that names the particle. On an error the
+//! outputs are left as they were.
+
+#![allow(unsafe_code)]
+
+use crate::simd::Level;
+
+/// j-particles summed in `f32` before the block sum is added in `f64`.
+pub const JBLOCK: usize = 256;
+
+/// i-particles per step of the AVX2 kernel (two registers of 8 lanes).
+pub const IBLOCK: usize = 16;
+
+/// Errors of [`JSet::new`] and [`gravity`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MixedError {
+    /// Two arrays disagree in length.
+    #[error("native gravity: {what} has {got} values, {want} expected")]
+    Length {
+        /// Which array.
+        what: &'static str,
+        /// Values given.
+        got: usize,
+        /// Values expected.
+        want: usize,
+    },
+    /// A coordinate, mass or softening is NaN or infinite, or a position lies so far from
+    /// the j-particles' centre that it does not fit `f32`.
+    #[error(
+        "native gravity: {role}-particle {index} has {what} {value}; give finite values within 3e38 of the j-particles' centre"
+    )]
+    NotFinite {
+        /// `i` or `j`.
+        role: &'static str,
+        /// The particle.
+        index: usize,
+        /// `a coordinate`, `a mass` or `eps2`.
+        what: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A squared softening is negative.
+    #[error("native gravity: eps2 = {value} for i-particle {index}; softenings must be >= 0")]
+    NegativeEps2 {
+        /// The i-particle (0 for a value common to all).
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+}
+
+/// A prepared j-set: `f32` rows `[x, y, z, m]` relative to `origin`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JSet {
+    origin: [f64; 3],
+    rows: Vec<[f32; 4]>,
+}
+
+impl JSet {
+    /// Prepares `n` j-particles from their positions `x` (`3 n` values, `x y z` per
+    /// particle) and masses `m` (`n` values).
+    pub fn new(x: &[f64], m: &[f64]) -> Result<JSet, MixedError> {
+        if x.len() != 3 * m.len() {
+            return Err(MixedError::Length {
+                what: "the j positions",
+                got: x.len(),
+                want: 3 * m.len(),
+            });
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for (k, p) in x.chunks_exact(3).enumerate() {
+            for d in 0..3 {
+                if !p[d].is_finite() {
+                    return Err(not_finite("j", k, "a coordinate", p[d]));
+                }
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        let origin: [f64; 3] = if m.is_empty() {
+            [0.0; 3]
+        } else {
+            std::array::from_fn(|d| lo[d] / 2.0 + hi[d] / 2.0)
+        };
+        let mut rows = Vec::with_capacity(m.len());
+        for (k, (p, &mass)) in x.chunks_exact(3).zip(m).enumerate() {
+            let mut r = [0f32; 4];
+            for d in 0..3 {
+                r[d] = (p[d] - origin[d]) as f32;
+                if !r[d].is_finite() {
+                    return Err(not_finite("j", k, "a coordinate", p[d]));
+                }
+            }
+            r[3] = mass as f32;
+            if !mass.is_finite() || !r[3].is_finite() {
+                return Err(not_finite("j", k, "a mass", mass));
+            }
+            rows.push(r);
+        }
+        Ok(JSet { origin, rows })
+    }
+
+    /// j-particles.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether there are no j-particles.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The origin the `f32` positions are relative to.
+    pub fn origin(&self) -> [f64; 3] {
+        self.origin
+    }
+}
+
+fn not_finite(role: &'static str, index: usize, what: &'static str, value: f64) -> MixedError {
+    MixedError::NotFinite {
+        role,
+        index,
+        what,
+        value,
+    }
+}
+
+/// The i-particles in kernel form: `f32` positions relative to the j origin and `f32`
+/// squared softenings, padded to a multiple of [`IBLOCK`] with copies of the last one.
+struct IRows {
+    x: [Vec<f32>; 3],
+    e2: Vec<f32>,
+    n: usize,
+}
+
+fn prepare_i(j: &JSet, xi: &[f64], eps2: &[f64]) -> Result<IRows, MixedError> {
+    if xi.len() % 3 != 0 {
+        return Err(MixedError::Length {
+            what: "the i positions",
+            got: xi.len(),
+            want: xi.len() / 3 * 3 + 3,
+        });
+    }
+    let n = xi.len() / 3;
+    if !(eps2.len() == 1 || eps2.len() == n) {
+        return Err(MixedError::Length {
+            what: "eps2",
+            got: eps2.len(),
+            want: n,
+        });
+    }
+    let padded = n.div_ceil(IBLOCK) * IBLOCK;
+    let mut x: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(padded));
+    let mut e2 = Vec::with_capacity(padded);
+    for (k, p) in xi.chunks_exact(3).enumerate() {
+        for d in 0..3 {
+            let v = (p[d] - j.origin[d]) as f32;
+            if !v.is_finite() {
+                return Err(not_finite("i", k, "a coordinate", p[d]));
+            }
+            x[d].push(v);
+        }
+        let e = eps2[if eps2.len() == 1 { 0 } else { k }];
+        if !e.is_finite() || !(e as f32).is_finite() {
+            return Err(not_finite("i", k, "eps2", e));
+        }
+        if e < 0.0 {
+            return Err(MixedError::NegativeEps2 { index: k, value: e });
+        }
+        e2.push(e as f32);
+    }
+    if n > 0 {
+        for _ in n..padded {
+            for c in &mut x {
+                c.push(c[n - 1]);
+            }
+            e2.push(e2[n - 1]);
+        }
+    }
+    Ok(IRows { x, e2, n })
+}
+
+fn check_out(n: usize, a: &[f64], p: &[f64]) -> Result<(), MixedError> {
+    if a.len() != 3 * n {
+        return Err(MixedError::Length {
+            what: "the accelerations",
+            got: a.len(),
+            want: 3 * n,
+        });
+    }
+    if p.len() != n {
+        return Err(MixedError::Length {
+            what: "the potentials",
+            got: p.len(),
+            want: n,
+        });
+    }
+    Ok(())
+}
+
+/// Accelerations `a` (`3 n`) and potentials `p` (`n`) of the `n` i-particles at `xi`
+/// (`3 n` values) with squared softenings `eps2` (one for all or `n`) from the j-set `j`,
+/// on the kernel of this thread's level (see the module text). On an error `a` and `p` are
+/// left as they were.
+pub fn gravity(
+    j: &JSet,
+    xi: &[f64],
+    eps2: &[f64],
+    a: &mut [f64],
+    p: &mut [f64],
+) -> Result<(), MixedError> {
+    gravity_at(super::kernel_level(), j, xi, eps2, a, p)
+}
+
+/// [`gravity`] at `level`, capped by [`super::kernel_level`]: the AVX2 kernel from
+/// [`Level::Avx2`] on, the plain twin below.
+pub fn gravity_at(
+    level: Level,
+    j: &JSet,
+    xi: &[f64],
+    eps2: &[f64],
+    a: &mut [f64],
+    p: &mut [f64],
+) -> Result<(), MixedError> {
+    let rows = prepare_i(j, xi, eps2)?;
+    check_out(rows.n, a, p)?;
+    #[cfg(target_arch = "x86_64")]
+    if level.min(super::kernel_level()) >= Level::Avx2 {
+        // SAFETY: `kernel_level` reports Avx2 or higher only when avx2 was detected by
+        // `crate::simd` and fma by `kernel_level` itself.
+        unsafe { x86::avx2(&j.rows, &rows, a, p) };
+        return Ok(());
+    }
+    let _ = level;
+    twin(&j.rows, &rows, a, p);
+    Ok(())
+}
+
+/// The plain twin of [`gravity`]: one pair at a time, the AVX2 kernel's arithmetic in its
+/// order. It is the kernel below [`Level::Avx2`].
+pub fn gravity_scalar(
+    j: &JSet,
+    xi: &[f64],
+    eps2: &[f64],
+    a: &mut [f64],
+    p: &mut [f64],
+) -> Result<(), MixedError> {
+    let rows = prepare_i(j, xi, eps2)?;
+    check_out(rows.n, a, p)?;
+    twin(&j.rows, &rows, a, p);
+    Ok(())
+}
+
+/// The approximate `1 / sqrt(x)` the kernels start from.
+fn seed(x: f32) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: SSE is part of the x86-64 baseline every such processor has.
+        unsafe { seed_sse(x) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        1.0 / x.sqrt()
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse")]
+fn seed_sse(x: f32) -> f32 {
+    use std::arch::x86_64::*;
+    _mm_cvtss_f32(_mm_rsqrt_ss(_mm_set_ss(x)))
+}
+
+fn twin(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
+    for k in 0..i.n {
+        let (xi, yi, zi, e2) = (i.x[0][k], i.x[1][k], i.x[2][k], i.e2[k]);
+        let mut sum = [0f64; 4];
+        for block in j.chunks(JBLOCK) {
+            let mut acc = [0f32; 4];
+            for q in block {
+                let dx = q[0] - xi;
+                let dy = q[1] - yi;
+                let dz = q[2] - zi;
+                let r2 = dz.mul_add(dz, dy.mul_add(dy, dx.mul_add(dx, e2)));
+                let y0 = seed(r2);
+                let t = r2 * y0;
+                let u = (-t).mul_add(y0, 3.0);
+                let z = if r2 != 0.0 { y0 * u } else { 0.0 };
+                let mz = q[3] * z;
+                let z2 = z * z;
+                let mz3 = mz * z2;
+                acc[0] = mz3.mul_add(dx, acc[0]);
+                acc[1] = mz3.mul_add(dy, acc[1]);
+                acc[2] = mz3.mul_add(dz, acc[2]);
+                acc[3] += mz;
+            }
+            for d in 0..4 {
+                sum[d] += f64::from(acc[d]);
+            }
+        }
+        for d in 0..3 {
+            a[3 * k + d] = sum[d] * 0.125;
+        }
+        p[k] = sum[3] * 0.5;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    //! The AVX2 + FMA kernel: [`super::IBLOCK`] i-particles in two registers per
+    //! coordinate, every j broadcast once per block of i, the `f32` sums of a j block
+    //! widened to `f64` and added lane by lane (the twin's order).
+
+    use super::{IBLOCK, IRows, JBLOCK};
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// The processor must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn avx2(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
+        let load = |v: &[f32], k: usize| -> __m256 {
+            let s: &[f32; 8] = v[k..k + 8].try_into().expect("8 lanes");
+            // SAFETY: `s` is 8 contiguous f32s; `_mm256_loadu_ps` reads exactly those,
+            // unaligned.
+            unsafe { _mm256_loadu_ps(s.as_ptr()) }
+        };
+        let (three, zero) = (_mm256_set1_ps(3.0), _mm256_setzero_ps());
+        let mut k0 = 0;
+        while k0 < i.n {
+            let xi = [load(&i.x[0], k0), load(&i.x[0], k0 + 8)];
+            let yi = [load(&i.x[1], k0), load(&i.x[1], k0 + 8)];
+            let zi = [load(&i.x[2], k0), load(&i.x[2], k0 + 8)];
+            let e2 = [load(&i.e2, k0), load(&i.e2, k0 + 8)];
+            // f64 sums: [quantity][i register][low / high 4 lanes].
+            let mut sum = [[[_mm256_setzero_pd(); 2]; 2]; 4];
+            for block in j.chunks(JBLOCK) {
+                let mut acc = [[_mm256_setzero_ps(); 2]; 4];
+                for q in block {
+                    let xj = _mm256_set1_ps(q[0]);
+                    let yj = _mm256_set1_ps(q[1]);
+                    let zj = _mm256_set1_ps(q[2]);
+                    let mj = _mm256_set1_ps(q[3]);
+                    for v in 0..2 {
+                        let dx = _mm256_sub_ps(xj, xi[v]);
+                        let dy = _mm256_sub_ps(yj, yi[v]);
+                        let dz = _mm256_sub_ps(zj, zi[v]);
+                        let r2 = _mm256_fmadd_ps(dx, dx, e2[v]);
+                        let r2 = _mm256_fmadd_ps(dy, dy, r2);
+                        let r2 = _mm256_fmadd_ps(dz, dz, r2);
+                        let y0 = _mm256_rsqrt_ps(r2);
+                        let t = _mm256_mul_ps(r2, y0);
+                        let u = _mm256_fnmadd_ps(t, y0, three);
+                        let nz = _mm256_cmp_ps::<_CMP_NEQ_UQ>(r2, zero);
+                        let z = _mm256_and_ps(_mm256_mul_ps(y0, u), nz);
+                        let mz = _mm256_mul_ps(mj, z);
+                        let z2 = _mm256_mul_ps(z, z);
+                        let mz3 = _mm256_mul_ps(mz, z2);
+                        acc[0][v] = _mm256_fmadd_ps(mz3, dx, acc[0][v]);
+                        acc[1][v] = _mm256_fmadd_ps(mz3, dy, acc[1][v]);
+                        acc[2][v] = _mm256_fmadd_ps(mz3, dz, acc[2][v]);
+                        acc[3][v] = _mm256_add_ps(acc[3][v], mz);
+                    }
+                }
+                for d in 0..4 {
+                    for v in 0..2 {
+                        let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(acc[d][v]));
+                        let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(acc[d][v]));
+                        sum[d][v][0] = _mm256_add_pd(sum[d][v][0], lo);
+                        sum[d][v][1] = _mm256_add_pd(sum[d][v][1], hi);
+                    }
+                }
+            }
+            let mut lanes = [[0f64; IBLOCK]; 4];
+            for (d, row) in lanes.iter_mut().enumerate() {
+                for (c, s) in row.chunks_exact_mut(4).enumerate() {
+                    let s: &mut [f64; 4] = s.try_into().expect("4 lanes");
+                    // SAFETY: `s` is 4 contiguous f64s; `_mm256_storeu_pd` writes exactly
+                    // those, unaligned.
+                    unsafe { _mm256_storeu_pd(s.as_mut_ptr(), sum[d][c / 2][c % 2]) };
+                }
+            }
+            for l in 0..IBLOCK.min(i.n - k0) {
+                let k = k0 + l;
+                for d in 0..3 {
+                    a[3 * k + d] = lanes[d][l] * 0.125;
+                }
+                p[k] = lanes[3][l] * 0.5;
+            }
+            k0 += IBLOCK;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud(n: usize, seed: u64, centre: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut u = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let x = (0..3 * n).map(|_| centre + u() - 0.5).collect();
+        let m = (0..n).map(|_| (0.5 + u()) / n as f64).collect();
+        (x, m)
+    }
+
+    fn f64_direct(xj: &[f64], m: &[f64], xi: &[f64], eps2: f64) -> (Vec<f64>, Vec<f64>) {
+        let n = xi.len() / 3;
+        let (mut a, mut p) = (vec![0.0; 3 * n], vec![0.0; n]);
+        for k in 0..n {
+            for (q, &mq) in m.iter().enumerate() {
+                let d: [f64; 3] = std::array::from_fn(|c| xj[3 * q + c] - xi[3 * k + c]);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + eps2;
+                if r2 == 0.0 {
+                    continue;
+                }
+                let ri = 1.0 / r2.sqrt();
+                for c in 0..3 {
+                    a[3 * k + c] += mq * ri * ri * ri * d[c];
+                }
+                p[k] += mq * ri;
+            }
+        }
+        (a, p)
+    }
+
+    /// rms over i of |a - a64| / |a64|, and of the potential's relative error.
+    fn rms_errors(a: &[f64], p: &[f64], a64: &[f64], p64: &[f64]) -> (f64, f64) {
+        let n = p.len() as f64;
+        let mut fe = 0.0;
+        for (g, w) in a.chunks_exact(3).zip(a64.chunks_exact(3)) {
+            let e2: f64 = (0..3).map(|c| (g[c] - w[c]).powi(2)).sum();
+            let w2: f64 = w.iter().map(|v| v * v).sum();
+            fe += e2 / w2;
+        }
+        let pe: f64 = p.iter().zip(p64).map(|(g, w)| ((g - w) / w).powi(2)).sum();
+        ((fe / n).sqrt(), (pe / n).sqrt())
+    }
+
+    #[test]
+    fn kernel_equals_twin_bit_for_bit() {
+        // Sizes around the blocks of i and j, one and per-particle softenings, a zero
+        // softening with coincident pairs (i = j sets).
+        for (ni, nj, per_i) in [
+            (1, 1, false),
+            (15, 300, true),
+            (17, 513, false),
+            (40, 40, true),
+        ] {
+            let (xj, m) = cloud(nj, nj as u64, 0.0);
+            let (xi, _) = cloud(ni, ni as u64 + 7, 0.1);
+            let eps2: Vec<f64> = if per_i {
+                (0..ni).map(|k| 1e-4 * (1 + k % 3) as f64).collect()
+            } else {
+                vec![1e-4]
+            };
+            let j = JSet::new(&xj, &m).unwrap();
+            let (mut a, mut p) = (vec![1.0; 3 * ni], vec![1.0; ni]);
+            let (mut a2, mut p2) = (vec![2.0; 3 * ni], vec![2.0; ni]);
+            gravity(&j, &xi, &eps2, &mut a, &mut p).unwrap();
+            gravity_scalar(&j, &xi, &eps2, &mut a2, &mut p2).unwrap();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&a2), "a, ni {ni} nj {nj}");
+            assert_eq!(bits(&p), bits(&p2), "p, ni {ni} nj {nj}");
+            assert!(a.iter().chain(&p).all(|v| v.is_finite() && *v != 1.0));
+        }
+        // eps2 = 0 on the j-set itself: the self pairs contribute nothing, bits still equal.
+        let (x, m) = cloud(37, 5, 0.0);
+        let j = JSet::new(&x, &m).unwrap();
+        let (mut a, mut p) = (vec![0.0; 111], vec![0.0; 37]);
+        let (mut a2, mut p2) = (vec![0.0; 111], vec![0.0; 37]);
+        gravity(&j, &x, &[0.0], &mut a, &mut p).unwrap();
+        gravity_scalar(&j, &x, &[0.0], &mut a2, &mut p2).unwrap();
+        assert_eq!(a, a2);
+        assert_eq!(p, p2);
+        assert!(a.iter().chain(&p).all(|v| v.is_finite()));
+        if super::super::kernel_level() < Level::Avx2 {
+            eprintln!("native::mixed: no AVX2+FMA here; the kernel was the twin itself");
+        }
+    }
+
+    #[test]
+    fn error_against_f64_is_below_phantom_grape_s() {
+        // PG5's rms relative force error on a uniform cube of 16384 is 2.6e-5
+        // (docs/host-performance.md); this kernel measures 2e-7 here, also far from the origin.
+        for centre in [0.0, 1000.0] {
+            let (x, m) = cloud(2048, 11, centre);
+            let j = JSet::new(&x, &m).unwrap();
+            let eps2 = (1.0f64 / 64.0).powi(2);
+            let (mut a, mut p) = (vec![0.0; x.len()], vec![0.0; m.len()]);
+            gravity(&j, &x, &[eps2], &mut a, &mut p).unwrap();
+            let (a64, p64) = f64_direct(&x, &m, &x, eps2);
+            let (fe, pe) = rms_errors(&a, &p, &a64, &p64);
+            let bound = 1e-6;
+            assert!(
+                fe < bound && pe < bound,
+                "centre {centre}: force rms {fe:e}, potential rms {pe:e}"
+            );
+            eprintln!("native::mixed, centre {centre}: force rms {fe:e}, potential rms {pe:e}");
+        }
+    }
+
+    #[test]
+    fn bad_input_is_refused_and_outputs_untouched() {
+        let (x, m) = cloud(4, 1, 0.0);
+        let mut bad = x.clone();
+        bad[7] = f64::NAN;
+        let e = JSet::new(&bad, &m).unwrap_err();
+        assert!(e.to_string().contains("j-particle 2"), "{e}");
+        let mut bm = m.clone();
+        bm[1] = f64::INFINITY;
+        assert!(matches!(
+            JSet::new(&x, &bm),
+            Err(MixedError::NotFinite { index: 1, .. })
+        ));
+        assert!(matches!(
+            JSet::new(&x[..11], &m),
+            Err(MixedError::Length { .. })
+        ));
+        let j = JSet::new(&x, &m).unwrap();
+        let (mut a, mut p) = (vec![5.0; 12], vec![5.0; 4]);
+        let far = [1e300, 0.0, 0.0];
+        let e = gravity(&j, &far, &[0.0], &mut a[..3], &mut p[..1]).unwrap_err();
+        assert!(e.to_string().contains("i-particle 0"), "{e}");
+        let e = gravity(&j, &x, &[1e-4, -1.0, 0.0, 0.0], &mut a, &mut p).unwrap_err();
+        assert_eq!(
+            e,
+            MixedError::NegativeEps2 {
+                index: 1,
+                value: -1.0
+            }
+        );
+        assert!(gravity(&j, &x, &[f64::NAN], &mut a, &mut p).is_err());
+        assert!(gravity(&j, &x, &[1e-4, 1e-4], &mut a, &mut p).is_err());
+        assert!(gravity(&j, &x, &[1e-4], &mut a[..11], &mut p).is_err());
+        assert!(a.iter().chain(&p).all(|v| *v == 5.0));
+        // No j: zeros.
+        let none = JSet::new(&[], &[]).unwrap();
+        gravity(&none, &x, &[1e-4], &mut a, &mut p).unwrap();
+        assert!(a.iter().chain(&p).all(|v| *v == 0.0));
+    }
+}
