@@ -137,7 +137,7 @@ pub fn open(spec: &DeviceSpec, threads: usize, allow_mock: bool) -> Result<Sessi
             threads,
             ..MockOptions::default()
         }),
-        DeviceSpec::Emulator | DeviceSpec::Native => {
+        DeviceSpec::Emulator | DeviceSpec::Native | DeviceSpec::NativeFast => {
             return Err(CtlError::Setup(format!(
                 "`{spec}` is not a board: progrape-ctl needs a board or the mock device \
                  (--device auto, mock or vfio:BDF); `bench --backend emulator,f64` measures the \

@@ -85,6 +85,9 @@ pub fn open(spec: &DeviceSpec, opts: &BackendOptions) -> Result<Box<dyn Backend>
     Ok(match spec {
         DeviceSpec::Emulator => Box::new(EmulatorBackend::new(opts.threads)),
         DeviceSpec::Native => Box::new(NativeBackend::new(opts.threads)),
+        DeviceSpec::NativeFast => {
+            Box::new(NativeBackend::new(opts.threads).refine(pgr::native::mixed::Refine::Raw))
+        }
         _ => Box::new(Boards::open(spec, opts)?),
     })
 }
@@ -172,7 +175,7 @@ impl Boards {
                 .iter()
                 .map(|a| Session::open_with(Target::Vfio(*a), &so))
                 .collect::<Result<Vec<_>>>()?,
-            DeviceSpec::Emulator | DeviceSpec::Native => {
+            DeviceSpec::Emulator | DeviceSpec::Native | DeviceSpec::NativeFast => {
                 return Err(Error::BadRequest {
                     reason: format!("`{spec}` is not a board"),
                 });
@@ -399,6 +402,7 @@ impl Backend for EmulatorBackend {
 /// SPH on the `f64` kernels of [`crate::reference`]; i split over threads.
 pub struct NativeBackend {
     threads: usize,
+    refine: pgr::native::mixed::Refine,
     loaded: Option<Container>,
     j: Option<NativeJ>,
 }
@@ -447,6 +451,7 @@ fn host_input<'a>(i: &'a HostArrays, name: &str, width: usize, all: bool) -> Res
 /// Gravity of the native backend: `a` and `p` on `i` (`x`, `eps2`) from `j`, i split into
 /// blocks of whole kernel steps over `threads` threads (0: all cores).
 fn native_gravity(
+    refine: pgr::native::mixed::Refine,
     j: &pgr::native::mixed::JSet,
     i: &HostArrays,
     threads: usize,
@@ -470,7 +475,7 @@ fn native_gravity(
                     let hi = lo + pc.len();
                     let xs = &x[3 * lo..3 * hi];
                     let es = if e2.len() == 1 { e2 } else { &e2[lo..hi] };
-                    s.spawn(move || gravity(j, xs, es, ac, pc))
+                    s.spawn(move || gravity(refine, j, xs, es, ac, pc))
                 })
                 .collect();
             handles
@@ -509,9 +514,18 @@ impl NativeBackend {
     pub fn new(threads: usize) -> NativeBackend {
         NativeBackend {
             threads,
+            refine: pgr::native::mixed::Refine::Newton,
             loaded: None,
             j: None,
         }
+    }
+
+    /// The gravity kernel's refinement of the rsqrt seed (default [`Refine::Newton`]).
+    ///
+    /// [`Refine::Newton`]: pgr::native::mixed::Refine::Newton
+    pub fn refine(mut self, refine: pgr::native::mixed::Refine) -> NativeBackend {
+        self.refine = refine;
+        self
     }
 
     fn loaded(&self) -> Result<&Container> {
@@ -521,7 +535,11 @@ impl NativeBackend {
 
 impl Backend for NativeBackend {
     fn describe(&self) -> String {
-        format!("native host kernels ({} threads)", cores(self.threads))
+        format!(
+            "native host kernels ({} threads, gravity rsqrt {:?})",
+            cores(self.threads),
+            self.refine
+        )
     }
 
     fn load(&mut self, pipeline: &str) -> Result<()> {
@@ -573,7 +591,7 @@ impl Backend for NativeBackend {
             reason: "no j-particles: set them first".into(),
         })?;
         match j {
-            NativeJ::Gravity(j) => native_gravity(j, i, self.threads),
+            NativeJ::Gravity(j) => native_gravity(self.refine, j, i, self.threads),
             NativeJ::Host(j) => reference::for_pipeline(&l.name, i, j, self.threads)
                 .unwrap_or_else(|| {
                     Err(Error::WrongPipeline {

@@ -8,10 +8,13 @@
 //! | `mock:K` | K mock boards, i-particles split over them (K from 1 to [`MAX_BOARDS`]) |
 //! | `vfio:0000:03:00.0` | the Bioler-3 at that PCI address, through vfio-pci (several: `vfio:A,B`) |
 //! | `emulator` | the bit-exact emulator called directly, without the register protocol |
-//! | `native` | host `f64` kernels of the same physics, multithreaded (not bit-exact) |
+//! | `native` | host kernels of the same physics, multithreaded (not bit-exact): gravity in `f32` pairs with a Newton-refined rsqrt and `f64` sums, SPH in `f64` |
+//! | `native:fast` | as `native`, gravity on the raw rsqrt with its mean error removed (Phantom-GRAPE's accuracy class, fewer operations) |
 //!
-//! Board, mock and emulator give the same bits for one pipeline; `native` gives the float64
-//! answer the pipelines approximate.
+//! Board, mock and emulator give the same bits for one pipeline; `native` gives the physics
+//! the pipelines approximate (gravity within about `1e-7` of float64).
+
+pub use pgr::native::mixed::Refine;
 
 use std::fmt;
 use std::str::FromStr;
@@ -38,15 +41,17 @@ pub enum DeviceSpec {
     Vfio(Vec<PciAddress>),
     /// The emulator called directly.
     Emulator,
-    /// Host `f64` kernels.
+    /// Host kernels (gravity refined by a Newton step).
     Native,
+    /// Host kernels, gravity on the raw rsqrt ([`Refine::Raw`]).
+    NativeFast,
 }
 
 /// Why a device spec did not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
     "device spec `{spec}`: {reason}; give one of auto, mock, mock:K (K boards, 1 to {MAX_BOARDS}), \
-     vfio:DDDD:BB:DD.F (a PCI address, several separated by commas), emulator, native"
+     vfio:DDDD:BB:DD.F (a PCI address, several separated by commas), emulator, native, native:fast"
 )]
 pub struct SpecError {
     /// The text given.
@@ -94,6 +99,9 @@ impl FromStr for DeviceSpec {
             ("auto", None) => Ok(DeviceSpec::Auto),
             ("emulator", None) => Ok(DeviceSpec::Emulator),
             ("native", None) => Ok(DeviceSpec::Native),
+            ("native", Some(k)) if k.trim().eq_ignore_ascii_case("fast") => {
+                Ok(DeviceSpec::NativeFast)
+            }
             ("mock", None) => Ok(DeviceSpec::Mock { boards: 1 }),
             ("mock", Some(k)) => {
                 let boards: usize = k
@@ -125,9 +133,10 @@ impl FromStr for DeviceSpec {
             ("vfio", None) => Err(bad(
                 "`vfio` needs a PCI address, as vfio:0000:03:00.0".into()
             )),
-            ("auto" | "emulator" | "native", Some(_)) => {
-                Err(bad(format!("`{head}` takes no argument")))
-            }
+            ("auto" | "emulator", Some(_)) => Err(bad(format!("`{head}` takes no argument"))),
+            ("native", Some(k)) => Err(bad(format!(
+                "`native` takes no argument but `fast`, not `{k}`"
+            ))),
             _ => Err(bad(format!("unknown device `{head}`"))),
         }
     }
@@ -145,6 +154,7 @@ impl fmt::Display for DeviceSpec {
             }
             DeviceSpec::Emulator => write!(f, "emulator"),
             DeviceSpec::Native => write!(f, "native"),
+            DeviceSpec::NativeFast => write!(f, "native:fast"),
         }
     }
 }
@@ -161,6 +171,7 @@ mod tests {
             ("mock:4", DeviceSpec::Mock { boards: 4 }),
             ("emulator", DeviceSpec::Emulator),
             ("native", DeviceSpec::Native),
+            ("native:fast", DeviceSpec::NativeFast),
         ] {
             assert_eq!(text.parse::<DeviceSpec>().expect(text), spec);
             assert_eq!(spec.to_string(), text);
@@ -185,7 +196,7 @@ mod tests {
             ("vfio", "needs a PCI address"),
             ("vfio:03:00", "not a PCI address"),
             ("vfio:0000:03:00.0,0000:03:00.0", "named twice"),
-            ("native:2", "takes no argument"),
+            ("native:2", "takes no argument but `fast`"),
             ("gpu", "unknown device `gpu`"),
             ("", "unknown device"),
         ] {

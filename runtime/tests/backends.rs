@@ -166,6 +166,22 @@ fn native_is_the_physics_within_f32_ulps() {
     let three = nb.run_i(&i).expect("i");
     assert_eq!(three, native, "3 threads vs {}", opts().threads);
     assert_eq!(nb.run_i(&i).expect("again"), native, "second batch");
+    // `native:fast` (the raw rsqrt, Phantom-GRAPE's accuracy class) stays within 1e-3 of
+    // float64 per particle, and differs from the refined kernel.
+    let fast = run("native:fast", "gravity_g5", &params, &i, &j);
+    for (q, (g, w)) in fast.values["a"]
+        .chunks(3)
+        .zip(want.values["a"].chunks(3))
+        .enumerate()
+    {
+        let e: f64 = g.iter().zip(w).map(|(x, y)| (x - y).powi(2)).sum();
+        let n: f64 = w.iter().map(|y| y * y).sum();
+        assert!(
+            (e / n).sqrt() < 1e-3,
+            "native:fast a of {q}: {g:?} vs {w:?}"
+        );
+    }
+    assert_ne!(fast.values["a"], native.values["a"]);
     // A bad i-particle in the third thread's part is named in the caller's numbering.
     let mut bad = i.clone();
     bad.values.get_mut("x").expect("x")[3 * 37 + 1] = f64::NAN;

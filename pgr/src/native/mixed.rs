@@ -27,7 +27,7 @@
 //!
 //! # Levels and the twin
 //!
-//! The AVX2 + FMA kernel takes 16 i-particles at a time (two registers of 8 lanes). It runs
+//! The AVX2 + FMA kernel takes 8 i-particles at a time (one register of 8 lanes). It runs
 //! when [`super::kernel_level`] is [`Level::Avx2`] or higher, so `PGR_SIMD` and
 //! [`crate::simd::force`] cap it. On other levels the plain twin [`gravity_scalar`] runs.
 //! The twin is the same arithmetic in the same order for one pair at a time, with the same
@@ -47,8 +47,66 @@ use crate::simd::Level;
 /// j-particles summed in `f32` before the block sum is added in `f64`.
 pub const JBLOCK: usize = 256;
 
-/// i-particles per step of the AVX2 kernel (two registers of 8 lanes).
-pub const IBLOCK: usize = 16;
+/// The largest distance from the j-particles' centre a position may have.
+pub const XMAX: f32 = 1e18;
+
+/// i-particles per step of the AVX2 kernel (one register of 8 lanes).
+pub const IBLOCK: usize = 8;
+
+/// How the kernel refines the processor's approximate `1 / sqrt`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Refine {
+    /// One Newton-Raphson step per pair (3 operations): `1 / r` within a few `f32` ulps,
+    /// rms force errors of about `1e-7` against `f64`.
+    #[default]
+    Newton,
+    /// The seed as it is, its mean error over the mantissas removed by one factor on the
+    /// sums (Phantom-GRAPE's PG5 does the same): the seed's error (below `1.5 * 2^-12` per
+    /// pair) averaged over the j-particles, about PG5's accuracy at fewer operations.
+    Raw,
+}
+
+impl Refine {
+    fn id(self) -> u8 {
+        match self {
+            Refine::Newton => 0,
+            Refine::Raw => 1,
+        }
+    }
+
+    /// The factors of the `f64` sums of `[a, p]`: the Newton form's `z = 2 / r` gives 1/8
+    /// and 1/2; the raw seed's mean relative error `b` gives `1 - 3 b` and `1 - b`.
+    fn scale(self) -> (f64, f64) {
+        match self {
+            Refine::Newton => (0.125, 0.5),
+            Refine::Raw => {
+                let b = seed_bias();
+                (1.0 - 3.0 * b, 1.0 - b)
+            }
+        }
+    }
+}
+
+/// The mean relative error `b` of [`seed`] (`seed(x) ~ (1 + b) / sqrt(x)` on average), from
+/// `x sqrt(seed(x))^2 - 1` over every 16th mantissa of the two binades `[1, 4)` (the seed
+/// repeats with period 4 in `x`), weighted by `1 / x` (separations spread evenly in `log r`).
+/// Computed once per process.
+pub fn seed_bias() -> f64 {
+    static BIAS: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *BIAS.get_or_init(|| {
+        let (mut sw, mut se) = (0f64, 0f64);
+        for e in [127u32, 128] {
+            for m in (0..1u32 << 23).step_by(16) {
+                let x = f32::from_bits((e << 23) | m);
+                let y = f64::from(seed(x));
+                let w = 1.0 / f64::from(x);
+                sw += w;
+                se += w * (f64::from(x) * y * y - 1.0);
+            }
+        }
+        0.5 * se / sw
+    })
+}
 
 /// Errors of [`JSet::new`] and [`gravity`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -63,10 +121,10 @@ pub enum MixedError {
         /// Values expected.
         want: usize,
     },
-    /// A coordinate, mass or softening is NaN or infinite, or a position lies so far from
-    /// the j-particles' centre that it does not fit `f32`.
+    /// A coordinate, mass or softening is NaN or infinite, or a position lies [`XMAX`] or
+    /// more from the j-particles' centre (its squared separations would overflow `f32`).
     #[error(
-        "native gravity: {role}-particle {index} has {what} {value}; give finite values within 3e38 of the j-particles' centre"
+        "native gravity: {role}-particle {index} has {what} {value}; give finite values within 1e18 of the j-particles' centre"
     )]
     NotFinite {
         /// `i` or `j`.
@@ -126,7 +184,7 @@ impl JSet {
             let mut r = [0f32; 4];
             for d in 0..3 {
                 r[d] = (p[d] - origin[d]) as f32;
-                if !r[d].is_finite() {
+                if !(r[d].abs() < XMAX) {
                     return Err(not_finite("j", k, "a coordinate", p[d]));
                 }
             }
@@ -194,7 +252,7 @@ fn prepare_i(j: &JSet, xi: &[f64], eps2: &[f64]) -> Result<IRows, MixedError> {
     for (k, p) in xi.chunks_exact(3).enumerate() {
         for d in 0..3 {
             let v = (p[d] - j.origin[d]) as f32;
-            if !v.is_finite() {
+            if !(v.abs() < XMAX) {
                 return Err(not_finite("i", k, "a coordinate", p[d]));
             }
             x[d].push(v);
@@ -242,19 +300,21 @@ fn check_out(n: usize, a: &[f64], p: &[f64]) -> Result<(), MixedError> {
 /// on the kernel of this thread's level (see the module text). On an error `a` and `p` are
 /// left as they were.
 pub fn gravity(
+    refine: Refine,
     j: &JSet,
     xi: &[f64],
     eps2: &[f64],
     a: &mut [f64],
     p: &mut [f64],
 ) -> Result<(), MixedError> {
-    gravity_at(super::kernel_level(), j, xi, eps2, a, p)
+    gravity_at(super::kernel_level(), refine, j, xi, eps2, a, p)
 }
 
 /// [`gravity`] at `level`, capped by [`super::kernel_level`]: the AVX2 kernel from
 /// [`Level::Avx2`] on, the plain twin below.
 pub fn gravity_at(
     level: Level,
+    refine: Refine,
     j: &JSet,
     xi: &[f64],
     eps2: &[f64],
@@ -267,17 +327,23 @@ pub fn gravity_at(
     if level.min(super::kernel_level()) >= Level::Avx2 {
         // SAFETY: `kernel_level` reports Avx2 or higher only when avx2 was detected by
         // `crate::simd` and fma by `kernel_level` itself.
-        unsafe { x86::avx2(&j.rows, &rows, a, p) };
+        unsafe {
+            match refine {
+                Refine::Newton => x86::avx2::<0>(&j.rows, &rows, refine.scale(), a, p),
+                Refine::Raw => x86::avx2::<1>(&j.rows, &rows, refine.scale(), a, p),
+            }
+        };
         return Ok(());
     }
     let _ = level;
-    twin(&j.rows, &rows, a, p);
+    twin(refine, &j.rows, &rows, a, p);
     Ok(())
 }
 
 /// The plain twin of [`gravity`]: one pair at a time, the AVX2 kernel's arithmetic in its
 /// order. It is the kernel below [`Level::Avx2`].
 pub fn gravity_scalar(
+    refine: Refine,
     j: &JSet,
     xi: &[f64],
     eps2: &[f64],
@@ -286,7 +352,7 @@ pub fn gravity_scalar(
 ) -> Result<(), MixedError> {
     let rows = prepare_i(j, xi, eps2)?;
     check_out(rows.n, a, p)?;
-    twin(&j.rows, &rows, a, p);
+    twin(refine, &j.rows, &rows, a, p);
     Ok(())
 }
 
@@ -310,7 +376,9 @@ fn seed_sse(x: f32) -> f32 {
     _mm_cvtss_f32(_mm_rsqrt_ss(_mm_set_ss(x)))
 }
 
-fn twin(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
+fn twin(refine: Refine, j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
+    let (fa, fp) = refine.scale();
+    let raw = refine.id() == 1;
     for k in 0..i.n {
         let (xi, yi, zi, e2) = (i.x[0][k], i.x[1][k], i.x[2][k], i.e2[k]);
         let mut sum = [0f64; 4];
@@ -322,12 +390,19 @@ fn twin(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
                 let dz = q[2] - zi;
                 let r2 = dz.mul_add(dz, dy.mul_add(dy, dx.mul_add(dx, e2)));
                 let y0 = seed(r2);
-                let t = r2 * y0;
-                let u = (-t).mul_add(y0, 3.0);
-                let z = if r2 != 0.0 { y0 * u } else { 0.0 };
-                let mz = q[3] * z;
-                let z2 = z * z;
-                let mz3 = mz * z2;
+                let (mz, mz3) = if raw {
+                    let y = if r2 != 0.0 { y0 } else { 0.0 };
+                    let s = y * y;
+                    let my = q[3] * y;
+                    (my, my * s)
+                } else {
+                    let t = r2 * y0;
+                    let u = (-t).mul_add(y0, 3.0);
+                    let z = if r2 != 0.0 { y0 * u } else { 0.0 };
+                    let mz = q[3] * z;
+                    let z2 = z * z;
+                    (mz, mz * z2)
+                };
                 acc[0] = mz3.mul_add(dx, acc[0]);
                 acc[1] = mz3.mul_add(dy, acc[1]);
                 acc[2] = mz3.mul_add(dz, acc[2]);
@@ -338,17 +413,19 @@ fn twin(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
             }
         }
         for d in 0..3 {
-            a[3 * k + d] = sum[d] * 0.125;
+            a[3 * k + d] = sum[d] * fa;
         }
-        p[k] = sum[3] * 0.5;
+        p[k] = sum[3] * fp;
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    //! The AVX2 + FMA kernel: [`super::IBLOCK`] i-particles in two registers per
-    //! coordinate, every j broadcast once per block of i, the `f32` sums of a j block
-    //! widened to `f64` and added lane by lane (the twin's order).
+    //! The AVX2 + FMA kernel: [`super::IBLOCK`] i-particles in one register per
+    //! coordinate (so that the i-values, the accumulators and one j-particle's temporaries
+    //! fit the 16 registers), every j broadcast once per block of i, the `f32` sums of a j
+    //! block widened to `f64` and added lane by lane (the twin's order). A block of i whose
+    //! softenings are all positive has `r^2 > 0` for every pair and skips the mask.
 
     use super::{IBLOCK, IRows, JBLOCK};
     use std::arch::x86_64::*;
@@ -356,57 +433,37 @@ mod x86 {
     /// # Safety
     /// The processor must have AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn avx2(j: &[[f32; 4]], i: &IRows, a: &mut [f64], p: &mut [f64]) {
+    pub(super) unsafe fn avx2<const R: u8>(
+        j: &[[f32; 4]],
+        i: &IRows,
+        (fa, fp): (f64, f64),
+        a: &mut [f64],
+        p: &mut [f64],
+    ) {
         let load = |v: &[f32], k: usize| -> __m256 {
             let s: &[f32; 8] = v[k..k + 8].try_into().expect("8 lanes");
             // SAFETY: `s` is 8 contiguous f32s; `_mm256_loadu_ps` reads exactly those,
             // unaligned.
             unsafe { _mm256_loadu_ps(s.as_ptr()) }
         };
-        let (three, zero) = (_mm256_set1_ps(3.0), _mm256_setzero_ps());
         let mut k0 = 0;
         while k0 < i.n {
-            let xi = [load(&i.x[0], k0), load(&i.x[0], k0 + 8)];
-            let yi = [load(&i.x[1], k0), load(&i.x[1], k0 + 8)];
-            let zi = [load(&i.x[2], k0), load(&i.x[2], k0 + 8)];
-            let e2 = [load(&i.e2, k0), load(&i.e2, k0 + 8)];
-            // f64 sums: [quantity][i register][low / high 4 lanes].
-            let mut sum = [[[_mm256_setzero_pd(); 2]; 2]; 4];
+            let xi = [load(&i.x[0], k0), load(&i.x[1], k0), load(&i.x[2], k0)];
+            let e2 = load(&i.e2, k0);
+            let positive = i.e2[k0..k0 + IBLOCK].iter().all(|&e| e > 0.0);
+            // f64 sums: [quantity][low / high 4 lanes].
+            let mut sum = [[_mm256_setzero_pd(); 2]; 4];
             for block in j.chunks(JBLOCK) {
-                let mut acc = [[_mm256_setzero_ps(); 2]; 4];
-                for q in block {
-                    let xj = _mm256_set1_ps(q[0]);
-                    let yj = _mm256_set1_ps(q[1]);
-                    let zj = _mm256_set1_ps(q[2]);
-                    let mj = _mm256_set1_ps(q[3]);
-                    for v in 0..2 {
-                        let dx = _mm256_sub_ps(xj, xi[v]);
-                        let dy = _mm256_sub_ps(yj, yi[v]);
-                        let dz = _mm256_sub_ps(zj, zi[v]);
-                        let r2 = _mm256_fmadd_ps(dx, dx, e2[v]);
-                        let r2 = _mm256_fmadd_ps(dy, dy, r2);
-                        let r2 = _mm256_fmadd_ps(dz, dz, r2);
-                        let y0 = _mm256_rsqrt_ps(r2);
-                        let t = _mm256_mul_ps(r2, y0);
-                        let u = _mm256_fnmadd_ps(t, y0, three);
-                        let nz = _mm256_cmp_ps::<_CMP_NEQ_UQ>(r2, zero);
-                        let z = _mm256_and_ps(_mm256_mul_ps(y0, u), nz);
-                        let mz = _mm256_mul_ps(mj, z);
-                        let z2 = _mm256_mul_ps(z, z);
-                        let mz3 = _mm256_mul_ps(mz, z2);
-                        acc[0][v] = _mm256_fmadd_ps(mz3, dx, acc[0][v]);
-                        acc[1][v] = _mm256_fmadd_ps(mz3, dy, acc[1][v]);
-                        acc[2][v] = _mm256_fmadd_ps(mz3, dz, acc[2][v]);
-                        acc[3][v] = _mm256_add_ps(acc[3][v], mz);
-                    }
-                }
+                let acc = if positive {
+                    sweep::<R, false>(block, xi, e2)
+                } else {
+                    sweep::<R, true>(block, xi, e2)
+                };
                 for d in 0..4 {
-                    for v in 0..2 {
-                        let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(acc[d][v]));
-                        let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(acc[d][v]));
-                        sum[d][v][0] = _mm256_add_pd(sum[d][v][0], lo);
-                        sum[d][v][1] = _mm256_add_pd(sum[d][v][1], hi);
-                    }
+                    let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(acc[d]));
+                    let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(acc[d]));
+                    sum[d][0] = _mm256_add_pd(sum[d][0], lo);
+                    sum[d][1] = _mm256_add_pd(sum[d][1], hi);
                 }
             }
             let mut lanes = [[0f64; IBLOCK]; 4];
@@ -415,18 +472,59 @@ mod x86 {
                     let s: &mut [f64; 4] = s.try_into().expect("4 lanes");
                     // SAFETY: `s` is 4 contiguous f64s; `_mm256_storeu_pd` writes exactly
                     // those, unaligned.
-                    unsafe { _mm256_storeu_pd(s.as_mut_ptr(), sum[d][c / 2][c % 2]) };
+                    unsafe { _mm256_storeu_pd(s.as_mut_ptr(), sum[d][c]) };
                 }
             }
             for l in 0..IBLOCK.min(i.n - k0) {
                 let k = k0 + l;
                 for d in 0..3 {
-                    a[3 * k + d] = lanes[d][l] * 0.125;
+                    a[3 * k + d] = lanes[d][l] * fa;
                 }
-                p[k] = lanes[3][l] * 0.5;
+                p[k] = lanes[3][l] * fp;
             }
             k0 += IBLOCK;
         }
+    }
+
+    /// The `f32` sums `[ax, ay, az, p]` (scaled by 8 and 2) of one j block on the i lanes.
+    /// `MASK`: zero the pairs with `r^2 == 0`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn sweep<const R: u8, const MASK: bool>(
+        block: &[[f32; 4]],
+        xi: [__m256; 3],
+        e2: __m256,
+    ) -> [__m256; 4] {
+        let three = _mm256_set1_ps(3.0);
+        let mut acc = [_mm256_setzero_ps(); 4];
+        for q in block {
+            let dx = _mm256_sub_ps(_mm256_set1_ps(q[0]), xi[0]);
+            let dy = _mm256_sub_ps(_mm256_set1_ps(q[1]), xi[1]);
+            let dz = _mm256_sub_ps(_mm256_set1_ps(q[2]), xi[2]);
+            let r2 = _mm256_fmadd_ps(dx, dx, e2);
+            let r2 = _mm256_fmadd_ps(dy, dy, r2);
+            let r2 = _mm256_fmadd_ps(dz, dz, r2);
+            let y0 = _mm256_rsqrt_ps(r2);
+            let mut z = if R == 1 {
+                y0
+            } else {
+                let t = _mm256_mul_ps(r2, y0);
+                let u = _mm256_fnmadd_ps(t, y0, three);
+                _mm256_mul_ps(y0, u)
+            };
+            if MASK {
+                let nz = _mm256_cmp_ps::<_CMP_NEQ_UQ>(r2, _mm256_setzero_ps());
+                z = _mm256_and_ps(z, nz);
+            }
+            let mz = _mm256_mul_ps(_mm256_set1_ps(q[3]), z);
+            let z2 = _mm256_mul_ps(z, z);
+            let mz3 = _mm256_mul_ps(mz, z2);
+            acc[0] = _mm256_fmadd_ps(mz3, dx, acc[0]);
+            acc[1] = _mm256_fmadd_ps(mz3, dy, acc[1]);
+            acc[2] = _mm256_fmadd_ps(mz3, dz, acc[2]);
+            acc[3] = _mm256_add_ps(acc[3], mz);
+        }
+        acc
     }
 }
 
@@ -482,65 +580,72 @@ mod tests {
 
     #[test]
     fn kernel_equals_twin_bit_for_bit() {
-        // Sizes around the blocks of i and j, one and per-particle softenings, a zero
-        // softening with coincident pairs (i = j sets).
-        for (ni, nj, per_i) in [
-            (1, 1, false),
-            (15, 300, true),
-            (17, 513, false),
-            (40, 40, true),
-        ] {
-            let (xj, m) = cloud(nj, nj as u64, 0.0);
-            let (xi, _) = cloud(ni, ni as u64 + 7, 0.1);
-            let eps2: Vec<f64> = if per_i {
-                (0..ni).map(|k| 1e-4 * (1 + k % 3) as f64).collect()
-            } else {
-                vec![1e-4]
-            };
-            let j = JSet::new(&xj, &m).unwrap();
-            let (mut a, mut p) = (vec![1.0; 3 * ni], vec![1.0; ni]);
-            let (mut a2, mut p2) = (vec![2.0; 3 * ni], vec![2.0; ni]);
-            gravity(&j, &xi, &eps2, &mut a, &mut p).unwrap();
-            gravity_scalar(&j, &xi, &eps2, &mut a2, &mut p2).unwrap();
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&a), bits(&a2), "a, ni {ni} nj {nj}");
-            assert_eq!(bits(&p), bits(&p2), "p, ni {ni} nj {nj}");
-            assert!(a.iter().chain(&p).all(|v| v.is_finite() && *v != 1.0));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for r in [Refine::Newton, Refine::Raw] {
+            // Sizes around the blocks of i and j; one softening for all, positive ones per
+            // particle, and per-particle ones with zeros (the masked sweep).
+            for (ni, nj, kind) in [(1, 1, 0), (15, 300, 1), (17, 513, 0), (40, 40, 2)] {
+                let (xj, m) = cloud(nj, nj as u64, 0.0);
+                let (xi, _) = cloud(ni, ni as u64 + 7, 0.1);
+                let eps2: Vec<f64> = match kind {
+                    0 => vec![1e-4],
+                    1 => (0..ni).map(|k| 1e-4 * (1 + k % 3) as f64).collect(),
+                    _ => (0..ni).map(|k| 1e-4 * (k % 2) as f64).collect(),
+                };
+                let j = JSet::new(&xj, &m).unwrap();
+                let (mut a, mut p) = (vec![1.0; 3 * ni], vec![1.0; ni]);
+                let (mut a2, mut p2) = (vec![2.0; 3 * ni], vec![2.0; ni]);
+                gravity(r, &j, &xi, &eps2, &mut a, &mut p).unwrap();
+                gravity_scalar(r, &j, &xi, &eps2, &mut a2, &mut p2).unwrap();
+                assert_eq!(bits(&a), bits(&a2), "{r:?} a, ni {ni} nj {nj}");
+                assert_eq!(bits(&p), bits(&p2), "{r:?} p, ni {ni} nj {nj}");
+                assert!(a.iter().chain(&p).all(|v| v.is_finite() && *v != 1.0));
+            }
+            // eps2 = 0 on the j-set itself: the self pairs contribute nothing.
+            let (x, m) = cloud(37, 5, 0.0);
+            let j = JSet::new(&x, &m).unwrap();
+            let (mut a, mut p) = (vec![0.0; 111], vec![0.0; 37]);
+            let (mut a2, mut p2) = (vec![0.0; 111], vec![0.0; 37]);
+            gravity(r, &j, &x, &[0.0], &mut a, &mut p).unwrap();
+            gravity_scalar(r, &j, &x, &[0.0], &mut a2, &mut p2).unwrap();
+            assert_eq!(bits(&a), bits(&a2), "{r:?}");
+            assert_eq!(bits(&p), bits(&p2), "{r:?}");
+            assert!(a.iter().chain(&p).all(|v| v.is_finite()));
         }
-        // eps2 = 0 on the j-set itself: the self pairs contribute nothing, bits still equal.
-        let (x, m) = cloud(37, 5, 0.0);
-        let j = JSet::new(&x, &m).unwrap();
-        let (mut a, mut p) = (vec![0.0; 111], vec![0.0; 37]);
-        let (mut a2, mut p2) = (vec![0.0; 111], vec![0.0; 37]);
-        gravity(&j, &x, &[0.0], &mut a, &mut p).unwrap();
-        gravity_scalar(&j, &x, &[0.0], &mut a2, &mut p2).unwrap();
-        assert_eq!(a, a2);
-        assert_eq!(p, p2);
-        assert!(a.iter().chain(&p).all(|v| v.is_finite()));
         if super::super::kernel_level() < Level::Avx2 {
             eprintln!("native::mixed: no AVX2+FMA here; the kernel was the twin itself");
         }
     }
 
     #[test]
-    fn error_against_f64_is_below_phantom_grape_s() {
+    fn error_against_f64_within_bounds() {
         // PG5's rms relative force error on a uniform cube of 16384 is 2.6e-5
-        // (docs/host-performance.md); this kernel measures 2e-7 here, also far from the origin.
-        for centre in [0.0, 1000.0] {
-            let (x, m) = cloud(2048, 11, centre);
-            let j = JSet::new(&x, &m).unwrap();
-            let eps2 = (1.0f64 / 64.0).powi(2);
+        // (docs/host-performance.md). The Newton form measures about 2e-7 here, also far
+        // from the origin. The raw seed's error averages down as 1 / sqrt(N): it measures
+        // 6.8e-5 at this N = 2048 (PG5's figure scaled to this N would be 7e-5).
+        let (x, m) = cloud(2048, 11, 0.0);
+        let eps2 = (1.0f64 / 64.0).powi(2);
+        let (a64, p64) = f64_direct(&x, &m, &x, eps2);
+        for (r, centre, bound) in [
+            (Refine::Newton, 0.0, 1e-6),
+            (Refine::Newton, 1000.0, 1e-6),
+            (Refine::Raw, 0.0, 1e-4),
+        ] {
+            let xs: Vec<f64> = x.iter().map(|v| v + centre).collect();
+            let j = JSet::new(&xs, &m).unwrap();
             let (mut a, mut p) = (vec![0.0; x.len()], vec![0.0; m.len()]);
-            gravity(&j, &x, &[eps2], &mut a, &mut p).unwrap();
-            let (a64, p64) = f64_direct(&x, &m, &x, eps2);
+            gravity(r, &j, &xs, &[eps2], &mut a, &mut p).unwrap();
             let (fe, pe) = rms_errors(&a, &p, &a64, &p64);
-            let bound = 1e-6;
+            eprintln!(
+                "native::mixed {r:?}, centre {centre}: force rms {fe:e}, potential rms {pe:e}"
+            );
             assert!(
                 fe < bound && pe < bound,
-                "centre {centre}: force rms {fe:e}, potential rms {pe:e}"
+                "{r:?}, centre {centre}: force rms {fe:e}, potential rms {pe:e}"
             );
-            eprintln!("native::mixed, centre {centre}: force rms {fe:e}, potential rms {pe:e}");
         }
+        let b = seed_bias();
+        assert!(b.abs() < 1e-3 && b != 0.0, "seed bias {b}");
     }
 
     #[test]
@@ -562,10 +667,10 @@ mod tests {
         ));
         let j = JSet::new(&x, &m).unwrap();
         let (mut a, mut p) = (vec![5.0; 12], vec![5.0; 4]);
-        let far = [1e300, 0.0, 0.0];
-        let e = gravity(&j, &far, &[0.0], &mut a[..3], &mut p[..1]).unwrap_err();
+        let far = [1e18, 0.0, 0.0];
+        let e = gravity(Refine::Newton, &j, &far, &[0.0], &mut a[..3], &mut p[..1]).unwrap_err();
         assert!(e.to_string().contains("i-particle 0"), "{e}");
-        let e = gravity(&j, &x, &[1e-4, -1.0, 0.0, 0.0], &mut a, &mut p).unwrap_err();
+        let e = gravity(Refine::Raw, &j, &x, &[1e-4, -1.0, 0.0, 0.0], &mut a, &mut p).unwrap_err();
         assert_eq!(
             e,
             MixedError::NegativeEps2 {
@@ -573,13 +678,13 @@ mod tests {
                 value: -1.0
             }
         );
-        assert!(gravity(&j, &x, &[f64::NAN], &mut a, &mut p).is_err());
-        assert!(gravity(&j, &x, &[1e-4, 1e-4], &mut a, &mut p).is_err());
-        assert!(gravity(&j, &x, &[1e-4], &mut a[..11], &mut p).is_err());
+        assert!(gravity(Refine::Raw, &j, &x, &[f64::NAN], &mut a, &mut p).is_err());
+        assert!(gravity(Refine::Raw, &j, &x, &[1e-4, 1e-4], &mut a, &mut p).is_err());
+        assert!(gravity(Refine::Raw, &j, &x, &[1e-4], &mut a[..11], &mut p).is_err());
         assert!(a.iter().chain(&p).all(|v| *v == 5.0));
         // No j: zeros.
         let none = JSet::new(&[], &[]).unwrap();
-        gravity(&none, &x, &[1e-4], &mut a, &mut p).unwrap();
+        gravity(Refine::Newton, &none, &x, &[1e-4], &mut a, &mut p).unwrap();
         assert!(a.iter().chain(&p).all(|v| *v == 0.0));
     }
 }
