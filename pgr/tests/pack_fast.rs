@@ -337,3 +337,47 @@ fn extremes_from_words_equal_those_from_device_words() {
         }
     }
 }
+
+#[test]
+fn extremes_found_while_converting_equal_those_read_from_the_words() {
+    // `encode_with_extremes` (the j-load's one pass) against `encode` then `extremes`,
+    // on random particles and on particles repeating with period 3 (ties: the first
+    // particle holding an extreme is the one named), across blocks of 256.
+    for name in SHIPPED {
+        for ps in params(name) {
+            let mut c = codec(name);
+            c.set_params(&ps).expect("params");
+            let mut rng = Rng(0xE5 ^ name.len() as u64);
+            for role in [Role::I, Role::J] {
+                for n in [0, 1, 7, 256, 257, 1000] {
+                    let mut h = random_host(&c, role, n, &mut rng);
+                    for periodic in [false, true] {
+                        if periodic {
+                            for v in h.values.values_mut() {
+                                if n > 3 && v.len() % n == 0 {
+                                    let per = v.len() / n;
+                                    for k in 3 * per..v.len() {
+                                        v[k] = v[k % (3 * per)];
+                                    }
+                                }
+                            }
+                        }
+                        let what = format!("{name} {ps:?} {role:?} n={n} periodic={periodic}");
+                        let (words, ext) = c.encode_with_extremes(role, &h).expect(&what);
+                        let want = c.encode(role, &h).expect("words");
+                        assert_eq!(words, want, "{what}");
+                        assert_eq!(ext, c.extremes(role, &want, n).expect("extremes"), "{what}");
+                    }
+                }
+            }
+        }
+    }
+    // An error is the converter's.
+    let c = codec("gravity_g5");
+    let mut h = random_host(&c, Role::J, 10, &mut Rng(3));
+    h.values.get_mut("x").expect("x")[4] = f64::NAN;
+    assert_eq!(
+        format!("{:?}", c.encode_with_extremes(Role::J, &h).map(|_| ())),
+        format!("{:?}", c.encode(Role::J, &h).map(|_| ()))
+    );
+}

@@ -263,8 +263,7 @@ impl Session {
             });
         }
         let codec = self.codec()?;
-        let words = codec.encode(Role::J, j)?;
-        let ext = codec.extremes(Role::J, &words, j.n)?;
+        let (words, ext) = codec.encode_with_extremes(Role::J, j)?;
         Ok(JSet {
             inner: Arc::new(JInner {
                 n: j.n,

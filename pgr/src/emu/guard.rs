@@ -165,6 +165,22 @@ impl Emulator {
         Extremes { elems }
     }
 
+    /// The elements of `role` that [`Emulator::check_differences`] reads, each once, with
+    /// how their words read as numbers: `(element, bits, unsigned)` (a signed word is
+    /// sign-extended from `bits`). A converter that finds the extremes while it converts
+    /// reads these and builds [`Extremes::from_elements`].
+    pub fn difference_elements(&self, role: Role) -> Vec<(usize, u32, bool)> {
+        let mut out: Vec<(usize, u32, bool)> = Vec::new();
+        for (_, _, _, a, b) in self.difference_nodes() {
+            for o in [a, b] {
+                if o.role == role && !out.iter().any(|e| e.0 == o.word) {
+                    out.push((o.word, o.bits, o.unsigned));
+                }
+            }
+        }
+        out
+    }
+
     /// The [`Extremes`] of `role` in device words as [`Emulator::encode`] gives them.
     pub fn extremes(&self, role: Role, words: &DeviceWords) -> Extremes {
         self.extremes_with(role, words.n, |p, k| {
@@ -238,6 +254,25 @@ pub struct Extremes {
     /// Per element of the role: (min, its particle, max, its particle); `None` for an
     /// element no such node reads, or no particle.
     elems: Vec<Option<(i128, usize, i128, usize)>>,
+}
+
+impl Extremes {
+    /// The extremes of a role of `per_particle` elements from `(element, (min, its
+    /// particle, max, its particle))` for the elements of
+    /// [`Emulator::difference_elements`], as [`Emulator::extremes_with`] gives them when
+    /// the particle of each is the first that holds it.
+    pub fn from_elements(
+        per_particle: usize,
+        found: impl IntoIterator<Item = (usize, (i128, usize, i128, usize))>,
+    ) -> Extremes {
+        let mut elems = vec![None; per_particle];
+        for (k, e) in found {
+            if let Some(slot) = elems.get_mut(k) {
+                *slot = Some(e);
+            }
+        }
+        Extremes { elems }
+    }
 }
 
 // ---------------------------------------------------------------------------------------

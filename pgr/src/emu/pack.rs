@@ -429,6 +429,44 @@ impl HostCodec {
         plan.encode(&self.emu.pipeline().interface, data)
     }
 
+    /// [`HostCodec::encode`] and [`HostCodec::extremes`] of the result in one pass: the
+    /// batched converter finds the extremes while it converts (the reference path, where
+    /// it decides, converts and then reads them from the words). Equal to the two calls.
+    pub fn encode_with_extremes(
+        &self,
+        role: Role,
+        data: &HostArrays,
+    ) -> Result<(Vec<u32>, Extremes), PackError> {
+        if let Some(plan) = self.plans.get(idx(role)).and_then(Option::as_ref) {
+            self.layout.input_role(role)?;
+            let mut track: Vec<fast::Track> = self
+                .emu
+                .difference_elements(role)
+                .into_iter()
+                .map(|(element, bits, unsigned)| fast::Track {
+                    element,
+                    bits,
+                    unsigned,
+                    found: None,
+                })
+                .collect();
+            // Patterns wider than 63 bits would not read as an i64.
+            if track.iter().all(|t| t.bits <= 63)
+                && let Some(words) =
+                    plan.encode_tracking(&self.emu.pipeline().interface, data, &mut track)
+            {
+                let ext = Extremes::from_elements(
+                    self.emu.per_particle(role),
+                    track.iter().filter_map(|t| t.found.map(|f| (t.element, f))),
+                );
+                return Ok((words, ext));
+            }
+        }
+        let words = self.encode(role, data)?;
+        let ext = self.extremes(role, &words, data.n)?;
+        Ok((words, ext))
+    }
+
     /// The plain twin of [`HostCodec::encode`]: [`Emulator::encode`] to device words, then
     /// [`BusLayout::pack32`].
     pub fn encode_reference(&self, role: Role, data: &HostArrays) -> Result<Vec<u32>, PackError> {

@@ -212,6 +212,19 @@ impl Plan {
     /// The window words of `data`, or `None` when the reference path must decide (an
     /// array missing or of the wrong length, a value the reference refuses).
     pub(super) fn encode(&self, iface: &Interface, data: &HostArrays) -> Option<Vec<u32>> {
+        self.encode_tracking(iface, data, &mut [])
+    }
+
+    /// [`Plan::encode`], finding on the way the extremes of the elements in `track`: for
+    /// each `(element, bits, unsigned, found)`, `found` becomes (min, its first particle,
+    /// max, its first particle) of the element's pattern read as a number (sign-extended
+    /// from `bits` unless `unsigned`), or stays `None` when there are no particles.
+    pub(super) fn encode_tracking(
+        &self,
+        iface: &Interface,
+        data: &HostArrays,
+        track: &mut [Track],
+    ) -> Option<Vec<u32>> {
         let n = data.n;
         let words = self.words;
         let mut out = vec![0u32; n.checked_mul(words)?];
@@ -223,10 +236,12 @@ impl Plan {
             .unwrap_or(0);
         let mut pats = vec![0u64; BLOCK * longest];
         let mut slow = vec![0u64; BLOCK * longest];
+        let mut base = 0;
         for c in &self.columns {
             let var = &iface.vars[c.var];
             let len = c.places.len();
             let vals = data.values.get(&c.host)?;
+            let mine = |t: &Track| (base..base + len).contains(&t.element);
             if !c.per_particle && vals.len() == len {
                 // One value for all particles.
                 for (e, place) in c.places.iter().enumerate() {
@@ -234,13 +249,25 @@ impl Plan {
                     for d in out.chunks_exact_mut(words) {
                         put(*place, d, w);
                     }
+                    for t in track.iter_mut().filter(|t| t.element == base + e) {
+                        if n > 0 {
+                            let v = t.value(w);
+                            t.found = Some((v, 0, v, 0));
+                        }
+                    }
                 }
+                base += len;
                 continue;
             }
             if vals.len() != n * len {
                 return None;
             }
-            for (src, dst) in vals.chunks(BLOCK * len).zip(out.chunks_mut(BLOCK * words)) {
+            let tracked = track.iter().any(mine);
+            for (b, (src, dst)) in vals
+                .chunks(BLOCK * len)
+                .zip(out.chunks_mut(BLOCK * words))
+                .enumerate()
+            {
                 let (pats, slow) = (&mut pats[..src.len()], &mut slow[..src.len()]);
                 if crate::simd::dispatch!(convert(c, src, pats, slow)) {
                     for ((p, &s), &x) in pats.iter_mut().zip(slow.iter()).zip(src) {
@@ -249,10 +276,72 @@ impl Plan {
                         }
                     }
                 }
+                if tracked {
+                    for t in track.iter_mut().filter(|t| mine(t)) {
+                        t.scan(pats, len, t.element - base, b * BLOCK);
+                    }
+                }
                 scatter(&c.places, words, pats, dst);
             }
+            base += len;
         }
         Some(out)
+    }
+}
+
+/// An element whose extremes [`Plan::encode_tracking`] finds.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Track {
+    /// The element of the role (its slot).
+    pub element: usize,
+    /// The pattern's width.
+    pub bits: u32,
+    /// Read the pattern unsigned (else sign-extended from `bits`).
+    pub unsigned: bool,
+    /// (min, its first particle, max, its first particle).
+    pub found: Option<(i128, usize, i128, usize)>,
+}
+
+impl Track {
+    #[inline(always)]
+    fn value(&self, w: u64) -> i128 {
+        if self.unsigned {
+            return i128::from(w);
+        }
+        let shift = 64 - self.bits;
+        i128::from(((w << shift) as i64) >> shift)
+    }
+
+    /// Folds the element `e` of a block's patterns (`len` per particle, the block's first
+    /// particle `first`) into `found`: the block's extremes first (a loop the compiler
+    /// vectorises), then the first particle holding each, only when it improves on `found`.
+    fn scan(&mut self, pats: &[u64], len: usize, e: usize, first: usize) {
+        let shift = if self.unsigned { 0 } else { 64 - self.bits };
+        // Every pattern fits 63 bits, so an unsigned one reads the same as an i64.
+        let read = |w: u64| ((w << shift) as i64) >> shift;
+        let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+        for ps in pats.chunks_exact(len) {
+            let v = read(ps[e]);
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if lo > hi {
+            return;
+        }
+        let (lo, hi) = (i128::from(lo), i128::from(hi));
+        let at = |want: i128| {
+            pats.chunks_exact(len)
+                .position(|ps| i128::from(read(ps[e])) == want)
+                .map_or(first, |q| first + q)
+        };
+        self.found = Some(match self.found {
+            None => (lo, at(lo), hi, at(hi)),
+            Some((glo, il, ghi, ih)) => {
+                let (a, ia) = if lo < glo { (lo, at(lo)) } else { (glo, il) };
+                let (b, ib) = if hi > ghi { (hi, at(hi)) } else { (ghi, ih) };
+                (a, ia, b, ib)
+            }
+        });
     }
 }
 
