@@ -87,10 +87,10 @@ impl Refine {
     }
 }
 
-/// The mean relative error `b` of [`seed`] (`seed(x) ~ (1 + b) / sqrt(x)` on average), from
-/// `x sqrt(seed(x))^2 - 1` over every 16th mantissa of the two binades `[1, 4)` (the seed
-/// repeats with period 4 in `x`), weighted by `1 / x` (separations spread evenly in `log r`).
-/// Computed once per process.
+/// The mean relative error `b` of the rsqrt seed (`seed(x) ~ (1 + b) / sqrt(x)` on
+/// average): half the mean of `x seed(x)^2 - 1` over every 16th mantissa of the two binades
+/// of `[1, 4)` (the seed's error repeats with period 4 in `x`), weighted by `1 / x`
+/// (separations spread evenly in `log r`). Computed once per process.
 pub fn seed_bias() -> f64 {
     static BIAS: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
     *BIAS.get_or_init(|| {
@@ -184,7 +184,7 @@ impl JSet {
             let mut r = [0f32; 4];
             for d in 0..3 {
                 r[d] = (p[d] - origin[d]) as f32;
-                if !(r[d].abs() < XMAX) {
+                if r[d].abs().partial_cmp(&XMAX) != Some(std::cmp::Ordering::Less) {
                     return Err(not_finite("j", k, "a coordinate", p[d]));
                 }
             }
@@ -231,7 +231,7 @@ struct IRows {
 }
 
 fn prepare_i(j: &JSet, xi: &[f64], eps2: &[f64]) -> Result<IRows, MixedError> {
-    if xi.len() % 3 != 0 {
+    if !xi.len().is_multiple_of(3) {
         return Err(MixedError::Length {
             what: "the i positions",
             got: xi.len(),
@@ -252,7 +252,7 @@ fn prepare_i(j: &JSet, xi: &[f64], eps2: &[f64]) -> Result<IRows, MixedError> {
     for (k, p) in xi.chunks_exact(3).enumerate() {
         for d in 0..3 {
             let v = (p[d] - j.origin[d]) as f32;
-            if !(v.abs() < XMAX) {
+            if v.abs().partial_cmp(&XMAX) != Some(std::cmp::Ordering::Less) {
                 return Err(not_finite("i", k, "a coordinate", p[d]));
             }
             x[d].push(v);
@@ -325,14 +325,14 @@ pub fn gravity_at(
     check_out(rows.n, a, p)?;
     #[cfg(target_arch = "x86_64")]
     if level.min(super::kernel_level()) >= Level::Avx2 {
-        // SAFETY: `kernel_level` reports Avx2 or higher only when avx2 was detected by
-        // `crate::simd` and fma by `kernel_level` itself.
-        unsafe {
-            match refine {
-                Refine::Newton => x86::avx2::<0>(&j.rows, &rows, refine.scale(), a, p),
-                Refine::Raw => x86::avx2::<1>(&j.rows, &rows, refine.scale(), a, p),
-            }
-        };
+        let scale = refine.scale();
+        match refine {
+            // SAFETY: `kernel_level` reports Avx2 or higher only when avx2 was detected by
+            // `crate::simd` and fma by `kernel_level` itself.
+            Refine::Newton => unsafe { x86::avx2::<0>(&j.rows, &rows, scale, a, p) },
+            // SAFETY: as above.
+            Refine::Raw => unsafe { x86::avx2::<1>(&j.rows, &rows, scale, a, p) },
+        }
         return Ok(());
     }
     let _ = level;
@@ -475,12 +475,16 @@ mod x86 {
                     unsafe { _mm256_storeu_pd(s.as_mut_ptr(), sum[d][c]) };
                 }
             }
-            for l in 0..IBLOCK.min(i.n - k0) {
-                let k = k0 + l;
-                for d in 0..3 {
-                    a[3 * k + d] = lanes[d][l] * fa;
+            let m = IBLOCK.min(i.n - k0);
+            for (l, (ak, pk)) in a[3 * k0..3 * (k0 + m)]
+                .chunks_exact_mut(3)
+                .zip(&mut p[k0..k0 + m])
+                .enumerate()
+            {
+                for (d, v) in ak.iter_mut().enumerate() {
+                    *v = lanes[d][l] * fa;
                 }
-                p[k] = lanes[3][l] * fp;
+                *pk = lanes[3][l] * fp;
             }
             k0 += IBLOCK;
         }
