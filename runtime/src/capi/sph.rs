@@ -176,7 +176,9 @@ pub unsafe extern "C" fn progrape_sph_open(
                     block: 0,
                 })?))
             }
-            DeviceSpec::Native => Owned::Native,
+            // SPH has one native backend, the float64 reference: `native:fast` differs from
+            // `native` in the gravity kernel only.
+            DeviceSpec::Native | DeviceSpec::NativeFast => Owned::Native,
         };
         let h = Box::into_raw(Box::new(PrograpeSph { sph, dev }));
         // SAFETY: `out` is non-null and writable by the contract.
