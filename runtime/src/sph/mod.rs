@@ -272,8 +272,8 @@ impl Pipelines {
                 reason,
             };
             let prog = bs
-                .mock()
-                .ok_or_else(|| bad("no mock payload to rebuild from".into()))?;
+                .host_program()
+                .ok_or_else(|| bad("no host program to rebuild from".into()))?;
             let ov: Vec<(&str, &str)> = prog
                 .overrides
                 .iter()
@@ -329,8 +329,10 @@ impl Emulators {
                 reason,
             };
             let pipe = bs
-                .mock_pipeline()
-                .ok_or_else(|| bad("no mock payload".into()))?
+                .host_pipeline()
+                .ok_or_else(|| {
+                    bad("no host program (mock payload or version-2 host section)".into())
+                })?
                 .map_err(|e| bad(format!("its pipeline does not build: {e}")))?;
             Ok(HostCodec::new(&pipe).map_err(crate::Error::from)?)
         };
