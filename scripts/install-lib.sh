@@ -15,9 +15,9 @@ profile="${PROFILE:-release}"
 if [ "$profile" = release ]; then
     cargo build --release -p progrape --lib
 else
-    # --workspace: the feature resolution of `cargo test --workspace`, whose artifacts CI has
-    # already built (`-p progrape` resolves features for one package and compiles dependencies
-    # again, about 50 s in CI).
+    # --workspace: the workspace's feature resolution (a plain build does not unify the
+    # dev-dependencies' features, so CI still compiles a few dependencies again here, about
+    # 45 s).
     cargo build --workspace --lib
 fi
 target="${CARGO_TARGET_DIR:-target}/$profile"
