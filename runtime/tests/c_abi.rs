@@ -5,26 +5,10 @@
 //! The C test needs a C compiler (`cc`); without one it is skipped with a loud note,
 //! except under `CI=true`, where it fails.
 
-use std::path::PathBuf;
+mod common;
+
+use common::{compile_c, crate_dir, lib_dir, require, run_c};
 use std::process::Command;
-
-fn crate_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// target/<profile>/, where cargo puts libprogrape.so beside the test's deps/ folder.
-/// Where the cdylib is: `target/<profile>` after a `cargo build`, else `target/<profile>/deps`,
-/// where `cargo test` leaves it without copying it up (a clean clone's first `cargo test`).
-fn lib_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test path");
-    let deps = exe.parent().expect("target/<profile>/deps").to_path_buf();
-    let profile = deps.parent().expect("target/<profile>").to_path_buf();
-    if profile.join("libprogrape.so").exists() {
-        profile
-    } else {
-        deps
-    }
-}
 
 /// The names of the `g5_*` calls (they belong to gp5util.h, not progrape.h).
 fn g5_names() -> Vec<String> {
@@ -113,21 +97,6 @@ fn the_committed_header_is_current() {
     }
 }
 
-fn require(tool: &str) -> bool {
-    let ok = Command::new(tool)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "`{tool}` is missing and CI=true: install it (.ci/run installs it)"
-        );
-        eprintln!("!!! SKIPPED: `{tool}` not found; install it to run this test");
-    }
-    ok
-}
-
 #[test]
 fn exported_symbols_carry_the_prefix() {
     if !require("nm") {
@@ -174,26 +143,13 @@ fn c_error_paths() {
     }
     let dir = tempfile::tempdir().expect("tmp");
     let exe = dir.path().join("errors");
-    let lib = lib_dir();
-    let st = Command::new("cc")
-        .arg(crate_dir().join("tests/c/errors.c"))
-        .arg("-I")
-        .arg(crate_dir().join("include"))
-        .arg("-L")
-        .arg(&lib)
-        .arg(format!("-Wl,-rpath,{}", lib.display()))
-        .args(["-lprogrape", "-lm", "-Wall", "-Werror", "-o"])
-        .arg(&exe)
-        .status()
-        .expect("cc runs");
     assert!(
-        st.success(),
+        compile_c("errors.c", &exe),
         "errors.c compiles against progrape.h and gp5util.h"
     );
-    let out = Command::new(&exe)
+    let out = run_c(&exe)
         .env("PROGRAPE_DEVICE", "mock")
         .env("PROGRAPE_ON_ERROR", "continue")
-        .env_remove("PROGRAPE_BITSTREAM")
         .output()
         .expect("run");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -209,7 +165,7 @@ fn c_error_paths() {
     );
 
     // The default: a failing g5 call prints and exits with status 1.
-    let out = Command::new(&exe)
+    let out = run_c(&exe)
         .arg("g5-exit")
         .env("PROGRAPE_DEVICE", "mock")
         .env_remove("PROGRAPE_ON_ERROR")

@@ -5,70 +5,24 @@
 //! Needs a C compiler (`cc`); without one it is skipped with a loud note, except under
 //! `CI=true`, where it fails.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn crate_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Where the cdylib is: `target/<profile>` after a `cargo build`, `target/<profile>/deps`
-/// after a `cargo test` (which does not copy it up); the newer of the two when both exist
-/// (a `cargo build` before the last change leaves a stale copy in `target/<profile>`).
-fn lib_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test path");
-    let deps = exe.parent().expect("target/<profile>/deps").to_path_buf();
-    let profile = deps.parent().expect("target/<profile>").to_path_buf();
-    let mtime = |d: &PathBuf| {
-        std::fs::metadata(d.join("libprogrape.so"))
-            .and_then(|m| m.modified())
-            .ok()
-    };
-    match (mtime(&profile), mtime(&deps)) {
-        (Some(a), Some(b)) if a >= b => profile,
-        (Some(_), None) => profile,
-        _ => deps,
-    }
-}
+use common::{compile_c, require, run_c};
 
 #[test]
 fn c_sph_calls_on_the_mock_and_the_emulator() {
-    let ok = Command::new("cc")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "`cc` is missing and CI=true: install it (.ci/run installs it)"
-        );
-        eprintln!("!!! SKIPPED: `cc` not found; install it to run this test");
+    if !require("cc") {
         return;
     }
     let dir = tempfile::tempdir().expect("tmp");
     let exe = dir.path().join("sph");
-    let lib = lib_dir();
-    let st = Command::new("cc")
-        .arg(crate_dir().join("tests/c/sph.c"))
-        .arg("-I")
-        .arg(crate_dir().join("include"))
-        .arg("-L")
-        .arg(&lib)
-        .arg(format!("-Wl,-rpath,{}", lib.display()))
-        .args(["-lprogrape", "-lm", "-Wall", "-Werror", "-o"])
-        .arg(&exe)
-        .status()
-        .expect("cc runs");
-    assert!(st.success(), "sph.c compiles against progrape.h");
+    assert!(
+        compile_c("sph.c", &exe),
+        "sph.c compiles against progrape.h"
+    );
     let mut outputs = Vec::new();
     for device in ["mock", "emulator"] {
-        let out = Command::new(&exe)
-            .arg(device)
-            // cargo's library path may hold a stale copy first: the one linked against.
-            .env("LD_LIBRARY_PATH", &lib)
-            .env_remove("PROGRAPE_BITSTREAM")
-            .output()
-            .expect("run");
+        let out = run_c(&exe).arg(device).output().expect("run");
         let stdout = String::from_utf8_lossy(&out.stdout);
         eprintln!("{stdout}");
         assert!(
