@@ -350,10 +350,7 @@ pub fn gravity_scalar(
     a: &mut [f64],
     p: &mut [f64],
 ) -> Result<(), MixedError> {
-    let rows = prepare_i(j, xi, eps2)?;
-    check_out(rows.n, a, p)?;
-    twin(refine, &j.rows, &rows, a, p);
-    Ok(())
+    gravity_at(Level::Portable, refine, j, xi, eps2, a, p)
 }
 
 /// The approximate `1 / sqrt(x)` the kernels start from.
