@@ -652,6 +652,10 @@ struct Row {
     /// With the fused kernel turned on (pipelines that have one; the default is the
     /// narrow evaluator's node-by-node loops), measured in the same run.
     fused: Option<f64>,
+    /// Measured alternately (the best of three rounds each): the tables read by scalar
+    /// loads, gathers and polynomials (`PGR_TABLES`), each with the fused kernel off and
+    /// on (0 where the pipeline has no fused kernel or no polynomial).
+    ab: Option<[f64; 6]>,
     fast_all: Option<f64>,
     reference: Option<f64>,
     /// The fast evaluator's results, flattened like the baselines' outputs.
@@ -699,6 +703,34 @@ fn emu_rates(
         pgr::emu::fused::set_enabled(was);
         r
     });
+    // The ways of reading the tables (scalar loads, gathers, polynomials), with the fused
+    // kernel off and on, measured alternately (three rounds, the best of each), so that a
+    // load change on a shared machine does not decide their ratios.
+    let ab = avx2.then(|| {
+        use pgr::emu::poly::Lookup;
+        let fused_was = pgr::emu::fused::enabled();
+        let lookup_was = pgr::emu::poly::lookup();
+        let with_fused = pgr::emu::fused::kernel_name(emu).is_some();
+        let with_poly = pgr::emu::poly::count(emu) > 0;
+        let mut best = [0.0f64; 6];
+        for _ in 0..3 {
+            for (k, b) in best.iter_mut().enumerate() {
+                let lookup = [Lookup::Loads, Lookup::Gather, Lookup::Poly][k % 3];
+                let fused = k >= 3;
+                if (fused && !with_fused) || (lookup == Lookup::Poly && !with_poly) {
+                    continue;
+                }
+                pgr::emu::poly::set_lookup(lookup);
+                pgr::emu::fused::set_enabled(fused);
+                *b = b.max(rate(work, || {
+                    black_box(run(one));
+                }));
+            }
+        }
+        pgr::emu::poly::set_lookup(lookup_was);
+        pgr::emu::fused::set_enabled(fused_was);
+        best
+    });
     let only = std::env::var("PGR_BENCH_ONLY").is_ok();
     let fast_all = (top && !only).then(|| {
         rate_wall(work, || {
@@ -729,6 +761,7 @@ fn emu_rates(
         name: name.to_string(),
         fast1,
         fused,
+        ab,
         fast_all,
         reference,
         got: flatten(&host),
@@ -957,6 +990,27 @@ fn main() {
                     u / g64.rate,
                     u / r.fast1
                 );
+            }
+            if let Some(ab) = r.ab {
+                let names = [
+                    "scalar loads (PGR_TABLES=loads)",
+                    "gathers (PGR_TABLES=gather)",
+                    "polynomials (PGR_TABLES=poly)",
+                    "fused, scalar loads (PGR_FUSED=1)",
+                    "fused, gathers",
+                    "fused, polynomials",
+                ];
+                for (k, name) in names.iter().enumerate() {
+                    if ab[k] > 0.0 {
+                        println!(
+                            "  {:<38} {:>9.2} M/s  /PG f32 {:.4}  / first {:.2}  (alternating runs)",
+                            name,
+                            ab[k] / 1e6,
+                            ab[k] / pg.rate,
+                            ab[k] / ab[0]
+                        );
+                    }
+                }
             }
             if *name == "gravity_g5" {
                 summary.push(format!(

@@ -3,11 +3,13 @@
 //! unchecked runs (`run_words`, the path of the mock device and the runtime), on random
 //! device words and field edges, on physical particle sets, on j counts with and without
 //! a rest beyond the last group of 8, with several threads and blocks, on every level the
-//! processor has, with the fused path on and off.
+//! processor has, with the fused path on and off, and every way of reading the tables
+//! (`pgr::emu::poly::Lookup`).
 
 mod emu_common;
 
 use emu_common::*;
+use pgr::emu::poly::{self, Lookup};
 use pgr::emu::{DeviceWords, Emulator, Evaluator, fused};
 use pgr::ir::Role;
 use pgr::simd::force;
@@ -45,8 +47,13 @@ fn words(rng: &mut Rng, n: usize, w: &[u32]) -> DeviceWords {
 fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize {
     let want = emu.run_words(i, j, Evaluator::Reference).unwrap();
     let (ran, _) = simd_split();
-    for on in [true, false] {
+    // Every way the AVX2 kernels read their tables (process-wide, so that the emulator's
+    // threads see it too; the other test of this file sets the same values, and every
+    // way gives the same bits).
+    let ways = [Lookup::Gather, Lookup::Loads, Lookup::Poly];
+    for (on, way) in [true, false].into_iter().flat_map(|o| ways.map(|w| (o, w))) {
         fused::set_enabled(on);
+        poly::set_lookup(way);
         for &level in &ran {
             force(Some(level));
             for (threads, block) in [(1, 0), (1, 1), (2, 7), (3, 64)] {
@@ -55,13 +62,14 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
                     .unwrap();
                 assert_eq!(
                     got, want,
-                    "{what}: fused {on}, {level:?}, threads {threads}, block {block}"
+                    "{what}: fused {on}, {way:?}, {level:?}, threads {threads}, block {block}"
                 );
             }
             force(None);
         }
     }
     fused::set_enabled(true);
+    poly::set_lookup(Lookup::Gather);
     want.words.iter().filter(|&&w| w != 0).count()
 }
 

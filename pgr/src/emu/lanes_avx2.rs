@@ -14,6 +14,7 @@
 
 use std::arch::x86_64::*;
 
+use super::poly::{Lookup, PolyTable, lookup};
 use crate::prim::fix::{PgFixAccum, PgFixAddSub};
 use crate::prim::log::{LogRound, PgConvFtoL, PgConvLtoF, PgLogExpAdd, PgLogMulDiv, PgLogShift};
 
@@ -71,6 +72,77 @@ pub(super) fn hmax64(v: __m256i) -> u64 {
     unsafe { _mm256_storeu_si256(l.as_mut_ptr() as *mut __m256i, v) };
     l.iter().copied().max().unwrap_or(0)
 }
+
+/// `table[i]` for the 8 lanes of `i` (0 for an index beyond the table) by eight scalar
+/// loads, the lanes put together again: `lookup8!(table, i)`, a macro so that it is always
+/// inlined into its caller (a function compiled for AVX2 with `std::arch::x86_64::*` in
+/// scope). On the benchmark machine (AMD EPYC, Zen 3) this ran 2.5 ns per 8 lanes against
+/// 3.6 - 4.6 ns for one `vpgatherdd` (the same loop in C, gcc -O2 -mavx2), and the callers'
+/// indices are always inside their tables, so the bounds test never branches away.
+macro_rules! lookup8 {
+    ($t:expr, $i:expr) => {{
+        let t: &[u32] = $t;
+        let i: __m256i = $i;
+        let mut ix = [0u32; 8];
+        // SAFETY: `ix` is 8 u32s = 32 bytes; storeu has no alignment requirement.
+        unsafe { _mm256_storeu_si256(ix.as_mut_ptr() as *mut __m256i, i) };
+        let g = |k: usize| t.get(ix[k] as usize).map_or(0, |&v| v as i32);
+        _mm256_setr_epi32(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7))
+    }};
+}
+pub(in crate::emu) use lookup8;
+
+/// Horner's rule of degree `D` on the coefficients `c` (highest first, the first
+/// `MAX_DEG - D` skipped: [`PolyTable`] pads in front with zeros, so any `D` at least its
+/// degree gives its value): `horner!(c, t, D)`, a constant-length loop the compiler unrolls.
+macro_rules! horner {
+    ($c:expr, $t:expr, $d:expr) => {{
+        let (c, t): (&[f32; $crate::emu::poly::MAX_DEG + 1], __m256) = ($c, $t);
+        const S: usize = $crate::emu::poly::MAX_DEG - $d;
+        let mut p = _mm256_set1_ps(c[S]);
+        for &k in &c[S + 1..] {
+            p = _mm256_add_ps(_mm256_mul_ps(p, t), _mm256_set1_ps(k));
+        }
+        p
+    }};
+}
+pub(in crate::emu) use horner;
+
+/// [`PolyTable::eval`] on 8 lanes from the indices `i` (each below the table's length),
+/// as a macro so that it is always inlined (a function compiled for AVX2 with
+/// `std::arch::x86_64::*` in scope): `poly_step!(table, i)`. `t = i * 2^-k - 1/2`, Horner's
+/// rule, truncation and the integer part: the same binary32 operations in the same order
+/// as the twin, so the same bits (the tests run it over every entry).
+macro_rules! poly_step {
+    ($p:expr, $i:expr) => {{
+        let p: &$crate::emu::poly::PolyTable = $p;
+        let i: __m256i = $i;
+        let t = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_cvtepi32_ps(i), _mm256_set1_ps(p.scale)),
+            _mm256_set1_ps(0.5),
+        );
+        // Two shapes cover the shipped tables (degrees 4 and 6); anything else runs the
+        // padded degree.
+        let v = match p.deg {
+            0..=4 => $crate::emu::lanes_avx2::horner!(&p.c, t, 4),
+            5..=6 => $crate::emu::lanes_avx2::horner!(&p.c, t, 6),
+            _ => $crate::emu::lanes_avx2::horner!(&p.c, t, $crate::emu::poly::MAX_DEG),
+        };
+        let r = _mm256_add_epi32(
+            _mm256_cvttps_epi32(v),
+            $crate::emu::lanes_avx2::splat(p.base as u32),
+        );
+        match p.slope {
+            0 => r,
+            1 => _mm256_add_epi32(r, i),
+            s => _mm256_add_epi32(
+                r,
+                _mm256_mullo_epi32(i, $crate::emu::lanes_avx2::splat(s as u32)),
+            ),
+        }
+    }};
+}
+pub(in crate::emu) use poly_step;
 
 /// `pg_fix_addsub` (`eval_narrow`): `(a +- b) & mask(nbit)`.
 #[derive(Clone, Copy, Debug)]
@@ -162,12 +234,12 @@ impl MulDivLanes {
 /// shifted left (wrapping in `NLOG - 2` bits) or right (truncating, or rounding to nearest
 /// even with [`LogRound::Nearest`]).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct ShiftLanes {
-    lmask: u32,
-    nbit: u32,
-    s: u32,
-    left: bool,
-    nearest: bool,
+pub(in crate::emu) struct ShiftLanes {
+    pub(in crate::emu) lmask: u32,
+    pub(in crate::emu) nbit: u32,
+    pub(in crate::emu) s: u32,
+    pub(in crate::emu) left: bool,
+    pub(in crate::emu) nearest: bool,
 }
 
 impl ShiftLanes {
@@ -183,39 +255,44 @@ impl ShiftLanes {
             nearest: sh < 0 && p.round() == LogRound::Nearest,
         })
     }
+}
 
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn step(&self, a: __m256i) -> __m256i {
-        let l = splat(self.lmask);
-        let c = count(self.s);
-        let flag = _mm256_and_si256(a, splat(self.nbit));
-        let field = if self.left {
+/// The step of [`ShiftLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `shift_step!(lanes, a)`.
+macro_rules! shift_step {
+    ($c:expr, $a:expr) => {{
+        let c: &$crate::emu::lanes_avx2::ShiftLanes = &$c;
+        let a: __m256i = $a;
+        let l = $crate::emu::lanes_avx2::splat(c.lmask);
+        let cnt = $crate::emu::lanes_avx2::count(c.s);
+        let flag = _mm256_and_si256(a, $crate::emu::lanes_avx2::splat(c.nbit));
+        let field = if c.left {
             // (a << s) & lmask
-            _mm256_and_si256(_mm256_sll_epi32(a, c), l)
-        } else if self.nearest {
+            _mm256_and_si256(_mm256_sll_epi32(a, cnt), l)
+        } else if c.nearest {
             // (l + bias + ((l >> s) & 1)) >> s, bias = 2^(s-1) - 1; below 2^31.
             let f = _mm256_and_si256(a, l);
-            let odd = _mm256_and_si256(_mm256_srl_epi32(f, c), splat(1));
-            let bias = splat((1u32 << (self.s - 1)) - 1);
-            _mm256_srl_epi32(_mm256_add_epi32(_mm256_add_epi32(f, bias), odd), c)
+            let odd = _mm256_and_si256(_mm256_srl_epi32(f, cnt), $crate::emu::lanes_avx2::splat(1));
+            let bias = $crate::emu::lanes_avx2::splat((1u32 << (c.s - 1)) - 1);
+            _mm256_srl_epi32(_mm256_add_epi32(_mm256_add_epi32(f, bias), odd), cnt)
         } else {
             // (a & lmask) >> s
-            _mm256_srl_epi32(_mm256_and_si256(a, l), c)
+            _mm256_srl_epi32(_mm256_and_si256(a, l), cnt)
         };
         _mm256_or_si256(flag, field)
-    }
+    }};
 }
+pub(in crate::emu) use shift_step;
 
 /// `pg_log_expadd` (`eval_narrow`): `sum = ((a & ifield) + eadd) & field`, the non-zero
 /// flag cleared where the sum's top bit (at the flag's position) is set.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct ExpAddLanes {
-    eadd: u32,
-    keep: u32,
-    field: u32,
-    ifield: u32,
-    flag: u32,
+pub(in crate::emu) struct ExpAddLanes {
+    pub(in crate::emu) eadd: u32,
+    pub(in crate::emu) keep: u32,
+    pub(in crate::emu) field: u32,
+    pub(in crate::emu) ifield: u32,
+    pub(in crate::emu) flag: u32,
 }
 
 impl ExpAddLanes {
@@ -234,26 +311,35 @@ impl ExpAddLanes {
             flag: 1u32 << (n - 2),
         })
     }
+}
 
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn step(&self, a: __m256i) -> __m256i {
-        let flag = splat(self.flag);
+/// The step of [`ExpAddLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `expadd_step!(lanes,
+/// a)`.
+macro_rules! expadd_step {
+    ($c:expr, $a:expr) => {{
+        let c: &$crate::emu::lanes_avx2::ExpAddLanes = &$c;
+        let a: __m256i = $a;
+        let flag = $crate::emu::lanes_avx2::splat(c.flag);
         let sum = _mm256_and_si256(
-            _mm256_add_epi32(_mm256_and_si256(a, splat(self.ifield)), splat(self.eadd)),
-            splat(self.field),
+            _mm256_add_epi32(
+                _mm256_and_si256(a, $crate::emu::lanes_avx2::splat(c.ifield)),
+                $crate::emu::lanes_avx2::splat(c.eadd),
+            ),
+            $crate::emu::lanes_avx2::splat(c.field),
         );
         // a & flag & !sum
         let nz = _mm256_andnot_si256(sum, _mm256_and_si256(a, flag));
         _mm256_or_si256(
             _mm256_or_si256(
-                _mm256_and_si256(a, splat(self.keep)),
+                _mm256_and_si256(a, $crate::emu::lanes_avx2::splat(c.keep)),
                 _mm256_andnot_si256(flag, sum),
             ),
             nz,
         )
-    }
+    }};
 }
+pub(in crate::emu) use expadd_step;
 
 /// A log adder (`pg_log_unsigned_add` and `_itp`: `prim::log::add::add_narrow`) of width
 /// `n` with a table of `2^tin` entries.
@@ -267,6 +353,8 @@ pub(super) struct AddLanes<'a> {
     pub(in crate::emu) all: bool,
     pub(in crate::emu) tl: u32,
     pub(in crate::emu) table: &'a [u32],
+    /// Read the table with `vpgatherdd` (unless [`Lookup::Loads`]: scalar loads).
+    pub(in crate::emu) gather: bool,
 }
 
 impl<'a> AddLanes<'a> {
@@ -290,6 +378,7 @@ impl<'a> AddLanes<'a> {
             all,
             tl: if all { 0 } else { 1u32 << tin },
             table,
+            gather: lookup() != Lookup::Loads,
         })
     }
 }
@@ -323,11 +412,16 @@ macro_rules! add_step {
             _mm256_cmpgt_epi32($crate::emu::lanes_avx2::splat(c.tl), d)
         };
         let idx = _mm256_and_si256(d, $crate::emu::lanes_avx2::splat(c.lmask));
-        let z0 = _mm256_setzero_si256();
-        let base = c.table.as_ptr() as *const i32;
-        // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked in `new`),
-        // so each of the (masked) lanes loads an element of `table`; scale 4 = size of u32.
-        let tv = unsafe { _mm256_mask_i32gather_epi32::<4>(z0, base, idx, inside) };
+        let tv = if c.gather {
+            let z0 = _mm256_setzero_si256();
+            let base = c.table.as_ptr() as *const i32;
+            // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked in
+            // `new`), so each of the (masked) lanes loads an element of `table`; scale 4 =
+            // size of u32.
+            unsafe { _mm256_mask_i32gather_epi32::<4>(z0, base, idx, inside) }
+        } else {
+            _mm256_and_si256($crate::emu::lanes_avx2::lookup8!(c.table, idx), inside)
+        };
         _mm256_or_si256(
             _mm256_and_si256(sign, $crate::emu::lanes_avx2::splat(c.sbit)),
             _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
@@ -351,15 +445,17 @@ pub(super) struct FtoLLanes<'a> {
     pub(in crate::emu) sbit: u32,
     pub(in crate::emu) man: u32,
     pub(in crate::emu) table: &'a [u32],
+    /// Read the table with `vpgatherdd` (unless [`Lookup::Loads`]: scalar loads).
+    pub(in crate::emu) gather: bool,
 }
 
 impl<'a> FtoLLanes<'a> {
     /// `None` for the shapes the step does not cover (the caller runs the scalar code).
     /// `p.narrow_ok()` must hold (it scans the table, so the caller checks it once): it
     /// bounds every entry by 2^NMAN, which the datapath relies on as the scalar one does.
-    pub(super) fn new(p: &'a PgConvFtoL) -> Option<FtoLLanes<'a>> {
+    /// `table` is `p`'s table (`p.narrow_table()` or an equal copy).
+    pub(super) fn new(p: &PgConvFtoL, table: &'a [u32]) -> Option<FtoLLanes<'a>> {
         let (nfix, nman, nlog) = (p.nfix(), p.log().frac(), p.log().bits());
-        let table = p.narrow_table();
         let ta = nman + 2;
         if ta > 31 || nfix > 32 || !(2..=32).contains(&nlog) || nfix < 2 {
             return None;
@@ -379,6 +475,7 @@ impl<'a> FtoLLanes<'a> {
             sbit: 1u32 << (nlog - 1),
             man: nman,
             table,
+            gather: lookup() != Lookup::Loads,
         })
     }
 }
@@ -411,10 +508,14 @@ macro_rules! ftol_step {
             ),
             $crate::emu::lanes_avx2::splat(c.amask),
         );
-        let base = c.table.as_ptr() as *const i32;
-        // SAFETY: every index is `adr & amask <= amask < table.len()` (checked in `new`);
-        // scale 4 = size of u32.
-        let tv = unsafe { _mm256_i32gather_epi32::<4>(base, adr) };
+        let tv = if c.gather {
+            let base = c.table.as_ptr() as *const i32;
+            // SAFETY: every index is `adr & amask <= amask < table.len()` (checked in
+            // `new`); scale 4 = size of u32.
+            unsafe { _mm256_i32gather_epi32::<4>(base, adr) }
+        } else {
+            $crate::emu::lanes_avx2::lookup8!(c.table, adr)
+        };
         let nz = _mm256_and_si256(
             _mm256_srl_epi32(
                 _mm256_add_epi32(abs, $crate::emu::lanes_avx2::splat(i32::MAX as u32)),
@@ -451,15 +552,27 @@ pub(super) struct LtoFAccLanes<'a> {
     /// Accumulator width: the caller masks its wrapping sums to it.
     pub(in crate::emu) nacc: u32,
     pub(in crate::emu) table: &'a [u32],
+    /// The table as a polynomial (`emu::poly`), used instead of the gather when there is
+    /// one.
+    pub(in crate::emu) poly: Option<PolyTable>,
+    /// Read the table with `vpgatherdd` (unless [`Lookup::Loads`]: scalar loads) when
+    /// there is no polynomial.
+    pub(in crate::emu) gather: bool,
 }
 
 impl<'a> LtoFAccLanes<'a> {
     /// `None` for the shapes the step does not cover (the caller runs the scalar code):
     /// anything `narrow_accum_ok` refuses, and the rounding option (`LogRound::Nearest`),
-    /// whose carry this step does not form.
-    pub(super) fn new(l: &'a PgConvLtoF, p: &PgFixAccum) -> Option<LtoFAccLanes<'a>> {
+    /// whose carry this step does not form. `poly` is the polynomial of `l`'s table
+    /// (`Emulator::polys`), if it has one.
+    /// `table` is `l`'s table (`l.narrow_table()` or an equal copy).
+    pub(super) fn new(
+        l: &PgConvLtoF,
+        p: &PgFixAccum,
+        table: &'a [u32],
+        poly: Option<&PolyTable>,
+    ) -> Option<LtoFAccLanes<'a>> {
         let (nlog, nman, nfix) = (l.log().bits(), l.log().frac(), l.nfix());
-        let table = l.narrow_table();
         let mmask = ((1u64 << nman) - 1) as u32 & (u32::MAX >> 1);
         if l.round() != LogRound::Pgr
             || !l.narrow_accum_ok(p)
@@ -486,6 +599,8 @@ impl<'a> LtoFAccLanes<'a> {
             },
             nacc: p.nacc(),
             table,
+            poly: poly.copied(),
+            gather: lookup() != Lookup::Loads,
         })
     }
 
@@ -510,10 +625,16 @@ macro_rules! ltof_acc_step {
         let v: __m256i = $x;
         let sh_man = $crate::emu::lanes_avx2::count(c.man);
         let idx = _mm256_and_si256(v, $crate::emu::lanes_avx2::splat(c.mmask));
-        let base = c.table.as_ptr() as *const i32;
-        // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked in `new`);
-        // scale 4 = size of u32.
-        let tv = unsafe { _mm256_i32gather_epi32::<4>(base, idx) };
+        let tv = match &c.poly {
+            Some(p) => $crate::emu::lanes_avx2::poly_step!(p, idx),
+            None if c.gather => {
+                let base = c.table.as_ptr() as *const i32;
+                // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked in
+                // `new`); scale 4 = size of u32.
+                unsafe { _mm256_i32gather_epi32::<4>(base, idx) }
+            }
+            None => $crate::emu::lanes_avx2::lookup8!(c.table, idx),
+        };
         // Sign (bit nlog-1) and non-zero flag (bit nlog-2) spread over their lanes.
         let neg = _mm256_srai_epi32::<31>(_mm256_sll_epi32(
             v,
@@ -526,7 +647,13 @@ macro_rules! ltof_acc_step {
             _mm256_srl_epi32(v, sh_man),
             $crate::emu::lanes_avx2::splat(c.emask),
         );
-        let tnz = _mm256_and_si256(tv, nz);
+        // `e >= 64` shifts everything out: such lanes get a zero entry, and the count is
+        // clamped to 63, so that the compiler sees it below 64 and emits the bare
+        // `vpsllvq` (with a count it cannot bound it adds a compare and a select per
+        // half). `e < 2^30` (`nlog <= 32`): a signed compare.
+        let lt64 = _mm256_cmpgt_epi32($crate::emu::lanes_avx2::splat(64), e);
+        let e = _mm256_min_epu32(e, $crate::emu::lanes_avx2::splat(63));
+        let tnz = _mm256_and_si256(_mm256_and_si256(tv, nz), lt64);
         let fm = _mm256_set1_epi64x(c.fmask as i64);
         let (t0, m0) = $crate::emu::lanes_avx2::ltof_half(
             _mm256_castsi256_si128(tnz),

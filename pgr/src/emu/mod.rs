@@ -128,6 +128,7 @@ mod narrow;
 #[cfg(target_arch = "x86_64")]
 mod narrow_avx2;
 pub mod pack;
+pub mod poly;
 
 use std::collections::BTreeMap;
 
@@ -401,6 +402,15 @@ pub struct Emulator {
     checks: Vec<guard::Check>,
     /// The generated fused kernel of the pipeline, if it has one (`fused`).
     fused: Option<usize>,
+    /// The in-register polynomial of every `pg_conv_ftol` / `pg_conv_ltof` table that has
+    /// one (`poly`), by node; the AVX2 kernels use it instead of gathers.
+    polys: Vec<Option<poly::PolyTable>>,
+    /// The lookup tables of the table-driven units, one copy of each distinct table
+    /// (`shared`), and by node the index of its unit's (`tables`): a pipeline with three
+    /// equal log adders gathers from one table instead of three, so that the tables stay in
+    /// the L1 cache (`gravity_g5`: 21 KiB instead of 64 KiB).
+    shared: Vec<Vec<u32>>,
+    tables: Vec<Option<usize>>,
 }
 
 fn role_idx(r: Role) -> usize {
@@ -477,9 +487,43 @@ impl Emulator {
             elems,
             acc_nodes,
             fused: None,
+            polys: Vec::new(),
+            shared: Vec::new(),
+            tables: Vec::new(),
         };
+        em.polys = em.units.iter().map(poly::of_unit).collect();
+        for u in &em.units {
+            let t = match u {
+                bind::Unit::LogAdd(p) => Some(p.table()),
+                bind::Unit::LogAddItp(p) => Some(p.table()),
+                bind::Unit::FtoL(p) => Some(p.narrow_table()),
+                bind::Unit::LtoF(p) => Some(p.narrow_table()),
+                _ => None,
+            };
+            let k = t.map(|t| match em.shared.iter().position(|s| s[..] == t[..]) {
+                Some(k) => k,
+                None => {
+                    em.shared.push(t.to_vec());
+                    em.shared.len() - 1
+                }
+            });
+            em.tables.push(k);
+        }
         em.fused = fused::find(&em);
         Ok(em)
+    }
+
+    /// The in-register polynomial of node `id`'s table, when it has one and the kernels
+    /// use them ([`poly::Lookup::Poly`]).
+    fn poly(&self, id: usize) -> Option<&poly::PolyTable> {
+        let on = poly::lookup() == poly::Lookup::Poly;
+        self.polys.get(id)?.as_ref().filter(|_| on)
+    }
+
+    /// The table of node `id`'s unit (a log adder, `ftol` or `ltof`): the one copy of it
+    /// the emulator keeps for all units with the same table (equal to the unit's own).
+    fn table(&self, id: usize) -> Option<&[u32]> {
+        Some(&self.shared.get((*self.tables.get(id)?)?)?[..])
     }
 
     /// The pipeline.

@@ -47,6 +47,7 @@
 
 use super::bind::Unit;
 use super::guard::{self, RangeEvent, Val};
+use super::poly::PolyTable;
 use super::{DeviceWords, Emulator};
 use crate::format::Format;
 use crate::prim::fix::{PgFixAddSub, PgFixMult};
@@ -517,20 +518,22 @@ fn log_add<K: Kernel2<u32, u32, u32>>(
 /// A `pg_conv_ftol`'s narrow loop at the level of `tok`: on AVX2 the gathering kernel of
 /// `narrow_avx2`.
 #[inline(always)]
-fn ftol(tok: crate::simd::Tokens, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+fn ftol(tok: crate::simd::Tokens, (p, table): (&PgConvFtoL, &[u32]), x: &[u32], z: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
     if let crate::simd::Tokens::Avx2(t) = tok {
-        return super::narrow_avx2::ftol(t, p, x, z);
+        return super::narrow_avx2::ftol(t, (p, table), x, z);
     }
+    let _ = table;
     slices1(tok, p, x, z)
 }
 
 /// The fused ltof + accumulator (`l.eval_narrow_accum`) at the level of `tok`: on AVX2
-/// the gathering kernel of `narrow_avx2`.
+/// the 8-lane kernel of `narrow_avx2` (with `poly`, the polynomial of `l`'s table, if it
+/// has one; else gathers).
 #[inline(always)]
 fn ltof_accum<const CHECK: bool>(
     tok: crate::simd::Tokens,
-    l: &PgConvLtoF,
+    (l, table, poly): (&PgConvLtoF, &[u32], Option<&PolyTable>),
     p: &crate::prim::fix::PgFixAccum,
     x: &[u32],
     s: u64,
@@ -538,9 +541,9 @@ fn ltof_accum<const CHECK: bool>(
 ) -> (u64, u64, u64, bool) {
     #[cfg(target_arch = "x86_64")]
     if let crate::simd::Tokens::Avx2(t) = tok {
-        return super::narrow_avx2::ltof_accum::<CHECK>(t, l, p, x, s, check);
+        return super::narrow_avx2::ltof_accum::<CHECK>(t, (l, table, poly), p, x, s, check);
     }
-    let _ = tok;
+    let _ = (tok, table, poly);
     crate::simd::dispatch!(l.eval_narrow_accum::<CHECK>(p, x, s, check))
 }
 
@@ -576,11 +579,20 @@ fn blocks(
                         Unit::LogMulDiv(p) => slices2(tok, p, x, y, o),
                         Unit::LogAdd(p) => {
                             let (n, tin) = (p.log().bits(), p.table_in_bits());
-                            log_add(tok, p, n, tin, p.table(), x, y, o)
+                            log_add(tok, p, n, tin, em.table(id).unwrap_or(p.table()), x, y, o)
                         }
                         Unit::LogAddItp(p) => {
                             let (n, tin) = (p.log().bits(), p.table_in_bits());
-                            log_add(tok, &**p, n, tin, p.table(), x, y, o)
+                            log_add(
+                                tok,
+                                &**p,
+                                n,
+                                tin,
+                                em.table(id).unwrap_or(p.table()),
+                                x,
+                                y,
+                                o,
+                            )
                         }
                         _ => {}
                     }
@@ -594,7 +606,9 @@ fn blocks(
                     match &em.units[id] {
                         Unit::LogShift(p) => slices1(tok, p, x, o),
                         Unit::LogExpAdd(p) => slices1(tok, p, x, o),
-                        Unit::FtoL(p) => ftol(tok, p, x, o),
+                        Unit::FtoL(p) => {
+                            ftol(tok, (p, em.table(id).unwrap_or(p.narrow_table())), x, o)
+                        }
                         _ => {}
                     }
                     ws.w[z] = out;
@@ -619,10 +633,11 @@ fn blocks(
                             _ => (0, u64::MAX),
                         };
                         let s = ws.acc[acc];
+                        let lp = (l, em.table(ltof).unwrap_or(l.narrow_table()), em.poly(ltof));
                         let (s, sum, mx, any) = if checked {
-                            ltof_accum::<true>(tok, l, p, x, s, check)
+                            ltof_accum::<true>(tok, lp, p, x, s, check)
                         } else {
-                            ltof_accum::<false>(tok, l, p, x, s, check)
+                            ltof_accum::<false>(tok, lp, p, x, s, check)
                         };
                         if any && check.1 != u64::MAX {
                             let first = first_hit(&em.checks[ltof], x, j0).map(|j| (j, ltof));
@@ -755,11 +770,15 @@ mod tests {
     //! evaluator uses, on every instruction-set level, on lengths with vector tails.
 
     use super::*;
+    use crate::emu::poly::{Lookup, force_lookup};
     use crate::prim::fix::{AddSub, PgFixAccum};
     use crate::prim::log::MulDiv;
     use crate::simd::{Level, force, tokens};
 
     const LEVELS: [Level; 3] = [Level::Portable, Level::Avx2, Level::Avx512];
+
+    /// The ways the AVX2 kernels read their tables (the other levels ignore them).
+    const LOOKUPS: [Lookup; 3] = [Lookup::Loads, Lookup::Gather, Lookup::Poly];
 
     /// A splitmix64 stream.
     struct Rng(u64);
@@ -878,14 +897,16 @@ mod tests {
         let n = k.width();
         for cut in [0, 3] {
             let (x, y) = (&x[..x.len() - cut], &y[..y.len() - cut]);
-            for l in LEVELS {
+            for (l, lk) in LEVELS.into_iter().flat_map(|l| LOOKUPS.map(|k| (l, k))) {
                 force(Some(l));
+                force_lookup(Some(lk));
                 let mut z = vec![0xdead_beef; x.len()];
                 log_add(tokens(), k, n, tin, table, x, y, &mut z);
                 force(None);
+                force_lookup(None);
                 for (e, (&g, (&a, &b))) in z.iter().zip(x.iter().zip(y)).enumerate() {
                     let w = k.reference(a.into(), b.into()) as u32;
-                    assert_eq!(g, w, "{what} at {l:?}, {e}: x {a:#x} y {b:#x}");
+                    assert_eq!(g, w, "{what} at {l:?} {lk:?}, {e}: x {a:#x} y {b:#x}");
                 }
             }
         }
@@ -1055,14 +1076,16 @@ mod tests {
             // also on a length with a tail.
             for cut in [0, 5] {
                 let xs = &xs[..xs.len().saturating_sub(cut)];
-                for l in LEVELS {
+                for (l, lk) in LEVELS.into_iter().flat_map(|l| LOOKUPS.map(|k| (l, k))) {
                     force(Some(l));
+                    force_lookup(Some(lk));
                     let mut z = vec![0xdead_beef; xs.len()];
-                    ftol(tokens(), &p, xs, &mut z);
+                    ftol(tokens(), (&p, p.narrow_table()), xs, &mut z);
                     force(None);
+                    force_lookup(None);
                     for (&g, &a) in z.iter().zip(xs) {
                         let w = p.eval_ref(a.into()) as u32;
-                        assert_eq!(g, w, "ftol {nfix} {nlog} {nman} at {l:?}: x {a:#x}");
+                        assert_eq!(g, w, "ftol {nfix} {nlog} {nman} at {l:?} {lk:?}: x {a:#x}");
                     }
                 }
             }
@@ -1102,10 +1125,21 @@ mod tests {
             let want = x
                 .iter()
                 .fold(0x5678, |s, &v| p.eval_ref(l.eval_ref(v.into()), s));
-            for lv in LEVELS {
+            // The table by scalar loads, by gathers, and by its polynomial (which these
+            // widths have).
+            let poly = super::super::poly::of_unit(&Unit::LtoF(l.clone()));
+            assert!(poly.is_some(), "ltof {nlog} {nman} has a polynomial");
+            let ways = [
+                (Lookup::Loads, None),
+                (Lookup::Gather, None),
+                (Lookup::Poly, poly.as_ref()),
+            ];
+            for (lv, (lk, poly)) in LEVELS.into_iter().flat_map(|l| ways.map(|w| (l, w))) {
+                let l = (&l, l.narrow_table(), poly);
+                force_lookup(Some(lk));
                 force(Some(lv));
                 let (got, _, _, _) =
-                    ltof_accum::<false>(tokens(), &l, &p, &x, 0x5678, (0, u64::MAX));
+                    ltof_accum::<false>(tokens(), l, &p, &x, 0x5678, (0, u64::MAX));
                 force(None);
                 assert_eq!(
                     got, want,
@@ -1117,13 +1151,13 @@ mod tests {
                 let m = nz | (((1u64 << (nlog - 2 - nman)) - 1) << nman);
                 let check = (m, nz | (limit << nman));
                 force(Some(lv));
-                let (g2, sum, mx, any) = ltof_accum::<true>(tokens(), &l, &p, &x, 0x5678, check);
+                let (g2, sum, mx, any) = ltof_accum::<true>(tokens(), l, &p, &x, 0x5678, check);
                 force(None);
                 assert_eq!(g2, want);
                 let terms: Vec<(u64, i128)> = x
                     .iter()
                     .map(|&v| {
-                        let c = l.eval_ref(v.into());
+                        let c = l.0.eval_ref(v.into());
                         (c & ((1u64 << (nfix - 1)) - 1), guard::fix_term(&p, c))
                     })
                     .collect();
@@ -1135,8 +1169,9 @@ mod tests {
                 assert_eq!(any, fires, "overflow predicate at {lv:?}");
                 let quiet = (check.0, u64::MAX);
                 force(Some(lv));
-                let (_, _, _, none) = ltof_accum::<true>(tokens(), &l, &p, &x, 0x5678, quiet);
+                let (_, _, _, none) = ltof_accum::<true>(tokens(), l, &p, &x, 0x5678, quiet);
                 force(None);
+                force_lookup(None);
                 assert!(!none);
             }
         }

@@ -21,6 +21,7 @@ use super::lanes_avx2::{
     AddLanes, FtoLLanes, LtoFAccLanes, add_step, ftol_step, hmax64, hsum64, load8, ltof_acc_step,
     store8,
 };
+use super::poly::PolyTable;
 use crate::prim::fix::PgFixAccum;
 use crate::prim::log::{PgConvFtoL, PgConvLtoF};
 use crate::simd::Avx2Token;
@@ -70,10 +71,12 @@ fn log_add_avx2(
     scalar(&x[full..len], &y[full..len], &mut z[full..len]);
 }
 
-/// `l.eval_narrow_accum::<CHECK>(p, x, s, check)` on 8 lanes (see there for the result).
+/// `l.eval_narrow_accum::<CHECK>(p, x, s, check)` on 8 lanes (see there for the result);
+/// `table`: `l`'s table (or an equal copy); `poly`: its polynomial, if it has one (then no
+/// gathers).
 pub(super) fn ltof_accum<const CHECK: bool>(
     t: Avx2Token,
-    l: &PgConvLtoF,
+    (l, table, poly): (&PgConvLtoF, &[u32], Option<&PolyTable>),
     p: &PgFixAccum,
     x: &[u32],
     s: u64,
@@ -81,12 +84,14 @@ pub(super) fn ltof_accum<const CHECK: bool>(
 ) -> (u64, u64, u64, bool) {
     let _ = t;
     // SAFETY: as in `log_add`.
-    unsafe { ltof_accum_avx2::<CHECK>(l, p, x, s, check) }
+    unsafe { ltof_accum_avx2::<CHECK>(l, table, poly, p, x, s, check) }
 }
 
 #[target_feature(enable = "avx2")]
 fn ltof_accum_avx2<const CHECK: bool>(
     l: &PgConvLtoF,
+    table: &[u32],
+    poly: Option<&PolyTable>,
     p: &PgFixAccum,
     x: &[u32],
     s: u64,
@@ -94,7 +99,7 @@ fn ltof_accum_avx2<const CHECK: bool>(
 ) -> (u64, u64, u64, bool) {
     let full = x.len() / 8 * 8;
     // Only on the shapes the 8-lane step covers; anything else runs the scalar code whole.
-    let lanes = match LtoFAccLanes::new(l, p) {
+    let lanes = match LtoFAccLanes::new(l, p, table, poly) {
         Some(lanes) if full > 0 => lanes,
         _ => return l.eval_narrow_accum::<CHECK>(p, x, s, (cmask, at)),
     };
@@ -141,19 +146,20 @@ fn ltof_accum_avx2<const CHECK: bool>(
 
 /// `p.eval_narrow(x, z)` of a `pg_conv_ftol` (with `p.narrow_ok()`) on 8 lanes
 /// ([`FtoLLanes`]).
-pub(super) fn ftol(t: Avx2Token, p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+/// `table` is `p`'s table (`p.narrow_table()` or an equal copy).
+pub(super) fn ftol(t: Avx2Token, (p, table): (&PgConvFtoL, &[u32]), x: &[u32], z: &mut [u32]) {
     let _ = t;
     // SAFETY: as in `log_add`.
-    unsafe { ftol_avx2(p, x, z) }
+    unsafe { ftol_avx2(p, table, x, z) }
 }
 
 #[target_feature(enable = "avx2")]
-fn ftol_avx2(p: &PgConvFtoL, x: &[u32], z: &mut [u32]) {
+fn ftol_avx2(p: &PgConvFtoL, table: &[u32], x: &[u32], z: &mut [u32]) {
     let len = z.len().min(x.len());
     // `narrow_ok` (checked once when the plan is made; it scans the table, so not here)
     // bounds every entry by 2^NMAN, which the datapath relies on as the scalar one.
     debug_assert!(p.narrow_ok());
-    let Some(lanes) = FtoLLanes::new(p) else {
+    let Some(lanes) = FtoLLanes::new(p, table) else {
         p.eval_narrow(&x[..len], &mut z[..len]);
         return;
     };

@@ -4,7 +4,10 @@
 
 use std::arch::x86_64::*;
 
-use super::rt::{Lanes, add_step, add64, bcast, col, ftol_step, hsum64, load8, ltof_acc_step, zero};
+use super::rt::{
+    Lanes, add_step, add64, bcast, col, expadd_step, ftol_step, hsum64, load8, ltof_acc_step,
+    shift_step, zero,
+};
 
 /// A generated kernel (see [`super::rt::Prepared::run`]).
 pub(super) type Kernel = unsafe fn(&[Lanes<'_>], &[u128], &[Vec<u32>], usize, &mut [u64]) -> bool;
@@ -121,7 +124,7 @@ pub(super) fn gravity_g5(
     };
     let mut s38 = [zero(), zero()];
     let mut k = 0;
-    while k + 16 <= n {
+    while k + 8 <= n {
         let v0_0 = load8(c0, k);
         let v1_0 = load8(c1, k);
         let v2_0 = load8(c2, k);
@@ -132,21 +135,21 @@ pub(super) fn gravity_g5(
         let v11_0 = ftol_step!(u11, v8_0);
         let v12_0 = ftol_step!(u12, v9_0);
         let v13_0 = ftol_step!(u13, v10_0);
-        let v14_0 = u14.step(v11_0);
-        let v15_0 = u15.step(v12_0);
-        let v16_0 = u16.step(v13_0);
+        let v14_0 = shift_step!(u14, v11_0);
+        let v15_0 = shift_step!(u15, v12_0);
+        let v16_0 = shift_step!(u16, v13_0);
         let v17_0 = add_step!(u17, v14_0, v15_0);
         let v18_0 = add_step!(u18, v16_0, i7);
         let v19_0 = add_step!(u19, v17_0, v18_0);
-        let v20_0 = u20.step(v19_0);
+        let v20_0 = shift_step!(u20, v19_0);
         let v21_0 = u21.mul(v19_0, v20_0);
         let v22_0 = u22.sdiv(v3_0, v21_0);
         let v23_0 = u23.mul(v22_0, v11_0);
         let v24_0 = u24.mul(v22_0, v12_0);
         let v25_0 = u25.mul(v22_0, v13_0);
-        let v26_0 = u26.step(v23_0);
-        let v27_0 = u27.step(v24_0);
-        let v28_0 = u28.step(v25_0);
+        let v26_0 = expadd_step!(u26, v23_0);
+        let v27_0 = expadd_step!(u27, v24_0);
+        let v28_0 = expadd_step!(u28, v25_0);
         let t29_0 = ltof_acc_step!(u29, v26_0).0;
         let t30_0 = ltof_acc_step!(u30, v27_0).0;
         let t31_0 = ltof_acc_step!(u31, v28_0).0;
@@ -154,45 +157,10 @@ pub(super) fn gravity_g5(
         s33 = [add64(s33[0], t30_0[0]), add64(s33[1], t30_0[1])];
         s34 = [add64(s34[0], t31_0[0]), add64(s34[1], t31_0[1])];
         let v35_0 = u35.sdiv(v3_0, v20_0);
-        let v36_0 = u36.step(v35_0);
+        let v36_0 = expadd_step!(u36, v35_0);
         let t37_0 = ltof_acc_step!(u37, v36_0).0;
         s38 = [add64(s38[0], t37_0[0]), add64(s38[1], t37_0[1])];
-        let v0_1 = load8(c0, k + 8);
-        let v1_1 = load8(c1, k + 8);
-        let v2_1 = load8(c2, k + 8);
-        let v3_1 = load8(c3, k + 8);
-        let v8_1 = u8.sub(i4, v0_1);
-        let v9_1 = u9.sub(i5, v1_1);
-        let v10_1 = u10.sub(i6, v2_1);
-        let v11_1 = ftol_step!(u11, v8_1);
-        let v12_1 = ftol_step!(u12, v9_1);
-        let v13_1 = ftol_step!(u13, v10_1);
-        let v14_1 = u14.step(v11_1);
-        let v15_1 = u15.step(v12_1);
-        let v16_1 = u16.step(v13_1);
-        let v17_1 = add_step!(u17, v14_1, v15_1);
-        let v18_1 = add_step!(u18, v16_1, i7);
-        let v19_1 = add_step!(u19, v17_1, v18_1);
-        let v20_1 = u20.step(v19_1);
-        let v21_1 = u21.mul(v19_1, v20_1);
-        let v22_1 = u22.sdiv(v3_1, v21_1);
-        let v23_1 = u23.mul(v22_1, v11_1);
-        let v24_1 = u24.mul(v22_1, v12_1);
-        let v25_1 = u25.mul(v22_1, v13_1);
-        let v26_1 = u26.step(v23_1);
-        let v27_1 = u27.step(v24_1);
-        let v28_1 = u28.step(v25_1);
-        let t29_1 = ltof_acc_step!(u29, v26_1).0;
-        let t30_1 = ltof_acc_step!(u30, v27_1).0;
-        let t31_1 = ltof_acc_step!(u31, v28_1).0;
-        s32 = [add64(s32[0], t29_1[0]), add64(s32[1], t29_1[1])];
-        s33 = [add64(s33[0], t30_1[0]), add64(s33[1], t30_1[1])];
-        s34 = [add64(s34[0], t31_1[0]), add64(s34[1], t31_1[1])];
-        let v35_1 = u35.sdiv(v3_1, v20_1);
-        let v36_1 = u36.step(v35_1);
-        let t37_1 = ltof_acc_step!(u37, v36_1).0;
-        s38 = [add64(s38[0], t37_1[0]), add64(s38[1], t37_1[1])];
-        k += 16;
+        k += 8;
     }
     while k + 8 <= n {
         let v0 = load8(c0, k);
@@ -205,21 +173,21 @@ pub(super) fn gravity_g5(
         let v11 = ftol_step!(u11, v8);
         let v12 = ftol_step!(u12, v9);
         let v13 = ftol_step!(u13, v10);
-        let v14 = u14.step(v11);
-        let v15 = u15.step(v12);
-        let v16 = u16.step(v13);
+        let v14 = shift_step!(u14, v11);
+        let v15 = shift_step!(u15, v12);
+        let v16 = shift_step!(u16, v13);
         let v17 = add_step!(u17, v14, v15);
         let v18 = add_step!(u18, v16, i7);
         let v19 = add_step!(u19, v17, v18);
-        let v20 = u20.step(v19);
+        let v20 = shift_step!(u20, v19);
         let v21 = u21.mul(v19, v20);
         let v22 = u22.sdiv(v3, v21);
         let v23 = u23.mul(v22, v11);
         let v24 = u24.mul(v22, v12);
         let v25 = u25.mul(v22, v13);
-        let v26 = u26.step(v23);
-        let v27 = u27.step(v24);
-        let v28 = u28.step(v25);
+        let v26 = expadd_step!(u26, v23);
+        let v27 = expadd_step!(u27, v24);
+        let v28 = expadd_step!(u28, v25);
         let t29 = ltof_acc_step!(u29, v26).0;
         let t30 = ltof_acc_step!(u30, v27).0;
         let t31 = ltof_acc_step!(u31, v28).0;
@@ -227,7 +195,7 @@ pub(super) fn gravity_g5(
         s33 = [add64(s33[0], t30[0]), add64(s33[1], t30[1])];
         s34 = [add64(s34[0], t31[0]), add64(s34[1], t31[1])];
         let v35 = u35.sdiv(v3, v20);
-        let v36 = u36.step(v35);
+        let v36 = expadd_step!(u36, v35);
         let t37 = ltof_acc_step!(u37, v36).0;
         s38 = [add64(s38[0], t37[0]), add64(s38[1], t37[1])];
         k += 8;
@@ -379,7 +347,7 @@ pub(super) fn gravity_lns17(
     let mut s34 = [zero(), zero()];
     let mut s35 = [zero(), zero()];
     let mut k = 0;
-    while k + 16 <= n {
+    while k + 8 <= n {
         let v0_0 = load8(c0, k);
         let v1_0 = load8(c1, k);
         let v2_0 = load8(c2, k);
@@ -390,13 +358,13 @@ pub(super) fn gravity_lns17(
         let v12_0 = ftol_step!(u12, v9_0);
         let v13_0 = ftol_step!(u13, v10_0);
         let v14_0 = ftol_step!(u14, v11_0);
-        let v15_0 = u15.step(v12_0);
-        let v16_0 = u16.step(v13_0);
-        let v17_0 = u17.step(v14_0);
+        let v15_0 = shift_step!(u15, v12_0);
+        let v16_0 = shift_step!(u16, v13_0);
+        let v17_0 = shift_step!(u17, v14_0);
         let v18_0 = add_step!(u18, v15_0, v16_0);
         let v19_0 = add_step!(u19, v17_0, i7);
         let v20_0 = add_step!(u20, v18_0, v19_0);
-        let v21_0 = u21.step(v20_0);
+        let v21_0 = shift_step!(u21, v20_0);
         let v22_0 = u22.mul(v20_0, v21_0);
         let v23_0 = u23.div(v3_0, v22_0);
         let v24_0 = u24.mul(v23_0, v12_0);
@@ -411,38 +379,7 @@ pub(super) fn gravity_lns17(
         s33 = [add64(s33[0], t30_0[0]), add64(s33[1], t30_0[1])];
         s34 = [add64(s34[0], t31_0[0]), add64(s34[1], t31_0[1])];
         s35 = [add64(s35[0], t32_0[0]), add64(s35[1], t32_0[1])];
-        let v0_1 = load8(c0, k + 8);
-        let v1_1 = load8(c1, k + 8);
-        let v2_1 = load8(c2, k + 8);
-        let v3_1 = load8(c3, k + 8);
-        let v9_1 = u9.sub(i4, v0_1);
-        let v10_1 = u10.sub(i5, v1_1);
-        let v11_1 = u11.sub(i6, v2_1);
-        let v12_1 = ftol_step!(u12, v9_1);
-        let v13_1 = ftol_step!(u13, v10_1);
-        let v14_1 = ftol_step!(u14, v11_1);
-        let v15_1 = u15.step(v12_1);
-        let v16_1 = u16.step(v13_1);
-        let v17_1 = u17.step(v14_1);
-        let v18_1 = add_step!(u18, v15_1, v16_1);
-        let v19_1 = add_step!(u19, v17_1, i7);
-        let v20_1 = add_step!(u20, v18_1, v19_1);
-        let v21_1 = u21.step(v20_1);
-        let v22_1 = u22.mul(v20_1, v21_1);
-        let v23_1 = u23.div(v3_1, v22_1);
-        let v24_1 = u24.mul(v23_1, v12_1);
-        let v25_1 = u25.mul(v23_1, v13_1);
-        let v26_1 = u26.mul(v23_1, v14_1);
-        let v27_1 = u27.sdiv(v24_1, i8);
-        let v28_1 = u28.sdiv(v25_1, i8);
-        let v29_1 = u29.sdiv(v26_1, i8);
-        let t30_1 = ltof_acc_step!(u30, v27_1).0;
-        let t31_1 = ltof_acc_step!(u31, v28_1).0;
-        let t32_1 = ltof_acc_step!(u32, v29_1).0;
-        s33 = [add64(s33[0], t30_1[0]), add64(s33[1], t30_1[1])];
-        s34 = [add64(s34[0], t31_1[0]), add64(s34[1], t31_1[1])];
-        s35 = [add64(s35[0], t32_1[0]), add64(s35[1], t32_1[1])];
-        k += 16;
+        k += 8;
     }
     while k + 8 <= n {
         let v0 = load8(c0, k);
@@ -455,13 +392,13 @@ pub(super) fn gravity_lns17(
         let v12 = ftol_step!(u12, v9);
         let v13 = ftol_step!(u13, v10);
         let v14 = ftol_step!(u14, v11);
-        let v15 = u15.step(v12);
-        let v16 = u16.step(v13);
-        let v17 = u17.step(v14);
+        let v15 = shift_step!(u15, v12);
+        let v16 = shift_step!(u16, v13);
+        let v17 = shift_step!(u17, v14);
         let v18 = add_step!(u18, v15, v16);
         let v19 = add_step!(u19, v17, i7);
         let v20 = add_step!(u20, v18, v19);
-        let v21 = u21.step(v20);
+        let v21 = shift_step!(u21, v20);
         let v22 = u22.mul(v20, v21);
         let v23 = u23.div(v3, v22);
         let v24 = u24.mul(v23, v12);

@@ -298,11 +298,11 @@ pub fn emit(em: &Emulator, name: &str) -> Option<String> {
             }
             "log_shift" => {
                 pre.push_str(&lanes("Shift"));
-                format!("        let v{id} = u{id}.step({a});\n")
+                format!("        let v{id} = shift_step!(u{id}, {a});\n")
             }
             "log_expadd" => {
                 pre.push_str(&lanes("ExpAdd"));
-                format!("        let v{id} = u{id}.step({a});\n")
+                format!("        let v{id} = expadd_step!(u{id}, {a});\n")
             }
             "log_add" | "log_add_itp" => {
                 pre.push_str(&lanes("Add"));
@@ -362,7 +362,7 @@ pub fn emit(em: &Emulator, name: &str) -> Option<String> {
 }
 
 /// Groups of 8 j per iteration of a kernel's main loop.
-const GROUPS: usize = 2;
+const GROUPS: usize = 1;
 
 /// The loop body `body` (one group of 8 j at `k`) for group `g`: its values `vN` / `tN`
 /// renamed `vN_g` / `tN_g`, its loads at `k + 8 g`.
@@ -405,7 +405,7 @@ pub fn emit_file(ems: &[(&str, &Emulator)]) -> Option<String> {
          //! from `bitstreams/pgdl/*.pgdl`: do not edit (the test `generated_is_current`\n\
          //! checks this file; `PGR_REGENERATE=1` rewrites it).\n\n\
          use std::arch::x86_64::*;\n\n\
-         use super::rt::{Lanes, add_step, add64, bcast, col, ftol_step, hsum64, load8, ltof_acc_step, zero};\n\n\
+         use super::rt::{\n    Lanes, add_step, add64, bcast, col, expadd_step, ftol_step, hsum64, load8, ltof_acc_step,\n    shift_step, zero,\n};\n\n\
          /// A generated kernel (see [`super::rt::Prepared::run`]).\n\
          pub(super) type Kernel = unsafe fn(&[Lanes<'_>], &[u128], &[Vec<u32>], usize, &mut [u64]) -> bool;\n\n\
          /// Every kernel: name, signature, function.\n\

@@ -5,7 +5,9 @@ use std::arch::x86_64::*;
 use super::super::lanes_avx2::{
     AddLanes, ExpAddLanes, FixLanes, FtoLLanes, LtoFAccLanes, MulDivLanes, ShiftLanes,
 };
-pub(super) use super::super::lanes_avx2::{add_step, ftol_step, hsum64, load8, ltof_acc_step};
+pub(super) use super::super::lanes_avx2::{
+    add_step, expadd_step, ftol_step, hsum64, load8, ltof_acc_step, shift_step,
+};
 use super::generated::KERNELS;
 use crate::emu::bind::Unit;
 use crate::emu::{DeviceWords, Emulator};
@@ -38,20 +40,31 @@ pub(super) fn lanes(em: &Emulator) -> Option<Vec<Lanes<'_>>> {
             Unit::LogMulDiv(p) => Lanes::MulDiv(MulDivLanes::new(p)?),
             Unit::LogShift(p) => Lanes::Shift(ShiftLanes::new(p)?),
             Unit::LogExpAdd(p) => Lanes::ExpAdd(ExpAddLanes::new(p)?),
-            Unit::LogAdd(p) if p.narrow_ok() => {
-                Lanes::Add(AddLanes::new(p.log().bits(), p.table_in_bits(), p.table())?)
+            Unit::LogAdd(p) if p.narrow_ok() => Lanes::Add(AddLanes::new(
+                p.log().bits(),
+                p.table_in_bits(),
+                em.table(id).unwrap_or(p.table()),
+            )?),
+            Unit::LogAddItp(p) if p.narrow_ok() => Lanes::Add(AddLanes::new(
+                p.log().bits(),
+                p.table_in_bits(),
+                em.table(id).unwrap_or(p.table()),
+            )?),
+            Unit::FtoL(p) if p.narrow_ok() => {
+                Lanes::FtoL(FtoLLanes::new(p, em.table(id).unwrap_or(p.narrow_table()))?)
             }
-            Unit::LogAddItp(p) if p.narrow_ok() => {
-                Lanes::Add(AddLanes::new(p.log().bits(), p.table_in_bits(), p.table())?)
-            }
-            Unit::FtoL(p) if p.narrow_ok() => Lanes::FtoL(FtoLLanes::new(p)?),
             Unit::LtoF(l) => {
                 // Its one reader, an accumulator (`signature`).
                 let r = nodes.iter().position(|n| n.inputs.contains(&id))?;
                 let Unit::FixAccum(p) = &em.units[r] else {
                     return None;
                 };
-                Lanes::LtoFAcc(LtoFAccLanes::new(l, p)?)
+                Lanes::LtoFAcc(LtoFAccLanes::new(
+                    l,
+                    p,
+                    em.table(id).unwrap_or(l.narrow_table()),
+                    em.poly(id),
+                )?)
             }
             Unit::InputJ(_) | Unit::FixAccum(_) => Lanes::None,
             _ => return None,

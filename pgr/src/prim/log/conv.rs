@@ -56,9 +56,13 @@ fn penc_bits(nfix: u32) -> Option<u32> {
 
 /// PGR's ftol table entry, raw (the carry is bit `nman`).
 fn ftol_table(adr: u64, nman: u32) -> u64 {
+    ftol_table_value(adr, nman) as u64
+}
+
+/// The binary64 value whose truncation is [`ftol_table`].
+fn ftol_table_value(adr: u64, nman: u32) -> f64 {
     let a = (adr as f64 + 0.5) / (1u64 << (nman + 2)) as f64;
-    let d = (1u64 << nman) as f64 * (1.0 + a).ln() / std::f64::consts::LN_2 + 0.5;
-    d as u64
+    (1u64 << nman) as f64 * (1.0 + a).ln() / std::f64::consts::LN_2 + 0.5
 }
 
 impl PgConvFtoL {
@@ -122,6 +126,14 @@ impl PgConvFtoL {
     /// `NMAN` bits, the carry in bit `NMAN`); the HDL generator's ROM.
     pub fn table(&self) -> &[u32] {
         &self.table
+    }
+
+    /// The unrounded value of table entry `adr`: the entry is its truncation (for the
+    /// emulator's tests of its in-register tables, which are fitted to such values and
+    /// then checked against every entry).
+    #[cfg(test)]
+    pub(crate) fn table_target(&self, adr: u64) -> f64 {
+        ftol_table_value(adr, self.log.frac())
     }
 
     /// Reference: one value, step by step as PGR's emulator (only the low `NFIX` bits of
@@ -329,10 +341,14 @@ pub struct PgConvLtoF {
 
 /// PGR's ltof table entry (before the hidden one).
 fn ltof_table(m: u64, nman: u32) -> u64 {
+    (ltof_table_value(m, nman) as u64) & mask(nman)
+}
+
+/// The binary64 value whose truncation, masked, is [`ltof_table`].
+fn ltof_table_value(m: u64, nman: u32) -> f64 {
     let depth = (1u64 << nman) as f64;
     let x = 2f64.powf(m as f64 / depth);
-    let y = depth * (x - 1.0) + 0.5;
-    (y as u64) & mask(nman)
+    depth * (x - 1.0) + 0.5
 }
 
 impl PgConvLtoF {
@@ -403,6 +419,15 @@ impl PgConvLtoF {
     /// The table `2^NMAN | T(m)` for every fraction `m`; the HDL generator's ROM.
     pub fn table(&self) -> &[u32] {
         &self.table
+    }
+
+    /// About the unrounded value of table entry `m`, `2^NMAN + 2^NMAN (2^(m/2^NMAN) - 1) +
+    /// 1/2` (the entry is its truncation up to the binary64 rounding of the sum): what the
+    /// emulator's in-register tables are fitted to before they are checked against every
+    /// entry.
+    pub(crate) fn table_target(&self, m: u64) -> f64 {
+        let nman = self.log.frac();
+        (1u64 << nman) as f64 + ltof_table_value(m, nman)
     }
 
     /// Reference: one value, step by step as PGR's emulator.
