@@ -7,8 +7,7 @@
 //! DQ, CD) or AVX2 enabled, when the processor has them (detected once at run time), so
 //! that the compiler vectorises it 8 or 4 lanes wide with vector leading-zero counts and
 //! variable shifts; on the portable level it runs as compiled for the crate's target (SSE2
-//! on x86-64). The binary64 loops use AVX-512 or the portable code only (`dispatch512!`:
-//! AVX2 measured slower there). Table-driven loops (log adders, `ftol`, `ltof`) are split
+//! on x86-64). Table-driven loops (log adders, `ftol`, `ltof`) are split
 //! on the AVX levels into a vector pass forming the table addresses, scalar table loads,
 //! and a vector pass for the rest (`with_lookup!`). The emulator's narrow evaluator runs
 //! its 32-bit loops, table loads included, through `slices1` / `slices2` instead: a frame
@@ -158,15 +157,15 @@ macro_rules! dispatch {
 }
 pub(crate) use dispatch;
 
-/// As [`dispatch!`](crate::simd::dispatch) but with AVX-512 or portable code only: for the
-/// binary64 loops, which measured slower compiled for AVX2 than for SSE2 (the
-/// `emulator` benchmark, `sph_density`, `PGR_SIMD=avx2`).
+/// The dispatch of the binary64 loops (the float units' rounding, the SPH kernel units,
+/// the float accumulators' scans): now the same as [`dispatch!`](crate::simd::dispatch).
+/// It used to leave the AVX2 level on the portable (SSE2) code, which had measured faster
+/// once; on the AVX2 benchmark machine (AMD EPYC) the AVX2 copies now run 1.75 - 2.3 times
+/// as fast (`cargo bench -p pgr --bench emulator`, one thread: `sph_density` NMAN 16 6 -> 17
+/// M/s, `sph_force` 7.4 -> 13.0, `gravity_f32` 22 -> 52; `docs/host-performance.md`).
 macro_rules! dispatch512 {
     ($e:expr) => {
-        match $crate::simd::tokens() {
-            $crate::simd::Tokens::Avx512(t) => $crate::simd::with_avx512(t, || $e),
-            _ => $e,
-        }
+        $crate::simd::dispatch!($e)
     };
 }
 pub(crate) use dispatch512;

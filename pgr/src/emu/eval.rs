@@ -450,7 +450,7 @@ fn acc_lanes_n<const N: usize, const FULL: bool, const RNE: bool>(
     let xs: [&[f64]; N] = std::array::from_fn(|a| &ws.f[inputs[a]][..len * LANES]);
     let lvl = if FULL { fast::LVL_FULL } else { fast::LVL_NONE };
     let k = *k;
-    // As `dispatch512!`, with the closure inlined into the AVX-512 frame for certain: left
+    // As `dispatch512!`, with the closure inlined into the level's frame for certain: left
     // to itself, the compiler keeps the larger variants out of line, compiled for SSE2.
     match crate::simd::tokens() {
         crate::simd::Tokens::Avx512(t) => crate::simd::with_avx512(
@@ -458,7 +458,12 @@ fn acc_lanes_n<const N: usize, const FULL: bool, const RNE: bool>(
             #[inline(always)]
             || lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
         ),
-        _ => lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+        crate::simd::Tokens::Avx2(t) => crate::simd::with_avx2(
+            t,
+            #[inline(always)]
+            || lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
+        ),
+        crate::simd::Tokens::Portable => lanes_loop::<N, RNE>(&mut acc, &xs, len, &k, lvl),
     }
     for (s, &id) in acc.iter().zip(ids) {
         ws.acc_f[id * LANES..(id + 1) * LANES].copy_from_slice(s);
