@@ -16,7 +16,10 @@
 //!
 //! Pipelines with a fused kernel (`pgr::emu::fused`: `gravity_g5`, `gravity_lns17`) get a
 //! second row on the AVX2 level, "fused", with the kernel turned on (it is off by default:
-//! the "fast 1T" figure is the narrow evaluator's), measured in the same run.
+//! the "fast 1T" figure is the narrow evaluator's), measured in the same run, and six
+//! indented rows measured alternately (three rounds, the best of each): the tables read by
+//! gathers (the default), scalar loads and polynomials (`pgr::emu::poly::Lookup`,
+//! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first.
 //!
 //! Baselines:
 //! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
@@ -706,12 +709,13 @@ fn emu_rates(
     // The ways of reading the tables (scalar loads, gathers, polynomials), with the fused
     // kernel off and on, measured alternately (three rounds, the best of each), so that a
     // load change on a shared machine does not decide their ratios.
-    let ab = avx2.then(|| {
+    let with_fused = pgr::emu::fused::kernel_name(emu).is_some();
+    let with_poly = pgr::emu::poly::count(emu) > 0;
+    // Only for the pipelines with table units the kernels read one way or another.
+    let ab = (avx2 && (with_fused || with_poly)).then(|| {
         use pgr::emu::poly::Lookup;
         let fused_was = pgr::emu::fused::enabled();
         let lookup_was = pgr::emu::poly::lookup();
-        let with_fused = pgr::emu::fused::kernel_name(emu).is_some();
-        let with_poly = pgr::emu::poly::count(emu) > 0;
         let mut best = [0.0f64; 6];
         for _ in 0..3 {
             for (k, b) in best.iter_mut().enumerate() {
