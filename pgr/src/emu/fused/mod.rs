@@ -361,7 +361,9 @@ pub fn emit(em: &Emulator, name: &str) -> Option<String> {
     ))
 }
 
-/// Groups of 8 j per iteration of a kernel's main loop.
+/// Groups of 8 j per iteration of a kernel's main loop: one, since with the tables shared
+/// and every step inlined, two groups spilled more than they overlapped (`gravity_g5` on the
+/// AVX2 benchmark machine: 0.92 of the narrow evaluator with two, 0.95 - 0.97 with one).
 const GROUPS: usize = 1;
 
 /// The loop body `body` (one group of 8 j at `k`) for group `g`: its values `vN` / `tN`
