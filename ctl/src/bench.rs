@@ -13,7 +13,11 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use pgr::emu::{Evaluator, HostArrays};
-use progrape::{DEFAULT_MAX_PARTICLES, Device, Session, accumulate, reference, run_direct};
+use pgr::ir::Role;
+use progrape::{
+    ChunkResults, DEFAULT_MAX_PARTICLES, Device, Session, accumulate, chunks, reference,
+    run_direct, slice_host,
+};
 use progrape_bitstreams::pgb::{Bitstream, BuildOptions};
 use progrape_bitstreams::shipped::pgdl_dir;
 use serde::Serialize;
@@ -51,6 +55,10 @@ pub struct BenchArgs {
     /// Threads of the mock chips, the direct emulator and the f64 kernel (0: all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Measure the board path and the emulator this many times, one after the other, and
+    /// keep the best time of each (for a machine shared with other work).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+    repeat: u32,
     /// Seed of the particle sets.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -363,6 +371,13 @@ pub struct Row {
     pub error_measure: String,
     /// Board rows: equal to the emulator bit for bit (when the emulator also ran).
     pub bit_exact: Option<bool>,
+    /// Board rows: the emulator direct's wall time over the board path's (the speed of
+    /// the board path relative to the `emulator` row).
+    pub board_per_emulator: Option<f64>,
+    /// Board rows: the wall time of the emulator's `run_words` on the board's words (no
+    /// range checks, no conversion) over the board path's: what the mock costs beyond
+    /// the emulator's own work.
+    pub board_per_emulator_words: Option<f64>,
 }
 
 /// One pipeline variant to measure.
@@ -470,6 +485,26 @@ fn variants(args: &BenchArgs) -> Result<Vec<Variant>, CtlError> {
     Ok(out)
 }
 
+/// CPU seconds (user and system) of the whole process so far, its finished threads
+/// included (`getrusage`), or NaN where it is not available.
+fn cpu_seconds() -> f64 {
+    use nix::sys::resource::{UsageWho, getrusage};
+    match getrusage(UsageWho::RUSAGE_SELF) {
+        Ok(u) => {
+            let s = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+            s(u.user_time()) + s(u.system_time())
+        }
+        Err(_) => f64::NAN,
+    }
+}
+
+/// Runs `f`, returning its result, wall seconds and CPU seconds.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
+    let (c, t) = (cpu_seconds(), Instant::now());
+    let r = f();
+    (r, t.elapsed().as_secs_f64(), cpu_seconds() - c)
+}
+
 fn rate(work: f64, seconds: f64) -> f64 {
     if seconds > 0.0 {
         work / seconds
@@ -502,6 +537,7 @@ fn one(
     let mut rows = Vec::new();
     let mut board = None;
     let mut direct = None;
+    let mut words_sum: Option<(HostArrays, f64)> = None;
     let mut ops = None;
     let show = !quiet;
     if let Some(bytes) = &v.container {
@@ -519,21 +555,96 @@ fn one(
             if loads == 1 { "" } else { "s" },
             g.slots()
         ));
-        if want_row(Backend::Board) {
-            let pb = progress::spinner(&format!("{name} {}: board path", v.precision), show);
-            let clock0 = s.mock().map(|m| m.elapsed_seconds());
-            let t = Instant::now();
-            let out = s.run(&c.i, &c.j).map_err(run_error)?;
-            let t_board = t.elapsed().as_secs_f64();
-            pb.finish_and_clear();
-            let modelled = match (clock0, s.mock()) {
-                (Some(c0), Some(m)) => Some(m.elapsed_seconds() - c0),
-                _ => None,
+        let eval = Evaluator::Fast { threads, block: 0 };
+        // The emulator's own work on the words the board computes on: one `run_words`
+        // per j-memory load (no range checks, as the mock's chips run), the conversion
+        // before the clock. The board path's target is measured against this.
+        let words = if want_row(Backend::Board) {
+            let codec = s.codec().map_err(run_error)?;
+            let emu = codec.emulator();
+            let iw = emu
+                .encode(Role::I, &c.i, codec.params())
+                .map_err(|e| run_error(e.into()))?;
+            let jw = chunks(nj, g.jmem_depth())
+                .into_iter()
+                .map(|r| {
+                    let js = slice_host(codec, Role::J, &c.j, r)?;
+                    Ok(emu.encode(Role::J, &js, codec.params())?)
+                })
+                .collect::<progrape::Result<Vec<_>>>()
+                .map_err(run_error)?;
+            Some((iw, jw))
+        } else {
+            None
+        };
+        // Best wall time and least CPU time of each path over the repeats.
+        let (mut t_board, mut t_direct, mut t_words) =
+            ([f64::INFINITY; 2], [f64::INFINITY; 2], [f64::INFINITY; 2]);
+        let keep = |best: &mut [f64; 2], wall: f64, cpu: f64| {
+            best[0] = best[0].min(wall);
+            best[1] = best[1].min(cpu);
+        };
+        let mut words_out = None;
+        let mut modelled = None;
+        let mut board_out = None;
+        for rep in 0..args.repeat {
+            let of = if args.repeat > 1 {
+                format!(" ({} of {})", rep + 1, args.repeat)
+            } else {
+                String::new()
             };
+            if want_row(Backend::Board) {
+                let pb =
+                    progress::spinner(&format!("{name} {}: board path{of}", v.precision), show);
+                let clock0 = s.mock().map(|m| m.elapsed_seconds());
+                let (out, wall, cpu) = timed(|| s.run(&c.i, &c.j));
+                board_out = Some(out.map_err(run_error)?);
+                keep(&mut t_board, wall, cpu);
+                pb.finish_and_clear();
+                modelled = match (clock0, s.mock()) {
+                    (Some(c0), Some(m)) => Some(m.elapsed_seconds() - c0),
+                    _ => None,
+                };
+            }
+            if let Some((iw, jw)) = &words {
+                let pb = progress::spinner(
+                    &format!("{name} {}: emulator on the words{of}", v.precision),
+                    show,
+                );
+                let emu = s.codec().map_err(run_error)?.emulator();
+                let (out, wall, cpu) = timed(|| {
+                    jw.iter()
+                        .map(|j| emu.run_words(iw, j, eval).map_err(progrape::Error::from))
+                        .collect::<progrape::Result<Vec<_>>>()
+                });
+                words_out = Some(out.map_err(run_error)?);
+                keep(&mut t_words, wall, cpu);
+                pb.finish_and_clear();
+            }
+            if want_row(Backend::Emulator) || want_row(Backend::Board) {
+                let pb = progress::spinner(&format!("{name} {}: emulator{of}", v.precision), show);
+                let codec = s.codec().map_err(run_error)?;
+                let (out, wall, cpu) = timed(|| {
+                    run_direct(codec, &c.i, &c.j, g.jmem_depth(), eval)
+                        .and_then(|chunks| accumulate(codec, ni, &chunks))
+                });
+                direct = Some((out.map_err(run_error)?, wall));
+                keep(&mut t_direct, wall, cpu);
+                pb.finish_and_clear();
+            }
+        }
+        let best = if args.repeat > 1 {
+            format!("best of {}, ", args.repeat)
+        } else {
+            String::new()
+        };
+        let times = |t: &[f64; 2]| format!("{:.2} s, {best}CPU {:.2} s", t[0], t[1]);
+        if let Some(out) = board_out {
             say(format!(
-                "  board path        {:>9.2} M interactions/s  ({t_board:.2} s: host conversion, \
-                 PIO, device, DMA, host sum)",
-                rate(work, t_board) / 1e6
+                "  board path        {:>9.2} M interactions/s  ({}: host conversion, PIO, \
+                 device, DMA, host sum)",
+                rate(work, t_board[0]) / 1e6,
+                times(&t_board)
             ));
             if let Some(m) = modelled {
                 say(format!(
@@ -544,22 +655,40 @@ fn one(
                     ops.unwrap_or(0)
                 ));
             }
-            board = Some((out, t_board, modelled));
+            board = Some((out, t_board[0], modelled));
         }
-        if want_row(Backend::Emulator) || board.is_some() {
-            let pb = progress::spinner(&format!("{name} {}: emulator", v.precision), show);
-            let eval = Evaluator::Fast { threads, block: 0 };
-            let codec = s.codec().map_err(run_error)?;
-            let t = Instant::now();
-            let chunks = run_direct(codec, &c.i, &c.j, g.jmem_depth(), eval).map_err(run_error)?;
-            let out = accumulate(codec, ni, &chunks).map_err(run_error)?;
-            let t_direct = t.elapsed().as_secs_f64();
-            pb.finish_and_clear();
+        if let Some(out) = &words_out {
             say(format!(
-                "  emulator direct   {:>9.2} M interactions/s  ({t_direct:.2} s, fast evaluator)",
-                rate(work, t_direct) / 1e6
+                "  emulator on words {:>9.2} M interactions/s  ({}: run_words per j-memory \
+                 load, no range checks, conversion not timed)",
+                rate(work, t_words[0]) / 1e6,
+                times(&t_words)
             ));
-            direct = Some((out, t_direct));
+            let codec = s.codec().map_err(run_error)?;
+            let host = out
+                .iter()
+                .map(|w| {
+                    codec
+                        .emulator()
+                        .decode(w, codec.params())
+                        .map_err(progrape::Error::from)
+                })
+                .collect::<progrape::Result<Vec<_>>>()
+                .map_err(run_error)?;
+            let r = ChunkResults {
+                words: out.clone(),
+                host,
+            };
+            words_sum = Some((accumulate(codec, ni, &r).map_err(run_error)?, t_words[0]));
+        }
+        if let Some((out, _)) = direct.take() {
+            say(format!(
+                "  emulator direct   {:>9.2} M interactions/s  ({}: conversion, range-checked \
+                 run, decode)",
+                rate(work, t_direct[0]) / 1e6,
+                times(&t_direct)
+            ));
+            direct = Some((out, t_direct[0]));
         }
     }
     let pb = progress::spinner(&format!("{name}: plain f64 kernel"), show);
@@ -592,6 +721,8 @@ fn one(
         error: 0.0,
         error_measure: String::new(),
         bit_exact: None,
+        board_per_emulator: None,
+        board_per_emulator_words: None,
     };
     if let Some((out, t_board, modelled)) = &board {
         let (lines, summary, e) = errors(name, out, &want);
@@ -599,15 +730,31 @@ fn one(
             "  board / f64 {:.3}{}",
             t_plain / t_board,
             direct.as_ref().map_or(String::new(), |(_, td)| format!(
-                ", board / emulator {:.3}",
+                ", board / emulator direct {:.3}",
                 td / t_board
             ))
         ));
+        if let Some((_, tw)) = &words_sum {
+            say(format!(
+                "  board / emulator on words {:.3} (the mock's cost against the emulator's own)",
+                tw / t_board
+            ));
+        }
         say("  error against float64 (same run):".into());
         for l in lines {
             say(format!("    {l}"));
         }
-        let same = direct.as_ref().map(|(d, _)| out.first_bit_difference(d));
+        let same = direct
+            .as_ref()
+            .map(|(d, _)| out.first_bit_difference(d))
+            .or_else(|| words_sum.as_ref().map(|(w, _)| out.first_bit_difference(w)));
+        if let (Some((d, _)), Some((w, _))) = (&direct, &words_sum)
+            && let Some(diff) = d.first_bit_difference(w)
+        {
+            return Err(CtlError::Check(format!(
+                "{name}: the emulator's run on the words differs from its direct run: {diff}"
+            )));
+        }
         match &same {
             Some(None) => say("  board == emulator, bit for bit: yes".into()),
             Some(Some(d)) => say(format!(
@@ -624,6 +771,8 @@ fn one(
             error: e,
             error_measure: summary,
             bit_exact: same.map(|d| d.is_none()),
+            board_per_emulator: direct.as_ref().map(|(_, td)| td / t_board),
+            board_per_emulator_words: words_sum.as_ref().map(|(_, tw)| tw / t_board),
             ..base(Backend::Board, *t_board)
         });
     }

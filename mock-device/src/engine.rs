@@ -69,4 +69,31 @@ pub trait Engine: Send {
     /// `job.ni * geometry.fwords()` words: slot after slot, `fwords` words each. An error
     /// makes the board report the chip's `ERR_CHIPn` and no results.
     fn compute(&mut self, job: &Job<'_>, results: &mut [u64]) -> Result<(), EngineError>;
+
+    /// Whether this engine computes the jobs of several chips in one go
+    /// ([`Engine::compute_batch`]) better than one call per chip: an engine whose cost per
+    /// call (setting up for the j-memory, threads) is high against its cost per i-particle.
+    /// The board then hands the jobs of every active chip whose engine batches and which
+    /// is configured with the same design (an equal [`Identity`]) to the first such
+    /// chip's engine, instead of running one thread per chip; a chip whose engine does
+    /// not batch computes on its own. `false` by default.
+    fn batches(&self) -> bool {
+        false
+    }
+
+    /// Computes `jobs` (the chips of one run, all of this engine's design), the results of
+    /// `jobs[k]` into `results[k]` (each exactly `ni * fwords` words, as for
+    /// [`Engine::compute`]); one outcome per job, so that the board reports exactly the
+    /// chips that failed. Each job's results must be those [`Engine::compute`] would give
+    /// it alone. The default computes the jobs one after another.
+    fn compute_batch(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        jobs.iter()
+            .zip(results.iter_mut())
+            .map(|(job, out)| self.compute(job, out))
+            .collect()
+    }
 }

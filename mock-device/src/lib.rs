@@ -66,8 +66,14 @@
 //!   for both); the read after them sees the operation finished. A wait for an interrupt
 //!   finishes whatever is in flight at once. The DMA block is written to host memory at
 //!   completion, built from the results and `DMA_SEQ` as they were at `START`.
-//! - **Inputs are latched at `RUN`**: the engines compute when the run starts, from the
-//!   j-memory, i-registers and counts of that moment; later writes change the next run.
+//! - **Inputs are latched at `RUN`**: the engines compute from the j-memory, i-registers
+//!   and counts of that moment; later writes change the next run. Engines that batch
+//!   ([`Engine::batches`], the PGR emulator's) compute the chips of one design in one
+//!   call, and with [`MockConfig::speculate`] (the default) when the host next looks at
+//!   the board rather than at `RUN`: if the host has written the next run's i-registers
+//!   and counts by then, that run is computed in the same call and a `RUN` with exactly
+//!   those inputs takes its results. Nothing the host can read tells the two apart
+//!   (`runtime/tests/mock_ahead.rs`); [`MockStats::runs_ahead`] counts the runs taken.
 //! - `RUN` while a run is busy and `START` while a DMA is busy are ignored (with a warning
 //!   in the log); `START` while a run is busy sets `ERR_NO_RESULTS`. `ABORT` wins over
 //!   `RUN`/`START` written in the same word.

@@ -10,6 +10,12 @@
 //! chip's 64-bit result words, slot after slot, `FWORDS` each: the layout of a DMA block's
 //! payload (`progrape_iface::write_dma_block`).
 //!
+//! The engine batches ([`Engine::batches`]): the board gives it the jobs of all chips of
+//! its design at once, and it runs their i-particles side by side in one emulator call
+//! over the j-memory, unpacked once while its words stay the same (the board broadcasts
+//! j to all four chips). The evaluator's threads split that call's i-particles, the
+//! calling thread computing one share itself.
+//!
 //! # The payload
 //!
 //! The driver streams whatever bytes it is given; for a mock chip those are
@@ -82,6 +88,8 @@ pub struct PgrEngine {
     /// host loaded once serves many runs (one per i batch), and unpacking it again for
     /// each would cost more than the emulator's own work on a few i-particles.
     j_cache: Option<(Vec<u32>, DeviceWords)>,
+    /// The i-registers of a batch of chips side by side (kept between runs).
+    i_words: Vec<u32>,
 }
 
 impl Default for PgrEngine {
@@ -104,6 +112,7 @@ impl PgrEngine {
             evaluator,
             loaded: None,
             j_cache: None,
+            i_words: Vec::new(),
         }
     }
 
@@ -184,56 +193,233 @@ impl Engine for PgrEngine {
     }
 
     fn compute(&mut self, job: &Job<'_>, results: &mut [u64]) -> Result<(), EngineError> {
-        let fail = |reason: String| EngineError::Compute { reason };
-        let loaded = self
-            .loaded
-            .as_ref()
-            .ok_or_else(|| fail("no design is loaded".to_string()))?;
-        let g = loaded.identity.geometry;
-        if job.geometry != g {
-            return Err(fail(format!(
-                "the run is for {:?}, the loaded design is {g:?}",
-                job.geometry
-            )));
+        self.compute_batch(std::slice::from_ref(job), &mut [results])
+            .pop()
+            .unwrap_or_else(|| {
+                Err(EngineError::Compute {
+                    reason: "no outcome".to_string(),
+                })
+            })
+    }
+
+    fn batches(&self) -> bool {
+        true
+    }
+
+    /// One emulator call for every job whose j-memory holds the same j-particles as the
+    /// first's (the board broadcasts j to all four chips): their i-particles side by
+    /// side over the j-set unpacked once, on the evaluator's threads. A job with other
+    /// j-particles runs on its own after them.
+    fn compute_batch(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        let fail = |reason: String| Err(EngineError::Compute { reason });
+        let mut outcomes: Vec<Result<(), EngineError>> = Vec::with_capacity(jobs.len());
+        let Some(loaded) = self.loaded.as_ref() else {
+            return jobs
+                .iter()
+                .map(|_| fail("no design is loaded".to_string()))
+                .collect();
+        };
+        // The jobs that may run, each checked as a chip checks its run.
+        let mut ok = Vec::with_capacity(jobs.len());
+        for (job, out) in jobs.iter().zip(results.iter()) {
+            let g = loaded.identity.geometry;
+            let checked = if job.geometry != g {
+                fail(format!(
+                    "the run is for {:?}, the loaded design is {g:?}",
+                    job.geometry
+                ))
+            } else if job.ni > g.slots() || job.nj > g.jmem_depth() {
+                fail(format!(
+                    "{} i-particles and {} j-particles: the design has {} slots and a \
+                     j-memory of {}",
+                    job.ni,
+                    job.nj,
+                    g.slots(),
+                    g.jmem_depth()
+                ))
+            } else if job.i_words.len() != job.ni * g.iwords()
+                || job.j_words.len() != job.nj * g.jwords()
+                || out.len() != job.ni * g.fwords()
+            {
+                fail(format!(
+                    "{} i-register words, {} j-memory words and room for {} results for \
+                     {} i- and {} j-particles of {}, {} and {} words",
+                    job.i_words.len(),
+                    job.j_words.len(),
+                    out.len(),
+                    job.ni,
+                    job.nj,
+                    g.iwords(),
+                    g.jwords(),
+                    g.fwords()
+                ))
+            } else {
+                Ok(())
+            };
+            ok.push(checked.is_ok());
+            outcomes.push(checked);
         }
-        if job.ni > g.slots() || job.nj > g.jmem_depth() {
-            return Err(fail(format!(
-                "{} i-particles and {} j-particles: the design has {} slots and a j-memory \
-                 of {}",
-                job.ni,
-                job.nj,
-                g.slots(),
-                g.jmem_depth()
-            )));
+        // The first runnable job's j-memory, and the runnable jobs that hold the same.
+        let mut pending: Vec<usize> = (0..jobs.len()).filter(|&k| ok[k]).collect();
+        while let Some(&first) = pending.first() {
+            if let Err(reason) = self.cache_j(&jobs[first]) {
+                for &k in &pending {
+                    outcomes[k] = fail(reason.clone());
+                }
+                break;
+            }
+            let (now, later): (Vec<usize>, Vec<usize>) =
+                pending.iter().partition(|&&k| self.holds_j(&jobs[k]));
+            pending = later;
+            if let Err(reason) = self.run_group(jobs, results, &now) {
+                for &k in &now {
+                    outcomes[k] = fail(reason.clone());
+                }
+            }
+        }
+        outcomes
+    }
+}
+
+impl PgrEngine {
+    /// Makes the j-memory of `job` the cached j-set: unpacked again only when its words
+    /// or its count changed (a comparison of the words, far cheaper than unpacking them).
+    fn cache_j(&mut self, job: &Job<'_>) -> Result<(), String> {
+        if self.holds_j(job) {
+            return Ok(());
+        }
+        self.j_cache = None;
+        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
+        let j = loaded
+            .layout
+            .unpack32(Role::J, job.j_words, job.nj)
+            .map_err(|e| e.to_string())?;
+        self.j_cache = Some((job.j_words.to_vec(), j));
+        Ok(())
+    }
+
+    /// Whether the cached j-set is the j-memory of `job`.
+    fn holds_j(&self, job: &Job<'_>) -> bool {
+        match &self.j_cache {
+            Some((words, j)) => j.n == job.nj && words.as_slice() == job.j_words,
+            None => false,
+        }
+    }
+
+    /// Runs the jobs `group` (all on the cached j-set) in one emulator call: their
+    /// i-registers side by side, the results split back per job.
+    fn run_group(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+        group: &[usize],
+    ) -> Result<(), String> {
+        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
+        let Some((_, j)) = &self.j_cache else {
+            return Err("the j-memory cache is empty".to_string());
+        };
+        self.i_words.clear();
+        let mut ni = 0;
+        for &k in group {
+            self.i_words.extend_from_slice(jobs[k].i_words);
+            ni += jobs[k].ni;
         }
         let i = loaded
             .layout
-            .unpack32(Role::I, job.i_words, job.ni)
-            .map_err(|e| fail(e.to_string()))?;
-        // The j-memory as of this run: unpacked again only when its words or its count
-        // changed (a comparison of the words, far cheaper than unpacking them).
-        let fresh = match &self.j_cache {
-            Some((words, j)) => j.n != job.nj || words.as_slice() != job.j_words,
-            None => true,
-        };
-        if fresh {
-            self.j_cache = None;
-            let j = loaded
+            .unpack32(Role::I, &self.i_words, ni)
+            .map_err(|e| e.to_string())?;
+        let acc = run_split(&loaded.emu, &i, j, self.evaluator).map_err(|e| e.to_string())?;
+        let mut first = 0;
+        for &k in group {
+            let n = jobs[k].ni;
+            let part = DeviceWords {
+                n,
+                per_particle: acc.per_particle,
+                words: acc.words[first * acc.per_particle..(first + n) * acc.per_particle].to_vec(),
+            };
+            first += n;
+            loaded
                 .layout
-                .unpack32(Role::J, job.j_words, job.nj)
-                .map_err(|e| fail(e.to_string()))?;
-            self.j_cache = Some((job.j_words.to_vec(), j));
+                .pack_results(&part, results[k])
+                .map_err(|e| e.to_string())?;
         }
-        let Some((_, j)) = &self.j_cache else {
-            return Err(fail("the j-memory cache is empty".to_string()));
-        };
-        let acc = loaded
-            .emu
-            .run_words(&i, j, self.evaluator)
-            .map_err(|e| fail(e.to_string()))?;
-        loaded
-            .layout
-            .pack_results(&acc, results)
-            .map_err(|e| fail(e.to_string()))
+        Ok(())
     }
+}
+
+/// i-particles per lane block of the emulator's fast evaluator for pipelines with float
+/// accumulators (`pgr::emu`'s `LANES`): the threads' shares are whole blocks where
+/// every thread gets at least one.
+const LANES: usize = 8;
+
+/// `emu.run_words(i, j, evaluator)`, with the fast evaluator's threads over i taken here:
+/// the calling thread computes the first share itself (one thread spawned fewer than the
+/// emulator's own split, which waits for all of its threads), every share on one thread
+/// of the emulator. The shares are contiguous ranges of i, and a share's results do not
+/// depend on the others', so the words are those of one call on all of i (`pgr`'s tests
+/// prove the fast evaluator equal to the reference for any i count and split).
+fn run_split(
+    emu: &Emulator,
+    i: &DeviceWords,
+    j: &DeviceWords,
+    evaluator: Evaluator,
+) -> Result<DeviceWords, pgr::emu::EmuError> {
+    let Evaluator::Fast { threads, block } = evaluator else {
+        return emu.run_words(i, j, evaluator);
+    };
+    let one = Evaluator::Fast { threads: 1, block };
+    let threads = match threads {
+        0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
+        t => t,
+    };
+    let parts = threads.min(i.n).max(1);
+    if parts == 1 {
+        return emu.run_words(i, j, one);
+    }
+    let unit = if i.n >= LANES * parts { LANES } else { 1 };
+    let per = i.n.div_ceil(unit).div_ceil(parts) * unit;
+    let w = i.per_particle;
+    let shares: Vec<DeviceWords> = i
+        .words
+        .chunks(per * w)
+        .map(|c| DeviceWords {
+            n: c.len() / w.max(1),
+            per_particle: w,
+            words: c.to_vec(),
+        })
+        .collect();
+    let (head, tail) = shares
+        .split_first()
+        .ok_or_else(|| pgr::emu::EmuError::Shape("no i-particle to split".to_string()))?;
+    let done: Vec<Result<DeviceWords, pgr::emu::EmuError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = tail
+            .iter()
+            .map(|share| s.spawn(move || emu.run_words(share, j, one)))
+            .collect();
+        let mut done = vec![emu.run_words(head, j, one)];
+        for h in handles {
+            done.push(h.join().unwrap_or_else(|_| {
+                Err(pgr::emu::EmuError::Internal(
+                    "an emulator thread panicked".to_string(),
+                ))
+            }));
+        }
+        done
+    });
+    let mut out = DeviceWords {
+        n: 0,
+        per_particle: 0,
+        words: Vec::with_capacity(i.n * emu.per_particle(Role::Result)),
+    };
+    for d in done {
+        let d = d?;
+        out.n += d.n;
+        out.per_particle = d.per_particle;
+        out.words.extend_from_slice(&d.words);
+    }
+    Ok(out)
 }

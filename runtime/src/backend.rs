@@ -164,8 +164,9 @@ impl Boards {
     pub fn open(spec: &DeviceSpec, opts: &BackendOptions) -> Result<Boards> {
         let mut so = opts.session.clone();
         let k = spec.boards();
-        // The chips of every board compute side by side: share the cores among them.
-        so.mock.threads = (cores(opts.threads) / (NCHIP * k)).max(1);
+        // The boards compute side by side, each mock board's chips in one emulator call
+        // on its threads: share the cores among the boards.
+        so.mock.threads = (cores(opts.threads) / k).max(1);
         let sessions = match spec {
             DeviceSpec::Auto => vec![Session::open_with(Target::Auto, &so)?],
             DeviceSpec::Mock { boards } => (0..*boards)

@@ -47,8 +47,9 @@ pub enum Target {
 pub struct MockOptions {
     /// The board's settings (interrupts, timing model, ...).
     pub config: MockConfig,
-    /// Threads each mock chip's emulator uses (0: all cores). The mock's four chips compute
-    /// side by side (`MockConfig::parallel_chips`), each on its own thread besides these.
+    /// Threads of the mock board's emulator (0: all cores). The chips of a run, configured
+    /// with one design, compute in one emulator call on these threads, the thread that
+    /// starts the run among them (`progrape_mock::Engine::batches`).
     pub threads: usize,
     /// Configure the mock chips as a board is configured: from the container's `xilinx`
     /// payload (the data field of its `.bit` file, which for a mock chip holds the mock's

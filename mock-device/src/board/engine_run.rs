@@ -55,8 +55,7 @@ impl State {
             return;
         }
         let mut cycles = 0u64;
-        let mut active: Vec<(usize, &mut Chip)> = Vec::new();
-        for (c, chip) in self.chips.iter_mut().enumerate() {
+        for chip in self.chips.iter_mut() {
             let ni = chip.ni as usize;
             let Some(id) = chip.identity.filter(|_| ni > 0) else {
                 continue;
@@ -68,31 +67,48 @@ impl State {
                 u64::from(id.latency_cycles),
             ));
             chip.run_ni = ni;
-            active.push((c, chip));
         }
-        // The chips compute side by side, as on the board: one thread per active chip
-        // (each engine's results depend on its own chip only, so the order is free).
-        let failed: Vec<(usize, String)> = if active.len() <= 1 || !self.cfg.parallel_chips {
-            active
-                .into_iter()
-                .filter_map(|(c, chip)| chip.compute().err().map(|e| (c, e.to_string())))
-                .collect()
+        if let Some(failed) = self.take_speculation() {
+            self.finish_start(cycles, failed);
+        } else if self.cfg.speculate && self.batch_of_run().is_some() {
+            // Computed when the host next looks (`settle`), with the next run's
+            // i-registers if it has written them by then.
+            for chip in self.chips.iter_mut() {
+                let Chip {
+                    identity,
+                    ireg,
+                    latched_i,
+                    run_ni,
+                    ..
+                } = chip;
+                if let Some(id) = identity.filter(|_| *run_ni > 0) {
+                    let n = *run_ni * id.geometry.iwords();
+                    latched_i[..n].copy_from_slice(&ireg[..n]);
+                }
+            }
+            self.deferred = Some(cycles);
         } else {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = active
-                    .into_iter()
-                    .map(|(c, chip)| (c, s.spawn(move || chip.compute())))
-                    .collect();
-                handles
-                    .into_iter()
-                    .filter_map(|(c, h)| match h.join() {
-                        Ok(Ok(())) => None,
-                        Ok(Err(e)) => Some((c, e.to_string())),
-                        Err(_) => Some((c, "the engine panicked".to_string())),
-                    })
-                    .collect()
-            })
+            let failed = self.compute_chips();
+            self.finish_start(cycles, failed);
+        }
+    }
+
+    /// Computes a deferred run (see `start_run`) and finishes starting it: called before
+    /// anything the host does that could see the run or its results (everything but
+    /// writes to the i-registers and the NI registers, which the run does not read: it
+    /// latched them), so that the host sees the board exactly as if the run had been
+    /// computed at RUN.
+    pub(super) fn settle(&mut self) {
+        let Some(cycles) = self.deferred.take() else {
+            return;
         };
+        let failed = self.compute_deferred();
+        self.finish_start(cycles, failed);
+    }
+
+    /// The second half of `start_run`, once the chips have computed (`failed`: the chips
+    /// whose engine failed).
+    fn finish_start(&mut self, cycles: u64, failed: Vec<(usize, String)>) {
         for (c, e) in failed {
             tracing::warn!(chip = c, error = %e, "mock chip: run failed");
             self.run_chip_faults |= 1 << c;
@@ -114,6 +130,310 @@ impl State {
         if self.cfg.busy_polls == 0 && !stuck {
             self.complete_run();
         }
+    }
+
+    /// Computes the chips of the run just started (`run_ni > 0`); returns the chips that
+    /// failed, with why. Chips configured with one design whose engines batch
+    /// ([`Engine::batches`]) go to the first one's engine in one
+    /// [`Engine::compute_batch`] call (which uses its own threads); every other chip
+    /// computes on its own thread, side by side as on the board (each engine's results
+    /// depend on its own chip only, so the order is free), or one after another without
+    /// `parallel_chips`.
+    fn compute_chips(&mut self) -> Vec<(usize, String)> {
+        let mut failed = Vec::new();
+        let lead = self
+            .chips
+            .iter()
+            .position(|c| c.run_ni > 0 && c.identity.is_some() && c.engine.batches());
+        let lead_id = lead.and_then(|c| self.chips[c].identity);
+        let mut batch: Vec<usize> = Vec::new();
+        if let Some(id) = lead_id {
+            batch = (0..NCHIP)
+                .filter(|&c| {
+                    let chip = &self.chips[c];
+                    chip.run_ni > 0 && chip.identity == Some(id) && chip.engine.batches()
+                })
+                .collect();
+        }
+        if batch.len() > 1 {
+            let mut engine: Option<&mut Box<dyn Engine>> = None;
+            let mut jobs = Vec::with_capacity(batch.len());
+            let mut outs: Vec<&mut [u64]> = Vec::with_capacity(batch.len());
+            for (c, chip) in self.chips.iter_mut().enumerate() {
+                if !batch.contains(&c) {
+                    continue;
+                }
+                let Chip {
+                    engine: e,
+                    identity,
+                    jmem,
+                    ireg,
+                    results,
+                    nj,
+                    run_ni,
+                    ..
+                } = chip;
+                let Some(id) = *identity else {
+                    continue;
+                };
+                let g = id.geometry;
+                let (ni, nj) = (*run_ni, *nj as usize);
+                jobs.push(Job {
+                    geometry: g,
+                    ni,
+                    nj,
+                    i_words: &ireg[..ni * g.iwords()],
+                    j_words: &jmem[..nj * g.jwords()],
+                });
+                outs.push(&mut results[..ni * g.fwords()]);
+                if engine.is_none() {
+                    engine = Some(e);
+                }
+            }
+            if let Some(e) = engine {
+                // As a chip's thread would: a panicking engine fails its chips, not the
+                // host (the board's state stays consistent register by register).
+                let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    e.compute_batch(&jobs, &mut outs)
+                }))
+                .unwrap_or_default();
+                for (k, &c) in batch.iter().enumerate() {
+                    match outcomes.get(k) {
+                        Some(Ok(())) => {}
+                        Some(Err(err)) => failed.push((c, err.to_string())),
+                        None => failed.push((c, "the engine panicked".to_string())),
+                    }
+                }
+            }
+        } else {
+            batch.clear();
+        }
+        let rest: Vec<(usize, &mut Chip)> = self
+            .chips
+            .iter_mut()
+            .enumerate()
+            .filter(|(c, chip)| chip.run_ni > 0 && !batch.contains(c))
+            .collect();
+        if rest.len() <= 1 || !self.cfg.parallel_chips {
+            failed.extend(
+                rest.into_iter()
+                    .filter_map(|(c, chip)| chip.compute().err().map(|e| (c, e.to_string()))),
+            );
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = rest
+                    .into_iter()
+                    .map(|(c, chip)| (c, s.spawn(move || chip.compute())))
+                    .collect();
+                failed.extend(handles.into_iter().filter_map(|(c, h)| match h.join() {
+                    Ok(Ok(())) => None,
+                    Ok(Err(e)) => Some((c, e.to_string())),
+                    Err(_) => Some((c, "the engine panicked".to_string())),
+                }));
+            });
+        }
+        failed
+    }
+
+    /// The chips of the run just started if they all go to one batching engine: the
+    /// lead chip and its identity.
+    fn batch_of_run(&self) -> Option<(usize, Identity)> {
+        let lead = self.chips.iter().position(|c| c.run_ni > 0)?;
+        let id = self.chips[lead].identity?;
+        if !self.chips[lead].engine.batches() {
+            return None;
+        }
+        self.chips
+            .iter()
+            .all(|c| c.run_ni == 0 || (c.identity == Some(id) && c.engine.batches()))
+            .then_some((lead, id))
+    }
+
+    /// The next run as far as the host has written it (its i-registers and counts), if it
+    /// is one the engine of this run's chips can compute with it: another run (some
+    /// chip's i-registers or count differ from what this run latched), every active chip
+    /// of design `id` with a valid count.
+    fn next_run(&self, id: Identity) -> bool {
+        let g = id.geometry;
+        let mut active = false;
+        let mut differs = false;
+        for chip in &self.chips {
+            let ni = chip.ni as usize;
+            if ni != chip.run_ni {
+                differs = true;
+            }
+            if ni == 0 {
+                continue;
+            }
+            active = true;
+            let nj = chip.nj as usize;
+            if chip.identity != Some(id) || !chip.done || ni > g.slots() || nj == 0 {
+                return false;
+            }
+            if nj > g.jmem_depth() {
+                return false;
+            }
+            let n = ni * g.iwords();
+            if ni == chip.run_ni && chip.ireg[..n] != chip.latched_i[..n] {
+                differs = true;
+            }
+        }
+        active && differs
+    }
+
+    /// Computes the deferred run from the i-registers it latched, and with it, in the same
+    /// engine call, the next run when the host has written that already (`next_run`):
+    /// its results wait in `spec_results` for a RUN with exactly those inputs
+    /// (`take_speculation`). Returns the run's failed chips.
+    fn compute_deferred(&mut self) -> Vec<(usize, String)> {
+        self.spec_valid = false;
+        let Some((_, id)) = self.batch_of_run() else {
+            return self.compute_chips();
+        };
+        let g = id.geometry;
+        let ahead = self.next_run(id);
+        let mut engine: Option<&mut Box<dyn Engine>> = None;
+        let mut jobs = Vec::with_capacity(2 * NCHIP);
+        let mut outs: Vec<&mut [u64]> = Vec::with_capacity(2 * NCHIP);
+        // (chip, whether the job is the next run's)
+        let mut whose: Vec<(usize, bool)> = Vec::with_capacity(2 * NCHIP);
+        let mut next_jobs = Vec::with_capacity(NCHIP);
+        let mut next_outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
+        let mut next_whose = Vec::with_capacity(NCHIP);
+        for (c, chip) in self.chips.iter_mut().enumerate() {
+            let Chip {
+                engine: e,
+                jmem,
+                ireg,
+                latched_i,
+                results,
+                spec_results,
+                spec_i,
+                spec,
+                nj,
+                ni,
+                run_ni,
+                jgen,
+                identity,
+                ..
+            } = chip;
+            let j_words = &jmem[..*nj as usize * g.jwords()];
+            if *run_ni > 0 {
+                jobs.push(Job {
+                    geometry: g,
+                    ni: *run_ni,
+                    nj: *nj as usize,
+                    i_words: &latched_i[..*run_ni * g.iwords()],
+                    j_words,
+                });
+                outs.push(&mut results[..*run_ni * g.fwords()]);
+                whose.push((c, false));
+                if engine.is_none() {
+                    engine = Some(e);
+                }
+            }
+            *spec = None;
+            if ahead {
+                let n = *ni as usize;
+                spec_i[..n * g.iwords()].copy_from_slice(&ireg[..n * g.iwords()]);
+                *spec = Some(SpecKey {
+                    ni: n,
+                    nj: *nj,
+                    jgen: *jgen,
+                    identity: *identity,
+                    error: None,
+                });
+                if n > 0 {
+                    next_jobs.push(Job {
+                        geometry: g,
+                        ni: n,
+                        nj: *nj as usize,
+                        i_words: &spec_i[..n * g.iwords()],
+                        j_words,
+                    });
+                    next_outs.push(&mut spec_results[..n * g.fwords()]);
+                    next_whose.push((c, true));
+                }
+            }
+        }
+        jobs.extend(next_jobs);
+        outs.extend(next_outs);
+        whose.extend(next_whose);
+        let Some(e) = engine else {
+            return Vec::new();
+        };
+        let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            e.compute_batch(&jobs, &mut outs)
+        }))
+        .unwrap_or_default();
+        drop(outs);
+        drop(jobs);
+        let mut failed = Vec::new();
+        for (k, &(c, next)) in whose.iter().enumerate() {
+            let error = match outcomes.get(k) {
+                Some(Ok(())) => None,
+                Some(Err(err)) => Some(err.to_string()),
+                None => Some("the engine panicked or gave no outcome".to_string()),
+            };
+            match (next, error) {
+                (false, Some(e)) => failed.push((c, e)),
+                (true, Some(e)) => {
+                    if let Some(key) = self.chips[c].spec.as_mut() {
+                        key.error = Some(e);
+                    }
+                }
+                _ => {}
+            }
+        }
+        self.spec_valid = ahead;
+        failed
+    }
+
+    /// At RUN: the results computed ahead for exactly this run's inputs (every chip's
+    /// count, i-registers, j-memory and design as they were when they were computed),
+    /// moved into the chips' results; returns the chips whose engine failed on it. `None`
+    /// (and nothing moved) when there are none or the inputs changed since.
+    fn take_speculation(&mut self) -> Option<Vec<(usize, String)>> {
+        if !std::mem::take(&mut self.spec_valid) {
+            return None;
+        }
+        let hit = self.chips.iter().all(|chip| {
+            let Some(key) = &chip.spec else {
+                return false;
+            };
+            if key.ni != chip.run_ni {
+                return false;
+            }
+            if key.ni == 0 {
+                return true;
+            }
+            let Some(id) = chip
+                .identity
+                .filter(|_| chip.done && key.identity == chip.identity)
+            else {
+                return false;
+            };
+            let n = key.ni * id.geometry.iwords();
+            key.nj == chip.nj && key.jgen == chip.jgen && chip.spec_i[..n] == chip.ireg[..n]
+        });
+        if !hit {
+            self.runs_ahead_missed += 1;
+            return None;
+        }
+        self.runs_ahead += 1;
+        let mut failed = Vec::new();
+        for (c, chip) in self.chips.iter_mut().enumerate() {
+            let Some(key) = chip.spec.take() else {
+                continue;
+            };
+            if key.ni > 0 {
+                std::mem::swap(&mut chip.results, &mut chip.spec_results);
+                if let Some(e) = key.error {
+                    failed.push((c, e));
+                }
+            }
+        }
+        Some(failed)
     }
 
     pub(super) fn tick_run(&mut self) {

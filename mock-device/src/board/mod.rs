@@ -46,10 +46,20 @@ pub struct MockConfig {
     pub dma_mask_bits: u8,
     /// Most bytes of DMA buffers mapped at once (the stand-in of `RLIMIT_MEMLOCK`).
     pub memlock_bytes: u64,
-    /// Whether the chips of a run compute side by side, one thread each, as the board's
-    /// chips do (the default); `false` runs them one after another on the thread that
-    /// starts the run (for tests that count allocations per thread, or for debugging).
+    /// Whether the chips of a run whose engines do not batch ([`Engine::batches`])
+    /// compute side by side, one thread each, as the board's chips do (the default);
+    /// `false` runs them one after another on the thread that starts the run (for tests
+    /// that count allocations per thread, or for debugging). Chips whose engines batch
+    /// compute in one engine call, on the engine's threads.
     pub parallel_chips: bool,
+    /// Whether the mock computes two runs in one engine call where it can (the default):
+    /// a run is computed when the host next looks at the board rather than at `RUN`, and
+    /// if by then the host has written the next run's i-registers and counts (as it does
+    /// when it overlaps its writes with a run), the engine computes that run too, over the
+    /// same j-memory; its results wait for a `RUN` with exactly those inputs. The host
+    /// sees the same registers, interrupts, DMA blocks and modelled times either way;
+    /// only engines that batch ([`Engine::batches`]) take part.
+    pub speculate: bool,
 }
 
 /// Environment variable that sets [`MockConfig::default`]'s `busy_polls` (a number), so that
@@ -72,6 +82,7 @@ impl Default for MockConfig {
             dma_mask_bits: 32,
             memlock_bytes: 64 << 20,
             parallel_chips: true,
+            speculate: true,
         };
         cfg.apply_env(
             std::env::var(ENV_BUSY_POLLS).ok().as_deref(),
@@ -131,6 +142,11 @@ pub struct MockStats {
     pub internal_bytes: usize,
     /// Runs started (that passed the checks).
     pub runs: u64,
+    /// Of those, runs whose results the engine had computed ahead, with the run before
+    /// ([`MockConfig::speculate`]).
+    pub runs_ahead: u64,
+    /// Runs computed ahead that no `RUN` took (the host changed the inputs first).
+    pub runs_ahead_missed: u64,
     /// DMA blocks written to host memory.
     pub dma_blocks: u64,
     /// Bytes written by PIO (registers and windows).
@@ -180,6 +196,25 @@ struct Chip {
     ni: u32,
     /// Slots of this chip in the last run (0: idle).
     run_ni: usize,
+    /// The i-registers a deferred run latched at `RUN` (`State::settle`).
+    latched_i: Vec<u32>,
+    /// Changes with every write to the j-memory and every reconfiguration.
+    jgen: u64,
+    /// The inputs of the run computed ahead (`MockConfig::speculate`), and its results.
+    spec: Option<SpecKey>,
+    spec_i: Vec<u32>,
+    spec_results: Vec<u64>,
+}
+
+/// What a run computed ahead was computed from, per chip.
+#[derive(Debug, Clone)]
+struct SpecKey {
+    ni: usize,
+    nj: u32,
+    jgen: u64,
+    identity: Option<Identity>,
+    /// The engine's error, if it failed this chip.
+    error: Option<String>,
 }
 
 impl Chip {
@@ -218,6 +253,11 @@ impl Chip {
             nj: 0,
             ni: 0,
             run_ni: 0,
+            latched_i: vec![0; MAX_SLOTS_PER_CHIP * IDIM],
+            jgen: 0,
+            spec: None,
+            spec_i: vec![0; MAX_SLOTS_PER_CHIP * IDIM],
+            spec_results: vec![0; MAX_SLOTS_PER_CHIP * FDIM],
         }
     }
 
@@ -231,8 +271,10 @@ impl Chip {
         self.identity = None;
         self.load_error = None;
         self.jmem.fill(0);
+        self.jgen = self.jgen.wrapping_add(1);
         self.ireg.fill(0);
         self.results.fill(0);
+        self.spec = None;
     }
 
     fn cfg_status(&self) -> CfgStatus {
@@ -251,6 +293,9 @@ impl Chip {
         self.jmem.capacity() * 4
             + self.ireg.capacity() * 4
             + self.results.capacity() * 8
+            + self.latched_i.capacity() * 4
+            + self.spec_i.capacity() * 4
+            + self.spec_results.capacity() * 8
             + self.loader.payload.capacity()
     }
 }
@@ -286,6 +331,12 @@ struct State {
     run_done_at: f64,
     /// Chips that failed during the run in flight (bit per chip).
     run_chip_faults: u8,
+    /// A run started but not computed yet (its cycles): see `State::settle`.
+    deferred: Option<u64>,
+    /// Whether the chips hold a run computed ahead (`Chip::spec`).
+    spec_valid: bool,
+    runs_ahead: u64,
+    runs_ahead_missed: u64,
     run_cycles: u64,
     jmem_chipmask: u32,
     dma_addr_lo: u32,
@@ -385,6 +436,10 @@ impl MockBoard {
             run_pending_cycles: 0,
             run_done_at: 0.0,
             run_chip_faults: 0,
+            deferred: None,
+            spec_valid: false,
+            runs_ahead: 0,
+            runs_ahead_missed: 0,
             run_cycles: 0,
             jmem_chipmask: 0xF,
             dma_addr_lo: 0,
@@ -413,7 +468,16 @@ impl MockBoard {
         })
     }
 
+    /// The state, with a deferred run computed (`State::settle`): what every access but
+    /// a write sees.
     fn lock(&self) -> MutexGuard<'_, State> {
+        let mut st = self.lock_raw();
+        st.settle();
+        st
+    }
+
+    /// The state as it is (writes settle a deferred run themselves where they must).
+    fn lock_raw(&self) -> MutexGuard<'_, State> {
         // A panic inside an engine while the lock was held poisons it; the state is still
         // consistent register by register, so carry on with it.
         self.state.lock().unwrap_or_else(|p| p.into_inner())
@@ -480,6 +544,8 @@ impl MockBoard {
                 + st.block.capacity()
                 + std::mem::size_of_val(st.faults.list()),
             runs: st.runs,
+            runs_ahead: st.runs_ahead,
+            runs_ahead_missed: st.runs_ahead_missed,
             dma_blocks: st.dma_blocks,
             pio_bytes: st.pio_bytes,
             pio_transfers: st.pio_transfers,
@@ -513,7 +579,7 @@ impl Device for MockBoard {
 
     fn write32(&self, bar: Bar, offset: u64, value: u32) -> TransportResult<()> {
         check(bar, offset, 4)?;
-        let mut st = self.lock();
+        let mut st = self.lock_raw();
         if st.vanished() {
             return Ok(());
         }
@@ -532,7 +598,7 @@ impl Device for MockBoard {
 
     fn write64(&self, bar: Bar, offset: u64, value: u64) -> TransportResult<()> {
         check(bar, offset, 8)?;
-        let mut st = self.lock();
+        let mut st = self.lock_raw();
         if st.vanished() {
             return Ok(());
         }
@@ -553,7 +619,7 @@ impl Device for MockBoard {
         let len = bar_len(bar).ok_or(TransportError::NoSuchBar { bar: bar.0 })?;
         let bytes = (words.len() as u64).saturating_mul(4);
         check_access(bar, offset, bytes, 4, len)?;
-        let mut st = self.lock();
+        let mut st = self.lock_raw();
         if st.vanished() {
             return Ok(());
         }
@@ -567,7 +633,7 @@ impl Device for MockBoard {
 
     fn write_fifo(&self, bar: Bar, offset: u64, words: &[u32]) -> TransportResult<()> {
         check(bar, offset, 4)?;
-        let mut st = self.lock();
+        let mut st = self.lock_raw();
         if st.vanished() {
             return Ok(());
         }

@@ -28,10 +28,28 @@ impl State {
     }
 
     pub(super) fn write(&mut self, bar: Bar, offset: u64, value: u32) {
+        if !self.for_next_run(bar, offset) {
+            self.settle();
+        }
         if bar.0 == 0 {
             self.write_reg(offset as u32, value);
         } else {
             self.write_window(offset, value);
+        }
+    }
+
+    /// Whether a write to `offset` of `bar` is one a run does not see, so that a
+    /// deferred run need not be computed first: the i-registers and the NI registers
+    /// (the run latched them at `RUN`).
+    fn for_next_run(&self, bar: Bar, offset: u64) -> bool {
+        if bar.0 == 0 {
+            u32::try_from(offset)
+                .ok()
+                .and_then(Reg::decode)
+                .and_then(|r| r.chip_reg())
+                .is_some_and(|(kind, _)| kind == ChipReg::Ni)
+        } else {
+            matches!(regs::decode_bar1(offset), Some(Bar1Target::Ireg { .. }))
         }
     }
 
@@ -259,6 +277,8 @@ impl State {
 
     pub(super) fn pipe_reset(&mut self) {
         self.run = None;
+        self.deferred = None;
+        self.spec_valid = false;
         self.pipe_status = PipeStatus::empty();
         self.run_chip_faults = 0;
         self.run_cycles = 0;

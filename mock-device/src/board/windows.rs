@@ -69,6 +69,7 @@ impl State {
                         // is how the chip stores its j-memory.
                         if index < g.jmem_depth() * g.jwords() {
                             chip.jmem[index] = value;
+                            chip.jgen = chip.jgen.wrapping_add(1);
                         }
                     }
                 }

@@ -1,0 +1,271 @@
+//! The mock board computing a run ahead (`MockConfig::speculate`): when the host has
+//! written the next run's i-registers before it looks at the board, the engine computes
+//! that run with the one in flight, and a `RUN` with exactly those inputs takes the
+//! results. These tests drive the driver's calls by hand, in orders that make the
+//! speculation hit and miss (new i-registers, a new NI, a new j-memory, a new design,
+//! the same run twice), and check that every run's DMA results equal bit for bit those
+//! of a board that computes each run at `RUN`, and that hits and misses happened.
+
+use pgr::emu::{Evaluator, HostArrays};
+use pgr::ir::Role;
+use progrape::{OpenOptions, Session};
+use progrape_mock::pgr_engine::PgrEngine;
+use progrape_mock::{MockBoard, MockConfig, MockStats};
+
+/// A deterministic generator (xorshift), uniform in [0, 1).
+fn next(s: &mut u64) -> f64 {
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    (*s >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn gravity(n: usize, seed: u64) -> HostArrays {
+    let mut s = seed | 1;
+    HostArrays::new(n)
+        .with("x", (0..3 * n).map(|_| 0.8 * next(&mut s) - 0.4).collect())
+        .with(
+            "m",
+            (0..n).map(|_| (0.5 + next(&mut s)) / n as f64).collect(),
+        )
+        .with("eps2", vec![1e-4])
+}
+
+fn gas(n: usize, seed: u64) -> HostArrays {
+    let mut s = seed | 1;
+    let h0 = 0.5 * (3.0 * 50.0 / (4.0 * std::f64::consts::PI * n as f64)).cbrt();
+    HostArrays::new(n)
+        .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
+        .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
+        .with("m", vec![1.0 / n as f64; n])
+        .with(
+            "h",
+            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
+        )
+}
+
+/// A session on a fresh mock board with `speculate` as given, `name` loaded.
+fn session(name: &str, speculate: bool, threads: usize) -> (Session, MockBoard) {
+    let cfg = MockConfig {
+        speculate,
+        ..MockConfig::default()
+    };
+    let eval = Evaluator::Fast { threads, block: 0 };
+    let mock = MockBoard::new(cfg, |_| Box::new(PgrEngine::with_evaluator(eval))).expect("mock");
+    let mut s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("open");
+    s.load_shipped(name).expect("shipped pipeline");
+    (s, mock)
+}
+
+/// One step of a script of driver calls.
+#[derive(Debug, Clone, Copy)]
+enum Step {
+    /// Write j-set `k` into all chips' j-memory and set NJ.
+    LoadJ(usize),
+    /// Write i-batch `k` (from particle `k * 7`) into every chip, `ni` slots each.
+    WriteI {
+        k: usize,
+        ni: usize,
+    },
+    /// Write i-batch `k` into chip `chip` only.
+    WriteChip {
+        chip: usize,
+        k: usize,
+        ni: usize,
+    },
+    /// Set chip `chip`'s NI.
+    SetNi {
+        chip: usize,
+        ni: usize,
+    },
+    Start,
+    /// Wait for the run and read its results.
+    WaitRead,
+    /// Reload the pipeline into all four chips (a new configuration: new identities).
+    Reload,
+}
+
+/// Runs `script` and returns the results of every `WaitRead`, and the board's counters.
+fn play(
+    name: &str,
+    speculate: bool,
+    threads: usize,
+    script: &[Step],
+) -> (Vec<Vec<u64>>, MockStats) {
+    let (mut s, mock) = session(name, speculate, threads);
+    let g = s.geometry().expect("geometry");
+    let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
+    let make = |n: usize, seed: u64| {
+        if name.starts_with("sph") {
+            gas(n, seed)
+        } else {
+            gravity(n, seed)
+        }
+    };
+    let codec = s.codec().expect("codec").clone();
+    let i_all = codec
+        .encode(Role::I, &make(8 * 4 * slots, 7))
+        .expect("i words");
+    let js: Vec<Vec<u32>> = [11u64, 12]
+        .iter()
+        .map(|&seed| codec.encode(Role::J, &make(300, seed)).expect("j words"))
+        .collect();
+    let batch = |k: usize, chip: usize, ni: usize| {
+        let first = (k * 7 + chip * slots) % (8 * 4 * slots - slots);
+        &i_all[first * iw..(first + ni) * iw]
+    };
+    let mut out = Vec::new();
+    let mut results = vec![0u64; 4 * slots * fw];
+    for &step in script {
+        let b = s.board();
+        match step {
+            Step::LoadJ(k) => {
+                b.write_j(0xF, &js[k]).expect("write j");
+                b.set_nj(0xF, js[k].len() / g.jwords()).expect("nj");
+            }
+            Step::WriteI { k, ni } => {
+                for c in 0..4 {
+                    b.write_i(c, 0, batch(k, c, ni)).expect("write i");
+                    b.set_ni(c, ni).expect("ni");
+                }
+            }
+            Step::WriteChip { chip, k, ni } => {
+                b.write_i(chip, 0, batch(k, chip, ni)).expect("write i");
+                b.set_ni(chip, ni).expect("ni");
+            }
+            Step::SetNi { chip, ni } => b.set_ni(chip, ni).expect("ni"),
+            Step::Start => b.start_run().expect("run"),
+            Step::WaitRead => {
+                b.wait_run().expect("wait");
+                let n = b.read_results(&mut results).expect("results");
+                out.push(results[..n].to_vec());
+            }
+            Step::Reload => s.configure().expect("reload"),
+        }
+    }
+    (out, mock.stats())
+}
+
+/// The script: overlapped runs (hits), then each way of changing the inputs after the
+/// run ahead was computed (misses).
+fn script(slots: usize) -> Vec<Step> {
+    use Step::*;
+    let full = slots;
+    let part = slots.div_ceil(2);
+    vec![
+        LoadJ(0),
+        WriteI { k: 0, ni: full },
+        // Overlapped: batch k+1 written while batch k runs.
+        Start,
+        WriteI { k: 1, ni: full },
+        WaitRead,
+        Start,
+        WriteI { k: 2, ni: full },
+        WaitRead,
+        Start,
+        WriteI { k: 3, ni: part },
+        WaitRead,
+        Start,
+        WriteI { k: 4, ni: full },
+        WaitRead,
+        // The run ahead (batch 4) is computed at this wait; then chip 2 gets other
+        // i-particles before RUN: a miss.
+        Start,
+        WriteI { k: 5, ni: full },
+        WaitRead,
+        WriteChip {
+            chip: 2,
+            k: 6,
+            ni: full,
+        },
+        Start,
+        WriteI { k: 1, ni: full },
+        WaitRead,
+        // A new NI on one chip after the run ahead: a miss.
+        SetNi { chip: 1, ni: 1 },
+        Start,
+        WriteI { k: 2, ni: full },
+        WaitRead,
+        // Another j-memory after the run ahead: a miss, and the run sees the new j.
+        LoadJ(1),
+        Start,
+        WriteI { k: 3, ni: full },
+        WaitRead,
+        // The chips reconfigured after the run ahead: a miss.
+        Reload,
+        LoadJ(1),
+        WriteI { k: 3, ni: full },
+        Start,
+        WaitRead,
+        // The same inputs twice (nothing written in between): nothing to compute ahead.
+        Start,
+        WaitRead,
+        // Fewer chips active in the next run.
+        WriteI { k: 0, ni: full },
+        Start,
+        SetNi { chip: 3, ni: 0 },
+        SetNi { chip: 2, ni: 0 },
+        WaitRead,
+        Start,
+        WaitRead,
+    ]
+}
+
+fn check(name: &str, threads: usize) {
+    let slots = {
+        let (s, _) = session(name, false, 1);
+        s.geometry().expect("geometry").slots()
+    };
+    let steps = script(slots);
+    let (plain, plain_stats) = play(name, false, threads, &steps);
+    let (ahead, stats) = play(name, true, threads, &steps);
+    assert_eq!(plain.len(), ahead.len());
+    for (k, (a, b)) in plain.iter().zip(&ahead).enumerate() {
+        assert_eq!(a, b, "{name}: run {k} differs with runs computed ahead");
+    }
+    assert_eq!(plain_stats.runs_ahead, 0, "{name}");
+    assert_eq!(plain_stats.runs_ahead_missed, 0, "{name}");
+    assert_eq!(stats.runs, plain_stats.runs, "{name}");
+    // Hits: batches 1, 2, 3 of the overlapped start, and a few after.
+    assert!(stats.runs_ahead >= 3, "{name}: {stats:?}");
+    // Misses: new i, new NI, new j, new design.
+    assert!(stats.runs_ahead_missed >= 4, "{name}: {stats:?}");
+    // The same registers and DMA traffic either way.
+    assert_eq!(stats.dma_blocks, plain_stats.dma_blocks, "{name}");
+    assert_eq!(stats.dma_bytes, plain_stats.dma_bytes, "{name}");
+    assert_eq!(stats.pio_bytes, plain_stats.pio_bytes, "{name}");
+}
+
+#[test]
+fn runs_computed_ahead_equal_runs_computed_at_run_gravity() {
+    check("gravity_g5", 2);
+    check("gravity_g5", 1);
+}
+
+#[test]
+fn runs_computed_ahead_equal_runs_computed_at_run_sph() {
+    check("sph_density", 2);
+}
+
+/// The whole runtime path (overlapped PIO, several j-memory loads) gives the same forces
+/// with and without runs computed ahead, and most runs are computed ahead.
+#[test]
+fn session_runs_agree_and_compute_ahead() {
+    let i = gravity(700, 3);
+    let j = gravity(900, 5);
+    let mut out = Vec::new();
+    for speculate in [false, true] {
+        let (mut s, mock) = session("gravity_g5", speculate, 2);
+        let r = s.run_chunks(&i, &j, 400).expect("run");
+        let stats = mock.stats();
+        if speculate {
+            // 700 i in batches of 64: 11 runs per j chunk, 3 chunks. Runs pair up: a
+            // run computed at RUN takes the next one with it, which its RUN then finds
+            // done, so 5 of each chunk's 11 runs are computed ahead.
+            assert_eq!(stats.runs_ahead, 3 * 5, "{stats:?}");
+            assert_eq!(stats.runs_ahead_missed, 0, "{stats:?}");
+        }
+        out.push(r);
+    }
+    assert_eq!(out[0], out[1]);
+}
