@@ -13,8 +13,7 @@
 //! The engine batches ([`Engine::batches`]): the board gives it the jobs of all chips of
 //! its design at once, and it runs their i-particles side by side in one emulator call
 //! over the j-memory, unpacked once while its words stay the same (the board broadcasts
-//! j to all four chips). The evaluator's threads split that call's i-particles, the
-//! calling thread computing one share itself.
+//! j to all four chips); the evaluator's threads split that call's i-particles.
 //!
 //! # The payload
 //!
@@ -332,7 +331,13 @@ impl PgrEngine {
             .layout
             .unpack32(Role::I, &self.i_words, ni)
             .map_err(|e| e.to_string())?;
-        let acc = run_split(&loaded.emu, &i, j, self.evaluator).map_err(|e| e.to_string())?;
+        // One call: the emulator splits the i-particles over its threads itself, with
+        // one plan of the j-set for all of them (measured faster than a share per
+        // thread, each call planning again, for sph_density's 8 or 16 i-particles).
+        let acc = loaded
+            .emu
+            .run_words(&i, j, self.evaluator)
+            .map_err(|e| e.to_string())?;
         let mut first = 0;
         for &k in group {
             let n = jobs[k].ni;
@@ -349,77 +354,4 @@ impl PgrEngine {
         }
         Ok(())
     }
-}
-
-/// i-particles per lane block of the emulator's fast evaluator for pipelines with float
-/// accumulators (`pgr::emu`'s `LANES`): the threads' shares are whole blocks where
-/// every thread gets at least one.
-const LANES: usize = 8;
-
-/// `emu.run_words(i, j, evaluator)`, with the fast evaluator's threads over i taken here:
-/// the calling thread computes the first share itself (one thread spawned fewer than the
-/// emulator's own split, which waits for all of its threads), every share on one thread
-/// of the emulator. The shares are contiguous ranges of i, and a share's results do not
-/// depend on the others', so the words are those of one call on all of i (`pgr`'s tests
-/// prove the fast evaluator equal to the reference for any i count and split).
-fn run_split(
-    emu: &Emulator,
-    i: &DeviceWords,
-    j: &DeviceWords,
-    evaluator: Evaluator,
-) -> Result<DeviceWords, pgr::emu::EmuError> {
-    let Evaluator::Fast { threads, block } = evaluator else {
-        return emu.run_words(i, j, evaluator);
-    };
-    let one = Evaluator::Fast { threads: 1, block };
-    let threads = match threads {
-        0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
-        t => t,
-    };
-    let parts = threads.min(i.n).max(1);
-    if parts == 1 {
-        return emu.run_words(i, j, one);
-    }
-    let unit = if i.n >= LANES * parts { LANES } else { 1 };
-    let per = i.n.div_ceil(unit).div_ceil(parts) * unit;
-    let w = i.per_particle;
-    let shares: Vec<DeviceWords> = i
-        .words
-        .chunks(per * w)
-        .map(|c| DeviceWords {
-            n: c.len() / w.max(1),
-            per_particle: w,
-            words: c.to_vec(),
-        })
-        .collect();
-    let (head, tail) = shares
-        .split_first()
-        .ok_or_else(|| pgr::emu::EmuError::Shape("no i-particle to split".to_string()))?;
-    let done: Vec<Result<DeviceWords, pgr::emu::EmuError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = tail
-            .iter()
-            .map(|share| s.spawn(move || emu.run_words(share, j, one)))
-            .collect();
-        let mut done = vec![emu.run_words(head, j, one)];
-        for h in handles {
-            done.push(h.join().unwrap_or_else(|_| {
-                Err(pgr::emu::EmuError::Internal(
-                    "an emulator thread panicked".to_string(),
-                ))
-            }));
-        }
-        done
-    });
-    let mut out = DeviceWords {
-        n: 0,
-        per_particle: 0,
-        words: Vec::with_capacity(i.n * emu.per_particle(Role::Result)),
-    };
-    for d in done {
-        let d = d?;
-        out.n += d.n;
-        out.per_particle = d.per_particle;
-        out.words.extend_from_slice(&d.words);
-    }
-    Ok(out)
 }
