@@ -2,17 +2,13 @@
 //! same bits; j set once serves many i batches without being sent again; native is the
 //! physics (its gravity within f32 ulps of float64).
 
+mod common;
+
+use common::{gas, next};
 use progrape::backend::{self, BackendOptions};
 use progrape::{DeviceSpec, HostArrays, MockOptions, Session, Target};
 use progrape_bitstreams::Bitstream;
 use progrape_bitstreams::pgb::BuildOptions;
-
-fn next(s: &mut u64) -> f64 {
-    *s ^= *s << 13;
-    *s ^= *s >> 7;
-    *s ^= *s << 17;
-    (*s >> 11) as f64 / (1u64 << 53) as f64
-}
 
 fn gravity_set(seed: u64, ni: usize, nj: usize) -> (HostArrays, HostArrays) {
     let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -23,19 +19,6 @@ fn gravity_set(seed: u64, ni: usize, nj: usize) -> (HostArrays, HostArrays) {
         HostArrays::new(ni).with("x", xi).with("eps2", vec![1e-4]),
         HostArrays::new(nj).with("x", xj).with("m", m),
     )
-}
-
-fn gas(seed: u64, n: usize) -> HostArrays {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let h0 = 0.5 * (3.0 * 30.0 / (4.0 * std::f64::consts::PI * n as f64)).cbrt();
-    HostArrays::new(n)
-        .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
-        .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
-        .with("m", vec![1.0 / n as f64; n])
-        .with(
-            "h",
-            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
-        )
 }
 
 /// A shipped pipeline rebuilt with a j-memory of `depth`, written to a temporary file.
@@ -118,7 +101,7 @@ fn mock_boards_and_emulator_give_the_same_bits_for_gravity() {
 fn mock_boards_and_emulator_give_the_same_bits_for_sph_float_accumulators() {
     let dir = tempfile::tempdir().expect("tmp");
     let sph = small_jmem("sph_density", 40, &dir);
-    let g = gas(5, 150);
+    let g = gas(5, 150, 30.0);
     let one = run("mock", &sph, &[], &g, &g);
     assert!(one.values["rho"].iter().all(|&r| r > 0.0));
     for spec in ["mock:2", "emulator"] {

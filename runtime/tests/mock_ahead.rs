@@ -6,19 +6,14 @@
 //! the same run twice), and check that every run's DMA results equal bit for bit those
 //! of a board that computes each run at `RUN`, and that hits and misses happened.
 
+mod common;
+
+use common::{gas, next};
 use pgr::emu::{Evaluator, HostArrays};
 use pgr::ir::Role;
 use progrape::{OpenOptions, Session};
 use progrape_mock::pgr_engine::PgrEngine;
 use progrape_mock::{MockBoard, MockConfig, MockStats};
-
-/// A deterministic generator (xorshift), uniform in [0, 1).
-fn next(s: &mut u64) -> f64 {
-    *s ^= *s << 13;
-    *s ^= *s >> 7;
-    *s ^= *s << 17;
-    (*s >> 11) as f64 / (1u64 << 53) as f64
-}
 
 fn gravity(n: usize, seed: u64) -> HostArrays {
     let mut s = seed | 1;
@@ -29,19 +24,6 @@ fn gravity(n: usize, seed: u64) -> HostArrays {
             (0..n).map(|_| (0.5 + next(&mut s)) / n as f64).collect(),
         )
         .with("eps2", vec![1e-4])
-}
-
-fn gas(n: usize, seed: u64) -> HostArrays {
-    let mut s = seed | 1;
-    let h0 = 0.5 * (3.0 * 50.0 / (4.0 * std::f64::consts::PI * n as f64)).cbrt();
-    HostArrays::new(n)
-        .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
-        .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
-        .with("m", vec![1.0 / n as f64; n])
-        .with(
-            "h",
-            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
-        )
 }
 
 /// A session on a fresh mock board with `speculate` as given, `name` loaded.
@@ -97,7 +79,7 @@ fn play(
     let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
     let make = |n: usize, seed: u64| {
         if name.starts_with("sph") {
-            gas(n, seed)
+            gas(seed, n, 50.0)
         } else {
             gravity(n, seed)
         }

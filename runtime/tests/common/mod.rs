@@ -1,10 +1,12 @@
-//! What the C-ABI tests share: where the crate and its cdylib are, whether an outside tool
-//! is there (a loud skip, or a failure under `CI=true`), and a C program built and run
-//! against the library.
+//! What the runtime's tests share: deterministic particle sets, and for the C-ABI tests
+//! where the crate and its cdylib are, whether an outside tool is there (a loud skip, or a
+//! failure under `CI=true`), and a C program built and run against the library.
 
 #![allow(dead_code)] // each test file uses its own part
 
 use std::path::{Path, PathBuf};
+
+use progrape::HostArrays;
 use std::process::Command;
 
 pub fn crate_dir() -> PathBuf {
@@ -72,4 +74,27 @@ pub fn run_c(exe: &Path) -> Command {
     c.env("LD_LIBRARY_PATH", lib_dir())
         .env_remove("PROGRAPE_BITSTREAM");
     c
+}
+
+/// A deterministic generator (xorshift), uniform in [0, 1).
+pub fn next(s: &mut u64) -> f64 {
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    (*s >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// SPH gas: `n` particles uniform in the unit cube, velocities in [-1, 1), equal masses,
+/// smoothing lengths giving about `neighbours` within 2h (10% spread).
+pub fn gas(seed: u64, n: usize, neighbours: f64) -> HostArrays {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let h0 = 0.5 * (3.0 * neighbours / (4.0 * std::f64::consts::PI * n as f64)).cbrt();
+    HostArrays::new(n)
+        .with("x", (0..3 * n).map(|_| next(&mut s)).collect())
+        .with("v", (0..3 * n).map(|_| 2.0 * next(&mut s) - 1.0).collect())
+        .with("m", vec![1.0 / n as f64; n])
+        .with(
+            "h",
+            (0..n).map(|_| h0 * (0.9 + 0.2 * next(&mut s))).collect(),
+        )
 }
