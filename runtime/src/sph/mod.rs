@@ -162,8 +162,9 @@ pub enum Algorithm {
     Direct,
     /// One list per i-particle: the j within `h_i + h_max`.
     A,
-    /// One list per group of about `n_group` i-particles: the j within the group's
-    /// bounding sphere plus `h_gmax + h_max` ([`index`]).
+    /// One list per group of about `n_group` i-particles: the j within `h_gmax + h_max`
+    /// of the group's bounding box ([`index`]; the seed: its bounding sphere plus
+    /// `2 h_max`).
     B {
         /// Target group size (the seed found 100 - 200 best on its system).
         n_group: usize,
