@@ -1,6 +1,6 @@
 //! SPH host work and modelled board time per step (`cargo bench -p progrape --bench sph`,
-//! arguments: particle counts, default `100000 500000`; `--quick`: on the mock, B with
-//! n_group 128 only; `--host-only`: parts 1 and 1b only).
+//! arguments: particle counts, default `100000 500000`; `--quick`: the modelled board for
+//! B at n_group 128 and 512 only, no A; `--host-only`: parts 1 and 1b only).
 //!
 //! Uniform gas in the unit cube, about 50 neighbours within `2h` (10 % spread in h).
 //! One core throughout (the mock's chips in line, no threads). Per N it prints:
@@ -10,12 +10,24 @@
 //! 2. the baseline: a kd-tree crate (kiddo's `ImmutableKdTree`) answering one fixed-radius
 //!    query per particle (radius `h_i + h_max`, what algorithm A asks) beside our cell
 //!    list answering the same queries; the ratio is from this run;
-//! 3. both stages of A and B on the mock board with an engine that computes nothing
-//!    (the transfers, runs and DMA of the schedule on the mock's timing model, calibrated
-//!    on the seed's PROGRAPE-3): the modelled board time per step, against the seed's 8 s
-//!    for B at N = 5e5, and the host's share; the CPU time of that run is the whole
-//!    host library path (gathering each group's arrays, conversion, packing, driver),
-//!    the mock's own copying included.
+//! 3. both stages of B (n_group 128 .. 1024) and A on the mock board with an engine that
+//!    computes nothing (the transfers, runs and DMA of the schedule on the mock's timing
+//!    model, calibrated on the seed's PROGRAPE-3), for both PIO paths of the driver:
+//!    write-combining (64-byte bus transactions, the seed's measured 220 MB/s; the VFIO
+//!    backend's default where the platform maps the BAR write-combining) and the uncached
+//!    mapping's 64-bit stores (43 MB/s, the mock's default model). It prints the modelled
+//!    board time per step against the seed's 8 s for B at N = 5e5 (target: at most 4 s),
+//!    the PIO bytes, runs and DMA blocks behind it, the pipelines' lower bound (pairs over
+//!    slots and clock) and the host's share; the CPU time of that run is the whole host
+//!    library path (gathering each group's arrays, conversion, packing, driver), the
+//!    mock's own copying included.
+//!
+//! The board time is dominated by the j-lists over PIO (every stage sends each group's
+//! list: 4 bytes per value, 8 values a j-particle in stage 1 and 12 in stage 2), then by
+//! the DMA of each batch's results (one block per 8 i-particles: 4 chips x 2 pipelines)
+//! and the pipelines. Until the PIO model charged by access width (mock `timing.rs`), PIO
+//! was a flat 220 MB/s, which gave 3.54 s for B at n_group 128 with the bounding-sphere
+//! lists; the same lists at 43 MB/s gave 11.5 - 12.3 s.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -93,20 +105,40 @@ impl Engine for TimingOnly {
     }
 }
 
-fn timing_session() -> (Session, MockBoard) {
-    let cfg = MockConfig {
+fn timing_session(pio_access_bytes: usize) -> (Session, MockBoard) {
+    let mut cfg = MockConfig {
         parallel_chips: false,
         ..MockConfig::default()
     };
+    cfg.timing.pio_access_bytes = pio_access_bytes;
     let mock = MockBoard::new(cfg, |_| Box::new(TimingOnly(PgrEngine::new()))).expect("mock");
     let s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("session");
     (s, mock)
 }
 
-/// Stage 1 then stage 2 of `plan` on the timing-only mock: (modelled seconds of stage 1,
-/// of stage 2, CPU seconds of the host path, pairs).
-fn modelled(sph: &Sph, p: &Particles, inputs: &[ForceInputs]) -> (f64, f64, f64, u64) {
-    let (mut s, mock) = timing_session();
+/// One modelled step: stage 1 then stage 2 of a plan on the timing-only mock.
+struct Modelled {
+    /// Modelled seconds of stage 1 and of stage 2 (each with its pipeline's load).
+    stage: [f64; 2],
+    /// CPU seconds of the host path (plan, both stages through the library and the mock).
+    host: f64,
+    /// Pairs per stage.
+    pairs: u64,
+    /// j-particles sent per stage.
+    j_sent: u64,
+    /// Groups.
+    groups: usize,
+    /// The board's counters over the step (PIO bytes, runs, DMA blocks).
+    pio_bytes: u64,
+    runs: u64,
+    dma_blocks: u64,
+    /// Pipeline slots of the board (4 chips x pipelines x virtual pipelines).
+    slots: usize,
+}
+
+fn modelled(sph: &Sph, p: &Particles, inputs: &[ForceInputs], pio_access_bytes: usize) -> Modelled {
+    let (mut s, mock) = timing_session(pio_access_bytes);
+    let before = mock.stats();
     let (wall, cpu) = (Instant::now(), cpu_seconds());
     let plan = sph.plan(p).expect("plan");
     let t0 = mock.elapsed_seconds();
@@ -120,7 +152,19 @@ fn modelled(sph: &Sph, p: &Particles, inputs: &[ForceInputs]) -> (f64, f64, f64,
         (Some(a), Some(b)) => b - a,
         _ => wall.elapsed().as_secs_f64(),
     };
-    (t1 - t0, t2 - t1, host, plan.pairs())
+    let after = mock.stats();
+    let slots = 4 * s.geometry().expect("a design is loaded").slots();
+    Modelled {
+        stage: [t1 - t0, t2 - t1],
+        host,
+        pairs: plan.pairs(),
+        j_sent: plan.j_sent(),
+        groups: plan.groups.len(),
+        pio_bytes: after.pio_bytes - before.pio_bytes,
+        runs: after.runs - before.runs,
+        dma_blocks: after.dma_blocks - before.dma_blocks,
+        slots,
+    }
 }
 
 fn main() {
@@ -242,29 +286,63 @@ fn main() {
             (t_kd_build + t_kd) / best_b.1
         );
 
-        // 3. Modelled board time (mock timing model, TimingOnly engine).
-        for (name, alg) in [
-            ("B (n_group 128)", Algorithm::B { n_group: 128 }),
-            ("B (n_group 256)", Algorithm::B { n_group: 256 }),
-            ("A", Algorithm::A),
-        ] {
-            if quick && alg != (Algorithm::B { n_group: 128 }) {
-                continue;
+        // 3. Modelled board time (mock timing model, TimingOnly engine), for the two PIO
+        //    paths of the driver: write-combining (64-byte transactions, the seed's 220
+        //    MB/s; the VFIO backend's default where the platform maps the BAR so) and
+        //    the uncached mapping's 64-bit stores (43 MB/s).
+        let groups: &[usize] = if quick {
+            &[128, 512]
+        } else {
+            &[128, 256, 512, 1024]
+        };
+        let mut best_board: [(usize, f64); 2] = [(0, f64::INFINITY); 2];
+        for (path, access) in [("write-combining", 64usize), ("uncached 64-bit stores", 8)] {
+            let rate = MockConfig::default().timing.pio_rate_at(access);
+            println!("  modelled board, PIO by {path} ({:.0} MB/s):", rate / 1e6);
+            let mut algs: Vec<(String, Algorithm)> = groups
+                .iter()
+                .map(|&g| (format!("B, n_group {g:4}"), Algorithm::B { n_group: g }))
+                .collect();
+            if !quick {
+                algs.push(("A".into(), Algorithm::A));
             }
-            if matches!(alg, Algorithm::A) && n > 100_000 {
+            for (name, alg) in algs {
+                if matches!(alg, Algorithm::A) && n > 100_000 {
+                    println!(
+                        "    A: skipped above N = 1e5 (one run per particle; it scales as N, see N = 1e5)"
+                    );
+                    continue;
+                }
+                let sph = Sph::new(5.0 / 3.0, alg).expect("settings");
+                let m = modelled(&sph, &p, &inputs, access);
+                let board = m.stage[0] + m.stage[1];
+                let clock = MockConfig::default().timing.pipe_clock_hz;
+                let pipe = 2.0 * m.pairs as f64 / (m.slots as f64 * clock);
                 println!(
-                    "  A: skipped above N = 1e5 (one run per particle; it scales as N, see N = 1e5)"
+                    "    {name}: {board:5.2} s per step (stage 1 {:.2} s, stage 2 {:.2} s); {} groups, {:.0} pairs and {:.1} j sent per i; PIO {:.0} MB, {} runs, {} DMA blocks; pipelines busy at least {pipe:.2} s ({} slots); host library path {:.2} s CPU, host share {:.0} %",
+                    m.stage[0],
+                    m.stage[1],
+                    m.groups,
+                    m.pairs as f64 / n as f64,
+                    m.j_sent as f64 / n as f64,
+                    m.pio_bytes as f64 / 1e6,
+                    m.runs,
+                    m.dma_blocks,
+                    m.slots,
+                    m.host,
+                    100.0 * m.host / (m.host + board),
                 );
-                continue;
+                let k = usize::from(access == 8);
+                if let Algorithm::B { n_group } = alg
+                    && board < best_board[k].1
+                {
+                    best_board[k] = (n_group, board);
+                }
             }
-            let sph = Sph::new(5.0 / 3.0, alg).expect("settings");
-            let (s1, s2, wall, pairs) = modelled(&sph, &p, &inputs);
-            let board = s1 + s2;
-            println!(
-                "  {name}: modelled board time per step {board:.2} s (stage 1 {s1:.2} s, stage 2 {s2:.2} s; {:.0} pairs per i; seed, B at 5e5: 8 s); host library path {wall:.2} s CPU, host share {:.0} % of host + board",
-                pairs as f64 / n as f64,
-                100.0 * wall / (wall + board),
-            );
         }
+        println!(
+            "  modelled board time of B per step, best n_group: {:.2} s at n_group {} with write-combining PIO, {:.2} s at n_group {} with uncached PIO (target <= 4 s at N = 5e5, half the seed's 8 s)",
+            best_board[0].1, best_board[0].0, best_board[1].1, best_board[1].0
+        );
     }
 }
