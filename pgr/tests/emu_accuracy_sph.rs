@@ -1487,12 +1487,18 @@ fn run_gas(emu: &Emulator, h: &HostArrays) -> HostArrays {
 /// The chain on the emulator with `man_pipe` mantissa bits, against float64 with the
 /// error model of `man_model` bits: the rows of stage 1 then of stage 2.
 fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
+    let nman = man_pipe.to_string();
+    let e2 = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
+    chain_case_with(g0, man_pipe, man_model, &e2)
+}
+
+/// [`chain_case`] with stage 2 on `e2` (built with `man_pipe` mantissa bits).
+fn chain_case_with(g0: &Gas, man_pipe: i32, man_model: i32, e2: &Emulator) -> (Vec<Row>, Vec<Row>) {
     let g = g0.clone().rounded(man_pipe + 1);
     let p = man_model + 1;
     let u = 2f64.powi(-p);
     let nman = man_pipe.to_string();
     let e1 = emulator(&pipeline("sph_density", &[("NMAN", nman.as_str())]));
-    let e2 = emulator(&pipeline("sph_force", &[("NMAN", nman.as_str())]));
     let h1 = HostArrays::new(g.n)
         .with("x", g.x.clone())
         .with("v", g.v.clone())
@@ -1520,7 +1526,7 @@ fn chain_case(g0: &Gas, man_pipe: i32, man_model: i32) -> (Vec<Row>, Vec<Row>) {
         inp_emu.push(x.map(|v| rnd(v, man_pipe + 1)));
     }
     let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
-    let got2 = run_gas(&e2, &h2);
+    let got2 = run_gas(e2, &h2);
     let s2 = stage2_model(&g, &s1, p);
     let mid = stage2_plain(&g, &inp_emu, rnd(0.01, man_pipe + 1));
     let r2 = rows(&s2, &got2, Some(&mid), u);
@@ -1699,5 +1705,120 @@ fn sph_twin_equals_the_emulator_at_binary64() {
         );
         assert!(worst1 < 1e-14, "{label}: stage 1 {worst1:e}");
         assert!(worst2 < 1e-13, "{label}: stage 2 {worst2:e}");
+    }
+}
+
+/// `sph_force` with its acceleration accumulator `sacc` in float(8, `acc_man`)
+/// (`pg_float_accum_wide`), the terms still in float(8, `man`): the shipped source with
+/// the accumulator's line and the result's declaration rewritten.
+fn force_with_wide_acceleration(man: i32, acc_man: i32) -> Emulator {
+    let src = std::fs::read_to_string(pgdl_path("sph_force")).expect("sph_force.pgdl");
+    let (acc, decl) = (
+        "pg_float_accum(fa, sacc,                   NFLO, NMAN, NACC);",
+        "/REG sacc[3] => a[]    : float(NEXP, NMAN);",
+    );
+    assert!(
+        src.contains(acc) && src.contains(decl),
+        "sph_force.pgdl changed"
+    );
+    let src = src
+        .replace(
+            acc,
+            &format!(
+                "pg_float_accum_wide(fa, sacc, NFLO, NMAN, {}, {acc_man}, NACC);",
+                10 + acc_man
+            ),
+        )
+        .replace(
+            decl,
+            &format!("/REG sacc[3] => a[] : float(NEXP, {acc_man});"),
+        );
+    let nman = man.to_string();
+    match pgr::pgdl::parse_str_with("sph_force", &src, &[("NMAN", nman.as_str())]) {
+        Ok(p) => emulator(&p),
+        Err(e) => panic!("{}", e.render()),
+    }
+}
+
+/// What a wider float accumulator buys on the near-cancelling pressure sum: the
+/// acceleration of the jittered lattice, with the sum in the terms' float(8, 16) and in
+/// float(8, 24) and float(8, 32) (`pg_float_accum_wide`). Measured: relative rms 6.85e-4,
+/// 6.41e-4 and 6.41e-4, so the accumulator's roundings are a small part; the terms' own
+/// roundings and stage 1's, propagated, dominate. Asserted: the wider sum changes the bits
+/// and helps, by at most 20 %, and widening past 24 bits gives nothing more than 1 %.
+#[test]
+fn sph_force_wider_acceleration_accumulator_on_the_lattice() {
+    let g = gas_lattice(true);
+    let rel = |rows: &[Row]| {
+        let a: Vec<&Row> = rows.iter().filter(|r| r.name.starts_with('a')).collect();
+        assert_eq!(a.len(), 3, "three components of a");
+        (a.iter().map(|r| r.rel_rms * r.rel_rms).sum::<f64>() / 3.0).sqrt()
+    };
+    let (_, base) = chain_case(&g, 16, 16);
+    let base = rel(&base);
+    let mut wide = Vec::new();
+    for acc_man in [24, 32] {
+        let (_, r2) = chain_case_with(&g, 16, 16, &force_with_wide_acceleration(16, acc_man));
+        let w = rel(&r2);
+        eprintln!(
+            "lattice M=16: a rel rms {base:.3e} with the sum in float(8, 16), {w:.3e} in float(8, {acc_man}) ({:.3}x)",
+            base / w
+        );
+        assert!(w < base, "a wider sum must help: {w:.3e} vs {base:.3e}");
+        assert!(
+            w > 0.8 * base,
+            "the terms' roundings dominate: {w:.3e} vs {base:.3e}"
+        );
+        wide.push(w);
+    }
+    assert!(
+        (wide[1] / wide[0] - 1.0).abs() < 0.01,
+        "24 bits already hold the sum: {:.3e} vs {:.3e}",
+        wide[1],
+        wide[0]
+    );
+}
+
+/// The wide accumulator on both evaluators: the fast one equals the reference
+/// interpreter bit for bit (sums in float(8, 24) and float(8, 32), the latter past the
+/// 26 bits where the fast path needs TwoSum), and its words differ from the shipped
+/// pipeline's (the sum is really kept wider).
+#[test]
+fn wide_accumulator_fast_equals_reference() {
+    use pgr::ir::Role;
+    let mut rng = Rng(21);
+    let i = sph_particles(&mut rng, 9);
+    let j = sph_particles(&mut rng, 41);
+    let words = |emu: &Emulator, ev: Evaluator| {
+        let params = emu.params(&[]).unwrap();
+        let iw = emu.encode(Role::I, &i, &params).unwrap();
+        let jw = emu.encode(Role::J, &j, &params).unwrap();
+        emu.run_words(&iw, &jw, ev).unwrap()
+    };
+    let shipped = words(&emulator(&pipeline("sph_force", &[])), Evaluator::Reference);
+    for acc_man in [24, 32] {
+        let emu = force_with_wide_acceleration(16, acc_man);
+        let r = words(&emu, Evaluator::Reference);
+        for (threads, block) in [(1, 0), (2, 7), (3, 16)] {
+            let f = words(&emu, Evaluator::Fast { threads, block });
+            assert_eq!(
+                r.words, f.words,
+                "float(8, {acc_man}) sum, threads {threads}, block {block}"
+            );
+        }
+        let nonzero = r.words.iter().filter(|&&w| w != 0).count();
+        assert!(nonzero * 2 > r.words.len(), "most result words non-zero");
+        let a = emu.decode(&r, &emu.params(&[]).unwrap()).unwrap();
+        let b = emulator(&pipeline("sph_force", &[]))
+            .decode(&shipped, &emu.params(&[]).unwrap())
+            .unwrap();
+        assert_ne!(
+            a.values["a"], b.values["a"],
+            "the wider sum gives other values"
+        );
+        assert_eq!(
+            a.values["dudt"], b.values["dudt"],
+            "du/dt's sum is as shipped"
+        );
     }
 }

@@ -337,10 +337,25 @@ fn float_select_and_accum_units() {
             ops.push(PrimOp::FloatAccum {
                 unsigned: false,
                 float,
+                acc: float,
                 round: rm,
                 stages,
             });
         }
+        // A sum wider than its terms (pg_float_accum_wide): up to 2 exponent and 8
+        // mantissa bits more, within binary64's.
+        let wide = Float::new(
+            (float.exp_bits() + 2).min(11),
+            (float.man_bits() + 8).min(52),
+        )
+        .unwrap();
+        ops.push(PrimOp::FloatAccum {
+            unsigned: false,
+            float,
+            acc: wide,
+            round: rm,
+            stages: 2,
+        });
     }
     assert!(cosim("fselacc", &ops) > 0 || !have_ghdl("fselacc"));
 }

@@ -350,12 +350,13 @@ fn bind_op(node: &Node, op: &PrimOp) -> Result<Unit, EmuError> {
         PrimOp::FloatMask { float, .. } => Unit::FMask { float },
         PrimOp::FloatAccum {
             float,
+            acc,
             round: r,
             stages,
             ..
         } => Unit::FAccum(FloatAccum {
             input: float,
-            acc: float,
+            acc,
             round: round(node, r)?,
             latency: stages,
         }),

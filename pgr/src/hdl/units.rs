@@ -436,6 +436,7 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
         }
         PrimOp::FloatAccum {
             float,
+            acc,
             round,
             stages,
             ..
@@ -446,20 +447,20 @@ pub fn unit_of(op: &PrimOp) -> Result<UnitHw, String> {
                 );
             }
             let rne = rne_of(round)?;
-            let w = float_width(&float)?;
-            // The catalogue gives one format for terms and sum; the entity takes both.
+            let (w, aw) = (float_width(&float)?, float_width(&acc)?);
+            // Terms and sum in their own formats (the same but for pg_float_accum_wide).
             let mut u = lib(
                 "pg_float_accum",
                 vec![
                     ("EW", float.exp_bits().to_string()),
                     ("MW", float.man_bits().to_string()),
-                    ("AEW", float.exp_bits().to_string()),
-                    ("AMW", float.man_bits().to_string()),
+                    ("AEW", acc.exp_bits().to_string()),
+                    ("AMW", acc.man_bits().to_string()),
                     ("RNE", rne.to_string()),
                     ("NST", stages.to_string()),
                 ],
                 vec![w],
-                w,
+                aw,
                 stages,
             );
             u.accumulator = true;
@@ -1102,12 +1103,13 @@ pub fn eval_ref(op: &PrimOp, inputs: &[u64]) -> Option<u64> {
         }
         PrimOp::FloatAccum {
             float,
+            acc,
             round,
             stages,
             ..
         } => FloatAccum {
             input: float,
-            acc: float,
+            acc,
             round: Round::from_pgr_code(round).ok()?,
             latency: stages,
         }

@@ -477,6 +477,20 @@ pub const SIGNATURES: &[Signature] = &[
         doc: "z += x in float, x >= 0",
     },
     Signature {
+        name: "pg_float_accum_wide",
+        args: &[
+            inp("x"),
+            out("z"),
+            int("NFLO"),
+            int("NMAN"),
+            int("NACC"),
+            int("NACCMAN"),
+            int("NST"),
+            opt("RM"),
+        ],
+        doc: "z += x in float, the sum z in float(NACC - NACCMAN - 2, NACCMAN), at least as wide as x's (progrape)",
+    },
+    Signature {
         name: "pg_float_fixaccum",
         args: &[
             inp("x"),
@@ -773,8 +787,10 @@ pub enum PrimOp {
     FloatAccum {
         /// Inputs are non-negative.
         unsigned: bool,
-        /// The format of input and sum.
+        /// The format of the inputs.
         float: Float,
+        /// The format of the sum: `float` itself, or a wider one (`pg_float_accum_wide`).
+        acc: Float,
         /// PGR rounding mode.
         round: u32,
         /// Latency.
@@ -1120,8 +1136,32 @@ impl PrimOp {
                 PrimOp::FloatAccum {
                     unsigned: name == "pg_float_unsigned_accum",
                     float,
+                    acc: float,
                     round: r.round(3, 6)?,
                     stages: r.stages(2)?,
+                }
+            }
+            "pg_float_accum_wide" => {
+                let float = flo(&r, 0, 1)?;
+                let acc = flo(&r, 2, 3)?;
+                r.want(0, Format::Float(float))?;
+                if acc.exp_bits() < float.exp_bits() || acc.man_bits() < float.man_bits() {
+                    return Err(r.bad(
+                        2,
+                        format!(
+                            "the sum's format {acc} is narrower than the terms' {float} in its \
+                             exponent or mantissa; give NACC - NACCMAN - 2 >= {} and NACCMAN >= {}",
+                            float.exp_bits(),
+                            float.man_bits()
+                        ),
+                    ));
+                }
+                PrimOp::FloatAccum {
+                    unsigned: false,
+                    float,
+                    acc,
+                    round: r.round(5, 6)?,
+                    stages: r.stages(4)?,
                 }
             }
             "pg_float_fixaccum" => {
@@ -1214,6 +1254,12 @@ impl PrimOp {
             PrimOp::FloatCompz { abs: true, .. } => "pg_float_compz_abs",
             PrimOp::FloatMask { .. } => "pg_float_mask",
             PrimOp::FloatAccum {
+                unsigned: false,
+                float,
+                acc,
+                ..
+            } if acc != float => "pg_float_accum_wide",
+            PrimOp::FloatAccum {
                 unsigned: false, ..
             } => "pg_float_accum",
             PrimOp::FloatAccum { unsigned: true, .. } => "pg_float_unsigned_accum",
@@ -1274,7 +1320,7 @@ impl PrimOp {
             | PrimOp::FloatUnary { float, .. }
             | PrimOp::FloatExpAdd { float, .. }
             | PrimOp::FloatMask { float, .. }
-            | PrimOp::FloatAccum { float, .. }
+            | PrimOp::FloatAccum { acc: float, .. }
             | PrimOp::FloatKernel { float, .. } => Format::Float(float),
             PrimOp::FloatCompare { .. } | PrimOp::FloatCompz { .. } => flag_format(),
         }
@@ -1409,6 +1455,9 @@ impl fmt::Display for PrimOp {
             PrimOp::FloatFixAccum {
                 float, fix, acc, ..
             } => write!(f, " {float} -> {fix} -> {acc}"),
+            PrimOp::FloatAccum { float, acc, .. } if acc != float => {
+                write!(f, " {float} -> {acc}")
+            }
             PrimOp::FloatBinary { float, .. }
             | PrimOp::FloatUnary { float, .. }
             | PrimOp::FloatCompare { float, .. }
@@ -1625,6 +1674,46 @@ mod tests {
         let op = PrimOp::build(s, &args(None, &[26, 16, 1], &[f26, f26])).unwrap();
         assert_eq!(op.output_format(), f26);
         assert!(matches!(op, PrimOp::FloatBinary { round: 6, .. }));
+    }
+
+    #[test]
+    fn float_accumulators_narrow_and_wide() {
+        let f26 = Float::new(8, 16).unwrap();
+        let f34 = Float::new(8, 24).unwrap();
+        let s = signature("pg_float_accum").unwrap();
+        let op = PrimOp::build(s, &args(None, &[26, 16, 2], &[Format::Float(f26)])).unwrap();
+        assert_eq!(op.output_format(), Format::Float(f26));
+        assert_eq!(op.name(), "pg_float_accum");
+        assert!(matches!(op, PrimOp::FloatAccum { acc, .. } if acc == f26));
+        let s = signature("pg_float_accum_wide").unwrap();
+        let op =
+            PrimOp::build(s, &args(None, &[26, 16, 34, 24, 2], &[Format::Float(f26)])).unwrap();
+        assert_eq!(op.output_format(), Format::Float(f34));
+        assert_eq!(op.name(), "pg_float_accum_wide");
+        assert!(matches!(
+            op,
+            PrimOp::FloatAccum { float, acc, round: 6, stages: 2, .. } if float == f26 && acc == f34
+        ));
+        assert_eq!(
+            op.to_string(),
+            format!("pg_float_accum_wide {f26} -> {f34}")
+        );
+        // The same format twice is the narrow accumulator.
+        let op =
+            PrimOp::build(s, &args(None, &[26, 16, 26, 16, 2], &[Format::Float(f26)])).unwrap();
+        assert_eq!(op.name(), "pg_float_accum");
+        // A sum narrower than its terms, in exponent or mantissa, is refused.
+        for ints in [[26, 16, 24, 14, 2], [26, 16, 30, 22, 2]] {
+            let e = PrimOp::build(s, &args(None, &ints, &[Format::Float(f26)])).unwrap_err();
+            assert!(
+                matches!(&e, BuildError::Arg { index: 2, message } if message.contains("narrower")),
+                "{ints:?}: {e:?}"
+            );
+        }
+        // The input must be the terms' format.
+        let e =
+            PrimOp::build(s, &args(None, &[26, 16, 34, 24, 2], &[Format::Float(f34)])).unwrap_err();
+        assert!(matches!(e, BuildError::Input { input: 0, .. }), "{e:?}");
     }
 
     #[test]

@@ -58,7 +58,7 @@
 //! | (abs) | [`FloatUnary`] `Abs` | `\|x\|` | exact | `abs` |
 //! | `pg_float_compare` | [`FloatCompare`] | 1-bit flag, 1 iff `x > y` | exact | `>` |
 //! | `pg_float_compare_abs` | [`FloatCompare`] (abs) | 1 iff `\|x\| > \|y\|` | exact | `>` on `abs` |
-//! | `pg_float_accum` | [`FloatAccum`] | `acc += x` in order, each sum rounded to the accumulator format | one rounding (as add, in the accumulator's ulp) per step | TwoSum per step (none for RNE when input and accumulator `p <= 26`, input no wider) |
+//! | `pg_float_accum`, `pg_float_accum_wide` (the sum in its own format, at least as wide as the terms') | [`FloatAccum`] | `acc += x` in order, each sum rounded to the accumulator format | one rounding (as add, in the accumulator's ulp) per step | TwoSum per step (none for RNE when input and accumulator `p <= 26`, input no wider) |
 //! | `pg_float_fixaccum` | [`FloatFixAccum`] | `acc += int(x)` | `int` rounds to an integer (TR default: < 1; RNE 0.5); magnitude saturated to `nfix-1` bits; accumulator wraps | `trunc` / `round_ties_even` |
 //! | `pg_conv_floattofix` | [`FloatToFix`] | `x` as a two's-complement integer | TR (default) < 1, RNE 0.5; saturated to the fix range | as fixaccum |
 //! | `pg_conv_fixtofloat` | [`FixToFloat`] | a fix integer as float | as add; saturated | `i64 -> f64`, error by `i128` |
