@@ -12,12 +12,17 @@ mod protocol_support;
 
 use std::time::Duration;
 
-use progrape_driver::Error;
-use progrape_driver::board::{Board, Design, DmaFault, Recovery};
-use progrape_driver::bus::{InterruptMode, WaitOutcome};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use progrape_driver::board::{BAR1, Board, Design, DmaFault, Recovery};
+use progrape_driver::bus::{
+    Bar, BurstPath, Device, DmaBuffer, InterruptMode, ResetOutcome, WaitOutcome,
+};
 use progrape_driver::regs::{
     self, ChipGeometry, DmaStatus, Irq, PipeCtrl, PipeStatus, Reg, ResetBits,
 };
+use progrape_driver::{Error, TransportError, TransportResult};
 use protocol_support::{Script, caps, quick_options};
 
 const IOVA: u64 = 0x10_0000;
@@ -313,4 +318,269 @@ fn a_block_with_another_result_count_is_refused() {
         other => panic!("expected a refusal, got {other:?}"),
     }
     assert_eq!(out, [7; 6], "nothing of a refused block reaches the caller");
+}
+
+/// The j count may be exactly the j-memory's depth (every particle the memory holds; 16 384
+/// for the gravity design), and one more is refused before any register is written. The
+/// protocol tests set counts well below the depth and refused only depth + 1, so refusing
+/// the full memory too (`nj > depth` -> `nj >= depth` in `set_nj`) passed them.
+#[test]
+fn a_j_count_of_exactly_the_memory_depth_is_accepted() {
+    let d = protocol_support::gravity(3);
+    let depth = d.geometry.jmem_depth();
+    assert_eq!(depth, 16_384);
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), Some(d), None, None])
+        .write(Reg::nj(0).expect("chip"), depth as u32)
+        .write(Reg::nj(1).expect("chip"), depth as u32);
+    let mut board = s.open(quick_options()).expect("open");
+    board.set_nj(0b0011, depth).expect("the whole j-memory");
+    let err = board
+        .set_nj(0b0011, depth + 1)
+        .expect_err("one past the memory");
+    assert!(
+        matches!(
+            err,
+            Error::TooManyParticles {
+                what: "j-particles",
+                count: 16_385,
+                max: 16_384
+            }
+        ),
+        "{err:?}"
+    );
+}
+
+/// `run_in_progress` says whether a run was started and not yet waited for: false after
+/// open, true between `start_run` and `wait_run`, false again after it (the runtime's
+/// double buffering asks it before writing the next j-particles). No protocol test asked.
+#[test]
+fn run_in_progress_is_true_from_start_run_to_wait_run() {
+    let d = protocol_support::gravity(4);
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), None, None, None])
+        .write(Reg::ni(0).expect("chip"), 1)
+        .write(Reg::nj(0).expect("chip"), 10)
+        .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits())
+        .read(Reg::PIPE_STATUS, DONE);
+    let mut board = s.open(quick_options()).expect("open");
+    assert!(!board.run_in_progress(), "after open");
+    board.set_ni(0, 1).expect("ni");
+    board.set_nj(0b0001, 10).expect("nj");
+    board.start_run().expect("start");
+    assert!(board.run_in_progress(), "after start_run");
+    board.wait_run().expect("wait");
+    assert!(!board.run_in_progress(), "after wait_run");
+}
+
+/// The scripted device, with a burst path for the windows' BAR if `path` is set, and a flag
+/// raised when it is dropped (the board released it).
+struct Wrapped {
+    dev: protocol_support::MockDev,
+    path: Option<BurstPath>,
+    dropped: Arc<AtomicBool>,
+}
+
+impl Wrapped {
+    fn new(s: &mut Script) -> (Wrapped, Arc<AtomicBool>) {
+        let dropped = Arc::new(AtomicBool::new(false));
+        let w = Wrapped {
+            dev: std::mem::take(&mut s.dev),
+            path: None,
+            dropped: Arc::clone(&dropped),
+        };
+        (w, dropped)
+    }
+}
+
+impl Drop for Wrapped {
+    fn drop(&mut self) {
+        self.dropped.store(true, Ordering::SeqCst);
+    }
+}
+
+impl Device for Wrapped {
+    fn bar_size(&self, bar: Bar) -> Option<u64> {
+        self.dev.bar_size(bar)
+    }
+    fn read32(&self, bar: Bar, off: u64) -> TransportResult<u32> {
+        self.dev.read32(bar, off)
+    }
+    fn write32(&self, bar: Bar, off: u64, v: u32) -> TransportResult<()> {
+        self.dev.write32(bar, off, v)
+    }
+    fn read64(&self, bar: Bar, off: u64) -> TransportResult<u64> {
+        self.dev.read64(bar, off)
+    }
+    fn write64(&self, bar: Bar, off: u64, v: u64) -> TransportResult<()> {
+        self.dev.write64(bar, off, v)
+    }
+    fn write_burst(&self, bar: Bar, off: u64, w: &[u32]) -> TransportResult<()> {
+        self.dev.write_burst(bar, off, w)
+    }
+    fn alloc_dma(&self, size: usize) -> TransportResult<Box<dyn DmaBuffer>> {
+        self.dev.alloc_dma(size)
+    }
+    fn enable_interrupts(&self) -> TransportResult<InterruptMode> {
+        self.dev.enable_interrupts()
+    }
+    fn wait_interrupt(&self, t: Duration) -> TransportResult<WaitOutcome> {
+        self.dev.wait_interrupt(t)
+    }
+    fn reset(&self) -> TransportResult<ResetOutcome> {
+        self.dev.reset()
+    }
+    fn burst_path(&self, bar: Bar) -> Option<BurstPath> {
+        if bar == BAR1 { self.path.clone() } else { None }
+    }
+}
+
+/// `Board::burst_path` reports the device's path for the windows' BAR (BAR1), which
+/// `progrape-ctl` prints and the benchmarks record. The protocol tests' mock has none.
+#[test]
+fn burst_path_is_the_devices_path_for_the_windows() {
+    let mut s = Script::new();
+    s.open_polling(&[None; 4]);
+    let (mut dev, _) = Wrapped::new(&mut s);
+    dev.path = Some(BurstPath::Uncached);
+    let board = Board::open(Box::new(dev), quick_options()).expect("open");
+    assert_eq!(board.burst_path(), Some(BurstPath::Uncached));
+}
+
+/// `reopen_with` releases the old device FIRST (Linux lets a process open a VFIO group once,
+/// so opening before releasing fails on a real board), then opens the new one and takes
+/// what it reports; if opening fails, the board stays released and says so on every call.
+/// No driver test called it.
+#[test]
+fn reopen_releases_the_old_device_before_opening_the_new_one() {
+    let (d1, d2) = (
+        protocol_support::gravity(0x10),
+        protocol_support::gravity(0x20),
+    );
+    let mut s1 = Script::new();
+    s1.open_polling(&[Some(d1), None, None, None]);
+    let (old, old_dropped) = Wrapped::new(&mut s1);
+    let mut board = Board::open(Box::new(old), quick_options()).expect("open");
+    assert_eq!(board.designs()[0], Some(d1));
+    let mut s2 = Script::new();
+    s2.open_polling(&[None, Some(d2), None, None]);
+    let (new, new_dropped) = Wrapped::new(&mut s2);
+    board
+        .reopen_with(|| {
+            assert!(
+                old_dropped.load(Ordering::SeqCst),
+                "the old device is still open while the new one is opened"
+            );
+            Ok::<_, progrape_driver::Error>(Box::new(new) as Box<dyn Device>)
+        })
+        .expect("reopen");
+    assert!(!new_dropped.load(Ordering::SeqCst));
+    assert_eq!(board.designs(), &[None, Some(d2), None, None]);
+    // A failed reopen leaves the board released: the next call says it is closed.
+    let err = board
+        .reopen_with(|| {
+            Err::<Box<dyn Device>, _>(progrape_driver::Error::from(TransportError::BoardClosed))
+        })
+        .expect_err("the open fails");
+    assert!(
+        matches!(err, Error::Transport(TransportError::BoardClosed)),
+        "{err:?}"
+    );
+    assert!(
+        new_dropped.load(Ordering::SeqCst),
+        "the device was not released"
+    );
+    assert_eq!(
+        board.designs(),
+        &[None; 4],
+        "a released board knows no designs"
+    );
+    let err = board.set_ni(1, 1).expect_err("closed");
+    assert!(matches!(err, Error::NotConfigured { chip: 1 }), "{err:?}");
+    let err = board.last_run_cycles().expect_err("closed");
+    assert!(
+        matches!(err, Error::Transport(TransportError::BoardClosed)),
+        "{err:?}"
+    );
+}
+
+/// Interrupts are enabled only when the options ask for them AND the board offers them:
+/// with `interrupts: false` a board with MSI is polled and `enable_interrupts` is never
+/// called (the scripted device would fail the test), and with `interrupts: true` a board
+/// without MSI or maskable INTx is polled too. The protocol tests opened MSI boards with
+/// interrupts asked, and polling boards without, so `&&` -> `||` passed them.
+#[test]
+fn interrupts_need_both_the_option_and_the_board() {
+    let mut s = Script::new();
+    s.board_checks(caps(true))
+        .chips(&[None; 4])
+        .reset(ResetBits::PIPE | ResetBits::DMA);
+    let board = s.open(quick_options()).expect("open");
+    assert_eq!(board.interrupt_mode(), InterruptMode::Polling);
+    let mut s = Script::new();
+    s.board_checks(caps(false))
+        .chips(&[None; 4])
+        .reset(ResetBits::PIPE | ResetBits::DMA);
+    let mut opts = quick_options();
+    opts.interrupts = true;
+    let board = s.open(opts).expect("open");
+    assert_eq!(board.interrupt_mode(), InterruptMode::Polling);
+}
+
+/// The board's `Debug` form names what it holds (the runtime logs it).
+#[test]
+fn the_debug_form_names_the_board_state() {
+    let d = protocol_support::gravity(0x31);
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), None, None, None]);
+    let board = s.open(quick_options()).expect("open");
+    let text = format!("{board:?}");
+    for want in [
+        "Board",
+        "info",
+        "designs",
+        "jmem_depth: 16384",
+        "nj",
+        "ni",
+        "seq",
+        "133333",
+    ] {
+        assert!(text.contains(want), "{want:?} not in {text}");
+    }
+}
+
+/// A run must end with DONE and no error bit (interface text 9.5 step 3): an error bit
+/// beside DONE (a chip that faulted while the others finished) and a run that ended
+/// without DONE (BUSY clear, nothing else) both fail with the status and a pipeline reset.
+/// The protocol tests' failing runs had an error bit and no DONE, so requiring both
+/// conditions at once (`||` -> `&&` in `wait_run`) passed them.
+#[test]
+fn a_run_must_end_with_done_and_no_error_bit() {
+    let d = protocol_support::gravity(4);
+    let statuses = [DONE | PipeStatus::ERR_CHIP2.bits(), 0];
+    let mut s = Script::new();
+    s.open_polling(&[Some(d), None, None, None]);
+    for status in statuses {
+        s.write(Reg::ni(0).expect("chip"), 1)
+            .write(Reg::nj(0).expect("chip"), 10)
+            .write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits())
+            .read(Reg::PIPE_STATUS, status)
+            .recover_pipelines();
+    }
+    let mut board = s.open(quick_options()).expect("open");
+    for want in statuses {
+        board.set_ni(0, 1).expect("ni");
+        board.set_nj(0b0001, 10).expect("nj");
+        let err = board.run().expect_err("not a good end");
+        assert!(
+            matches!(
+                err,
+                Error::RunFailed {
+                    status,
+                    recovery: Recovery::Pipelines
+                } if status == want
+            ),
+            "status {want:#x}: {err:?}"
+        );
+    }
 }
