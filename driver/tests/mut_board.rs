@@ -584,3 +584,55 @@ fn a_run_must_end_with_done_and_no_error_bit() {
         );
     }
 }
+
+/// A poll backs off: the pause between reads starts at 1 µs and doubles up to 1 ms, so a
+/// reset that never completes within the 20 ms limit reads STATUS at most about 10 + 20
+/// times (sleeps last at least as long as asked, so a loaded machine reads fewer). A pause
+/// that shrank instead (`pause * 2` -> `pause / 2` in `wait_bits`) spins on the register,
+/// thousands of reads over the bus for one timeout, with the same outcome: only the count
+/// tells.
+#[test]
+fn a_poll_backs_off_to_a_millisecond_between_reads() {
+    let reads = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut s = Script::new();
+    s.open_polling(&[None; 4]).write(Reg::RESET, ResetBits::DMA.bits());
+    let status = u64::from(Reg::STATUS.offset());
+    let busy = regs::BoardStatus::RESET_BUSY.bits();
+    let n = Arc::clone(&reads);
+    s.dev
+        .expect_read32()
+        .withf(move |b, o| *b == progrape_driver::board::BAR0 && *o == status)
+        .times(1..)
+        .returning(move |_, _| {
+            n.fetch_add(1, Ordering::SeqCst);
+            Ok(busy)
+        });
+    let mut board = s.open(quick_options()).expect("open");
+    let err = board.reset(ResetBits::DMA).expect_err("never completes");
+    assert!(matches!(err, Error::ResetFailed { .. }), "{err:?}");
+    let n = reads.load(Ordering::SeqCst);
+    assert!(
+        (2..=40).contains(&n),
+        "{n} reads of STATUS in a 20 ms wait: not a poll that backs off to 1 ms"
+    );
+}
+
+/// On MSI, a wait whose interrupt never comes reads the register once more at the
+/// deadline: a run that finished without signalling (a lost interrupt) is done, with a
+/// warning, not a stall. The protocol tests' timed-out waits always read BUSY, so never
+/// taking that exit (`v & busy == 0` -> `v | busy == 0`) passed them.
+#[test]
+fn a_run_done_without_an_interrupt_is_done() {
+    let mut board = open_msi(|s| {
+        s.write(Reg::ni(0).expect("chip"), 1)
+            .write(Reg::nj(0).expect("chip"), 10);
+        irq_mask(s);
+        s.write(Reg::PIPE_CTRL, PipeCtrl::RUN.bits());
+        no_interrupt(s);
+        s.read(Reg::PIPE_STATUS, DONE);
+    });
+    board.set_ni(0, 1).expect("ni");
+    board.set_nj(0b0001, 10).expect("nj");
+    board.run().expect("done, the interrupt lost");
+    assert!(!board.run_in_progress());
+}

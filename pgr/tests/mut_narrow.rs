@@ -47,7 +47,7 @@ pg_fix_accum(f, s, 57, 64, 4);
 
 /// i-particles (one log word each) and j-particles for an adder whose table has `2^tin`
 /// addresses: every i against j whose logarithm differs from it by 0..4, by the table's end
-/// -3..+3 (the end itself among them), both ways, with every zero-flag and sign combination.
+/// -3..+3 (the end itself among them), both ways, with zero flags and signs.
 /// Log values stay below 40 (the 57-bit conversion never overflows, so the words compare
 /// the adder alone).
 fn words(nlog: u32, nman: u32, tin: u32) -> (DeviceWords, DeviceWords) {
@@ -59,17 +59,21 @@ fn words(nlog: u32, nman: u32, tin: u32) -> (DeviceWords, DeviceWords) {
     let mut rng = Rng(0x7a11);
     let mut iw = Vec::new();
     let mut jw = Vec::new();
-    for &b in &bases {
+    for (k, &b) in bases.iter().enumerate() {
         for flags in [nz, nz | sign, 0, sign] {
             iw.push(flags | b);
         }
+        // The sum's terms take the j word's sign: a j word and its negative would cancel in
+        // every sum, hiding both. So each value comes with one sign (alternating by base),
+        // beside the zero-flag forms (which take the i word's value and sign).
+        let flag_sets = [nz | if k % 2 == 1 { sign } else { 0 }, 0, sign];
         let deltas = (0..5).chain(end - 3..=end + 3);
         for d in deltas {
             for v in [b + d, b.saturating_sub(d)] {
                 if v >= top {
                     continue;
                 }
-                for flags in [nz, nz | sign, 0, sign] {
+                for flags in flag_sets {
                     jw.push(flags | v);
                 }
             }
