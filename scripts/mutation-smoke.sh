@@ -4,7 +4,7 @@
 # the tests let through ("SURVIVED") fails the run; so does a pattern that no longer
 # matches the source (the code moved: update the list below). Every file is restored on
 # exit, also on failure or interrupt. Takes about 2-3 minutes on 2 cores (one rebuild of
-# pgr or the driver per mutant, then a few seconds of tests).
+# pgr, the register crate or the driver per mutant, then a few seconds of tests).
 #
 # Usage: scripts/mutation-smoke.sh
 set -euo pipefail
@@ -17,6 +17,7 @@ MUTANTS=(
   "pgr/src/emu/eval.rs|k.rne \&\& k.p <= 26 \&\& p.input|k.rne \&\& k.p <= 52 \&\& p.input|--workspace --test emu_exact -- mantissa_sweep|fast evaluator: float accumulators skip TwoSum up to p = 52 (the audit's mutation)"
   "pgr/src/prim/float/mod.rs|if k.rne \&\& k.p <= 26 \&\& self.input|if k.rne \&\& k.p <= 27 \&\& self.input|--workspace --test float_widths -- sums_next_to_midpoints|pg_float_accum: plain binary64 sums one bit too far (p = 27)"
   "iface/src/regs.rs|CRC32C_INIT, \&buf\[0..20\]|CRC32C_INIT, \&buf[0..16]|-p progrape-iface --lib -- dma_block|DMA block CRC over 16 header bytes instead of 20, writer and parser alike"
+  "driver/src/board/results.rs|Ok(block) if block.header.results as usize != results =>|Ok(block) if false =>|--workspace --test mut_board -- another_result_count|a result block with another result count accepted as data"
 )
 
 BACKUP=""
