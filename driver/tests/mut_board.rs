@@ -595,7 +595,8 @@ fn a_run_must_end_with_done_and_no_error_bit() {
 fn a_poll_backs_off_to_a_millisecond_between_reads() {
     let reads = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut s = Script::new();
-    s.open_polling(&[None; 4]).write(Reg::RESET, ResetBits::DMA.bits());
+    s.open_polling(&[None; 4])
+        .write(Reg::RESET, ResetBits::DMA.bits());
     let status = u64::from(Reg::STATUS.offset());
     let busy = regs::BoardStatus::RESET_BUSY.bits();
     let n = Arc::clone(&reads);

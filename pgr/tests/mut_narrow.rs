@@ -82,7 +82,11 @@ fn words(nlog: u32, nman: u32, tin: u32) -> (DeviceWords, DeviceWords) {
     // Random logarithms in range, flags mostly set: lanes that take the other branch.
     for _ in 0..61 {
         let v = u128::from(rng.next_u64()) % top;
-        let flags = if rng.next_u64().is_multiple_of(4) { 0 } else { nz };
+        let flags = if rng.next_u64().is_multiple_of(4) {
+            0
+        } else {
+            nz
+        };
         jw.push(flags | v | (u128::from(rng.next_u64() & 1) * sign));
     }
     let i = DeviceWords {
@@ -218,7 +222,11 @@ fn log_words(rng: &mut Rng, n: usize, per: usize, top_exp: u128) -> DeviceWords 
     let words = (0..n * per)
         .map(|_| {
             let v = u128::from(rng.next_u64()) % (top_exp << 8);
-            let flags = if rng.next_u64().is_multiple_of(8) { 0 } else { nz };
+            let flags = if rng.next_u64().is_multiple_of(8) {
+                0
+            } else {
+                nz
+            };
             flags | v | (u128::from(rng.next_u64() & 1) * sign)
         })
         .collect();
