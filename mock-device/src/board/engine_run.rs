@@ -191,17 +191,9 @@ impl State {
                 }
             }
             if let Some(e) = engine {
-                // As a chip's thread would: a panicking engine fails its chips, not the
-                // host (the board's state stays consistent register by register).
-                let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    e.compute_batch(&jobs, &mut outs)
-                }))
-                .unwrap_or_default();
-                for (k, &c) in batch.iter().enumerate() {
-                    match outcomes.get(k) {
-                        Some(Ok(())) => {}
-                        Some(Err(err)) => failed.push((c, err.to_string())),
-                        None => failed.push((c, "the engine panicked".to_string())),
+                for (&c, outcome) in batch.iter().zip(compute_batch(e, &jobs, &mut outs)) {
+                    if let Err(err) = outcome {
+                        failed.push((c, err));
                     }
                 }
             }
@@ -362,22 +354,14 @@ impl State {
         let Some(e) = engine else {
             return Vec::new();
         };
-        let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            e.compute_batch(&jobs, &mut outs)
-        }))
-        .unwrap_or_default();
+        let outcomes = compute_batch(e, &jobs, &mut outs);
         drop(outs);
         drop(jobs);
         let mut failed = Vec::new();
-        for (k, &(c, next)) in whose.iter().enumerate() {
-            let error = match outcomes.get(k) {
-                Some(Ok(())) => None,
-                Some(Err(err)) => Some(err.to_string()),
-                None => Some("the engine panicked or gave no outcome".to_string()),
-            };
-            match (next, error) {
-                (false, Some(e)) => failed.push((c, e)),
-                (true, Some(e)) => {
+        for (&(c, next), outcome) in whose.iter().zip(outcomes) {
+            match (next, outcome) {
+                (false, Err(e)) => failed.push((c, e)),
+                (true, Err(e)) => {
                     if let Some(key) = self.chips[c].spec.as_mut() {
                         key.error = Some(e);
                     }
@@ -655,4 +639,25 @@ impl State {
         }
         tracing::debug!(bytes = part, "mock board: DMA aborted, block torn");
     }
+}
+
+/// One [`Engine::compute_batch`] call, one outcome per job (`Err` with why): as a chip's
+/// thread would, a panicking engine (or one giving too few outcomes) fails its chips, not
+/// the host (the board's state stays consistent register by register).
+fn compute_batch(
+    engine: &mut Box<dyn Engine>,
+    jobs: &[Job<'_>],
+    outs: &mut [&mut [u64]],
+) -> Vec<Result<(), String>> {
+    let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        engine.compute_batch(jobs, outs)
+    }))
+    .unwrap_or_default();
+    (0..jobs.len())
+        .map(|k| match outcomes.get(k) {
+            Some(Ok(())) => Ok(()),
+            Some(Err(err)) => Err(err.to_string()),
+            None => Err("the engine panicked or gave no outcome".to_string()),
+        })
+        .collect()
 }
