@@ -558,6 +558,12 @@ pub(super) struct LtoFAccLanes<'a> {
     /// Read the table with `vpgatherdd` (unless [`Lookup::Loads`]: scalar loads) when
     /// there is no polynomial.
     pub(in crate::emu) gather: bool,
+    /// The shape of [`ltof_acc_split!`]: at least 6 integer bits (so that a cleared
+    /// non-zero flag, moved above the exponent, makes the shift count 64 or more) and a
+    /// shifted seed of at most `NFIX - 1` bits (the magnitude mask is then a no-op).
+    pub(in crate::emu) split: bool,
+    /// `1 << int_bits`: the non-zero flag's place in `x >> NMAN`.
+    pub(in crate::emu) nzb: u32,
 }
 
 impl<'a> LtoFAccLanes<'a> {
@@ -601,6 +607,8 @@ impl<'a> LtoFAccLanes<'a> {
             table,
             poly: poly.copied(),
             gather: lookup() != Lookup::Loads,
+            split: (6..=30).contains(&ib) && 64 - nman < nfix,
+            nzb: 1u32 << ib.min(30),
         })
     }
 
@@ -673,6 +681,81 @@ macro_rules! ltof_acc_step {
     }};
 }
 pub(in crate::emu) use ltof_acc_step;
+
+/// The table entries of [`LtoFAccLanes`] for the indices `idx` (each at most `mmask`): by
+/// its polynomial, a gather or scalar loads, as the lanes say.
+macro_rules! ltof_table {
+    ($c:expr, $idx:expr) => {{
+        let c = &$c;
+        let idx: __m256i = $idx;
+        match &c.poly {
+            Some(p) => $crate::emu::lanes_avx2::poly_step!(p, idx),
+            None if c.gather => {
+                let base = c.table.as_ptr() as *const i32;
+                // SAFETY: every index is `x & mmask <= mmask < table.len()` (checked in
+                // `new`); scale 4 = size of u32.
+                unsafe { _mm256_i32gather_epi32::<4>(base, idx) }
+            }
+            None => $crate::emu::lanes_avx2::lookup8!(c.table, idx),
+        }
+    }};
+}
+pub(in crate::emu) use ltof_table;
+
+/// [`ltof_acc_step!`] in fewer operations, for the lanes' `split` shape:
+/// `ltof_acc_split!(lanes, x)` gives `([w; 2], [m; 2], neg)`, where the `m` are the
+/// magnitudes of the even (first vector) and odd (second) 32-bit lanes of `x` as 4 `u64`s
+/// each, `w = m ^ s` with `s` the lane's sign spread over 64 bits, and `neg` the sign
+/// spread over each 32-bit lane: the signed term `(m ^ s) - s` of each lane is `w` plus 1
+/// where `neg` is set, so the caller sums the `w` and subtracts the `neg` lanes (as `-1`)
+/// once. Why it is the same datapath as `eval_narrow_accum`:
+///
+/// * the shift count `c = ((x >> NMAN) & (emask | nzb)) ^ nzb` is the exponent `e` where
+///   the non-zero flag is set and `e + 2^int_bits >= 64` where it is clear; `vpsllvq`
+///   gives 0 for any count of 64 or more, which is both the zero input and the scalar
+///   code's `e >= 64` case, and otherwise `t << e` modulo `2^64`, as the scalar shift;
+/// * then `>> NMAN`; the mask to `NFIX - 1` bits is left out since `64 - NMAN < NFIX`
+///   (the scalar code leaves it out in the same case);
+/// * the even and odd lanes are split in place (the low half of each 64-bit lane masked,
+///   or the lane shifted down by 32), without the cross-lane widenings.
+macro_rules! ltof_acc_split {
+    ($c:expr, $x:expr) => {{
+        let c = &$c;
+        let v: __m256i = $x;
+        let sh_man = $crate::emu::lanes_avx2::count(c.man);
+        let idx = _mm256_and_si256(v, $crate::emu::lanes_avx2::splat(c.mmask));
+        let tv = $crate::emu::lanes_avx2::ltof_table!(c, idx);
+        let cnt = _mm256_xor_si256(
+            _mm256_and_si256(
+                _mm256_srl_epi32(v, sh_man),
+                $crate::emu::lanes_avx2::splat(c.emask | c.nzb),
+            ),
+            $crate::emu::lanes_avx2::splat(c.nzb),
+        );
+        let neg = _mm256_srai_epi32::<31>(_mm256_sll_epi32(
+            v,
+            $crate::emu::lanes_avx2::count(c.up_sign),
+        ));
+        let lo = _mm256_set1_epi64x(u32::MAX as i64);
+        let m0 = _mm256_srl_epi64(
+            _mm256_sllv_epi64(_mm256_and_si256(tv, lo), _mm256_and_si256(cnt, lo)),
+            sh_man,
+        );
+        let m1 = _mm256_srl_epi64(
+            _mm256_sllv_epi64(_mm256_srli_epi64::<32>(tv), _mm256_srli_epi64::<32>(cnt)),
+            sh_man,
+        );
+        // The sign of each lane over its 64 bits: dwords (0, 0, 2, 2) and (1, 1, 3, 3).
+        let s0 = _mm256_shuffle_epi32::<0xa0>(neg);
+        let s1 = _mm256_shuffle_epi32::<0xf5>(neg);
+        (
+            [_mm256_xor_si256(m0, s0), _mm256_xor_si256(m1, s1)],
+            [m0, m1],
+            neg,
+        )
+    }};
+}
+pub(in crate::emu) use ltof_acc_split;
 
 /// Four lanes of [`LtoFAccLanes::step`] widened to 64 bits: table entry `t4` (zero where
 /// the input is zero), exponent `e4`, sign mask `n4`; the signed term and the magnitude.

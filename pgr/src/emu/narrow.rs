@@ -1119,6 +1119,17 @@ mod tests {
             let l = PgConvLtoF::with_round(nlog, nman, nfix, 1, round).unwrap();
             let p = PgFixAccum::new(nfix, nacc, 1).unwrap();
             assert!(l.narrow_accum_ok(&p));
+            // The AVX2 kernel's shorter step (`ltof_acc_split!`) covers the gravity shape
+            // and (12, 4, 64) here; (17, 8, 32) keeps the widening step.
+            #[cfg(target_arch = "x86_64")]
+            if round == LogRound::Pgr {
+                let lanes = super::super::lanes_avx2::LtoFAccLanes::new(&l, &p, l.table(), None);
+                assert_eq!(
+                    lanes.map(|c| c.split),
+                    Some(nfix != 32),
+                    "{nlog} {nman} {nfix}"
+                );
+            }
             let mut x = values(nlog, &mut rng);
             // A length with a tail shorter than any vector.
             x.truncate(x.len() - 5);

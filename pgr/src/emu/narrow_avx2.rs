@@ -18,8 +18,8 @@
 use std::arch::x86_64::*;
 
 use super::lanes_avx2::{
-    AddLanes, FtoLLanes, LtoFAccLanes, add_step, ftol_step, hmax64, hsum64, load8, ltof_acc_step,
-    store8,
+    AddLanes, FtoLLanes, LtoFAccLanes, add_step, ftol_step, hmax64, hsum64, load8, ltof_acc_split,
+    ltof_acc_step, store8,
 };
 use super::poly::PolyTable;
 use crate::prim::fix::PgFixAccum;
@@ -111,6 +111,33 @@ fn ltof_accum_avx2<const CHECK: bool>(
     let mut mx = _mm256_setzero_si256();
     let mut any = _mm256_setzero_si256();
     let mut k = 0;
+    if lanes.split {
+        // The signed terms as `w` plus one per negative lane (`ltof_acc_split!`): the
+        // negative lanes counted (as -1 each) in `negs`.
+        let mut negs = _mm256_setzero_si256();
+        while k < full {
+            let v = load8(x, k);
+            let (ws, mags, neg) = ltof_acc_split!(lanes, v);
+            sum = _mm256_add_epi64(_mm256_add_epi64(sum, ws[0]), ws[1]);
+            negs = _mm256_add_epi32(negs, neg);
+            if CHECK {
+                for mag in mags {
+                    mx = _mm256_blendv_epi8(mx, mag, _mm256_cmpgt_epi64(mag, mx));
+                }
+            }
+            if check_on {
+                let c = _mm256_and_si256(v, cm);
+                any = _mm256_or_si256(any, _mm256_cmpeq_epi32(_mm256_max_epu32(c, atv), c));
+            }
+            k += 8;
+        }
+        // `negs` holds minus the count of negative lanes per 32-bit lane (at most the
+        // slice length): negated, widened to 64 bits and added.
+        let lo = _mm256_set1_epi64x(u32::MAX as i64);
+        let n0 = _mm256_and_si256(_mm256_sub_epi32(_mm256_setzero_si256(), negs), lo);
+        let n1 = _mm256_srli_epi64::<32>(_mm256_sub_epi32(_mm256_setzero_si256(), negs));
+        sum = _mm256_add_epi64(sum, _mm256_add_epi64(n0, n1));
+    }
     while k < full {
         let v = load8(x, k);
         let (terms, mags) = ltof_acc_step!(lanes, v);
