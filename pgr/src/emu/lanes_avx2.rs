@@ -412,16 +412,18 @@ macro_rules! add_step {
             _mm256_cmpgt_epi32($crate::emu::lanes_avx2::splat(c.tl), d)
         };
         let idx = _mm256_and_si256(d, $crate::emu::lanes_avx2::splat(c.lmask));
+        // Every lane is read (its index is inside the table) and the lanes past it are
+        // cleared after: a masked gather would cost the compiler's conversion of the mask
+        // to a vector of booleans and back (five more operations).
         let tv = if c.gather {
-            let z0 = _mm256_setzero_si256();
             let base = c.table.as_ptr() as *const i32;
             // SAFETY: every index is `d & lmask <= lmask < table.len()` (checked in
-            // `new`), so each of the (masked) lanes loads an element of `table`; scale 4 =
-            // size of u32.
-            unsafe { _mm256_mask_i32gather_epi32::<4>(z0, base, idx, inside) }
+            // `new`), so each lane loads an element of `table`; scale 4 = size of u32.
+            unsafe { _mm256_i32gather_epi32::<4>(base, idx) }
         } else {
-            _mm256_and_si256($crate::emu::lanes_avx2::lookup8!(c.table, idx), inside)
+            $crate::emu::lanes_avx2::lookup8!(c.table, idx)
         };
+        let tv = _mm256_and_si256(tv, inside);
         _mm256_or_si256(
             _mm256_and_si256(sign, $crate::emu::lanes_avx2::splat(c.sbit)),
             _mm256_and_si256(_mm256_add_epi32(big, tv), vm),
@@ -444,6 +446,10 @@ pub(super) struct FtoLLanes<'a> {
     pub(in crate::emu) sg_shift: u32,
     pub(in crate::emu) sbit: u32,
     pub(in crate::emu) man: u32,
+    /// `23 - (NMAN + 2)`: the address's place in a binary32's fraction field.
+    pub(in crate::emu) fdown: u32,
+    /// `NMAN + 2 <= 17`: the step [`ftol_step_f!`] applies.
+    pub(in crate::emu) flt: bool,
     pub(in crate::emu) table: &'a [u32],
     /// Read the table with `vpgatherdd` (unless [`Lookup::Loads`]: scalar loads).
     pub(in crate::emu) gather: bool,
@@ -474,15 +480,79 @@ impl<'a> FtoLLanes<'a> {
             sg_shift: 32 - nlog,
             sbit: 1u32 << (nlog - 1),
             man: nman,
+            fdown: 23u32.saturating_sub(ta),
+            flt: ta <= 17,
             table,
             gather: lookup() != Lookup::Loads,
         })
     }
 }
 
-/// The step of [`FtoLLanes`] as a macro, so that it is always inlined into its caller (a
-/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `ftol_step!(lanes, x)`.
-macro_rules! ftol_step {
+/// The step of [`FtoLLanes`] for address widths up to 17 bits: `ftol_step_f!(lanes, x)`.
+///
+/// The datapath of `eval_narrow` with the leading-one index and the normalised fraction
+/// read off a binary32 conversion (AVX2 has no leading-zero count): `a = max(abs, 1)`
+/// (`abs = 0` takes `penc = 0` and address 0, as `abs | 1` does in the scalar code; for
+/// `abs >= 1` it is `abs` itself, and the address is read from `abs`'s own bits); where
+/// `a >= 2^24` its low 7 bits are cleared, so that at most 24 bits remain below and at
+/// the leading one (at bit `p <= 30`: bits `p` to 7) and the conversion is exact. Then the
+/// biased exponent is `p + 127`, and the 23-bit fraction field holds the bits below the
+/// leading one, left-aligned and zero-filled: its top `NMAN + 2` bits are the scalar code's
+/// `((abs << lz) >> (31 - ta)) & amask` (the cleared bits lie below them: `p - 10 >= 14`
+/// where they are cleared, which needs `NMAN + 2 <= 17`: `FtoLLanes::flt`).
+macro_rules! ftol_step_f {
+    ($c:expr, $x:expr) => {{
+        let c = &$c;
+        let xi: __m256i = $x;
+        let sh = $crate::emu::lanes_avx2::count(c.sh);
+        // The input sign-extended from NFIX bits.
+        let v = _mm256_sra_epi32(_mm256_sll_epi32(xi, sh), sh);
+        let abs = _mm256_and_si256(_mm256_abs_epi32(v), $crate::emu::lanes_avx2::splat(c.body));
+        let a = _mm256_max_epu32(abs, $crate::emu::lanes_avx2::splat(1));
+        let big = _mm256_cmpgt_epi32(a, $crate::emu::lanes_avx2::splat(0x00ff_ffff));
+        let a = _mm256_andnot_si256(
+            _mm256_and_si256(big, $crate::emu::lanes_avx2::splat(0x7f)),
+            a,
+        );
+        let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a));
+        let adr = _mm256_and_si256(
+            _mm256_srl_epi32(f, $crate::emu::lanes_avx2::count(c.fdown)),
+            $crate::emu::lanes_avx2::splat(c.amask),
+        );
+        let tv = if c.gather {
+            let base = c.table.as_ptr() as *const i32;
+            // SAFETY: every index is `adr & amask <= amask < table.len()` (checked in
+            // `new`); scale 4 = size of u32.
+            unsafe { _mm256_i32gather_epi32::<4>(base, adr) }
+        } else {
+            $crate::emu::lanes_avx2::lookup8!(c.table, adr)
+        };
+        // `(p << NMAN) + entry` from the biased exponent `p + 127`.
+        let pm = _mm256_sub_epi32(
+            _mm256_sll_epi32(
+                _mm256_srli_epi32::<23>(f),
+                $crate::emu::lanes_avx2::count(c.man),
+            ),
+            $crate::emu::lanes_avx2::splat(127 << c.man),
+        );
+        let nz = _mm256_andnot_si256(
+            _mm256_cmpeq_epi32(abs, _mm256_setzero_si256()),
+            $crate::emu::lanes_avx2::splat(c.nz_bit),
+        );
+        let sign = _mm256_and_si256(
+            _mm256_srl_epi32(v, $crate::emu::lanes_avx2::count(c.sg_shift)),
+            $crate::emu::lanes_avx2::splat(c.sbit),
+        );
+        _mm256_or_si256(_mm256_or_si256(sign, nz), _mm256_add_epi32(pm, tv))
+    }};
+}
+pub(in crate::emu) use ftol_step_f;
+
+/// The step of [`FtoLLanes`] for any address width: the leading-one index from the
+/// exponent of the input converted to binary32, less one where the rounding carried into
+/// the next power of two, then the address by shifts of the input itself:
+/// `ftol_step_lz!(lanes, x)`.
+macro_rules! ftol_step_lz {
     ($c:expr, $x:expr) => {{
         let c = &$c;
         let xi: __m256i = $x;
@@ -534,6 +604,22 @@ macro_rules! ftol_step {
                 tv,
             ),
         )
+    }};
+}
+pub(in crate::emu) use ftol_step_lz;
+
+/// The step of [`FtoLLanes`] as a macro, so that it is always inlined into its caller (a
+/// function compiled for AVX2 with `std::arch::x86_64::*` in scope): `ftol_step!(lanes, x)`,
+/// [`ftol_step_f!`] where the lanes' shape allows it (`flt`), else [`ftol_step_lz!`].
+macro_rules! ftol_step {
+    ($c:expr, $x:expr) => {{
+        let c = &$c;
+        let x: __m256i = $x;
+        if c.flt {
+            $crate::emu::lanes_avx2::ftol_step_f!(c, x)
+        } else {
+            $crate::emu::lanes_avx2::ftol_step_lz!(c, x)
+        }
     }};
 }
 pub(in crate::emu) use ftol_step;

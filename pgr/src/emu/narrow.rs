@@ -1069,6 +1069,13 @@ mod tests {
             let xs = values(nfix, &mut rng);
             let p = PgConvFtoL::new(nfix, nlog, nman, 1).unwrap();
             assert!(p.narrow_ok());
+            // The AVX2 step reads the address off a binary32 conversion up to 17 address
+            // bits (`ftol_step_f!`), by shifts beyond (`ftol_step_lz!`, NMAN 18 here).
+            #[cfg(target_arch = "x86_64")]
+            {
+                let lanes = super::super::lanes_avx2::FtoLLanes::new(&p, p.narrow_table());
+                assert_eq!(lanes.map(|c| c.flt), Some(nman + 2 <= 17), "ftol {nman}");
+            }
             check1(&format!("ftol {nfix} {nlog} {nman}"), &p, &xs, |a| {
                 p.eval_ref(a) as u32
             });
@@ -1103,6 +1110,55 @@ mod tests {
             check1(&format!("ltof {nlog} {nman} {nfix}"), &p, &xs, |a| {
                 p.eval_ref(a)
             });
+        }
+    }
+
+    /// The AVX2 `ftol` step reads the leading one and the address off a binary32
+    /// conversion (`lanes_avx2::ftol_step_f!`), whose rounding would change both where the
+    /// bits below the address are all ones: every leading-one position of a 32-bit input,
+    /// with every address below it, the bits below the address all zeros, all ones and
+    /// random, of either sign, on every level and way of reading the table.
+    #[test]
+    fn ftol_every_leading_one_and_address() {
+        let mut rng = Rng(17);
+        // Every address up to 10 bits; at 17 (the widest the step takes) 3000 random ones
+        // per leading one, with the first and last.
+        for (nfix, nlog, nman) in [(32, 17, 8), (24, 17, 8), (16, 12, 4), (32, 22, 15)] {
+            let p = PgConvFtoL::new(nfix, nlog, nman, 1).unwrap();
+            let ta = nman + 2;
+            let mut xs = Vec::new();
+            for lead in 0..nfix - 1 {
+                let low = lead.saturating_sub(ta);
+                let n = 1u64 << ta.min(lead);
+                let adrs: Vec<u64> = if n <= 1024 {
+                    (0..n).collect()
+                } else {
+                    [0, n - 1]
+                        .into_iter()
+                        .chain((0..3000).map(|_| rng.next() % n))
+                        .collect()
+                };
+                for adr in adrs {
+                    let top = (1u64 << lead) | adr << low;
+                    for rest in [0, u64::MAX, rng.next()] {
+                        let v = top | (rest & ((1u64 << low) - 1));
+                        xs.push(v as u32);
+                        xs.push((v as u32).wrapping_neg() & ((1u64 << nfix) - 1) as u32);
+                    }
+                }
+            }
+            let want: Vec<u32> = xs.iter().map(|&a| p.eval_ref(a.into()) as u32).collect();
+            for (l, lk) in LEVELS.into_iter().flat_map(|l| LOOKUPS.map(|k| (l, k))) {
+                force(Some(l));
+                force_lookup(Some(lk));
+                let mut z = vec![0xdead_beef; xs.len()];
+                ftol(tokens(), (&p, p.narrow_table()), &xs, &mut z);
+                force(None);
+                force_lookup(None);
+                for ((&g, &w), &a) in z.iter().zip(&want).zip(&xs) {
+                    assert_eq!(g, w, "ftol {nfix} {nlog} {nman} at {l:?} {lk:?}: x {a:#x}");
+                }
+            }
         }
     }
 
