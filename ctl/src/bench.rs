@@ -214,7 +214,8 @@ fn gas(n: usize, rng: &mut Rng) -> HostArrays {
 }
 
 /// The force stage's inputs from the float64 density stage, as a simulation derives
-/// them: gamma 5/3, u in [0.9, 1.1), pr = P / rho^2, c, and the switch f of eq. 12.
+/// them: gamma 5/3, u in [0.9, 1.1), pr = P / rho^2, c, and the switch f of eq. 12 (c and
+/// f as the pipeline takes them, `pgr::sph::Viscosity::pipeline`).
 fn force_inputs(g: HostArrays, threads: usize, rng: &mut Rng) -> progrape::Result<HostArrays> {
     let dens = reference::sph_density(&g, &g, threads)?;
     let n = g.n;
@@ -232,9 +233,11 @@ fn force_inputs(g: HostArrays, threads: usize, rng: &mut Rng) -> progrape::Resul
         let rot = [rx[k], ry[k], rz[k]];
         // The host step every SPH caller uses (pgr::sph; f = 0 for cold static gas).
         let s = pgr::sph::force_inputs(gamma, rho[k], divv[k], rot, u, h[k]);
+        // The pipeline's c and f carry alpha and beta (the default 1 and 2).
+        let (cp, fp) = pgr::sph::Viscosity::default().pipeline(s.c, s.f);
         pr.push(s.pr);
-        c.push(s.c);
-        f.push(s.f);
+        c.push(cp);
+        f.push(fp);
     }
     Ok(g.with("rho", rho.clone())
         .with("pr", pr)
@@ -958,7 +961,8 @@ mod tests {
         for k in ["x", "v", "h", "rho", "pr", "c", "f"] {
             assert!(f.i.values[k].iter().all(|v| v.is_finite()), "{k}");
         }
-        assert!(f.i.values["f"].iter().all(|v| (0.0..=1.0).contains(v)));
+        // beta f, the switch times the default beta = 2.
+        assert!(f.i.values["f"].iter().all(|v| (0.0..=2.0).contains(v)));
         assert!(f.i.values["rho"].iter().all(|&r| r > 0.0));
         // Seeded: the same seed gives the same set, another seed another one.
         let again = case("gravity_g5", 500, 3, 2).expect("again");

@@ -106,7 +106,8 @@ pub struct MomentumCheck {
     pub a: Vec<[f64; 3]>,
 }
 
-/// The force stage's host arrays of every particle (caller's order).
+/// The force stage's host arrays of every particle (caller's order), `c` and `f` as the
+/// pipeline takes them.
 fn force_arrays(p: &Particles, s: &[ForceInputs]) -> HostArrays {
     let mut h = HostArrays::new(p.len());
     let flat = |v: &[[f64; 3]]| v.iter().flatten().copied().collect::<Vec<f64>>();
@@ -118,8 +119,11 @@ fn force_arrays(p: &Particles, s: &[ForceInputs]) -> HostArrays {
         .insert("rho".into(), s.iter().map(|f| f.rho).collect());
     h.values
         .insert("pr".into(), s.iter().map(|f| f.pr).collect());
-    h.values.insert("c".into(), s.iter().map(|f| f.c).collect());
-    h.values.insert("f".into(), s.iter().map(|f| f.f).collect());
+    // The pipeline's c and f carry alpha and beta (the default 1 and 2).
+    let visc = pgr::sph::Viscosity::default();
+    let (c, f): (Vec<f64>, Vec<f64>) = s.iter().map(|x| visc.pipeline(x.c, x.f)).unzip();
+    h.values.insert("c".into(), c);
+    h.values.insert("f".into(), f);
     h
 }
 

@@ -23,6 +23,92 @@
 /// The floor of the switch of eq. 12: `1e-4 c / h` in its denominator.
 pub const SWITCH_FLOOR: f64 = 1e-4;
 
+/// The artificial viscosity's parameters of eq. 10, `Pi_ij = f_ij (-alpha c_ij mu_ij +
+/// beta mu_ij^2) / rho_ij`: by default the seed's alpha = 1, beta = 2.
+///
+/// `sph_force.pgdl` takes them through its inputs `c` and `f`: the host sends
+/// `c' = (alpha / beta) c` and `f' = beta f` ([`Viscosity::pipeline`]) and the pipeline
+/// computes `Pi_ij = f'_ij (mu_ij^2 - c'_ij mu_ij) / rho_ij`, which is eq. 10 (`c` and `f`
+/// appear nowhere else). At the default the two scalings are by powers of two, which
+/// commute with every rounding of the pipeline (exponent range aside): the same bits as
+/// the pipeline with the constant products `1 * c mu` and `2 * mu^2`. No viscosity is
+/// `alpha = beta = 0` (`f' = c' = 0`); `beta = 0` with `alpha > 0` cannot be expressed
+/// this way and is refused, as are negative, NaN and infinite values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Viscosity {
+    alpha: f64,
+    beta: f64,
+}
+
+impl Default for Viscosity {
+    /// The seed's alpha = 1, beta = 2.
+    fn default() -> Self {
+        Viscosity {
+            alpha: 1.0,
+            beta: 2.0,
+        }
+    }
+}
+
+/// Why [`Viscosity::new`] refuses a pair of parameters.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("artificial viscosity alpha = {alpha}, beta = {beta}: {reason}")]
+pub struct BadViscosity {
+    /// The alpha given.
+    pub alpha: f64,
+    /// The beta given.
+    pub beta: f64,
+    /// What is wrong.
+    pub reason: &'static str,
+}
+
+impl Viscosity {
+    /// alpha and beta of eq. 10: each finite and at least 0, and beta > 0 unless both
+    /// are 0 (the pipeline carries alpha as `alpha / beta`; see the type's text).
+    pub fn new(alpha: f64, beta: f64) -> Result<Viscosity, BadViscosity> {
+        let bad = |reason| {
+            Err(BadViscosity {
+                alpha,
+                beta,
+                reason,
+            })
+        };
+        if !(alpha.is_finite() && beta.is_finite()) {
+            return bad("both must be finite numbers");
+        }
+        if alpha < 0.0 || beta < 0.0 {
+            return bad("both must be at least 0");
+        }
+        if beta == 0.0 && alpha > 0.0 {
+            return bad(
+                "beta = 0 with alpha > 0 cannot be expressed: sph_force takes alpha as                  alpha / beta; give beta > 0 (or alpha = beta = 0 for no viscosity)",
+            );
+        }
+        Ok(Viscosity { alpha, beta })
+    }
+
+    /// alpha (the term linear in `mu`).
+    pub fn alpha(&self) -> f64 {
+        self.alpha
+    }
+
+    /// beta (the term in `mu^2`).
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+
+    /// The inputs `(c', f')` that `sph_force.pgdl` takes for a particle with sound speed
+    /// `c` and switch `f`: `((alpha / beta) c, beta f)`, `(0, 0)` without viscosity.
+    #[inline]
+    pub fn pipeline(&self, c: f64, f: f64) -> (f64, f64) {
+        if self.beta == 0.0 {
+            (0.0, 0.0)
+        } else {
+            (c * (self.alpha / self.beta), f * self.beta)
+        }
+    }
+}
+
 /// Stage 2's per-particle inputs besides x, v, m and h (the host names of
 /// `sph_force.pgdl`: `rho`, `pr`, `c`, `f`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,6 +239,39 @@ mod tests {
         assert_eq!(s.f, 0.0);
         let s = force_inputs(1.4, 2.0, 4.0, [0.0, 0.0, -4.0], 0.0, 0.1);
         assert_eq!(s.f, 0.5);
+    }
+
+    #[test]
+    fn viscosity_parameters_and_their_pipeline_inputs() {
+        let d = Viscosity::default();
+        assert_eq!((d.alpha(), d.beta()), (1.0, 2.0));
+        // Powers of two at the default: exact.
+        assert_eq!(d.pipeline(0.75, 0.3), (0.375, 0.6));
+        let v = Viscosity::new(0.5, 1.0).unwrap();
+        assert_eq!(v.pipeline(2.0, 0.25), (1.0, 0.25));
+        // No viscosity, and no linear term.
+        assert_eq!(
+            Viscosity::new(0.0, 0.0).unwrap().pipeline(3.0, 0.5),
+            (0.0, 0.0)
+        );
+        assert_eq!(
+            Viscosity::new(0.0, 1.5).unwrap().pipeline(3.0, 0.5),
+            (0.0, 0.75)
+        );
+        for (a, b, word) in [
+            (1.0, 0.0, "beta = 0 with alpha > 0"),
+            (-1.0, 2.0, "at least 0"),
+            (1.0, -0.5, "at least 0"),
+            (f64::NAN, 2.0, "finite"),
+            (1.0, f64::INFINITY, "finite"),
+        ] {
+            let e = Viscosity::new(a, b).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                msg.contains("alpha") && msg.contains("beta") && msg.contains(word),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

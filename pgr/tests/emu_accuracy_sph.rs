@@ -33,11 +33,12 @@
 //!   half an ulp, `ulp(y) = 2^(floor(log2 |y|) - M)`), except where it is known exactly:
 //!   an operation on format values (inputs, constants, exact differences) has its very
 //!   error `rnd(y) - y`; a zero result, a product by a power of two (equal masses), the
-//!   `expadd` halvings and the products by ALPHA = 1 and BETA = 2 are exact;
+//!   `expadd` halvings and the host's scalings of `c` and `f` by alpha / beta = 1/2 and
+//!   beta = 2 (`pgr::sph::Viscosity::pipeline`) are exact;
 //! * it reaches a term `t_ij` with the derivative `dt_ij / dy` (a reverse sweep over the
 //!   chain's exact partial derivatives, the kernels' `dk/dq^2` included), which
 //!   carries the kernels' steepness near `q = 2` and every cancellation inside a term
-//!   (`v_ij . r_ij`, the cross product, `BETA mu^2 - ALPHA c mu`);
+//!   (`v_ij . r_ij`, the cross product, `mu^2 - c' mu`);
 //! * roundings of the same value at the same operation are one error (on a lattice every
 //!   pair of a shell rounds the same kernel value): their derivatives add before squaring;
 //!   different roundings are independent, so variances add;
@@ -856,7 +857,8 @@ fn force_mags(a: &[f64], eta: f64) -> [f64; 4] {
         0.5 * (a[7] + a[19]),
         0.5 * (a[10] + a[22]),
     );
-    let pij = f * (c * mu + 2.0 * mu * mu) / rho;
+    // c and f as the pipeline takes them: (alpha / beta) c_s and beta s.
+    let pij = f * (c * mu + mu * mu) / rho;
     let (pri, prj) = (a[8].abs(), a[20].abs());
     let ka = g * (pri + prj + pij);
     [
@@ -875,7 +877,7 @@ const F_RHO_J: usize = 19;
 /// Stage 2's pair chain, operation for operation as `sph_force.pgdl` (unscaled). Inputs
 /// `[xi(3), vi(3), hi, rhoi, pri, ci, fi, xj(3), vj(3), mj, hj, rhoj, prj, cj, fj]`;
 /// outputs `[ax, ay, az, dudt]`. `eta` is the pipeline's constant 0.01 as the format holds
-/// it; ALPHA = 1 and BETA = 2 are powers of two, their products exact.
+/// it; `c` and `f` are the pipeline's inputs, `(alpha / beta) c_s` and `beta s`.
 fn force_pair(t: &mut Tape, a: &[V], eta: V) -> [V; 4] {
     let (xi, vi, hi) = (&a[0..3], &a[3..6], a[6]);
     let (rhoi, pri, ci, fi) = (a[7], a[8], a[9], a[10]);
@@ -912,10 +914,8 @@ fn force_pair(t: &mut Tape, a: &[V], eta: V) -> [V; 4] {
     let fs = t.add(fi, fj);
     let fij = t.scale2(fs, 0.5);
     let cmu = t.mul(cij, mu);
-    let acmu = t.scale2(cmu, 1.0);
     let mu2 = t.mul(mu, mu);
-    let bmu2 = t.scale2(mu2, 2.0);
-    let visc0 = t.sub(bmu2, acmu);
+    let visc0 = t.sub(mu2, cmu);
     let visc1 = t.mul(visc0, fij);
     let pij = t.div(visc1, rhoij);
     let pp = t.add(pri, prj);
@@ -1198,9 +1198,10 @@ fn stage1_model(g: &Gas, p: i32) -> Model {
 }
 
 /// Stage 2's inputs from stage 1's results, as the host computes them in float64: `[rho,
-/// pr = P / rho^2, c, f]` with `P = (GAMMA - 1) rho u`, `c = sqrt(GAMMA P / rho)` and the
-/// switch of eq. 12 (`div v = divv / rho`, `|curl v| = |rot| / rho`), and their derivatives
-/// by stage 1's outputs `[rho, divv, rotx, roty, rotz]`.
+/// pr = P / rho^2, c, f]` with `P = (GAMMA - 1) rho u`, the sound speed `c_s = sqrt(GAMMA
+/// P / rho)` and the switch `s` of eq. 12 (`div v = divv / rho`, `|curl v| = |rot| /
+/// rho`) as the pipeline takes them at the default viscosity, `c = c_s / 2`, `f = 2 s`,
+/// and their derivatives by stage 1's outputs `[rho, divv, rotx, roty, rotz]`.
 fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f64; 5]; 4]) {
     // The values are the host step every SPH caller uses (`pgr::sph`); the derivatives
     // are this test's error model.
@@ -1221,7 +1222,10 @@ fn derive(rho: f64, divv: f64, rot: [f64; 3], ui: f64, h: f64) -> ([f64; 4], [[f
     }
     let drho = [1.0, 0.0, 0.0, 0.0, 0.0];
     let dpr = [-pr / rho, 0.0, 0.0, 0.0, 0.0];
-    ([rho, pr, c, s.f], [drho, dpr, [0.0; 5], df])
+    let visc = pgr::sph::Viscosity::default();
+    let (cp, fp) = visc.pipeline(c, s.f);
+    let dfp = df.map(|d| d * visc.beta());
+    ([rho, pr, cp, fp], [drho, dpr, [0.0; 5], dfp])
 }
 
 /// Stage 2 in float64 with its error model at `p` bits, from the float64 stage 1 `s1`:
@@ -1820,5 +1824,107 @@ fn wide_accumulator_fast_equals_reference() {
             a.values["dudt"], b.values["dudt"],
             "du/dt's sum is as shipped"
         );
+    }
+}
+
+/// The shipped `sph_force` (alpha and beta through the inputs `c` and `f`) at the default
+/// alpha = 1, beta = 2 gives the same bits as the pipeline before the change (alpha and
+/// beta constants of the pipeline, `pgr/tests/data/sph/sph_force_constant_viscosity.pgdl`):
+/// the host's `c / 2` and `2 f` are powers of two, which commute with every rounding. On
+/// random particles (every pair of i and j approaching or not), on the chain's gases (the
+/// converging lattice, where every pair approaches, and the contact discontinuity), at
+/// mantissas 16, 23 and 52 (exponent 11), on both evaluators. And the change is not
+/// vacuous: the shipped pipeline given the unscaled `c` and `f` differs.
+#[test]
+fn viscosity_as_host_inputs_gives_the_bits_of_the_constant_pipeline() {
+    use pgr::ir::Role;
+    let old_path = format!(
+        "{}/tests/data/sph/sph_force_constant_viscosity.pgdl",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let visc = pgr::sph::Viscosity::default();
+    let scaled = |h: &HostArrays| -> HostArrays {
+        let (c, f) = (&h.values["c"], &h.values["f"]);
+        let (cp, fp): (Vec<f64>, Vec<f64>) =
+            c.iter().zip(f).map(|(&c, &f)| visc.pipeline(c, f)).unzip();
+        h.clone().with("c", cp).with("f", fp)
+    };
+    let words = |emu: &Emulator, i: &HostArrays, j: &HostArrays, ev: Evaluator| {
+        let params = emu.params(&[]).unwrap();
+        let iw = emu.encode(Role::I, i, &params).unwrap();
+        let jw = emu.encode(Role::J, j, &params).unwrap();
+        emu.run_words(&iw, &jw, ev).unwrap().words
+    };
+    // Sets: random i and j; the chain's gases with stage 2's inputs from float64 stage 1.
+    let mut rng = Rng(77);
+    let mut sets = vec![(
+        "random".to_string(),
+        sph_particles(&mut rng, 13),
+        sph_particles(&mut rng, 57),
+    )];
+    for (label, g0) in gases() {
+        let g = g0.rounded(17);
+        let s1 = stage1_model(&g, 17);
+        let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
+        for k in 0..g.n {
+            let o = |q: usize| s1.val[q][k];
+            let (x, _) = derive(o(0), o(1), [o(2), o(3), o(4)], g.ui[k], g.h[k]);
+            // Back to the physical c_s and s, as the old pipeline takes them.
+            rho.push(x[0]);
+            pr.push(x[1]);
+            c.push(2.0 * x[2]);
+            f.push(0.5 * x[3]);
+        }
+        let h = HostArrays::new(g.n)
+            .with("x", g.x.clone())
+            .with("v", g.v.clone())
+            .with("m", g.m.clone())
+            .with("h", g.h.clone())
+            .with("rho", rho)
+            .with("pr", pr)
+            .with("c", c)
+            .with("f", f);
+        // 64 i-particles spread over the set against all of its j.
+        let mut i = HostArrays::new(64);
+        for (name, v) in &h.values {
+            let w = v.len() / g.n;
+            let pick: Vec<f64> = (0..64)
+                .flat_map(|q| v[(q * g.n / 64) * w..(q * g.n / 64 + 1) * w].to_vec())
+                .collect();
+            i.values.insert(name.clone(), pick);
+        }
+        sets.push((label.to_string(), i, h));
+    }
+    for defs in [
+        vec![],
+        vec![("NMAN", "23")],
+        vec![("NEXP", "11"), ("NMAN", "52")],
+    ] {
+        let old = match pgr::pgdl::parse_file_with(&old_path, &defs) {
+            Ok(p) => emulator(&p),
+            Err(e) => panic!("{}", e.render()),
+        };
+        let new = emulator(&pipeline("sph_force", &defs));
+        for (label, i, j) in &sets {
+            let want = words(&old, i, j, Evaluator::Reference);
+            let (i2, j2) = (scaled(i), scaled(j));
+            for ev in [Evaluator::Reference, Evaluator::fast()] {
+                assert_eq!(
+                    words(&new, &i2, &j2, ev),
+                    want,
+                    "{label} {defs:?} {ev:?}: not the constant pipeline's bits"
+                );
+            }
+            let nonzero = want.iter().filter(|&&w| w != 0).count();
+            assert!(
+                nonzero * 2 > want.len(),
+                "{label}: most result words non-zero"
+            );
+            assert_ne!(
+                words(&new, i, j, Evaluator::Reference),
+                want,
+                "{label} {defs:?}: unscaled c and f must change the viscosity"
+            );
+        }
     }
 }

@@ -276,9 +276,18 @@ fn sph_force_interface_and_counts() {
         vec![s("sacc", 3, f), s("sdudt", 1, f)]
     );
     // 6 sub, r^2 5, v.r 5, h_ij 1, 1/h 10, h powers 3, q^2 1, F 1, m F 1,
-    // mu 1 + 1 + 1 + 1 + 10, means 3, Pi 1 + 1 + 1 + 1 + 10 (ALPHA = 1, BETA = 2 are
-    // scalings), accel 2 + 1 + 3 + 3, du/dt 1 + 1 + 1 + 1: 77, and the kernel unit w'/q 25
+    // mu 1 + 1 + 1 + 1 + 10, means 3, Pi 1 + 1 + 1 + 1 + 10 (alpha and beta are in the
+    // host's c and f: the products by the constants 1 and 2 of the pipeline before, which
+    // counted as scalings, are gone), accel 2 + 1 + 3 + 3, du/dt 1 + 1 + 1 + 1: 77, and
+    // the kernel unit w'/q 25
     assert_eq!(p.op_count().total, 77 + 25);
-    assert_eq!(p.timing().latency, 50);
+    // Two multiplier stages (NMUL 2) shorter than with the constant products: 50 before.
+    assert_eq!(p.timing().latency, 48);
+    assert!(
+        p.nodes
+            .iter()
+            .all(|n| !["alpha", "beta", "acmu", "bmu2"].contains(&n.var.as_str())),
+        "no constants or constant products of the viscosity"
+    );
     assert_eq!(Interface::from_text(&iface.to_text()).unwrap(), *iface);
 }

@@ -189,6 +189,17 @@ int progrape_sph_open(const char *device,
                       PrograpeSph **out);
 
 /*
+ Sets the artificial viscosity's `alpha` and `beta` (eq. 10 of the seed; a new handle
+ has 1 and 2) for the handle's later stage-2 calls. Both must be finite and at least 0,
+ and `beta > 0` unless both are 0 (no viscosity): the pipeline carries alpha as
+ `alpha / beta`. On error the handle keeps its values.
+
+ # Safety
+ `s` must be a live handle from [`progrape_sph_open`].
+ */
+int progrape_sph_set_viscosity(PrograpeSph *s, double alpha, double beta);
+
+/*
  Closes a handle (NULL is ignored). The handle must not be used again.
 
  # Safety

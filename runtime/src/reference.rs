@@ -13,10 +13,14 @@
 //! - [`sph_density`]: stage 1 of the seed's SPH (eqs. 4 to 7): `rho`, `divv`, `rotx`,
 //!   `roty`, `rotz`, `nnb`, with the cubic spline `W = w(q) / (pi h^3)`, `h = (h_i + h_j) /
 //!   2`.
-//! - [`sph_force`]: stage 2 (eqs. 8 to 13): `a` and `dudt` with the artificial viscosity
-//!   (alpha 1, beta 2, eta 0.01).
+//! - [`sph_force_with`]: stage 2 (eqs. 8 to 13): `a` and `dudt` with the artificial
+//!   viscosity of parameters alpha and beta ([`Viscosity`], eta 0.01) from the physical
+//!   sound speed `c` and switch `f`; [`sph_force`] the same on the pipeline's own inputs,
+//!   `c = (alpha / beta) c_s` and `f = beta s` ([`Viscosity::pipeline`]), which is what the
+//!   `sph_force` pipeline computes from the same host arrays.
 
 use pgr::emu::HostArrays;
+pub use pgr::sph::Viscosity;
 
 use crate::error::{Error, Result};
 
@@ -200,9 +204,33 @@ pub fn sph_density(i: &HostArrays, j: &HostArrays, threads: usize) -> Result<Hos
     ))
 }
 
-/// SPH stage 2 in `f64`: `a` (3 per particle) and `dudt`. i and j need `x`, `v`, `h`,
-/// `rho`, `pr` (`P / rho^2`), `c` (sound speed), `f` (the viscosity switch); j also `m`.
+/// SPH stage 2 in `f64` on the `sph_force` pipeline's host arrays: `a` (3 per particle)
+/// and `dudt`. i and j need `x`, `v`, `h`, `rho`, `pr` (`P / rho^2`), `c` and `f` as the
+/// pipeline takes them (`(alpha / beta) c_s` and `beta s`, [`Viscosity::pipeline`]: the
+/// viscosity is `f_ij (mu^2 - c_ij mu) / rho_ij`); j also `m`.
 pub fn sph_force(i: &HostArrays, j: &HostArrays, threads: usize) -> Result<HostArrays> {
+    force_kernel(i, j, threads, 1.0, 1.0)
+}
+
+/// SPH stage 2 in `f64` with the physical sound speed `c` and switch `f` of eq. 12 in the
+/// host arrays and the viscosity `visc`: `Pi_ij = f_ij (beta mu^2 - alpha c_ij mu) /
+/// rho_ij` (eq. 10); the other arrays as [`sph_force`].
+pub fn sph_force_with(
+    i: &HostArrays,
+    j: &HostArrays,
+    threads: usize,
+    visc: Viscosity,
+) -> Result<HostArrays> {
+    force_kernel(i, j, threads, visc.alpha(), visc.beta())
+}
+
+fn force_kernel(
+    i: &HostArrays,
+    j: &HostArrays,
+    threads: usize,
+    alpha: f64,
+    beta: f64,
+) -> Result<HostArrays> {
     fn side(h: &HostArrays) -> Result<[&[f64]; 7]> {
         Ok([
             input(h, "x", 3, false)?,
@@ -217,8 +245,6 @@ pub fn sph_force(i: &HostArrays, j: &HostArrays, threads: usize) -> Result<HostA
     let [xi, vi, hi, ri, pi, ci, fi] = side(i)?;
     let [xj, vj, hj, rj, pj, cj, fj] = side(j)?;
     let mj = input(j, "m", 1, false)?;
-    const ALPHA: f64 = 1.0;
-    const BETA: f64 = 2.0;
     const ETA: f64 = 0.01;
     let mut flat = vec![0.0; 4 * i.n];
     rows(&mut flat, 4, threads, |p, o| {
@@ -240,7 +266,7 @@ pub fn sph_force(i: &HostArrays, j: &HostArrays, threads: usize) -> Result<HostA
             let c = 0.5 * (ci[p] + cj[q]);
             let rho = 0.5 * (ri[p] + rj[q]);
             let f = 0.5 * (fi[p] + fj[q]);
-            let visc = (BETA * mu * mu - ALPHA * c * mu) * f / rho;
+            let visc = (beta * mu * mu - alpha * c * mu) * f / rho;
             let k = (pi[p] + pj[q] + visc) * mgw;
             acc[0] += k * dx[0];
             acc[1] += k * dx[1];

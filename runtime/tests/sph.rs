@@ -514,3 +514,106 @@ fn results_beyond_the_format_are_errors_naming_the_particles() {
     );
     assert!(msg.contains("saturated"), "{msg}");
 }
+
+/// The artificial viscosity's alpha and beta (eq. 10) as host parameters, on a pair
+/// closing head-on (every quantity of eq. 10 non-zero: `mu < 0`, the switch near 1, warm
+/// enough for `c` to matter, cold enough for the viscosity to dominate the pressure).
+/// float64 is linear in alpha and beta as eq. 10 says; the pipelines (emulator and mock
+/// board, the same bits) follow float64 within the format at every setting; the
+/// viscosity decelerates the approach and heats, more with larger alpha and beta.
+#[test]
+fn alpha_and_beta_change_an_approaching_pair_as_float64_says() {
+    let emu = Emulators::shipped(FAST).expect("shipped pipelines");
+    let mut s = mock();
+    let p = Particles {
+        x: vec![[0.40, 0.5, 0.5], [0.55, 0.53, 0.5]],
+        v: vec![[1.0, 0.1, 0.0], [-1.0, 0.0, 0.0]],
+        m: vec![0.01; 2],
+        u: vec![0.05, 0.06],
+        h: vec![0.1, 0.11],
+    };
+    let base = sph(Algorithm::Direct);
+    // [a_x, a_y of particle 0, a_x of particle 1, du/dt of both].
+    let run = |alpha: f64, beta: f64, dev: &mut Device<'_>| -> [f64; 5] {
+        let f = base
+            .with_viscosity(alpha, beta)
+            .expect("valid alpha and beta")
+            .step(dev, &p)
+            .expect("the step")
+            .forces;
+        [f.a[0][0], f.a[0][1], f.a[1][0], f.dudt[0], f.dudt[1]]
+    };
+    let nat = |a, b| run(a, b, &mut Device::Native { threads: 1 });
+    let (n00, n01, n11) = (nat(0.0, 0.0), nat(0.0, 1.0), nat(1.0, 1.0));
+    for (alpha, beta) in [(1.0, 2.0), (0.5, 3.0), (2.0, 1.0), (0.0, 1.5), (0.0, 0.0)] {
+        let n = nat(alpha, beta);
+        let e = run(alpha, beta, &mut Device::Emulator(&emu));
+        let b = run(alpha, beta, &mut Device::Board(&mut s));
+        assert_eq!(
+            b.map(f64::to_bits),
+            e.map(f64::to_bits),
+            "alpha {alpha}, beta {beta}: the mock board gives the emulator's bits"
+        );
+        for c in 0..5 {
+            // float64: Pi is linear in alpha and beta (eq. 10).
+            let lin = n00[c] + alpha * (n11[c] - n01[c]) + beta * (n01[c] - n00[c]);
+            assert!(
+                (n[c] - lin).abs() <= 1e-12 * n[c].abs().max(n00[c].abs()),
+                "alpha {alpha}, beta {beta}, output {c}: float64 {} against linear {lin}",
+                n[c]
+            );
+            // The pipelines against float64: 2^-17 per rounding, some 40 on the way.
+            let rel = (e[c] - n[c]).abs() / n[c].abs();
+            eprintln!(
+                "alpha {alpha}, beta {beta}, output {c}: emulator {:.6e}, float64 {:.6e}, rel {rel:.1e}",
+                e[c], n[c]
+            );
+            assert!(
+                rel < 3e-4,
+                "alpha {alpha}, beta {beta}, output {c}: {rel:e}"
+            );
+        }
+        if beta > 0.0 {
+            // The viscosity brakes particle 0 (moving +x at 1 towards particle 1), pushes
+            // particle 1 back, and heats both: more than the pressure alone, by more than
+            // the format's error.
+            let (v0, v1) = (e[0] - n00[0], e[2] - n00[2]);
+            assert!(
+                v0 < -0.05 * n00[0].abs() && v1 > 0.05 * n00[2].abs(),
+                "{e:?} {n00:?}"
+            );
+            assert!(
+                e[3] > 1.05 * n00[3] && e[4] > 1.05 * n00[4],
+                "{e:?} {n00:?}"
+            );
+        }
+    }
+    // More viscosity, more braking: beta 3 with alpha 0.5 against the default.
+    let (d, m) = (nat(1.0, 2.0), nat(0.5, 3.0));
+    assert!(m[0] < d[0] && m[3] > d[3], "{m:?} {d:?}");
+}
+
+#[test]
+fn bad_viscosity_parameters_are_refused_naming_them() {
+    let base = sph(B);
+    assert_eq!(base.viscosity, progrape::sph::Viscosity::default());
+    for (alpha, beta, word) in [
+        (1.0, 0.0, "beta = 0 with alpha > 0"),
+        (f64::NAN, 2.0, "finite"),
+        (1.0, f64::INFINITY, "finite"),
+        (-0.5, 2.0, "at least 0"),
+        (1.0, -2.0, "at least 0"),
+    ] {
+        match base.with_viscosity(alpha, beta) {
+            Err(SphError::Settings(msg)) => assert!(
+                msg.contains(&format!("alpha = {alpha}"))
+                    && msg.contains(&format!("beta = {beta}"))
+                    && msg.contains(word),
+                "{msg}"
+            ),
+            other => panic!("alpha {alpha}, beta {beta}: {other:?}"),
+        }
+    }
+    let none = base.with_viscosity(0.0, 0.0).expect("no viscosity");
+    assert_eq!((none.viscosity.alpha(), none.viscosity.beta()), (0.0, 0.0));
+}

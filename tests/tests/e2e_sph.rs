@@ -34,7 +34,8 @@ fn gas(seed: u64) -> Gas {
     }
 }
 
-/// What stage 2 needs per particle, from stage 1's results (see `sph_force.pgdl`).
+/// What stage 2 needs per particle, from stage 1's results (see `sph_force.pgdl`): `c`
+/// and `f` as the pipeline takes them.
 struct Derived {
     rho: Vec<f64>,
     pr: Vec<f64>,
@@ -54,9 +55,11 @@ fn derive(u: &[f64], h: &[f64], d: &HostArrays) -> Derived {
     for k in 0..d.n {
         // The host step every SPH caller uses (pgr::sph; f = 0 for cold static gas).
         let s = pgr::sph::force_inputs(GAMMA, rho[k], divv[k], [rx[k], ry[k], rz[k]], u[k], h[k]);
+        // The pipeline's c and f carry alpha and beta (the default 1 and 2).
+        let (c, f) = pgr::sph::Viscosity::default().pipeline(s.c, s.f);
         out.pr.push(s.pr);
-        out.c.push(s.c);
-        out.f.push(s.f);
+        out.c.push(c);
+        out.f.push(f);
     }
     out
 }

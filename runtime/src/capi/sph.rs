@@ -187,6 +187,27 @@ pub unsafe extern "C" fn progrape_sph_open(
     })
 }
 
+/// Sets the artificial viscosity's `alpha` and `beta` (eq. 10 of the seed; a new handle
+/// has 1 and 2) for the handle's later stage-2 calls. Both must be finite and at least 0,
+/// and `beta > 0` unless both are 0 (no viscosity): the pipeline carries alpha as
+/// `alpha / beta`. On error the handle keeps its values.
+///
+/// # Safety
+/// `s` must be a live handle from [`progrape_sph_open`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn progrape_sph_set_viscosity(
+    s: *mut PrograpeSph,
+    alpha: f64,
+    beta: f64,
+) -> c_int {
+    ffi(|| {
+        // SAFETY: a live handle by the contract.
+        let hd = unsafe { handle(s) }?;
+        hd.sph = hd.sph.with_viscosity(alpha, beta)?;
+        Ok(())
+    })
+}
+
 /// Closes a handle (NULL is ignored). The handle must not be used again.
 ///
 /// # Safety

@@ -33,7 +33,18 @@
 //! v_ij . grad_i W_ij`); `mu_ij = 0` for receding pairs (eq. 13 applies to approaching
 //! ones); the neighbour count of eq. 7 is a top-hat at `r < 2 h_ij = h_i + h_j`, so every
 //! list is built with radius `h_i + h_max`; eq. 12 is computed here, on the host; alpha
-//! = 1 and beta = 2 are fixed in `sph_force.pgdl`.
+//! and beta of eq. 10 are host parameters ([`Sph::with_viscosity`], by default the seed's
+//! 1 and 2) that reach the pipeline folded into its inputs `c` and `f`
+//! ([`Viscosity::pipeline`]: `(alpha / beta) c` and `beta f`; at the default the same bits
+//! as a pipeline with the constants 1 and 2).
+//!
+//! # Viscosity
+//!
+//! [`Sph::with_viscosity`] refuses NaN, infinite and negative alpha or beta, and `beta = 0`
+//! with `alpha > 0` (which the pipeline's `alpha / beta` cannot carry); `alpha = beta = 0`
+//! is no viscosity. The host step's [`ForceInputs`] keep the physical `c` and `f`; the
+//! board and the emulator get the scaled ones, the native backend uses alpha and beta in
+//! float64 ([`crate::reference::sph_force_with`]).
 //!
 //! # Bad input
 //!
@@ -50,6 +61,7 @@ pub mod index;
 use pgr::emu::pack::HostCodec;
 use pgr::emu::{Evaluator, HostArrays};
 use pgr::sph::ForceInputs;
+pub use pgr::sph::{BadViscosity, Viscosity};
 use progrape_bitstreams::Bitstream;
 
 use crate::run::{accumulate, run_direct};
@@ -420,6 +432,7 @@ impl Device<'_> {
         shipped: &mut Option<Pipelines>,
         i: &HostArrays,
         j: &HostArrays,
+        visc: Viscosity,
     ) -> Result<HostArrays> {
         Ok(match self {
             Device::Board(s) => {
@@ -440,7 +453,7 @@ impl Device<'_> {
             }
             Device::Native { threads } => match stage {
                 Stage::Density => crate::reference::sph_density(i, j, *threads)?,
-                Stage::Force => crate::reference::sph_force(i, j, *threads)?,
+                Stage::Force => crate::reference::sph_force_with(i, j, *threads, visc)?,
             },
         })
     }
@@ -467,6 +480,8 @@ pub struct Sph {
     pub eos: IdealGas,
     /// The neighbour algorithm.
     pub algorithm: Algorithm,
+    /// The artificial viscosity's alpha and beta (eq. 10; by default 1 and 2).
+    pub viscosity: Viscosity,
 }
 
 /// Values per particle of a host array.
@@ -528,7 +543,16 @@ impl Sph {
         Ok(Sph {
             eos: IdealGas { gamma },
             algorithm,
+            viscosity: Viscosity::default(),
         })
+    }
+
+    /// The same scheme with the artificial viscosity's `alpha` and `beta` (eq. 10; module
+    /// text "Viscosity" for what is refused).
+    pub fn with_viscosity(self, alpha: f64, beta: f64) -> Result<Sph> {
+        let viscosity =
+            Viscosity::new(alpha, beta).map_err(|e| SphError::Settings(e.to_string()))?;
+        Ok(Sph { viscosity, ..self })
     }
 
     /// Checks the particles and builds the cell list and the j-lists of the algorithm.
@@ -630,7 +654,7 @@ impl Sph {
             let i = sorted.host(i_names, &g.i);
             let j = sorted.host(j_names, &g.j);
             let r = dev
-                .run(stage, &mut shipped, &i, &j)
+                .run(stage, &mut shipped, &i, &j, self.viscosity)
                 .map_err(|e| SphError::Group {
                     stage: stage.name(),
                     count: g.i.len(),
@@ -758,6 +782,13 @@ impl Sph {
         }
         let order = &plan.cells.order;
         let col = |f: fn(&ForceInputs) -> f64| s.iter().map(f).collect::<Vec<f64>>();
+        // The pipelines take alpha and beta in c and f; float64 takes them as they are.
+        let (c, f) = if matches!(dev, Device::Native { .. }) {
+            (col(|f| f.c), col(|f| f.f))
+        } else {
+            let visc = self.viscosity;
+            s.iter().map(|x| visc.pipeline(x.c, x.f)).unzip()
+        };
         let sorted = Sorted::new(
             order,
             vec![
@@ -767,8 +798,8 @@ impl Sph {
                 ("h", 1, p.h.clone()),
                 ("rho", 1, col(|f| f.rho)),
                 ("pr", 1, col(|f| f.pr)),
-                ("c", 1, col(|f| f.c)),
-                ("f", 1, col(|f| f.f)),
+                ("c", 1, c),
+                ("f", 1, f),
             ],
         );
         let r = self.run_groups(dev, Stage::Force, plan, &sorted, &[("a", 3), ("dudt", 1)])?;

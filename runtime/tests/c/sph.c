@@ -1,7 +1,7 @@
 /* The SPH calls of the C ABI (progrape_sph_*): one force evaluation of a lattice in a
  * converging flow on a device (argv[1], default "mock") and on float64 ("native"), their
- * agreement, the smoothing-length adaptation, and the error paths (bad particles named,
- * outputs untouched). Run by runtime/tests/c_sph.rs and scripts/c-examples.sh.
+ * agreement, the viscosity's alpha and beta, the smoothing-length adaptation, and the
+ * error paths (bad particles named, outputs untouched). Run by runtime/tests/c_sph.rs and scripts/c-examples.sh.
  * Prints "ok" lines; any failed check prints FAIL and exits 1; "sph: all ok" at the end. */
 #include <math.h>
 #include <stdio.h>
@@ -98,6 +98,47 @@ int main(int argc, char **argv) {
   printf("particle %d: rho %.5f div v %.5f nnb %.0f\n", c0, o.rho[c0], o.divv[c0], o.nnb[c0]);
   check(fabs(o.rho[c0] - 1.0) < 0.05, "interior density near 1");
   check(fabs(o.divv[c0] + 1.5) < 0.1, "interior div v near -1.5");
+
+  /* The viscosity's alpha and beta: alpha = 0.5, beta = 3 on both handles changes the
+   * acceleration of the converging flow, and the device still agrees with float64. */
+  static struct out ov, rv, ov2;
+  st = progrape_sph_set_viscosity(s, 0.5, 3.0);
+  check(st == PROGRAPE_OK, "alpha 0.5, beta 3 on the device");
+  st = progrape_sph_set_viscosity(ref, 0.5, 3.0);
+  check(st == PROGRAPE_OK, "alpha 0.5, beta 3 in float64");
+  st = step(s, x, v, m, u, h, &ov);
+  check(st == PROGRAPE_OK, "a step with alpha 0.5, beta 3 on the device");
+  st = step(ref, x, v, m, u, h, &rv);
+  check(st == PROGRAPE_OK, "a step with alpha 0.5, beta 3 in float64");
+  double dav = 0, sav = 0, dch = 0;
+  for (int q = 0; q < 3 * N; q++) {
+    dav += pow(ov.a[q] - rv.a[q], 2);
+    sav += pow(rv.a[q], 2);
+    dch += pow(rv.a[q] - r.a[q], 2);
+  }
+  printf("alpha 0.5, beta 3: a rms rel diff to float64 %.3e; float64 a changed by %.3e rel\n",
+         sqrt(dav / sav), sqrt(dch / sa));
+  check(sqrt(dav / sav) < 1e-2, "a agrees with float64 at alpha 0.5, beta 3");
+  check(sqrt(dch / sa) > 1e-3, "alpha and beta change the acceleration");
+  /* Refused: beta = 0 with alpha > 0, NaN, negative; the handle keeps 0.5 and 3. */
+  st = progrape_sph_set_viscosity(s, 1.0, 0.0);
+  check(st == PROGRAPE_ERR_INPUT && mentions("beta = 0") && mentions("alpha"),
+        "beta = 0 with alpha > 0 is refused, naming both");
+  st = progrape_sph_set_viscosity(s, NAN, 2.0);
+  check(st == PROGRAPE_ERR_INPUT && mentions("finite"), "a NaN alpha is refused");
+  st = progrape_sph_set_viscosity(s, 1.0, -2.0);
+  check(st == PROGRAPE_ERR_INPUT && mentions("at least 0"), "a negative beta is refused");
+  st = progrape_sph_set_viscosity(NULL, 1.0, 2.0);
+  check(st == PROGRAPE_ERR_STATE, "a null handle is refused");
+  st = step(s, x, v, m, u, h, &ov2);
+  check(st == PROGRAPE_OK && memcmp(&ov, &ov2, sizeof ov) == 0,
+        "a refused viscosity leaves the handle's alpha and beta");
+  /* Back to the default 1 and 2: the first step's bits. */
+  st = progrape_sph_set_viscosity(s, 1.0, 2.0);
+  check(st == PROGRAPE_OK, "alpha 1, beta 2 again");
+  st = step(s, x, v, m, u, h, &ov2);
+  check(st == PROGRAPE_OK && memcmp(&o, &ov2, sizeof o) == 0,
+        "alpha 1, beta 2 give the default's bits");
 
   /* Stage 1 alone gives stage 1 of the step, bit for bit. */
   static double rho1[N], nnb1[N];
