@@ -95,7 +95,7 @@ const DEP_I: u8 = 1;
 const DEP_J: u8 = 2;
 
 /// What the fast evaluator precomputes once per run.
-struct Plan {
+pub(super) struct Plan {
     /// Fast representation of every node.
     rep: Vec<Rep>,
     /// Nodes evaluated once per i-particle (i-only and constants), topological order.
@@ -533,7 +533,7 @@ fn accumulate(plan: &Plan, ws: &mut Workspace, len: usize) {
 }
 
 /// One thread's buffers, for blocks of `ni` lanes.
-struct Workspace {
+pub(super) struct Workspace {
     /// i-particles evaluated together (lanes): element `e * ni + l` of a block buffer is
     /// j `e` of the block against lane `l`'s i-particle. [`Plan::lanes`] or 1.
     ni: usize,
@@ -1308,89 +1308,211 @@ pub(super) fn run_fast(
     checked: bool,
 ) -> Result<(Vec<u128>, Vec<RangeEvent>), EmuError> {
     let nres = em.acc_nodes.len();
+    if i.n == 0 || nres == 0 {
+        return Ok((vec![0u128; i.n * nres], Vec::new()));
+    }
+    let fj = prepare_fast(em, j, block, checked);
+    run_prepared(em, &fj, i, j, threads, None)
+}
+
+/// What the fast evaluator makes of one j-set, for any number of i-particles: the plan
+/// (the j words decoded into columns) and the block lengths. [`run_fast`] makes one per
+/// call; `super::prepared` keeps one per j-memory load.
+pub(super) enum FastJ {
+    /// The 32-bit plan of a qualifying integer pipeline (`narrow`).
+    Narrow {
+        nar: narrow::Narrow,
+        /// Elements per `u32` block buffer.
+        block: usize,
+        checked: bool,
+    },
+    /// The general plan.
+    General {
+        plan: Plan,
+        /// j per block with [`Plan::lanes`] lanes, and with one.
+        jb_lanes: usize,
+        jb_one: usize,
+    },
+}
+
+/// The [`FastJ`] of `j` (`block`: the evaluator's block, not 0).
+pub(super) fn prepare_fast(em: &Emulator, j: &DeviceWords, block: usize, checked: bool) -> FastJ {
+    if let Some(nar) = narrow::Narrow::new(em, j) {
+        // `u32` buffers: twice the elements of a `u64` block in the same bytes (and no
+        // longer than the run: a huge `block` must not allocate huge buffers).
+        let block = block.saturating_mul(2).min(j.n.max(1));
+        return FastJ::Narrow {
+            nar,
+            block,
+            checked,
+        };
+    }
+    let mut plan = plan(em, j);
+    plan.checked = checked;
+    // `block` j per block, but no more than `block` buffer elements over the lanes.
+    let nj1 = j.n.max(1);
+    let jb_lanes = (block / plan.lanes).clamp(1, nj1);
+    let jb_one = block.clamp(1, nj1);
+    FastJ::General {
+        plan,
+        jb_lanes,
+        jb_one,
+    }
+}
+
+/// One thread's buffers for a [`FastJ`], kept between calls by `super::prepared`.
+// A pool holds one per thread: the size of the small variant does not matter.
+#[allow(clippy::large_enum_variant)]
+pub(super) enum FastWs {
+    Narrow(narrow::Ws),
+    General {
+        lanes: Option<Workspace>,
+        one: Option<Workspace>,
+    },
+}
+
+/// A pool of [`FastWs`], one taken per thread range of a call and given back after it.
+pub(super) type WsPool = std::sync::Mutex<Vec<FastWs>>;
+
+/// A workspace from `pool` (any one: they are all of the same plan), or a new one.
+fn take_ws(pool: Option<&WsPool>, make: impl FnOnce() -> FastWs) -> FastWs {
+    pool.and_then(|p| p.lock().ok().and_then(|mut v| v.pop()))
+        .unwrap_or_else(make)
+}
+
+/// Gives `ws` back to `pool` (dropped without one).
+fn give_ws(pool: Option<&WsPool>, ws: FastWs) {
+    if let Some(mut v) = pool.and_then(|p| p.lock().ok()) {
+        v.push(ws);
+    }
+}
+
+/// Runs the i-particles `i` over the prepared j-set `fj` of `j` (the words it was made
+/// from) on up to `threads` threads, with the workspaces of `pool` when given.
+pub(super) fn run_prepared(
+    em: &Emulator,
+    fj: &FastJ,
+    i: &DeviceWords,
+    j: &DeviceWords,
+    threads: usize,
+    pool: Option<&WsPool>,
+) -> Result<(Vec<u128>, Vec<RangeEvent>), EmuError> {
+    let nres = em.acc_nodes.len();
     let mut out = vec![0u128; i.n * nres];
     if i.n == 0 || nres == 0 {
         return Ok((out, Vec::new()));
     }
     let row = |ip: usize| &i.words[ip * i.per_particle..(ip + 1) * i.per_particle];
-    let result = if let Some(nar) = narrow::Narrow::new(em, j) {
-        // `u32` buffers: twice the elements of a `u64` block in the same bytes (and no
-        // longer than the run: a huge `block` must not allocate huge buffers).
-        let block = block.saturating_mul(2).min(j.n.max(1));
-        // The generated per-pipeline loop where there is one (unchecked AVX2 runs of the
-        // shipped integer pipelines, `super::fused`); its threads use this thread's level.
-        let fused = super::fused::Fused::new(em, j, checked);
-        over_threads(i.n, nres, threads, &mut out, |first, out| {
-            let mut events = Vec::new();
-            let mut ws = narrow::Ws::new(&nar, em, block, checked);
-            for (k, o) in out.chunks_mut(nres).enumerate() {
-                let ip = first + k;
-                let f = fused.as_ref();
-                events.extend(narrow::one_i(&nar, em, &mut ws, row(ip), j.n, o, ip, f));
-            }
-            Ok(events)
-        })
-    } else {
-        let mut plan = plan(em, j);
-        plan.checked = checked;
-        // `block` j per block, but no more than `block` buffer elements over the lanes.
-        let lanes = plan.lanes;
-        let nj1 = j.n.max(1);
-        let jb_lanes = (block / lanes).clamp(1, nj1);
-        let jb_one = block.clamp(1, nj1);
-        let unit = split_unit(lanes, i.n);
-        over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
-            let mut events = Vec::new();
-            let mut exact = Vec::new();
-            let (mut ws_lanes, mut ws_one) = (None, None);
-            let mut iws: Vec<&[u128]> = Vec::with_capacity(lanes);
-            let m = out.len() / nres;
-            let mut k = 0;
-            while k < m {
-                let ni = lanes_for(lanes, m - k);
-                let real = ni.min(m - k);
-                let (ws, jb) = if ni == 1 {
-                    let ws = ws_one.get_or_insert_with(|| Workspace::new(&plan, jb_one, 1));
-                    (ws, jb_one)
-                } else {
-                    let ws =
-                        ws_lanes.get_or_insert_with(|| Workspace::new(&plan, jb_lanes * ni, ni));
-                    (ws, jb_lanes)
+    let result = match fj {
+        FastJ::Narrow {
+            nar,
+            block,
+            checked,
+        } => {
+            let (block, checked) = (*block, *checked);
+            // The generated per-pipeline loop where there is one (unchecked AVX2 runs of
+            // the shipped integer pipelines, `super::fused`); its threads use this
+            // thread's level.
+            let fused = super::fused::Fused::new(em, j, checked);
+            over_threads(i.n, nres, threads, &mut out, |first, out| {
+                let mut events = Vec::new();
+                let mut ws = match take_ws(pool, || {
+                    FastWs::Narrow(narrow::Ws::new(nar, em, block, checked))
+                }) {
+                    FastWs::Narrow(ws) => ws,
+                    FastWs::General { .. } => narrow::Ws::new(nar, em, block, checked),
                 };
-                let ip0 = first + k;
-                iws.clear();
-                iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
-                one_iblock(
-                    em,
-                    &plan,
-                    ws,
-                    &iws,
-                    j.n,
-                    jb,
-                    &mut out[k * nres..(k + real) * nres],
-                    ip0,
-                    &mut events,
-                    &mut exact,
-                )?;
-                k += real;
-            }
-            // The i-particles whose float-to-fix sums may have overflowed: their event from
-            // the reference, on that particle alone (rare: a sum of magnitudes near the
-            // range).
-            for &ip in &exact {
-                let one = DeviceWords {
-                    n: 1,
-                    per_particle: i.per_particle,
-                    words: row(ip).to_vec(),
+                for (k, o) in out.chunks_mut(nres).enumerate() {
+                    let ip = first + k;
+                    let f = fused.as_ref();
+                    events.extend(narrow::one_i(nar, em, &mut ws, row(ip), j.n, o, ip, f));
+                }
+                give_ws(pool, FastWs::Narrow(ws));
+                Ok(events)
+            })
+        }
+        FastJ::General {
+            plan,
+            jb_lanes,
+            jb_one,
+        } => {
+            let (jb_lanes, jb_one) = (*jb_lanes, *jb_one);
+            let lanes = plan.lanes;
+            let unit = split_unit(lanes, i.n);
+            over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
+                let mut events = Vec::new();
+                let mut exact = Vec::new();
+                let (mut ws_lanes, mut ws_one) = match take_ws(pool, || FastWs::General {
+                    lanes: None,
+                    one: None,
+                }) {
+                    FastWs::General { lanes, one } => (lanes, one),
+                    FastWs::Narrow(_) => (None, None),
                 };
-                let (_, ev) = run_reference(em, &one, j, true);
-                events.extend(ev.into_iter().map(|e| RangeEvent { i: ip, ..e }));
-            }
-            if !exact.is_empty() {
-                events.sort_by_key(|e| e.i);
-            }
-            Ok(events)
-        })
+                let mut iws: Vec<&[u128]> = Vec::with_capacity(lanes);
+                let m = out.len() / nres;
+                let mut k = 0;
+                let mut r = Ok(());
+                while k < m {
+                    let ni = lanes_for(lanes, m - k);
+                    let real = ni.min(m - k);
+                    let (ws, jb) = if ni == 1 {
+                        let ws = ws_one.get_or_insert_with(|| Workspace::new(plan, jb_one, 1));
+                        (ws, jb_one)
+                    } else {
+                        let ws =
+                            ws_lanes.get_or_insert_with(|| Workspace::new(plan, jb_lanes * ni, ni));
+                        (ws, jb_lanes)
+                    };
+                    let ip0 = first + k;
+                    iws.clear();
+                    iws.extend((0..ni).map(|l| row(ip0 + l.min(real - 1))));
+                    r = one_iblock(
+                        em,
+                        plan,
+                        ws,
+                        &iws,
+                        j.n,
+                        jb,
+                        &mut out[k * nres..(k + real) * nres],
+                        ip0,
+                        &mut events,
+                        &mut exact,
+                    );
+                    if r.is_err() {
+                        break;
+                    }
+                    k += real;
+                }
+                // A workspace an error left half way through a block is not given back.
+                if r.is_ok() {
+                    give_ws(
+                        pool,
+                        FastWs::General {
+                            lanes: ws_lanes,
+                            one: ws_one,
+                        },
+                    );
+                }
+                r?;
+                // The i-particles whose float-to-fix sums may have overflowed: their event
+                // from the reference, on that particle alone (rare: a sum of magnitudes
+                // near the range).
+                for &ip in &exact {
+                    let one = DeviceWords {
+                        n: 1,
+                        per_particle: i.per_particle,
+                        words: row(ip).to_vec(),
+                    };
+                    let (_, ev) = run_reference(em, &one, j, true);
+                    events.extend(ev.into_iter().map(|e| RangeEvent { i: ip, ..e }));
+                }
+                if !exact.is_empty() {
+                    events.sort_by_key(|e| e.i);
+                }
+                Ok(events)
+            })
+        }
     };
     let events = result.map_err(|e| EmuError::Internal(e.to_string()))?;
     Ok((out, events))

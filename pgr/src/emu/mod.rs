@@ -29,6 +29,9 @@
 //!    a format's range spoiled (a conversion that wrapped or clipped, an accumulator that
 //!    overflowed, a float that saturated into a result), with the pair and the node; the
 //!    checks are described in the `guard` module's source docs and `docs/accuracy.md`.
+//!    [`Emulator::prepare_j`] checks and plans a j-set once ([`PreparedJ`], with reusable
+//!    workspaces) and [`Emulator::run_prepared`] runs any number of i batches over it, bit
+//!    for bit as `run_words` (a board's j-memory serves many runs of a few i-particles).
 //! 3. **Result conversion** ([`Emulator::decode`]): accumulator words decoded (fix as a
 //!    two's-complement integer, float as its value) and multiplied by the result's scale
 //!    (the interface's convention: host = device * scale).
@@ -129,6 +132,7 @@ mod narrow;
 mod narrow_avx2;
 pub mod pack;
 pub mod poly;
+mod prepared;
 
 use std::collections::BTreeMap;
 
@@ -139,6 +143,7 @@ use crate::ir::{IfaceVar, Node, Pipeline, Role};
 use bind::Unit;
 pub(crate) use bind::const_pattern;
 pub use guard::{Extremes, RangeEvent, RangeKind, RangeReport};
+pub use prepared::PreparedJ;
 
 /// What the emulator found measuring the `gravity_g5` force bias (see the module docs).
 pub const BIAS_NOTE: &str = include_str!("bias.md");
@@ -411,6 +416,9 @@ pub struct Emulator {
     /// the L1 cache (`gravity_g5`: 21 KiB instead of 64 KiB).
     shared: Vec<Vec<u32>>,
     tables: Vec<Option<usize>>,
+    /// Which build this is (clones share it): a [`PreparedJ`] runs only on the emulator
+    /// that prepared it.
+    id: u64,
 }
 
 fn role_idx(r: Role) -> usize {
@@ -490,6 +498,7 @@ impl Emulator {
             polys: Vec::new(),
             shared: Vec::new(),
             tables: Vec::new(),
+            id: prepared::next_id(),
         };
         em.polys = em.units.iter().map(poly::of_unit).collect();
         for u in &em.units {
@@ -734,33 +743,8 @@ impl Emulator {
         evaluator: Evaluator,
         checked: bool,
     ) -> Result<(DeviceWords, RangeReport), EmuError> {
-        for (w, role) in [(i, Role::I), (j, Role::J)] {
-            let per = self.per_particle(role);
-            if w.per_particle != per || w.words.len() != w.n * per {
-                return Err(EmuError::Shape(format!(
-                    "{} words: expected {per} per particle, got {} words for {} particles",
-                    role_name(role),
-                    w.words.len(),
-                    w.n
-                )));
-            }
-            let elems = &self.elems[role_idx(role)];
-            for (k, &word) in w.words.iter().enumerate() {
-                let e = &elems[k % per];
-                let v = &self.pipeline.interface.vars[e.var];
-                let width = v.format.width();
-                if width < 128 && word >> width != 0 {
-                    return Err(EmuError::Shape(format!(
-                        "{} particle {}, `{}[{}]`: word {word:#x} has bits above the {width} bits of {}",
-                        role_name(role),
-                        k / per,
-                        v.name,
-                        e.elem,
-                        v.format
-                    )));
-                }
-            }
-        }
+        self.check_words(i, Role::I)?;
+        self.check_words(j, Role::J)?;
         let (words, events) = match evaluator {
             Evaluator::Reference => eval::run_reference(self, i, j, checked),
             Evaluator::Fast { threads, block } => {
@@ -781,6 +765,37 @@ impl Emulator {
             },
             RangeReport { events },
         ))
+    }
+
+    /// Refuses device words of `role` of the wrong count or with bits set above their
+    /// variable's width ([`EmuError::Shape`]).
+    fn check_words(&self, w: &DeviceWords, role: Role) -> Result<(), EmuError> {
+        let per = self.per_particle(role);
+        if w.per_particle != per || w.words.len() != w.n * per {
+            return Err(EmuError::Shape(format!(
+                "{} words: expected {per} per particle, got {} words for {} particles",
+                role_name(role),
+                w.words.len(),
+                w.n
+            )));
+        }
+        let elems = &self.elems[role_idx(role)];
+        for (k, &word) in w.words.iter().enumerate() {
+            let e = &elems[k % per];
+            let v = &self.pipeline.interface.vars[e.var];
+            let width = v.format.width();
+            if width < 128 && word >> width != 0 {
+                return Err(EmuError::Shape(format!(
+                    "{} particle {}, `{}[{}]`: word {word:#x} has bits above the {width} bits of {}",
+                    role_name(role),
+                    k / per,
+                    v.name,
+                    e.elem,
+                    v.format
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// The error of a non-empty report: its first event, with advice.
