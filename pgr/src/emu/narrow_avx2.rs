@@ -63,10 +63,20 @@ fn log_add_avx2(
         return;
     };
     let full = len / 8 * 8;
-    let mut k = 0;
-    while k < full {
-        store8(z, k, add_step!(lanes, load8(x, k), load8(y, k)));
-        k += 8;
+    // Over chunks of exactly 8 (no bounds tests in the loop), the table read's branch
+    // taken once outside it.
+    let chunks = x[..full]
+        .chunks_exact(8)
+        .zip(y[..full].chunks_exact(8))
+        .zip(z[..full].chunks_exact_mut(8));
+    if lanes.gather {
+        for ((a, b), o) in chunks {
+            store8(o, 0, add_step!(lanes, load8(a, 0), load8(b, 0)));
+        }
+    } else {
+        for ((a, b), o) in chunks {
+            store8(o, 0, add_step!(lanes, load8(a, 0), load8(b, 0)));
+        }
     }
     scalar(&x[full..len], &y[full..len], &mut z[full..len]);
 }
@@ -115,22 +125,33 @@ fn ltof_accum_avx2<const CHECK: bool>(
         // The signed terms as `w` plus one per negative lane (`ltof_acc_split!`): the
         // negative lanes counted (as -1 each) in `negs`.
         let mut negs = _mm256_setzero_si256();
-        while k < full {
-            let v = load8(x, k);
-            let (ws, mags, neg) = ltof_acc_split!(lanes, v);
-            sum = _mm256_add_epi64(_mm256_add_epi64(sum, ws[0]), ws[1]);
-            negs = _mm256_add_epi32(negs, neg);
-            if CHECK {
-                for mag in mags {
-                    mx = _mm256_blendv_epi8(mx, mag, _mm256_cmpgt_epi64(mag, mx));
+        // Over chunks of exactly 8 (no bounds tests), the table read's branch taken once
+        // outside the loop.
+        macro_rules! run {
+            () => {
+                for c in x[..full].chunks_exact(8) {
+                    let v = load8(c, 0);
+                    let (ws, mags, neg) = ltof_acc_split!(lanes, v);
+                    sum = _mm256_add_epi64(_mm256_add_epi64(sum, ws[0]), ws[1]);
+                    negs = _mm256_add_epi32(negs, neg);
+                    if CHECK {
+                        for mag in mags {
+                            mx = _mm256_blendv_epi8(mx, mag, _mm256_cmpgt_epi64(mag, mx));
+                        }
+                    }
+                    if check_on {
+                        let c = _mm256_and_si256(v, cm);
+                        any = _mm256_or_si256(any, _mm256_cmpeq_epi32(_mm256_max_epu32(c, atv), c));
+                    }
                 }
-            }
-            if check_on {
-                let c = _mm256_and_si256(v, cm);
-                any = _mm256_or_si256(any, _mm256_cmpeq_epi32(_mm256_max_epu32(c, atv), c));
-            }
-            k += 8;
+            };
         }
+        match (&lanes.poly, lanes.gather) {
+            (Some(_), _) => run!(),
+            (None, true) => run!(),
+            (None, false) => run!(),
+        }
+        k = full;
         // `negs` holds minus the count of negative lanes per 32-bit lane (at most the
         // slice length): negated, widened to 64 bits and added.
         let lo = _mm256_set1_epi64x(u32::MAX as i64);
@@ -191,10 +212,12 @@ fn ftol_avx2(p: &PgConvFtoL, table: &[u32], x: &[u32], z: &mut [u32]) {
         return;
     };
     let full = len / 8 * 8;
-    let mut k = 0;
-    while k < full {
-        store8(z, k, ftol_step!(lanes, load8(x, k)));
-        k += 8;
+    // As in `log_add_avx2`.
+    let chunks = x[..full].chunks_exact(8).zip(z[..full].chunks_exact_mut(8));
+    match (lanes.gather, lanes.flt) {
+        (true, true) => chunks.for_each(|(a, o)| store8(o, 0, ftol_step!(lanes, load8(a, 0)))),
+        (true, false) => chunks.for_each(|(a, o)| store8(o, 0, ftol_step!(lanes, load8(a, 0)))),
+        _ => chunks.for_each(|(a, o)| store8(o, 0, ftol_step!(lanes, load8(a, 0)))),
     }
     p.eval_narrow(&x[full..len], &mut z[full..len]);
 }
