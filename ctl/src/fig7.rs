@@ -58,7 +58,10 @@ pub const PAPER_N_GROUP: usize = 128;
 /// Chips per stage in the seed's Fig. 7 run (stage 1 on two, stage 2 on the other two).
 pub const PAPER_CHIPS_PER_STAGE: usize = 2;
 /// Group sizes our schedule tries.
-pub const OUR_N_GROUPS: [usize; 7] = [32, 48, 64, 96, 128, 192, 256];
+pub const OUR_N_GROUPS: [usize; 9] = [32, 48, 64, 96, 128, 192, 256, 384, 512];
+/// Bits of one float(8, 16) value (sign, zero flag, exponent, mantissa): what a dense j
+/// word layout would take per value instead of 32 ([`dense_j`]).
+pub const FLOAT_8_16_BITS: usize = 26;
 /// Neighbours within `2h` of a particle inside the lattice (itself included).
 pub const NEIGHBOURS: f64 = 50.0;
 /// Displacement of each lattice point, uniform in +-JITTER/2 of the spacing per axis.
@@ -530,6 +533,112 @@ pub fn bound(t: &TimingModel, s: &StepTime) -> Bound {
     }
 }
 
+/// The two PIO paths of the driver for the j-lists and i-particles (register writes are
+/// 4-byte stores on both): `(name, bytes per store)`. Write-combining (64-byte
+/// transactions, the seed's measured 220 MB/s) is what `VfioOptions::write_combining`
+/// (the default) gives where the platform maps the BAR so; the uncached mapping's 64-bit
+/// stores (43 MB/s) are what it falls back to otherwise, and the mock's default model.
+pub const BUSES: [(&str, usize); 2] = [("write-combining", 64), ("uncached 64-bit stores", 8)];
+
+/// The board `t` with PIO bursts of `access` bytes per store.
+pub fn on_bus(t: &TimingModel, access: usize) -> TimingModel {
+    TimingModel {
+        pio_access_bytes: access,
+        ..*t
+    }
+}
+
+/// The two schedules on one bus: the paper's on its lists (n_group 128) and ours, the
+/// fastest board time over the lists given (and, apart, the runtime's own layout, 4+4).
+#[derive(Debug, Clone, Serialize)]
+pub struct SameBus {
+    /// The bus's name ([`BUSES`]).
+    pub bus: &'static str,
+    /// Its PIO rate for bursts, bytes per second.
+    pub pio_rate: f64,
+    /// The paper's schedule (its n_group, 128).
+    pub paper: StepTime,
+    /// The paper's schedule at the n_group of the lists given that is best for it on
+    /// this bus (for comparison: the target is against [`SameBus::paper`]).
+    pub paper_best: StepTime,
+    /// Ours, the fastest board time, and its layout.
+    pub ours: StepTime,
+    /// The layout of [`SameBus::ours`].
+    pub layout: Layout,
+    /// Ours in the runtime's layout (4+4), the fastest board time.
+    pub runtime: StepTime,
+    /// What-if, modelled only: ours with the j-particles packed densely ([`dense_j`]).
+    pub ours_dense: StepTime,
+}
+
+impl SameBus {
+    /// Our board time within half the seed's 8 s (scaled with N): the target.
+    pub fn meets_paper_target(&self) -> bool {
+        self.ours.board_s() <= 0.5 * PAPER_STEP_S * self.ours.n as f64 / PAPER_N as f64
+    }
+
+    /// Our board time within half the paper's schedule's on the same bus.
+    pub fn meets_same_bus_target(&self) -> bool {
+        self.ours.board_s() <= 0.5 * self.paper.board_s()
+    }
+}
+
+/// [`SameBus`] on the bus of `access` bytes per store, from the board `t`: the paper's
+/// schedule on `paper_lists`, ours over `lists` with `host_s(lists)` of host work.
+pub fn same_bus(
+    t: &TimingModel,
+    (bus, access): (&'static str, usize),
+    d: [&DesignTiming; 2],
+    paper_lists: &Lists,
+    lists: &[Lists],
+    host_s: impl Fn(&Lists) -> f64,
+) -> SameBus {
+    let t = on_bus(t, access);
+    let by_board = |a: &StepTime, b: &StepTime| a.board_s().total_cmp(&b.board_s());
+    let (best, layout) = lists
+        .iter()
+        .map(|l| ours(&t, d, l, host_s(l)))
+        .min_by(|a, b| by_board(&a.0, &b.0))
+        .unwrap_or_else(|| ours(&t, d, paper_lists, host_s(paper_lists)));
+    let runtime = lists
+        .iter()
+        .map(|l| ours_in(&t, d, l, host_s(l), Layout::PerStage))
+        .min_by(by_board)
+        .unwrap_or_else(|| ours_in(&t, d, paper_lists, host_s(paper_lists), Layout::PerStage));
+    let paper_best = lists
+        .iter()
+        .map(|l| paper(&t, d, l))
+        .min_by(by_board)
+        .unwrap_or_else(|| paper(&t, d, paper_lists));
+    let dd = d.map(dense_j);
+    let ours_dense = lists
+        .iter()
+        .map(|l| ours(&t, [&dd[0], &dd[1]], l, host_s(l)).0)
+        .min_by(by_board)
+        .unwrap_or_else(|| ours(&t, [&dd[0], &dd[1]], paper_lists, host_s(paper_lists)).0);
+    SameBus {
+        bus,
+        pio_rate: t.pio_rate_at(access),
+        paper: paper(&t, d, paper_lists),
+        paper_best,
+        ours: best,
+        layout,
+        runtime,
+        ours_dense,
+    }
+}
+
+/// The design `d` with its j-particle's float(8, 16) values packed densely, 26 bits each,
+/// into 32-bit words (a what-if of the model: the shipped layout gives each value a
+/// 32-bit word of its own).
+pub fn dense_j(d: &DesignTiming) -> DesignTiming {
+    let values = d.jbytes / 4;
+    DesignTiming {
+        jbytes: (values * FLOAT_8_16_BITS).div_ceil(32) * 4,
+        ..*d
+    }
+}
+
 /// Seconds of our host step between the stages for `p` (one thread, this machine), on a
 /// stand-in density (the host step's cost does not depend on the values).
 pub fn host_step_seconds(p: &Particles) -> Result<f64, CtlError> {
@@ -700,6 +809,44 @@ mod tests {
         let c2 = concurrent(&t, [&d, &d], &lagged);
         // No pairing left: four runs.
         assert!((c2.fpga_s - (2.0 * 100.0 + 2.0 * 60.0 + 4.0 * 27.0) / 133.3e6).abs() < 1e-15);
+    }
+
+    /// The same-bus comparison charges both schedules the bus: the uncached path is
+    /// slower for both, its PIO rate is the mock's 43 MB/s against 220, and each side is
+    /// what [`paper`] and [`ours`] give on that board.
+    #[test]
+    fn both_schedules_pay_the_same_bus() {
+        let t = board_at(133.3e6);
+        let d = DesignTiming {
+            jmem_depth: 16384,
+            ..design()
+        };
+        let l = toy();
+        let [wc, uc] =
+            BUSES.map(|b| same_bus(&t, b, [&d, &d], &l, std::slice::from_ref(&l), |_| 0.0));
+        assert!((wc.pio_rate / 220e6 - 1.0).abs() < 1e-9, "{}", wc.pio_rate);
+        assert!((uc.pio_rate / 43e6 - 1.0).abs() < 0.01, "{}", uc.pio_rate);
+        assert!(uc.paper.write_s > 2.0 * wc.paper.write_s);
+        assert!(uc.ours.write_s > 2.0 * wc.ours.write_s);
+        assert_eq!(wc.paper, paper(&t, [&d, &d], &l));
+        let tu = on_bus(&t, 8);
+        assert_eq!(uc.paper, paper(&tu, [&d, &d], &l));
+        assert_eq!(uc.ours, ours(&tu, [&d, &d], &l, 0.0).0);
+        assert_eq!(
+            uc.runtime,
+            ours_in(&tu, [&d, &d], &l, 0.0, Layout::PerStage)
+        );
+        // The targets are what they say.
+        let half = uc.ours.board_s() <= 0.5 * uc.paper.board_s();
+        assert_eq!(uc.meets_same_bus_target(), half);
+        // Scaled with N: 13 particles get 13 / 5e5 of the seed's 8 s.
+        let scaled = 0.5 * PAPER_STEP_S * 13.0 / PAPER_N as f64;
+        assert_eq!(wc.meets_paper_target(), wc.ours.board_s() <= scaled);
+        assert!(!uc.meets_paper_target(), "{} s", uc.ours.board_s());
+        // 8 values of 26 bits in 7 words instead of 8; fewer PIO bytes, the same runs.
+        assert_eq!(dense_j(&d).jbytes, 28);
+        assert!(uc.ours_dense.pio_bytes < uc.ours.pio_bytes);
+        assert!(uc.ours_dense.board_s() < uc.ours.board_s());
     }
 
     #[test]

@@ -432,6 +432,9 @@ struct Fig7 {
     /// Index of the fastest board time in `ours`.
     best: usize,
     host_step_s: f64,
+    /// Both schedules on each PIO path of the driver (`fig7::BUSES`; empty for the
+    /// paper's schedule alone).
+    same_bus: Vec<fig7::SameBus>,
 }
 
 impl Fig7 {
@@ -475,6 +478,19 @@ impl Fig7 {
         let best = (0..ours.len())
             .min_by(|&a, &b| ours[a].1.board_s().total_cmp(&ours[b].1.board_s()))
             .unwrap_or(0);
+        let lists: Vec<fig7::Lists> = ours.iter().map(|o| o.0.clone()).collect();
+        let same_bus = if lists.is_empty() {
+            Vec::new()
+        } else {
+            fig7::BUSES
+                .iter()
+                .map(|&b| {
+                    fig7::same_bus(&t, b, [&d1, &d2], &paper_lists, &lists, |l| {
+                        l.plan_s + host_step_s
+                    })
+                })
+                .collect()
+        };
         Ok(Fig7 {
             n,
             paper_lists,
@@ -483,6 +499,7 @@ impl Fig7 {
             runtime,
             best,
             host_step_s,
+            same_bus,
         })
     }
 
@@ -525,6 +542,17 @@ impl Fig7 {
             "progrape": ours,
             "progrape_runtime_layout": runtime,
             "best": best,
+            "same_bus": self.same_bus.iter().map(|b| json!({
+                "bus": b.bus, "pio_rate": b.pio_rate, "paper": b.paper, "ours": b.ours,
+                "layout": b.layout, "runtime_layout": b.runtime,
+                "paper_board_s": b.paper.board_s(), "ours_board_s": b.ours.board_s(),
+                "runtime_board_s": b.runtime.board_s(),
+                "what_if_dense_j_board_s": b.ours_dense.board_s(),
+                "paper_best_board_s": b.paper_best.board_s(),
+                "paper_best_n_group": b.paper_best.n_group,
+                "meets_half_of_8s": b.meets_paper_target(),
+                "meets_half_of_paper_schedule_same_bus": b.meets_same_bus_target(),
+            })).collect::<Vec<_>>(),
         })
     }
 
@@ -715,6 +743,69 @@ impl Fig7 {
                 s.board_s() / b.streaming_bus_s.max(b.pipelines_s)
             );
         }
+        self.print_same_bus();
+    }
+
+    /// Both schedules on each PIO path, with the targets: ours at most half the seed's
+    /// 8 s, and at most half the paper's schedule on the same bus.
+    fn print_same_bus(&self) {
+        if self.same_bus.is_empty() {
+            return;
+        }
+        let half_paper = 0.5 * self.paper_step_s();
+        println!(
+            "\nthe same bus for both schedules (board time per step, N = {}; the paper's \
+             schedule at n_group {} as above, ours the fastest layout and n_group of the sweep; \
+             targets: ours <= {half_paper:.2} s, half the seed's 8 s scaled with N, and ours <= \
+             half the paper's schedule on the same bus; uncached: the driver's fallback and \
+             the mock's default)",
+            self.n,
+            fig7::PAPER_N_GROUP
+        );
+        println!(
+            "{:<24} {:>8} | {:>9} {:>13} | {:>8} {:>6} {:>7} | {:>9} | {:>10} {:>10} | {:>7}",
+            "PIO path",
+            "MB/s",
+            "paper's s",
+            "(its best)",
+            "ours s",
+            "chips",
+            "n_group",
+            "4+4 s",
+            "<= half 8s",
+            "<= half p.",
+            "dense s"
+        );
+        let yes = |b: bool| if b { "met" } else { "NOT met" };
+        for b in &self.same_bus {
+            println!(
+                "{:<24} {:>8.0} | {:>9.2} {:>13} | {:>8.2} {:>6} {:>7} | {:>9.2} | {:>10} {:>10} | {:>7.2}",
+                b.bus,
+                b.pio_rate / 1e6,
+                b.paper.board_s(),
+                format!(
+                    "({:.2} at {})",
+                    b.paper_best.board_s(),
+                    b.paper_best.n_group
+                ),
+                b.ours.board_s(),
+                b.layout.name(),
+                b.ours.n_group,
+                b.runtime.board_s(),
+                yes(b.meets_paper_target()),
+                yes(b.meets_same_bus_target()),
+                b.ours_dense.board_s()
+            );
+        }
+        println!(
+            "(4+4 s: ours in the runtime's own layout, each stage on all four chips, the best \
+             n_group; the others are modelled only. its best: the paper's schedule at the \
+             n_group of our sweep best for it on that bus (the targets are against its own \
+             n_group 128). dense s: a what-if, ours with the \
+             j-particles' float(8, 16) values packed 26 bits each into the 32-bit words \
+             (stage 1 28 bytes instead of 32, stage 2 40 instead of 48), not built. The \
+             paper's own 8 s was on its measured 220 MB/s PIO.)"
+        );
     }
 }
 

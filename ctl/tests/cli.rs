@@ -308,7 +308,7 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
     );
     // Our schedule over the sweep: larger groups, more pairs; never under its bound.
     let rows = f["progrape"].as_array().expect("rows");
-    assert_eq!(rows.len(), 7);
+    assert_eq!(rows.len(), 9);
     let pairs: Vec<f64> = rows.iter().map(|r| num(&r["pairs_per_i"])).collect();
     assert!(pairs.windows(2).all(|w| w[0] < w[1]), "{pairs:?}");
     for r in rows {
@@ -324,7 +324,7 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
     let rt = f["progrape_runtime_layout"]
         .as_array()
         .expect("runtime rows");
-    assert_eq!(rt.len(), 7);
+    assert_eq!(rt.len(), 9);
     for (r, o) in rt.iter().zip(rows) {
         assert_eq!(r["n_group"], o["n_group"]);
         assert!(num(&r["bound"]["ratio"]) >= 1.0, "{r}");
@@ -348,6 +348,18 @@ fn timing_fig7_row_has_the_papers_parts_and_shares() {
                 >= num(&best["board_s"]) - 1e-12),
         "best is the fastest board time"
     );
+    // Both schedules on both PIO paths: the uncached one slower for both; ours the best
+    // board time of the sweep on the write-combining bus.
+    let sb = f["same_bus"].as_array().expect("same_bus");
+    assert_eq!(sb.len(), 2);
+    assert_eq!(sb[0]["bus"], "write-combining");
+    assert_eq!(sb[1]["bus"], "uncached 64-bit stores");
+    for k in ["paper_board_s", "ours_board_s", "runtime_board_s"] {
+        assert!(num(&sb[1][k]) > num(&sb[0][k]), "{k}: {sb:?}");
+    }
+    assert!((num(&sb[0]["ours_board_s"]) - num(&best["board_s"])).abs() < 1e-12);
+    let paper_board = num(&p["step"]["total_s"]) - num(&p["step"]["host_s"]);
+    assert!((num(&sb[0]["paper_board_s"]) / paper_board - 1.0).abs() < 1e-12);
 
     let o = ctl(&["bench", "--timing", "paper", "--fig7-n", "20000"]);
     let (out, _) = text(&o);
