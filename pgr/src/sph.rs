@@ -19,6 +19,9 @@
 //! `div v = 0` (no compression, no viscosity). The step never returns NaN for inputs that
 //! satisfy [`check_inputs`]: `rho > 0` and finite, `u >= 0` and finite, `h > 0` and
 //! finite, the stage-1 sums finite.
+//!
+//! [`ForceInputs`] hold the physical `c` and `f`; the artificial viscosity's alpha and
+//! beta reach `sph_force` folded into them ([`Viscosity::pipeline`]).
 
 /// The floor of the switch of eq. 12: `1e-4 c / h` in its denominator.
 pub const SWITCH_FLOOR: f64 = 1e-4;

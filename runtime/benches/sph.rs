@@ -16,7 +16,9 @@
 //!    write-combining (64-byte bus transactions, the seed's measured 220 MB/s; the VFIO
 //!    backend's default where the platform maps the BAR write-combining) and the uncached
 //!    mapping's 64-bit stores (43 MB/s, the mock's default model). It prints the modelled
-//!    board time per step against the seed's 8 s for B at N = 5e5 (target: at most 4 s),
+//!    board time per step against the seed's 8 s for B at N = 5e5 (target: at most 4 s,
+//!    with a met / NOT met per PIO path; the seed's schedule on the same two buses is
+//!    modelled by `progrape-ctl bench --timing progrape`, `ctl/src/fig7.rs`),
 //!    the PIO bytes, runs and DMA blocks behind it, the pipelines' lower bound (pairs over
 //!    slots and clock) and the host's share; the CPU time of that run is the whole host
 //!    library path (gathering each group's arrays, conversion, packing, driver), the
@@ -340,9 +342,19 @@ fn main() {
                 }
             }
         }
+        // The seed's 8 s scaled with N; its schedule on the same buses is in
+        // `progrape-ctl bench --timing progrape` (the schedule model of ctl/src/fig7.rs,
+        // which matches this mock's clock within 5 %).
+        let target = 0.5 * 8.0 * n as f64 / 5e5;
+        let verdict = |t: f64| if t <= target { "met" } else { "NOT met" };
         println!(
-            "  modelled board time of B per step, best n_group: {:.2} s at n_group {} with write-combining PIO, {:.2} s at n_group {} with uncached PIO (target <= 4 s at N = 5e5, half the seed's 8 s)",
-            best_board[0].1, best_board[0].0, best_board[1].1, best_board[1].0
+            "  modelled board time of B per step (the runtime's schedule, each stage on all four chips), best n_group: {:.2} s at n_group {} with write-combining PIO (target <= {target:.2} s, half the seed's 8 s scaled with N: {}), {:.2} s at n_group {} with uncached PIO ({}); the mock's default is the uncached path, the driver's fallback when the BAR cannot be mapped write-combining",
+            best_board[0].1,
+            best_board[0].0,
+            verdict(best_board[0].1),
+            best_board[1].1,
+            best_board[1].0,
+            verdict(best_board[1].1)
         );
     }
 }
