@@ -7,9 +7,9 @@
 //!
 //! 1. `dt` from the Courant condition on every particle, `dt = C h / v_sig` with
 //!    `v_sig = c + 1.2 (alpha c + beta h |div v|)` (Monaghan 1992's form with alpha = 1,
-//!    beta = 2 of `sph_force.pgdl`, `h |div v|` standing for the largest `mu_ij`), the
-//!    acceleration condition `dt = C sqrt(h / |a|)`, and `dt = C u / |du/dt|` for cooling
-//!    gas (keeps `u > 0` through the half kicks);
+//!    beta = 2, the default of `progrape::sph::Sph`, `h |div v|` standing for the largest
+//!    `mu_ij`), the acceleration condition `dt = C sqrt(h / |a|)`, and
+//!    `dt = C u / |du/dt|` for cooling gas (keeps `u > 0` through the half kicks);
 //! 2. half kick of `v` and `u`, drift of `x` by `dt`;
 //! 3. the smoothing lengths from the last density, `h = eta (m / rho)^(1/3)` with
 //!    `eta = (3 n_ngb / (4 pi))^(1/3) / 2` (`n_ngb` neighbours within `2h` of a uniform

@@ -69,7 +69,8 @@ pub const GAMMA: f64 = 1.4;
 pub const T_END: f64 = 0.15;
 /// Lattice layers of each wall.
 pub const WALL_LAYERS: usize = 6;
-/// Viscosity parameters of `sph_force.pgdl` (for the Courant condition).
+/// The viscosity's alpha and beta this run uses (the default of `progrape::sph::Sph`,
+/// `pgr::sph::Viscosity::default()`), for the Courant condition.
 const ALPHA: f64 = 1.0;
 const BETA: f64 = 2.0;
 

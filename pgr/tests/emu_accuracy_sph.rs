@@ -692,7 +692,7 @@ impl Tape {
         let r = 1.0 / a.v;
         self.rounded(r, &[a.v], &[(a.i, -r * r)])
     }
-    /// `x * 2^k`, exact (`pg_float_expadd`, and the products by ALPHA = 1, BETA = 2).
+    /// `x * 2^k`, exact (`pg_float_expadd`).
     fn scale2(&mut self, a: V, f: f64) -> V {
         self.node(a.v * f, 0.0, &[(a.i, f)])
     }
