@@ -403,7 +403,7 @@ fn progress_bars_only_on_a_terminal() {
     };
     let tty = on_tty("bench --timing progrape --fig7-n 20000");
     assert!(
-        tty.contains("Fig. 7 group lists [") && tty.contains("8/8"),
+        tty.contains("Fig. 7 group lists [") && tty.contains("10/10"),
         "{tty}"
     );
     let tty = on_tty("--json bench --timing progrape --fig7-n 20000");

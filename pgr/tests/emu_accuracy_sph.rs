@@ -1831,8 +1831,9 @@ fn wide_accumulator_fast_equals_reference() {
 /// alpha = 1, beta = 2 gives the same bits as the pipeline before the change (alpha and
 /// beta constants of the pipeline, `pgr/tests/data/sph/sph_force_constant_viscosity.pgdl`):
 /// the host's `c / 2` and `2 f` are powers of two, which commute with every rounding. On
-/// random particles (every pair of i and j approaching or not), on the chain's gases (the
-/// converging lattice, where every pair approaches, and the contact discontinuity), at
+/// random particles (every pair of i and j approaching or not), on the chain's gases with
+/// stage 2's inputs from the emulated stage 1 (the converging lattice, where every pair
+/// approaches, and the contact discontinuity), at
 /// mantissas 16, 23 and 52 (exponent 11), on both evaluators. And the change is not
 /// vacuous: the shipped pipeline given the unscaled `c` and `f` differs.
 #[test]
@@ -1855,20 +1856,32 @@ fn viscosity_as_host_inputs_gives_the_bits_of_the_constant_pipeline() {
         let jw = emu.encode(Role::J, j, &params).unwrap();
         emu.run_words(&iw, &jw, ev).unwrap().words
     };
-    // Sets: random i and j; the chain's gases with stage 2's inputs from float64 stage 1.
+    // Sets: random i and j; the chain's gases with stage 2's inputs from the emulated stage 1.
     let mut rng = Rng(77);
     let mut sets = vec![(
         "random".to_string(),
         sph_particles(&mut rng, 13),
         sph_particles(&mut rng, 57),
     )];
+    let e1 = emulator(&pipeline("sph_density", &[]));
     for (label, g0) in gases() {
         let g = g0.rounded(17);
-        let s1 = stage1_model(&g, 17);
+        let h1 = HostArrays::new(g.n)
+            .with("x", g.x.clone())
+            .with("v", g.v.clone())
+            .with("m", g.m.clone())
+            .with("h", g.h.clone());
+        let s1 = run_gas(&e1, &h1);
         let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
         for k in 0..g.n {
-            let o = |q: usize| s1.val[q][k];
-            let (x, _) = derive(o(0), o(1), [o(2), o(3), o(4)], g.ui[k], g.h[k]);
+            let o = |q: &str| s1.values[q][k];
+            let (x, _) = derive(
+                o("rho"),
+                o("divv"),
+                [o("rotx"), o("roty"), o("rotz")],
+                g.ui[k],
+                g.h[k],
+            );
             // Back to the physical c_s and s, as the old pipeline takes them.
             rho.push(x[0]);
             pr.push(x[1]);
