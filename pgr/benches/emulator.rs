@@ -6,7 +6,8 @@
 //! `cargo bench -p pgr --bench emulator` (set `PGR_BENCH_QUICK=1` for a short smoke run).
 //! Levels: portable, AVX2 and AVX-512 up to the processor's ([`pgr::simd::detected`];
 //! `PGR_SIMD=portable|avx2|avx512` caps it, `PGR_BENCH_LEVELS=top` measures the top level
-//! only, `PGR_BENCH_ONLY=<row>` one row only, for profiling). At each level the emulator's
+//! only, `PGR_BENCH_ONLY=<row>` one row only, for profiling; with `PGR_BENCH_PROFILE=<s>`
+//! as well, an SPH row's fast evaluator alone for `s` seconds, nothing else). At each level the emulator's
 //! fast paths run capped to it ([`pgr::simd::force`]) and every baseline runs compiled for
 //! it (AVX2 with FMA, AVX-512 F/VL/DQ/BW with FMA; portable: the crate's target, SSE2 on
 //! x86-64). Single-thread rates are per processor second of the measuring thread
@@ -887,6 +888,49 @@ fn main() {
     let si = sph_set(&mut rng, ni, 0.2);
     let sj = sph_set(&mut rng, nj, 0.2);
     let (si_sparse, sj_sparse) = (sph_set(&mut rng, ni, 1.0), sph_set(&mut rng, nj, 1.0));
+    if let Some(secs) = std::env::var("PGR_BENCH_PROFILE")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        // For `perf record`: only the fast evaluator (one thread, the top level) on one SPH
+        // row (`PGR_BENCH_ONLY`), for `secs` seconds, no baselines.
+        let row = only.as_deref().unwrap_or("sph_density NMAN 16");
+        let mut w = row.split_whitespace();
+        let (stage, man) = (w.next().unwrap_or(""), w.nth(1).unwrap_or("16"));
+        let (hi, hj) = if row.ends_with("sparse") {
+            (&si_sparse, &sj_sparse)
+        } else {
+            (&si, &sj)
+        };
+        let emu = pipeline(stage, &[("NMAN", man)]);
+        let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
+        let iw = emu
+            .encode(Role::I, hi, &params)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let jw = emu
+            .encode(Role::J, hj, &params)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let one = Evaluator::Fast {
+            threads: 1,
+            block: block(),
+        };
+        let (t, c0) = (Instant::now(), thread_cpu());
+        let mut runs = 0usize;
+        while t.elapsed().as_secs_f64() < secs {
+            black_box(
+                emu.run_words(&iw, &jw, one)
+                    .unwrap_or_else(|e| panic!("{e}")),
+            );
+            runs += 1;
+        }
+        let cpu = thread_cpu().zip(c0).map_or(f64::NAN, |(c, c0)| c - c0);
+        let r = (runs * ni * nj) as f64 / cpu;
+        println!(
+            "profile {row}: {:.2} M/s (per processor second, one thread)",
+            r / 1e6
+        );
+        return;
+    }
     let soa_of = |a: &HostArrays| (sph_soa::<f64>(a), sph_soa::<f32>(a));
     let dense = (soa_of(&si), soa_of(&sj));
     let sparse = (soa_of(&si_sparse), soa_of(&sj_sparse));

@@ -27,9 +27,6 @@
 /// Sign bit of a binary64 pattern.
 const SIGN: u64 = 1 << 63;
 
-/// Pattern of `+inf`.
-const INF: u64 = 0x7ff0_0000_0000_0000;
-
 /// Constants of one format and rounding mode for [`fin`].
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct K {
@@ -47,6 +44,8 @@ pub(crate) struct K {
     min: f64,
     /// Largest magnitude.
     max: f64,
+    /// `-max`.
+    nmax: f64,
     /// Round to nearest even (else truncate).
     pub rne: bool,
     /// Precision `p`.
@@ -67,6 +66,7 @@ impl K {
             lsb: if d == 0 { 0 } else { 1 },
             min: f.min_positive(),
             max: f.max_value(),
+            nmax: -f.max_value(),
             rne: round == crate::format::Round::NearestEven,
             p: f.precision(),
             edge: f.exp_bits() == 11,
@@ -78,6 +78,7 @@ impl K {
 /// the exact error `exact - hi`, zero when `hi` is exact) to the format: `p` bits, then
 /// saturate above `max`, flush below `min` (to `+0.0`). NaN gives `+0.0`. `rne` must be
 /// `k.rne`; it is a separate argument so that callers can make it a compile-time constant.
+/// Where `lo` is always zero, [`fin0`] gives the same bits with fewer operations.
 #[inline(always)]
 pub(crate) fn fin(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
     let bits = hi.to_bits();
@@ -103,14 +104,42 @@ pub(crate) fn fin(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
     } else {
         m & !k.mask
     };
-    // The clamp on the magnitude pattern (ordered as the values for non-negative
-    // binary64): `r` in `[min, +inf]` saturates to `max`; anything else (below `min`, a
-    // NaN pattern, or a pattern wrapped past the sign bit) flushes to `+0.0`. One unsigned
-    // range compare and a minimum, so the loops get vector integer compares and selects.
-    let lo_b = k.min.to_bits();
-    let ok = r.wrapping_sub(lo_b) <= INF - lo_b;
-    let a = r.min(k.max.to_bits()) | sign;
-    f64::from_bits(if ok { a } else { 0 })
+    // The range of the rounded magnitude pattern `r`, on its value: `r` in `[min, +inf]`
+    // saturates to `max`; anything else (below `min`, a NaN pattern, or a pattern wrapped
+    // past the sign bit, a negative value) flushes to `+0.0`. As binary64 compares and a
+    // minimum (vector float operations on every level; AVX2 has no unsigned 64-bit
+    // compare or minimum).
+    let a = f64::from_bits(r);
+    let ok = a >= k.min;
+    let c = if a < k.max { a } else { k.max };
+    f64::from_bits(if ok { c.to_bits() | sign } else { 0 })
+}
+
+/// [`fin`] with `lo = 0` (the binary64 result rounds correctly by itself, or is exact): the
+/// same bits for every `hi`, NaN and infinities included (tested against [`fin`]), rounding
+/// the whole pattern, sign and all, instead of its magnitude.
+///
+/// Why the same: with `lo = 0`, [`fin`] rounds `mag` to `r` with no adjustment; rounding
+/// `bits = sign + mag` instead (the same shift, bias and mask: the low bits are the
+/// magnitude's) gives `sign + r` modulo `2^64`. Where `r < 2^63` that is `r` with the sign
+/// bit of `hi`, so its magnitude is `r` and its sign `hi`'s, and the symmetric clamp below
+/// gives [`fin`]'s result. Where `r >= 2^63` ([`fin`] flushes), its magnitude is `r - 2^63 <
+/// 2^51` (the bias is below `2^51`), a binary64 subnormal below every format's `min`, so
+/// this flushes too. The clamp: `min(v, max)` then `max(., -max)` saturates both signs
+/// (a NaN `v` becomes `max` there and is flushed by the magnitude test, as in [`fin`]).
+#[inline(always)]
+pub(crate) fn fin0(hi: f64, k: &K, rne: bool) -> f64 {
+    let bits = hi.to_bits();
+    let r = if rne {
+        bits.wrapping_add(k.bias + ((bits >> k.d) & k.lsb)) & !k.mask
+    } else {
+        bits & !k.mask
+    };
+    let v = f64::from_bits(r);
+    let ok = v.abs() >= k.min;
+    let c = if v < k.max { v } else { k.max };
+    let c = if c > k.nmax { c } else { k.nmax };
+    f64::from_bits(if ok { c.to_bits() } else { 0 })
 }
 
 /// Knuth's TwoSum: the error `a + b - fl(a + b)`, exact barring overflow.
@@ -159,16 +188,20 @@ fn signum0(x: f64) -> f64 {
 #[inline(always)]
 pub(crate) fn add1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let s = x + y;
-    let lo = if lvl > 0 { two_sum_err(x, y, s) } else { 0.0 };
-    fin(s, lo, k, rne)
+    if lvl == LVL_NONE {
+        return fin0(s, k, rne);
+    }
+    fin(s, two_sum_err(x, y, s), k, rne)
 }
 
 /// `x * y`.
 #[inline(always)]
 pub(crate) fn mul1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let h = x * y;
-    let lo = if lvl > 0 { two_prod_err(x, y, h) } else { 0.0 };
-    fin(h, lo, k, rne)
+    if lvl == LVL_NONE {
+        return fin0(h, k, rne);
+    }
+    fin(h, two_prod_err(x, y, h), k, rne)
 }
 
 /// `x / y` (a zero divisor gives the largest magnitude with the sign of `x`).
@@ -176,7 +209,7 @@ pub(crate) fn mul1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
 pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let q = x / y;
     let (hi, lo) = match lvl {
-        0 => (q, 0.0),
+        LVL_NONE => (q, 0.0),
         LVL_CHEAP => {
             // Truncation with p <= 26: q truncated to p bits times y is exact, and so is
             // x minus that product (Sterbenz); its sign says whether t overshot.
@@ -191,7 +224,11 @@ pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
             (q, signum0(r) * signum0(y))
         }
     };
-    let r = fin(hi, lo, k, rne);
+    let r = if lvl == LVL_NONE {
+        fin0(hi, k, rne)
+    } else {
+        fin(hi, lo, k, rne)
+    };
     let r = if y == 0.0 {
         f64::from_bits(k.max.to_bits() | (x.to_bits() & SIGN))
     } else {
@@ -205,8 +242,10 @@ pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
 pub(crate) fn sqrt1(x: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let a = x.abs();
     let s = a.sqrt();
+    if lvl == LVL_NONE {
+        return fin0(s, k, rne);
+    }
     let (hi, lo) = match lvl {
-        0 => (s, 0.0),
         LVL_CHEAP => {
             // Truncation with p <= 26: t * t is exact, and so is a - t * t (Sterbenz).
             let t = f64::from_bits(s.to_bits() & !k.mask);
@@ -306,4 +345,121 @@ pub(crate) fn map1<const MAX: bool>(
         (_, false) => lp!(LVL_FULL, false),
         (_, true) => lp!(LVL_FULL, true),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::{Float, Round};
+
+    /// The rounding as it was written before its clamp became binary64 compares: integer
+    /// range compare and minimum on the magnitude pattern. Kept as the twin of [`fin`] and
+    /// [`fin0`].
+    fn fin_int(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
+        const INF: u64 = 0x7ff0_0000_0000_0000;
+        let bits = hi.to_bits();
+        let sign = bits & SIGN;
+        let mag = bits ^ sign;
+        let same = (lo.to_bits() ^ bits) & SIGN == 0;
+        let inexact = lo != 0.0;
+        let rem = mag & k.mask;
+        let adj = if rne {
+            if inexact && rem == k.half {
+                if same { 1 } else { u64::MAX }
+            } else {
+                0
+            }
+        } else if inexact && !same {
+            u64::MAX
+        } else {
+            0
+        };
+        let m = mag.wrapping_add(adj);
+        let r = if rne {
+            m.wrapping_add(k.bias + ((m >> k.d) & k.lsb)) & !k.mask
+        } else {
+            m & !k.mask
+        };
+        let lo_b = k.min.to_bits();
+        let ok = r.wrapping_sub(lo_b) <= INF - lo_b;
+        let a = r.min(k.max.to_bits()) | sign;
+        f64::from_bits(if ok { a } else { 0 })
+    }
+
+    /// `fin`, `fin0` and the integer twin agree bit for bit on random patterns (every
+    /// exponent, NaNs and infinities included), on the patterns next to each format's
+    /// `min`, `max`, rounding midpoints and the wrap past the sign bit, for exponent
+    /// widths 2 to 11, several mantissas and both modes.
+    #[test]
+    fn fin_forms_agree_on_every_kind_of_pattern() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let mut n = 0;
+        for (e, m) in [
+            (2, 1),
+            (3, 5),
+            (5, 8),
+            (8, 16),
+            (8, 23),
+            (8, 25),
+            (9, 30),
+            (10, 40),
+            (11, 52),
+            (11, 20),
+        ] {
+            let f = Float::new(e, m).unwrap();
+            for round in [Round::NearestEven, Round::Truncate] {
+                let k = K::new(&f, round);
+                let mut pats: Vec<u64> = (0..20_000).map(|_| next()).collect();
+                let d = 52 - m;
+                for base in [
+                    k.min.to_bits(),
+                    k.max.to_bits(),
+                    0x7ff0_0000_0000_0000,
+                    0x7fff_ffff_ffff_ffff,
+                    0x7ff8_0000_0000_0000,
+                    0x3ff0_0000_0000_0000,
+                    0,
+                    1,
+                ] {
+                    for delta in [0u64, 1, 2, 3] {
+                        for off in [0u64, k.half, k.mask, 1 << d, 2 << d] {
+                            for sign in [0, SIGN] {
+                                pats.push((base.wrapping_add(off).wrapping_add(delta)) | sign);
+                                pats.push((base.wrapping_sub(off).wrapping_sub(delta)) | sign);
+                            }
+                        }
+                    }
+                }
+                for &p in &pats {
+                    let hi = f64::from_bits(p);
+                    let want = fin_int(hi, 0.0, &k, k.rne);
+                    assert_eq!(
+                        fin(hi, 0.0, &k, k.rne).to_bits(),
+                        want.to_bits(),
+                        "{f} {p:#x}"
+                    );
+                    assert_eq!(
+                        fin0(hi, &k, k.rne).to_bits(),
+                        want.to_bits(),
+                        "{f} {p:#x} fin0"
+                    );
+                    for lo in [1e-300, -1e-300, f64::from_bits(next())] {
+                        assert_eq!(
+                            fin(hi, lo, &k, k.rne).to_bits(),
+                            fin_int(hi, lo, &k, k.rne).to_bits(),
+                            "{f} {p:#x} lo {lo:e}"
+                        );
+                    }
+                    n += 1;
+                }
+            }
+        }
+        assert!(n > 400_000, "{n}");
+    }
 }

@@ -459,7 +459,7 @@ impl FloatUnary {
                 // saturates or flushes.
                 let scale = f64::from_bits(((sh + 1023) as u64) << 52);
                 Some(fast::map1::<MAX>(x, z, &k, fast::LVL_NONE, |a, k, _, r| {
-                    fast::fin(a * scale, 0.0, k, r)
+                    fast::fin0(a * scale, k, r)
                 }))
             }
             UnaryOp::ExpAdd(sh) => {
@@ -763,7 +763,7 @@ impl FixToFloat {
             // The integer is exact in binary64: one rounding, no error term.
             for (&p, r) in x.iter().zip(z.iter_mut()) {
                 let v = ((p << shift) as i64) >> shift;
-                *r = fast::fin(v as f64, 0.0, &k, k.rne);
+                *r = fast::fin0(v as f64, &k, k.rne);
             }
         } else {
             for (&p, r) in x.iter().zip(z.iter_mut()) {
