@@ -444,9 +444,9 @@ impl Unit {
 
 /// Fast mask: `flag ? x : 0`.
 pub(crate) fn mask_fast(x: &[f64], flag: &[u64], z: &mut [f64]) {
-    for ((r, &a), &f) in z.iter_mut().zip(x).zip(flag) {
+    crate::simd::dispatch!(for ((r, &a), &f) in z.iter_mut().zip(x).zip(flag) {
         *r = if f & 1 == 1 { a } else { 0.0 };
-    }
+    })
 }
 
 /// Fast compare with zero.

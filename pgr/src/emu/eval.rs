@@ -554,6 +554,8 @@ struct Workspace {
     fbound: Vec<f64>,
     taint: Vec<u32>,
     mark: Vec<bool>,
+    /// The elements of a block a [`Gate`] keeps, 0 or 1.
+    keep: Vec<u64>,
     fired_i: Vec<usize>,
     lane_ev: Vec<Option<RangeEvent>>,
     /// Per node, whether its loop over the current block found a value at the format's
@@ -602,6 +604,7 @@ impl Workspace {
             fbound: vec![0.0; n * ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
+            keep: vec![0; block],
             fired_i: Vec::new(),
             lane_ev: vec![None; ni],
             maxhit: vec![None; n],
@@ -744,10 +747,11 @@ fn broadcast<T: Copy>(x: &[T], ni: usize, z: &mut [T]) {
     if ni == 1 {
         z.copy_from_slice(x);
     } else if ni == LANES {
-        // Whole vectors of lanes: a store each, not a `fill` of unknown length.
-        for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
+        // Whole vectors of lanes: a store each (AVX2: two of 32 bytes), not a `fill` of
+        // unknown length.
+        crate::simd::dispatch!(for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
             d.copy_from_slice(&[v; LANES]);
-        }
+        })
     } else {
         for (d, &v) in z.chunks_exact_mut(ni).zip(x) {
             d.fill(v);
@@ -1024,19 +1028,17 @@ fn gated_block(
     }
     let ni = ws.ni;
     let (n, q0) = (len * ni, j0 * ni);
-    let mut mark = take(&mut ws.mark);
+    let mut keep = take(&mut ws.keep);
     let mut idx = take(&mut ws.idx);
-    mark[..n].fill(false);
+    keep[..n].fill(0);
     for &z in &g.zero {
-        for (m, &v) in mark.iter_mut().zip(src_f(plan, ws, z, q0, n)) {
-            *m |= v != 0.0;
-        }
+        keep_nonzero(src_f(plan, ws, z, q0, n), &mut keep[..n]);
     }
-    let m = mark[..n].iter().filter(|&&k| k).count();
+    let m = count_kept(&keep[..n]);
     if m > n / GATE_DENSE {
         // Many pairs kept: the late nodes over the whole block are cheaper than gathering
         // (the same values; early then late is a topological order).
-        ws.mark = mark;
+        ws.keep = keep;
         ws.idx = idx;
         for &id in &g.late {
             step(em, plan, ws, id, j0, len)?;
@@ -1045,8 +1047,8 @@ fn gated_block(
         return Ok(());
     }
     idx.clear();
-    idx.extend((0..n).filter(|&q| mark[q]));
-    ws.mark = mark;
+    idx.extend((0..n).filter(|&q| keep[q] != 0));
+    ws.keep = keep;
     let mut r = Ok(());
     if m > 0 {
         gather_swap(plan, g, ws, q0, n, &idx);
@@ -1069,6 +1071,19 @@ fn gated_block(
     }
     ws.idx = idx;
     r
+}
+
+/// `keep[q] |= 1` where `x[q]` is not zero (the marks of a [`Gate`], as words so that the
+/// loop vectorises).
+fn keep_nonzero(x: &[f64], keep: &mut [u64]) {
+    crate::simd::dispatch!(for (k, &v) in keep.iter_mut().zip(x) {
+        *k |= u64::from(v != 0.0);
+    })
+}
+
+/// The number of kept elements (marks 0 or 1).
+fn count_kept(keep: &[u64]) -> usize {
+    crate::simd::dispatch!(keep.iter().sum::<u64>()) as usize
 }
 
 /// The values of every gathered node of `g` at elements `idx` of its `n` from `q0`, into

@@ -291,6 +291,11 @@ pub(crate) fn map2<const MAX: bool>(
     op: impl Fn(f64, f64, &K, u8, bool) -> f64,
 ) -> bool {
     let max = k.max;
+    // A local copy: the loop's stores cannot alias it, so its fields stay in registers
+    // (through the caller's reference the compiler reloaded them every element and left
+    // some loops scalar).
+    let k_local = *k;
+    let k = &k_local;
     macro_rules! lp {
         ($e:expr, $r:expr) => {{
             let mut hit = false;
@@ -324,6 +329,11 @@ pub(crate) fn map1<const MAX: bool>(
     op: impl Fn(f64, &K, u8, bool) -> f64,
 ) -> bool {
     let max = k.max;
+    // A local copy: the loop's stores cannot alias it, so its fields stay in registers
+    // (through the caller's reference the compiler reloaded them every element and left
+    // some loops scalar).
+    let k_local = *k;
+    let k = &k_local;
     macro_rules! lp {
         ($e:expr, $r:expr) => {{
             let mut hit = false;

@@ -524,7 +524,7 @@ impl FloatCompare {
             "pg_float_compare"
         };
         check_len(name, &[x.len(), y.len(), flag.len()])?;
-        if self.abs {
+        crate::simd::dispatch!(if self.abs {
             for ((&a, &b), r) in x.iter().zip(y).zip(flag.iter_mut()) {
                 *r = (a.abs() > b.abs()) as u64;
             }
@@ -532,7 +532,7 @@ impl FloatCompare {
             for ((&a, &b), r) in x.iter().zip(y).zip(flag.iter_mut()) {
                 *r = (a > b) as u64;
             }
-        }
+        });
         Ok(())
     }
 }
