@@ -288,16 +288,19 @@ pub(crate) fn map2<const MAX: bool>(
     z: &mut [f64],
     k: &K,
     lvl: u8,
-    op: impl Fn(f64, f64, &K, u8, bool) -> f64,
+    op: impl Fn(f64, f64, &K, u8, bool) -> f64 + Copy,
 ) -> bool {
     let max = k.max;
-    // A local copy: the loop's stores cannot alias it, so its fields stay in registers
-    // (through the caller's reference the compiler reloaded them every element and left
-    // some loops scalar).
-    let k_local = *k;
-    let k = &k_local;
     macro_rules! lp {
         ($e:expr, $r:expr) => {{
+            // Copies inside the level's frame of the constants and of the operation (with
+            // whatever it captured by value): the loop's stores cannot alias them, so they
+            // stay in registers (read through the closure's references, the compiler
+            // reloaded them every element and left the `expadd` loop scalar).
+            let k_local = *k;
+            let k = &k_local;
+            let op_local = op;
+            let op = &op_local;
             let mut hit = false;
             for ((&a, &b), r) in x.iter().zip(y).zip(z.iter_mut()) {
                 let v = op(a, b, k, $e, $r);
@@ -326,16 +329,19 @@ pub(crate) fn map1<const MAX: bool>(
     z: &mut [f64],
     k: &K,
     lvl: u8,
-    op: impl Fn(f64, &K, u8, bool) -> f64,
+    op: impl Fn(f64, &K, u8, bool) -> f64 + Copy,
 ) -> bool {
     let max = k.max;
-    // A local copy: the loop's stores cannot alias it, so its fields stay in registers
-    // (through the caller's reference the compiler reloaded them every element and left
-    // some loops scalar).
-    let k_local = *k;
-    let k = &k_local;
     macro_rules! lp {
         ($e:expr, $r:expr) => {{
+            // Copies inside the level's frame of the constants and of the operation (with
+            // whatever it captured by value): the loop's stores cannot alias them, so they
+            // stay in registers (read through the closure's references, the compiler
+            // reloaded them every element and left the `expadd` loop scalar).
+            let k_local = *k;
+            let k = &k_local;
+            let op_local = op;
+            let op = &op_local;
             let mut hit = false;
             for (&a, r) in x.iter().zip(z.iter_mut()) {
                 let v = op(a, k, $e, $r);

@@ -458,9 +458,13 @@ impl FloatUnary {
                 // leaves binary64's normal range, far outside the format's, where `fin`
                 // saturates or flushes.
                 let scale = f64::from_bits(((sh + 1023) as u64) << 52);
-                Some(fast::map1::<MAX>(x, z, &k, fast::LVL_NONE, |a, k, _, r| {
-                    fast::fin0(a * scale, k, r)
-                }))
+                Some(fast::map1::<MAX>(
+                    x,
+                    z,
+                    &k,
+                    fast::LVL_NONE,
+                    move |a, k, _, r| fast::fin0(a * scale, k, r),
+                ))
             }
             UnaryOp::ExpAdd(sh) => {
                 let (emin, emax) = (f.emin() as i64, f.emax() as i64);
