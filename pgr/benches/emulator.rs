@@ -342,7 +342,9 @@ fn force_f64<const B: bool>(i: &HostArrays, j: &HostArrays, out: &mut [f64]) {
             let cij = 0.5 * (ci[p] + cj[k]);
             let rij = 0.5 * (ri[p] + rj[k]);
             let fij = 0.5 * (fi[p] + fj[k]);
-            let pij = (2.0 * mu * mu - 1.0 * cij * mu) * fij / rij;
+            // The pipeline's viscosity (`sph_force.pgdl`): the host folds alpha and beta
+            // into c and f (c = (alpha / beta) c_s, f = beta s), so Pi = f (mu^2 - c mu) / rho.
+            let pij = (mu * mu - cij * mu) * fij / rij;
             let kk = (pi[p] + pj[k] + pij) * mgw;
             for c in 0..3 {
                 acc[c] += kk * d[c];
@@ -557,7 +559,7 @@ fn force_pair<T: Real>(i: &P<T>, j: &P<T>) -> [T; 4] {
     let cij = T::c(0.5) * (i[10] + j[10]);
     let rij = T::c(0.5) * (i[8] + j[8]);
     let fij = T::c(0.5) * (i[11] + j[11]);
-    let pij = (T::c(2.0) * mu * mu - cij * mu) * fij / rij;
+    let pij = (mu * mu - cij * mu) * fij / rij;
     let kk = (i[9] + j[9] + pij) * mgw;
     [
         kk * d[0],
