@@ -5,8 +5,9 @@
 //! the container with `progrape_bitstreams::pgb`, rebuilds the pipeline from its `mock`
 //! payload and binds a [`pgr::emu::Emulator`] to it; [`PgrEngine::compute`](Engine::compute)
 //! unpacks the chip's i-registers and j-memory into device words ([`pack::BusLayout`]),
-//! runs the emulator on them ([`pgr::emu::Emulator::run_words`]: no host conversion
-//! inside the board, the host has converted already) and packs the accumulators into the
+//! runs the emulator on them ([`pgr::emu::Emulator::run_prepared`] over the j-memory
+//! prepared once per load, bit for bit [`pgr::emu::Emulator::run_words`]: no host
+//! conversion inside the board, the host has converted already) and packs the accumulators into the
 //! chip's 64-bit result words, slot after slot, `FWORDS` each: the layout of a DMA block's
 //! payload (`progrape_iface::write_dma_block`).
 //!
@@ -61,7 +62,7 @@
 /// The bus layout and the host codec, shared with the host (they live in `pgr::emu`).
 pub use pgr::emu::pack;
 
-use pgr::emu::{DeviceWords, Emulator, Evaluator};
+use pgr::emu::{DeviceWords, Emulator, Evaluator, PreparedJ};
 use pgr::ir::Role;
 use progrape_bitstreams::pgb::Bitstream;
 use progrape_iface::ChipGeometry;
@@ -78,17 +79,31 @@ struct Loaded {
 }
 
 /// A mock chip's arithmetic: the emulator of the pipeline in the `.pgb` container it was
-/// configured with (see the module documentation).
-#[derive(Debug, Clone)]
+/// configured with (see the module documentation). A clone has the same design and
+/// evaluator and an empty j-memory cache (it prepares its own on its first run).
+#[derive(Debug)]
 pub struct PgrEngine {
     evaluator: Evaluator,
     loaded: Option<Loaded>,
-    /// The j-memory words of the last run and their unpacked device words: a j-set the
-    /// host loaded once serves many runs (one per i batch), and unpacking it again for
-    /// each would cost more than the emulator's own work on a few i-particles.
-    j_cache: Option<(Vec<u32>, DeviceWords)>,
+    /// The j-memory words of the last run and their device words prepared for the
+    /// emulator ([`Emulator::prepare_j`]: unpacked, checked and planned once, with the
+    /// evaluator's workspaces kept between runs): a j-set the host loaded once serves
+    /// many runs (one per i batch), and unpacking and planning it again for each would
+    /// cost more than the emulator's own work on a few i-particles.
+    j_cache: Option<(Vec<u32>, PreparedJ)>,
     /// The i-registers of a batch of chips side by side (kept between runs).
     i_words: Vec<u32>,
+}
+
+impl Clone for PgrEngine {
+    fn clone(&self) -> Self {
+        PgrEngine {
+            evaluator: self.evaluator,
+            loaded: self.loaded.clone(),
+            j_cache: None,
+            i_words: Vec::new(),
+        }
+    }
 }
 
 impl Default for PgrEngine {
@@ -297,14 +312,18 @@ impl PgrEngine {
             .layout
             .unpack32(Role::J, job.j_words, job.nj)
             .map_err(|e| e.to_string())?;
-        self.j_cache = Some((job.j_words.to_vec(), j));
+        let prepared = loaded
+            .emu
+            .prepare_j(&j, self.evaluator)
+            .map_err(|e| e.to_string())?;
+        self.j_cache = Some((job.j_words.to_vec(), prepared));
         Ok(())
     }
 
     /// Whether the cached j-set is the j-memory of `job`.
     fn holds_j(&self, job: &Job<'_>) -> bool {
         match &self.j_cache {
-            Some((words, j)) => j.n == job.nj && words.as_slice() == job.j_words,
+            Some((words, j)) => j.nj() == job.nj && words.as_slice() == job.j_words,
             None => false,
         }
     }
@@ -331,13 +350,9 @@ impl PgrEngine {
             .layout
             .unpack32(Role::I, &self.i_words, ni)
             .map_err(|e| e.to_string())?;
-        // One call: the emulator splits the i-particles over its threads itself, with
-        // one plan of the j-set for all of them (measured faster than a share per
-        // thread, each call planning again, for sph_density's 8 or 16 i-particles).
-        let acc = loaded
-            .emu
-            .run_words(&i, j, self.evaluator)
-            .map_err(|e| e.to_string())?;
+        // One call: the emulator splits the i-particles over its threads itself, over
+        // the j-set planned once per j-memory load (bit for bit `run_words`).
+        let acc = loaded.emu.run_prepared(j, &i).map_err(|e| e.to_string())?;
         let mut first = 0;
         for &k in group {
             let n = jobs[k].ni;
