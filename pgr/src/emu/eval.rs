@@ -1312,7 +1312,9 @@ pub(super) fn run_fast(
         return Ok((vec![0u128; i.n * nres], Vec::new()));
     }
     let fj = prepare_fast(em, j, block, checked);
-    run_prepared(em, &fj, i, j, threads, None)
+    // The workspaces of the call's chunks (a thread runs several, `over_chunks`).
+    let pool = WsPool::default();
+    run_prepared(em, &fj, i, j, threads, Some(&pool))
 }
 
 /// What the fast evaluator makes of one j-set, for any number of i-particles: the plan
@@ -1414,7 +1416,7 @@ pub(super) fn run_prepared(
             // the shipped integer pipelines, `super::fused`); its threads use this
             // thread's level.
             let fused = super::fused::Fused::new(em, j, checked);
-            over_threads(i.n, nres, threads, &mut out, |first, out| {
+            over_chunks(i.n, nres, threads, &mut out, |first, out| {
                 let mut events = Vec::new();
                 let mut ws = match take_ws(pool, || {
                     FastWs::Narrow(narrow::Ws::new(nar, em, block, checked))
@@ -1439,7 +1441,7 @@ pub(super) fn run_prepared(
             let (jb_lanes, jb_one) = (*jb_lanes, *jb_one);
             let lanes = plan.lanes;
             let unit = split_unit(lanes, i.n);
-            over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
+            over_chunks(i.n, nres * unit, threads, &mut out, |first, out| {
                 let mut events = Vec::new();
                 let mut exact = Vec::new();
                 let (mut ws_lanes, mut ws_one) = match take_ws(pool, || FastWs::General {
@@ -1545,12 +1547,20 @@ fn split_unit(lanes: usize, n: usize) -> usize {
     if n >= lanes { lanes } else { 1 }
 }
 
-/// Runs `run_range(first, out)` over contiguous ranges of the `n` i-particles on up to
+/// Chunks of i per thread of [`over_chunks`] (at most: a chunk is at least one unit).
+const CHUNKS_PER_THREAD: usize = 4;
+
+/// Runs `run_range(first, out)` over contiguous chunks of the `n` i-particles on up to
 /// `threads` threads (`out`: the result words of all of them, the same number per
-/// particle), and gathers the range events of all ranges in i order. `group` result words
-/// are one unit of work (one i-particle, or one block of lanes): every range starts at a
-/// multiple of it.
-fn over_threads(
+/// particle), and gathers the range events of all chunks in i order. `group` result words
+/// are one unit of work (one i-particle, or one block of lanes): every chunk is whole
+/// units. There are up to [`CHUNKS_PER_THREAD`] chunks per thread, which the threads take
+/// one after another from a queue, the calling thread one of them: a thread that the
+/// machine holds back (a shared machine) leaves its chunks to the others instead of
+/// holding up the call, and a call spawns one thread fewer than it uses. The results do
+/// not depend on the split (every i-particle is computed on its own). A panicking chunk
+/// fails the call with an error.
+fn over_chunks(
     n: usize,
     group: usize,
     threads: usize,
@@ -1559,41 +1569,52 @@ fn over_threads(
 ) -> crate::Result<Vec<RangeEvent>> {
     let nres = out.len() / n.max(1);
     let per_group = (group / nres.max(1)).max(1);
-    // Ranges of whole groups, so that lanes never straddle two threads.
     let groups = n.div_ceil(per_group);
-    let threads = threads.clamp(1, groups);
+    let threads = threads.clamp(1, groups.max(1));
     if threads == 1 {
         return run_range(0, out);
     }
-    let per_thread = groups.div_ceil(threads) * per_group;
-    std::thread::scope(|s| {
-        let handles: Vec<_> = out
-            .chunks_mut(per_thread * nres)
-            .enumerate()
-            .map(|(t, o)| {
-                let run_range = &run_range;
-                s.spawn(move || run_range(t * per_thread, o))
-            })
-            .collect();
-        let mut r = Ok(Vec::new());
-        for h in handles {
-            match h.join() {
-                Ok(Ok(ev)) => {
-                    if let Ok(all) = &mut r {
-                        all.extend(ev);
-                    }
-                }
-                Ok(Err(e)) => r = Err(e),
-                Err(_) => {
-                    r = Err(crate::Error::InvalidParameter {
-                        primitive: "emulator",
-                        reason: "a worker thread panicked".into(),
-                    })
-                }
+    let chunks = groups.min(threads * CHUNKS_PER_THREAD);
+    let per_chunk = groups.div_ceil(chunks) * per_group;
+    let queue = std::sync::Mutex::new(out.chunks_mut(per_chunk * nres).enumerate());
+    let done = std::sync::Mutex::new(Vec::new());
+    let work = || {
+        loop {
+            let next = match queue.lock() {
+                Ok(mut q) => q.next(),
+                Err(_) => None,
+            };
+            let Some((k, o)) = next else {
+                break;
+            };
+            let r = run_range(k * per_chunk, o);
+            if let Ok(mut d) = done.lock() {
+                d.push((k, r));
             }
         }
-        r
-    })
+    };
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (1..threads).map(|_| s.spawn(work)).collect();
+        // A panic on this thread is a failed call, as on the others.
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(work));
+        for h in handles {
+            let _ = h.join();
+        }
+    });
+    let mut done = done.into_inner().unwrap_or_default();
+    let total = n.div_ceil(per_chunk);
+    if done.len() != total {
+        return Err(crate::Error::InvalidParameter {
+            primitive: "emulator",
+            reason: "a worker thread panicked".into(),
+        });
+    }
+    done.sort_by_key(|(k, _)| *k);
+    let mut all = Vec::new();
+    for (_, r) in done {
+        all.extend(r?);
+    }
+    Ok(all)
 }
 
 #[cfg(test)]
@@ -1601,9 +1622,9 @@ mod split_tests {
     use super::*;
     use std::sync::Mutex;
 
-    /// The ranges of the thread split cover the run in order, each starting at a multiple
-    /// of the unit (whole blocks of lanes), never more of them than threads or units; a
-    /// run shorter than a block of lanes is split by particle.
+    /// The chunks of the thread split cover the run in order, each starting at a multiple
+    /// of the unit (whole blocks of lanes), never more of them than [`CHUNKS_PER_THREAD`]
+    /// per thread or units; a run shorter than a block of lanes is split by particle.
     #[test]
     fn thread_ranges_are_whole_blocks() {
         let nres = 2;
@@ -1613,7 +1634,7 @@ mod split_tests {
                 assert_eq!(unit, if n >= LANES { LANES } else { 1 });
                 let ranges = Mutex::new(Vec::new());
                 let mut out = vec![0u128; n * nres];
-                let r = over_threads(n, nres * unit, threads, &mut out, |first, o| {
+                let r = over_chunks(n, nres * unit, threads, &mut out, |first, o| {
                     ranges
                         .lock()
                         .map_err(|_| crate::Error::InvalidParameter {
@@ -1628,7 +1649,9 @@ mod split_tests {
                 let mut ranges = ranges.into_inner().unwrap_or_default();
                 ranges.sort();
                 let units = n.div_ceil(unit);
-                assert!(!ranges.is_empty() && ranges.len() <= threads.min(units));
+                assert!(
+                    !ranges.is_empty() && ranges.len() <= (threads * CHUNKS_PER_THREAD).min(units)
+                );
                 if threads > 1 && units > 1 {
                     assert!(ranges.len() > 1, "n {n}, threads {threads}: {ranges:?}");
                 }
@@ -1643,6 +1666,42 @@ mod split_tests {
                     next = first + len;
                 }
                 assert_eq!(next, n);
+            }
+        }
+    }
+
+    /// Events come back in i order whichever thread ran which chunk, and a chunk that
+    /// panics fails the call (on the calling thread or another).
+    #[test]
+    fn chunk_events_in_order_and_panics_fail() {
+        let n = 64;
+        for threads in 1..=3 {
+            let mut out = vec![0u128; n];
+            let ev = over_chunks(n, 1, threads, &mut out, |first, o| {
+                Ok((first..first + o.len())
+                    .map(|i| RangeEvent {
+                        i,
+                        j: None,
+                        node: 0,
+                        kind: guard::RangeKind::FixConversionOverflow,
+                    })
+                    .collect())
+            })
+            .expect("no chunk fails");
+            let is: Vec<usize> = ev.iter().map(|e| e.i).collect();
+            assert_eq!(is, (0..n).collect::<Vec<_>>(), "threads {threads}");
+            // (One thread runs the range on the caller, unguarded, as before.)
+            if threads == 1 {
+                continue;
+            }
+            for bad in [0, n - 1] {
+                let r = over_chunks(n, 1, threads, &mut out, |first, o| {
+                    if (first..first + o.len()).contains(&bad) {
+                        panic!("chunk with {bad}");
+                    }
+                    Ok(Vec::new())
+                });
+                assert!(r.is_err(), "threads {threads}, bad {bad}");
             }
         }
     }
