@@ -410,7 +410,8 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
         Conv::Fix { lo, hi, mask } => {
             for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
                 let v = (x + offset) * scale;
-                let ok = v > lo && v < hi;
+                // `&`, not `&&`: no branch in the loop, so that it vectorises.
+                let ok = (v > lo) & (v < hi);
                 *p = (v + MAGIC).to_bits() & mask;
                 *s = u64::from(!ok);
             }
@@ -478,8 +479,8 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
                 let eb = a >> 52;
                 let q = (a + (half - 1) + ((a >> drop) & 1)) >> drop;
                 let e = (q >> man) as i64 - 1023;
-                let zero = a == 0 || e < emin;
-                let ok = (a == 0 || (eb != 0 && eb != 0x7ff && e <= emax))
+                let zero = (a == 0) | (e < emin);
+                let ok = ((a == 0) | ((eb != 0) & (eb != 0x7ff) & (e <= emax)))
                     & !(positive & ((b >> 63 == 1) | zero));
                 let pat = ((b >> 63) << sign_shift)
                     | nonzero
