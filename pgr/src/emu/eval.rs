@@ -1555,9 +1555,9 @@ const CHUNKS_PER_THREAD: usize = 4;
 /// particle), and gathers the range events of all chunks in i order. `group` result words
 /// are one unit of work (one i-particle, or one block of lanes): every chunk is whole
 /// units. There are up to [`CHUNKS_PER_THREAD`] chunks per thread, which the threads take
-/// one after another from a queue, the calling thread one of them: a thread that the
-/// machine holds back (a shared machine) leaves its chunks to the others instead of
-/// holding up the call, and a call spawns one thread fewer than it uses. The results do
+/// one after another from a queue, the calling thread one of them and the others tasks
+/// on rayon's global pool: a thread that the machine holds back (a shared machine)
+/// leaves its chunks to the others instead of holding up the call. The results do
 /// not depend on the split (every i-particle is computed on its own). A panicking chunk
 /// fails the call with an error.
 fn over_chunks(
@@ -1593,13 +1593,18 @@ fn over_chunks(
             }
         }
     };
-    std::thread::scope(|s| {
-        let handles: Vec<_> = (1..threads).map(|_| s.spawn(work)).collect();
-        // A panic on this thread is a failed call, as on the others.
-        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(work));
-        for h in handles {
-            let _ = h.join();
+    // The other workers are tasks on rayon's pool: its threads sleep between calls and
+    // wake at once, where a thread spawned per call starts late on a loaded machine (the
+    // scheduler's debit of new tasks) and pays its stack's mapping. A panic in a chunk
+    // (on any thread) is a failed call: the chunk is missing from `done`.
+    let guarded = || {
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&work));
+    };
+    rayon::in_place_scope(|s| {
+        for _ in 1..threads {
+            s.spawn(|_| guarded());
         }
+        guarded();
     });
     let mut done = done.into_inner().unwrap_or_default();
     let total = n.div_ceil(per_chunk);
