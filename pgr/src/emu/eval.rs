@@ -554,6 +554,8 @@ pub(super) struct Workspace {
     fbound: Vec<f64>,
     taint: Vec<u32>,
     mark: Vec<bool>,
+    /// The elements of a block a [`Gate`] keeps, 0 or 1.
+    keep: Vec<u64>,
     fired_i: Vec<usize>,
     lane_ev: Vec<Option<RangeEvent>>,
     /// Per node, whether its loop over the current block found a value at the format's
@@ -602,6 +604,7 @@ impl Workspace {
             fbound: vec![0.0; n * ni],
             taint: vec![guard::CLEAN; n],
             mark: vec![false; block],
+            keep: vec![0; block],
             fired_i: Vec::new(),
             lane_ev: vec![None; ni],
             maxhit: vec![None; n],
@@ -744,10 +747,11 @@ fn broadcast<T: Copy>(x: &[T], ni: usize, z: &mut [T]) {
     if ni == 1 {
         z.copy_from_slice(x);
     } else if ni == LANES {
-        // Whole vectors of lanes: a store each, not a `fill` of unknown length.
-        for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
+        // Whole vectors of lanes: a store each (AVX2: two of 32 bytes), not a `fill` of
+        // unknown length.
+        crate::simd::dispatch!(for (d, &v) in z.chunks_exact_mut(LANES).zip(x) {
             d.copy_from_slice(&[v; LANES]);
-        }
+        })
     } else {
         for (d, &v) in z.chunks_exact_mut(ni).zip(x) {
             d.fill(v);
@@ -1024,19 +1028,17 @@ fn gated_block(
     }
     let ni = ws.ni;
     let (n, q0) = (len * ni, j0 * ni);
-    let mut mark = take(&mut ws.mark);
+    let mut keep = take(&mut ws.keep);
     let mut idx = take(&mut ws.idx);
-    mark[..n].fill(false);
+    keep[..n].fill(0);
     for &z in &g.zero {
-        for (m, &v) in mark.iter_mut().zip(src_f(plan, ws, z, q0, n)) {
-            *m |= v != 0.0;
-        }
+        keep_nonzero(src_f(plan, ws, z, q0, n), &mut keep[..n]);
     }
-    let m = mark[..n].iter().filter(|&&k| k).count();
+    let m = count_kept(&keep[..n]);
     if m > n / GATE_DENSE {
         // Many pairs kept: the late nodes over the whole block are cheaper than gathering
         // (the same values; early then late is a topological order).
-        ws.mark = mark;
+        ws.keep = keep;
         ws.idx = idx;
         for &id in &g.late {
             step(em, plan, ws, id, j0, len)?;
@@ -1045,8 +1047,8 @@ fn gated_block(
         return Ok(());
     }
     idx.clear();
-    idx.extend((0..n).filter(|&q| mark[q]));
-    ws.mark = mark;
+    idx.extend((0..n).filter(|&q| keep[q] != 0));
+    ws.keep = keep;
     let mut r = Ok(());
     if m > 0 {
         gather_swap(plan, g, ws, q0, n, &idx);
@@ -1069,6 +1071,19 @@ fn gated_block(
     }
     ws.idx = idx;
     r
+}
+
+/// `keep[q] |= 1` where `x[q]` is not zero (the marks of a [`Gate`], as words so that the
+/// loop vectorises).
+fn keep_nonzero(x: &[f64], keep: &mut [u64]) {
+    crate::simd::dispatch!(for (k, &v) in keep.iter_mut().zip(x) {
+        *k |= u64::from(v != 0.0);
+    })
+}
+
+/// The number of kept elements (marks 0 or 1).
+fn count_kept(keep: &[u64]) -> usize {
+    crate::simd::dispatch!(keep.iter().sum::<u64>()) as usize
 }
 
 /// The values of every gathered node of `g` at elements `idx` of its `n` from `q0`, into
@@ -1312,7 +1327,9 @@ pub(super) fn run_fast(
         return Ok((vec![0u128; i.n * nres], Vec::new()));
     }
     let fj = prepare_fast(em, j, block, checked);
-    run_prepared(em, &fj, i, j, threads, None)
+    // The workspaces of the call's chunks (a thread runs several, `over_chunks`).
+    let pool = WsPool::default();
+    run_prepared(em, &fj, i, j, threads, Some(&pool))
 }
 
 /// What the fast evaluator makes of one j-set, for any number of i-particles: the plan
@@ -1414,7 +1431,7 @@ pub(super) fn run_prepared(
             // the shipped integer pipelines, `super::fused`); its threads use this
             // thread's level.
             let fused = super::fused::Fused::new(em, j, checked);
-            over_threads(i.n, nres, threads, &mut out, |first, out| {
+            over_chunks(i.n, nres, threads, &mut out, |first, out| {
                 let mut events = Vec::new();
                 let mut ws = match take_ws(pool, || {
                     FastWs::Narrow(narrow::Ws::new(nar, em, block, checked))
@@ -1439,7 +1456,7 @@ pub(super) fn run_prepared(
             let (jb_lanes, jb_one) = (*jb_lanes, *jb_one);
             let lanes = plan.lanes;
             let unit = split_unit(lanes, i.n);
-            over_threads(i.n, nres * unit, threads, &mut out, |first, out| {
+            over_chunks(i.n, nres * unit, threads, &mut out, |first, out| {
                 let mut events = Vec::new();
                 let mut exact = Vec::new();
                 let (mut ws_lanes, mut ws_one) = match take_ws(pool, || FastWs::General {
@@ -1545,12 +1562,20 @@ fn split_unit(lanes: usize, n: usize) -> usize {
     if n >= lanes { lanes } else { 1 }
 }
 
-/// Runs `run_range(first, out)` over contiguous ranges of the `n` i-particles on up to
+/// Chunks of i per thread of [`over_chunks`] (at most: a chunk is at least one unit).
+const CHUNKS_PER_THREAD: usize = 4;
+
+/// Runs `run_range(first, out)` over contiguous chunks of the `n` i-particles on up to
 /// `threads` threads (`out`: the result words of all of them, the same number per
-/// particle), and gathers the range events of all ranges in i order. `group` result words
-/// are one unit of work (one i-particle, or one block of lanes): every range starts at a
-/// multiple of it.
-fn over_threads(
+/// particle), and gathers the range events of all chunks in i order. `group` result words
+/// are one unit of work (one i-particle, or one block of lanes): every chunk is whole
+/// units. There are up to [`CHUNKS_PER_THREAD`] chunks per thread, which the threads take
+/// one after another from a queue, the calling thread one of them and the others tasks
+/// on rayon's global pool: a thread that the machine holds back (a shared machine)
+/// leaves its chunks to the others instead of holding up the call. The results do
+/// not depend on the split (every i-particle is computed on its own). A panicking chunk
+/// fails the call with an error.
+fn over_chunks(
     n: usize,
     group: usize,
     threads: usize,
@@ -1559,41 +1584,57 @@ fn over_threads(
 ) -> crate::Result<Vec<RangeEvent>> {
     let nres = out.len() / n.max(1);
     let per_group = (group / nres.max(1)).max(1);
-    // Ranges of whole groups, so that lanes never straddle two threads.
     let groups = n.div_ceil(per_group);
-    let threads = threads.clamp(1, groups);
+    let threads = threads.clamp(1, groups.max(1));
     if threads == 1 {
         return run_range(0, out);
     }
-    let per_thread = groups.div_ceil(threads) * per_group;
-    std::thread::scope(|s| {
-        let handles: Vec<_> = out
-            .chunks_mut(per_thread * nres)
-            .enumerate()
-            .map(|(t, o)| {
-                let run_range = &run_range;
-                s.spawn(move || run_range(t * per_thread, o))
-            })
-            .collect();
-        let mut r = Ok(Vec::new());
-        for h in handles {
-            match h.join() {
-                Ok(Ok(ev)) => {
-                    if let Ok(all) = &mut r {
-                        all.extend(ev);
-                    }
-                }
-                Ok(Err(e)) => r = Err(e),
-                Err(_) => {
-                    r = Err(crate::Error::InvalidParameter {
-                        primitive: "emulator",
-                        reason: "a worker thread panicked".into(),
-                    })
-                }
+    let chunks = groups.min(threads * CHUNKS_PER_THREAD);
+    let per_chunk = groups.div_ceil(chunks) * per_group;
+    let queue = std::sync::Mutex::new(out.chunks_mut(per_chunk * nres).enumerate());
+    let done = std::sync::Mutex::new(Vec::new());
+    let work = || {
+        loop {
+            let next = match queue.lock() {
+                Ok(mut q) => q.next(),
+                Err(_) => None,
+            };
+            let Some((k, o)) = next else {
+                break;
+            };
+            let r = run_range(k * per_chunk, o);
+            if let Ok(mut d) = done.lock() {
+                d.push((k, r));
             }
         }
-        r
-    })
+    };
+    // The other workers are tasks on rayon's pool: its threads sleep between calls and
+    // wake at once, where a thread spawned per call starts late on a loaded machine (the
+    // scheduler's debit of new tasks) and pays its stack's mapping. A panic in a chunk
+    // (on any thread) is a failed call: the chunk is missing from `done`.
+    let guarded = || {
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&work));
+    };
+    rayon::in_place_scope(|s| {
+        for _ in 1..threads {
+            s.spawn(|_| guarded());
+        }
+        guarded();
+    });
+    let mut done = done.into_inner().unwrap_or_default();
+    let total = n.div_ceil(per_chunk);
+    if done.len() != total {
+        return Err(crate::Error::InvalidParameter {
+            primitive: "emulator",
+            reason: "a worker thread panicked".into(),
+        });
+    }
+    done.sort_by_key(|(k, _)| *k);
+    let mut all = Vec::new();
+    for (_, r) in done {
+        all.extend(r?);
+    }
+    Ok(all)
 }
 
 #[cfg(test)]
@@ -1601,9 +1642,9 @@ mod split_tests {
     use super::*;
     use std::sync::Mutex;
 
-    /// The ranges of the thread split cover the run in order, each starting at a multiple
-    /// of the unit (whole blocks of lanes), never more of them than threads or units; a
-    /// run shorter than a block of lanes is split by particle.
+    /// The chunks of the thread split cover the run in order, each starting at a multiple
+    /// of the unit (whole blocks of lanes), never more of them than [`CHUNKS_PER_THREAD`]
+    /// per thread or units; a run shorter than a block of lanes is split by particle.
     #[test]
     fn thread_ranges_are_whole_blocks() {
         let nres = 2;
@@ -1613,7 +1654,7 @@ mod split_tests {
                 assert_eq!(unit, if n >= LANES { LANES } else { 1 });
                 let ranges = Mutex::new(Vec::new());
                 let mut out = vec![0u128; n * nres];
-                let r = over_threads(n, nres * unit, threads, &mut out, |first, o| {
+                let r = over_chunks(n, nres * unit, threads, &mut out, |first, o| {
                     ranges
                         .lock()
                         .map_err(|_| crate::Error::InvalidParameter {
@@ -1628,7 +1669,9 @@ mod split_tests {
                 let mut ranges = ranges.into_inner().unwrap_or_default();
                 ranges.sort();
                 let units = n.div_ceil(unit);
-                assert!(!ranges.is_empty() && ranges.len() <= threads.min(units));
+                assert!(
+                    !ranges.is_empty() && ranges.len() <= (threads * CHUNKS_PER_THREAD).min(units)
+                );
                 if threads > 1 && units > 1 {
                     assert!(ranges.len() > 1, "n {n}, threads {threads}: {ranges:?}");
                 }
@@ -1643,6 +1686,42 @@ mod split_tests {
                     next = first + len;
                 }
                 assert_eq!(next, n);
+            }
+        }
+    }
+
+    /// Events come back in i order whichever thread ran which chunk, and a chunk that
+    /// panics fails the call (on the calling thread or another).
+    #[test]
+    fn chunk_events_in_order_and_panics_fail() {
+        let n = 64;
+        for threads in 1..=3 {
+            let mut out = vec![0u128; n];
+            let ev = over_chunks(n, 1, threads, &mut out, |first, o| {
+                Ok((first..first + o.len())
+                    .map(|i| RangeEvent {
+                        i,
+                        j: None,
+                        node: 0,
+                        kind: guard::RangeKind::FixConversionOverflow,
+                    })
+                    .collect())
+            })
+            .expect("no chunk fails");
+            let is: Vec<usize> = ev.iter().map(|e| e.i).collect();
+            assert_eq!(is, (0..n).collect::<Vec<_>>(), "threads {threads}");
+            // (One thread runs the range on the caller, unguarded, as before.)
+            if threads == 1 {
+                continue;
+            }
+            for bad in [0, n - 1] {
+                let r = over_chunks(n, 1, threads, &mut out, |first, o| {
+                    if (first..first + o.len()).contains(&bad) {
+                        panic!("chunk with {bad}");
+                    }
+                    Ok(Vec::new())
+                });
+                assert!(r.is_err(), "threads {threads}, bad {bad}");
             }
         }
     }

@@ -458,9 +458,13 @@ impl FloatUnary {
                 // leaves binary64's normal range, far outside the format's, where `fin`
                 // saturates or flushes.
                 let scale = f64::from_bits(((sh + 1023) as u64) << 52);
-                Some(fast::map1::<MAX>(x, z, &k, fast::LVL_NONE, |a, k, _, r| {
-                    fast::fin(a * scale, 0.0, k, r)
-                }))
+                Some(fast::map1::<MAX>(
+                    x,
+                    z,
+                    &k,
+                    fast::LVL_NONE,
+                    move |a, k, _, r| fast::fin0(a * scale, k, r),
+                ))
             }
             UnaryOp::ExpAdd(sh) => {
                 let (emin, emax) = (f.emin() as i64, f.emax() as i64);
@@ -524,7 +528,7 @@ impl FloatCompare {
             "pg_float_compare"
         };
         check_len(name, &[x.len(), y.len(), flag.len()])?;
-        if self.abs {
+        crate::simd::dispatch!(if self.abs {
             for ((&a, &b), r) in x.iter().zip(y).zip(flag.iter_mut()) {
                 *r = (a.abs() > b.abs()) as u64;
             }
@@ -532,7 +536,7 @@ impl FloatCompare {
             for ((&a, &b), r) in x.iter().zip(y).zip(flag.iter_mut()) {
                 *r = (a > b) as u64;
             }
-        }
+        });
         Ok(())
     }
 }
@@ -763,7 +767,7 @@ impl FixToFloat {
             // The integer is exact in binary64: one rounding, no error term.
             for (&p, r) in x.iter().zip(z.iter_mut()) {
                 let v = ((p << shift) as i64) >> shift;
-                *r = fast::fin(v as f64, 0.0, &k, k.rne);
+                *r = fast::fin0(v as f64, &k, k.rne);
             }
         } else {
             for (&p, r) in x.iter().zip(z.iter_mut()) {
