@@ -1477,6 +1477,24 @@ fn rows(model: &Model, got: &HostArrays, mid: Option<&[Vec<f64>]>, u: f64) -> Ve
     out
 }
 
+/// Stage 2's per-particle inputs `[rho, pr, c, f]` from stage 1's results `s1` on the gas
+/// `g` (the pipeline's scaled c and f: the host step of [`derive`]).
+fn stage2_inputs(s1: &HostArrays, g: &Gas) -> Vec<[f64; 4]> {
+    (0..g.n)
+        .map(|k| {
+            let o = |q: &str| s1.values[q][k];
+            derive(
+                o("rho"),
+                o("divv"),
+                [o("rotx"), o("roty"), o("rotz")],
+                g.ui[k],
+                g.h[k],
+            )
+            .0
+        })
+        .collect()
+}
+
 fn run_gas(emu: &Emulator, h: &HostArrays) -> HostArrays {
     let params = match emu.params(&[]) {
         Ok(p) => p,
@@ -1670,24 +1688,13 @@ fn sph_twin_equals_the_emulator_at_binary64() {
                 worst1 = worst1.max((got - want).abs() / mag);
             }
         }
-        let mut inp = Vec::with_capacity(g.n);
-        let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
-        for k in 0..g.n {
-            let o = |s: &str| got1.values[s][k];
-            let (x, _) = derive(
-                o("rho"),
-                o("divv"),
-                [o("rotx"), o("roty"), o("rotz")],
-                g.ui[k],
-                g.h[k],
-            );
-            rho.push(x[0]);
-            pr.push(x[1]);
-            c.push(x[2]);
-            f.push(x[3]);
-            inp.push(x);
-        }
-        let h2 = h1.with("rho", rho).with("pr", pr).with("c", c).with("f", f);
+        let inp = stage2_inputs(&got1, &g);
+        let col = |q: usize| inp.iter().map(|x| x[q]).collect::<Vec<_>>();
+        let h2 = h1
+            .with("rho", col(0))
+            .with("pr", col(1))
+            .with("c", col(2))
+            .with("f", col(3));
         let got2 = run_gas(&e2, &h2);
         let mid = stage2_plain(&g, &inp, 0.01);
         let mut worst2: f64 = 0.0;
@@ -1872,22 +1879,12 @@ fn viscosity_as_host_inputs_gives_the_bits_of_the_constant_pipeline() {
             .with("m", g.m.clone())
             .with("h", g.h.clone());
         let s1 = run_gas(&e1, &h1);
-        let (mut rho, mut pr, mut c, mut f) = (vec![], vec![], vec![], vec![]);
-        for k in 0..g.n {
-            let o = |q: &str| s1.values[q][k];
-            let (x, _) = derive(
-                o("rho"),
-                o("divv"),
-                [o("rotx"), o("roty"), o("rotz")],
-                g.ui[k],
-                g.h[k],
-            );
-            // Back to the physical c_s and s, as the old pipeline takes them.
-            rho.push(x[0]);
-            pr.push(x[1]);
-            c.push(2.0 * x[2]);
-            f.push(0.5 * x[3]);
-        }
+        let inp = stage2_inputs(&s1, &g);
+        let rho: Vec<f64> = inp.iter().map(|x| x[0]).collect();
+        let pr: Vec<f64> = inp.iter().map(|x| x[1]).collect();
+        // Back to the physical c_s and s, as the old pipeline takes them.
+        let c: Vec<f64> = inp.iter().map(|x| 2.0 * x[2]).collect();
+        let f: Vec<f64> = inp.iter().map(|x| 0.5 * x[3]).collect();
         let h = HostArrays::new(g.n)
             .with("x", g.x.clone())
             .with("v", g.v.clone())

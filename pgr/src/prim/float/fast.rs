@@ -81,6 +81,22 @@ impl K {
 /// Where `lo` is always zero, [`fin0`] gives the same bits with fewer operations.
 #[inline(always)]
 pub(crate) fn fin(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
+    let (sign, r) = round_mag(hi, lo, k, rne);
+    // The range of the rounded magnitude pattern `r`, on its value: `r` in `[min, +inf]`
+    // saturates to `max`; anything else (below `min`, a NaN pattern, or a pattern wrapped
+    // past the sign bit, a negative value) flushes to `+0.0`. As binary64 compares and a
+    // minimum (vector float operations on every level; AVX2 has no unsigned 64-bit
+    // compare or minimum).
+    let a = f64::from_bits(r);
+    let ok = a >= k.min;
+    let c = if a < k.max { a } else { k.max };
+    f64::from_bits(if ok { c.to_bits() | sign } else { 0 })
+}
+
+/// The rounding step of [`fin`]: `hi`'s sign bit and its magnitude pattern rounded to `p`
+/// bits (the tie and the truncation steered by the sign of `lo`), before the range clamp.
+#[inline(always)]
+fn round_mag(hi: f64, lo: f64, k: &K, rne: bool) -> (u64, u64) {
     let bits = hi.to_bits();
     let sign = bits & SIGN;
     let mag = bits ^ sign;
@@ -104,15 +120,7 @@ pub(crate) fn fin(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
     } else {
         m & !k.mask
     };
-    // The range of the rounded magnitude pattern `r`, on its value: `r` in `[min, +inf]`
-    // saturates to `max`; anything else (below `min`, a NaN pattern, or a pattern wrapped
-    // past the sign bit, a negative value) flushes to `+0.0`. As binary64 compares and a
-    // minimum (vector float operations on every level; AVX2 has no unsigned 64-bit
-    // compare or minimum).
-    let a = f64::from_bits(r);
-    let ok = a >= k.min;
-    let c = if a < k.max { a } else { k.max };
-    f64::from_bits(if ok { c.to_bits() | sign } else { 0 })
+    (sign, r)
 }
 
 /// [`fin`] with `lo = 0` (the binary64 result rounds correctly by itself, or is exact): the
@@ -369,33 +377,11 @@ mod tests {
     use crate::format::{Float, Round};
 
     /// The rounding as it was written before its clamp became binary64 compares: integer
-    /// range compare and minimum on the magnitude pattern. Kept as the twin of [`fin`] and
-    /// [`fin0`].
+    /// range compare and minimum on the magnitude pattern (the rounding step shared). Kept as
+    /// the twin of the clamps of [`fin`] and [`fin0`].
     fn fin_int(hi: f64, lo: f64, k: &K, rne: bool) -> f64 {
         const INF: u64 = 0x7ff0_0000_0000_0000;
-        let bits = hi.to_bits();
-        let sign = bits & SIGN;
-        let mag = bits ^ sign;
-        let same = (lo.to_bits() ^ bits) & SIGN == 0;
-        let inexact = lo != 0.0;
-        let rem = mag & k.mask;
-        let adj = if rne {
-            if inexact && rem == k.half {
-                if same { 1 } else { u64::MAX }
-            } else {
-                0
-            }
-        } else if inexact && !same {
-            u64::MAX
-        } else {
-            0
-        };
-        let m = mag.wrapping_add(adj);
-        let r = if rne {
-            m.wrapping_add(k.bias + ((m >> k.d) & k.lsb)) & !k.mask
-        } else {
-            m & !k.mask
-        };
+        let (sign, r) = round_mag(hi, lo, k, rne);
         let lo_b = k.min.to_bits();
         let ok = r.wrapping_sub(lo_b) <= INF - lo_b;
         let a = r.min(k.max.to_bits()) | sign;
