@@ -300,6 +300,17 @@ pub enum Evaluator {
 /// the narrow evaluator's 32-bit buffers take twice as many elements).
 pub const DEFAULT_BLOCK: usize = 512;
 
+/// The fast evaluator's `threads` and `block` with their defaults filled in (0 threads: all
+/// cores; 0 block: [`DEFAULT_BLOCK`]).
+fn fast_settings(threads: usize, block: usize) -> (usize, usize) {
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
+    (threads, if block == 0 { DEFAULT_BLOCK } else { block })
+}
+
 impl Evaluator {
     /// The fast evaluator on all cores with the default block.
     pub fn fast() -> Evaluator {
@@ -748,23 +759,20 @@ impl Emulator {
         let (words, events) = match evaluator {
             Evaluator::Reference => eval::run_reference(self, i, j, checked),
             Evaluator::Fast { threads, block } => {
-                let threads = if threads == 0 {
-                    std::thread::available_parallelism().map_or(1, |n| n.get())
-                } else {
-                    threads
-                };
-                let block = if block == 0 { DEFAULT_BLOCK } else { block };
+                let (threads, block) = fast_settings(threads, block);
                 eval::run_fast(self, i, j, threads, block, checked)?
             }
         };
-        Ok((
-            DeviceWords {
-                n: i.n,
-                per_particle: self.elems[2].len(),
-                words,
-            },
-            RangeReport { events },
-        ))
+        Ok((self.result_words(i.n, words), RangeReport { events }))
+    }
+
+    /// The accumulator words of `n` i-particles as [`DeviceWords`].
+    fn result_words(&self, n: usize, words: Vec<u128>) -> DeviceWords {
+        DeviceWords {
+            n,
+            per_particle: self.elems[2].len(),
+            words,
+        }
     }
 
     /// Refuses device words of `role` of the wrong count or with bits set above their

@@ -90,16 +90,7 @@ impl Emulator {
         let (fast, threads) = match evaluator {
             Evaluator::Reference => (None, 1),
             Evaluator::Fast { threads, block } => {
-                let threads = if threads == 0 {
-                    std::thread::available_parallelism().map_or(1, |n| n.get())
-                } else {
-                    threads
-                };
-                let block = if block == 0 {
-                    super::DEFAULT_BLOCK
-                } else {
-                    block
-                };
+                let (threads, block) = super::fast_settings(threads, block);
                 (Some(eval::prepare_fast(self, j, block, false)), threads)
             }
         };
@@ -144,10 +135,6 @@ impl Emulator {
                 .0
             }
         };
-        Ok(DeviceWords {
-            n: i.n,
-            per_particle: self.elems[2].len(),
-            words,
-        })
+        Ok(self.result_words(i.n, words))
     }
 }
