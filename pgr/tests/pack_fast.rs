@@ -381,3 +381,130 @@ fn extremes_found_while_converting_equal_those_read_from_the_words() {
         format!("{:?}", c.encode(Role::J, &h).map(|_| ()))
     );
 }
+
+/// Buffers a caller may hand to the `_into` calls: empty, and holding other words, fewer
+/// and more than the result's, with spare capacity or without.
+fn used_buffers(len: usize) -> Vec<Vec<u32>> {
+    let mut spare = Vec::with_capacity(3 * len + 64);
+    spare.extend(std::iter::repeat_n(0x5A5A_5A5Au32, len + 1));
+    vec![
+        Vec::new(),
+        vec![0xFFFF_FFFF; len / 2 + 1],
+        vec![0xDEAD_BEEF; 2 * len + 3],
+        spare,
+    ]
+}
+
+#[test]
+fn converting_into_a_used_buffer_gives_the_fresh_words_and_errors() {
+    // `encode_into` and `encode_with_extremes_into` against `encode_reference` (and
+    // `extremes` of its words), into buffers that held other words; on valid values, on
+    // edge values, on refused ones (the error is the reference's and the buffer is left
+    // empty) and on missing or short arrays; at every SIMD level.
+    each_simd_level("converting_into_a_used_buffer", |level| {
+        for name in SHIPPED {
+            for ps in params(name) {
+                let mut c = codec(name);
+                c.set_params(&ps).expect("params");
+                let mut rng = Rng(0x1A70 ^ name.len() as u64);
+                for role in [Role::I, Role::J] {
+                    let mut cases: Vec<HostArrays> = [0, 1, 7, 256, 257, 1000]
+                        .into_iter()
+                        .map(|n| random_host(&c, role, n, &mut rng))
+                        .collect();
+                    for v in vars(&c, role) {
+                        let (scale, offset) = v.scale_at(c.params()).expect("scale");
+                        let per = v.host.ends_with("[]");
+                        for e in edge_device(&v)
+                            .into_iter()
+                            .step_by(3)
+                            .chain(refused_device(&v))
+                        {
+                            let mut h = random_host(&c, role, 300, &mut rng);
+                            let vals = h.values.get_mut(&base(&v)).expect("array");
+                            let at = if per { 3 * 97 * v.len as usize } else { 0 };
+                            let at = at.min(vals.len() - 1);
+                            vals[at] = if e.is_finite() { e / scale - offset } else { e };
+                            cases.push(h);
+                        }
+                    }
+                    let mut short = random_host(&c, role, 20, &mut rng);
+                    if let Some(v) = short.values.values_mut().find(|v| v.len() == 20 * 3) {
+                        v.pop();
+                    }
+                    cases.push(short);
+                    let mut missing = random_host(&c, role, 20, &mut rng);
+                    let first = missing.values.keys().next().cloned().expect("a variable");
+                    missing.values.remove(&first);
+                    cases.push(missing);
+                    for (k, h) in cases.iter().enumerate() {
+                        let what = format!("{name} {ps:?} {role:?} case {k} at {level:?}");
+                        let want = c.encode_reference(role, h);
+                        let want_ext = want
+                            .as_ref()
+                            .ok()
+                            .map(|w| c.extremes(role, w, h.n).expect("extremes"));
+                        let len = want.as_ref().map_or(10, Vec::len);
+                        for mut buf in used_buffers(len) {
+                            let r = c.encode_into(role, h, &mut buf);
+                            match &want {
+                                Ok(w) => {
+                                    r.expect(&what);
+                                    assert_eq!(&buf, w, "{what}: encode_into");
+                                }
+                                Err(e) => {
+                                    let got = r.expect_err(&what);
+                                    assert_eq!(format!("{got:?}"), format!("{e:?}"), "{what}");
+                                    assert!(buf.is_empty(), "{what}: the buffer after an error");
+                                }
+                            }
+                        }
+                        for mut buf in used_buffers(len) {
+                            let r = c.encode_with_extremes_into(role, h, &mut buf);
+                            match (&want, &want_ext) {
+                                (Ok(w), Some(x)) => {
+                                    assert_eq!(&r.expect(&what), x, "{what}: the extremes");
+                                    assert_eq!(&buf, w, "{what}: encode_with_extremes_into");
+                                }
+                                (Ok(_), None) => unreachable!("extremes of valid words"),
+                                (Err(e), _) => {
+                                    let got = r.expect_err(&what);
+                                    assert_eq!(format!("{got:?}"), format!("{e:?}"), "{what}");
+                                    assert!(buf.is_empty(), "{what}: the buffer after an error");
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn a_result_role_is_refused_into_a_buffer_as_by_the_fresh_calls() {
+    let c = codec("gravity_g5");
+    let h = random_host(&c, Role::J, 5, &mut Rng(9));
+    let mut buf = vec![1u32; 9];
+    let e = c
+        .encode_into(Role::Result, &h, &mut buf)
+        .expect_err("result role");
+    assert_eq!(
+        format!("{e:?}"),
+        format!("{:?}", c.encode(Role::Result, &h).expect_err("result role"))
+    );
+    assert!(buf.is_empty());
+    buf.push(3);
+    let e = c
+        .encode_with_extremes_into(Role::Result, &h, &mut buf)
+        .expect_err("result role");
+    assert_eq!(
+        format!("{e:?}"),
+        format!(
+            "{:?}",
+            c.encode_with_extremes(Role::Result, &h)
+                .expect_err("result role")
+        )
+    );
+    assert!(buf.is_empty());
+}

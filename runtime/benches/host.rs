@@ -1,12 +1,17 @@
 //! Host-side figures of the runtime, ratios from one run (`cargo bench -p progrape --bench
-//! host`; `PGR_BENCH_QUICK=1` for a short run):
+//! host`; `PGR_BENCH_QUICK=1` for a short run, `PGR_BENCH_ONLY=conversion` or `board` for
+//! one part):
 //!
-//! - conversion of f64 particles to the j-memory's words (the host codec's batched
-//!   converter, `HostCodec::encode`; the j-load `Session::prepare_j`, which adds the
-//!   wrap-around extremes; the reference path `HostCodec::encode_reference`), in GB/s of
-//!   f64 input on one core, beside a memcpy of the same bytes (the target is 4 GB/s; a PCI
-//!   64/66 bus takes 533 MB/s), for `gravity_g5` (fixed point and logarithms) and
-//!   `sph_density` (floats);
+//! - conversion of f64 particles to the j-memory's words, in GB/s of f64 input on one
+//!   core, beside a memcpy of the same bytes (the target is 4 GB/s; a PCI 64/66 bus takes
+//!   533 MB/s), for `gravity_g5` (fixed point and logarithms) and `sph_density` (floats).
+//!   The figures judged are the steady state of what the runtime does: the host codec's
+//!   batched converter into a reused buffer (`HostCodec::encode_into`), and the j-load
+//!   `Session::set_j` (conversion with the wrap-around extremes, the replaced j-set's
+//!   buffer reused, as in a simulation that loads j every step). Beside them, the same
+//!   with a fresh output each call (`HostCodec::encode`, `encode_with_extremes`: an
+//!   allocation and its page faults), and the reference path
+//!   `HostCodec::encode_reference`. The five are timed in turn, round after round;
 //! - the board path on the mock (`Session::run`: conversion, PIO, four chips, DMA, sums)
 //!   against the emulator called directly on the same words, for `gravity_g5` and
 //!   `sph_density`, both on the same cores.
@@ -76,6 +81,20 @@ fn flat(h: &HostArrays) -> Vec<f64> {
     h.values.values().flatten().copied().collect()
 }
 
+/// The best timing of each of `fs` over `reps` rounds, in seconds; each round runs every
+/// `f` once, in turn, so that a change in the machine's load falls on all of them alike.
+fn best_interleaved<const K: usize>(reps: usize, mut fs: [&mut dyn FnMut(); K]) -> [f64; K] {
+    let mut t = [f64::INFINITY; K];
+    for _ in 0..reps {
+        for (f, t) in fs.iter_mut().zip(t.iter_mut()) {
+            let s = Instant::now();
+            f();
+            *t = t.min(s.elapsed().as_secs_f64());
+        }
+    }
+    t
+}
+
 fn conversion(quick: bool) {
     let n = if quick { 1 << 14 } else { 1 << 20 };
     let reps = if quick { 15 } else { 9 };
@@ -83,53 +102,85 @@ fn conversion(quick: bool) {
         ("gravity_g5", Role::J, gravity(n)),
         ("sph_density", Role::J, gas(n)),
     ] {
-        let s = session(name, 1);
-        let codec = s.codec().expect("codec");
+        let mut s = session(name, 1);
+        let codec = s.codec().expect("codec").clone();
         let src = flat(&data);
         let bytes = (src.len() * 8) as f64;
-        let depth = s.geometry().expect("geometry").jmem_depth();
         assert!(
             codec.encode_batched(role, &data).is_some(),
             "{name}: the batched converter fell back to the reference path"
         );
+        let want = codec.encode_reference(role, &data).expect("reference");
         assert_eq!(
             codec.encode(role, &data).expect("batched"),
-            codec.encode_reference(role, &data).expect("reference"),
+            want,
             "{name}: the batched words differ from the reference's"
         );
-        let t_fast = best(reps, || {
-            black_box(codec.encode(role, black_box(&data)).expect("conversion"));
-        });
-        let t_load = best(reps, || {
-            black_box(s.prepare_j(black_box(&data), depth).expect("conversion"));
-        });
-        let t_ref = best(reps.min(3), || {
-            black_box(
-                codec
-                    .encode_reference(role, black_box(&data))
-                    .expect("conversion"),
-            );
-        });
+        // The reused buffer starts with other words (of another size), as a simulation's
+        // would after a step with other particles.
+        let mut words = vec![0xA5A5_A5A5u32; want.len() / 2 + 7];
+        codec.encode_into(role, &data, &mut words).expect("batched");
+        assert_eq!(words, want, "{name}: the reused buffer's words differ");
         let mut dst = vec![0.0f64; src.len()];
-        let t_copy = best(reps, || {
-            dst.copy_from_slice(black_box(&src));
-            black_box(&dst);
-        });
+        let [t_reused, t_fresh, t_load, t_load_fresh, t_copy] = best_interleaved(
+            reps,
+            [
+                &mut || {
+                    codec
+                        .encode_into(role, black_box(&data), &mut words)
+                        .expect("conversion");
+                    black_box(&words);
+                },
+                &mut || {
+                    black_box(codec.encode(role, black_box(&data)).expect("conversion"));
+                },
+                // What a simulation's `set_xmj` does each step: the j-set it replaces
+                // gives its buffer to the next conversion.
+                &mut || s.set_j(black_box(&data)).expect("j-load"),
+                &mut || {
+                    black_box(
+                        codec
+                            .encode_with_extremes(role, black_box(&data))
+                            .expect("conversion"),
+                    );
+                },
+                &mut || {
+                    dst.copy_from_slice(black_box(&src));
+                    black_box(&dst);
+                },
+            ],
+        );
+        let [t_ref] = best_interleaved(
+            reps.min(3),
+            [&mut || {
+                black_box(
+                    codec
+                        .encode_reference(role, black_box(&data))
+                        .expect("conversion"),
+                );
+            }],
+        );
         let gb = |t: f64| bytes / t / 1e9;
-        let g_fast = gb(t_fast);
+        let verdict = |g: f64| if g >= 4.0 { "met" } else { "NOT met" };
+        let (g_reused, g_load) = (gb(t_reused), gb(t_load));
         println!(
-            "conversion, {name} j-particles, {n} particles ({:.1} MB of f64), one core: \
-             batched {g_fast:.2} GB/s of f64 input (target 4 GB/s: {}); j-load with the \
-             wrap-around extremes (Session::prepare_j) {:.2} GB/s; reference path {:.3} GB/s \
-             (batched / reference {:.0}x); memcpy of the same bytes {:.2} GB/s (batched / \
-             memcpy {:.3})",
+            "conversion, {name} j-particles, {n} particles ({:.1} MB of f64), one core, GB/s \
+             of f64 input (target 4 GB/s): batched into a reused buffer \
+             (HostCodec::encode_into) {g_reused:.2} ({}); j-load with the wrap-around \
+             extremes (Session::set_j, the replaced j-set's buffer reused) {g_load:.2} ({}); \
+             with a fresh output each call: batched (HostCodec::encode) {:.2}, j-load's \
+             conversion (HostCodec::encode_with_extremes) {:.2}; reference path {:.3} \
+             (batched / reference {:.0}x); memcpy of the same bytes {:.2} (batched / memcpy \
+             {:.3})",
             bytes / 1e6,
-            if g_fast >= 4.0 { "met" } else { "NOT met" },
-            gb(t_load),
+            verdict(g_reused),
+            verdict(g_load),
+            gb(t_fresh),
+            gb(t_load_fresh),
             gb(t_ref),
-            t_ref / t_fast,
+            t_ref / t_reused,
             gb(t_copy),
-            g_fast / gb(t_copy)
+            g_reused / gb(t_copy)
         );
     }
 }
@@ -178,8 +229,14 @@ fn main() {
         "progrape host bench ({}; {threads} cores; AVX2-only machine)",
         if quick { "quick" } else { "full" }
     );
-    conversion(quick);
-    let reps = if quick { 1 } else { 3 };
-    board_vs_direct("gravity_g5", if quick { 1024 } else { 8192 }, threads, reps);
-    board_vs_direct("sph_density", if quick { 512 } else { 4096 }, threads, reps);
+    // `PGR_BENCH_ONLY=conversion` or `=board` runs one part (for profiling).
+    let only = std::env::var("PGR_BENCH_ONLY").unwrap_or_default();
+    if only.is_empty() || only == "conversion" {
+        conversion(quick);
+    }
+    if only.is_empty() || only == "board" {
+        let reps = if quick { 1 } else { 3 };
+        board_vs_direct("gravity_g5", if quick { 1024 } else { 8192 }, threads, reps);
+        board_vs_direct("sph_density", if quick { 512 } else { 4096 }, threads, reps);
+    }
 }

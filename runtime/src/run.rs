@@ -12,7 +12,7 @@
 //! other accumulator in `f64` on the decoded values.
 
 use std::ops::Range;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use pgr::emu::pack::HostCodec;
 use pgr::emu::{DeviceWords, Evaluator, Extremes, HostArrays};
@@ -170,9 +170,34 @@ pub fn run_direct(
 /// A j-set converted for the board once ([`Session::prepare_j`]): the extremes of its
 /// fixed-point inputs (for the wrap-around check of every run) and the j-memory words, in chunks of at most the
 /// j-memory's depth. Cheap to clone (shared), so several boards load the same conversion.
+///
+/// When the last clone is dropped (a new j-set replaced it), its words' buffer goes back
+/// to the session that prepared it, whose next [`Session::prepare_j`] converts into it: a
+/// simulation loading j every step (GRAPE's `set_xmj`) allocates, and page-faults, its
+/// j-memory words only in the first two steps.
 #[derive(Debug, Clone)]
 pub struct JSet {
     inner: Arc<JInner>,
+}
+
+/// The words' buffer of the last j-set dropped, kept for the session's next j-load (at
+/// most one, the largest; empty at first).
+#[derive(Debug, Default)]
+pub(crate) struct Spare(Mutex<Vec<u32>>);
+
+impl Spare {
+    /// The kept buffer (empty if none).
+    fn take(&self) -> Vec<u32> {
+        std::mem::take(&mut *self.0.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    /// Keeps `words`' buffer if it is larger than the one kept.
+    fn give(&self, words: &mut Vec<u32>) {
+        let mut kept = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        if words.capacity() > kept.capacity() {
+            *kept = std::mem::take(words);
+        }
+    }
 }
 
 #[derive(Debug)]
@@ -182,6 +207,14 @@ struct JInner {
     words: Vec<u32>,
     jwords: usize,
     chunks: Vec<Range<usize>>,
+    /// Where the words' buffer goes when the set is dropped.
+    spare: Arc<Spare>,
+}
+
+impl Drop for JInner {
+    fn drop(&mut self) {
+        self.spare.give(&mut self.words);
+    }
 }
 
 impl JSet {
@@ -263,16 +296,24 @@ impl Session {
             });
         }
         let codec = self.codec()?;
-        let (words, ext) = codec.encode_with_extremes(Role::J, j)?;
-        Ok(JSet {
-            inner: Arc::new(JInner {
-                n: j.n,
-                ext,
-                words,
-                jwords: g.jwords(),
-                chunks: chunks(j.n, chunk),
+        // The buffer of a j-set dropped before (see `JSet`), else a fresh one.
+        let mut words = self.j_spare.take();
+        match codec.encode_with_extremes_into(Role::J, j, &mut words) {
+            Ok(ext) => Ok(JSet {
+                inner: Arc::new(JInner {
+                    n: j.n,
+                    ext,
+                    words,
+                    jwords: g.jwords(),
+                    chunks: chunks(j.n, chunk),
+                    spare: Arc::clone(&self.j_spare),
+                }),
             }),
-        })
+            Err(e) => {
+                self.j_spare.give(&mut words);
+                Err(e.into())
+            }
+        }
     }
 
     /// Keeps `set` (from [`Session::prepare_j`] of this session or of another on the same

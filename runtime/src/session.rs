@@ -158,6 +158,8 @@ pub struct Session {
     pub(crate) loaded: Option<Loaded>,
     /// The j-particles of the following runs and what the j-memory holds of them.
     pub(crate) resident: Option<crate::run::Resident>,
+    /// The words' buffer of a dropped j-set, for the next j-load (`Session::prepare_j`).
+    pub(crate) j_spare: std::sync::Arc<crate::run::Spare>,
 }
 
 impl fmt::Debug for Session {
@@ -284,6 +286,7 @@ impl Session {
             opts,
             loaded: None,
             resident: None,
+            j_spare: Default::default(),
         })
     }
 
@@ -301,6 +304,7 @@ impl Session {
             opts,
             loaded: None,
             resident: None,
+            j_spare: Default::default(),
         })
     }
 

@@ -412,12 +412,28 @@ impl HostCodec {
     /// Host arrays of `role` (i or j) to the window's 32-bit words, particle after
     /// particle: what `Board::write_i` / `Board::write_j` take. The batched converter;
     /// bit for bit [`HostCodec::encode_reference`], errors included (an error names the
-    /// particle and the variable, as [`Emulator::encode`] does).
+    /// particle and the variable, as [`Emulator::encode`] does). A fresh vector each call:
+    /// [`HostCodec::encode_into`] reuses the caller's.
     pub fn encode(&self, role: Role, data: &HostArrays) -> Result<Vec<u32>, PackError> {
-        match self.encode_batched(role, data) {
-            Some(words) => Ok(words),
-            None => self.encode_reference(role, data),
+        let mut out = Vec::new();
+        self.encode_into(role, data, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`HostCodec::encode`] into `out`: its old words are dropped and its capacity is
+    /// reused, so that a caller converting every step (a simulation's `set_xmj`) allocates
+    /// and page-faults only the first time. On success `out` holds exactly the words of
+    /// [`HostCodec::encode`]; on error it is empty (its capacity kept).
+    pub fn encode_into(
+        &self,
+        role: Role,
+        data: &HostArrays,
+        out: &mut Vec<u32>,
+    ) -> Result<(), PackError> {
+        if self.batched_into(role, data, &mut [], out) {
+            return Ok(());
         }
+        self.reference_into(role, data, out)
     }
 
     /// The batched converter alone: `None` where [`HostCodec::encode`] hands the call to
@@ -425,8 +441,26 @@ impl HostCodec {
     /// short array, a value the reference refuses). For tests and benchmarks that must
     /// know which path ran.
     pub fn encode_batched(&self, role: Role, data: &HostArrays) -> Option<Vec<u32>> {
-        let plan = self.plans.get(idx(role))?.as_ref()?;
-        plan.encode(&self.emu.pipeline().interface, data)
+        let mut out = Vec::new();
+        self.batched_into(role, data, &mut [], &mut out)
+            .then_some(out)
+    }
+
+    /// The batched converter into `out` (tracking the extremes of `track`): whether it
+    /// decided. If not, `out` is to be overwritten.
+    fn batched_into(
+        &self,
+        role: Role,
+        data: &HostArrays,
+        track: &mut [fast::Track],
+        out: &mut Vec<u32>,
+    ) -> bool {
+        match self.plans.get(idx(role)).and_then(Option::as_ref) {
+            Some(plan) => plan
+                .encode_into(&self.emu.pipeline().interface, data, track, out)
+                .is_some(),
+            None => false,
+        }
     }
 
     /// [`HostCodec::encode`] and [`HostCodec::extremes`] of the result in one pass: the
@@ -437,8 +471,21 @@ impl HostCodec {
         role: Role,
         data: &HostArrays,
     ) -> Result<(Vec<u32>, Extremes), PackError> {
-        if let Some(plan) = self.plans.get(idx(role)).and_then(Option::as_ref) {
-            self.layout.input_role(role)?;
+        let mut out = Vec::new();
+        let ext = self.encode_with_extremes_into(role, data, &mut out)?;
+        Ok((out, ext))
+    }
+
+    /// [`HostCodec::encode_with_extremes`] into `out`, reused as by
+    /// [`HostCodec::encode_into`]: on success `out` holds the words and the extremes are
+    /// returned; on error `out` is empty (its capacity kept).
+    pub fn encode_with_extremes_into(
+        &self,
+        role: Role,
+        data: &HostArrays,
+        out: &mut Vec<u32>,
+    ) -> Result<Extremes, PackError> {
+        if self.plans.get(idx(role)).and_then(Option::as_ref).is_some() {
             let mut track: Vec<fast::Track> = self
                 .emu
                 .difference_elements(role)
@@ -451,29 +498,39 @@ impl HostCodec {
                 })
                 .collect();
             // Patterns wider than 63 bits would not read as an i64.
-            if track.iter().all(|t| t.bits <= 63)
-                && let Some(words) =
-                    plan.encode_tracking(&self.emu.pipeline().interface, data, &mut track)
+            if track.iter().all(|t| t.bits <= 63) && self.batched_into(role, data, &mut track, out)
             {
-                let ext = Extremes::from_elements(
+                return Ok(Extremes::from_elements(
                     self.emu.per_particle(role),
                     track.iter().filter_map(|t| t.found.map(|f| (t.element, f))),
-                );
-                return Ok((words, ext));
+                ));
             }
         }
-        let words = self.encode(role, data)?;
-        let ext = self.extremes(role, &words, data.n)?;
-        Ok((words, ext))
+        self.encode_into(role, data, out)?;
+        self.extremes(role, out, data.n)
+            .inspect_err(|_| out.clear())
     }
 
     /// The plain twin of [`HostCodec::encode`]: [`Emulator::encode`] to device words, then
     /// [`BusLayout::pack32`].
     pub fn encode_reference(&self, role: Role, data: &HostArrays) -> Result<Vec<u32>, PackError> {
-        let dev = self.emu.encode(role, data, &self.params)?;
-        let mut out = Vec::with_capacity(dev.n * self.layout.words(role));
-        self.layout.pack32(role, &dev, &mut out)?;
+        let mut out = Vec::new();
+        self.reference_into(role, data, &mut out)?;
         Ok(out)
+    }
+
+    /// [`HostCodec::encode_reference`] into `out` (empty on error).
+    fn reference_into(
+        &self,
+        role: Role,
+        data: &HostArrays,
+        out: &mut Vec<u32>,
+    ) -> Result<(), PackError> {
+        out.clear();
+        let dev = self.emu.encode(role, data, &self.params)?;
+        out.reserve(dev.n * self.layout.words(role));
+        // `pack32` appends only once every word fits, so `out` stays empty on error.
+        self.layout.pack32(role, &dev, out)
     }
 
     /// What [`Emulator::check_extremes`] needs of `n` particles of `role` (i or j) in

@@ -1,6 +1,6 @@
 //! The batched host conversion behind [`HostCodec::encode`](super::HostCodec::encode):
-//! whole arrays of one variable at a time, in blocks, by a tight loop per format that the
-//! compiler vectorises (AVX2 where the processor has it, through
+//! block after block of particles, each variable of the block by a tight loop per format
+//! that the compiler vectorises (AVX2 where the processor has it, through
 //! [`dispatch!`](crate::simd::dispatch); the same loop as compiled for the crate's target
 //! otherwise), written straight into the window's 32-bit words.
 //!
@@ -209,46 +209,42 @@ impl Plan {
         })
     }
 
-    /// The window words of `data`, or `None` when the reference path must decide (an
-    /// array missing or of the wrong length, a value the reference refuses).
-    pub(super) fn encode(&self, iface: &Interface, data: &HostArrays) -> Option<Vec<u32>> {
-        self.encode_tracking(iface, data, &mut [])
-    }
-
-    /// [`Plan::encode`], finding on the way the extremes of the elements in `track`: for
-    /// each `(element, bits, unsigned, found)`, `found` becomes (min, its first particle,
-    /// max, its first particle) of the element's pattern read as a number (sign-extended
-    /// from `bits` unless `unsigned`), or stays `None` when there are no particles.
-    pub(super) fn encode_tracking(
+    /// The window words of `data` into `out` (cleared first, its capacity reused), with on
+    /// the way the extremes of the elements in `track`: for each `(element, bits,
+    /// unsigned, found)`, `found` becomes (min, its first particle, max, its first
+    /// particle) of the element's pattern read as a number (sign-extended from `bits`
+    /// unless `unsigned`), or stays `None` when there are no particles. `None` when the
+    /// reference path must decide (an array missing or of the wrong length, a value the
+    /// reference refuses); `out` then holds some words of no meaning.
+    ///
+    /// One pass over input and output: block after block of particles, the block's words
+    /// are appended to `out` and every variable of the block is converted into them while
+    /// they are in the L1 cache (no sweep of the whole output per variable).
+    pub(super) fn encode_into(
         &self,
         iface: &Interface,
         data: &HostArrays,
         track: &mut [Track],
-    ) -> Option<Vec<u32>> {
+        out: &mut Vec<u32>,
+    ) -> Option<()> {
+        out.clear();
         let n = data.n;
         let words = self.words;
-        let mut out = vec![0u32; n.checked_mul(words)?];
-        let longest = self
-            .columns
-            .iter()
-            .map(|c| c.places.len())
-            .max()
-            .unwrap_or(0);
-        let mut pats = vec![0u64; BLOCK * longest];
-        let mut slow = vec![0u64; BLOCK * longest];
+        let total = n.checked_mul(words)?;
+        // The words of the one-for-all values, the same in every particle.
+        let mut template = vec![0u32; words];
+        // The per-particle variables: column, its values, its first element, whether an
+        // element of it is tracked.
+        let mut cols = Vec::with_capacity(self.columns.len());
         let mut base = 0;
         for c in &self.columns {
             let var = &iface.vars[c.var];
             let len = c.places.len();
             let vals = data.values.get(&c.host)?;
-            let mine = |t: &Track| (base..base + len).contains(&t.element);
             if !c.per_particle && vals.len() == len {
-                // One value for all particles.
                 for (e, place) in c.places.iter().enumerate() {
                     let w = host_to_device(var, vals[e], c.scale, c.offset).ok()? as u64;
-                    for d in out.chunks_exact_mut(words) {
-                        put(*place, d, w);
-                    }
+                    put(*place, &mut template, w);
                     for t in track.iter_mut().filter(|t| t.element == base + e) {
                         if n > 0 {
                             let v = t.value(w);
@@ -256,20 +252,43 @@ impl Plan {
                         }
                     }
                 }
-                base += len;
-                continue;
+            } else {
+                if vals.len() != n.checked_mul(len)? {
+                    return None;
+                }
+                let tracked = track
+                    .iter()
+                    .any(|t| (base..base + len).contains(&t.element));
+                cols.push((c, var, vals.as_slice(), base, tracked));
             }
-            if vals.len() != n * len {
-                return None;
+            base += len;
+        }
+        let longest = cols.iter().map(|c| c.0.places.len()).max().unwrap_or(0);
+        let mut pats = vec![0u64; BLOCK * longest];
+        let mut slow = vec![0u64; BLOCK * longest];
+        let zero = template.iter().all(|&w| w == 0);
+        out.reserve(total);
+        for b in 0..n.div_ceil(BLOCK) {
+            let first = b * BLOCK;
+            let m = BLOCK.min(n - first);
+            // The block's words, zero, written once into `out` and then completed in the
+            // cache (not assembled aside and copied: a copy whose source and destination
+            // fell a multiple of 4 KiB apart halved the speed of some processes).
+            let at = out.len();
+            out.resize(at + m * words, 0);
+            let dst = &mut out[at..];
+            if !zero {
+                for d in dst.chunks_exact_mut(words) {
+                    d.copy_from_slice(&template);
+                }
             }
-            let tracked = track.iter().any(mine);
-            for (b, (src, dst)) in vals
-                .chunks(BLOCK * len)
-                .zip(out.chunks_mut(BLOCK * words))
-                .enumerate()
-            {
+            for &(c, var, vals, base, tracked) in &cols {
+                let len = c.places.len();
+                let src = &vals[first * len..(first + m) * len];
                 let (pats, slow) = (&mut pats[..src.len()], &mut slow[..src.len()]);
-                if crate::simd::dispatch!(convert(c, src, pats, slow)) {
+                if crate::simd::dispatch!(convert::<false>(c, src, pats, slow))
+                    && crate::simd::dispatch!(convert::<true>(c, src, pats, slow))
+                {
                     for ((p, &s), &x) in pats.iter_mut().zip(slow.iter()).zip(src) {
                         if s != 0 {
                             *p = host_to_device(var, x, c.scale, c.offset).ok()? as u64;
@@ -277,19 +296,21 @@ impl Plan {
                     }
                 }
                 if tracked {
-                    for t in track.iter_mut().filter(|t| mine(t)) {
-                        t.scan(pats, len, t.element - base, b * BLOCK);
+                    for t in track
+                        .iter_mut()
+                        .filter(|t| (base..base + len).contains(&t.element))
+                    {
+                        t.scan(pats, len, t.element - base, first);
                     }
                 }
                 scatter(&c.places, words, pats, dst);
             }
-            base += len;
         }
-        Some(out)
+        Some(())
     }
 }
 
-/// An element whose extremes [`Plan::encode_tracking`] finds.
+/// An element whose extremes [`Plan::encode_into`] finds.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Track {
     /// The element of the role (its slot).
@@ -401,19 +422,32 @@ fn scatter_n<const N: usize>(places: &[Place], words: usize, pats: &[u64], dst: 
     }
 }
 
-/// One block of one variable's values: patterns into `pats`, 1 in `slow` where the
-/// reference must convert; whether any is slow.
+/// One block of one variable's values: patterns into `pats`; whether any is slow (the
+/// reference must convert it). With `MARK`, also 1 in `slow` where it must, 0 elsewhere;
+/// without, `slow` is not touched (the loop that runs first: slow elements are rare, and
+/// a block that has one runs again with `MARK`).
 #[inline(always)]
-fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
+fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
     let (scale, offset) = (c.scale, c.offset);
+    let pats = &mut pats[..xs.len()];
+    let slow = if MARK {
+        &mut slow[..xs.len()]
+    } else {
+        &mut [][..]
+    };
+    let mut any = 0u64;
     match c.conv {
         Conv::Fix { lo, hi, mask } => {
-            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
                 let v = (x + offset) * scale;
                 // `&`, not `&&`: no branch in the loop, so that it vectorises.
                 let ok = (v > lo) & (v < hi);
                 *p = (v + MAGIC).to_bits() & mask;
-                *s = u64::from(!ok);
+                let s = u64::from(!ok);
+                any |= s;
+                if MARK {
+                    slow[k] = s;
+                }
             }
         }
         Conv::Log {
@@ -422,7 +456,7 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
             log_mask,
             nonzero,
         } => {
-            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
                 let v = (x + offset) * scale;
                 let b = v.to_bits();
                 // The biased exponent with the sign above it: 1..=2046 for positive normals.
@@ -457,7 +491,11 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
                 } else {
                     nonzero | (kb.to_bits() & log_mask)
                 };
-                *s = u64::from(!(ok | zero));
+                let s = u64::from(!(ok | zero));
+                any |= s;
+                if MARK {
+                    slow[k] = s;
+                }
             }
         }
         Conv::Float {
@@ -472,7 +510,7 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
             let drop = 52 - man;
             let half = 1u64 << (drop - 1);
             let mmask = (1u64 << man) - 1;
-            for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
                 let v = (x + offset) * scale;
                 let b = v.to_bits();
                 let a = b & !SIGN;
@@ -487,9 +525,13 @@ fn convert(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
                     | (((e as u64) & emask) << man)
                     | (q & mmask);
                 *p = if zero { 0 } else { pat };
-                *s = u64::from(!ok);
+                let s = u64::from(!ok);
+                any |= s;
+                if MARK {
+                    slow[k] = s;
+                }
             }
         }
     }
-    slow.iter().fold(0u64, |a, &s| a | s) != 0
+    any != 0
 }
