@@ -296,12 +296,7 @@ impl Plan {
                     }
                 }
                 if tracked {
-                    for t in track
-                        .iter_mut()
-                        .filter(|t| (base..base + len).contains(&t.element))
-                    {
-                        t.scan(pats, len, t.element - base, first);
-                    }
+                    scan_block(track, base, len, pats, first);
                 }
                 scatter(&c.places, words, pats, dst);
             }
@@ -333,9 +328,21 @@ impl Track {
         i128::from(((w << shift) as i64) >> shift)
     }
 
+    /// The pattern's bits and the bias that makes `(pattern & mask) ^ bias`, read as an
+    /// `i64`, ordered as [`Track::value`] (that value plus `bias`; `bits` is at most 63).
+    fn key(&self) -> (u64, u64) {
+        let mask = (1u64 << self.bits) - 1;
+        let bias = if self.unsigned {
+            0
+        } else {
+            1u64 << (self.bits - 1)
+        };
+        (mask, bias)
+    }
+
     /// Folds the element `e` of a block's patterns (`len` per particle, the block's first
-    /// particle `first`) into `found`: the block's extremes first (a loop the compiler
-    /// vectorises), then the first particle holding each, only when it improves on `found`.
+    /// particle `first`) into `found`: the block's extremes first, then the first particle
+    /// holding each, only when it improves on `found`. The twin of [`scan_block`].
     fn scan(&mut self, pats: &[u64], len: usize, e: usize, first: usize) {
         let shift = if self.unsigned { 0 } else { 64 - self.bits };
         // Every pattern fits 63 bits, so an unsigned one reads the same as an i64.
@@ -346,13 +353,18 @@ impl Track {
             lo = lo.min(v);
             hi = hi.max(v);
         }
+        self.fold(lo, hi, pats, len, e, first);
+    }
+
+    /// [`Track::scan`] with the block's extremes `lo`, `hi` known (`lo > hi`: no particle).
+    fn fold(&mut self, lo: i64, hi: i64, pats: &[u64], len: usize, e: usize, first: usize) {
         if lo > hi {
             return;
         }
         let (lo, hi) = (i128::from(lo), i128::from(hi));
         let at = |want: i128| {
             pats.chunks_exact(len)
-                .position(|ps| i128::from(read(ps[e])) == want)
+                .position(|ps| self.value(ps[e]) == want)
                 .map_or(first, |q| first + q)
         };
         self.found = Some(match self.found {
@@ -364,6 +376,130 @@ impl Track {
             }
         });
     }
+}
+
+/// Folds a block's patterns of one variable (`len` per particle, its elements `base..`,
+/// the block's first particle `first`) into the tracks of its elements: the extremes of
+/// every element in one pass, four particles abreast (a loop the compiler vectorises,
+/// comparing keys ordered as the values: [`Track::key`]), for up to four elements per
+/// particle of at most 52 bits (every plan's fixed point); [`Track::scan`] per element
+/// otherwise.
+#[inline(always)]
+fn scan_block(track: &mut [Track], base: usize, len: usize, pats: &[u64], first: usize) {
+    let mine = |t: &Track| (base..base + len).contains(&t.element);
+    let extremes = match len {
+        1 => block_keys::<1, 4>(track, base, pats),
+        2 => block_keys::<2, 8>(track, base, pats),
+        3 => block_keys::<3, 12>(track, base, pats),
+        4 => block_keys::<4, 16>(track, base, pats),
+        _ => None,
+    };
+    let Some(extremes) = extremes else {
+        for t in track.iter_mut().filter(|t| mine(t)) {
+            t.scan(pats, len, t.element - base, first);
+        }
+        return;
+    };
+    for t in track.iter_mut().filter(|t| mine(t)) {
+        let e = t.element - base;
+        let (_, bias) = t.key();
+        let (lo, hi) = extremes[e];
+        if lo > hi {
+            // No particle.
+            continue;
+        }
+        // Keys are the values plus `bias` (below 2^63), so this cannot overflow.
+        t.fold(lo - bias as i64, hi - bias as i64, pats, len, e, first);
+    }
+}
+
+/// The least and greatest key of each of the `N` elements per particle of a block's
+/// patterns (`W = 4 N`: four particles abreast); `(i64::MAX, i64::MIN)` for none. `None`
+/// for a tracked element wider than 52 bits.
+#[inline(always)]
+fn block_keys<const N: usize, const W: usize>(
+    track: &[Track],
+    base: usize,
+    pats: &[u64],
+) -> Option<[(i64, i64); 4]> {
+    let (mut mask, mut bias) = ([0u64; W], [0u64; W]);
+    for t in track
+        .iter()
+        .filter(|t| (base..base + N).contains(&t.element))
+    {
+        if t.bits > 52 {
+            return None;
+        }
+        let (m, b) = t.key();
+        for q in 0..4 {
+            mask[q * N + t.element - base] = m;
+            bias[q * N + t.element - base] = b;
+        }
+    }
+    let (lo, hi) = crate::simd::dispatch!(keys_abreast::<N, W>(pats, &mask, &bias));
+    let mut out = [(i64::MAX, i64::MIN); 4];
+    for (i, (&l, &h)) in lo.iter().zip(&hi).enumerate() {
+        let o = &mut out[i % N];
+        o.0 = o.0.min(l);
+        o.1 = o.1.max(h);
+    }
+    Some(out)
+}
+
+/// [`block_keys`]' loop: lane `i` of `W` holds the extremes of element `i mod N`. Each key
+/// (below 2^52) is compared as the binary64 `2^52 + key`: the same order, and a loop the
+/// compiler vectorises on AVX2, which has no 64-bit integer minimum.
+#[inline(always)]
+fn keys_abreast<const N: usize, const W: usize>(
+    pats: &[u64],
+    mask: &[u64; W],
+    bias: &[u64; W],
+) -> ([i64; W], [i64; W]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; W], [f64::NEG_INFINITY; W]);
+    let key = |p: u64, i: usize| f64::from_bits(((p & mask[i]) ^ bias[i]) | TWO52);
+    let mut it = pats.chunks_exact(W);
+    // Four lanes at a time, as a vector register holds them.
+    let (mut lo4, mut hi4) = ([[f64::INFINITY; 4]; N], [[f64::NEG_INFINITY; 4]; N]);
+    let (mut m4, mut b4) = ([[0u64; 4]; N], [[0u64; 4]; N]);
+    for j in 0..N {
+        for l in 0..4 {
+            m4[j][l] = mask[4 * j + l];
+            b4[j][l] = bias[4 * j + l] | TWO52;
+        }
+    }
+    for c in &mut it {
+        for j in 0..N {
+            let v: [u64; 4] = c[4 * j..4 * j + 4].try_into().unwrap_or([0; 4]);
+            for l in 0..4 {
+                let k = f64::from_bits((v[l] & m4[j][l]) ^ b4[j][l]);
+                lo4[j][l] = if k < lo4[j][l] { k } else { lo4[j][l] };
+                hi4[j][l] = if k > hi4[j][l] { k } else { hi4[j][l] };
+            }
+        }
+    }
+    for j in 0..N {
+        for l in 0..4 {
+            lo[4 * j + l] = lo4[j][l];
+            hi[4 * j + l] = hi4[j][l];
+        }
+    }
+    for ps in it.remainder().chunks_exact(N) {
+        for i in 0..N {
+            let k = key(ps[i], i);
+            lo[i] = if k < lo[i] { k } else { lo[i] };
+            hi[i] = if k > hi[i] { k } else { hi[i] };
+        }
+    }
+    let back = |x: f64| {
+        if x.is_finite() {
+            (x.to_bits() & FRAC) as i64
+        } else if x > 0.0 {
+            i64::MAX
+        } else {
+            i64::MIN
+        }
+    };
+    (lo.map(back), hi.map(back))
 }
 
 /// A pattern into its place in one particle's words.
