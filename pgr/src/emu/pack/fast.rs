@@ -87,6 +87,8 @@ struct Place {
     bit: u32,
     /// Wider than 32 bits: the low half in `word`, the high half in `word + 1`.
     split: bool,
+    /// The only element in its word, from bit 0: stored, not ORed.
+    own: bool,
 }
 
 /// One variable of the role: its host array, conversion and places.
@@ -155,6 +157,7 @@ impl Plan {
                     word: slot.word as usize,
                     bit: slot.bit,
                     split,
+                    own: false,
                 });
             }
             let conv = match v.format {
@@ -202,6 +205,16 @@ impl Plan {
         }
         if k != packing.slots.len() {
             return None;
+        }
+        let sharing = |w: usize| {
+            packing
+                .slots
+                .iter()
+                .filter(|s| s.word as usize == w)
+                .count()
+        };
+        for p in columns.iter_mut().flat_map(|c| c.places.iter_mut()) {
+            p.own = !p.split && p.bit == 0 && sharing(p.word) == 1;
         }
         Some(Plan {
             columns,
@@ -550,6 +563,15 @@ fn scatter_n<const N: usize>(places: &[Place], words: usize, pats: &[u64], dst: 
     let mut at = [(0usize, 0u32); N];
     for (a, p) in at.iter_mut().zip(places) {
         *a = (p.word.min(words - 1), p.bit);
+    }
+    if places.iter().all(|p| p.own) {
+        // Each word is this element's alone: a store.
+        for (d, ps) in dst.chunks_exact_mut(words).zip(pats.chunks_exact(N)) {
+            for k in 0..N {
+                d[at[k].0] = ps[k] as u32;
+            }
+        }
+        return;
     }
     for (d, ps) in dst.chunks_exact_mut(words).zip(pats.chunks_exact(N)) {
         for k in 0..N {
