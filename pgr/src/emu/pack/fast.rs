@@ -113,6 +113,8 @@ pub(super) struct Plan {
     columns: Vec<Column>,
     /// 32-bit words per particle.
     words: usize,
+    /// Every word of a particle is one element's alone (`Place::own`).
+    owned: bool,
 }
 
 impl Plan {
@@ -216,13 +218,21 @@ impl Plan {
         for p in columns.iter_mut().flat_map(|c| c.places.iter_mut()) {
             p.own = !p.split && p.bit == 0 && sharing(p.word) == 1;
         }
+        let words = packing.words as usize;
+        let owned = (0..words).all(|w| {
+            columns
+                .iter()
+                .flat_map(|c| &c.places)
+                .any(|p| p.own && p.word == w)
+        });
         Some(Plan {
             columns,
-            words: packing.words as usize,
+            words,
+            owned,
         })
     }
 
-    /// The window words of `data` into `out` (cleared first, its capacity reused), with on
+    /// The window words of `data` into `out` (its old words replaced, its capacity reused), with on
     /// the way the extremes of the elements in `track`: for each `(element, bits,
     /// unsigned, found)`, `found` becomes (min, its first particle, max, its first
     /// particle) of the element's pattern read as a number (sign-extended from `bits`
@@ -232,7 +242,9 @@ impl Plan {
     ///
     /// One pass over input and output: block after block of particles, the block's words
     /// are appended to `out` and every variable of the block is converted into them while
-    /// they are in the L1 cache (no sweep of the whole output per variable).
+    /// they are in the L1 cache (no sweep of the whole output per variable). When every
+    /// word is one per-particle element's alone, the words are stored over `out`'s old
+    /// ones, which need no clearing first.
     pub(super) fn encode_into(
         &self,
         iface: &Interface,
@@ -240,7 +252,6 @@ impl Plan {
         track: &mut [Track],
         out: &mut Vec<u32>,
     ) -> Option<()> {
-        out.clear();
         let n = data.n;
         let words = self.words;
         let total = n.checked_mul(words)?;
@@ -280,21 +291,34 @@ impl Plan {
         let mut pats = vec![0u64; BLOCK * longest];
         let mut slow = vec![0u64; BLOCK * longest];
         let zero = template.iter().all(|&w| w == 0);
-        out.reserve(total);
+        // Every word stored by a per-particle element: overwrite `out` in place.
+        let overwrite = self.owned && cols.len() == self.columns.len();
+        if overwrite {
+            out.truncate(total);
+            out.resize(total, 0);
+        } else {
+            out.clear();
+            out.reserve(total);
+        }
         for b in 0..n.div_ceil(BLOCK) {
             let first = b * BLOCK;
             let m = BLOCK.min(n - first);
-            // The block's words, zero, written once into `out` and then completed in the
-            // cache (not assembled aside and copied: a copy whose source and destination
+            // The block's words in `out` (zero unless every word is stored), completed in
+            // the cache (not assembled aside and copied: a copy whose source and destination
             // fell a multiple of 4 KiB apart halved the speed of some processes).
-            let at = out.len();
-            out.resize(at + m * words, 0);
-            let dst = &mut out[at..];
-            if !zero {
-                for d in dst.chunks_exact_mut(words) {
-                    d.copy_from_slice(&template);
+            let dst = if overwrite {
+                &mut out[first * words..(first + m) * words]
+            } else {
+                let at = out.len();
+                out.resize(at + m * words, 0);
+                let dst = &mut out[at..];
+                if !zero {
+                    for d in dst.chunks_exact_mut(words) {
+                        d.copy_from_slice(&template);
+                    }
                 }
-            }
+                dst
+            };
             for &(c, var, vals, base, tracked) in &cols {
                 let len = c.places.len();
                 let src = &vals[first * len..(first + m) * len];
@@ -548,9 +572,13 @@ fn scatter(places: &[Place], words: usize, pats: &[u64], dst: &mut [u32]) {
         4 => scatter_n::<4>(places, words, pats, dst),
         len => {
             for e in 0..len {
-                let Place { word, bit, .. } = places[e];
+                let Place { word, bit, own, .. } = places[e];
                 for (d, ps) in dst.chunks_exact_mut(words).zip(pats.chunks_exact(len)) {
-                    d[word] |= (ps[e] as u32) << bit;
+                    if own {
+                        d[word] = ps[e] as u32;
+                    } else {
+                        d[word] |= (ps[e] as u32) << bit;
+                    }
                 }
             }
         }
