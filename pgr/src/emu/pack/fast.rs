@@ -608,6 +608,34 @@ fn scatter_n<const N: usize>(places: &[Place], words: usize, pats: &[u64], dst: 
     }
 }
 
+/// `f` (a value to its pattern and 1 if it is slow, else 0) over `xs` into `pats` (and
+/// `slow` with `MARK`): the OR of the slow flags. Zipped iterators, no index: the loop
+/// vectorises in the dev profile too (an index would carry an overflow check).
+#[inline(always)]
+fn lanes<const MARK: bool>(
+    xs: &[f64],
+    pats: &mut [u64],
+    slow: &mut [u64],
+    f: impl Fn(f64) -> (u64, u64),
+) -> u64 {
+    let mut any = 0;
+    if MARK {
+        for ((&x, p), s) in xs.iter().zip(pats.iter_mut()).zip(slow.iter_mut()) {
+            let (q, f) = f(x);
+            *p = q;
+            *s = f;
+            any |= f;
+        }
+    } else {
+        for (&x, p) in xs.iter().zip(pats.iter_mut()) {
+            let (q, f) = f(x);
+            *p = q;
+            any |= f;
+        }
+    }
+    any
+}
+
 /// One block of one variable's values: patterns into `pats`; whether any is slow (the
 /// reference must convert it). With `MARK`, also 1 in `slow` where it must, 0 elsewhere;
 /// without, `slow` is not touched (the loop that runs first: slow elements are rare, and
@@ -615,26 +643,22 @@ fn scatter_n<const N: usize>(places: &[Place], words: usize, pats: &[u64], dst: 
 #[inline(always)]
 fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mut [u64]) -> bool {
     let (scale, offset) = (c.scale, c.offset);
-    let pats = &mut pats[..xs.len()];
-    let slow = if MARK {
-        &mut slow[..xs.len()]
-    } else {
-        &mut [][..]
-    };
-    let mut any = 0u64;
-    match c.conv {
+    let any = match c.conv {
         Conv::Fix { lo, hi, mask } => {
-            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
-                let v = (x + offset) * scale;
-                // `&`, not `&&`: no branch in the loop, so that it vectorises.
-                let ok = (v > lo) & (v < hi);
-                *p = (v + MAGIC).to_bits() & mask;
-                let s = u64::from(!ok);
-                any |= s;
-                if MARK {
-                    slow[k] = s;
-                }
-            }
+            lanes::<MARK>(
+                xs,
+                pats,
+                slow,
+                #[inline(always)]
+                |x| {
+                    let v = (x + offset) * scale;
+                    // `&`, not `&&`: no branch in the loop, so that it vectorises.
+                    let ok = (v > lo) & (v < hi);
+                    let p = (v + MAGIC).to_bits() & mask;
+                    let s = u64::from(!ok);
+                    (p, s)
+                },
+            )
         }
         Conv::Log {
             tscale,
@@ -642,47 +666,51 @@ fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mu
             log_mask,
             nonzero,
         } => {
-            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
-                let v = (x + offset) * scale;
-                let b = v.to_bits();
-                // The biased exponent with the sign above it: 1..=2046 for positive normals.
-                let eb = b >> 52;
-                let normal = eb.wrapping_sub(1) < 2046;
-                // v = 2^e m, m in [sqrt(1/2), sqrt(2)).
-                let m1 = f64::from_bits((b & FRAC) | ONE);
-                let big = m1 > std::f64::consts::SQRT_2;
-                let m = if big { m1 * 0.5 } else { m1 };
-                // e + 1023 exactly, from the bits of 2^52 + that integer.
-                let ef =
-                    f64::from_bits(TWO52 | ((eb & 0x7ff) + u64::from(big))) - (TWO52F + 1023.0);
-                // ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| < 0.1716: the series to
-                // z^15 leaves under 1e-14.
-                let z = (m - 1.0) / (m + 1.0);
-                let z2 = z * z;
-                let series = 1.0
-                    + z2 * (1.0 / 3.0
-                        + z2 * (1.0 / 5.0
-                            + z2 * (1.0 / 7.0
-                                + z2 * (1.0 / 9.0
-                                    + z2 * (1.0 / 11.0 + z2 * (1.0 / 13.0 + z2 * (1.0 / 15.0)))))));
-                let log2m = 2.0 * z * series * std::f64::consts::LOG2_E;
-                let t = (ef + log2m) * tscale;
-                let kb = (t - 0.5) + MAGIC;
-                let d = t - (kb - MAGIC);
-                let delta = 5.960_464_477_539_063e-8 + t * 9.094_947_017_729_282e-13;
-                let ok = normal & (t >= 1.0) & (t < top) & (d > delta) & (d < 1.0 - delta);
-                let zero = b & !SIGN == 0;
-                *p = if zero {
-                    0
-                } else {
-                    nonzero | (kb.to_bits() & log_mask)
-                };
-                let s = u64::from(!(ok | zero));
-                any |= s;
-                if MARK {
-                    slow[k] = s;
-                }
-            }
+            lanes::<MARK>(
+                xs,
+                pats,
+                slow,
+                #[inline(always)]
+                |x| {
+                    let v = (x + offset) * scale;
+                    let b = v.to_bits();
+                    // The biased exponent with the sign above it: 1..=2046 for positive normals.
+                    let eb = b >> 52;
+                    let normal = eb.wrapping_sub(1) < 2046;
+                    // v = 2^e m, m in [sqrt(1/2), sqrt(2)).
+                    let m1 = f64::from_bits((b & FRAC) | ONE);
+                    let big = m1 > std::f64::consts::SQRT_2;
+                    let m = if big { m1 * 0.5 } else { m1 };
+                    // e + 1023 exactly, from the bits of 2^52 + that integer.
+                    let ef =
+                        f64::from_bits(TWO52 | ((eb & 0x7ff) + u64::from(big))) - (TWO52F + 1023.0);
+                    // ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| < 0.1716: the series to
+                    // z^15 leaves under 1e-14.
+                    let z = (m - 1.0) / (m + 1.0);
+                    let z2 = z * z;
+                    let series = 1.0
+                        + z2 * (1.0 / 3.0
+                            + z2 * (1.0 / 5.0
+                                + z2 * (1.0 / 7.0
+                                    + z2 * (1.0 / 9.0
+                                        + z2 * (1.0 / 11.0
+                                            + z2 * (1.0 / 13.0 + z2 * (1.0 / 15.0)))))));
+                    let log2m = 2.0 * z * series * std::f64::consts::LOG2_E;
+                    let t = (ef + log2m) * tscale;
+                    let kb = (t - 0.5) + MAGIC;
+                    let d = t - (kb - MAGIC);
+                    let delta = 5.960_464_477_539_063e-8 + t * 9.094_947_017_729_282e-13;
+                    let ok = normal & (t >= 1.0) & (t < top) & (d > delta) & (d < 1.0 - delta);
+                    let zero = b & !SIGN == 0;
+                    let p = if zero {
+                        0
+                    } else {
+                        nonzero | (kb.to_bits() & log_mask)
+                    };
+                    let s = u64::from(!(ok | zero));
+                    (p, s)
+                },
+            )
         }
         Conv::Float {
             man,
@@ -696,28 +724,33 @@ fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mu
             let drop = 52 - man;
             let half = 1u64 << (drop - 1);
             let mmask = (1u64 << man) - 1;
-            for (k, (&x, p)) in xs.iter().zip(pats.iter_mut()).enumerate() {
-                let v = (x + offset) * scale;
-                let b = v.to_bits();
-                let a = b & !SIGN;
-                let eb = a >> 52;
-                let q = (a + (half - 1) + ((a >> drop) & 1)) >> drop;
-                let e = (q >> man) as i64 - 1023;
-                let zero = (a == 0) | (e < emin);
-                let ok = ((a == 0) | ((eb != 0) & (eb != 0x7ff) & (e <= emax)))
-                    & !(positive & ((b >> 63 == 1) | zero));
-                let pat = ((b >> 63) << sign_shift)
-                    | nonzero
-                    | (((e as u64) & emask) << man)
-                    | (q & mmask);
-                *p = if zero { 0 } else { pat };
-                let s = u64::from(!ok);
-                any |= s;
-                if MARK {
-                    slow[k] = s;
-                }
-            }
+            lanes::<MARK>(
+                xs,
+                pats,
+                slow,
+                #[inline(always)]
+                |x| {
+                    let v = (x + offset) * scale;
+                    let b = v.to_bits();
+                    let a = b & !SIGN;
+                    let eb = a >> 52;
+                    // Wrapping: no overflow (a < 2^63, half <= 2^51), and no overflow
+                    // check in the dev profile to stop the loop from vectorising.
+                    let q = a.wrapping_add(half - 1).wrapping_add((a >> drop) & 1) >> drop;
+                    let e = ((q >> man) as i64).wrapping_sub(1023);
+                    let zero = (a == 0) | (e < emin);
+                    let ok = ((a == 0) | ((eb != 0) & (eb != 0x7ff) & (e <= emax)))
+                        & !(positive & ((b >> 63 == 1) | zero));
+                    let pat = ((b >> 63) << sign_shift)
+                        | nonzero
+                        | (((e as u64) & emask) << man)
+                        | (q & mmask);
+                    let p = if zero { 0 } else { pat };
+                    let s = u64::from(!ok);
+                    (p, s)
+                },
+            )
         }
-    }
+    };
     any != 0
 }
