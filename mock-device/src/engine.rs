@@ -96,4 +96,16 @@ pub trait Engine: Send {
             .map(|(job, out)| self.compute(job, out))
             .collect()
     }
+
+    /// As [`Engine::compute_batch`], on the calling thread only: the board computes two
+    /// runs side by side this way, each on its own thread, when the host has written the
+    /// next run while one is in flight ([`crate::MockConfig::speculate`]). The results
+    /// must be those of [`Engine::compute_batch`]. The default is `compute_batch`.
+    fn compute_batch_alone(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.compute_batch(jobs, results)
+    }
 }

@@ -90,9 +90,39 @@ pub struct PgrEngine {
     /// evaluator's workspaces kept between runs): a j-set the host loaded once serves
     /// many runs (one per i batch), and unpacking and planning it again for each would
     /// cost more than the emulator's own work on a few i-particles.
-    j_cache: Option<(Vec<u32>, PreparedJ)>,
+    j_cache: Option<JCache>,
     /// The i-registers of a batch of chips side by side (kept between runs).
     i_words: Vec<u32>,
+}
+
+/// The cached j-set of a [`PgrEngine`]: the j-memory words, prepared for the engine's
+/// evaluator (`full`) and for the same evaluator on one thread (`alone`, for
+/// [`Engine::compute_batch_alone`]), each made when first needed.
+#[derive(Debug)]
+struct JCache {
+    words: Vec<u32>,
+    nj: usize,
+    full: Option<PreparedJ>,
+    alone: Option<PreparedJ>,
+}
+
+impl JCache {
+    fn get(&self, alone: bool) -> Option<&PreparedJ> {
+        if alone { &self.alone } else { &self.full }.as_ref()
+    }
+
+    /// Any of the prepared sets (they hold the same j words).
+    fn any(&self) -> Option<&PreparedJ> {
+        self.full.as_ref().or(self.alone.as_ref())
+    }
+}
+
+/// `evaluator` on one thread.
+fn one_thread(evaluator: Evaluator) -> Evaluator {
+    match evaluator {
+        Evaluator::Fast { block, .. } => Evaluator::Fast { threads: 1, block },
+        other => other,
+    }
 }
 
 impl Clone for PgrEngine {
@@ -229,6 +259,30 @@ impl Engine for PgrEngine {
         jobs: &[Job<'_>],
         results: &mut [&mut [u64]],
     ) -> Vec<Result<(), EngineError>> {
+        self.batch(jobs, results, false)
+    }
+
+    /// As `compute_batch`, over the j-set prepared for the evaluator on one thread (bit
+    /// for bit the same results: the thread split does not change any, `pgr`'s tests).
+    fn compute_batch_alone(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.batch(jobs, results, true)
+    }
+}
+
+impl PgrEngine {
+    /// `compute_batch` with the evaluator of the engine, or on one thread (`alone`).
+    fn batch(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+        alone: bool,
+    ) -> Vec<Result<(), EngineError>> {
+        // One thread already: the one prepared set serves both.
+        let alone = alone && one_thread(self.evaluator) != self.evaluator;
         let fail = |reason: String| Err(EngineError::Compute { reason });
         let mut outcomes: Vec<Result<(), EngineError>> = Vec::with_capacity(jobs.len());
         let Some(loaded) = self.loaded.as_ref() else {
@@ -280,7 +334,7 @@ impl Engine for PgrEngine {
         // The first runnable job's j-memory, and the runnable jobs that hold the same.
         let mut pending: Vec<usize> = (0..jobs.len()).filter(|&k| ok[k]).collect();
         while let Some(&first) = pending.first() {
-            if let Err(reason) = self.cache_j(&jobs[first]) {
+            if let Err(reason) = self.cache_j(&jobs[first], alone) {
                 for &k in &pending {
                     outcomes[k] = fail(reason.clone());
                 }
@@ -289,7 +343,7 @@ impl Engine for PgrEngine {
             let (now, later): (Vec<usize>, Vec<usize>) =
                 pending.iter().partition(|&&k| self.holds_j(&jobs[k]));
             pending = later;
-            if let Err(reason) = self.run_group(jobs, results, &now) {
+            if let Err(reason) = self.run_group(jobs, results, &now, alone) {
                 for &k in &now {
                     outcomes[k] = fail(reason.clone());
                 }
@@ -300,30 +354,56 @@ impl Engine for PgrEngine {
 }
 
 impl PgrEngine {
-    /// Makes the j-memory of `job` the cached j-set: unpacked again only when its words
-    /// or its count changed (a comparison of the words, far cheaper than unpacking them).
-    fn cache_j(&mut self, job: &Job<'_>) -> Result<(), String> {
+    /// Makes the j-memory of `job` the cached j-set, prepared for the evaluator or for it
+    /// on one thread (`alone`): unpacked again only when its words or its count changed
+    /// (a comparison of the words, far cheaper than unpacking them).
+    fn cache_j(&mut self, job: &Job<'_>, alone: bool) -> Result<(), String> {
+        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
+        let evaluator = if alone {
+            one_thread(self.evaluator)
+        } else {
+            self.evaluator
+        };
         if self.holds_j(job) {
+            if let Some(c) = self.j_cache.as_mut()
+                && c.get(alone).is_none()
+            {
+                let words = c.any().ok_or("the j-memory cache is empty")?.j_words();
+                let prepared = loaded
+                    .emu
+                    .prepare_j(words, evaluator)
+                    .map_err(|e| e.to_string())?;
+                *if alone { &mut c.alone } else { &mut c.full } = Some(prepared);
+            }
             return Ok(());
         }
         self.j_cache = None;
-        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
         let j = loaded
             .layout
             .unpack32(Role::J, job.j_words, job.nj)
             .map_err(|e| e.to_string())?;
         let prepared = loaded
             .emu
-            .prepare_j(&j, self.evaluator)
+            .prepare_j(&j, evaluator)
             .map_err(|e| e.to_string())?;
-        self.j_cache = Some((job.j_words.to_vec(), prepared));
+        let (full, alone) = if alone {
+            (None, Some(prepared))
+        } else {
+            (Some(prepared), None)
+        };
+        self.j_cache = Some(JCache {
+            words: job.j_words.to_vec(),
+            nj: job.nj,
+            full,
+            alone,
+        });
         Ok(())
     }
 
     /// Whether the cached j-set is the j-memory of `job`.
     fn holds_j(&self, job: &Job<'_>) -> bool {
         match &self.j_cache {
-            Some((words, j)) => j.nj() == job.nj && words.as_slice() == job.j_words,
+            Some(c) => c.nj == job.nj && c.words.as_slice() == job.j_words,
             None => false,
         }
     }
@@ -335,9 +415,10 @@ impl PgrEngine {
         jobs: &[Job<'_>],
         results: &mut [&mut [u64]],
         group: &[usize],
+        alone: bool,
     ) -> Result<(), String> {
         let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
-        let Some((_, j)) = &self.j_cache else {
+        let Some(j) = self.j_cache.as_ref().and_then(|c| c.get(alone)) else {
             return Err("the j-memory cache is empty".to_string());
         };
         self.i_words.clear();

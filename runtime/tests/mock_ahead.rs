@@ -28,10 +28,18 @@ fn gravity(n: usize, seed: u64) -> HostArrays {
 
 /// A session on a fresh mock board with `speculate` as given, `name` loaded.
 fn session(name: &str, speculate: bool, threads: usize) -> (Session, MockBoard) {
-    let cfg = MockConfig {
-        speculate,
-        ..MockConfig::default()
-    };
+    session_with(
+        name,
+        MockConfig {
+            speculate,
+            ..MockConfig::default()
+        },
+        threads,
+    )
+}
+
+/// A session on a fresh mock board built with `cfg`, `name` loaded.
+fn session_with(name: &str, cfg: MockConfig, threads: usize) -> (Session, MockBoard) {
     let eval = Evaluator::Fast { threads, block: 0 };
     let mock = MockBoard::new(cfg, |_| Box::new(PgrEngine::with_evaluator(eval))).expect("mock");
     let mut s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("open");
@@ -67,14 +75,15 @@ enum Step {
     Reload,
 }
 
-/// Runs `script` and returns the results of every `WaitRead`, and the board's counters.
+/// Runs `script` and returns the results of every `WaitRead`, the board's counters and
+/// its modelled time.
 fn play(
     name: &str,
-    speculate: bool,
+    cfg: MockConfig,
     threads: usize,
     script: &[Step],
-) -> (Vec<Vec<u64>>, MockStats) {
-    let (mut s, mock) = session(name, speculate, threads);
+) -> (Vec<Vec<u64>>, MockStats, f64) {
+    let (mut s, mock) = session_with(name, cfg, threads);
     let g = s.geometry().expect("geometry");
     let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
     let make = |n: usize, seed: u64| {
@@ -125,7 +134,7 @@ fn play(
             Step::Reload => s.configure().expect("reload"),
         }
     }
-    (out, mock.stats())
+    (out, mock.stats(), mock.elapsed_seconds())
 }
 
 /// The script: overlapped runs (hits), then each way of changing the inputs after the
@@ -199,23 +208,34 @@ fn check(name: &str, threads: usize) {
         s.geometry().expect("geometry").slots()
     };
     let steps = script(slots);
-    let (plain, plain_stats) = play(name, false, threads, &steps);
-    let (ahead, stats) = play(name, true, threads, &steps);
-    assert_eq!(plain.len(), ahead.len());
-    for (k, (a, b)) in plain.iter().zip(&ahead).enumerate() {
-        assert_eq!(a, b, "{name}: run {k} differs with runs computed ahead");
-    }
+    let cfg = |speculate, parallel_chips| MockConfig {
+        speculate,
+        parallel_chips,
+        ..MockConfig::default()
+    };
+    let (plain, plain_stats, plain_time) = play(name, cfg(false, true), threads, &steps);
     assert_eq!(plain_stats.runs_ahead, 0, "{name}");
     assert_eq!(plain_stats.runs_ahead_missed, 0, "{name}");
-    assert_eq!(stats.runs, plain_stats.runs, "{name}");
-    // Hits: batches 1, 2, 3 of the overlapped start, and a few after.
-    assert!(stats.runs_ahead >= 3, "{name}: {stats:?}");
-    // Misses: new i, new NI, new j, new design.
-    assert!(stats.runs_ahead_missed >= 4, "{name}: {stats:?}");
-    // The same registers and DMA traffic either way.
-    assert_eq!(stats.dma_blocks, plain_stats.dma_blocks, "{name}");
-    assert_eq!(stats.dma_bytes, plain_stats.dma_bytes, "{name}");
-    assert_eq!(stats.pio_bytes, plain_stats.pio_bytes, "{name}");
+    // In the background beside the run in flight, and (without parallel chips) two runs
+    // in one engine call.
+    for parallel_chips in [true, false] {
+        let (ahead, stats, time) = play(name, cfg(true, parallel_chips), threads, &steps);
+        let how = format!("{name}, parallel_chips {parallel_chips}");
+        assert_eq!(plain.len(), ahead.len());
+        for (k, (a, b)) in plain.iter().zip(&ahead).enumerate() {
+            assert_eq!(a, b, "{how}: run {k} differs with runs computed ahead");
+        }
+        assert_eq!(stats.runs, plain_stats.runs, "{how}");
+        // Hits: batches 1, 2, 3 of the overlapped start, and a few after.
+        assert!(stats.runs_ahead >= 3, "{how}: {stats:?}");
+        // Misses: new i, new NI, new j, new design.
+        assert!(stats.runs_ahead_missed >= 4, "{how}: {stats:?}");
+        // The same registers, DMA traffic and modelled time either way.
+        assert_eq!(stats.dma_blocks, plain_stats.dma_blocks, "{how}");
+        assert_eq!(stats.dma_bytes, plain_stats.dma_bytes, "{how}");
+        assert_eq!(stats.pio_bytes, plain_stats.pio_bytes, "{how}");
+        assert_eq!(time, plain_time, "{how}: modelled seconds");
+    }
 }
 
 #[test]
@@ -230,24 +250,37 @@ fn runs_computed_ahead_equal_runs_computed_at_run_sph() {
 }
 
 /// The whole runtime path (overlapped PIO, several j-memory loads) gives the same forces
-/// with and without runs computed ahead, and most runs are computed ahead.
+/// with and without runs computed ahead, and most runs are computed ahead: in the
+/// background beside the run in flight (the default), or two runs in one engine call
+/// (without `parallel_chips`, which keeps every computation on the host's thread).
 #[test]
 fn session_runs_agree_and_compute_ahead() {
     let i = gravity(700, 3);
     let j = gravity(900, 5);
     let mut out = Vec::new();
-    for speculate in [false, true] {
-        let (mut s, mock) = session("gravity_g5", speculate, 2);
+    for (speculate, parallel_chips) in [(false, true), (true, true), (true, false)] {
+        let cfg = MockConfig {
+            speculate,
+            parallel_chips,
+            ..MockConfig::default()
+        };
+        let (mut s, mock) = session_with("gravity_g5", cfg, 2);
         let r = s.run_chunks(&i, &j, 400).expect("run");
         let stats = mock.stats();
-        if speculate {
-            // 700 i in batches of 64: 11 runs per j chunk, 3 chunks. Runs pair up: a
-            // run computed at RUN takes the next one with it, which its RUN then finds
-            // done, so 5 of each chunk's 11 runs are computed ahead.
-            assert_eq!(stats.runs_ahead, 3 * 5, "{stats:?}");
-            assert_eq!(stats.runs_ahead_missed, 0, "{stats:?}");
-        }
+        // 700 i in batches of 64: 11 runs per j chunk, 3 chunks.
+        let ahead = match (speculate, parallel_chips) {
+            (false, _) => 0,
+            // The first run of a chunk is computed when the host looks at it, the second
+            // goes to the background then, and each run's look sends the next: 10 of 11.
+            (true, true) => 3 * 10,
+            // Runs pair up: a run computed when the host looks takes the next one with it,
+            // which its RUN then finds done, so 5 of each chunk's 11.
+            (true, false) => 3 * 5,
+        };
+        assert_eq!(stats.runs_ahead, ahead, "{stats:?}");
+        assert_eq!(stats.runs_ahead_missed, 0, "{stats:?}");
         out.push(r);
     }
     assert_eq!(out[0], out[1]);
+    assert_eq!(out[0], out[2]);
 }

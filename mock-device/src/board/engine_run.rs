@@ -17,6 +17,8 @@ impl State {
         }
         // The pipelines start when the last run has finished.
         self.observe_run();
+        // On the modelled clock the run starts now, however late the mock computes it.
+        self.run_started_at = self.now;
         // ERR_JMEM survives the run's clearing and refuses it: the j-memory is not what the
         // host wrote.
         self.pipe_status &= PipeStatus::ERR_JMEM;
@@ -70,6 +72,8 @@ impl State {
         }
         if let Some(failed) = self.take_speculation() {
             self.finish_start(cycles, failed);
+        } else if self.take_background(cycles) {
+            // Computing in the background already: it lands when the host next looks.
         } else if self.cfg.speculate && self.batch_of_run().is_some() {
             // Computed when the host next looks (`settle`), with the next run's
             // i-registers if it has written them by then.
@@ -98,12 +102,83 @@ impl State {
     /// writes to the i-registers and the NI registers, which the run does not read: it
     /// latched them), so that the host sees the board exactly as if the run had been
     /// computed at RUN.
+    ///
+    /// When the host has written the next run by then, and another chip's engine is free,
+    /// the next run goes to the background (`ahead.rs`) before this one is computed or
+    /// waited for, so that the two compute side by side.
     pub(super) fn settle(&mut self) {
+        if let Some((cycles, bg)) = self.running_bg.take() {
+            if self.can_launch(1) {
+                self.launch();
+            }
+            let failed = self.land_running(&bg);
+            self.finish_start(cycles, failed);
+            return;
+        }
         let Some(cycles) = self.deferred.take() else {
             return;
         };
-        let failed = self.compute_deferred();
+        let failed = if self.can_launch(2) {
+            self.launch();
+            self.compute_latched_alone()
+        } else {
+            self.compute_deferred()
+        };
         self.finish_start(cycles, failed);
+    }
+
+    /// Computes the deferred run from the i-registers it latched, on this thread alone
+    /// (the next run computes beside it in the background), with the engine of a chip of
+    /// its design that is at home. Returns the run's failed chips.
+    fn compute_latched_alone(&mut self) -> Vec<(usize, String)> {
+        let Some((_, id)) = self.batch_of_run() else {
+            return self.compute_chips();
+        };
+        let Some(x) = (0..NCHIP).find(|&c| {
+            let chip = &self.chips[c];
+            !chip.lent && chip.identity == Some(id) && chip.engine.batches()
+        }) else {
+            return self.compute_deferred();
+        };
+        let g = id.geometry;
+        let mut engine = std::mem::replace(
+            &mut self.chips[x].engine,
+            Box::new(ahead::Lent { batches: true }),
+        );
+        let mut jobs = Vec::with_capacity(NCHIP);
+        let mut outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
+        let mut whose = Vec::with_capacity(NCHIP);
+        for (c, chip) in self.chips.iter_mut().enumerate() {
+            if chip.run_ni == 0 {
+                continue;
+            }
+            let Chip {
+                jmem,
+                latched_i,
+                results,
+                nj,
+                run_ni,
+                ..
+            } = chip;
+            jobs.push(Job {
+                geometry: g,
+                ni: *run_ni,
+                nj: *nj as usize,
+                i_words: &latched_i[..*run_ni * g.iwords()],
+                j_words: &jmem[..*nj as usize * g.jwords()],
+            });
+            outs.push(&mut results[..*run_ni * g.fwords()]);
+            whose.push(c);
+        }
+        let outcomes = compute_batch(&mut engine, &jobs, &mut outs, true);
+        drop(outs);
+        drop(jobs);
+        self.chips[x].engine = engine;
+        whose
+            .into_iter()
+            .zip(outcomes)
+            .filter_map(|(c, o)| o.err().map(|e| (c, e)))
+            .collect()
     }
 
     /// The second half of `start_run`, once the chips have computed (`failed`: the chips
@@ -122,7 +197,7 @@ impl State {
         self.pipe_status = PipeStatus::BUSY;
         self.run_pending_cycles = cycles;
         self.run = Some(InFlight {
-            done_at: self.now + self.cfg.timing.run_seconds(cycles),
+            done_at: self.run_started_at + self.cfg.timing.run_seconds(cycles),
             polls_left: self.cfg.busy_polls,
             stuck,
         });
@@ -191,7 +266,7 @@ impl State {
                 }
             }
             if let Some(e) = engine {
-                for (&c, outcome) in batch.iter().zip(compute_batch(e, &jobs, &mut outs)) {
+                for (&c, outcome) in batch.iter().zip(compute_batch(e, &jobs, &mut outs, false)) {
                     if let Err(err) = outcome {
                         failed.push((c, err));
                     }
@@ -229,7 +304,7 @@ impl State {
 
     /// The chips of the run just started if they all go to one batching engine: the
     /// lead chip and its identity.
-    fn batch_of_run(&self) -> Option<(usize, Identity)> {
+    pub(super) fn batch_of_run(&self) -> Option<(usize, Identity)> {
         let lead = self.chips.iter().position(|c| c.run_ni > 0)?;
         let id = self.chips[lead].identity?;
         if !self.chips[lead].engine.batches() {
@@ -245,7 +320,7 @@ impl State {
     /// is one the engine of this run's chips can compute with it: another run (some
     /// chip's i-registers or count differ from what this run latched), every active chip
     /// of design `id` with a valid count.
-    fn next_run(&self, id: Identity) -> bool {
+    pub(super) fn next_run(&self, id: Identity) -> bool {
         let g = id.geometry;
         let mut active = false;
         let mut differs = false;
@@ -354,7 +429,7 @@ impl State {
         let Some(e) = engine else {
             return Vec::new();
         };
-        let outcomes = compute_batch(e, &jobs, &mut outs);
+        let outcomes = compute_batch(e, &jobs, &mut outs, false);
         drop(outs);
         drop(jobs);
         let mut failed = Vec::new();
@@ -644,13 +719,21 @@ impl State {
 /// One [`Engine::compute_batch`] call, one outcome per job (`Err` with why): as a chip's
 /// thread would, a panicking engine (or one giving too few outcomes) fails its chips, not
 /// the host (the board's state stays consistent register by register).
-fn compute_batch(
+///
+/// `alone`: on the calling thread only ([`Engine::compute_batch_alone`]), for a run
+/// computed beside another.
+pub(super) fn compute_batch(
     engine: &mut Box<dyn Engine>,
     jobs: &[Job<'_>],
     outs: &mut [&mut [u64]],
+    alone: bool,
 ) -> Vec<Result<(), String>> {
     let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        engine.compute_batch(jobs, outs)
+        if alone {
+            engine.compute_batch_alone(jobs, outs)
+        } else {
+            engine.compute_batch(jobs, outs)
+        }
     }))
     .unwrap_or_default();
     (0..jobs.len())

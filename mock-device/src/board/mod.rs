@@ -179,6 +179,8 @@ struct InFlight {
 /// One compute chip.
 struct Chip {
     engine: Box<dyn Engine>,
+    /// The engine is lent to a background run (`engine` is a stand-in meanwhile).
+    lent: bool,
     init: bool,
     done: bool,
     crc_error: bool,
@@ -186,8 +188,9 @@ struct Chip {
     loader: Loader,
     identity: Option<Identity>,
     load_error: Option<String>,
-    /// j-memory, `jwords` words per j-particle, packed.
-    jmem: Vec<u32>,
+    /// j-memory, `jwords` words per j-particle, packed; shared with the runs computed in
+    /// the background (`ahead.rs`), copied on write if one still holds it.
+    jmem: Arc<Vec<u32>>,
     /// i-registers, `iwords` words per slot, packed.
     ireg: Vec<u32>,
     /// Results of the last run, `fwords` words per slot.
@@ -240,6 +243,7 @@ impl Chip {
     fn new(engine: Box<dyn Engine>) -> Self {
         Chip {
             engine,
+            lent: false,
             init: false,
             done: false,
             crc_error: false,
@@ -247,7 +251,7 @@ impl Chip {
             loader: Loader::new(),
             identity: None,
             load_error: None,
-            jmem: vec![0; JMEM_MAX_DEPTH * JDIM],
+            jmem: Arc::new(vec![0; JMEM_MAX_DEPTH * JDIM]),
             ireg: vec![0; MAX_SLOTS_PER_CHIP * IDIM],
             results: vec![0; MAX_SLOTS_PER_CHIP * FDIM],
             nj: 0,
@@ -270,7 +274,7 @@ impl Chip {
         self.loader.restart();
         self.identity = None;
         self.load_error = None;
-        self.jmem.fill(0);
+        Arc::make_mut(&mut self.jmem).fill(0);
         self.jgen = self.jgen.wrapping_add(1);
         self.ireg.fill(0);
         self.results.fill(0);
@@ -290,7 +294,7 @@ impl Chip {
     }
 
     fn bytes(&self) -> usize {
-        self.jmem.capacity() * 4
+        self.jmem.as_ref().capacity() * 4
             + self.ireg.capacity() * 4
             + self.results.capacity() * 8
             + self.latched_i.capacity() * 4
@@ -331,10 +335,20 @@ struct State {
     run_done_at: f64,
     /// Chips that failed during the run in flight (bit per chip).
     run_chip_faults: u8,
+    /// When the last run started on the modelled clock (at `RUN`, also for a run the mock
+    /// computes later: see `State::settle`).
+    run_started_at: f64,
     /// A run started but not computed yet (its cycles): see `State::settle`.
     deferred: Option<u64>,
     /// Whether the chips hold a run computed ahead (`Chip::spec`).
     spec_valid: bool,
+    /// The next run, computed in the background since the host wrote it (`ahead.rs`).
+    spec_bg: Option<ahead::Bg>,
+    /// The run started, whose results the background computation of `spec_bg` gives (its
+    /// cycles and the background computation).
+    running_bg: Option<(u64, ahead::Bg)>,
+    /// The threads that compute in the background (started at the first use).
+    workers: ahead::Workers,
     runs_ahead: u64,
     runs_ahead_missed: u64,
     run_cycles: u64,
@@ -436,8 +450,12 @@ impl MockBoard {
             run_pending_cycles: 0,
             run_done_at: 0.0,
             run_chip_faults: 0,
+            run_started_at: 0.0,
             deferred: None,
             spec_valid: false,
+            spec_bg: None,
+            running_bg: None,
+            workers: ahead::Workers::default(),
             runs_ahead: 0,
             runs_ahead_missed: 0,
             run_cycles: 0,
@@ -531,7 +549,9 @@ impl MockBoard {
 
     /// The counters.
     pub fn stats(&self) -> MockStats {
-        let st = self.lock();
+        let mut st = self.lock();
+        // A run computing in the background comes home first (its buffers are the board's).
+        st.park_spec();
         let space = dma::lock(&self.dma_space);
         MockStats {
             dma_buffers_live: space.live(),
@@ -724,6 +744,7 @@ impl Device for MockBoard {
     }
 }
 
+mod ahead;
 mod engine_run;
 mod registers;
 mod windows;

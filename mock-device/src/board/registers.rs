@@ -276,6 +276,7 @@ impl State {
     }
 
     pub(super) fn pipe_reset(&mut self) {
+        self.drop_spec();
         self.run = None;
         self.deferred = None;
         self.spec_valid = false;
@@ -346,6 +347,8 @@ impl State {
                 } else if self.faults.fire(Fault::ConfigCrcError { chip: c }) {
                     self.config_failed(c, "injected configuration CRC error".to_string());
                 } else {
+                    // The chip's engine may be lent to a run in the background.
+                    self.park_spec();
                     let chip = &mut self.chips[c];
                     match chip.engine.load(&chip.loader.payload) {
                         Ok(id) if !regs::is_valid_design_id(id.design_id) => {

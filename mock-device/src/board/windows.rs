@@ -68,7 +68,7 @@ impl State {
                         // Packed: word index % JWORDS of j-particle index / JWORDS, which
                         // is how the chip stores its j-memory.
                         if index < g.jmem_depth() * g.jwords() {
-                            chip.jmem[index] = value;
+                            Arc::make_mut(&mut chip.jmem)[index] = value;
                             chip.jgen = chip.jgen.wrapping_add(1);
                         }
                     }
