@@ -72,7 +72,12 @@
 //!   call, and with [`MockConfig::speculate`] (the default) when the host next looks at
 //!   the board rather than at `RUN`: if the host has written the next run's i-registers
 //!   and counts by then, that run is computed in the same call and a `RUN` with exactly
-//!   those inputs takes its results. Nothing the host can read tells the two apart
+//!   those inputs takes its results. With [`MockConfig::parallel_chips`] (the default)
+//!   that next run computes in the background, on a worker thread with the engine of
+//!   another chip of the design, while the host goes on (as a board's pipelines run
+//!   beside the host): two runs compute at once, one thread each. Otherwise it computes
+//!   in the same engine call as the run in flight. Either way a run starts on the
+//!   modelled clock at its `RUN`, and nothing the host can read tells the ways apart
 //!   (`runtime/tests/mock_ahead.rs`); [`MockStats::runs_ahead`] counts the runs taken.
 //! - `RUN` while a run is busy and `START` while a DMA is busy are ignored (with a warning
 //!   in the log); `START` while a run is busy sets `ERR_NO_RESULTS`. `ABORT` wins over

@@ -4,7 +4,9 @@
 //! results. These tests drive the driver's calls by hand, in orders that make the
 //! speculation hit and miss (new i-registers, a new NI, a new j-memory, a new design,
 //! the same run twice), and check that every run's DMA results equal bit for bit those
-//! of a board that computes each run at `RUN`, and that hits and misses happened.
+//! of a board that computes each run at `RUN`, and that hits and misses happened. With
+//! `MockConfig::parallel_chips` (the default) the run ahead computes in the background
+//! beside the run in flight; without, in the same engine call.
 
 mod common;
 
@@ -13,7 +15,9 @@ use pgr::emu::{Evaluator, HostArrays};
 use pgr::ir::Role;
 use progrape::{OpenOptions, Session};
 use progrape_mock::pgr_engine::PgrEngine;
-use progrape_mock::{MockBoard, MockConfig, MockStats};
+use progrape_mock::{Engine, EngineError, Identity, Job, MockBoard, MockConfig, MockStats};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn gravity(n: usize, seed: u64) -> HostArrays {
     let mut s = seed | 1;
@@ -283,4 +287,92 @@ fn session_runs_agree_and_compute_ahead() {
     }
     assert_eq!(out[0], out[1]);
     assert_eq!(out[0], out[2]);
+}
+
+/// A chip's emulator that panics in its engine call number `PANIC_AT` (counted over the
+/// board's chips from when the counter is armed with 1), to fail a run computed in the
+/// background or beside one.
+struct Flaky {
+    inner: PgrEngine,
+    calls: Arc<AtomicUsize>,
+}
+
+/// The call that panics, counting from 1 after arming.
+const PANIC_AT: usize = 3;
+
+impl Flaky {
+    fn tick(&self) {
+        let armed = self.calls.load(Ordering::SeqCst);
+        if armed > 0 && self.calls.fetch_add(1, Ordering::SeqCst) == PANIC_AT {
+            panic!("Flaky: engine call {PANIC_AT} fails (a test)");
+        }
+    }
+}
+
+impl Engine for Flaky {
+    fn load(&mut self, payload: &[u8]) -> Result<Identity, EngineError> {
+        self.inner.load(payload)
+    }
+    fn compute(&mut self, job: &Job<'_>, results: &mut [u64]) -> Result<(), EngineError> {
+        self.tick();
+        self.inner.compute(job, results)
+    }
+    fn batches(&self) -> bool {
+        true
+    }
+    fn compute_batch(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.tick();
+        self.inner.compute_batch(jobs, results)
+    }
+    fn compute_batch_alone(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.tick();
+        self.inner.compute_batch_alone(jobs, results)
+    }
+}
+
+/// An engine that panics in a run computed beside another fails that run with an error
+/// (not the host), the engine comes home, and the board computes the same bits as
+/// before afterwards.
+#[test]
+fn a_panicking_engine_in_a_run_computed_ahead_fails_the_run_and_the_board_goes_on() {
+    let calls = Arc::new(AtomicUsize::new(0));
+    let eval = Evaluator::Fast {
+        threads: 2,
+        block: 0,
+    };
+    let mock = MockBoard::new(MockConfig::default(), |_| {
+        Box::new(Flaky {
+            inner: PgrEngine::with_evaluator(eval),
+            calls: Arc::clone(&calls),
+        })
+    })
+    .expect("mock");
+    let mut s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("open");
+    s.load_shipped("gravity_g5").expect("shipped pipeline");
+    s.set_params(&[("mmin", 1e-3)]).expect("params");
+    // 700 i in batches of 64: 11 runs, one j-memory load.
+    let (i, j) = (gravity(700, 3), gravity(300, 5));
+    let want = s.run(&i, &j).expect("healthy run");
+    let ahead = mock.stats().runs_ahead;
+    assert!(ahead >= 9, "runs computed in the background: {ahead}");
+    calls.store(1, Ordering::SeqCst);
+    let failed = s.run(&i, &j);
+    assert!(failed.is_err(), "a run whose engine panicked must fail");
+    assert!(
+        calls.load(Ordering::SeqCst) > PANIC_AT,
+        "the panicking call happened"
+    );
+    calls.store(0, Ordering::SeqCst);
+    let again = s.run(&i, &j).expect("the board goes on");
+    if let Some(d) = again.first_bit_difference(&want) {
+        panic!("after the failed run: {d}");
+    }
 }

@@ -50,15 +50,20 @@ pub struct MockConfig {
     /// compute side by side, one thread each, as the board's chips do (the default);
     /// `false` runs them one after another on the thread that starts the run (for tests
     /// that count allocations per thread, or for debugging). Chips whose engines batch
-    /// compute in one engine call, on the engine's threads.
+    /// compute in one engine call, on the engine's threads; with `speculate` too, the next
+    /// run computes in the background (see `speculate`), which `false` also turns off.
     pub parallel_chips: bool,
     /// Whether the mock computes two runs in one engine call where it can (the default):
     /// a run is computed when the host next looks at the board rather than at `RUN`, and
     /// if by then the host has written the next run's i-registers and counts (as it does
     /// when it overlaps its writes with a run), the engine computes that run too, over the
-    /// same j-memory; its results wait for a `RUN` with exactly those inputs. The host
-    /// sees the same registers, interrupts, DMA blocks and modelled times either way;
-    /// only engines that batch ([`Engine::batches`]) take part.
+    /// same j-memory; its results wait for a `RUN` with exactly those inputs. With
+    /// `parallel_chips`, and another chip configured with the design, that next run
+    /// computes in the background instead, on one of two worker threads of the board,
+    /// beside the run in flight and the host (each engine call on one thread,
+    /// [`Engine::compute_batch_alone`]). The host sees the same registers, interrupts,
+    /// DMA blocks and modelled times either way; only engines that batch
+    /// ([`Engine::batches`]) take part.
     pub speculate: bool,
 }
 
