@@ -340,8 +340,17 @@ impl PgrEngine {
                 }
                 break;
             }
-            let (now, later): (Vec<usize>, Vec<usize>) =
-                pending.iter().partition(|&&k| self.holds_j(&jobs[k]));
+            // A job whose j-memory is the first's very slice (the board hands chips
+            // filled alike one slice) holds the cached set without a comparison.
+            let lead = jobs[first].j_words;
+            let (now, later): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&k| {
+                let j = jobs[k].j_words;
+                k == first
+                    || (jobs[k].nj == jobs[first].nj
+                        && std::ptr::eq(j.as_ptr(), lead.as_ptr())
+                        && j.len() == lead.len())
+                    || self.holds_j(&jobs[k])
+            });
             pending = later;
             if let Err(reason) = self.run_group(jobs, results, &now, alone) {
                 for &k in &now {

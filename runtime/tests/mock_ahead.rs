@@ -56,6 +56,11 @@ fn session_with(name: &str, cfg: MockConfig, threads: usize) -> (Session, MockBo
 enum Step {
     /// Write j-set `k` into all chips' j-memory and set NJ.
     LoadJ(usize),
+    /// Write j-set `k` into the j-memory of the chips of `mask` and set their NJ.
+    LoadJTo {
+        k: usize,
+        mask: u32,
+    },
     /// Write i-batch `k` (from particle `k * 7`) into every chip, `ni` slots each.
     WriteI {
         k: usize,
@@ -117,6 +122,10 @@ fn play(
             Step::LoadJ(k) => {
                 b.write_j(0xF, &js[k]).expect("write j");
                 b.set_nj(0xF, js[k].len() / g.jwords()).expect("nj");
+            }
+            Step::LoadJTo { k, mask } => {
+                b.write_j(mask, &js[k]).expect("write j");
+                b.set_nj(mask, js[k].len() / g.jwords()).expect("nj");
             }
             Step::WriteI { k, ni } => {
                 for c in 0..4 {
@@ -251,6 +260,46 @@ fn runs_computed_ahead_equal_runs_computed_at_run_gravity() {
 #[test]
 fn runs_computed_ahead_equal_runs_computed_at_run_sph() {
     check("sph_density", 2);
+}
+
+/// Chips of one design with different j-memories (chips 0, 1 one j-set, chips 2, 3
+/// another), runs overlapped and computed ahead: each chip's results are those of a board
+/// whose chips all hold that chip's j-set.
+#[test]
+fn chips_with_different_j_memories_compute_ahead_each_with_its_own() {
+    use Step::*;
+    for name in ["gravity_g5", "sph_density"] {
+        let slots = session(name, false, 1)
+            .0
+            .geometry()
+            .expect("geometry")
+            .slots();
+        let runs = |loads: &[Step]| {
+            let mut steps = loads.to_vec();
+            steps.push(WriteI { k: 0, ni: slots });
+            for k in 1..4 {
+                steps.extend([Start, WriteI { k, ni: slots }, WaitRead]);
+            }
+            steps.extend([Start, WaitRead]);
+            steps
+        };
+        let mixed = runs(&[LoadJTo { k: 0, mask: 0x3 }, LoadJTo { k: 1, mask: 0xC }]);
+        let (got, stats, _) = play(name, MockConfig::default(), 2, &mixed);
+        assert!(stats.runs_ahead >= 3, "{name}: {stats:?}");
+        let (all0, ..) = play(name, MockConfig::default(), 2, &runs(&[LoadJ(0)]));
+        let (all1, ..) = play(name, MockConfig::default(), 2, &runs(&[LoadJ(1)]));
+        assert_eq!(got.len(), 4);
+        for (k, out) in got.iter().enumerate() {
+            let half = out.len() / 2;
+            assert_eq!(out[..half], all0[k][..half], "{name}: run {k}, chips 0, 1");
+            assert_eq!(out[half..], all1[k][half..], "{name}: run {k}, chips 2, 3");
+            assert_ne!(
+                all0[k][half..],
+                all1[k][half..],
+                "{name}: the j-sets differ"
+            );
+        }
+    }
 }
 
 /// The whole runtime path (overlapped PIO, several j-memory loads) gives the same forces

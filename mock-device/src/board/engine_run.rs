@@ -148,6 +148,7 @@ impl State {
         let mut jobs = Vec::with_capacity(NCHIP);
         let mut outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
         let mut whose = Vec::with_capacity(NCHIP);
+        let mut seen = Vec::with_capacity(NCHIP);
         for (c, chip) in self.chips.iter_mut().enumerate() {
             if chip.run_ni == 0 {
                 continue;
@@ -158,14 +159,16 @@ impl State {
                 results,
                 nj,
                 run_ni,
+                jgen,
                 ..
             } = chip;
+            let jbuf = twin(&mut seen, *jgen, jmem);
             jobs.push(Job {
                 geometry: g,
                 ni: *run_ni,
                 nj: *nj as usize,
                 i_words: &latched_i[..*run_ni * g.iwords()],
-                j_words: &jmem[..*nj as usize * g.jwords()],
+                j_words: &jbuf[..*nj as usize * g.jwords()],
             });
             outs.push(&mut results[..*run_ni * g.fwords()]);
             whose.push(c);
@@ -234,6 +237,7 @@ impl State {
             let mut engine: Option<&mut Box<dyn Engine>> = None;
             let mut jobs = Vec::with_capacity(batch.len());
             let mut outs: Vec<&mut [u64]> = Vec::with_capacity(batch.len());
+            let mut seen = Vec::with_capacity(NCHIP);
             for (c, chip) in self.chips.iter_mut().enumerate() {
                 if !batch.contains(&c) {
                     continue;
@@ -246,6 +250,7 @@ impl State {
                     results,
                     nj,
                     run_ni,
+                    jgen,
                     ..
                 } = chip;
                 let Some(id) = *identity else {
@@ -253,12 +258,13 @@ impl State {
                 };
                 let g = id.geometry;
                 let (ni, nj) = (*run_ni, *nj as usize);
+                let jbuf = twin(&mut seen, *jgen, jmem);
                 jobs.push(Job {
                     geometry: g,
                     ni,
                     nj,
                     i_words: &ireg[..ni * g.iwords()],
-                    j_words: &jmem[..nj * g.jwords()],
+                    j_words: &jbuf[..nj * g.jwords()],
                 });
                 outs.push(&mut results[..ni * g.fwords()]);
                 if engine.is_none() {
@@ -367,6 +373,7 @@ impl State {
         let mut next_jobs = Vec::with_capacity(NCHIP);
         let mut next_outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
         let mut next_whose = Vec::with_capacity(NCHIP);
+        let mut seen = Vec::with_capacity(NCHIP);
         for (c, chip) in self.chips.iter_mut().enumerate() {
             let Chip {
                 engine: e,
@@ -384,7 +391,7 @@ impl State {
                 identity,
                 ..
             } = chip;
-            let j_words = &jmem[..*nj as usize * g.jwords()];
+            let j_words = &twin(&mut seen, *jgen, jmem)[..*nj as usize * g.jwords()];
             if *run_ni > 0 {
                 jobs.push(Job {
                     geometry: g,
@@ -714,6 +721,18 @@ impl State {
         }
         tracing::debug!(bytes = part, "mock board: DMA aborted, block torn");
     }
+}
+
+/// The j-memory of a chip as the jobs of one engine call see it: the first seen of the
+/// chips with the same j generation (`seen`), so that chips a broadcast filled alike
+/// hand the engine one slice (an engine may take equal slices for equal words without
+/// comparing them), or the chip's own.
+fn twin<'a>(seen: &mut Vec<(u64, &'a [u32])>, jgen: u64, own: &'a [u32]) -> &'a [u32] {
+    if let Some(&(_, b)) = seen.iter().find(|(g, _)| *g == jgen) {
+        return b;
+    }
+    seen.push((jgen, own));
+    own
 }
 
 /// One [`Engine::compute_batch`] call, one outcome per job (`Err` with why): as a chip's

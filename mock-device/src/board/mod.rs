@@ -206,7 +206,9 @@ struct Chip {
     run_ni: usize,
     /// The i-registers a deferred run latched at `RUN` (`State::settle`).
     latched_i: Vec<u32>,
-    /// Changes with every write to the j-memory and every reconfiguration.
+    /// The j generation: changes with every write to the j-memory and every
+    /// reconfiguration, numbered board-wide so that two chips have the same one only
+    /// when their j-memories hold the same words (chips filled by the same broadcasts).
     jgen: u64,
     /// The inputs of the run computed ahead (`MockConfig::speculate`), and its results.
     spec: Option<SpecKey>,
@@ -270,8 +272,8 @@ impl Chip {
         }
     }
 
-    /// Back to unconfigured, memories cleared.
-    fn unconfigure(&mut self) {
+    /// Back to unconfigured, memories cleared, with the fresh j generation `jgen`.
+    fn unconfigure(&mut self, jgen: u64) {
         self.init = false;
         self.done = false;
         self.crc_error = false;
@@ -280,7 +282,7 @@ impl Chip {
         self.identity = None;
         self.load_error = None;
         Arc::make_mut(&mut self.jmem).fill(0);
-        self.jgen = self.jgen.wrapping_add(1);
+        self.jgen = jgen;
         self.ireg.fill(0);
         self.results.fill(0);
         self.spec = None;
@@ -340,6 +342,8 @@ struct State {
     run_done_at: f64,
     /// Chips that failed during the run in flight (bit per chip).
     run_chip_faults: u8,
+    /// The next fresh j generation (`Chip::jgen`).
+    jgen_next: u64,
     /// When the last run started on the modelled clock (at `RUN`, also for a run the mock
     /// computes later: see `State::settle`).
     run_started_at: f64,
@@ -433,7 +437,10 @@ impl MockBoard {
             cfg.dma_mask_bits,
             cfg.memlock_bytes,
         )));
-        let chips = engines.map(Chip::new);
+        let mut chips = engines.map(Chip::new);
+        for (c, chip) in chips.iter_mut().enumerate() {
+            chip.jgen = c as u64;
+        }
         let state = State {
             cfg,
             dma_space: dma_space.clone(),
@@ -455,6 +462,7 @@ impl MockBoard {
             run_pending_cycles: 0,
             run_done_at: 0.0,
             run_chip_faults: 0,
+            jgen_next: NCHIP as u64,
             run_started_at: 0.0,
             deferred: None,
             spec_valid: false,

@@ -309,17 +309,26 @@ impl State {
         self.int_mask = Irq::empty();
         self.msi_pending = 0;
         self.jmem_chipmask = 0xF;
-        for chip in &mut self.chips {
-            chip.unconfigure();
+        for c in 0..NCHIP {
+            let jgen = self.fresh_jgen();
+            self.chips[c].unconfigure(jgen);
         }
     }
 
     // ---- configuration ----
 
+    /// A j generation no chip has had.
+    pub(super) fn fresh_jgen(&mut self) -> u64 {
+        let g = self.jgen_next;
+        self.jgen_next = self.jgen_next.wrapping_add(1);
+        g
+    }
+
     pub(super) fn prog(&mut self, c: usize) {
         let was_active = self.chips[c].run_ni > 0;
+        let jgen = self.fresh_jgen();
         let chip = &mut self.chips[c];
-        chip.unconfigure();
+        chip.unconfigure(jgen);
         chip.init = true;
         if was_active {
             if self.run.is_some() {

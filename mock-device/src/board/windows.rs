@@ -60,6 +60,11 @@ impl State {
                     }
                     return;
                 }
+                // Chips that held the same words (the same j generation) still do after
+                // the same write: they share the new generation; any other gets its own.
+                let mut renamed = [(0u64, 0u64); NCHIP];
+                let mut nr = 0;
+                let mut next = self.jgen_next;
                 for (c, chip) in self.chips.iter_mut().enumerate() {
                     if self.jmem_chipmask & (1 << c) == 0 {
                         continue;
@@ -69,10 +74,19 @@ impl State {
                         // is how the chip stores its j-memory.
                         if index < g.jmem_depth() * g.jwords() {
                             Arc::make_mut(&mut chip.jmem)[index] = value;
-                            chip.jgen = chip.jgen.wrapping_add(1);
+                            chip.jgen = match renamed[..nr].iter().find(|(o, _)| *o == chip.jgen) {
+                                Some(&(_, n)) => n,
+                                None => {
+                                    renamed[nr] = (chip.jgen, next);
+                                    nr += 1;
+                                    next = next.wrapping_add(1);
+                                    next.wrapping_sub(1)
+                                }
+                            };
                         }
                     }
                 }
+                self.jgen_next = next;
             }
             // The i-registers (like NI and NJ) are copied into the pipelines at RUN: a
             // write while BUSY is for the next run and leaves the running one alone (the
