@@ -4,7 +4,9 @@
 //! results. These tests drive the driver's calls by hand, in orders that make the
 //! speculation hit and miss (new i-registers, a new NI, a new j-memory, a new design,
 //! the same run twice), and check that every run's DMA results equal bit for bit those
-//! of a board that computes each run at `RUN`, and that hits and misses happened.
+//! of a board that computes each run at `RUN`, and that hits and misses happened. With
+//! `MockConfig::parallel_chips` (the default) the run ahead computes in the background
+//! beside the run in flight; without, in the same engine call.
 
 mod common;
 
@@ -13,7 +15,9 @@ use pgr::emu::{Evaluator, HostArrays};
 use pgr::ir::Role;
 use progrape::{OpenOptions, Session};
 use progrape_mock::pgr_engine::PgrEngine;
-use progrape_mock::{MockBoard, MockConfig, MockStats};
+use progrape_mock::{Engine, EngineError, Identity, Job, MockBoard, MockConfig, MockStats};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn gravity(n: usize, seed: u64) -> HostArrays {
     let mut s = seed | 1;
@@ -28,10 +32,18 @@ fn gravity(n: usize, seed: u64) -> HostArrays {
 
 /// A session on a fresh mock board with `speculate` as given, `name` loaded.
 fn session(name: &str, speculate: bool, threads: usize) -> (Session, MockBoard) {
-    let cfg = MockConfig {
-        speculate,
-        ..MockConfig::default()
-    };
+    session_with(
+        name,
+        MockConfig {
+            speculate,
+            ..MockConfig::default()
+        },
+        threads,
+    )
+}
+
+/// A session on a fresh mock board built with `cfg`, `name` loaded.
+fn session_with(name: &str, cfg: MockConfig, threads: usize) -> (Session, MockBoard) {
     let eval = Evaluator::Fast { threads, block: 0 };
     let mock = MockBoard::new(cfg, |_| Box::new(PgrEngine::with_evaluator(eval))).expect("mock");
     let mut s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("open");
@@ -44,6 +56,11 @@ fn session(name: &str, speculate: bool, threads: usize) -> (Session, MockBoard) 
 enum Step {
     /// Write j-set `k` into all chips' j-memory and set NJ.
     LoadJ(usize),
+    /// Write j-set `k` into the j-memory of the chips of `mask` and set their NJ.
+    LoadJTo {
+        k: usize,
+        mask: u32,
+    },
     /// Write i-batch `k` (from particle `k * 7`) into every chip, `ni` slots each.
     WriteI {
         k: usize,
@@ -67,14 +84,15 @@ enum Step {
     Reload,
 }
 
-/// Runs `script` and returns the results of every `WaitRead`, and the board's counters.
+/// Runs `script` and returns the results of every `WaitRead`, the board's counters and
+/// its modelled time.
 fn play(
     name: &str,
-    speculate: bool,
+    cfg: MockConfig,
     threads: usize,
     script: &[Step],
-) -> (Vec<Vec<u64>>, MockStats) {
-    let (mut s, mock) = session(name, speculate, threads);
+) -> (Vec<Vec<u64>>, MockStats, f64) {
+    let (mut s, mock) = session_with(name, cfg, threads);
     let g = s.geometry().expect("geometry");
     let (iw, fw, slots) = (g.iwords(), g.fwords(), g.slots());
     let make = |n: usize, seed: u64| {
@@ -105,6 +123,10 @@ fn play(
                 b.write_j(0xF, &js[k]).expect("write j");
                 b.set_nj(0xF, js[k].len() / g.jwords()).expect("nj");
             }
+            Step::LoadJTo { k, mask } => {
+                b.write_j(mask, &js[k]).expect("write j");
+                b.set_nj(mask, js[k].len() / g.jwords()).expect("nj");
+            }
             Step::WriteI { k, ni } => {
                 for c in 0..4 {
                     b.write_i(c, 0, batch(k, c, ni)).expect("write i");
@@ -125,7 +147,7 @@ fn play(
             Step::Reload => s.configure().expect("reload"),
         }
     }
-    (out, mock.stats())
+    (out, mock.stats(), mock.elapsed_seconds())
 }
 
 /// The script: overlapped runs (hits), then each way of changing the inputs after the
@@ -199,23 +221,34 @@ fn check(name: &str, threads: usize) {
         s.geometry().expect("geometry").slots()
     };
     let steps = script(slots);
-    let (plain, plain_stats) = play(name, false, threads, &steps);
-    let (ahead, stats) = play(name, true, threads, &steps);
-    assert_eq!(plain.len(), ahead.len());
-    for (k, (a, b)) in plain.iter().zip(&ahead).enumerate() {
-        assert_eq!(a, b, "{name}: run {k} differs with runs computed ahead");
-    }
+    let cfg = |speculate, parallel_chips| MockConfig {
+        speculate,
+        parallel_chips,
+        ..MockConfig::default()
+    };
+    let (plain, plain_stats, plain_time) = play(name, cfg(false, true), threads, &steps);
     assert_eq!(plain_stats.runs_ahead, 0, "{name}");
     assert_eq!(plain_stats.runs_ahead_missed, 0, "{name}");
-    assert_eq!(stats.runs, plain_stats.runs, "{name}");
-    // Hits: batches 1, 2, 3 of the overlapped start, and a few after.
-    assert!(stats.runs_ahead >= 3, "{name}: {stats:?}");
-    // Misses: new i, new NI, new j, new design.
-    assert!(stats.runs_ahead_missed >= 4, "{name}: {stats:?}");
-    // The same registers and DMA traffic either way.
-    assert_eq!(stats.dma_blocks, plain_stats.dma_blocks, "{name}");
-    assert_eq!(stats.dma_bytes, plain_stats.dma_bytes, "{name}");
-    assert_eq!(stats.pio_bytes, plain_stats.pio_bytes, "{name}");
+    // In the background beside the run in flight, and (without parallel chips) two runs
+    // in one engine call.
+    for parallel_chips in [true, false] {
+        let (ahead, stats, time) = play(name, cfg(true, parallel_chips), threads, &steps);
+        let how = format!("{name}, parallel_chips {parallel_chips}");
+        assert_eq!(plain.len(), ahead.len());
+        for (k, (a, b)) in plain.iter().zip(&ahead).enumerate() {
+            assert_eq!(a, b, "{how}: run {k} differs with runs computed ahead");
+        }
+        assert_eq!(stats.runs, plain_stats.runs, "{how}");
+        // Hits: batches 1, 2, 3 of the overlapped start, and a few after.
+        assert!(stats.runs_ahead >= 3, "{how}: {stats:?}");
+        // Misses: new i, new NI, new j, new design.
+        assert!(stats.runs_ahead_missed >= 4, "{how}: {stats:?}");
+        // The same registers, DMA traffic and modelled time either way.
+        assert_eq!(stats.dma_blocks, plain_stats.dma_blocks, "{how}");
+        assert_eq!(stats.dma_bytes, plain_stats.dma_bytes, "{how}");
+        assert_eq!(stats.pio_bytes, plain_stats.pio_bytes, "{how}");
+        assert_eq!(time, plain_time, "{how}: modelled seconds");
+    }
 }
 
 #[test]
@@ -229,25 +262,166 @@ fn runs_computed_ahead_equal_runs_computed_at_run_sph() {
     check("sph_density", 2);
 }
 
+/// Chips of one design with different j-memories (chips 0, 1 one j-set, chips 2, 3
+/// another), runs overlapped and computed ahead: each chip's results are those of a board
+/// whose chips all hold that chip's j-set.
+#[test]
+fn chips_with_different_j_memories_compute_ahead_each_with_its_own() {
+    use Step::*;
+    for name in ["gravity_g5", "sph_density"] {
+        let slots = session(name, false, 1)
+            .0
+            .geometry()
+            .expect("geometry")
+            .slots();
+        let runs = |loads: &[Step]| {
+            let mut steps = loads.to_vec();
+            steps.push(WriteI { k: 0, ni: slots });
+            for k in 1..4 {
+                steps.extend([Start, WriteI { k, ni: slots }, WaitRead]);
+            }
+            steps.extend([Start, WaitRead]);
+            steps
+        };
+        let mixed = runs(&[LoadJTo { k: 0, mask: 0x3 }, LoadJTo { k: 1, mask: 0xC }]);
+        let (got, stats, _) = play(name, MockConfig::default(), 2, &mixed);
+        assert!(stats.runs_ahead >= 3, "{name}: {stats:?}");
+        let (all0, ..) = play(name, MockConfig::default(), 2, &runs(&[LoadJ(0)]));
+        let (all1, ..) = play(name, MockConfig::default(), 2, &runs(&[LoadJ(1)]));
+        assert_eq!(got.len(), 4);
+        for (k, out) in got.iter().enumerate() {
+            let half = out.len() / 2;
+            assert_eq!(out[..half], all0[k][..half], "{name}: run {k}, chips 0, 1");
+            assert_eq!(out[half..], all1[k][half..], "{name}: run {k}, chips 2, 3");
+            assert_ne!(
+                all0[k][half..],
+                all1[k][half..],
+                "{name}: the j-sets differ"
+            );
+        }
+    }
+}
+
 /// The whole runtime path (overlapped PIO, several j-memory loads) gives the same forces
-/// with and without runs computed ahead, and most runs are computed ahead.
+/// with and without runs computed ahead, and most runs are computed ahead: in the
+/// background beside the run in flight (the default), or two runs in one engine call
+/// (without `parallel_chips`, which keeps every computation on the host's thread).
 #[test]
 fn session_runs_agree_and_compute_ahead() {
     let i = gravity(700, 3);
     let j = gravity(900, 5);
     let mut out = Vec::new();
-    for speculate in [false, true] {
-        let (mut s, mock) = session("gravity_g5", speculate, 2);
+    for (speculate, parallel_chips) in [(false, true), (true, true), (true, false)] {
+        let cfg = MockConfig {
+            speculate,
+            parallel_chips,
+            ..MockConfig::default()
+        };
+        let (mut s, mock) = session_with("gravity_g5", cfg, 2);
         let r = s.run_chunks(&i, &j, 400).expect("run");
         let stats = mock.stats();
-        if speculate {
-            // 700 i in batches of 64: 11 runs per j chunk, 3 chunks. Runs pair up: a
-            // run computed at RUN takes the next one with it, which its RUN then finds
-            // done, so 5 of each chunk's 11 runs are computed ahead.
-            assert_eq!(stats.runs_ahead, 3 * 5, "{stats:?}");
-            assert_eq!(stats.runs_ahead_missed, 0, "{stats:?}");
-        }
+        // 700 i in batches of 64: 11 runs per j chunk, 3 chunks.
+        let ahead = match (speculate, parallel_chips) {
+            (false, _) => 0,
+            // The first run of a chunk is computed when the host looks at it, the second
+            // goes to the background then, and each run's look sends the next: 10 of 11.
+            (true, true) => 3 * 10,
+            // Runs pair up: a run computed when the host looks takes the next one with it,
+            // which its RUN then finds done, so 5 of each chunk's 11.
+            (true, false) => 3 * 5,
+        };
+        assert_eq!(stats.runs_ahead, ahead, "{stats:?}");
+        assert_eq!(stats.runs_ahead_missed, 0, "{stats:?}");
         out.push(r);
     }
     assert_eq!(out[0], out[1]);
+    assert_eq!(out[0], out[2]);
+}
+
+/// A chip's emulator that panics in its engine call number `PANIC_AT` (counted over the
+/// board's chips from when the counter is armed with 1), to fail a run computed in the
+/// background or beside one.
+struct Flaky {
+    inner: PgrEngine,
+    calls: Arc<AtomicUsize>,
+}
+
+/// The call that panics, counting from 1 after arming.
+const PANIC_AT: usize = 3;
+
+impl Flaky {
+    fn tick(&self) {
+        let armed = self.calls.load(Ordering::SeqCst);
+        if armed > 0 && self.calls.fetch_add(1, Ordering::SeqCst) == PANIC_AT {
+            panic!("Flaky: engine call {PANIC_AT} fails (a test)");
+        }
+    }
+}
+
+impl Engine for Flaky {
+    fn load(&mut self, payload: &[u8]) -> Result<Identity, EngineError> {
+        self.inner.load(payload)
+    }
+    fn compute(&mut self, job: &Job<'_>, results: &mut [u64]) -> Result<(), EngineError> {
+        self.tick();
+        self.inner.compute(job, results)
+    }
+    fn batches(&self) -> bool {
+        true
+    }
+    fn compute_batch(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.tick();
+        self.inner.compute_batch(jobs, results)
+    }
+    fn compute_batch_alone(
+        &mut self,
+        jobs: &[Job<'_>],
+        results: &mut [&mut [u64]],
+    ) -> Vec<Result<(), EngineError>> {
+        self.tick();
+        self.inner.compute_batch_alone(jobs, results)
+    }
+}
+
+/// An engine that panics in a run computed beside another fails that run with an error
+/// (not the host), the engine comes home, and the board computes the same bits as
+/// before afterwards.
+#[test]
+fn a_panicking_engine_in_a_run_computed_ahead_fails_the_run_and_the_board_goes_on() {
+    let calls = Arc::new(AtomicUsize::new(0));
+    let eval = Evaluator::Fast {
+        threads: 2,
+        block: 0,
+    };
+    let mock = MockBoard::new(MockConfig::default(), |_| {
+        Box::new(Flaky {
+            inner: PgrEngine::with_evaluator(eval),
+            calls: Arc::clone(&calls),
+        })
+    })
+    .expect("mock");
+    let mut s = Session::on_mock_board(mock.clone(), &OpenOptions::default()).expect("open");
+    s.load_shipped("gravity_g5").expect("shipped pipeline");
+    s.set_params(&[("mmin", 1e-3)]).expect("params");
+    // 700 i in batches of 64: 11 runs, one j-memory load.
+    let (i, j) = (gravity(700, 3), gravity(300, 5));
+    let want = s.run(&i, &j).expect("healthy run");
+    let ahead = mock.stats().runs_ahead;
+    assert!(ahead >= 9, "runs computed in the background: {ahead}");
+    calls.store(1, Ordering::SeqCst);
+    let failed = s.run(&i, &j);
+    assert!(failed.is_err(), "a run whose engine panicked must fail");
+    assert!(
+        calls.load(Ordering::SeqCst) > PANIC_AT,
+        "the panicking call happened"
+    );
+    calls.store(0, Ordering::SeqCst);
+    let again = s.run(&i, &j).expect("the board goes on");
+    if let Some(d) = again.first_bit_difference(&want) {
+        panic!("after the failed run: {d}");
+    }
 }

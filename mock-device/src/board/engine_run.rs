@@ -17,6 +17,8 @@ impl State {
         }
         // The pipelines start when the last run has finished.
         self.observe_run();
+        // On the modelled clock the run starts now, however late the mock computes it.
+        self.run_started_at = self.now;
         // ERR_JMEM survives the run's clearing and refuses it: the j-memory is not what the
         // host wrote.
         self.pipe_status &= PipeStatus::ERR_JMEM;
@@ -70,6 +72,8 @@ impl State {
         }
         if let Some(failed) = self.take_speculation() {
             self.finish_start(cycles, failed);
+        } else if self.take_background(cycles) {
+            // Computing in the background already: it lands when the host next looks.
         } else if self.cfg.speculate && self.batch_of_run().is_some() {
             // Computed when the host next looks (`settle`), with the next run's
             // i-registers if it has written them by then.
@@ -98,12 +102,86 @@ impl State {
     /// writes to the i-registers and the NI registers, which the run does not read: it
     /// latched them), so that the host sees the board exactly as if the run had been
     /// computed at RUN.
+    ///
+    /// When the host has written the next run by then, and another chip's engine is free,
+    /// the next run goes to the background (`ahead.rs`) before this one is computed or
+    /// waited for, so that the two compute side by side.
     pub(super) fn settle(&mut self) {
+        if let Some((cycles, bg)) = self.running_bg.take() {
+            if self.can_launch(1) {
+                self.launch();
+            }
+            let failed = self.land_running(&bg);
+            self.finish_start(cycles, failed);
+            return;
+        }
         let Some(cycles) = self.deferred.take() else {
             return;
         };
-        let failed = self.compute_deferred();
+        let failed = if self.can_launch(2) {
+            self.launch();
+            self.compute_latched_alone()
+        } else {
+            self.compute_deferred()
+        };
         self.finish_start(cycles, failed);
+    }
+
+    /// Computes the deferred run from the i-registers it latched, on this thread alone
+    /// (the next run computes beside it in the background), with the engine of a chip of
+    /// its design that is at home. Returns the run's failed chips.
+    fn compute_latched_alone(&mut self) -> Vec<(usize, String)> {
+        let Some((_, id)) = self.batch_of_run() else {
+            return self.compute_chips();
+        };
+        let Some(x) = (0..NCHIP).find(|&c| {
+            let chip = &self.chips[c];
+            !chip.lent && chip.identity == Some(id) && chip.engine.batches()
+        }) else {
+            return self.compute_deferred();
+        };
+        let g = id.geometry;
+        let mut engine = std::mem::replace(
+            &mut self.chips[x].engine,
+            Box::new(ahead::Lent { batches: true }),
+        );
+        let mut jobs = Vec::with_capacity(NCHIP);
+        let mut outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
+        let mut whose = Vec::with_capacity(NCHIP);
+        let mut seen = Vec::with_capacity(NCHIP);
+        for (c, chip) in self.chips.iter_mut().enumerate() {
+            if chip.run_ni == 0 {
+                continue;
+            }
+            let Chip {
+                jmem,
+                latched_i,
+                results,
+                nj,
+                run_ni,
+                jgen,
+                ..
+            } = chip;
+            let jbuf = twin(&mut seen, *jgen, jmem);
+            jobs.push(Job {
+                geometry: g,
+                ni: *run_ni,
+                nj: *nj as usize,
+                i_words: &latched_i[..*run_ni * g.iwords()],
+                j_words: &jbuf[..*nj as usize * g.jwords()],
+            });
+            outs.push(&mut results[..*run_ni * g.fwords()]);
+            whose.push(c);
+        }
+        let outcomes = compute_batch(&mut engine, &jobs, &mut outs, true);
+        drop(outs);
+        drop(jobs);
+        self.chips[x].engine = engine;
+        whose
+            .into_iter()
+            .zip(outcomes)
+            .filter_map(|(c, o)| o.err().map(|e| (c, e)))
+            .collect()
     }
 
     /// The second half of `start_run`, once the chips have computed (`failed`: the chips
@@ -122,7 +200,7 @@ impl State {
         self.pipe_status = PipeStatus::BUSY;
         self.run_pending_cycles = cycles;
         self.run = Some(InFlight {
-            done_at: self.now + self.cfg.timing.run_seconds(cycles),
+            done_at: self.run_started_at + self.cfg.timing.run_seconds(cycles),
             polls_left: self.cfg.busy_polls,
             stuck,
         });
@@ -159,6 +237,7 @@ impl State {
             let mut engine: Option<&mut Box<dyn Engine>> = None;
             let mut jobs = Vec::with_capacity(batch.len());
             let mut outs: Vec<&mut [u64]> = Vec::with_capacity(batch.len());
+            let mut seen = Vec::with_capacity(NCHIP);
             for (c, chip) in self.chips.iter_mut().enumerate() {
                 if !batch.contains(&c) {
                     continue;
@@ -171,6 +250,7 @@ impl State {
                     results,
                     nj,
                     run_ni,
+                    jgen,
                     ..
                 } = chip;
                 let Some(id) = *identity else {
@@ -178,12 +258,13 @@ impl State {
                 };
                 let g = id.geometry;
                 let (ni, nj) = (*run_ni, *nj as usize);
+                let jbuf = twin(&mut seen, *jgen, jmem);
                 jobs.push(Job {
                     geometry: g,
                     ni,
                     nj,
                     i_words: &ireg[..ni * g.iwords()],
-                    j_words: &jmem[..nj * g.jwords()],
+                    j_words: &jbuf[..nj * g.jwords()],
                 });
                 outs.push(&mut results[..ni * g.fwords()]);
                 if engine.is_none() {
@@ -191,7 +272,7 @@ impl State {
                 }
             }
             if let Some(e) = engine {
-                for (&c, outcome) in batch.iter().zip(compute_batch(e, &jobs, &mut outs)) {
+                for (&c, outcome) in batch.iter().zip(compute_batch(e, &jobs, &mut outs, false)) {
                     if let Err(err) = outcome {
                         failed.push((c, err));
                     }
@@ -229,7 +310,7 @@ impl State {
 
     /// The chips of the run just started if they all go to one batching engine: the
     /// lead chip and its identity.
-    fn batch_of_run(&self) -> Option<(usize, Identity)> {
+    pub(super) fn batch_of_run(&self) -> Option<(usize, Identity)> {
         let lead = self.chips.iter().position(|c| c.run_ni > 0)?;
         let id = self.chips[lead].identity?;
         if !self.chips[lead].engine.batches() {
@@ -245,7 +326,7 @@ impl State {
     /// is one the engine of this run's chips can compute with it: another run (some
     /// chip's i-registers or count differ from what this run latched), every active chip
     /// of design `id` with a valid count.
-    fn next_run(&self, id: Identity) -> bool {
+    pub(super) fn next_run(&self, id: Identity) -> bool {
         let g = id.geometry;
         let mut active = false;
         let mut differs = false;
@@ -292,6 +373,7 @@ impl State {
         let mut next_jobs = Vec::with_capacity(NCHIP);
         let mut next_outs: Vec<&mut [u64]> = Vec::with_capacity(NCHIP);
         let mut next_whose = Vec::with_capacity(NCHIP);
+        let mut seen = Vec::with_capacity(NCHIP);
         for (c, chip) in self.chips.iter_mut().enumerate() {
             let Chip {
                 engine: e,
@@ -309,7 +391,7 @@ impl State {
                 identity,
                 ..
             } = chip;
-            let j_words = &jmem[..*nj as usize * g.jwords()];
+            let j_words = &twin(&mut seen, *jgen, jmem)[..*nj as usize * g.jwords()];
             if *run_ni > 0 {
                 jobs.push(Job {
                     geometry: g,
@@ -354,7 +436,7 @@ impl State {
         let Some(e) = engine else {
             return Vec::new();
         };
-        let outcomes = compute_batch(e, &jobs, &mut outs);
+        let outcomes = compute_batch(e, &jobs, &mut outs, false);
         drop(outs);
         drop(jobs);
         let mut failed = Vec::new();
@@ -641,16 +723,36 @@ impl State {
     }
 }
 
+/// The j-memory of a chip as the jobs of one engine call see it: the first seen of the
+/// chips with the same j generation (`seen`), so that chips a broadcast filled alike
+/// hand the engine one slice (an engine may take equal slices for equal words without
+/// comparing them), or the chip's own.
+fn twin<'a>(seen: &mut Vec<(u64, &'a [u32])>, jgen: u64, own: &'a [u32]) -> &'a [u32] {
+    if let Some(&(_, b)) = seen.iter().find(|(g, _)| *g == jgen) {
+        return b;
+    }
+    seen.push((jgen, own));
+    own
+}
+
 /// One [`Engine::compute_batch`] call, one outcome per job (`Err` with why): as a chip's
 /// thread would, a panicking engine (or one giving too few outcomes) fails its chips, not
 /// the host (the board's state stays consistent register by register).
-fn compute_batch(
+///
+/// `alone`: on the calling thread only ([`Engine::compute_batch_alone`]), for a run
+/// computed beside another.
+pub(super) fn compute_batch(
     engine: &mut Box<dyn Engine>,
     jobs: &[Job<'_>],
     outs: &mut [&mut [u64]],
+    alone: bool,
 ) -> Vec<Result<(), String>> {
     let outcomes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        engine.compute_batch(jobs, outs)
+        if alone {
+            engine.compute_batch_alone(jobs, outs)
+        } else {
+            engine.compute_batch(jobs, outs)
+        }
     }))
     .unwrap_or_default();
     (0..jobs.len())

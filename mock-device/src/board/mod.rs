@@ -50,15 +50,20 @@ pub struct MockConfig {
     /// compute side by side, one thread each, as the board's chips do (the default);
     /// `false` runs them one after another on the thread that starts the run (for tests
     /// that count allocations per thread, or for debugging). Chips whose engines batch
-    /// compute in one engine call, on the engine's threads.
+    /// compute in one engine call, on the engine's threads; with `speculate` too, the next
+    /// run computes in the background (see `speculate`), which `false` also turns off.
     pub parallel_chips: bool,
     /// Whether the mock computes two runs in one engine call where it can (the default):
     /// a run is computed when the host next looks at the board rather than at `RUN`, and
     /// if by then the host has written the next run's i-registers and counts (as it does
     /// when it overlaps its writes with a run), the engine computes that run too, over the
-    /// same j-memory; its results wait for a `RUN` with exactly those inputs. The host
-    /// sees the same registers, interrupts, DMA blocks and modelled times either way;
-    /// only engines that batch ([`Engine::batches`]) take part.
+    /// same j-memory; its results wait for a `RUN` with exactly those inputs. With
+    /// `parallel_chips`, and another chip configured with the design, that next run
+    /// computes in the background instead, on one of two worker threads of the board,
+    /// beside the run in flight and the host (each engine call on one thread,
+    /// [`Engine::compute_batch_alone`]). The host sees the same registers, interrupts,
+    /// DMA blocks and modelled times either way; only engines that batch
+    /// ([`Engine::batches`]) take part.
     pub speculate: bool,
 }
 
@@ -179,6 +184,8 @@ struct InFlight {
 /// One compute chip.
 struct Chip {
     engine: Box<dyn Engine>,
+    /// The engine is lent to a background run (`engine` is a stand-in meanwhile).
+    lent: bool,
     init: bool,
     done: bool,
     crc_error: bool,
@@ -186,8 +193,9 @@ struct Chip {
     loader: Loader,
     identity: Option<Identity>,
     load_error: Option<String>,
-    /// j-memory, `jwords` words per j-particle, packed.
-    jmem: Vec<u32>,
+    /// j-memory, `jwords` words per j-particle, packed; shared with the runs computed in
+    /// the background (`ahead.rs`), copied on write if one still holds it.
+    jmem: Arc<Vec<u32>>,
     /// i-registers, `iwords` words per slot, packed.
     ireg: Vec<u32>,
     /// Results of the last run, `fwords` words per slot.
@@ -198,7 +206,9 @@ struct Chip {
     run_ni: usize,
     /// The i-registers a deferred run latched at `RUN` (`State::settle`).
     latched_i: Vec<u32>,
-    /// Changes with every write to the j-memory and every reconfiguration.
+    /// The j generation: changes with every write to the j-memory and every
+    /// reconfiguration, numbered board-wide so that two chips have the same one only
+    /// when their j-memories hold the same words (chips filled by the same broadcasts).
     jgen: u64,
     /// The inputs of the run computed ahead (`MockConfig::speculate`), and its results.
     spec: Option<SpecKey>,
@@ -240,6 +250,7 @@ impl Chip {
     fn new(engine: Box<dyn Engine>) -> Self {
         Chip {
             engine,
+            lent: false,
             init: false,
             done: false,
             crc_error: false,
@@ -247,7 +258,7 @@ impl Chip {
             loader: Loader::new(),
             identity: None,
             load_error: None,
-            jmem: vec![0; JMEM_MAX_DEPTH * JDIM],
+            jmem: Arc::new(vec![0; JMEM_MAX_DEPTH * JDIM]),
             ireg: vec![0; MAX_SLOTS_PER_CHIP * IDIM],
             results: vec![0; MAX_SLOTS_PER_CHIP * FDIM],
             nj: 0,
@@ -261,8 +272,8 @@ impl Chip {
         }
     }
 
-    /// Back to unconfigured, memories cleared.
-    fn unconfigure(&mut self) {
+    /// Back to unconfigured, memories cleared, with the fresh j generation `jgen`.
+    fn unconfigure(&mut self, jgen: u64) {
         self.init = false;
         self.done = false;
         self.crc_error = false;
@@ -270,8 +281,8 @@ impl Chip {
         self.loader.restart();
         self.identity = None;
         self.load_error = None;
-        self.jmem.fill(0);
-        self.jgen = self.jgen.wrapping_add(1);
+        Arc::make_mut(&mut self.jmem).fill(0);
+        self.jgen = jgen;
         self.ireg.fill(0);
         self.results.fill(0);
         self.spec = None;
@@ -290,7 +301,7 @@ impl Chip {
     }
 
     fn bytes(&self) -> usize {
-        self.jmem.capacity() * 4
+        self.jmem.as_ref().capacity() * 4
             + self.ireg.capacity() * 4
             + self.results.capacity() * 8
             + self.latched_i.capacity() * 4
@@ -331,10 +342,22 @@ struct State {
     run_done_at: f64,
     /// Chips that failed during the run in flight (bit per chip).
     run_chip_faults: u8,
+    /// The next fresh j generation (`Chip::jgen`).
+    jgen_next: u64,
+    /// When the last run started on the modelled clock (at `RUN`, also for a run the mock
+    /// computes later: see `State::settle`).
+    run_started_at: f64,
     /// A run started but not computed yet (its cycles): see `State::settle`.
     deferred: Option<u64>,
     /// Whether the chips hold a run computed ahead (`Chip::spec`).
     spec_valid: bool,
+    /// The next run, computed in the background since the host wrote it (`ahead.rs`).
+    spec_bg: Option<ahead::Bg>,
+    /// The run started, whose results the background computation of `spec_bg` gives (its
+    /// cycles and the background computation).
+    running_bg: Option<(u64, ahead::Bg)>,
+    /// The threads that compute in the background (started at the first use).
+    workers: ahead::Workers,
     runs_ahead: u64,
     runs_ahead_missed: u64,
     run_cycles: u64,
@@ -414,7 +437,10 @@ impl MockBoard {
             cfg.dma_mask_bits,
             cfg.memlock_bytes,
         )));
-        let chips = engines.map(Chip::new);
+        let mut chips = engines.map(Chip::new);
+        for (c, chip) in chips.iter_mut().enumerate() {
+            chip.jgen = c as u64;
+        }
         let state = State {
             cfg,
             dma_space: dma_space.clone(),
@@ -436,8 +462,13 @@ impl MockBoard {
             run_pending_cycles: 0,
             run_done_at: 0.0,
             run_chip_faults: 0,
+            jgen_next: NCHIP as u64,
+            run_started_at: 0.0,
             deferred: None,
             spec_valid: false,
+            spec_bg: None,
+            running_bg: None,
+            workers: ahead::Workers::default(),
             runs_ahead: 0,
             runs_ahead_missed: 0,
             run_cycles: 0,
@@ -531,7 +562,9 @@ impl MockBoard {
 
     /// The counters.
     pub fn stats(&self) -> MockStats {
-        let st = self.lock();
+        let mut st = self.lock();
+        // A run computing in the background comes home first (its buffers are the board's).
+        st.park_spec();
         let space = dma::lock(&self.dma_space);
         MockStats {
             dma_buffers_live: space.live(),
@@ -724,6 +757,7 @@ impl Device for MockBoard {
     }
 }
 
+mod ahead;
 mod engine_run;
 mod registers;
 mod windows;
