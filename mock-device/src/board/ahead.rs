@@ -282,22 +282,10 @@ impl State {
     /// Whether `bg` was computed from the inputs of the run just started (every chip's
     /// count, i-registers, j-memory and design).
     fn hit(&self, bg: &Bg) -> bool {
-        self.chips.iter().zip(&bg.keys).all(|(chip, (key, i))| {
-            if key.ni != chip.run_ni {
-                return false;
-            }
-            if key.ni == 0 {
-                return true;
-            }
-            let Some(id) = chip
-                .identity
-                .filter(|_| chip.done && key.identity == chip.identity)
-            else {
-                return false;
-            };
-            let n = key.ni * id.geometry.iwords();
-            key.nj == chip.nj && key.jgen == chip.jgen && i[..] == chip.ireg[..n]
-        })
+        self.chips
+            .iter()
+            .zip(&bg.keys)
+            .all(|(chip, (key, i))| chip.started_from(key, i))
     }
 
     /// At `RUN` (checks passed, `run_ni` set): whether the run computing in the background

@@ -464,23 +464,9 @@ impl State {
             return None;
         }
         let hit = self.chips.iter().all(|chip| {
-            let Some(key) = &chip.spec else {
-                return false;
-            };
-            if key.ni != chip.run_ni {
-                return false;
-            }
-            if key.ni == 0 {
-                return true;
-            }
-            let Some(id) = chip
-                .identity
-                .filter(|_| chip.done && key.identity == chip.identity)
-            else {
-                return false;
-            };
-            let n = key.ni * id.geometry.iwords();
-            key.nj == chip.nj && key.jgen == chip.jgen && chip.spec_i[..n] == chip.ireg[..n]
+            chip.spec
+                .as_ref()
+                .is_some_and(|key| chip.started_from(key, &chip.spec_i))
         });
         if !hit {
             self.runs_ahead_missed += 1;

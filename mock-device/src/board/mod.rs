@@ -228,6 +228,26 @@ struct SpecKey {
 }
 
 impl Chip {
+    /// Whether the run just started on this chip has the inputs `key` and `i` (the
+    /// i-registers a run was computed ahead from): the same slot count, and for a
+    /// computing chip the same design, j count, j generation and i-registers.
+    fn started_from(&self, key: &SpecKey, i: &[u32]) -> bool {
+        if key.ni != self.run_ni {
+            return false;
+        }
+        if key.ni == 0 {
+            return true;
+        }
+        let Some(id) = self
+            .identity
+            .filter(|_| self.done && key.identity == self.identity)
+        else {
+            return false;
+        };
+        let n = key.ni * id.geometry.iwords();
+        key.nj == self.nj && key.jgen == self.jgen && i[..n] == self.ireg[..n]
+    }
+
     /// Runs the engine on this chip's `run_ni` slots and `nj` j-particles (a chip with an
     /// identity), results into `results`.
     fn compute(&mut self) -> std::result::Result<(), EngineError> {
