@@ -3,6 +3,8 @@
 //! the buffer is really reused, and a refused j-load leaves the previous j-set and the
 //! recycling as they were.
 
+mod common;
+
 use progrape::{HostArrays, MockOptions, Session, Target};
 
 fn session(name: &str) -> Session {
@@ -17,12 +19,7 @@ fn session(name: &str) -> Session {
 
 fn gravity_j(seed: u64, n: usize) -> HostArrays {
     let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut next = move || common::next(&mut s);
     let x = (0..3 * n).map(|_| 0.9 * next() - 0.45).collect();
     let m = (0..n).map(|_| 0.01 + 0.01 * next()).collect();
     HostArrays::new(n).with("x", x).with("m", m)
