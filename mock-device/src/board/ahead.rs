@@ -202,7 +202,7 @@ impl State {
         let g = id.geometry;
         let mut keys = Vec::with_capacity(NCHIP);
         let mut jobs = Vec::with_capacity(NCHIP);
-        // Chips filled alike share one j-memory (see `twin` in `engine_run.rs`).
+        // Chips filled alike share one j-memory (`engine_run::twin`).
         let mut seen: Vec<(u64, &Arc<Vec<u32>>)> = Vec::with_capacity(NCHIP);
         for (c, chip) in self.chips.iter().enumerate() {
             let n = chip.ni as usize;
@@ -224,13 +224,7 @@ impl State {
                     ni: n,
                     nj: chip.nj as usize,
                     i_words,
-                    jmem: Arc::clone(match seen.iter().find(|(g, _)| *g == chip.jgen) {
-                        Some((_, j)) => j,
-                        None => {
-                            seen.push((chip.jgen, &chip.jmem));
-                            &chip.jmem
-                        }
-                    }),
+                    jmem: Arc::clone(engine_run::twin(&mut seen, chip.jgen, &chip.jmem)),
                     results: vec![0; n * g.fwords()],
                 });
             }

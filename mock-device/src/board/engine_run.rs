@@ -713,7 +713,7 @@ impl State {
 /// chips with the same j generation (`seen`), so that chips a broadcast filled alike
 /// hand the engine one slice (an engine may take equal slices for equal words without
 /// comparing them), or the chip's own.
-fn twin<'a>(seen: &mut Vec<(u64, &'a [u32])>, jgen: u64, own: &'a [u32]) -> &'a [u32] {
+pub(super) fn twin<'a, T: ?Sized>(seen: &mut Vec<(u64, &'a T)>, jgen: u64, own: &'a T) -> &'a T {
     if let Some(&(_, b)) = seen.iter().find(|(g, _)| *g == jgen) {
         return b;
     }
