@@ -96,33 +96,12 @@ pub struct PgrEngine {
 }
 
 /// The cached j-set of a [`PgrEngine`]: the j-memory words, prepared for the engine's
-/// evaluator (`full`) and for the same evaluator on one thread (`alone`, for
-/// [`Engine::compute_batch_alone`]), each made when first needed.
+/// evaluator (run on its threads, or on one for [`Engine::compute_batch_alone`]).
 #[derive(Debug)]
 struct JCache {
     words: Vec<u32>,
     nj: usize,
-    full: Option<PreparedJ>,
-    alone: Option<PreparedJ>,
-}
-
-impl JCache {
-    fn get(&self, alone: bool) -> Option<&PreparedJ> {
-        if alone { &self.alone } else { &self.full }.as_ref()
-    }
-
-    /// Any of the prepared sets (they hold the same j words).
-    fn any(&self) -> Option<&PreparedJ> {
-        self.full.as_ref().or(self.alone.as_ref())
-    }
-}
-
-/// `evaluator` on one thread.
-fn one_thread(evaluator: Evaluator) -> Evaluator {
-    match evaluator {
-        Evaluator::Fast { block, .. } => Evaluator::Fast { threads: 1, block },
-        other => other,
-    }
+    prepared: PreparedJ,
 }
 
 impl Clone for PgrEngine {
@@ -262,8 +241,8 @@ impl Engine for PgrEngine {
         self.batch(jobs, results, false)
     }
 
-    /// As `compute_batch`, over the j-set prepared for the evaluator on one thread (bit
-    /// for bit the same results: the thread split does not change any, `pgr`'s tests).
+    /// As `compute_batch`, on one thread of the evaluator (bit for bit the same results:
+    /// the thread split does not change any, `pgr`'s tests).
     fn compute_batch_alone(
         &mut self,
         jobs: &[Job<'_>],
@@ -281,8 +260,6 @@ impl PgrEngine {
         results: &mut [&mut [u64]],
         alone: bool,
     ) -> Vec<Result<(), EngineError>> {
-        // One thread already: the one prepared set serves both.
-        let alone = alone && one_thread(self.evaluator) != self.evaluator;
         let fail = |reason: String| Err(EngineError::Compute { reason });
         let mut outcomes: Vec<Result<(), EngineError>> = Vec::with_capacity(jobs.len());
         let Some(loaded) = self.loaded.as_ref() else {
@@ -334,7 +311,7 @@ impl PgrEngine {
         // The first runnable job's j-memory, and the runnable jobs that hold the same.
         let mut pending: Vec<usize> = (0..jobs.len()).filter(|&k| ok[k]).collect();
         while let Some(&first) = pending.first() {
-            if let Err(reason) = self.cache_j(&jobs[first], alone) {
+            if let Err(reason) = self.cache_j(&jobs[first]) {
                 for &k in &pending {
                     outcomes[k] = fail(reason.clone());
                 }
@@ -363,48 +340,27 @@ impl PgrEngine {
 }
 
 impl PgrEngine {
-    /// Makes the j-memory of `job` the cached j-set, prepared for the evaluator or for it
-    /// on one thread (`alone`): unpacked again only when its words or its count changed
-    /// (a comparison of the words, far cheaper than unpacking them).
-    fn cache_j(&mut self, job: &Job<'_>, alone: bool) -> Result<(), String> {
-        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
-        let evaluator = if alone {
-            one_thread(self.evaluator)
-        } else {
-            self.evaluator
-        };
+    /// Makes the j-memory of `job` the cached j-set, prepared for the evaluator: unpacked
+    /// again only when its words or its count changed (a comparison of the words, far
+    /// cheaper than unpacking them).
+    fn cache_j(&mut self, job: &Job<'_>) -> Result<(), String> {
         if self.holds_j(job) {
-            if let Some(c) = self.j_cache.as_mut()
-                && c.get(alone).is_none()
-            {
-                let words = c.any().ok_or("the j-memory cache is empty")?.j_words();
-                let prepared = loaded
-                    .emu
-                    .prepare_j(words, evaluator)
-                    .map_err(|e| e.to_string())?;
-                *if alone { &mut c.alone } else { &mut c.full } = Some(prepared);
-            }
             return Ok(());
         }
         self.j_cache = None;
+        let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
         let j = loaded
             .layout
             .unpack32(Role::J, job.j_words, job.nj)
             .map_err(|e| e.to_string())?;
         let prepared = loaded
             .emu
-            .prepare_j(&j, evaluator)
+            .prepare_j(&j, self.evaluator)
             .map_err(|e| e.to_string())?;
-        let (full, alone) = if alone {
-            (None, Some(prepared))
-        } else {
-            (Some(prepared), None)
-        };
         self.j_cache = Some(JCache {
             words: job.j_words.to_vec(),
             nj: job.nj,
-            full,
-            alone,
+            prepared,
         });
         Ok(())
     }
@@ -427,7 +383,7 @@ impl PgrEngine {
         alone: bool,
     ) -> Result<(), String> {
         let loaded = self.loaded.as_ref().ok_or("no design is loaded")?;
-        let Some(j) = self.j_cache.as_ref().and_then(|c| c.get(alone)) else {
+        let Some(j) = self.j_cache.as_ref().map(|c| &c.prepared) else {
             return Err("the j-memory cache is empty".to_string());
         };
         self.i_words.clear();
@@ -440,9 +396,15 @@ impl PgrEngine {
             .layout
             .unpack32(Role::I, &self.i_words, ni)
             .map_err(|e| e.to_string())?;
-        // One call: the emulator splits the i-particles over its threads itself, over
-        // the j-set planned once per j-memory load (bit for bit `run_words`).
-        let acc = loaded.emu.run_prepared(j, &i).map_err(|e| e.to_string())?;
+        // One call: the emulator splits the i-particles over its threads itself (or runs
+        // them on this one, `alone`), over the j-set planned once per j-memory load (bit
+        // for bit `run_words`).
+        let acc = if alone {
+            loaded.emu.run_prepared_on(j, &i, 1)
+        } else {
+            loaded.emu.run_prepared(j, &i)
+        }
+        .map_err(|e| e.to_string())?;
         let mut first = 0;
         for &k in group {
             let n = jobs[k].ni;

@@ -113,6 +113,20 @@ impl Emulator {
         prepared: &PreparedJ,
         i: &DeviceWords,
     ) -> Result<DeviceWords, EmuError> {
+        self.run_prepared_on(prepared, i, prepared.threads)
+    }
+
+    /// [`Emulator::run_prepared`] on `threads` threads of the fast evaluator for this
+    /// call (0: all cores), whatever the set was prepared with: the plan does not depend
+    /// on the thread count, and neither do the results (each i-particle is computed on
+    /// its own). A caller running one set both ways (the mock board computing a run
+    /// beside another on one thread) prepares it once.
+    pub fn run_prepared_on(
+        &self,
+        prepared: &PreparedJ,
+        i: &DeviceWords,
+        threads: usize,
+    ) -> Result<DeviceWords, EmuError> {
         if prepared.emu != self.id {
             return Err(EmuError::Shape(format!(
                 "the prepared {} j-set was made by another emulator than this one of {}",
@@ -129,7 +143,7 @@ impl Emulator {
                     fj,
                     i,
                     &prepared.j,
-                    prepared.threads,
+                    super::fast_settings(threads, 0).0,
                     Some(&prepared.pool),
                 )?
                 .0
