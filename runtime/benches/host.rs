@@ -150,16 +150,13 @@ fn conversion(quick: bool) {
                 },
             ],
         );
-        let [t_ref] = best_interleaved(
-            reps.min(3),
-            [&mut || {
-                black_box(
-                    codec
-                        .encode_reference(role, black_box(&data))
-                        .expect("conversion"),
-                );
-            }],
-        );
+        let t_ref = best(reps.min(3), || {
+            black_box(
+                codec
+                    .encode_reference(role, black_box(&data))
+                    .expect("conversion"),
+            );
+        });
         let gb = |t: f64| bytes / t / 1e9;
         let verdict = |g: f64| if g >= 4.0 { "met" } else { "NOT met" };
         let (g_reused, g_load) = (gb(t_reused), gb(t_load));
