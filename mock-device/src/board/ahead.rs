@@ -171,7 +171,7 @@ impl State {
 
     /// The chips whose engines may compute a run of design `id` beside the host: of that
     /// design, batching, at home.
-    fn free_engines(&self, id: Identity) -> impl Iterator<Item = usize> + '_ {
+    pub(super) fn free_engines(&self, id: Identity) -> impl Iterator<Item = usize> + '_ {
         (0..NCHIP).filter(move |&c| {
             let chip = &self.chips[c];
             !chip.lent && chip.identity == Some(id) && chip.engine.batches()

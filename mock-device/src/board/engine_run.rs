@@ -134,10 +134,7 @@ impl State {
         let Some((_, id)) = self.batch_of_run() else {
             return self.compute_chips();
         };
-        let Some(x) = (0..NCHIP).find(|&c| {
-            let chip = &self.chips[c];
-            !chip.lent && chip.identity == Some(id) && chip.engine.batches()
-        }) else {
+        let Some(x) = self.free_engines(id).next() else {
             return self.compute_deferred();
         };
         let g = id.geometry;
