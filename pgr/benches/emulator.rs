@@ -22,6 +22,10 @@
 //! gathers (the default), scalar loads and polynomials (`pgr::emu::poly::Lookup`,
 //! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first.
 //!
+//! SPH rows get an indented row measured alternately (three rounds, the best of each): the
+//! fast evaluator with the float units' range clamps always on and with them left out where
+//! the bounds of the run's values prove them idle (`pgr::emu::bounds`, the default).
+//!
 //! Baselines:
 //! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
 //!   (approximate reciprocal square root and one Newton step, i in registers, j streamed);
@@ -775,6 +779,38 @@ fn emu_rates(
     }
 }
 
+/// The fast evaluator on one thread with the float units' range clamps always on, and
+/// with them left out where the bounds prove them idle (the default), measured
+/// alternately: the best of three rounds each, in M interactions per second.
+fn clamp_ab(emu: &Emulator, i: &HostArrays, j: &HostArrays) -> [f64; 2] {
+    let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
+    let iw = emu
+        .encode(Role::I, i, &params)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let jw = emu
+        .encode(Role::J, j, &params)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let one = Evaluator::Fast {
+        threads: 1,
+        block: block(),
+    };
+    let was = pgr::emu::bounds::enabled();
+    let mut best = [0.0f64; 2];
+    for _ in 0..3 {
+        for (k, b) in best.iter_mut().enumerate() {
+            pgr::emu::bounds::set_enabled(k == 1);
+            *b = b.max(rate(i.n * j.n, || {
+                black_box(
+                    emu.run_words(&iw, &jw, one)
+                        .unwrap_or_else(|e| panic!("{e}")),
+                );
+            }));
+        }
+    }
+    pgr::emu::bounds::set_enabled(was);
+    best
+}
+
 fn gravity_sets(rng: &mut Rng, ni: usize, nj: usize) -> (HostArrays, HostArrays) {
     let ball = |rng: &mut Rng, n: usize| {
         let mut x = Vec::new();
@@ -1182,6 +1218,16 @@ fn main() {
                 best.name,
                 best.rate / 1e6,
                 others.join(", ")
+            );
+            // The float units with and without their range clamp (`pgr::emu::bounds`),
+            // measured alternately (three rounds, the best of each).
+            let ab = clamp_ab(&emu, hi, hj);
+            println!(
+                "  {:<38} {:>9.2} M/s clamped, {:.2} M/s clamp-free: {:.3}  (alternating runs)",
+                format!("{label} clamp-free / clamped"),
+                ab[0] / 1e6,
+                ab[1] / 1e6,
+                ab[1] / ab[0]
             );
             let f32v = bases.iter().find(|b| b.name == "f32 vectorised");
             let target = match (stage, man, setname) {

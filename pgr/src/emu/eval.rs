@@ -3,12 +3,13 @@
 use std::mem::take;
 
 use super::bind::{Rep, Unit, compz_fast, kernel_fast, kernel_pair_fast, mask_fast, rep_of};
+use super::bounds::{self, Bound};
 use super::guard::{self, RangeEvent, Val};
 use super::{DeviceWords, EmuError, Emulator, narrow};
 use crate::format::Format;
 use crate::pgdl::catalog::Kernel;
-use crate::prim::float::BinaryOp;
 use crate::prim::float::fast::{self, K};
+use crate::prim::float::{BinaryOp, kernel};
 
 /// The reference: every pair, every node, `eval_ref` on patterns; the range checks of
 /// `guard` on every pair, and an exact `i128` shadow of every fixed-point sum.
@@ -111,6 +112,8 @@ pub(super) struct Plan {
     /// j inputs as fast values over all j.
     jcol_u: Vec<Vec<u64>>,
     jcol_f: Vec<Vec<f64>>,
+    /// The bounds of the float j inputs over all j (`bounds`), `None` elsewhere.
+    jbound: Vec<Option<Bound>>,
     /// Float accumulators of one format and mode, stepped together (interleaved chains)
     /// after the other nodes of each block: `(nodes, their inputs, constants, needs the
     /// error term)`.
@@ -362,8 +365,15 @@ fn plan(em: &Emulator, j: &DeviceWords) -> Plan {
         .collect();
     let gate = gate_of(em, &per_block);
     let kpair = kernel_pairs(em, &per_block, gate.as_ref());
+    let jbound = (0..nodes.len())
+        .map(|id| match (&em.units[id], nodes[id].format) {
+            (Unit::InputJ(_), Format::Float(_)) => Some(Bound::of(&jcol_f[id])),
+            _ => None,
+        })
+        .collect();
     Plan {
         kpair,
+        jbound,
         gate,
         rep,
         lanes,
@@ -569,6 +579,10 @@ pub(super) struct Workspace {
     /// Spare buffers of the gathered nodes of a [`Gate`] (swapped with their own).
     spare_u: Vec<Vec<u64>>,
     spare_f: Vec<Vec<f64>>,
+    /// Per node, its bound over the current i block (`bounds`), and whether its loop
+    /// runs without the range clamp there.
+    bound: Vec<Option<Bound>>,
+    free: Vec<bool>,
 }
 
 impl Workspace {
@@ -612,6 +626,8 @@ impl Workspace {
             idx: Vec::with_capacity(block),
             spare_u,
             spare_f,
+            bound: vec![None; n],
+            free: vec![false; n],
         }
     }
 }
@@ -793,7 +809,11 @@ fn step_elems(
         (KPair::Lead { w, dw }, Unit::FKernel { float, .. }) => {
             let (mut zw, mut zd) = (take(&mut ws.f[w]), take(&mut ws.f[dw]));
             let x = src_f(plan, ws, a, q0, len);
-            kernel_pair_fast(float, x, &mut zw[..len], &mut zd[..len]);
+            if ws.free[w] && ws.free[dw] {
+                let _ = kernel::kernel_pair_fast_free(float, x, &mut zw[..len], &mut zd[..len]);
+            } else {
+                kernel_pair_fast(float, x, &mut zw[..len], &mut zd[..len]);
+            }
             ws.f[w] = zw;
             ws.f[dw] = zd;
             return Ok(());
@@ -834,6 +854,10 @@ fn step_elems(
             })?;
             ws.maxhit[id] = hit;
         }
+        // Results proved in range over this i block (`bounds`): the loop without the clamp.
+        Unit::FBin(p) if ws.free[id] => fff(ws, plan, q0, id, a, b, len, |x, y, z| {
+            p.eval_fast_free(x, y, z)
+        })?,
         Unit::FBin(p) => fff(ws, plan, q0, id, a, b, len, |x, y, z| p.eval_fast(x, y, z))?,
         Unit::FUn(p) if plan.checked => {
             let mut hit = None;
@@ -843,7 +867,14 @@ fn step_elems(
             })?;
             ws.maxhit[id] = hit;
         }
+        Unit::FUn(p) if ws.free[id] => ff(ws, plan, q0, id, a, len, |x, z| p.eval_fast_free(x, z))?,
         Unit::FUn(p) => ff(ws, plan, q0, id, a, len, |x, z| p.eval_fast(x, z))?,
+        Unit::FKernel { kernel: k, float } if ws.free[id] => {
+            ff(ws, plan, q0, id, a, len, |x, z| {
+                let _ = kernel::kernel_fast_free(*k, float, x, z);
+                Ok(())
+            })?
+        }
         Unit::FKernel { kernel, float } => ff(ws, plan, q0, id, a, len, |x, z| {
             kernel_fast(*kernel, float, x, z);
             Ok(())
@@ -931,6 +962,15 @@ fn one_iblock(
 ) -> R {
     let nodes = &em.pipeline.nodes;
     let ni = ws.ni;
+    let free = !plan.checked && bounds::enabled();
+    if free {
+        ws.bound.clone_from(&plan.jbound);
+        for &id in &plan.per_i {
+            if let Format::Float(_) = nodes[id].format {
+                ws.bound[id] = Some(Bound::EMPTY);
+            }
+        }
+    }
     for (l, iw) in iws.iter().enumerate() {
         for &id in &plan.per_i {
             let node = &nodes[id];
@@ -947,6 +987,9 @@ fn one_iblock(
                 Format::Float(f) => {
                     let x = f.pattern_to_value(v);
                     ws.f[id].iter_mut().skip(l).step_by(ni).for_each(|r| *r = x);
+                    if let Some(b) = ws.bound[id].as_mut() {
+                        b.add(x);
+                    }
                 }
                 _ => ws.u[id]
                     .iter_mut()
@@ -955,6 +998,11 @@ fn one_iblock(
                     .for_each(|r| *r = v as u64),
             }
         }
+    }
+    if free {
+        bounds::free_nodes(em, &plan.per_block, &mut ws.bound, &mut ws.free);
+    } else {
+        ws.free.fill(false);
     }
     let nres = em.acc_nodes.len();
     let real = out.len() / nres.max(1);
@@ -1335,6 +1383,8 @@ pub(super) fn run_fast(
 /// What the fast evaluator makes of one j-set, for any number of i-particles: the plan
 /// (the j words decoded into columns) and the block lengths. [`run_fast`] makes one per
 /// call; `super::prepared` keeps one per j-memory load.
+// One per call or per j-memory load: the size of the small variant does not matter.
+#[allow(clippy::large_enum_variant)]
 pub(super) enum FastJ {
     /// The 32-bit plan of a qualifying integer pipeline (`narrow`).
     Narrow {

@@ -122,6 +122,7 @@
 #![allow(clippy::result_large_err)]
 
 mod bind;
+pub mod bounds;
 mod eval;
 pub mod fused;
 mod guard;

@@ -150,6 +150,25 @@ pub(crate) fn fin0(hi: f64, k: &K, rne: bool) -> f64 {
     f64::from_bits(if ok { c.to_bits() } else { 0 })
 }
 
+/// [`fin0`]'s rounding without its range clamp: for callers that proved every result of
+/// the run either zero or in `[min, max]` in magnitude ([`LVL_FREE`]). There it gives
+/// [`fin0`]'s bits, except that a zero `hi` keeps its sign: [`fin0`] gives `+0.0` for
+/// `-0.0` (a zero is below `min`), so the callers whose binary64 result can be `-0.0`
+/// from operands that are never `-0.0` (only a product: `x * 0` with `x < 0`) add `+0.0`
+/// (which changes no other value). Proof of the equality: with `|v| >= min` the flush
+/// test passes, and with `|v| <= max` both clamps return `v`; a zero `hi` rounds to a
+/// zero of the same sign.
+#[inline(always)]
+pub(crate) fn round0(hi: f64, k: &K, rne: bool) -> f64 {
+    let bits = hi.to_bits();
+    let r = if rne {
+        bits.wrapping_add(k.bias + ((bits >> k.d) & k.lsb)) & !k.mask
+    } else {
+        bits & !k.mask
+    };
+    f64::from_bits(r)
+}
+
 /// Knuth's TwoSum: the error `a + b - fl(a + b)`, exact barring overflow.
 #[inline(always)]
 pub(crate) fn two_sum_err(a: f64, b: f64, s: f64) -> f64 {
@@ -196,6 +215,10 @@ fn signum0(x: f64) -> f64 {
 #[inline(always)]
 pub(crate) fn add1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let s = x + y;
+    if lvl == LVL_FREE {
+        // `x + y` is `-0.0` only for two `-0.0` operands (nearest-even binary64).
+        return round0(s, k, rne);
+    }
     if lvl == LVL_NONE {
         return fin0(s, k, rne);
     }
@@ -206,6 +229,10 @@ pub(crate) fn add1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
 #[inline(always)]
 pub(crate) fn mul1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let h = x * y;
+    if lvl == LVL_FREE {
+        // `x * 0.0` is `-0.0` for a negative `x`: made `+0.0` as `fin0` does.
+        return round0(h, k, rne) + 0.0;
+    }
     if lvl == LVL_NONE {
         return fin0(h, k, rne);
     }
@@ -217,7 +244,7 @@ pub(crate) fn mul1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
 pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let q = x / y;
     let (hi, lo) = match lvl {
-        LVL_NONE => (q, 0.0),
+        LVL_NONE | LVL_FREE => (q, 0.0),
         LVL_CHEAP => {
             // Truncation with p <= 26: q truncated to p bits times y is exact, and so is
             // x minus that product (Sterbenz); its sign says whether t overshot.
@@ -232,7 +259,11 @@ pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
             (q, signum0(r) * signum0(y))
         }
     };
-    let r = if lvl == LVL_NONE {
+    // A zero divisor and a zero dividend are overridden below, so `round0` only needs
+    // the quotients of non-zero operands in range.
+    let r = if lvl == LVL_FREE {
+        round0(hi, k, rne)
+    } else if lvl == LVL_NONE {
         fin0(hi, k, rne)
     } else {
         fin(hi, lo, k, rne)
@@ -250,6 +281,10 @@ pub(crate) fn div1(x: f64, y: f64, k: &K, lvl: u8, rne: bool) -> f64 {
 pub(crate) fn sqrt1(x: f64, k: &K, lvl: u8, rne: bool) -> f64 {
     let a = x.abs();
     let s = a.sqrt();
+    if lvl == LVL_FREE {
+        // `sqrt(|x|)` is never `-0.0`.
+        return round0(s, k, rne);
+    }
     if lvl == LVL_NONE {
         return fin0(s, k, rne);
     }
@@ -275,6 +310,10 @@ pub(crate) const LVL_NONE: u8 = 0;
 pub(crate) const LVL_CHEAP: u8 = 1;
 /// Residual level: the full error term (TwoSum, or Dekker's TwoProduct).
 pub(crate) const LVL_FULL: u8 = 2;
+/// Residual level: as [`LVL_NONE`] (no error term), and no range clamp either
+/// ([`round0`]): only where the caller proved every result zero or in range
+/// (`emu::bounds`).
+pub(crate) const LVL_FREE: u8 = 3;
 
 /// The residual level of `+ -` (`p` limit 26), `*` (exact up to 26), `/` (26) and `sqrt` (25).
 pub(crate) fn level(k: &K, limit: u32, cheap_trunc: bool) -> u8 {
@@ -321,6 +360,8 @@ pub(crate) fn map2<const MAX: bool>(
         }};
     }
     crate::simd::dispatch512!(match (lvl, k.rne) {
+        (LVL_FREE, false) => lp!(LVL_FREE, false),
+        (LVL_FREE, true) => lp!(LVL_FREE, true),
         (LVL_NONE, false) => lp!(LVL_NONE, false),
         (LVL_NONE, true) => lp!(LVL_NONE, true),
         (LVL_CHEAP, false) => lp!(LVL_CHEAP, false),
@@ -362,6 +403,8 @@ pub(crate) fn map1<const MAX: bool>(
         }};
     }
     crate::simd::dispatch512!(match (lvl, k.rne) {
+        (LVL_FREE, false) => lp!(LVL_FREE, false),
+        (LVL_FREE, true) => lp!(LVL_FREE, true),
         (LVL_NONE, false) => lp!(LVL_NONE, false),
         (LVL_NONE, true) => lp!(LVL_NONE, true),
         (LVL_CHEAP, false) => lp!(LVL_CHEAP, false),
@@ -463,5 +506,85 @@ mod tests {
             }
         }
         assert!(n > 400_000, "{n}");
+    }
+
+    /// [`round0`] equals [`fin0`] bit for bit on every pattern whose rounded value is zero
+    /// (`+0.0`) or inside `[min, max]` in magnitude, and differs on the others (the ones the
+    /// clamp exists for: rounded past `max`, below `min`, infinities and NaNs), for the
+    /// patterns around each format's `min`, `max` and rounding midpoints and random ones,
+    /// exponent widths 2 to 10 and both modes. Also what the element functions at
+    /// [`LVL_FREE`] give: [`mul1`] makes a `-0.0` product `+0.0`, as the clamp does.
+    #[test]
+    fn round0_is_fin0_inside_the_range() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let (mut same, mut differ) = (0, 0);
+        for (e, m) in [(2, 1), (3, 5), (5, 8), (8, 16), (8, 23), (8, 25), (10, 20)] {
+            let f = Float::new(e, m).unwrap();
+            for round in [Round::NearestEven, Round::Truncate] {
+                let k = K::new(&f, round);
+                let mut pats: Vec<u64> = (0..5_000).map(|_| next()).collect();
+                // Random binary64 values inside the format's exponent range.
+                let span = (f.emax() - f.emin() + 1) as u64;
+                for _ in 0..5_000 {
+                    let r = next();
+                    let e = (f.emin() as i64 + (r % span) as i64 + 1023) as u64;
+                    pats.push((r & SIGN) | (e << 52) | (next() >> 12));
+                }
+                for base in [k.min.to_bits(), k.max.to_bits(), 0x7ff0_0000_0000_0000, 0] {
+                    for delta in 0..4u64 {
+                        for off in [0u64, k.half, k.mask, k.mask + 1] {
+                            for sign in [0, SIGN] {
+                                pats.push(base.wrapping_add(off).wrapping_add(delta) | sign);
+                                pats.push(base.wrapping_sub(off).wrapping_sub(delta) | sign);
+                            }
+                        }
+                    }
+                }
+                for &p in &pats {
+                    let hi = f64::from_bits(p);
+                    let r = round0(hi, &k, k.rne);
+                    let c = fin0(hi, &k, k.rne);
+                    let a = r.abs();
+                    if r.to_bits() == 0 || (a >= k.min && a <= k.max) {
+                        assert_eq!(r.to_bits(), c.to_bits(), "{f} {round:?} {p:#x}");
+                        same += 1;
+                    } else if a != 0.0 {
+                        assert_ne!(r.to_bits(), c.to_bits(), "{f} {round:?} {p:#x}");
+                        differ += 1;
+                    } else {
+                        // `-0.0`: the clamp gives `+0.0`.
+                        assert_eq!(c.to_bits(), 0);
+                    }
+                }
+                // The element functions, free and clamped, on operands whose results are
+                // in range, and on a `-0.0` product.
+                let ops = if e >= 3 {
+                    &[(1.5, -2.25), (-3.0, 0.0), (0.0, -1.0), (0.75, 0.5)][..]
+                } else {
+                    &[]
+                };
+                for &(x, y) in ops {
+                    let x = f.round_value(x, Round::NearestEven);
+                    let y = f.round_value(y, Round::NearestEven);
+                    assert_eq!(
+                        mul1(x, y, &k, LVL_FREE, k.rne).to_bits(),
+                        mul1(x, y, &k, LVL_NONE, k.rne).to_bits(),
+                        "{f} {x} * {y}"
+                    );
+                    assert_eq!(
+                        add1(x, -y, &k, LVL_FREE, k.rne).to_bits(),
+                        add1(x, -y, &k, LVL_NONE, k.rne).to_bits(),
+                        "{f} {x} - {y}"
+                    );
+                }
+            }
+        }
+        assert!(same > 60_000 && differ > 50_000, "{same} {differ}");
     }
 }

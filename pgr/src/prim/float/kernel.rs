@@ -208,6 +208,45 @@ fn fixup(f: &Float, kernel: Kernel, x: &[f64], z: &mut [f64]) {
 /// The fast unit over values (format values in, format values out); the same bits as
 /// [`kernel_ref`]. The slices must have equal lengths.
 pub fn kernel_fast(kernel: Kernel, f: &Float, x: &[f64], z: &mut [f64]) -> Result<()> {
+    kernel_fast_impl(kernel, f, x, z, false)
+}
+
+/// Whether the unit of format `f` has a loop without the range clamps of its steps
+/// ([`kernel_fast_free`]), and the smallest non-zero `|x|` for which it gives the same
+/// bits. `None` where there is no such loop (error terms needed, the `exp = 11` fix-up,
+/// or a range too narrow for the proof below).
+///
+/// Why the same bits: the unit's result is one piece's, selected by `a = |x|` (zero
+/// beyond); the other piece's steps are not observed. Every step of the selected piece
+/// is a primitive whose clamped and unclamped results agree when the rounded result is
+/// zero or in `[min, max]` ([`fast::round0`]; the products add `+0.0`). Inner piece
+/// (`a < 1`, `a >= a0 > 0`, or `a = 0`): `q = sqrt(a)` in `[sqrt(a0) / 2, 1]`,
+/// `s1 = 0.75 q`, `s2 = s1 - 1.5` in `[-1.5, -0.75]` (rounded, within a factor 2),
+/// `s3 = a s2` at least `a0 / 2` in magnitude (or `-0.0 + 0.0 = +0.0` for `a = 0`, as the
+/// clamp gives), `1 + s3` in `[0.25, 1]`; `d1 = 2.25 q`, `d1 - 3` in `[-3, -0.75]`. Outer
+/// piece (`1 <= a < 4`): `q` in `[1, 2]` is a multiple of `2^-m`, so `t = 2 - q` is zero or at
+/// least `2^-m`, `t^2 >= 2^-2m`, `t^3 >= 2^-3m`, `t^3 / 4 >= 2^(-3m-2)`,
+/// `0.75 t^2 >= 2^(-2m-1)`, its quotient by `q <= 2` at least `2^(-2m-2)`; every one at
+/// most 8 in magnitude. So with `min <= 2^(-3m-3)`, `max >= 8` and `a0 >= 2 min` (every
+/// bound above halved once more for the roundings) no selected step leaves the range.
+pub(crate) fn free_from(f: &Float) -> Option<f64> {
+    let k = K::new(f, RNE);
+    let m = f.man_bits() as i32;
+    let ok = level_of(&k) == fast::LVL_NONE
+        && !k.edge
+        && f.min_positive() <= 2f64.powi(-3 * m - 3)
+        && f.max_value() >= 8.0;
+    ok.then(|| 2.0 * f.min_positive())
+}
+
+/// [`kernel_fast`] without the range clamps of the steps where [`free_from`] allows it:
+/// the same bits as [`kernel_fast`] when every non-zero `|x|` is at least `free_from(f)`
+/// (the caller proves it); else the same loop as [`kernel_fast`].
+pub(crate) fn kernel_fast_free(kernel: Kernel, f: &Float, x: &[f64], z: &mut [f64]) -> Result<()> {
+    kernel_fast_impl(kernel, f, x, z, free_from(f).is_some())
+}
+
+fn kernel_fast_impl(kernel: Kernel, f: &Float, x: &[f64], z: &mut [f64], free: bool) -> Result<()> {
     super::check_len(
         match kernel {
             Kernel::W => "pg_float_wtable",
@@ -233,7 +272,9 @@ pub fn kernel_fast(kernel: Kernel, f: &Float, x: &[f64], z: &mut [f64]) -> Resul
             }
         };
     }
-    crate::simd::dispatch512!(if level_of(&k) == fast::LVL_NONE {
+    crate::simd::dispatch512!(if free {
+        lp!(fast::LVL_FREE)
+    } else if level_of(&k) == fast::LVL_NONE {
         lp!(fast::LVL_NONE)
     } else {
         lp!(fast::LVL_FULL)
@@ -248,6 +289,26 @@ pub fn kernel_fast(kernel: Kernel, f: &Float, x: &[f64], z: &mut [f64]) -> Resul
 /// `2 - q` and its square: the same operations, so the same bits as [`kernel_fast`] of each.
 /// The slices must have equal lengths.
 pub fn kernel_pair_fast(f: &Float, x: &[f64], zw: &mut [f64], zdw: &mut [f64]) -> Result<()> {
+    kernel_pair_impl(f, x, zw, zdw, false)
+}
+
+/// [`kernel_pair_fast`] without the range clamps, as [`kernel_fast_free`].
+pub(crate) fn kernel_pair_fast_free(
+    f: &Float,
+    x: &[f64],
+    zw: &mut [f64],
+    zdw: &mut [f64],
+) -> Result<()> {
+    kernel_pair_impl(f, x, zw, zdw, free_from(f).is_some())
+}
+
+fn kernel_pair_impl(
+    f: &Float,
+    x: &[f64],
+    zw: &mut [f64],
+    zdw: &mut [f64],
+    free: bool,
+) -> Result<()> {
     super::check_len("pg_float_wtable", &[x.len(), zw.len(), zdw.len()])?;
     let k = K::new(f, RNE);
     let c = Consts::new(f);
@@ -258,7 +319,9 @@ pub fn kernel_pair_fast(f: &Float, x: &[f64], zw: &mut [f64], zdw: &mut [f64]) -
             }
         };
     }
-    crate::simd::dispatch512!(if level_of(&k) == fast::LVL_NONE {
+    crate::simd::dispatch512!(if free {
+        lp!(fast::LVL_FREE)
+    } else if level_of(&k) == fast::LVL_NONE {
         lp!(fast::LVL_NONE)
     } else {
         lp!(fast::LVL_FULL)
@@ -297,6 +360,31 @@ mod tests {
         kernel_pair_fast(f, x, &mut w, &mut dw).unwrap();
         kernel_fast(Kernel::W, f, x, &mut w1).unwrap();
         kernel_fast(Kernel::DW, f, x, &mut dw1).unwrap();
+        // The loops without the clamps, where the format has them, on the inputs of the
+        // proof (`free_from`): zero, or at least `a0` in magnitude.
+        let a0 = free_from(f);
+        let xf: Vec<f64> = match a0 {
+            Some(a0) => x
+                .iter()
+                .copied()
+                .filter(|v| *v == 0.0 || v.abs() >= a0)
+                .collect(),
+            None => Vec::new(),
+        };
+        let (mut wf, mut dwf) = (vec![5.0; xf.len()], vec![5.0; xf.len()]);
+        let (mut wf1, mut dwf1) = (vec![3.0; xf.len()], vec![3.0; xf.len()]);
+        kernel_pair_fast_free(f, &xf, &mut wf, &mut dwf).unwrap();
+        kernel_fast_free(Kernel::W, f, &xf, &mut wf1).unwrap();
+        kernel_fast_free(Kernel::DW, f, &xf, &mut dwf1).unwrap();
+        for (i, &v) in xf.iter().enumerate() {
+            let p = f.value_to_pattern(v);
+            let rw = f.pattern_to_value(kernel_ref(Kernel::W, f, p));
+            let rd = f.pattern_to_value(kernel_ref(Kernel::DW, f, p));
+            assert_eq!(wf[i].to_bits(), rw.to_bits(), "{f} free w pair at {v:e}");
+            assert_eq!(wf1[i].to_bits(), rw.to_bits(), "{f} free w at {v:e}");
+            assert_eq!(dwf[i].to_bits(), rd.to_bits(), "{f} free dw pair at {v:e}");
+            assert_eq!(dwf1[i].to_bits(), rd.to_bits(), "{f} free dw at {v:e}");
+        }
         let mut nonzero = 0;
         for (i, &v) in x.iter().enumerate() {
             let p = f.value_to_pattern(v);
@@ -316,7 +404,12 @@ mod tests {
     #[test]
     fn fast_equals_reference_on_every_float_8_16_value() {
         let f = Float::new(8, 16).unwrap();
-        let x = inputs(&f, -24, 3, 1);
+        let mut x = inputs(&f, -24, 3, 1);
+        // The smallest inputs of the loops without the clamps (`free_from`: `2 min`), every
+        // mantissa of their binades, and a coarse sweep between.
+        x.extend(inputs(&f, -127, -125, 1));
+        x.extend(inputs(&f, -125, -24, 251));
+        assert!(free_from(&f).is_some_and(|a0| a0 == 2.0 * f.min_positive()));
         for level in [None, Some(crate::simd::Level::Portable)] {
             crate::simd::force(level);
             check(&f, &x);

@@ -226,7 +226,30 @@ impl FloatBinary {
     /// The fast version over values: `z[i] = x[i] op y[i]`. The slices must have equal
     /// lengths.
     pub fn eval_fast(&self, x: &[f64], y: &[f64], z: &mut [f64]) -> Result<()> {
-        self.fast_impl::<false>(x, y, z).map(|_| ())
+        self.fast_impl::<false, false>(x, y, z).map(|_| ())
+    }
+
+    /// Whether [`eval_fast_free`](Self::eval_fast_free) leaves out the range clamp: the
+    /// binary64 result needs no error term and no `exp = 11` fix-up.
+    pub(crate) fn can_run_free(&self) -> bool {
+        let k = K::new(&self.format, self.round);
+        !k.edge
+            && match self.op {
+                BinaryOp::Add | BinaryOp::Sub | BinaryOp::UnsignedAdd => {
+                    fast::level(&k, 26, false) == fast::LVL_NONE
+                }
+                BinaryOp::Mult => k.p <= 26,
+                BinaryOp::Div => fast::level(&k, 26, true) == fast::LVL_NONE,
+            }
+    }
+
+    /// [`eval_fast`](Self::eval_fast) without the range clamp where
+    /// [`can_run_free`](Self::can_run_free) (else the same loop as `eval_fast`): the same
+    /// bits as `eval_fast` wherever every exact result of non-zero operands (and non-zero
+    /// divisor) is, once rounded, in `[min, max]` in magnitude; the caller proves that
+    /// (`emu::bounds`).
+    pub(crate) fn eval_fast_free(&self, x: &[f64], y: &[f64], z: &mut [f64]) -> Result<()> {
+        self.fast_impl::<false, true>(x, y, z).map(|_| ())
     }
 
     /// [`eval_fast`](Self::eval_fast), and whether some result's magnitude reached the
@@ -239,10 +262,10 @@ impl FloatBinary {
         y: &[f64],
         z: &mut [f64],
     ) -> Result<Option<bool>> {
-        self.fast_impl::<true>(x, y, z)
+        self.fast_impl::<true, false>(x, y, z)
     }
 
-    fn fast_impl<const MAX: bool>(
+    fn fast_impl<const MAX: bool, const FREE: bool>(
         &self,
         x: &[f64],
         y: &[f64],
@@ -250,7 +273,15 @@ impl FloatBinary {
     ) -> Result<Option<bool>> {
         check_len(self.op.name(), &[x.len(), y.len(), z.len()])?;
         let k = K::new(&self.format, self.round);
-        let add_lvl = fast::level(&k, 26, false);
+        // Without the clamp where asked for and possible.
+        let free = |lvl: u8| {
+            if FREE && lvl == fast::LVL_NONE && !k.edge {
+                fast::LVL_FREE
+            } else {
+                lvl
+            }
+        };
+        let add_lvl = free(fast::level(&k, 26, false));
         let hit = match self.op {
             BinaryOp::Add => fast::map2::<MAX>(x, y, z, &k, add_lvl, |a, b, k, e, r| {
                 fast::add1(a, b, k, e, r)
@@ -269,11 +300,11 @@ impl FloatBinary {
             }
             BinaryOp::Mult => {
                 // Products of two p <= 26 bit significands are exact in binary64.
-                let lvl = if k.p > 26 {
+                let lvl = free(if k.p > 26 {
                     fast::LVL_FULL
                 } else {
                     fast::LVL_NONE
-                };
+                });
                 let hit = fast::map2::<MAX>(x, y, z, &k, lvl, fast::mul1);
                 if k.edge {
                     fixup_binary(&self.format, x, y, z, |a, b| self.eval_ref(a, b));
@@ -281,7 +312,7 @@ impl FloatBinary {
                 hit
             }
             BinaryOp::Div => {
-                let lvl = fast::level(&k, 26, true);
+                let lvl = free(fast::level(&k, 26, true));
                 let hit = fast::map2::<MAX>(x, y, z, &k, lvl, fast::div1);
                 if k.edge {
                     fixup_binary(&self.format, x, y, z, |a, b| self.eval_ref(a, b));
@@ -394,20 +425,51 @@ impl FloatUnary {
 
     /// The fast version over values: `z[i] = op(x[i])`. The slices must have equal lengths.
     pub fn eval_fast(&self, x: &[f64], z: &mut [f64]) -> Result<()> {
-        self.fast_impl::<false>(x, z).map(|_| ())
+        self.fast_impl::<false, false>(x, z).map(|_| ())
+    }
+
+    /// Whether [`eval_fast_free`](Self::eval_fast_free) leaves out the range clamp (as
+    /// [`FloatBinary::can_run_free`]; `Abs` and `Negate` have none).
+    pub(crate) fn can_run_free(&self) -> bool {
+        let k = K::new(&self.format, self.round);
+        !k.edge
+            && match self.op {
+                UnaryOp::Sqrt => fast::level(&k, 25, true) == fast::LVL_NONE,
+                UnaryOp::Square => k.p <= 26,
+                UnaryOp::Recipro => fast::level(&k, 26, true) == fast::LVL_NONE,
+                UnaryOp::ExpAdd(sh) => sh.unsigned_abs() <= 1022,
+                UnaryOp::Abs | UnaryOp::Negate => false,
+            }
+    }
+
+    /// [`eval_fast`](Self::eval_fast) without the range clamp where
+    /// [`can_run_free`](Self::can_run_free), as [`FloatBinary::eval_fast_free`].
+    pub(crate) fn eval_fast_free(&self, x: &[f64], z: &mut [f64]) -> Result<()> {
+        self.fast_impl::<false, true>(x, z).map(|_| ())
     }
 
     /// [`eval_fast`](Self::eval_fast), and whether some result's magnitude reached the
     /// format's largest, found in the same loop (as [`FloatBinary::eval_fast_max`]); `None`
     /// where the results come from another loop or are patched afterwards.
     pub(crate) fn eval_fast_max(&self, x: &[f64], z: &mut [f64]) -> Result<Option<bool>> {
-        self.fast_impl::<true>(x, z)
+        self.fast_impl::<true, false>(x, z)
     }
 
-    fn fast_impl<const MAX: bool>(&self, x: &[f64], z: &mut [f64]) -> Result<Option<bool>> {
+    fn fast_impl<const MAX: bool, const FREE: bool>(
+        &self,
+        x: &[f64],
+        z: &mut [f64],
+    ) -> Result<Option<bool>> {
         check_len(self.op.name(), &[x.len(), z.len()])?;
         let f = &self.format;
         let k = K::new(f, self.round);
+        let free = |lvl: u8| {
+            if FREE && lvl == fast::LVL_NONE && !k.edge {
+                fast::LVL_FREE
+            } else {
+                lvl
+            }
+        };
         let fixup = |z: &mut [f64]| {
             if k.edge {
                 for (&a, r) in x.iter().zip(z.iter_mut()) {
@@ -419,23 +481,23 @@ impl FloatUnary {
         };
         let hit = match self.op {
             UnaryOp::Sqrt => {
-                let lvl = fast::level(&k, 25, true);
+                let lvl = free(fast::level(&k, 25, true));
                 let hit = fast::map1::<MAX>(x, z, &k, lvl, fast::sqrt1);
                 fixup(z);
                 (!k.edge).then_some(hit)
             }
             UnaryOp::Square => {
-                let lvl = if k.p > 26 {
+                let lvl = free(if k.p > 26 {
                     fast::LVL_FULL
                 } else {
                     fast::LVL_NONE
-                };
+                });
                 let hit = fast::map1::<MAX>(x, z, &k, lvl, |a, k, e, r| fast::mul1(a, a, k, e, r));
                 fixup(z);
                 (!k.edge).then_some(hit)
             }
             UnaryOp::Recipro => {
-                let lvl = fast::level(&k, 26, true);
+                let lvl = free(fast::level(&k, 26, true));
                 let hit =
                     fast::map1::<MAX>(x, z, &k, lvl, |a, k, e, r| fast::div1(1.0, a, k, e, r));
                 fixup(z);
@@ -462,8 +524,15 @@ impl FloatUnary {
                     x,
                     z,
                     &k,
-                    fast::LVL_NONE,
-                    move |a, k, _, r| fast::fin0(a * scale, k, r),
+                    free(fast::LVL_NONE),
+                    move |a, k, e, r| {
+                        if e == fast::LVL_FREE {
+                            // `a * 2^sh` of a `+0.0` is `+0.0`.
+                            fast::round0(a * scale, k, r)
+                        } else {
+                            fast::fin0(a * scale, k, r)
+                        }
+                    },
                 ))
             }
             UnaryOp::ExpAdd(sh) => {
