@@ -216,7 +216,14 @@ fn derive(em: &Emulator, b: &[Option<Bound>], id: usize) -> (Option<Bound>, bool
                     };
                     let same = (x.pos && ys_pos) || (x.neg && ys_neg);
                     let lo = if same {
-                        x.lo.min(y.lo)
+                        // At least each operand that is never zero (both >= 0, or both
+                        // <= 0), and a non-zero operand when both may be zero.
+                        match (x.zero, y.zero) {
+                            (false, false) => x.lo.max(y.lo),
+                            (true, false) => y.lo,
+                            (false, true) => x.lo,
+                            (true, true) => x.lo.min(y.lo),
+                        }
                     } else {
                         x.quantum(fx.man_bits()).min(y.quantum(fy.man_bits()))
                     };
@@ -232,9 +239,11 @@ fn derive(em: &Emulator, b: &[Option<Bound>], id: usize) -> (Option<Bound>, bool
                     (c, c)
                 }
                 BinaryOp::Mult => {
+                    // A node times itself is a square.
+                    let square = node.inputs.first() == node.inputs.get(1);
                     let c = widen(x.lo * y.lo, x.hi * y.hi, m)
                         .signs(
-                            (x.pos && y.pos) || (x.neg && y.neg),
+                            square || (x.pos && y.pos) || (x.neg && y.neg),
                             (x.pos && y.neg) || (x.neg && y.pos),
                         )
                         .zero(x.zero || y.zero);
@@ -350,26 +359,157 @@ fn finish(core: Bound, out: Bound, f: &Float, can: bool) -> (Option<Bound>, bool
 }
 
 /// The bounds of every node (`b`: the known ones, the per-i nodes' and j inputs', `None`
-/// elsewhere, filled in here) and whether each runs free (`free`, one per node).
+/// elsewhere, filled in here) and whether each runs free (`free`, one per node). Returns
+/// whether some node with a loop without the clamp was not proved free: then the
+/// evaluator refines the bounds block by block ([`refine`], [`measured`]).
 pub(super) fn free_nodes(
     em: &Emulator,
     per_block: &[usize],
     b: &mut [Option<Bound>],
     free: &mut [bool],
-) {
+) -> bool {
     free.fill(false);
-    let all = unproved();
     let mut n = 0;
+    let mut left = false;
     for &id in per_block {
         if matches!(em.units[id], Unit::InputJ(_)) {
             continue;
         }
-        let (bound, f) = derive(em, b, id);
-        b[id] = bound;
-        free[id] = f || (all && can_run_free(em, id));
+        free[id] = refine(em, b, id);
         n += u64::from(free[id]);
+        left |= !free[id] && can_run_free(em, id);
     }
     FREE_NODES.fetch_add(n, Ordering::Relaxed);
+    left
+}
+
+/// Which nodes the evaluator handles block by block after [`free_nodes`] left some unit
+/// unproved: `meas[id]`, its bound is measured over each block ([`measured`]; the masks and
+/// the units not proved free, where a node of `redo` reads them), and `redo[id]`, its
+/// bound and freedom are derived again before each block ([`refine`]; every node that reads
+/// a measured one, directly or through others). Returns whether there is any.
+pub(super) fn plan_refine(
+    em: &Emulator,
+    per_block: &[usize],
+    free: &[bool],
+    meas: &mut [bool],
+    redo: &mut [bool],
+) -> bool {
+    let nodes = &em.pipeline.nodes;
+    meas.fill(false);
+    redo.fill(false);
+    let mut seed = vec![false; nodes.len()];
+    for &id in per_block {
+        seed[id] =
+            matches!(em.units[id], Unit::FMask { .. }) || (can_run_free(em, id) && !free[id]);
+    }
+    for &id in per_block {
+        if matches!(em.units[id], Unit::InputJ(_)) || em.units[id].is_accumulator() {
+            continue;
+        }
+        redo[id] = nodes[id]
+            .inputs
+            .iter()
+            .any(|&x| x < id && (seed[x] || redo[x]));
+    }
+    for &id in per_block {
+        for &x in &nodes[id].inputs {
+            if x < id && redo[id] && (seed[x] || redo[x]) && measures(em, x, false) {
+                meas[x] = true;
+            }
+        }
+    }
+    redo.iter().any(|&r| r)
+}
+
+/// Node `id`'s bound from its inputs' (into `b[id]`), and whether it runs free. The
+/// evaluator calls it before each block's loop of the node where [`free_nodes`] left
+/// some node unproved, after replacing the bounds of the nodes that ran with their clamp
+/// by their values' over the block ([`measured`]): tighter than any derived bound.
+pub(super) fn refine(em: &Emulator, b: &mut [Option<Bound>], id: usize) -> bool {
+    if matches!(em.units[id], Unit::InputJ(_)) {
+        return false;
+    }
+    let (bound, f) = derive(em, b, id);
+    b[id] = bound;
+    f || (unproved() && can_run_free(em, id))
+}
+
+/// Whether node `id` gets its bound measured over each block ([`measured`]) when the
+/// bounds are refined block by block (`free`: it ran without its clamp): the float units
+/// that ran with their clamp (the derived bound did not prove them in range, so their
+/// values' bound is tighter), and the masks (`pg_float_mask`), whose derived bound is
+/// their input's, though they keep only some of its values (in `sph_force`, `mu` keeps
+/// the negative `mu_ij` of approaching pairs: measured, it has a sign, and every unit
+/// after it runs free).
+pub(super) fn measures(em: &Emulator, id: usize, free: bool) -> bool {
+    match em.units[id] {
+        Unit::FBin(_) | Unit::FUn(_) | Unit::FKernel { .. } => !free,
+        Unit::FMask { .. } => true,
+        _ => false,
+    }
+}
+
+/// The bound of the values `xs` (a block of one node), in one pass that vectorises.
+pub(super) fn measured(xs: &[f64]) -> Bound {
+    const W: usize = 8;
+    let mut lo = [f64::INFINITY; W];
+    let mut hi = [0.0f64; W];
+    let (mut npos, mut nneg, mut nzero) = ([0u64; W], [0u64; W], [0u64; W]);
+    crate::simd::dispatch!({
+        let mut chunks = xs.chunks_exact(W);
+        for c in &mut chunks {
+            for l in 0..W {
+                let v = c[l];
+                let a = v.abs();
+                // A zero (or NaN: never a format value) leaves `lo` alone.
+                let nz = if a > 0.0 { a } else { f64::INFINITY };
+                lo[l] = if nz < lo[l] { nz } else { lo[l] };
+                hi[l] = if a > hi[l] { a } else { hi[l] };
+                npos[l] += u64::from(v > 0.0);
+                nneg[l] += u64::from(v < 0.0);
+                nzero[l] += u64::from(a == 0.0);
+            }
+        }
+        for (l, &v) in chunks.remainder().iter().enumerate() {
+            let a = v.abs();
+            let nz = if a > 0.0 { a } else { f64::INFINITY };
+            lo[l] = if nz < lo[l] { nz } else { lo[l] };
+            hi[l] = if a > hi[l] { a } else { hi[l] };
+            npos[l] += u64::from(v > 0.0);
+            nneg[l] += u64::from(v < 0.0);
+            nzero[l] += u64::from(a == 0.0);
+        }
+    });
+    let sum = |x: &[u64; W]| x.iter().sum::<u64>();
+    let n = xs.len() as u64;
+    let (p, q, z) = (sum(&npos), sum(&nneg), sum(&nzero));
+    Bound {
+        lo: lo.iter().fold(f64::INFINITY, |a, &b| a.min(b)),
+        hi: hi.iter().fold(0.0, |a, &b| a.max(b)),
+        pos: q == 0,
+        neg: p == 0,
+        // Anything not counted (a NaN) makes the bound useless: no sign, and `lo` 0.
+        zero: z > 0 || p + q + z != n,
+    }
+    .nan_safe(p + q + z == n)
+}
+
+impl Bound {
+    /// `self` if `ok`, else a bound that proves nothing.
+    fn nan_safe(self, ok: bool) -> Bound {
+        if ok {
+            self
+        } else {
+            Bound {
+                lo: 0.0,
+                hi: f64::INFINITY,
+                pos: false,
+                neg: false,
+                zero: true,
+            }
+        }
+    }
 }
 
 /// Whether node `id` has a loop without the clamp.
@@ -379,5 +519,48 @@ fn can_run_free(em: &Emulator, id: usize) -> bool {
         Unit::FUn(p) => p.can_run_free(),
         Unit::FKernel { float, .. } => kernel::free_from(float).is_some(),
         _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`measured`] (the vectorised pass) equals [`Bound::of`] (the plain one) on blocks of
+    /// every length to 40 with zeros, both signs and a wide range of magnitudes, and proves
+    /// nothing about a block with a NaN.
+    #[test]
+    fn measured_equals_the_plain_bound() {
+        let mut s = 0x1234_5678_9abc_def1u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for len in 0..40 {
+            for kind in 0..4 {
+                let xs: Vec<f64> = (0..len)
+                    .map(|_| {
+                        let r = next();
+                        let v = f64::from_bits((r >> 12) | (((r % 200) + 923) << 52));
+                        match (kind, r % 5) {
+                            (0, _) => v,
+                            (1, _) => -v,
+                            (_, 0) => 0.0,
+                            (_, 1) => -v,
+                            _ => v,
+                        }
+                    })
+                    .collect();
+                assert_eq!(measured(&xs), Bound::of(&xs), "{xs:?}");
+                if len > 0 {
+                    let mut bad = xs.clone();
+                    bad[len / 2] = f64::NAN;
+                    let b = measured(&bad);
+                    assert!(b.lo == 0.0 && b.hi == f64::INFINITY && b.zero, "{b:?}");
+                }
+            }
+        }
     }
 }

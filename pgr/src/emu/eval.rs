@@ -583,6 +583,13 @@ pub(super) struct Workspace {
     /// runs without the range clamp there.
     bound: Vec<Option<Bound>>,
     free: Vec<bool>,
+    /// Some node was not proved free for the whole i block: the bounds are refined block by
+    /// block, from the values of the nodes that ran with their clamp (`bounds::refine`).
+    refine: bool,
+    /// With `refine`: the nodes whose bound is measured over each block, and those
+    /// derived again before each block (`bounds::plan_refine`).
+    meas: Vec<bool>,
+    redo: Vec<bool>,
 }
 
 impl Workspace {
@@ -628,6 +635,9 @@ impl Workspace {
             spare_f,
             bound: vec![None; n],
             free: vec![false; n],
+            refine: false,
+            meas: vec![false; n],
+            redo: vec![false; n],
         }
     }
 }
@@ -807,6 +817,10 @@ fn step_elems(
     match (plan.kpair[id], &em.units[id]) {
         (KPair::Follow, _) => return Ok(()),
         (KPair::Lead { w, dw }, Unit::FKernel { float, .. }) => {
+            if ws.refine && ws.redo[w] {
+                ws.free[w] = bounds::refine(em, &mut ws.bound, w);
+                ws.free[dw] = bounds::refine(em, &mut ws.bound, dw);
+            }
             let (mut zw, mut zd) = (take(&mut ws.f[w]), take(&mut ws.f[dw]));
             let x = src_f(plan, ws, a, q0, len);
             if ws.free[w] && ws.free[dw] {
@@ -816,9 +830,20 @@ fn step_elems(
             }
             ws.f[w] = zw;
             ws.f[dw] = zd;
+            if ws.refine && !(ws.free[w] && ws.free[dw]) {
+                if ws.meas[w] {
+                    ws.bound[w] = Some(bounds::measured(&ws.f[w][..len]));
+                }
+                if ws.meas[dw] {
+                    ws.bound[dw] = Some(bounds::measured(&ws.f[dw][..len]));
+                }
+            }
             return Ok(());
         }
         _ => {}
+    }
+    if ws.refine && ws.redo[id] {
+        ws.free[id] = bounds::refine(em, &mut ws.bound, id);
     }
     match &em.units[id] {
         Unit::InputJ(_) if ni == 1 && plan.jdirect[id] => {}
@@ -940,6 +965,11 @@ fn step_elems(
             }
         }
     }
+    // A node that ran with its clamp, or a mask: its values' bound over the block, for
+    // the nodes that read it.
+    if ws.refine && ws.meas[id] && bounds::measures(em, id, ws.free[id]) {
+        ws.bound[id] = Some(bounds::measured(&ws.f[id][..len]));
+    }
     Ok(())
 }
 
@@ -1000,9 +1030,11 @@ fn one_iblock(
         }
     }
     if free {
-        bounds::free_nodes(em, &plan.per_block, &mut ws.bound, &mut ws.free);
+        ws.refine = bounds::free_nodes(em, &plan.per_block, &mut ws.bound, &mut ws.free)
+            && bounds::plan_refine(em, &plan.per_block, &ws.free, &mut ws.meas, &mut ws.redo);
     } else {
         ws.free.fill(false);
+        ws.refine = false;
     }
     let nres = em.acc_nodes.len();
     let real = out.len() / nres.max(1);
