@@ -3,11 +3,11 @@
 //! its loop without the range clamp (`fast::LVL_FREE`, `fast::round0`), with the same
 //! bits.
 //!
-//! A [`Bound`] says: every value `v` of the node is zero or `lo <= |v| <= hi`. The j
+//! A `Bound` says: every value `v` of the node is zero or `lo <= |v| <= hi`. The j
 //! inputs' bounds are taken from their columns once per j-set, the per-i nodes' (i inputs,
 //! constants, i-only operations) from their values in the block's lanes; every other node's
-//! follows from its inputs' by the rules of [`derive`], each a bound of the exact result
-//! widened for the roundings ([`widen`]), with the signs where they are known (all values
+//! follows from its inputs' by the rules of `derive`, each a bound of the exact result
+//! widened for the roundings (`widen`), with the signs where they are known (all values
 //! `>= 0`, or all `<= 0`). A sum of operands of one sign is at least its smaller non-zero
 //! operand; any other sum or difference is bounded below by the granularity of format
 //! values rather than their size (a difference of close values can be arbitrarily smaller
@@ -18,8 +18,8 @@
 //!
 //! A unit runs free when its results' bound (for a divide or reciprocal: of the quotients
 //! of non-zero operands; a zero divisor or dividend is overridden after the rounding) lies
-//! in `[min, max]` of its format: there [`fast::round0`] gives the bits of the clamp
-//! ([`fast::fin0`]). Checked runs (`run_words_checked`) always run the clamped loops.
+//! in `[min, max]` of its format: there `fast::round0` gives the bits of the clamp
+//! (`fast::fin0`). Checked runs (`run_words_checked`) always run the clamped loops.
 //! A bound that cannot be made (a node type without a rule, a NaN from the arithmetic of
 //! the bounds) is `None`, and nothing that reads it runs free.
 //!

@@ -85,7 +85,10 @@
 //!   take products of a kernel table or mask (the SPH stages), the pairs whose every term
 //!   is an exact `+0` (beyond 2h) are dropped per block before the remaining nodes run
 //!   (adding `+0` leaves a sum unchanged; the argument is on `Gate` in `eval.rs`); checked
-//!   runs evaluate every pair. Threads take whole 8-lane blocks, and a rest of fewer than
+//!   runs evaluate every pair. In unchecked runs the float units whose results provably
+//!   neither saturate nor flush (bounds from the i block's and the j-set's values,
+//!   [`bounds`]) run their loops without the range clamp, with the same bits.
+//!   Threads take whole 8-lane blocks, and a rest of fewer than
 //!   7 i-particles runs one lane at a time, so short runs (the mock device's few slots per
 //!   chip) do no wasted work. Tests prove both evaluators equal to the reference bit for
 //!   bit on every shipped pipeline.

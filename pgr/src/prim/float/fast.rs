@@ -46,6 +46,8 @@ pub(crate) struct K {
     max: f64,
     /// `-max`.
     nmax: f64,
+    /// `2^d + 1`, Veltkamp's splitting factor ([`round0`]).
+    split: f64,
     /// Round to nearest even (else truncate).
     pub rne: bool,
     /// Precision `p`.
@@ -67,6 +69,7 @@ impl K {
             min: f.min_positive(),
             max: f.max_value(),
             nmax: -f.max_value(),
+            split: (d as f64).exp2() + 1.0,
             rne: round == crate::format::Round::NearestEven,
             p: f.precision(),
             edge: f.exp_bits() == 11,
@@ -158,15 +161,29 @@ pub(crate) fn fin0(hi: f64, k: &K, rne: bool) -> f64 {
 /// (which changes no other value). Proof of the equality: with `|v| >= min` the flush
 /// test passes, and with `|v| <= max` both clamps return `v`; a zero `hi` rounds to a
 /// zero of the same sign.
+///
+/// Nearest even by Veltkamp's splitting, three binary64 operations instead of five on the
+/// pattern: with `c = hi (2^d + 1)`, `c - (c - hi)` is `hi` rounded to nearest even on
+/// `53 - d` bits (binary64 arithmetic in nearest-even, no overflow or underflow: true for
+/// the results of formats with up to 10 exponent bits inside their range; the callers
+/// have `d >= 27`, see [`free_ok`]). Tested against the pattern rounding of [`fin0`]
+/// (the test `round0_is_fin0_inside_the_range`: every kind of pattern inside the range,
+/// ties included).
 #[inline(always)]
 pub(crate) fn round0(hi: f64, k: &K, rne: bool) -> f64 {
-    let bits = hi.to_bits();
-    let r = if rne {
-        bits.wrapping_add(k.bias + ((bits >> k.d) & k.lsb)) & !k.mask
+    if rne {
+        let c = hi * k.split;
+        c - (c - hi)
     } else {
-        bits & !k.mask
-    };
-    f64::from_bits(r)
+        f64::from_bits(hi.to_bits() & !k.mask)
+    }
+}
+
+/// Whether the loops without the clamp ([`LVL_FREE`], [`round0`]) are correct for the
+/// format of `k`: exponent width at most 10 (no overflow or underflow inside binary64) and
+/// `p <= 26` (Veltkamp's splitting on `d >= 27` bits).
+pub(crate) fn free_ok(k: &K) -> bool {
+    !k.edge && k.p <= 26 && k.max < 1e300
 }
 
 /// Knuth's TwoSum: the error `a + b - fl(a + b)`, exact barring overflow.
@@ -534,7 +551,11 @@ mod tests {
                 for _ in 0..5_000 {
                     let r = next();
                     let e = (f.emin() as i64 + (r % span) as i64 + 1023) as u64;
-                    pats.push((r & SIGN) | (e << 52) | (next() >> 12));
+                    let v = (r & SIGN) | (e << 52) | (next() >> 12);
+                    pats.push(v);
+                    // Ties and their neighbours (the dropped bits exactly half, or next to it).
+                    let t = (v & !k.mask) | k.half;
+                    pats.extend([t, t.wrapping_add(1), t.wrapping_sub(1)]);
                 }
                 for base in [k.min.to_bits(), k.max.to_bits(), 0x7ff0_0000_0000_0000, 0] {
                     for delta in 0..4u64 {

@@ -233,7 +233,7 @@ pub(crate) fn free_from(f: &Float) -> Option<f64> {
     let k = K::new(f, RNE);
     let m = f.man_bits() as i32;
     let ok = level_of(&k) == fast::LVL_NONE
-        && !k.edge
+        && fast::free_ok(&k)
         && f.min_positive() <= 2f64.powi(-3 * m - 3)
         && f.max_value() >= 8.0;
     ok.then(|| 2.0 * f.min_positive())

@@ -233,7 +233,7 @@ impl FloatBinary {
     /// binary64 result needs no error term and no `exp = 11` fix-up.
     pub(crate) fn can_run_free(&self) -> bool {
         let k = K::new(&self.format, self.round);
-        !k.edge
+        fast::free_ok(&k)
             && match self.op {
                 BinaryOp::Add | BinaryOp::Sub | BinaryOp::UnsignedAdd => {
                     fast::level(&k, 26, false) == fast::LVL_NONE
@@ -275,7 +275,7 @@ impl FloatBinary {
         let k = K::new(&self.format, self.round);
         // Without the clamp where asked for and possible.
         let free = |lvl: u8| {
-            if FREE && lvl == fast::LVL_NONE && !k.edge {
+            if FREE && lvl == fast::LVL_NONE && fast::free_ok(&k) {
                 fast::LVL_FREE
             } else {
                 lvl
@@ -432,7 +432,7 @@ impl FloatUnary {
     /// [`FloatBinary::can_run_free`]; `Abs` and `Negate` have none).
     pub(crate) fn can_run_free(&self) -> bool {
         let k = K::new(&self.format, self.round);
-        !k.edge
+        fast::free_ok(&k)
             && match self.op {
                 UnaryOp::Sqrt => fast::level(&k, 25, true) == fast::LVL_NONE,
                 UnaryOp::Square => k.p <= 26,
@@ -464,7 +464,7 @@ impl FloatUnary {
         let f = &self.format;
         let k = K::new(f, self.round);
         let free = |lvl: u8| {
-            if FREE && lvl == fast::LVL_NONE && !k.edge {
+            if FREE && lvl == fast::LVL_NONE && fast::free_ok(&k) {
                 fast::LVL_FREE
             } else {
                 lvl
