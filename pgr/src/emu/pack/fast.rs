@@ -723,33 +723,45 @@ fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mu
         } => {
             let drop = 52 - man;
             let half = 1u64 << (drop - 1);
-            let mmask = (1u64 << man) - 1;
-            lanes::<MARK>(
-                xs,
-                pats,
-                slow,
-                #[inline(always)]
-                |x| {
-                    let v = (x + offset) * scale;
-                    let b = v.to_bits();
-                    let a = b & !SIGN;
-                    let eb = a >> 52;
-                    // Wrapping: no overflow (a < 2^63, half <= 2^51), and no overflow
-                    // check in the dev profile to stop the loop from vectorising.
-                    let q = a.wrapping_add(half - 1).wrapping_add((a >> drop) & 1) >> drop;
-                    let e = ((q >> man) as i64).wrapping_sub(1023);
-                    let zero = (a == 0) | (e < emin);
-                    let ok = ((a == 0) | ((eb != 0) & (eb != 0x7ff) & (e <= emax)))
-                        & !(positive & ((b >> 63 == 1) | zero));
-                    let pat = ((b >> 63) << sign_shift)
-                        | nonzero
-                        | (((e as u64) & emask) << man)
-                        | (q & mmask);
-                    let p = if zero { 0 } else { pat };
-                    let s = u64::from(!ok);
-                    (p, s)
-                },
-            )
+            // The rounded pattern `q` (biased exponent above `man` mantissa bits, a carry
+            // bumping the exponent; below 2^62): `e >= emin` is `q >= qmin`, `e <= emax`
+            // is `q < qtop`; every non-finite `v` has `q >= qtop` (`emax <= 1023`), and
+            // zero `q < qmin` (`emin >= -1022`).
+            let qmin = ((emin + 1023) as u64) << man;
+            let qtop = ((emax + 1024) as u64) << man;
+            // `(e & emask) << man | q & mmask` is `(q - 1023 << man) & field`.
+            let bias = 1023u64 << man;
+            let field = (emask << man) | ((1u64 << man) - 1);
+            let sign_down = 63 - sign_shift;
+            // Every condition is the sign bit of a wrapping difference (all operands are
+            // below 2^62), so that no boolean vector is formed and packed: the flag is
+            // non-zero exactly where the reference must decide.
+            let flag = move |x: f64, pos: u64| {
+                let v = (x + offset) * scale;
+                let b = v.to_bits();
+                let a = b & !SIGN;
+                // Wrapping: no overflow (a < 2^63, half <= 2^51), and no overflow
+                // check in the dev profile to stop the loop from vectorising.
+                let q = a.wrapping_add(half - 1).wrapping_add((a >> drop) & 1) >> drop;
+                // Sign bit: `q < qmin` (flushed to zero).
+                let z = q.wrapping_sub(qmin);
+                // Sign bit: `q >= qtop` (non-finite, or above the largest).
+                let above = qtop.wrapping_sub(1).wrapping_sub(q);
+                // Sign bit: `0 < a < 2^52`, a subnormal `v` (`a - 1` below `2^52 - 1`,
+                // and `a - 1` not wrapped).
+                let am1 = a.wrapping_sub(1);
+                let subnormal = am1.wrapping_sub((1 << 52) - 1) & !am1;
+                // `pfloat`: negative and flushed values are refused too.
+                let refused = (above | subnormal | ((b | z) & pos)) & SIGN;
+                let pat = ((b & SIGN) >> sign_down) | nonzero | (q.wrapping_sub(bias) & field);
+                let p = if (z as i64) < 0 { 0 } else { pat };
+                (p, refused)
+            };
+            if positive {
+                lanes::<MARK>(xs, pats, slow, |x| flag(x, SIGN))
+            } else {
+                lanes::<MARK>(xs, pats, slow, |x| flag(x, 0))
+            }
         }
     };
     any != 0
