@@ -688,13 +688,16 @@ fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mu
                     // z^15 leaves under 1e-14.
                     let z = (m - 1.0) / (m + 1.0);
                     let z2 = z * z;
-                    let series = 1.0
-                        + z2 * (1.0 / 3.0
-                            + z2 * (1.0 / 5.0
-                                + z2 * (1.0 / 7.0
-                                    + z2 * (1.0 / 9.0
-                                        + z2 * (1.0 / 11.0
-                                            + z2 * (1.0 / 13.0 + z2 * (1.0 / 15.0)))))));
+                    // Estrin's scheme (four independent pairs, then two, then one): a
+                    // chain a third as long as Horner's, whose latency the loop was bound
+                    // by; the same series, rounded differently by far less than the guard.
+                    let z4 = z2 * z2;
+                    let z8 = z4 * z4;
+                    let p01 = 1.0 + z2 * (1.0 / 3.0);
+                    let p23 = 1.0 / 5.0 + z2 * (1.0 / 7.0);
+                    let p45 = 1.0 / 9.0 + z2 * (1.0 / 11.0);
+                    let p67 = 1.0 / 13.0 + z2 * (1.0 / 15.0);
+                    let series = (p01 + z4 * p23) + z8 * (p45 + z4 * p67);
                     let log2m = 2.0 * z * series * std::f64::consts::LOG2_E;
                     let t = (ef + log2m) * tscale;
                     let kb = (t - 0.5) + MAGIC;
