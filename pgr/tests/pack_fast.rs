@@ -382,6 +382,72 @@ fn extremes_found_while_converting_equal_those_read_from_the_words() {
     );
 }
 
+#[test]
+fn extremes_across_spans_slow_blocks_and_ties_name_the_first_particle() {
+    // The j-load's extremes of fixed-point elements come from the inputs, carried over
+    // blocks and spans of particles, and from the patterns in a block with a slow element
+    // (one the batched loops leave to the reference). A pattern's extreme held by several
+    // particles, in a fast block before or after a slow one holding it too, and in other
+    // spans: the first particle is the one named, as `extremes` reads it from the words.
+    each_simd_level("extremes_across_spans", |level| {
+        for name in ["gravity_g5", "gravity_g5u", "gravity_lns17"] {
+            let c = codec(name);
+            for role in [Role::I, Role::J] {
+                let fixed: Vec<IfaceVar> = vars(&c, role)
+                    .into_iter()
+                    .filter(|v| matches!(v.format, Format::Fix(_)) && v.host.ends_with("[]"))
+                    .collect();
+                let n = 3000;
+                // (particle, offset from the element's least device value): all round to
+                // that value; `-0.5` ties to the even least value and is slow.
+                let layouts: [&[(usize, f64)]; 3] = [
+                    &[(700, 0.3), (1500, -0.5), (2000, 0.4)],
+                    &[(1500, -0.5), (2500, 0.2), (2501, 0.1)],
+                    &[
+                        (63, 0.1),
+                        (64, -0.5),
+                        (1023, 0.2),
+                        (1024, 0.2),
+                        (2999, -0.5),
+                    ],
+                ];
+                for (li, layout) in layouts.iter().enumerate() {
+                    let mut h = random_host(&c, role, n, &mut Rng(0xF1 + li as u64));
+                    for v in &fixed {
+                        let Format::Fix(f) = v.format else { continue };
+                        let (scale, offset) = v.scale_at(c.params()).expect("scale");
+                        let (lo, hi) = if v.unsigned {
+                            (0.0, f.mask() as f64)
+                        } else {
+                            (f.min_value() as f64, f.max_value() as f64)
+                        };
+                        let len = v.len as usize;
+                        let vals = h.values.get_mut(&base(v)).expect("values");
+                        for (k, &(p, d)) in layout.iter().enumerate() {
+                            // The least value on element 0, the greatest on the last.
+                            vals[p * len] = (lo + d) / scale - offset;
+                            vals[p * len + len - 1] = (hi - d.abs().min(0.49)) / scale - offset;
+                            if k == 0 && len > 1 {
+                                vals[(p + 1) % n * len + 1] = (hi - 0.3) / scale - offset;
+                            }
+                        }
+                    }
+                    let what = format!("{name} {role:?} layout {li} at {level:?}");
+                    let want = c.encode_reference(role, &h).expect(&what);
+                    let (words, ext) = c.encode_with_extremes(role, &h).expect(&what);
+                    assert_eq!(words, want, "{what}");
+                    assert_eq!(ext, c.extremes(role, &want, n).expect("extremes"), "{what}");
+                    let mut reused = vec![7u32; 5];
+                    let ext2 = c
+                        .encode_with_extremes_into(role, &h, &mut reused)
+                        .expect(&what);
+                    assert_eq!((reused, ext2), (want, ext), "{what}");
+                }
+            }
+        }
+    });
+}
+
 /// Buffers a caller may hand to the `_into` calls: empty, and holding other words, fewer
 /// and more than the result's, with spare capacity or without.
 fn used_buffers(len: usize) -> Vec<Vec<u32>> {

@@ -45,7 +45,7 @@ use crate::format::Format;
 use crate::ir::{Interface, Packing, Role};
 
 /// Particles per block (the buffers live on the stack).
-const BLOCK: usize = 256;
+const BLOCK: usize = 64;
 /// `1.5 * 2^52`: `(v + MAGIC)` has `round_ties_even(v)` in its low bits for `|v| < 2^51`.
 const MAGIC: f64 = 6_755_399_441_055_744.0;
 const SIGN: u64 = 1 << 63;
@@ -287,6 +287,11 @@ impl Plan {
             }
             base += len;
         }
+        // The tracked fixed-point columns' extremes from their inputs.
+        let mut inputs: Vec<Option<Inputs>> = cols
+            .iter()
+            .map(|&(c, _, _, _, tracked)| if tracked { Inputs::new(c) } else { None })
+            .collect();
         let longest = cols.iter().map(|c| c.0.places.len()).max().unwrap_or(0);
         let mut pats = vec![0u64; BLOCK * longest];
         let mut slow = vec![0u64; BLOCK * longest];
@@ -319,23 +324,39 @@ impl Plan {
                 }
                 dst
             };
-            for &(c, var, vals, base, tracked) in &cols {
+            for (&(c, var, vals, base, tracked), inputs) in cols.iter().zip(inputs.iter_mut()) {
                 let len = c.places.len();
                 let src = &vals[first * len..(first + m) * len];
                 let (pats, slow) = (&mut pats[..src.len()], &mut slow[..src.len()]);
-                if crate::simd::dispatch!(convert::<false>(c, src, pats, slow))
-                    && crate::simd::dispatch!(convert::<true>(c, src, pats, slow))
-                {
+                let any_slow = crate::simd::dispatch!(convert::<false>(c, src, pats, slow));
+                if any_slow && crate::simd::dispatch!(convert::<true>(c, src, pats, slow)) {
                     for ((p, &s), &x) in pats.iter_mut().zip(slow.iter()).zip(src) {
                         if s != 0 {
                             *p = host_to_device(var, x, c.scale, c.offset).ok()? as u64;
                         }
                     }
                 }
-                if tracked {
-                    scan_block(track, base, len, pats, first);
+                match inputs.as_mut() {
+                    Some(acc) if !any_slow => {
+                        acc.add(len, src, first);
+                        if acc.count >= Inputs::SPAN {
+                            acc.flush(track, base, c, vals);
+                        }
+                    }
+                    Some(acc) => {
+                        // Earlier particles first: ties keep the first particle.
+                        acc.flush(track, base, c, vals);
+                        scan_block(track, base, len, pats, first);
+                    }
+                    None if tracked => scan_block(track, base, len, pats, first),
+                    None => {}
                 }
                 scatter(&c.places, words, pats, dst);
+            }
+        }
+        for (&(c, _, vals, base, _), acc) in cols.iter().zip(inputs.iter_mut()) {
+            if let Some(acc) = acc {
+                acc.flush(track, base, c, vals);
             }
         }
         Some(())
@@ -394,25 +415,165 @@ impl Track {
     }
 
     /// [`Track::scan`] with the block's extremes `lo`, `hi` known (`lo > hi`: no particle).
+    #[inline(always)]
     fn fold(&mut self, lo: i64, hi: i64, pats: &[u64], len: usize, e: usize, first: usize) {
-        if lo > hi {
-            return;
-        }
-        let (lo, hi) = (i128::from(lo), i128::from(hi));
+        let value = |w: u64| self.value(w);
         let at = |want: i128| {
             pats.chunks_exact(len)
-                .position(|ps| self.value(ps[e]) == want)
+                .position(|ps| value(ps[e]) == want)
                 .map_or(first, |q| first + q)
         };
-        self.found = Some(match self.found {
-            None => (lo, at(lo), hi, at(hi)),
-            Some((glo, il, ghi, ih)) => {
-                let (a, ia) = if lo < glo { (lo, at(lo)) } else { (glo, il) };
-                let (b, ib) = if hi > ghi { (hi, at(hi)) } else { (ghi, ih) };
-                (a, ia, b, ib)
-            }
-        });
+        let found = fold_found(self.found, lo, hi, at);
+        self.found = found;
     }
+}
+
+/// `found` with the extremes `lo`, `hi` of later particles folded in (`lo > hi`: none);
+/// `at` gives the first of those particles holding a value, asked only for a new extreme.
+#[inline(always)]
+fn fold_found(
+    found: Option<(i128, usize, i128, usize)>,
+    lo: i64,
+    hi: i64,
+    at: impl Fn(i128) -> usize,
+) -> Option<(i128, usize, i128, usize)> {
+    if lo > hi {
+        return found;
+    }
+    let (lo, hi) = (i128::from(lo), i128::from(hi));
+    Some(match found {
+        None => (lo, at(lo), hi, at(hi)),
+        Some((glo, il, ghi, ih)) => {
+            // Ties keep the earlier particle.
+            let (a, ia) = if lo < glo { (lo, at(lo)) } else { (glo, il) };
+            let (b, ib) = if hi > ghi { (hi, at(hi)) } else { (ghi, ih) };
+            (a, ia, b, ib)
+        }
+    })
+}
+
+/// The extremes of a fixed-point column's elements found from its inputs, over the
+/// particles `from..` converted since the last [`Inputs::flush`]: each element's pattern
+/// is `round((x + offset) * scale)` (the `MAGIC` rounding of [`convert`], the very
+/// operations), monotonic in `x`, so the least and greatest pattern values are those of
+/// the least and greatest input (swapped when `scale < 0`). A binary64 minimum and maximum
+/// per four values, carried from block to block (where [`block_keys`] compares seven
+/// operations' worth of keys per block); the inputs are searched again only for a new
+/// extreme, for the first particle that holds it. Only blocks none of whose elements of
+/// the column was slow are added (a slow block is flushed before and scanned from its
+/// patterns), and at most [`Inputs::SPAN`] particles, so that a search stays in the cache.
+struct Inputs {
+    /// Lane `i` holds the extremes of element `i mod len` (`4 len` lanes: four particles
+    /// abreast).
+    lo: [f64; 16],
+    hi: [f64; 16],
+    /// The first particle added since the last flush.
+    from: usize,
+    /// The particles added since the last flush.
+    count: usize,
+}
+
+impl Inputs {
+    /// Particles between flushes.
+    const SPAN: usize = 1024;
+
+    /// For a tracked fixed-point column of at most four elements per particle.
+    fn new(c: &Column) -> Option<Inputs> {
+        (matches!(c.conv, Conv::Fix { .. }) && c.places.len() <= 4).then_some(Inputs {
+            lo: [f64::INFINITY; 16],
+            hi: [f64::NEG_INFINITY; 16],
+            from: 0,
+            count: 0,
+        })
+    }
+
+    /// Adds the block of inputs `src` of the particles `first..` (`len` per particle).
+    #[inline(always)]
+    fn add(&mut self, len: usize, src: &[f64], first: usize) {
+        if self.count == 0 {
+            self.from = first;
+        }
+        self.count += src.len() / len;
+        let (lo, hi) = (&mut self.lo, &mut self.hi);
+        match len {
+            1 => crate::simd::dispatch!(inputs_abreast::<1, 4>(src, lo, hi)),
+            2 => crate::simd::dispatch!(inputs_abreast::<2, 8>(src, lo, hi)),
+            3 => crate::simd::dispatch!(inputs_abreast::<3, 12>(src, lo, hi)),
+            _ => crate::simd::dispatch!(inputs_abreast::<4, 16>(src, lo, hi)),
+        }
+    }
+
+    /// Folds what was added into the tracks of the column `c` (its elements `base..`,
+    /// its inputs `vals`, all particles) and starts afresh.
+    fn flush(&mut self, track: &mut [Track], base: usize, c: &Column, vals: &[f64]) {
+        if self.count == 0 {
+            return;
+        }
+        let Conv::Fix { mask, .. } = c.conv else {
+            return;
+        };
+        let len = c.places.len();
+        let mut ext = [(f64::INFINITY, f64::NEG_INFINITY); 4];
+        for (i, (l, h)) in self.lo[..4 * len]
+            .iter()
+            .zip(&self.hi[..4 * len])
+            .enumerate()
+        {
+            let o = &mut ext[i % len];
+            o.0 = o.0.min(*l);
+            o.1 = o.1.max(*h);
+        }
+        let pattern = |x: f64| ((x + c.offset) * c.scale + MAGIC).to_bits() & mask;
+        let span = &vals[self.from * len..(self.from + self.count) * len];
+        for t in track
+            .iter_mut()
+            .filter(|t| (base..base + len).contains(&t.element))
+        {
+            let e = t.element - base;
+            let (lo, hi) = ext[e];
+            // Patterns of at most 51 bits: the values fit an i64.
+            let (a, b) = (t.value(pattern(lo)) as i64, t.value(pattern(hi)) as i64);
+            let value = |x: f64| t.value(pattern(x));
+            let from = self.from;
+            let at = |want: i128| {
+                span.chunks_exact(len)
+                    .position(|ps| value(ps[e]) == want)
+                    .map_or(from, |q| from + q)
+            };
+            let found = fold_found(t.found, a.min(b), a.max(b), at);
+            t.found = found;
+        }
+        self.lo = [f64::INFINITY; 16];
+        self.hi = [f64::NEG_INFINITY; 16];
+        self.count = 0;
+    }
+}
+
+/// [`Inputs::add`]'s loop: the lane-wise extremes of `src` into `lo`, `hi` (`W = 4 N`
+/// lanes; `src` starts at a particle). No NaN reaches it (the fast path has none).
+#[inline(always)]
+fn inputs_abreast<const N: usize, const W: usize>(
+    src: &[f64],
+    lo: &mut [f64; 16],
+    hi: &mut [f64; 16],
+) {
+    let mut l: [f64; W] = lo[..W].try_into().unwrap_or([f64::INFINITY; W]);
+    let mut h: [f64; W] = hi[..W].try_into().unwrap_or([f64::NEG_INFINITY; W]);
+    let mut it = src.chunks_exact(W);
+    for c in &mut it {
+        for i in 0..W {
+            l[i] = if c[i] < l[i] { c[i] } else { l[i] };
+            h[i] = if c[i] > h[i] { c[i] } else { h[i] };
+        }
+    }
+    for ps in it.remainder().chunks_exact(N) {
+        for (i, &x) in ps.iter().enumerate() {
+            l[i] = if x < l[i] { x } else { l[i] };
+            h[i] = if x > h[i] { x } else { h[i] };
+        }
+    }
+    lo[..W].copy_from_slice(&l);
+    hi[..W].copy_from_slice(&h);
 }
 
 /// Folds a block's patterns of one variable (`len` per particle, its elements `base..`,
