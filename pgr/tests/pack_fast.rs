@@ -101,7 +101,12 @@ fn edge_device(v: &IfaceVar) -> Vec<f64> {
                 top,
                 top + 1.0,
             ] {
-                for d in [-1e-4, -1e-7, -1e-10, -1e-13, 0.0, 1e-13, 1e-10, 1e-7, 1e-4] {
+                // Inside the batched path's guard (2^-24 + 2^-33 t: slow) and just
+                // outside it (converted by its series, which must truncate alike).
+                for d in [
+                    -1e-4, -4e-6, -1e-6, -3e-7, -1e-7, -1e-10, -1e-13, 0.0, 1e-13, 1e-10, 1e-7,
+                    3e-7, 1e-6, 4e-6, 1e-4,
+                ] {
                     e.push(((t + d) / frac).exp2());
                 }
             }

@@ -21,11 +21,11 @@
 //!   (`min - 1/2 < v < max + 1/2`), where round-to-nearest-even cannot leave it; rounded by
 //!   adding and reading `1.5 * 2^52` (exact round-to-nearest-even for `|v| < 2^51`).
 //! - `log(N, F)`: `2^F log2 v` from the exponent and `ln m = 2 atanh((m - 1) / (m + 1))`
-//!   for the mantissa `m` in `[sqrt(1/2), sqrt(2))`, a series to the 15th power (error
-//!   below `1e-14`), with no table so that the loop vectorises. The
+//!   for the mantissa `m` in `[sqrt(1/2), sqrt(2))`, a series to the 11th power (error
+//!   below `5.2e-11` relative), with no table so that the loop vectorises. The
 //!   reference truncates `(2^F ln v) / ln 2` (libm `ln`, within an ulp): the two truncate
-//!   alike unless the value lies within about `2^-40` relative of an integer, so an
-//!   element within `2^-24 + 2^-40 t` of an integer (one in millions) is slow, as are
+//!   alike unless the value lies within about `6e-11` relative of an integer, so an
+//!   element within `2^-24 + 2^-33 t` of an integer (a few in a million) is slow, as are
 //!   zero's neighbours `t < 1`, the top of the field, negative, subnormal and non-finite
 //!   values.
 //! - `float(E, M)`: binary64 bits rounded to `M` bits to nearest even by
@@ -845,25 +845,26 @@ fn convert<const MARK: bool>(c: &Column, xs: &[f64], pats: &mut [u64], slow: &mu
                     // e + 1023 exactly, from the bits of 2^52 + that integer.
                     let ef =
                         f64::from_bits(TWO52 | ((eb & 0x7ff) + u64::from(big))) - (TWO52F + 1023.0);
-                    // ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| < 0.1716: the series to
-                    // z^15 leaves under 1e-14.
+                    // ln m = 2 atanh(z) = 2 z S(z^2), z = (m - 1) / (m + 1), |z| < 0.17158,
+                    // S(w) = sum w^k / (2k + 1), here to w^5 (z^11): the terms left out
+                    // are below w^6 / (13 (1 - w)) < 5.2e-11 relative to S (w < 0.02944),
+                    // so `t` is within 5.2e-11 t of its exact value, plus rounding.
                     let z = (m - 1.0) / (m + 1.0);
                     let z2 = z * z;
-                    // Estrin's scheme (four independent pairs, then two, then one): a
-                    // chain a third as long as Horner's, whose latency the loop was bound
-                    // by; the same series, rounded differently by far less than the guard.
+                    // Estrin's scheme (three independent pairs, then one, then one): a
+                    // shorter chain than Horner's, whose latency the loop was bound by.
                     let z4 = z2 * z2;
-                    let z8 = z4 * z4;
                     let p01 = 1.0 + z2 * (1.0 / 3.0);
                     let p23 = 1.0 / 5.0 + z2 * (1.0 / 7.0);
                     let p45 = 1.0 / 9.0 + z2 * (1.0 / 11.0);
-                    let p67 = 1.0 / 13.0 + z2 * (1.0 / 15.0);
-                    let series = (p01 + z4 * p23) + z8 * (p45 + z4 * p67);
+                    let series = p01 + z4 * (p23 + z4 * p45);
                     let log2m = 2.0 * z * series * std::f64::consts::LOG2_E;
                     let t = (ef + log2m) * tscale;
                     let kb = (t - 0.5) + MAGIC;
                     let d = t - (kb - MAGIC);
-                    let delta = 5.960_464_477_539_063e-8 + t * 9.094_947_017_729_282e-13;
+                    // The guard: 2^-24, and 2^-33 t (above the series' 5.2e-11 t, the
+                    // rounding of both paths, a few 2^-52 t, and libm's `ln`, an ulp).
+                    let delta = 5.960_464_477_539_063e-8 + t * 1.164_153_218_269_348_4e-10;
                     let ok = normal & (t >= 1.0) & (t < top) & (d > delta) & (d < 1.0 - delta);
                     let zero = b & !SIGN == 0;
                     let p = if zero {
