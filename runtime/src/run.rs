@@ -394,11 +394,25 @@ impl Session {
                 });
             }
         };
+        // The words into the last run's buffer (a simulation converts i every step), with
+        // their extremes in the same pass.
+        let mut i_words = std::mem::take(&mut self.i_spare);
+        let r = self.run_words_i(&set, i, &mut i_words);
+        self.i_spare = i_words;
+        r
+    }
+
+    /// [`Session::run_i_chunks`] after the j-set check: `i` into `i_words`, then the run.
+    fn run_words_i(
+        &mut self,
+        set: &JSet,
+        i: &HostArrays,
+        i_words: &mut Vec<u32>,
+    ) -> Result<ChunkResults> {
         let codec = self.codec()?;
-        let i_words = codec.encode(Role::I, i)?;
-        let i_ext = codec.extremes(Role::I, &i_words, i.n)?;
+        let i_ext = codec.encode_with_extremes_into(Role::I, i, i_words)?;
         codec.emulator().check_extremes(&i_ext, set.extremes())?;
-        let r = self.run_on_board(&set, &i_words, i.n);
+        let r = self.run_on_board(set, i_words, i.n);
         if r.is_err() {
             // The driver may have reset the board: load j again at the next run.
             if let Some(res) = self.resident.as_mut() {

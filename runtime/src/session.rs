@@ -160,6 +160,8 @@ pub struct Session {
     pub(crate) resident: Option<crate::run::Resident>,
     /// The words' buffer of a dropped j-set, for the next j-load (`Session::prepare_j`).
     pub(crate) j_spare: std::sync::Arc<crate::run::Spare>,
+    /// The i-particles' words of the last run, whose buffer the next run reuses.
+    pub(crate) i_spare: Vec<u32>,
 }
 
 impl fmt::Debug for Session {
@@ -287,6 +289,7 @@ impl Session {
             loaded: None,
             resident: None,
             j_spare: Default::default(),
+            i_spare: Vec::new(),
         })
     }
 
@@ -305,6 +308,7 @@ impl Session {
             loaded: None,
             resident: None,
             j_spare: Default::default(),
+            i_spare: Vec::new(),
         })
     }
 

@@ -87,3 +87,33 @@ fn a_refused_j_load_keeps_the_previous_set_and_the_next_load_converts_right() {
     s.set_j(&good).expect("j-load");
     check(&s, &good, "after the dropped set");
 }
+
+#[test]
+fn i_runs_reuse_their_words_buffer_and_a_refused_i_set_changes_nothing() {
+    // `Session::run_i` converts i into the last run's buffer: i sets of other sizes, and
+    // one the converter refuses (a NaN position: the error names it) in between, give
+    // the forces of a fresh session every time.
+    let j = gravity_j(5, 700);
+    let mut s = session("gravity_g5");
+    s.set_j(&j).expect("j-load");
+    for (step, n) in [300usize, 1000, 17, 0, 1000, 2].into_iter().enumerate() {
+        let i = gravity_j(100 + step as u64, n).with("eps2", vec![1e-4]);
+        if step == 3 {
+            let mut bad = gravity_j(1, 50).with("eps2", vec![1e-4]);
+            bad.values.get_mut("x").expect("x")[3 * 20 + 1] = f64::NAN;
+            let e = s.run_i(&bad).expect_err("a NaN position is refused");
+            assert!(
+                e.to_string().contains("20"),
+                "the error names particle 20: {e}"
+            );
+        }
+        let a = s.run_i(&i).expect("run");
+        let mut fresh = session("gravity_g5");
+        fresh.set_j(&j).expect("j-load");
+        let b = fresh.run_i(&i).expect("run");
+        assert!(
+            a.first_bit_difference(&b).is_none(),
+            "step {step}, {n} i-particles"
+        );
+    }
+}
