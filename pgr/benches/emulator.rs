@@ -23,9 +23,12 @@
 //! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first.
 //!
 //! Baselines:
-//! * gravity: the Phantom-GRAPE-class `f32` kernel [`pgr::native::gravity_f32`]
-//!   (approximate reciprocal square root and one Newton step, i in registers, j streamed);
-//!   beside it a vectorised `f32` kernel with exact `sqrt` and division, and plain `f64`;
+//! * gravity: the fastest of three Phantom-GRAPE-class kernels written here, each at PG5's
+//!   accuracy or better (measured beside PG5 through the g5 calls): [`pgr::native::gravity_f32`]
+//!   (approximate reciprocal square root and one Newton step, i in registers, j streamed)
+//!   and the runtime's `native` kernels [`pgr::native::mixed`] (f32 pairs, f64 sums) with
+//!   a Newton step and with the raw seed, its mean error removed (PG5's own scheme); beside
+//!   it a vectorised `f32` kernel with exact `sqrt` and division, and plain `f64`;
 //! * SPH: plain `f64` kernels (by cases and branch-free), and vectorised `f64` and `f32`
 //!   kernels (structure of arrays, 8 lanes, branch-free); the ratio is to the fastest `f64`.
 //!
@@ -992,11 +995,63 @@ fn main() {
                 err: vec_err(&flat, &want, 3),
             }
         };
+        // The runtime's `native` kernels (f32 pairs, f64 sums, 8 i per register): with a
+        // Newton step, and the raw seed with its mean error removed (`native:fast`, PG5's
+        // own scheme).
+        let mixed = |refine: pgr::native::mixed::Refine, name: &'static str| {
+            let set = pgr::native::mixed::JSet::new(&gj.values["x"], &gj.values["m"])
+                .unwrap_or_else(|e| panic!("{e}"));
+            let (mut a, mut p) = (vec![0.0; 3 * ni], vec![0.0; ni]);
+            let rate = rate(work, || {
+                pgr::native::mixed::gravity_at(
+                    level,
+                    refine,
+                    black_box(&set),
+                    black_box(&gi.values["x"]),
+                    &[1e-4],
+                    &mut a,
+                    &mut p,
+                )
+                .unwrap_or_else(|e| panic!("{e}"));
+                black_box(&a);
+            });
+            Base {
+                name,
+                rate,
+                err: vec_err(&a, &want, 3),
+            }
+        };
+        let newton = mixed(
+            pgr::native::mixed::Refine::Newton,
+            "PG-class mixed (rsqrt + Newton, f64 sums)",
+        );
+        let raw = mixed(
+            pgr::native::mixed::Refine::Raw,
+            "PG5 scheme mixed (raw rsqrt, bias removed)",
+        );
+        // The baseline of the target: the fastest of the three. All are at PG5's accuracy
+        // or better where PG5 itself was measured (the same harness through the g5 calls:
+        // PG5 2.569e-5, the raw seed's 2.565e-5; docs/host-performance.md); on this set
+        // the raw seed's error is printed beside it.
+        let candidates = [pg, newton, raw];
+        for b in &candidates {
+            println!(
+                "PG-class candidate: {} {:.1} M/s (err {:.2e})",
+                b.name,
+                b.rate / 1e6,
+                b.err
+            );
+        }
+        let [first, second, third] = candidates;
+        let pg = [second, third]
+            .into_iter()
+            .fold(first, |a, b| if b.rate > a.rate { b } else { a });
         let exact32 = baseline("f32 exact sqrt/div", work, &mut want, 3 * ni, 3, &|a| {
             at_level(level, || gravity_f32(&gi.values["x"], &soa, 1e-4, a))
         });
         println!(
-            "gravity baselines: {} {:.1} M/s (err {:.2e}); {} {:.1} M/s (err {:.2e}); {} {:.1} M/s",
+            "gravity baselines: the fastest PG-class kernel: {} {:.1} M/s \
+             (err {:.2e}); {} {:.1} M/s (err {:.2e}); {} {:.1} M/s",
             pg.name,
             pg.rate / 1e6,
             pg.err,
@@ -1008,7 +1063,7 @@ fn main() {
         );
         println!(
             "{:<27} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8} {:>10}",
-            "pipeline", "fast 1T", "fast all", "ref", "/PG f32", "/f32", "/f64", "err vs f64"
+            "pipeline", "fast 1T", "fast all", "ref", "/PG", "/f32", "/f64", "err vs f64"
         );
         for ((name, params), emu) in gravity_pipelines.iter().zip(&grav_emus) {
             if !wanted(name) {
@@ -1053,7 +1108,7 @@ fn main() {
                 for (k, name) in names.iter().enumerate() {
                     if ab[k] > 0.0 {
                         println!(
-                            "  {:<38} {:>9.2} M/s  /PG f32 {:.4}  / first {:.2}  (alternating runs)",
+                            "  {:<38} {:>9.2} M/s  /PG {:.4}  / first {:.2}  (alternating runs)",
                             name,
                             ab[k] / 1e6,
                             ab[k] / pg.rate,
@@ -1064,9 +1119,10 @@ fn main() {
             }
             if *name == "gravity_g5" {
                 summary.push(format!(
-                    "target [{level:?}]: fast gravity_g5 / PG-class f32 kernel (1 thread) = {:.4} \
-                     (at least 0.05, 0.1 wanted); / exact f32 kernel = {:.3}; baseline errors \
-                     {:.2e} and {:.2e}, gravity_g5's {:.2e}",
+                    "target [{level:?}]: fast gravity_g5 / PG-class kernel ({}, 1 thread) = \
+                     {:.4} (at least 0.05, 0.1 wanted); / exact f32 kernel = {:.3}; baseline \
+                     errors {:.2e} and {:.2e}, gravity_g5's {:.2e}",
+                    pg.name,
                     r.fast1 / pg.rate,
                     r.fast1 / exact32.rate,
                     pg.err,
