@@ -340,12 +340,13 @@ impl Plan {
                     Some(acc) if !any_slow => {
                         acc.add(len, src, first);
                         if acc.count >= Inputs::SPAN {
-                            acc.flush(track, base, c, vals);
+                            acc.flush(track, base, c);
                         }
                     }
                     Some(acc) => {
                         // Earlier particles first: ties keep the first particle.
-                        acc.flush(track, base, c, vals);
+                        acc.flush(track, base, c);
+                        acc.resolve(track, base, c, vals);
                         scan_block(track, base, len, pats, first);
                     }
                     None if tracked => scan_block(track, base, len, pats, first),
@@ -356,7 +357,8 @@ impl Plan {
         }
         for (&(c, _, vals, base, _), acc) in cols.iter().zip(inputs.iter_mut()) {
             if let Some(acc) = acc {
-                acc.flush(track, base, c, vals);
+                acc.flush(track, base, c);
+                acc.resolve(track, base, c, vals);
             }
         }
         Some(())
@@ -458,10 +460,12 @@ fn fold_found(
 /// operations), monotonic in `x`, so the least and greatest pattern values are those of
 /// the least and greatest input (swapped when `scale < 0`). A binary64 minimum and maximum
 /// per four values, carried from block to block (where [`block_keys`] compares seven
-/// operations' worth of keys per block); the inputs are searched again only for a new
-/// extreme, for the first particle that holds it. Only blocks none of whose elements of
-/// the column was slow are added (a slow block is flushed before and scanned from its
-/// patterns), and at most [`Inputs::SPAN`] particles, so that a search stays in the cache.
+/// operations' worth of keys per block); the inputs are searched again only for the final
+/// extremes (and before a slow block), for the first particle that holds each. Only
+/// blocks none of whose elements of the column was slow are added (a slow block is
+/// flushed and resolved before, and scanned from its patterns), and at most
+/// [`Inputs::SPAN`] particles between flushes, so that the search for an extreme's first
+/// holder covers one span.
 struct Inputs {
     /// Lane `i` holds the extremes of element `i mod len` (`4 len` lanes: four particles
     /// abreast).
@@ -471,7 +475,14 @@ struct Inputs {
     from: usize,
     /// The particles added since the last flush.
     count: usize,
+    /// Per element, the running (least, greatest) pattern value found by the flushes and
+    /// not yet in the track, each with the span `(first particle, count)` that first held
+    /// it.
+    pending: [Option<Pending>; 4],
 }
+
+/// A pending (least, greatest) pattern value, each with its span.
+type Pending = ((i128, (usize, usize)), (i128, (usize, usize)));
 
 impl Inputs {
     /// Particles between flushes.
@@ -484,6 +495,7 @@ impl Inputs {
             hi: [f64::NEG_INFINITY; 16],
             from: 0,
             count: 0,
+            pending: [None; 4],
         })
     }
 
@@ -503,9 +515,11 @@ impl Inputs {
         }
     }
 
-    /// Folds what was added into the tracks of the column `c` (its elements `base..`,
-    /// its inputs `vals`, all particles) and starts afresh.
-    fn flush(&mut self, track: &mut [Track], base: usize, c: &Column, vals: &[f64]) {
+    /// Compares what was added with the running extremes of the column `c`'s elements
+    /// (`base..`; the tracks' and the pending ones), keeps each strictly better one pending
+    /// with this span, and starts afresh. No input is read again here: the first holder of
+    /// an extreme is searched for once, by [`Inputs::resolve`].
+    fn flush(&mut self, track: &mut [Track], base: usize, c: &Column) {
         if self.count == 0 {
             return;
         }
@@ -524,7 +538,7 @@ impl Inputs {
             o.1 = o.1.max(*h);
         }
         let pattern = |x: f64| ((x + c.offset) * c.scale + MAGIC).to_bits() & mask;
-        let span = &vals[self.from * len..(self.from + self.count) * len];
+        let span = (self.from, self.count);
         for t in track
             .iter_mut()
             .filter(|t| (base..base + len).contains(&t.element))
@@ -532,20 +546,70 @@ impl Inputs {
             let e = t.element - base;
             let (lo, hi) = ext[e];
             // Patterns of at most 51 bits: the values fit an i64.
-            let (a, b) = (t.value(pattern(lo)) as i64, t.value(pattern(hi)) as i64);
-            let value = |x: f64| t.value(pattern(x));
-            let from = self.from;
-            let at = |want: i128| {
-                span.chunks_exact(len)
-                    .position(|ps| value(ps[e]) == want)
-                    .map_or(from, |q| from + q)
+            let (a, b) = (t.value(pattern(lo)), t.value(pattern(hi)));
+            let (a, b) = (a.min(b), a.max(b));
+            // A strictly better extreme than every earlier particle's: its first holder
+            // is in this span (ties keep the earlier one), searched for at `resolve`.
+            let (best_lo, best_hi) = match (self.pending[e], t.found) {
+                (Some(p), _) => (p.0.0, p.1.0),
+                (None, Some((l, _, h, _))) => (l, h),
+                (None, None) => (i128::MAX, i128::MIN),
             };
-            let found = fold_found(t.found, a.min(b), a.max(b), at);
-            t.found = found;
+            let p = self.pending[e].get_or_insert(((best_lo, span), (best_hi, span)));
+            if a < best_lo {
+                p.0 = (a, span);
+            }
+            if b > best_hi {
+                p.1 = (b, span);
+            }
         }
         self.lo = [f64::INFINITY; 16];
         self.hi = [f64::NEG_INFINITY; 16];
         self.count = 0;
+    }
+
+    /// Folds the pending extremes into the tracks (after a [`Inputs::flush`]): for each,
+    /// the first particle of its span that holds it, from the inputs `vals`.
+    fn resolve(&mut self, track: &mut [Track], base: usize, c: &Column, vals: &[f64]) {
+        let Conv::Fix { mask, .. } = c.conv else {
+            return;
+        };
+        let len = c.places.len();
+        let pattern = |x: f64| ((x + c.offset) * c.scale + MAGIC).to_bits() & mask;
+        for t in track
+            .iter_mut()
+            .filter(|t| (base..base + len).contains(&t.element))
+        {
+            let e = t.element - base;
+            let Some((lo, hi)) = self.pending[e].take() else {
+                continue;
+            };
+            let at = |(want, (from, count)): (i128, (usize, usize))| {
+                vals[from * len..(from + count) * len]
+                    .chunks_exact(len)
+                    .position(|ps| t.value(pattern(ps[e])) == want)
+                    .map_or(from, |q| from + q)
+            };
+            // A pending side is the running extreme: better than `found`'s, or `found`'s
+            // own (then its span is `found`'s and unused).
+            let found = match t.found {
+                None => (lo.0, at(lo), hi.0, at(hi)),
+                Some((glo, il, ghi, ih)) => {
+                    let l = if lo.0 < glo {
+                        (lo.0, at(lo))
+                    } else {
+                        (glo, il)
+                    };
+                    let h = if hi.0 > ghi {
+                        (hi.0, at(hi))
+                    } else {
+                        (ghi, ih)
+                    };
+                    (l.0, l.1, h.0, h.1)
+                }
+            };
+            t.found = Some(found);
+        }
     }
 }
 
