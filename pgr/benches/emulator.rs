@@ -782,10 +782,13 @@ fn emu_rates(
     }
 }
 
-/// The fast evaluator on one thread with the float units' range clamps always on, and
-/// with them left out where the bounds prove them idle (the default), measured
-/// alternately: the best of three rounds each, in M interactions per second.
-fn clamp_ab(emu: &Emulator, i: &HostArrays, j: &HostArrays) -> [f64; 2] {
+/// The device words of `i` and `j` at the pipeline's default parameters, and the fast
+/// evaluator on one thread.
+fn words_one_thread(
+    emu: &Emulator,
+    i: &HostArrays,
+    j: &HostArrays,
+) -> (pgr::emu::DeviceWords, pgr::emu::DeviceWords, Evaluator) {
     let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
     let iw = emu
         .encode(Role::I, i, &params)
@@ -797,6 +800,14 @@ fn clamp_ab(emu: &Emulator, i: &HostArrays, j: &HostArrays) -> [f64; 2] {
         threads: 1,
         block: block(),
     };
+    (iw, jw, one)
+}
+
+/// The fast evaluator on one thread with the float units' range clamps always on, and
+/// with them left out where the bounds prove them idle (the default), measured
+/// alternately: the best of three rounds each, in M interactions per second.
+fn clamp_ab(emu: &Emulator, i: &HostArrays, j: &HostArrays) -> [f64; 2] {
+    let (iw, jw, one) = words_one_thread(emu, i, j);
     let was = pgr::emu::bounds::enabled();
     let mut best = [0.0f64; 2];
     for _ in 0..3 {
@@ -944,17 +955,7 @@ fn main() {
             (&si, &sj)
         };
         let emu = pipeline(stage, &[("NMAN", man)]);
-        let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
-        let iw = emu
-            .encode(Role::I, hi, &params)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let jw = emu
-            .encode(Role::J, hj, &params)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let one = Evaluator::Fast {
-            threads: 1,
-            block: block(),
-        };
+        let (iw, jw, one) = words_one_thread(&emu, hi, hj);
         let (t, c0) = (Instant::now(), thread_cpu());
         let mut runs = 0usize;
         while t.elapsed().as_secs_f64() < secs {

@@ -23,29 +23,6 @@ fn words(emu: &Emulator, role: Role, h: &HostArrays) -> DeviceWords {
         .unwrap_or_else(|e| panic!("encoding: {e}"))
 }
 
-/// `n` particles of random words of `role`, each element uniform within its width.
-fn random_words(emu: &Emulator, role: Role, n: usize, rng: &mut Rng) -> DeviceWords {
-    let widths: Vec<u32> = emu
-        .pipeline()
-        .interface
-        .vars_of(role)
-        .flat_map(|v| std::iter::repeat_n(v.format.width(), v.len as usize))
-        .collect();
-    let per = widths.len();
-    let words = (0..n * per)
-        .map(|k| {
-            let w = widths[k % per];
-            let r = u128::from(rng.next_u64()) << 64 | u128::from(rng.next_u64());
-            if w >= 128 { r } else { r & ((1u128 << w) - 1) }
-        })
-        .collect();
-    DeviceWords {
-        n,
-        per_particle: per,
-        words,
-    }
-}
-
 /// SPH particles with positions `x`, the other fields ordinary.
 fn with_x(rng: &mut Rng, x: Vec<f64>, h: f64) -> HostArrays {
     let n = x.len() / 3;

@@ -15,30 +15,6 @@ use pgr::ir::Role;
 /// i batches run one after another over one prepared set.
 const BATCHES: [usize; 6] = [1, 8, 7, 17, 40, 2];
 
-/// `n` particles of random words of `role`, each element uniform within its width.
-fn random_words(emu: &Emulator, role: Role, n: usize, rng: &mut Rng) -> DeviceWords {
-    let widths: Vec<u32> = emu
-        .pipeline()
-        .interface
-        .vars_of(role)
-        .flat_map(|v| std::iter::repeat_n(v.format.width(), v.len as usize))
-        .collect();
-    let per = widths.len();
-    assert_eq!(per, emu.per_particle(role));
-    let words = (0..n * per)
-        .map(|k| {
-            let w = widths[k % per];
-            let r = u128::from(rng.next_u64()) << 64 | u128::from(rng.next_u64());
-            if w >= 128 { r } else { r & ((1u128 << w) - 1) }
-        })
-        .collect();
-    DeviceWords {
-        n,
-        per_particle: per,
-        words,
-    }
-}
-
 /// Encoded particles of `role` (host units the pipelines take).
 fn particles(emu: &Emulator, name: &str, role: Role, n: usize, rng: &mut Rng) -> DeviceWords {
     let h: HostArrays = if name.starts_with("sph") {

@@ -2,8 +2,8 @@
 //! random generator and particle sets in host units.
 #![allow(dead_code)]
 
-use pgr::emu::{Emulator, HostArrays};
-use pgr::ir::Pipeline;
+use pgr::emu::{DeviceWords, Emulator, HostArrays};
+use pgr::ir::{Pipeline, Role};
 
 /// The path of a shipped pipeline.
 pub fn pgdl_path(name: &str) -> String {
@@ -131,5 +131,29 @@ pub fn simd_coverage(test: &str, ran: &[pgr::simd::Level], missing: &[pgr::simd:
             ran.contains(&r),
             "{test}: PGR_REQUIRE_SIMD asks for {r:?}, which did not run here"
         );
+    }
+}
+
+/// `n` particles of random words of `role`, each element uniform within its width.
+pub fn random_words(emu: &Emulator, role: Role, n: usize, rng: &mut Rng) -> DeviceWords {
+    let widths: Vec<u32> = emu
+        .pipeline()
+        .interface
+        .vars_of(role)
+        .flat_map(|v| std::iter::repeat_n(v.format.width(), v.len as usize))
+        .collect();
+    let per = widths.len();
+    assert_eq!(per, emu.per_particle(role));
+    let words = (0..n * per)
+        .map(|k| {
+            let w = widths[k % per];
+            let r = u128::from(rng.next_u64()) << 64 | u128::from(rng.next_u64());
+            if w >= 128 { r } else { r & ((1u128 << w) - 1) }
+        })
+        .collect();
+    DeviceWords {
+        n,
+        per_particle: per,
+        words,
     }
 }
