@@ -687,12 +687,7 @@ fn emu_rates(
     flatten: impl Fn(&HostArrays) -> Vec<f64>,
 ) -> Row {
     let params = emu.params(params).unwrap_or_else(|e| panic!("{e}"));
-    let iw = emu
-        .encode(Role::I, i, &params)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let jw = emu
-        .encode(Role::J, j, &params)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (iw, jw) = device_words(emu, &params, i, j);
     let work = i.n * j.n;
     let run = |ev: Evaluator| {
         emu.run_words(&iw, &jw, ev)
@@ -782,20 +777,30 @@ fn emu_rates(
     }
 }
 
-/// The device words of `i` and `j` at the pipeline's default parameters, and the fast
-/// evaluator on one thread.
+/// The device words of `i` and `j` at the host parameters `params`.
+fn device_words(
+    emu: &Emulator,
+    params: &std::collections::BTreeMap<String, f64>,
+    i: &HostArrays,
+    j: &HostArrays,
+) -> (pgr::emu::DeviceWords, pgr::emu::DeviceWords) {
+    let iw = emu
+        .encode(Role::I, i, params)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let jw = emu
+        .encode(Role::J, j, params)
+        .unwrap_or_else(|e| panic!("{e}"));
+    (iw, jw)
+}
+
+/// [`device_words`] at the default parameters, and the fast evaluator on one thread.
 fn words_one_thread(
     emu: &Emulator,
     i: &HostArrays,
     j: &HostArrays,
 ) -> (pgr::emu::DeviceWords, pgr::emu::DeviceWords, Evaluator) {
     let params = emu.params(&[]).unwrap_or_else(|e| panic!("{e}"));
-    let iw = emu
-        .encode(Role::I, i, &params)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let jw = emu
-        .encode(Role::J, j, &params)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (iw, jw) = device_words(emu, &params, i, j);
     let one = Evaluator::Fast {
         threads: 1,
         block: block(),

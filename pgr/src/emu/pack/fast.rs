@@ -340,13 +340,13 @@ impl Plan {
                     Some(acc) if !any_slow => {
                         acc.add(len, src, first);
                         if acc.count >= Inputs::SPAN {
-                            acc.flush(track, base, c);
+                            acc.flush(track, base, len);
                         }
                     }
                     Some(acc) => {
                         // Earlier particles first: ties keep the first particle.
-                        acc.flush(track, base, c);
-                        acc.resolve(track, base, c, vals);
+                        acc.flush(track, base, len);
+                        acc.resolve(track, base, len, vals);
                         scan_block(track, base, len, pats, first);
                     }
                     None if tracked => scan_block(track, base, len, pats, first),
@@ -357,8 +357,9 @@ impl Plan {
         }
         for (&(c, _, vals, base, _), acc) in cols.iter().zip(inputs.iter_mut()) {
             if let Some(acc) = acc {
-                acc.flush(track, base, c);
-                acc.resolve(track, base, c, vals);
+                let len = c.places.len();
+                acc.flush(track, base, len);
+                acc.resolve(track, base, len, vals);
             }
         }
         Some(())
@@ -467,6 +468,10 @@ fn fold_found(
 /// [`Inputs::SPAN`] particles between flushes, so that the search for an extreme's first
 /// holder covers one span.
 struct Inputs {
+    /// The column's pattern mask, offset and scale ([`Conv::Fix`]).
+    mask: u64,
+    offset: f64,
+    scale: f64,
     /// Lane `i` holds the extremes of element `i mod len` (`4 len` lanes: four particles
     /// abreast).
     lo: [f64; 16],
@@ -488,9 +493,21 @@ impl Inputs {
     /// Particles between flushes.
     const SPAN: usize = 1024;
 
+    /// The pattern of the input `x`: [`convert`]'s rounding, the very operations.
+    #[inline(always)]
+    fn pattern(&self, x: f64) -> u64 {
+        ((x + self.offset) * self.scale + MAGIC).to_bits() & self.mask
+    }
+
     /// For a tracked fixed-point column of at most four elements per particle.
     fn new(c: &Column) -> Option<Inputs> {
-        (matches!(c.conv, Conv::Fix { .. }) && c.places.len() <= 4).then_some(Inputs {
+        let Conv::Fix { mask, .. } = c.conv else {
+            return None;
+        };
+        (c.places.len() <= 4).then_some(Inputs {
+            mask,
+            offset: c.offset,
+            scale: c.scale,
             lo: [f64::INFINITY; 16],
             hi: [f64::NEG_INFINITY; 16],
             from: 0,
@@ -515,18 +532,14 @@ impl Inputs {
         }
     }
 
-    /// Compares what was added with the running extremes of the column `c`'s elements
-    /// (`base..`; the tracks' and the pending ones), keeps each strictly better one pending
+    /// Compares what was added with the running extremes of the elements `base..` (`len`
+    /// per particle; the tracks' and the pending ones), keeps each strictly better one pending
     /// with this span, and starts afresh. No input is read again here: the first holder of
     /// an extreme is searched for once, by [`Inputs::resolve`].
-    fn flush(&mut self, track: &mut [Track], base: usize, c: &Column) {
+    fn flush(&mut self, track: &mut [Track], base: usize, len: usize) {
         if self.count == 0 {
             return;
         }
-        let Conv::Fix { mask, .. } = c.conv else {
-            return;
-        };
-        let len = c.places.len();
         let mut ext = [(f64::INFINITY, f64::NEG_INFINITY); 4];
         for (i, (l, h)) in self.lo[..4 * len]
             .iter()
@@ -537,7 +550,6 @@ impl Inputs {
             o.0 = o.0.min(*l);
             o.1 = o.1.max(*h);
         }
-        let pattern = |x: f64| ((x + c.offset) * c.scale + MAGIC).to_bits() & mask;
         let span = (self.from, self.count);
         for t in track
             .iter_mut()
@@ -546,7 +558,7 @@ impl Inputs {
             let e = t.element - base;
             let (lo, hi) = ext[e];
             // Patterns of at most 51 bits: the values fit an i64.
-            let (a, b) = (t.value(pattern(lo)), t.value(pattern(hi)));
+            let (a, b) = (t.value(self.pattern(lo)), t.value(self.pattern(hi)));
             let (a, b) = (a.min(b), a.max(b));
             // A strictly better extreme than every earlier particle's: its first holder
             // is in this span (ties keep the earlier one), searched for at `resolve`.
@@ -570,12 +582,7 @@ impl Inputs {
 
     /// Folds the pending extremes into the tracks (after a [`Inputs::flush`]): for each,
     /// the first particle of its span that holds it, from the inputs `vals`.
-    fn resolve(&mut self, track: &mut [Track], base: usize, c: &Column, vals: &[f64]) {
-        let Conv::Fix { mask, .. } = c.conv else {
-            return;
-        };
-        let len = c.places.len();
-        let pattern = |x: f64| ((x + c.offset) * c.scale + MAGIC).to_bits() & mask;
+    fn resolve(&mut self, track: &mut [Track], base: usize, len: usize, vals: &[f64]) {
         for t in track
             .iter_mut()
             .filter(|t| (base..base + len).contains(&t.element))
@@ -584,31 +591,18 @@ impl Inputs {
             let Some((lo, hi)) = self.pending[e].take() else {
                 continue;
             };
-            let at = |(want, (from, count)): (i128, (usize, usize))| {
+            // The first holder of `want` in the span that first held it (a pending side
+            // equal to `found`'s is not searched: `fold_found` keeps the earlier one).
+            let at = |want: i128| {
+                let (from, count) = if want == lo.0 { lo.1 } else { hi.1 };
                 vals[from * len..(from + count) * len]
                     .chunks_exact(len)
-                    .position(|ps| t.value(pattern(ps[e])) == want)
+                    .position(|ps| t.value(self.pattern(ps[e])) == want)
                     .map_or(from, |q| from + q)
             };
-            // A pending side is the running extreme: better than `found`'s, or `found`'s
-            // own (then its span is `found`'s and unused).
-            let found = match t.found {
-                None => (lo.0, at(lo), hi.0, at(hi)),
-                Some((glo, il, ghi, ih)) => {
-                    let l = if lo.0 < glo {
-                        (lo.0, at(lo))
-                    } else {
-                        (glo, il)
-                    };
-                    let h = if hi.0 > ghi {
-                        (hi.0, at(hi))
-                    } else {
-                        (ghi, ih)
-                    };
-                    (l.0, l.1, h.0, h.1)
-                }
-            };
-            t.found = Some(found);
+            // Patterns of at most 51 bits: the values fit an i64.
+            let found = fold_found(t.found, lo.0 as i64, hi.0 as i64, at);
+            t.found = found;
         }
     }
 }
