@@ -7,7 +7,7 @@
 //! Levels: portable, AVX2 and AVX-512 up to the processor's ([`pgr::simd::detected`];
 //! `PGR_SIMD=portable|avx2|avx512` caps it, `PGR_BENCH_LEVELS=top` measures the top level
 //! only, `PGR_BENCH_ONLY=<row>` one row only, for profiling; with `PGR_BENCH_PROFILE=<s>`
-//! as well, an SPH row's fast evaluator alone for `s` seconds, nothing else). At each level the emulator's
+//! as well, that row's fast evaluator alone for `s` seconds, nothing else). At each level the emulator's
 //! fast paths run capped to it ([`pgr::simd::force`]) and every baseline runs compiled for
 //! it (AVX2 with FMA, AVX-512 F/VL/DQ/BW with FMA; portable: the crate's target, SSE2 on
 //! x86-64). Single-thread rates are per processor second of the measuring thread
@@ -668,7 +668,7 @@ struct Row {
     /// Measured alternately (the best of three rounds each): the tables read by scalar
     /// loads, gathers and polynomials (`PGR_TABLES`), each with the fused kernel off and
     /// on (0 where the pipeline has no fused kernel or no polynomial).
-    ab: Option<[f64; 6]>,
+    ab: Option<[f64; 7]>,
     fast_all: Option<f64>,
     reference: Option<f64>,
     /// The fast evaluator's results, flattened like the baselines' outputs.
@@ -702,13 +702,17 @@ fn emu_rates(
     });
     // The fused kernels run on the AVX2 level only.
     let avx2 = pgr::simd::level() == Level::Avx2;
+    let g5 = pgr::emu::fused::g5::applies(emu);
+    let g5_was = pgr::emu::fused::g5::enabled();
     let fused = pgr::emu::fused::kernel_name(emu).filter(|_| avx2).map(|_| {
         let was = pgr::emu::fused::enabled();
         pgr::emu::fused::set_enabled(true);
+        pgr::emu::fused::g5::set_enabled(false);
         let r = rate(work, || {
             black_box(run(one));
         });
         pgr::emu::fused::set_enabled(was);
+        pgr::emu::fused::g5::set_enabled(g5_was);
         r
     });
     // The ways of reading the tables (scalar loads, gathers, polynomials), with the fused
@@ -721,16 +725,20 @@ fn emu_rates(
         use pgr::emu::poly::Lookup;
         let fused_was = pgr::emu::fused::enabled();
         let lookup_was = pgr::emu::poly::lookup();
-        let mut best = [0.0f64; 6];
+        let mut best = [0.0f64; 7];
         for _ in 0..3 {
             for (k, b) in best.iter_mut().enumerate() {
                 let lookup = [Lookup::Loads, Lookup::Gather, Lookup::Poly][k % 3];
-                let fused = k >= 3;
-                if (fused && !with_fused) || (lookup == Lookup::Poly && !with_poly) {
+                let fused = (3..6).contains(&k);
+                if (fused && !with_fused)
+                    || (lookup == Lookup::Poly && !with_poly)
+                    || (k == 6 && !g5)
+                {
                     continue;
                 }
                 pgr::emu::poly::set_lookup(lookup);
                 pgr::emu::fused::set_enabled(fused);
+                pgr::emu::fused::g5::set_enabled(k == 6);
                 *b = b.max(rate(work, || {
                     black_box(run(one));
                 }));
@@ -738,6 +746,7 @@ fn emu_rates(
         }
         pgr::emu::poly::set_lookup(lookup_was);
         pgr::emu::fused::set_enabled(fused_was);
+        pgr::emu::fused::g5::set_enabled(g5_was);
         best
     });
     let only = std::env::var("PGR_BENCH_ONLY").is_ok();
@@ -949,18 +958,35 @@ fn main() {
         .ok()
         .and_then(|v| v.parse::<f64>().ok())
     {
-        // For `perf record`: only the fast evaluator (one thread, the top level) on one SPH
-        // row (`PGR_BENCH_ONLY`), for `secs` seconds, no baselines.
+        // For `perf record`: only the fast evaluator (one thread, the top level) on one row
+        // (`PGR_BENCH_ONLY`: a gravity pipeline's name, or an SPH row), for `secs` seconds,
+        // no baselines.
         let row = only.as_deref().unwrap_or("sph_density NMAN 16");
         let mut w = row.split_whitespace();
-        let (stage, man) = (w.next().unwrap_or(""), w.nth(1).unwrap_or("16"));
-        let (hi, hj) = if row.ends_with("sparse") {
-            (&si_sparse, &sj_sparse)
+        let stage = w.next().unwrap_or("");
+        let gravity = gravity_pipelines
+            .iter()
+            .zip(&grav_emus)
+            .find(|((n, _), _)| *n == stage);
+        let sph;
+        let (emu, (iw, jw, one)) = if let Some(((_, params), emu)) = gravity {
+            let params = emu.params(params).unwrap_or_else(|e| panic!("{e}"));
+            let (iw, jw) = device_words(emu, &params, &gi, &gj);
+            let one = Evaluator::Fast {
+                threads: 1,
+                block: block(),
+            };
+            (emu, (iw, jw, one))
         } else {
-            (&si, &sj)
+            let man = w.nth(1).unwrap_or("16");
+            let (hi, hj) = if row.ends_with("sparse") {
+                (&si_sparse, &sj_sparse)
+            } else {
+                (&si, &sj)
+            };
+            sph = pipeline(stage, &[("NMAN", man)]);
+            (&sph, words_one_thread(&sph, hi, hj))
         };
-        let emu = pipeline(stage, &[("NMAN", man)]);
-        let (iw, jw, one) = words_one_thread(&emu, hi, hj);
         let (t, c0) = (Instant::now(), thread_cpu());
         let mut runs = 0usize;
         while t.elapsed().as_secs_f64() < secs {
@@ -1146,6 +1172,7 @@ fn main() {
                     "fused, scalar loads (PGR_FUSED=1)",
                     "fused, gathers",
                     "fused, polynomials",
+                    "hand-written gravity_g5 kernel (default)",
                 ];
                 for (k, name) in names.iter().enumerate() {
                     if ab[k] > 0.0 {

@@ -422,6 +422,10 @@ pub struct Emulator {
     checks: Vec<guard::Check>,
     /// The generated fused kernel of the pipeline, if it has one (`fused`).
     fused: Option<usize>,
+    /// The hand-written `gravity_g5` kernel's data, when the pipeline is that one
+    /// (`fused::g5`).
+    #[cfg(target_arch = "x86_64")]
+    g5: Option<fused::g5::G5>,
     /// The in-register polynomial of every `pg_conv_ftol` / `pg_conv_ltof` table that has
     /// one (`poly`), by node; the AVX2 kernels use it instead of gathers.
     polys: Vec<Option<poly::PolyTable>>,
@@ -510,6 +514,8 @@ impl Emulator {
             elems,
             acc_nodes,
             fused: None,
+            #[cfg(target_arch = "x86_64")]
+            g5: None,
             polys: Vec::new(),
             shared: Vec::new(),
             tables: Vec::new(),
@@ -534,6 +540,10 @@ impl Emulator {
             em.tables.push(k);
         }
         em.fused = fused::find(&em);
+        #[cfg(target_arch = "x86_64")]
+        {
+            em.g5 = fused::g5::G5::new(&em);
+        }
         Ok(em)
     }
 

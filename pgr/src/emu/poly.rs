@@ -123,6 +123,9 @@ pub(in crate::emu) struct PolyTable {
     /// The integer part: `base + slope * i`.
     pub(in crate::emu) base: i32,
     pub(in crate::emu) slope: i32,
+    /// Horner's steps as fused multiply-adds (one rounding each: [`f32::mul_add`], the
+    /// vector `vfmadd`) instead of a rounded product and a rounded sum.
+    pub(in crate::emu) fma: bool,
 }
 
 impl PolyTable {
@@ -130,6 +133,16 @@ impl PolyTable {
     /// real value whose floor is `table[i]` (the unit's value before its rounding), or
     /// `None` when no degree up to [`MAX_DEG`] reproduces every entry.
     pub(in crate::emu) fn fit(table: &[u32], exact: impl Fn(u64) -> f64) -> Option<PolyTable> {
+        PolyTable::fit_by(table, exact, false)
+    }
+
+    /// [`PolyTable::fit`] for Horner's rule by fused multiply-adds (`fma` set): the same
+    /// least-squares coefficients, every entry checked in that arithmetic.
+    pub(in crate::emu) fn fit_fma(table: &[u32], exact: impl Fn(u64) -> f64) -> Option<PolyTable> {
+        PolyTable::fit_by(table, exact, true)
+    }
+
+    fn fit_by(table: &[u32], exact: impl Fn(u64) -> f64, fma: bool) -> Option<PolyTable> {
         let n = table.len();
         if !(2..=MAX_LEN).contains(&n) || !n.is_power_of_two() {
             return None;
@@ -179,6 +192,7 @@ impl PolyTable {
                 scale,
                 base,
                 slope,
+                fma,
             };
             if (0..n).all(|i| p.eval(i as u32) == table[i]) {
                 return Some(p);
@@ -193,7 +207,7 @@ impl PolyTable {
         let t = t_of(i, self.scale);
         let mut p = 0f32;
         for &c in &self.c[MAX_DEG - self.deg..] {
-            p = p * t + c;
+            p = if self.fma { p.mul_add(t, c) } else { p * t + c };
         }
         // In the table's domain `p` lies in [1, 2^30) (checked in `fit`): `as` and
         // `cvttps2dq` truncate alike there.

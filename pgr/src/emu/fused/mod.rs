@@ -57,6 +57,8 @@ use crate::prim::fix::AddSub;
 use crate::prim::log::MulDiv;
 
 #[cfg(target_arch = "x86_64")]
+pub mod g5;
+#[cfg(target_arch = "x86_64")]
 #[rustfmt::skip]
 mod generated;
 #[cfg(target_arch = "x86_64")]
@@ -123,10 +125,11 @@ pub(super) struct Fused<'a> {
 }
 
 impl<'a> Fused<'a> {
-    /// The fused run of `em` on `j`, when the pipeline has a kernel, the path is on, the
-    /// run is unchecked and this thread's level is AVX2.
+    /// The fused run of `em` on `j`, when the run is unchecked, this thread's level is
+    /// AVX2 and either the pipeline is `gravity_g5` with its hand-written kernel on
+    /// ([`g5`]) or it has a generated kernel and the generated kernels are on.
     pub(super) fn new(em: &'a Emulator, j: &DeviceWords, checked: bool) -> Option<Fused<'a>> {
-        if checked || !enabled() {
+        if checked {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
@@ -135,7 +138,11 @@ impl<'a> Fused<'a> {
             let crate::simd::Tokens::Avx2(t) = tok else {
                 return None;
             };
-            rt::Prepared::new(t, em, em.fused?, j).map(|inner| Fused { inner })
+            let g5 = em.g5.as_ref().filter(|_| g5::enabled());
+            if g5.is_none() && !enabled() {
+                return None;
+            }
+            rt::Prepared::new(t, em, em.fused?, g5, j).map(|inner| Fused { inner })
         }
         #[cfg(not(target_arch = "x86_64"))]
         {

@@ -77,7 +77,10 @@ pub(super) fn lanes(em: &Emulator) -> Option<Vec<Lanes<'_>>> {
 /// A kernel ready to run over one call's j.
 pub(super) struct Prepared<'a> {
     t: Avx2Token,
+    em: &'a Emulator,
     kernel: super::generated::Kernel,
+    /// The hand-written `gravity_g5` kernel, run instead of `kernel` when set.
+    g5: Option<&'a super::g5::G5>,
     lanes: Vec<Lanes<'a>>,
     /// j word `k` of every j-particle, as `u32` (the narrow widths).
     cols: Vec<Vec<u32>>,
@@ -90,10 +93,11 @@ impl<'a> Prepared<'a> {
         t: Avx2Token,
         em: &'a Emulator,
         k: usize,
+        g5: Option<&'a super::g5::G5>,
         j: &DeviceWords,
     ) -> Option<Prepared<'a>> {
         let kernel = KERNELS.get(k)?.2;
-        let lanes = lanes(em)?;
+        let lanes = if g5.is_some() { Vec::new() } else { lanes(em)? };
         let cols = (0..j.per_particle)
             .map(|k| {
                 (0..j.n)
@@ -103,7 +107,9 @@ impl<'a> Prepared<'a> {
             .collect();
         Some(Prepared {
             t,
+            em,
             kernel,
+            g5,
             lanes,
             cols,
             n: j.n / 8 * 8,
@@ -113,6 +119,11 @@ impl<'a> Prepared<'a> {
     /// See [`super::Fused::run`]; 0 (nothing done) if the kernel refused the lanes.
     pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> usize {
         let _ = self.t;
+        if let Some(g) = self.g5 {
+            // SAFETY: `G5::new` found AVX2 and FMA on this processor.
+            let done = unsafe { g.run(self.em, ival, &self.cols, self.n, sums) };
+            return if done { self.n } else { 0 };
+        }
         // SAFETY: the kernel is a `#[target_feature(enable = "avx2")]` function, and an
         // `Avx2Token` exists only when `crate::simd::detect` found avx2 (with bmi1, bmi2
         // and lzcnt) on this processor (`simd::tokens`).

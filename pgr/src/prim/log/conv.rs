@@ -129,9 +129,8 @@ impl PgConvFtoL {
     }
 
     /// The unrounded value of table entry `adr`: the entry is its truncation (for the
-    /// emulator's tests of its in-register tables, which are fitted to such values and
-    /// then checked against every entry).
-    #[cfg(test)]
+    /// emulator's in-register tables, which are fitted to such values and then checked
+    /// against every entry).
     pub(crate) fn table_target(&self, adr: u64) -> f64 {
         ftol_table_value(adr, self.log.frac())
     }

@@ -1,0 +1,611 @@
+//! A hand-written AVX2 kernel for `gravity_g5` as shipped (GRAPE-5 precision: 32-bit
+//! positions, 17-bit logarithms with 8 fraction bits, the interpolated log adder with
+//! NCUT 6, NEXAD -31 and -52, 57-bit conversions into 64-bit accumulators), the default
+//! for unchecked runs on the AVX2 level.
+//!
+//! # Why a kernel by hand
+//!
+//! The generated kernels (`generated.rs`) step every unit through its general lane
+//! constants read at run time (shift counts in registers, masks, the choice of lookup
+//! inside the loop), and the compiler made a loop of over 4 000 instructions with most
+//! constants and live values on the stack out of `gravity_g5`'s. Here every width is a
+//! constant, so shifts take immediates and masks fold, and each unit keeps only what its
+//! inputs leave to do (the invariants are beside each step below). The tables:
+//!
+//! * `pg_conv_ftol` (1 024 entries) and `pg_conv_ltof` (256) by their polynomials
+//!   (`poly::PolyTable::fit_fma`: degree 6 and 4, Horner by fused multiply-adds, equal to
+//!   the table at **every** entry, checked when the emulator is built), not gathers: on
+//!   the development machine (AMD EPYC, AVX2) one `vpgatherdd ymm` takes about 12 cycles
+//!   of throughput (3.9 ns per 8 elements in a C loop that does nothing else), the
+//!   polynomial about 10 vector operations;
+//! * the log adders' 4 096-entry table by gathers, three per 8 pairs.
+//!
+//! # Scope and twins
+//!
+//! The kernel runs when the pipeline's [`signature`](super::signature) is `gravity_g5`'s
+//! and every unit has the parameters it was written for ([`G5::new`], once when the
+//! emulator is built), the processor has FMA, the run is unchecked and the level is AVX2.
+//! Anything else runs the generated kernel (`PGR_FUSED=1`) or the narrow evaluator, which
+//! stays the reference twin: `tests/emu_fused.rs` compares this kernel with the reference
+//! interpreter on random device words with field edges and on particle sets, with the
+//! kernel on and off ([`set_enabled`], `PGR_G5=0`).
+
+use std::arch::x86_64::*;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use crate::emu::Emulator;
+use crate::emu::bind::Unit;
+use crate::emu::poly::PolyTable;
+use crate::prim::fix::AddSub;
+use crate::prim::log::{LogRound, MulDiv};
+
+/// 0: not read yet, 1: on, 2: off.
+static ENABLED: AtomicU8 = AtomicU8::new(0);
+
+/// Turns the `gravity_g5` kernel on or off for every later run in this process (on unless
+/// `PGR_G5=0`); for benchmarks and tests that compare it with the other paths.
+pub fn set_enabled(on: bool) {
+    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// Whether the `gravity_g5` kernel is on ([`set_enabled`], else unless `PGR_G5=0`).
+pub fn enabled() -> bool {
+    match ENABLED.load(Ordering::Relaxed) {
+        1 => true,
+        2 => false,
+        _ => {
+            let on = std::env::var("PGR_G5").map_or(true, |v| v != "0");
+            set_enabled(on);
+            on
+        }
+    }
+}
+
+/// Sign bit, non-zero flag and magnitude field of the 17-bit logarithms.
+const SB: i32 = 1 << 16;
+const NZ: i32 = 1 << 15;
+const L: i32 = (1 << 15) - 1;
+
+/// What the kernel needs beyond its constants: the two polynomials, the adders' table
+/// (by index into the emulator's shared tables) and where each accumulator's sum goes.
+#[derive(Clone, Copy, Debug)]
+pub(in crate::emu) struct G5 {
+    /// `pg_conv_ftol`: Horner coefficients of degree 6, highest first, and the integer
+    /// part.
+    ftol: [f32; 7],
+    ftol_base: i32,
+    /// `pg_conv_ltof`: degree 4, slope 1 (`T(i) = base + i + trunc(p(t))`).
+    ltof: [f32; 5],
+    ltof_base: i32,
+    /// The shared table of the three log adders (`Emulator::shared`).
+    add: usize,
+    /// The same table from the adder's coefficient ROM (`[c0, c1]` per row of 64
+    /// differences, packed as `c0 | c1 << 16`, rows 0 to 39: the table is zero from
+    /// difference `ROM_END` on), read by `vpermd` and interpolated as the adder does
+    /// ([`rom_entry`], checked against every entry of the table).
+    rom: [[i32; 8]; 5],
+    /// Read the adders' table from `rom` rather than by gathers.
+    use_rom: bool,
+    /// The result position of the accumulators of `a[0..3]` and `p` (nodes 32, 33, 34,
+    /// 38).
+    acc: [usize; 4],
+}
+
+/// The coefficients of `p` as `N` Horner coefficients (its degree at most `N - 1`; the
+/// leading ones zero, which `fma(0, t, c) = c` leaves exact).
+fn coeffs<const N: usize>(p: &PolyTable) -> Option<[f32; N]> {
+    let c = &p.c[..];
+    let k = c.len().checked_sub(N)?;
+    if p.deg >= N || c[..k].iter().any(|&v| v != 0.0) {
+        return None;
+    }
+    c[k..].try_into().ok()
+}
+
+impl G5 {
+    /// The kernel's data for `em`, when its pipeline is `gravity_g5` with the parameters
+    /// the kernel is written for and the processor has FMA.
+    pub(in crate::emu) fn new(em: &Emulator) -> Option<G5> {
+        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+            return None;
+        }
+        if super::signature(em)? != super::generated::SIG_GRAVITY_G5 {
+            return None;
+        }
+        let u = &em.units;
+        let ok = |id: usize, f: &dyn Fn(&Unit) -> bool| u.get(id).is_some_and(f);
+        let log17 = |l: crate::format::Log| l.bits() == 17 && l.frac() == 8;
+        let all = [
+            (8..=10)
+                .all(|id| ok(id, &|u| matches!(u, Unit::FixAddSub(p) if p.op() == AddSub::Sub && p.nbit() == 32 && p.narrow_ok()))),
+            (11..=13).all(|id| {
+                ok(id, &|u| matches!(u, Unit::FtoL(p) if p.nfix() == 32 && log17(p.log()) && p.narrow_ok()))
+            }),
+            (14..=16).all(|id| {
+                ok(id, &|u| matches!(u, Unit::LogShift(p) if p.nshift() == 1 && p.nlog() == 17 && p.narrow_ok()))
+            }),
+            ok(20, &|u| {
+                matches!(u, Unit::LogShift(p) if p.nshift() == -1 && p.nlog() == 17 && p.round() == LogRound::Pgr && p.narrow_ok())
+            }),
+            (17..=19).all(|id| {
+                ok(id, &|u| matches!(u, Unit::LogAddItp(p) if log17(p.log()) && p.table_in_bits() == 12 && p.narrow_ok()))
+            }),
+            [(21, MulDiv::Mul), (22, MulDiv::Sdiv), (23, MulDiv::Mul), (24, MulDiv::Mul), (25, MulDiv::Mul), (35, MulDiv::Sdiv)]
+                .iter()
+                .all(|&(id, op)| ok(id, &|u| matches!(u, Unit::LogMulDiv(p) if p.op() == op && p.nlog() == 17 && p.narrow_ok()))),
+            [(26, -31), (27, -31), (28, -31), (36, -52)].iter().all(|&(id, e)| {
+                ok(id, &|u| matches!(u, Unit::LogExpAdd(p) if p.nexad() == e && p.widths() == (17, 8) && p.narrow_ok()))
+            }),
+            [29, 30, 31, 37].iter().all(|&id| {
+                ok(id, &|u| matches!(u, Unit::LtoF(p) if log17(p.log()) && p.nfix() == 57 && p.round() == LogRound::Pgr && p.narrow_ok()))
+            }),
+            [32, 33, 34, 38].iter().all(|&id| {
+                ok(id, &|u| matches!(u, Unit::FixAccum(p) if p.nfor() == 57 && p.nacc() == 64))
+            }),
+        ];
+        if !all.iter().all(|&b| b) {
+            return None;
+        }
+        // One table for the three adders, of at least 2^12 entries (indexed by the
+        // 12-bit difference), and one each for the three ftol and the four ltof.
+        let same = |ids: &[usize]| -> Option<usize> {
+            let k = (*em.tables.get(ids[0])?)?;
+            ids.iter()
+                .all(|&id| em.tables.get(id) == Some(&Some(k)))
+                .then_some(k)
+        };
+        let add = same(&[17, 18, 19])?;
+        if em.shared.get(add)?.len() < 1 << 12 {
+            return None;
+        }
+        // The ftol table's first entry is 0: a zero difference gives a zero field (which
+        // the adders of the squares rely on).
+        if em.shared.get(same(&[11, 12, 13])?)?.first() != Some(&0) {
+            return None;
+        }
+        same(&[29, 30, 31, 37])?;
+        let (Unit::FtoL(f), Unit::LtoF(l)) = (&u[11], &u[29]) else {
+            return None;
+        };
+        let pf = PolyTable::fit_fma(em.table(11)?, |a| f.table_target(a))?;
+        let pl = PolyTable::fit_fma(em.table(29)?, |m| l.table_target(m))?;
+        if pf.slope != 0 || pl.slope != 1 || pf.scale != 1.0 / 1024.0 || pl.scale != 1.0 / 256.0 {
+            return None;
+        }
+        let Unit::LogAddItp(ad) = &u[17] else {
+            return None;
+        };
+        let rom = rom_words(ad.rom())?;
+        let table = em.shared.get(add)?;
+        if ad.round() != LogRound::Pgr
+            || ad.ncut() != 6
+            || !(0..1usize << 12).all(|d| rom_entry(&rom, d as i32) == table[d] as i32)
+        {
+            return None;
+        }
+        let acc = [32, 33, 34, 38].map(|id| em.acc_nodes.iter().position(|&a| a == id));
+        Some(G5 {
+            ftol: coeffs(&pf)?,
+            ftol_base: pf.base,
+            ltof: coeffs(&pl)?,
+            ltof_base: pl.base,
+            add,
+            rom,
+            use_rom: std::env::var("PGR_G5_ROM").map_or(true, |v| v != "0"),
+            acc: [acc[0]?, acc[1]?, acc[2]?, acc[3]?],
+        })
+    }
+
+    /// Runs the kernel for one i-particle (the i-only node values `ival`, by node id) over
+    /// the first `n` j of the columns `cols` (`n` a multiple of 8, at most each column's
+    /// length) and adds the sums to `sums` (in the order of the emulator's results).
+    ///
+    /// # Safety
+    /// The processor must have AVX2 and FMA ([`G5::new`] checked it).
+    #[target_feature(enable = "avx2,fma")]
+    pub(in crate::emu) unsafe fn run(
+        &self,
+        em: &Emulator,
+        ival: &[u128],
+        cols: &[Vec<u32>],
+        n: usize,
+        sums: &mut [u64],
+    ) -> bool {
+        if self.use_rom {
+            self.kernel::<true>(em, ival, cols, n, sums)
+        } else {
+            self.kernel::<false>(em, ival, cols, n, sums)
+        }
+    }
+
+    /// [`G5::run`], the adders' table read from the ROM (`ROM`) or by gathers.
+    #[target_feature(enable = "avx2,fma")]
+    fn kernel<const ROM: bool>(
+        &self,
+        em: &Emulator,
+        ival: &[u128],
+        cols: &[Vec<u32>],
+        n: usize,
+        sums: &mut [u64],
+    ) -> bool {
+        let (Some(table), true) = (em.shared.get(self.add), cols.len() == 4 && sums.len() == 4)
+        else {
+            return false;
+        };
+        if table.len() < 1 << 12 || cols.iter().any(|c| c.len() < n) || !n.is_multiple_of(8) {
+            return false;
+        }
+        let tab = table.as_ptr() as *const i32;
+        let iv = |id: usize| ival.get(id).copied().unwrap_or(0) as u32 as i32;
+        let (xi, yi, zi) = (
+            _mm256_set1_epi32(iv(4)),
+            _mm256_set1_epi32(iv(5)),
+            _mm256_set1_epi32(iv(6)),
+        );
+        // The i operand of the adder z^2 + eps^2, prepared as the adder prepares its
+        // operands: its magnitude with the flag where the flag is set, else 0, and its
+        // sign where its flag is set.
+        let e = iv(7);
+        let e_nz = e & NZ != 0;
+        let ey1 = _mm256_set1_epi32(if e_nz { e & 0xffff } else { 0 });
+        let esg = _mm256_set1_epi32(if e_nz { e & SB } else { 0 });
+        let mut rv = [_mm256_setzero_si256(); 5];
+        for (v, w) in rv.iter_mut().zip(&self.rom) {
+            // SAFETY: `w` holds 8 i32, 32 bytes.
+            *v = unsafe { _mm256_loadu_si256(w.as_ptr() as *const __m256i) };
+        }
+        let mut fc = [_mm256_setzero_ps(); 7];
+        for (v, &c) in fc.iter_mut().zip(&self.ftol) {
+            *v = _mm256_set1_ps(c);
+        }
+        let mut lc = [_mm256_setzero_ps(); 5];
+        for (v, &c) in lc.iter_mut().zip(&self.ltof) {
+            *v = _mm256_set1_ps(c);
+        }
+        let fbase = _mm256_set1_epi32(self.ftol_base - (127 << 8));
+        let lbase = _mm256_set1_epi32(self.ltof_base);
+        let mut acc = [_mm256_setzero_si256(); 8];
+        let mut negs = [_mm256_setzero_si256(); 4];
+        let [c0, c1, c2, c3] = [&cols[0][..n], &cols[1][..n], &cols[2][..n], &cols[3][..n]];
+        // (Macros rather than closures: a closure does not take the function's target
+        // features, so its intrinsics would not inline.)
+        macro_rules! splat {
+            ($v:expr) => {
+                _mm256_set1_epi32($v)
+            };
+        }
+
+        // `pg_conv_ftol(32, 17, 8)` of 8 differences (the narrow datapath,
+        // `lanes_avx2::ftol_step_f`): leading one and address from the binary32 conversion
+        // of the magnitude (low bits cleared from 2^24 so that it is exact), the table
+        // entry by the polynomial of `t = adr / 1024 - 1/2`. Output: sign, flag (the
+        // magnitude non-zero) and `p * 256 + T[adr] <= 7936`; the flag clear implies the
+        // field is `T[0] = 0`.
+        macro_rules! ftol {
+            ($v:expr) => {{
+                let v: __m256i = $v;
+                let abs = _mm256_and_si256(_mm256_abs_epi32(v), splat!(i32::MAX));
+                let a = _mm256_max_epu32(abs, splat!(1));
+                let big = _mm256_cmpgt_epi32(a, splat!(0x00ff_ffff));
+                let a = _mm256_andnot_si256(_mm256_and_si256(big, splat!(0x7f)), a);
+                let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a));
+                // 1 + adr / 1024 from the top ten fraction bits, then - 3/2: exact.
+                let m1 = _mm256_or_si256(
+                    _mm256_and_si256(f, splat!(0x007f_e000)),
+                    splat!(0x3f80_0000),
+                );
+                let t = _mm256_sub_ps(_mm256_castsi256_ps(m1), _mm256_set1_ps(1.5));
+                let mut p = fc[0];
+                for c in &fc[1..] {
+                    p = _mm256_fmadd_ps(p, t, *c);
+                }
+                let pm =
+                    _mm256_add_epi32(_mm256_slli_epi32::<8>(_mm256_srli_epi32::<23>(f)), fbase);
+                let nz = _mm256_andnot_si256(
+                    _mm256_cmpeq_epi32(abs, _mm256_setzero_si256()),
+                    splat!(NZ),
+                );
+                let sign = _mm256_and_si256(_mm256_srli_epi32::<15>(v), splat!(SB));
+                _mm256_or_si256(
+                    _mm256_or_si256(sign, nz),
+                    _mm256_add_epi32(pm, _mm256_cvttps_epi32(p)),
+                )
+            }};
+        }
+        // `pg_log_shift(1)` of an ftol output: flag kept, sign dropped, field doubled
+        // (below 2^14, so it does not wrap). Zero field where the flag is clear.
+        macro_rules! sq {
+            ($l:expr) => {{
+                let l: __m256i = $l;
+                _mm256_or_si256(
+                    _mm256_and_si256(l, splat!(NZ)),
+                    _mm256_and_si256(_mm256_slli_epi32::<1>(l), splat!(L)),
+                )
+            }};
+        }
+        // The log adder's table read and sum (`lanes_avx2::add_step`), from the operands
+        // as the adder prepares them (`x1`, `y1`: flag and magnitude where the flag is
+        // set, else 0).
+        macro_rules! add_core {
+            ($x1:expr, $y1:expr) => {{
+                let (x1, y1): (__m256i, __m256i) = ($x1, $y1);
+                let big = _mm256_max_epu32(x1, y1);
+                let d = _mm256_abs_epi32(_mm256_sub_epi32(x1, y1));
+                let tv = if ROM {
+                    // `rom_entry` on 8 lanes: the row's word by `vpermd` from each group
+                    // of 8 rows (its low 3 bits), the group by the row's bits 3 to 5
+                    // (`blendv` reads each lane's top bit: d's bits 9 to 11 moved there).
+                    let row = _mm256_srli_epi32::<6>(d);
+                    let gw: [__m256i; 5] =
+                        std::array::from_fn(|q| _mm256_permutevar8x32_epi32(rv[q], row));
+                    let b3 = _mm256_castsi256_ps(_mm256_slli_epi32::<22>(d));
+                    let b4 = _mm256_castsi256_ps(_mm256_slli_epi32::<21>(d));
+                    let b5 = _mm256_castsi256_ps(_mm256_slli_epi32::<20>(d));
+                    let ps = _mm256_castsi256_ps;
+                    let p01 = _mm256_blendv_ps(ps(gw[0]), ps(gw[1]), b3);
+                    let p23 = _mm256_blendv_ps(ps(gw[2]), ps(gw[3]), b3);
+                    let p03 = _mm256_blendv_ps(p01, p23, b4);
+                    let w = _mm256_castps_si256(_mm256_blendv_ps(p03, ps(gw[4]), b5));
+                    // c1 * dx by `vpmaddwd`: (c0, c1) . (0, dx).
+                    let prod = _mm256_madd_epi16(
+                        w,
+                        _mm256_slli_epi32::<16>(_mm256_and_si256(d, splat!(63))),
+                    );
+                    let f = _mm256_srai_epi32::<2>(_mm256_sub_epi32(
+                        _mm256_and_si256(w, splat!(0xffff)),
+                        _mm256_srli_epi32::<8>(prod),
+                    ));
+                    let f =
+                        _mm256_and_si256(_mm256_max_epi32(f, _mm256_setzero_si256()), splat!(255));
+                    let z = _mm256_cmpeq_epi32(d, _mm256_setzero_si256());
+                    let f = _mm256_or_si256(
+                        _mm256_andnot_si256(z, f),
+                        _mm256_and_si256(z, splat!(256)),
+                    );
+                    _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), d))
+                } else {
+                    let inside = _mm256_cmpgt_epi32(splat!(1 << 12), d);
+                    let idx = _mm256_and_si256(d, splat!(0xfff));
+                    // SAFETY: every index is `d & 0xfff < 2^12 <= table.len()` (checked
+                    // above); scale 4 = size of u32.
+                    let tv = unsafe { _mm256_i32gather_epi32::<4>(tab, idx) };
+                    _mm256_and_si256(tv, inside)
+                };
+                _mm256_and_si256(_mm256_add_epi32(big, tv), splat!(0xffff))
+            }};
+        }
+        // 64-bit terms of `pg_conv_ltof` (PGR's truncation) after `pg_log_expadd(-k)` of
+        // `x` (the split datapath, `lanes_avx2::ltof_acc_split`), added to `acc[2q]`,
+        // `acc[2q + 1]`, the signs' count to `negs`. The expadd's exponent field
+        // `e - k` (its flag cleared when it underflows) becomes the shift count
+        // `((x >> 8) & 0xff ^ 0x80) - k`: `e - k` where the flag is set, `e + 128 - k >= 64`
+        // where it is clear, negative (a count of 2^32 - .. >= 64) where `e < k`; any count
+        // of 64 or more shifts everything out, as the narrow datapath's.
+        macro_rules! ltof_acc {
+            ($x:expr, $k:expr, $q:expr) => {{
+                let x: __m256i = $x;
+                let idx = _mm256_and_si256(x, splat!(0xff));
+                let t = _mm256_fmsub_ps(
+                    _mm256_cvtepi32_ps(idx),
+                    _mm256_set1_ps(1.0 / 256.0),
+                    _mm256_set1_ps(0.5),
+                );
+                let mut p = lc[0];
+                for c in &lc[1..] {
+                    p = _mm256_fmadd_ps(p, t, *c);
+                }
+                let tv = _mm256_add_epi32(_mm256_add_epi32(_mm256_cvttps_epi32(p), lbase), idx);
+                let cnt = _mm256_sub_epi32(
+                    _mm256_xor_si256(
+                        _mm256_and_si256(_mm256_srli_epi32::<8>(x), splat!(0xff)),
+                        splat!(0x80),
+                    ),
+                    splat!($k),
+                );
+                let neg = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<15>(x));
+                let lo = _mm256_set1_epi64x(u32::MAX as i64);
+                // The even lanes' counts by a swap and a shift, not a mask: after the mask
+                // LLVM adds a compare and a select per half for counts of 64 or more,
+                // which `vpsllvq` already zeroes.
+                let m0 = _mm256_srli_epi64::<8>(_mm256_sllv_epi64(
+                    _mm256_and_si256(tv, lo),
+                    _mm256_srli_epi64::<32>(_mm256_shuffle_epi32::<0xb1>(cnt)),
+                ));
+                let m1 = _mm256_srli_epi64::<8>(_mm256_sllv_epi64(
+                    _mm256_srli_epi64::<32>(tv),
+                    _mm256_srli_epi64::<32>(cnt),
+                ));
+                acc[2 * $q] = _mm256_add_epi64(
+                    acc[2 * $q],
+                    _mm256_xor_si256(m0, _mm256_shuffle_epi32::<0xa0>(neg)),
+                );
+                acc[2 * $q + 1] = _mm256_add_epi64(
+                    acc[2 * $q + 1],
+                    _mm256_xor_si256(m1, _mm256_shuffle_epi32::<0xf5>(neg)),
+                );
+                neg
+            }};
+        }
+
+        // The j in blocks of `G` groups of 8, each block in three passes (ftol; the
+        // adders; the rest), their values in small arrays between passes: the body of
+        // one group is a chain about 150 cycles long (two polynomials, two gathers deep),
+        // longer than the processor's window, so that one loop over whole groups ran
+        // at the latency of that chain; the groups of a pass are independent.
+        const G: usize = 4;
+        let mut lg = [[_mm256_setzero_si256(); 3]; G];
+        let mut r2s = [_mm256_setzero_si256(); G];
+        // Pass 1 of group `g` of the block at `k0`: the differences' logarithms.
+        macro_rules! pass1 {
+            ($k0:expr, $g:expr) => {{
+                let k = $k0 + 8 * $g;
+                macro_rules! ld {
+                    ($c:expr) => {
+                        // SAFETY: `k + 8 <= n`, the length of every column slice.
+                        unsafe { _mm256_loadu_si256($c.as_ptr().add(k) as *const __m256i) }
+                    };
+                }
+                // pg_fix_addsub(SUB, 32): wrapping.
+                lg[$g] = [
+                    ftol!(_mm256_sub_epi32(xi, ld!(c0))),
+                    ftol!(_mm256_sub_epi32(yi, ld!(c1))),
+                    ftol!(_mm256_sub_epi32(zi, ld!(c2))),
+                ];
+            }};
+        }
+        // Pass 2: the squares and the three adders.
+        macro_rules! pass2 {
+            ($g:expr) => {{
+                let l = lg[$g];
+                let (x2, y2, z2) = (sq!(l[0]), sq!(l[1]), sq!(l[2]));
+                // x2 + y2: both below 2^16 with sign 0 and a zero field where the flag is
+                // clear, so each is its own prepared operand, and the sum's sign is 0.
+                let x2y2 = add_core!(x2, y2);
+                // z2 + eps2: z2 as above; the sign is eps2's where z2's flag is clear.
+                let zflag = _mm256_cmpgt_epi32(z2, splat!(L));
+                let z2e2 = _mm256_or_si256(_mm256_andnot_si256(zflag, esg), add_core!(z2, ey1));
+                // r2 = x2y2 + z2e2: x2y2 may carry a field with its flag clear (0 + 0
+                // gives the table's T[0]), so both operands are masked by their flags;
+                // the sign is z2e2's where x2y2's flag is clear and z2e2's is set.
+                let ma = _mm256_cmpgt_epi32(x2y2, splat!(L));
+                let mb = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<16>(z2e2));
+                r2s[$g] = _mm256_or_si256(
+                    _mm256_andnot_si256(
+                        ma,
+                        _mm256_and_si256(_mm256_and_si256(mb, z2e2), splat!(SB)),
+                    ),
+                    add_core!(
+                        _mm256_and_si256(x2y2, ma),
+                        _mm256_and_si256(_mm256_and_si256(z2e2, splat!(0xffff)), mb)
+                    ),
+                );
+            }};
+        }
+        // Pass 3: the rest, into the accumulators.
+        macro_rules! pass3 {
+            ($k0:expr, $g:expr) => {{
+                let k = $k0 + 8 * $g;
+                let (l, r2) = (lg[$g], r2s[$g]);
+                // SAFETY: `k + 8 <= n`, the length of the column slice.
+                let mj = unsafe { _mm256_loadu_si256(c3.as_ptr().add(k) as *const __m256i) };
+                // r1 = r2 >> 1 (flag kept, sign dropped, truncating); r3 = r2 * r1: flags
+                // r2's (r1's sign is 0, its flag r2's), field wrapping in 15 bits.
+                let r2l = _mm256_and_si256(r2, splat!(L));
+                let r1l = _mm256_srli_epi32::<1>(r2l);
+                let r3l = _mm256_and_si256(_mm256_add_epi32(r2l, r1l), splat!(L));
+                // mf = mj sdiv r3 and mp = mj sdiv r1: flags ((mj ^ r) & sign) | (mj & r &
+                // flag), with r3's and r1's flags from r2; the field difference, 0 below 0.
+                let mjl = _mm256_and_si256(mj, splat!(L));
+                let fl = _mm256_and_si256(mj, r2);
+                let mf_flags = _mm256_or_si256(
+                    _mm256_and_si256(_mm256_xor_si256(mj, r2), splat!(SB)),
+                    _mm256_and_si256(fl, splat!(NZ)),
+                );
+                let df = _mm256_sub_epi32(mjl, r3l);
+                let mf = _mm256_or_si256(
+                    mf_flags,
+                    _mm256_andnot_si256(_mm256_srai_epi32::<31>(df), df),
+                );
+                let dp = _mm256_sub_epi32(mjl, r1l);
+                let mp = _mm256_or_si256(
+                    _mm256_or_si256(
+                        _mm256_and_si256(mj, splat!(SB)),
+                        _mm256_and_si256(fl, splat!(NZ)),
+                    ),
+                    _mm256_andnot_si256(_mm256_srai_epi32::<31>(dp), dp),
+                );
+                // fx = mf * dx (and y, z): flags, field sum wrapping in 15 bits.
+                let mfl = _mm256_and_si256(mf, splat!(L));
+                macro_rules! mul {
+                    ($d:expr) => {{
+                        let d: __m256i = $d;
+                        _mm256_or_si256(
+                            _mm256_or_si256(
+                                _mm256_and_si256(_mm256_xor_si256(mf, d), splat!(SB)),
+                                _mm256_and_si256(_mm256_and_si256(mf, d), splat!(NZ)),
+                            ),
+                            _mm256_and_si256(
+                                _mm256_add_epi32(mfl, _mm256_and_si256(d, splat!(L))),
+                                splat!(L),
+                            ),
+                        )
+                    }};
+                }
+                negs[0] = _mm256_add_epi32(negs[0], ltof_acc!(mul!(l[0]), 31, 0));
+                negs[1] = _mm256_add_epi32(negs[1], ltof_acc!(mul!(l[1]), 31, 1));
+                negs[2] = _mm256_add_epi32(negs[2], ltof_acc!(mul!(l[2]), 31, 2));
+                negs[3] = _mm256_add_epi32(negs[3], ltof_acc!(mp, 52, 3));
+            }};
+        }
+        let mut k0 = 0;
+        while k0 < n {
+            let groups = ((n - k0) / 8).min(G);
+            // Pass 1 of a group beside pass 2 of the one before, so that the adders'
+            // gathers overlap the conversions' arithmetic.
+            for g in 0..=groups {
+                if g < groups {
+                    pass1!(k0, g);
+                }
+                if g > 0 {
+                    pass2!(g - 1);
+                }
+            }
+            for g in 0..groups {
+                pass3!(k0, g);
+            }
+            k0 += 8 * groups;
+        }
+        // Each signed term is `w + 1` where its sign is set (`(m ^ s) - s`, `w = m ^ s`):
+        // the sum of the `w`, less the signs' count (as -1 per lane; at most n / 8 per
+        // lane, so the 32-bit lanes do not wrap for n < 2^34).
+        for q in 0..4 {
+            let w = super::super::lanes_avx2::hsum64(_mm256_add_epi64(acc[2 * q], acc[2 * q + 1]));
+            let mut c = [0i32; 8];
+            // SAFETY: `c` holds 8 i32, 32 bytes.
+            unsafe { _mm256_storeu_si256(c.as_mut_ptr() as *mut __m256i, negs[q]) };
+            let count: i64 = c.iter().map(|&v| i64::from(v)).sum();
+            let r = self.acc[q];
+            sums[r] = sums[r].wrapping_add(w.wrapping_sub(count as u64));
+        }
+        true
+    }
+}
+
+/// The first difference past the ROM rows the kernel holds (5 groups of 8 rows of 64).
+const ROM_END: i32 = 40 << 6;
+
+/// The adder's first 40 ROM rows packed for the kernel, when every word fits (`c0 <
+/// 2^16`, `c1 < 2^15`, both non-negative). (The rows past them must give zero entries:
+/// [`G5::new`] compares [`rom_entry`] with the whole table.)
+fn rom_words(rom: &[[i64; 2]]) -> Option<[[i32; 8]; 5]> {
+    let mut w = [[0i32; 8]; 5];
+    for (r, &[c0, c1]) in rom.iter().enumerate().take(40) {
+        if !(0..1 << 16).contains(&c0) || !(0..1 << 15).contains(&c1) {
+            return None;
+        }
+        w[r / 8][r % 8] = (c0 | c1 << 16) as i32;
+    }
+    Some(w)
+}
+
+/// The adder's table entry at difference `d >= 0` from the packed ROM, as the kernel's
+/// vector steps compute it (the plain twin): `prim::log::add`'s interpolation
+/// `max((c0 - ((c1 dx) >> 8)) >> 2, 0) & 255` (`dx` the low 6 bits), `256` at `d = 0`,
+/// and 0 from [`ROM_END`] on.
+fn rom_entry(rom: &[[i32; 8]; 5], d: i32) -> i32 {
+    if d >= ROM_END {
+        return 0;
+    }
+    let row = (d >> 6) as usize;
+    let w = rom[row / 8][row % 8];
+    let (c0, c1) = (w & 0xffff, w >> 16);
+    let f = (((c0 - ((c1 * (d & 63)) >> 8)) >> 2).max(0)) & 255;
+    if d == 0 { 256 } else { f }
+}
+
+/// Whether `em`'s pipeline runs this kernel (when it is on, in unchecked runs on the AVX2
+/// level): it is `gravity_g5` with the parameters the kernel is written for, and the
+/// processor has FMA.
+pub fn applies(em: &Emulator) -> bool {
+    em.g5.is_some()
+}
