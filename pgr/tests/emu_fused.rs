@@ -3,7 +3,8 @@
 //! unchecked runs (`run_words`, the path of the mock device and the runtime), on random
 //! device words and field edges, on physical particle sets, on j counts with and without
 //! a rest beyond the last group of 8, with several threads and blocks, on every level the
-//! processor has, with the fused path on and off, and every way of reading the tables
+//! processor has, with the hand-written `gravity_g5` kernel (`pgr::emu::fused::g5`) on
+//! and off, the generated kernels on and off, and every way of reading the tables
 //! (`pgr::emu::poly::Lookup`).
 
 mod emu_common;
@@ -51,7 +52,13 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
     // threads see it too; the other test of this file sets the same values, and every
     // way gives the same bits).
     let ways = [Lookup::Gather, Lookup::Loads, Lookup::Poly];
-    for (on, way) in [true, false].into_iter().flat_map(|o| ways.map(|w| (o, w))) {
+    // The hand-written gravity_g5 kernel on (the default) and off, then the generated
+    // kernels on and off under each way of reading the tables.
+    let runs = [(true, true, Lookup::Gather)]
+        .into_iter()
+        .chain([true, false].into_iter().flat_map(|o| ways.map(|w| (false, o, w))));
+    for (g5, on, way) in runs {
+        fused::g5::set_enabled(g5);
         fused::set_enabled(on);
         poly::set_lookup(way);
         for &level in &ran {
@@ -62,12 +69,14 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
                     .unwrap();
                 assert_eq!(
                     got, want,
-                    "{what}: fused {on}, {way:?}, {level:?}, threads {threads}, block {block}"
+                    "{what}: g5 kernel {g5}, fused {on}, {way:?}, {level:?}, threads {threads}, \
+                     block {block}"
                 );
             }
             force(None);
         }
     }
+    fused::g5::set_enabled(true);
     fused::set_enabled(true);
     poly::set_lookup(Lookup::Gather);
     want.words.iter().filter(|&&w| w != 0).count()
@@ -127,4 +136,62 @@ fn the_hand_written_gravity_g5_kernel_applies_to_the_shipped_pipeline() {
             "{name}"
         );
     }
+}
+
+/// Pairs whose differences vanish in some components (coincident coordinates, and the
+/// wrapping difference -2^31), against every pattern class of eps2 and of the mass: the
+/// flags and signs of the log adders' operands, which random words rarely reach.
+#[test]
+fn gravity_g5_kernels_on_coincident_coordinates_and_flag_edges() {
+    let emu = emulator(&pipeline("gravity_g5", &[]));
+    let mut rng = Rng(0xc01d);
+    // eps2 (17 bits): zero, the sign alone, the flag alone, sign and flag with fields,
+    // a field without its flag (with and without the sign), all ones, random.
+    let eps = [
+        0u128, 1 << 16, 1 << 15, (1 << 16) | (1 << 15) | 77, (1 << 15) | 0x7fff,
+        0x1234, (1 << 16) | 0x1234, 0x1ffff, 0x0bcde, 0x18000 | 5000,
+    ];
+    let mut iw = Vec::new();
+    for (k, &e) in eps.iter().enumerate() {
+        let x = [rng.next_u64() as u32, rng.next_u64() as u32, rng.next_u64() as u32];
+        let x = if k % 3 == 0 { [x[0], x[0], x[0]] } else { x };
+        iw.extend(x.iter().map(|&v| u128::from(v)));
+        iw.push(e);
+    }
+    let i = DeviceWords {
+        n: eps.len(),
+        per_particle: 4,
+        words: iw.clone(),
+    };
+    let mut jw = Vec::new();
+    let nj = 8 * 40 + 3;
+    for p in 0..nj {
+        let ip = p % eps.len();
+        let xi = [iw[4 * ip], iw[4 * ip + 1], iw[4 * ip + 2]];
+        let mut x = [0u128; 3];
+        for (c, v) in x.iter_mut().enumerate() {
+            let r = rng.next_u64();
+            *v = match r % 5 {
+                // coincident with i-particle ip in this component
+                0 | 1 => xi[c],
+                // the difference -2^31 (wraps to the most negative value)
+                2 => (xi[c] + (1 << 31)) & 0xffff_ffff,
+                // a difference of one or two units
+                3 => (xi[c] + 1 + u128::from((r >> 40) % 2)) & 0xffff_ffff,
+                _ => u128::from(rng.next_u64() as u32),
+            };
+        }
+        let m = [0u128, 1 << 16, 1 << 15, 0x1ffff, 0x8000 | 0x7fff, 0xc000]
+            [(rng.next_u64() % 6) as usize]
+            | if p % 7 == 0 { u128::from(rng.next_u64()) & 0x1ffff } else { 0 };
+        jw.extend(x);
+        jw.push(m & 0x1ffff);
+    }
+    let j = DeviceWords {
+        n: nj,
+        per_particle: 4,
+        words: jw,
+    };
+    let nonzero = agree(&emu, &i, &j, "gravity_g5 coincident");
+    assert!(nonzero > 0, "every result zero");
 }
