@@ -264,7 +264,7 @@ impl G5 {
         }
         let fbase = _mm256_set1_epi32(self.ftol_base - (127 << 8));
         let lbase = _mm256_set1_epi32(self.ltof_base);
-        let mut acc = [_mm256_setzero_si256(); 8];
+        let mut acc = [_mm256_setzero_si256(); 4];
         let mut negs = [_mm256_setzero_si256(); 4];
         let [c0, c1, c2, c3] = [&cols[0][..n], &cols[1][..n], &cols[2][..n], &cols[3][..n]];
         // (Macros rather than closures: a closure does not take the function's target
@@ -415,13 +415,12 @@ impl G5 {
                     _mm256_srli_epi64::<32>(tv),
                     _mm256_srli_epi64::<32>(cnt),
                 ));
-                acc[2 * $q] = _mm256_add_epi64(
-                    acc[2 * $q],
-                    _mm256_xor_si256(m0, _mm256_shuffle_epi32::<0xa0>(neg)),
-                );
-                acc[2 * $q + 1] = _mm256_add_epi64(
-                    acc[2 * $q + 1],
-                    _mm256_xor_si256(m1, _mm256_shuffle_epi32::<0xf5>(neg)),
+                acc[$q] = _mm256_add_epi64(
+                    acc[$q],
+                    _mm256_add_epi64(
+                        _mm256_xor_si256(m0, _mm256_shuffle_epi32::<0xa0>(neg)),
+                        _mm256_xor_si256(m1, _mm256_shuffle_epi32::<0xf5>(neg)),
+                    ),
                 );
                 neg
             }};
@@ -559,7 +558,7 @@ impl G5 {
         // the sum of the `w`, less the signs' count (as -1 per lane; at most n / 8 per
         // lane, so the 32-bit lanes do not wrap for n < 2^34).
         for q in 0..4 {
-            let w = super::super::lanes_avx2::hsum64(_mm256_add_epi64(acc[2 * q], acc[2 * q + 1]));
+            let w = super::super::lanes_avx2::hsum64(acc[q]);
             let mut c = [0i32; 8];
             // SAFETY: `c` holds 8 i32, 32 bytes.
             unsafe { _mm256_storeu_si256(c.as_mut_ptr() as *mut __m256i, negs[q]) };
