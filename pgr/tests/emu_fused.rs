@@ -54,9 +54,11 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
     let ways = [Lookup::Gather, Lookup::Loads, Lookup::Poly];
     // The hand-written gravity_g5 kernel on (the default) and off, then the generated
     // kernels on and off under each way of reading the tables.
-    let runs = [(true, true, Lookup::Gather)]
-        .into_iter()
-        .chain([true, false].into_iter().flat_map(|o| ways.map(|w| (false, o, w))));
+    let runs = [(true, true, Lookup::Gather)].into_iter().chain(
+        [true, false]
+            .into_iter()
+            .flat_map(|o| ways.map(|w| (false, o, w))),
+    );
     for (g5, on, way) in runs {
         fused::g5::set_enabled(g5);
         fused::set_enabled(on);
@@ -148,12 +150,24 @@ fn gravity_g5_kernels_on_coincident_coordinates_and_flag_edges() {
     // eps2 (17 bits): zero, the sign alone, the flag alone, sign and flag with fields,
     // a field without its flag (with and without the sign), all ones, random.
     let eps = [
-        0u128, 1 << 16, 1 << 15, (1 << 16) | (1 << 15) | 77, (1 << 15) | 0x7fff,
-        0x1234, (1 << 16) | 0x1234, 0x1ffff, 0x0bcde, 0x18000 | 5000,
+        0u128,
+        1 << 16,
+        1 << 15,
+        (1 << 16) | (1 << 15) | 77,
+        (1 << 15) | 0x7fff,
+        0x1234,
+        (1 << 16) | 0x1234,
+        0x1ffff,
+        0x0bcde,
+        0x18000 | 5000,
     ];
     let mut iw = Vec::new();
     for (k, &e) in eps.iter().enumerate() {
-        let x = [rng.next_u64() as u32, rng.next_u64() as u32, rng.next_u64() as u32];
+        let x = [
+            rng.next_u64() as u32,
+            rng.next_u64() as u32,
+            rng.next_u64() as u32,
+        ];
         let x = if k % 3 == 0 { [x[0], x[0], x[0]] } else { x };
         iw.extend(x.iter().map(|&v| u128::from(v)));
         iw.push(e);
@@ -183,7 +197,11 @@ fn gravity_g5_kernels_on_coincident_coordinates_and_flag_edges() {
         }
         let m = [0u128, 1 << 16, 1 << 15, 0x1ffff, 0x8000 | 0x7fff, 0xc000]
             [(rng.next_u64() % 6) as usize]
-            | if p % 7 == 0 { u128::from(rng.next_u64()) & 0x1ffff } else { 0 };
+            | if p % 7 == 0 {
+                u128::from(rng.next_u64()) & 0x1ffff
+            } else {
+                0
+            };
         jw.extend(x);
         jw.push(m & 0x1ffff);
     }

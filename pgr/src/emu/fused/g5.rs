@@ -265,6 +265,11 @@ impl G5 {
         let fbase = _mm256_set1_epi32(self.ftol_base - (127 << 8));
         let lbase = _mm256_set1_epi32(self.ltof_base);
         let mut acc = [_mm256_setzero_si256(); 4];
+        // `vpshufb` control: byte 1 of each 32-bit lane into its byte 0, the rest zero
+        // (`vpshufb` indexes bytes within each 128-bit half: dword `j` of a half takes
+        // byte `4 j + 1`.)
+        let b1 = |j: u32| (0x8080_8000u32 | (4 * j + 1)) as i32;
+        let byte1 = _mm256_setr_epi32(b1(0), b1(1), b1(2), b1(3), b1(0), b1(1), b1(2), b1(3));
         let mut negs = [_mm256_setzero_si256(); 4];
         let [c0, c1, c2, c3] = [&cols[0][..n], &cols[1][..n], &cols[2][..n], &cols[3][..n]];
         // (Macros rather than closures: a closure does not take the function's target
@@ -374,15 +379,17 @@ impl G5 {
                 _mm256_and_si256(_mm256_add_epi32(big, tv), splat!(0xffff))
             }};
         }
-        // 64-bit terms of `pg_conv_ltof` (PGR's truncation) after `pg_log_expadd(-k)` of
-        // `x` (the split datapath, `lanes_avx2::ltof_acc_split`), added to `acc[2q]`,
-        // `acc[2q + 1]`, the signs' count to `negs`. The expadd's exponent field
-        // `e - k` (its flag cleared when it underflows) becomes the shift count
-        // `((x >> 8) & 0xff ^ 0x80) - k`: `e - k` where the flag is set, `e + 128 - k >= 64`
-        // where it is clear, negative (a count of 2^32 - .. >= 64) where `e < k`; any count
-        // of 64 or more shifts everything out, as the narrow datapath's.
+        // 64-bit terms of `pg_conv_ltof` (PGR's truncation) after `pg_log_expadd(-k)` of a
+        // logarithm `x` (the split datapath, `lanes_avx2::ltof_acc_split`), added to
+        // `acc[q]`; the sign (bit 16 of `sg`, which is `x`'s sign) spread over the lane is
+        // returned, for the caller's count of signs. Only bits 0 to 15 of `x` are read.
+        // The expadd's exponent field `e - k` (its flag cleared when it underflows)
+        // becomes the shift count `b - (128 + k)`, `b = (x >> 8) & 0xff` (flag and `e`,
+        // byte 1 of the lane, by `vpshufb`): `e - k` where the flag is set, negative (a
+        // count of `2^32 - ..`) where it is clear or `e < k`; any count of 64 or more
+        // shifts everything out, as in the narrow datapath.
         macro_rules! ltof_acc {
-            ($x:expr, $k:expr, $q:expr) => {{
+            ($x:expr, $sg:expr, $k:expr, $q:expr) => {{
                 let x: __m256i = $x;
                 let idx = _mm256_and_si256(x, splat!(0xff));
                 let t = _mm256_fmsub_ps(
@@ -395,14 +402,8 @@ impl G5 {
                     p = _mm256_fmadd_ps(p, t, *c);
                 }
                 let tv = _mm256_add_epi32(_mm256_add_epi32(_mm256_cvttps_epi32(p), lbase), idx);
-                let cnt = _mm256_sub_epi32(
-                    _mm256_xor_si256(
-                        _mm256_and_si256(_mm256_srli_epi32::<8>(x), splat!(0xff)),
-                        splat!(0x80),
-                    ),
-                    splat!($k),
-                );
-                let neg = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<15>(x));
+                let cnt = _mm256_sub_epi32(_mm256_shuffle_epi8(x, byte1), splat!(128 + $k));
+                let neg = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<15>($sg));
                 let lo = _mm256_set1_epi64x(u32::MAX as i64);
                 // The even lanes' counts by a swap and a shift, not a mask: after the mask
                 // LLVM adds a compare and a select per half for counts of 64 or more,
@@ -493,36 +494,23 @@ impl G5 {
                 let r1l = _mm256_srli_epi32::<1>(r2l);
                 let r3l = _mm256_and_si256(_mm256_add_epi32(r2l, r1l), splat!(L));
                 // mf = mj sdiv r3 and mp = mj sdiv r1: flags ((mj ^ r) & sign) | (mj & r &
-                // flag), with r3's and r1's flags from r2; the field difference, 0 below 0.
+                // flag), with r3's and r1's flags from r2 (so both have the flag `mfn`, mf
+                // the sign of `mj ^ r2`, mp `mj`'s); the field difference, 0 below 0 (so
+                // below 2^15).
                 let mjl = _mm256_and_si256(mj, splat!(L));
-                let fl = _mm256_and_si256(mj, r2);
-                let mf_flags = _mm256_or_si256(
-                    _mm256_and_si256(_mm256_xor_si256(mj, r2), splat!(SB)),
-                    _mm256_and_si256(fl, splat!(NZ)),
-                );
+                let mfn = _mm256_and_si256(_mm256_and_si256(mj, r2), splat!(NZ));
+                let msg = _mm256_xor_si256(mj, r2);
                 let df = _mm256_sub_epi32(mjl, r3l);
-                let mf = _mm256_or_si256(
-                    mf_flags,
-                    _mm256_andnot_si256(_mm256_srai_epi32::<31>(df), df),
-                );
+                let mfl = _mm256_andnot_si256(_mm256_srai_epi32::<31>(df), df);
                 let dp = _mm256_sub_epi32(mjl, r1l);
-                let mp = _mm256_or_si256(
-                    _mm256_or_si256(
-                        _mm256_and_si256(mj, splat!(SB)),
-                        _mm256_and_si256(fl, splat!(NZ)),
-                    ),
-                    _mm256_andnot_si256(_mm256_srai_epi32::<31>(dp), dp),
-                );
-                // fx = mf * dx (and y, z): flags, field sum wrapping in 15 bits.
-                let mfl = _mm256_and_si256(mf, splat!(L));
+                let mp = _mm256_or_si256(mfn, _mm256_andnot_si256(_mm256_srai_epi32::<31>(dp), dp));
+                // fx = mf * dx (and y, z): the flag and the field sum (wrapping in 15
+                // bits) for `ltof_acc`, and the sign's `mj ^ r2 ^ dx`.
                 macro_rules! mul {
                     ($d:expr) => {{
                         let d: __m256i = $d;
                         _mm256_or_si256(
-                            _mm256_or_si256(
-                                _mm256_and_si256(_mm256_xor_si256(mf, d), splat!(SB)),
-                                _mm256_and_si256(_mm256_and_si256(mf, d), splat!(NZ)),
-                            ),
+                            _mm256_and_si256(mfn, d),
                             _mm256_and_si256(
                                 _mm256_add_epi32(mfl, _mm256_and_si256(d, splat!(L))),
                                 splat!(L),
@@ -530,10 +518,19 @@ impl G5 {
                         )
                     }};
                 }
-                negs[0] = _mm256_add_epi32(negs[0], ltof_acc!(mul!(l[0]), 31, 0));
-                negs[1] = _mm256_add_epi32(negs[1], ltof_acc!(mul!(l[1]), 31, 1));
-                negs[2] = _mm256_add_epi32(negs[2], ltof_acc!(mul!(l[2]), 31, 2));
-                negs[3] = _mm256_add_epi32(negs[3], ltof_acc!(mp, 52, 3));
+                negs[0] = _mm256_add_epi32(
+                    negs[0],
+                    ltof_acc!(mul!(l[0]), _mm256_xor_si256(msg, l[0]), 31, 0),
+                );
+                negs[1] = _mm256_add_epi32(
+                    negs[1],
+                    ltof_acc!(mul!(l[1]), _mm256_xor_si256(msg, l[1]), 31, 1),
+                );
+                negs[2] = _mm256_add_epi32(
+                    negs[2],
+                    ltof_acc!(mul!(l[2]), _mm256_xor_si256(msg, l[2]), 31, 2),
+                );
+                negs[3] = _mm256_add_epi32(negs[3], ltof_acc!(mp, mj, 52, 3));
             }};
         }
         let mut k0 = 0;
