@@ -14,11 +14,34 @@
 //!
 //! * `pg_conv_ftol` (1 024 entries) and `pg_conv_ltof` (256) by their polynomials
 //!   (`poly::PolyTable::fit_fma`: degree 6 and 4, Horner by fused multiply-adds, equal to
-//!   the table at **every** entry, checked when the emulator is built), not gathers: on
-//!   the development machine (AMD EPYC, AVX2) one `vpgatherdd ymm` takes about 12 cycles
-//!   of throughput (3.9 ns per 8 elements in a C loop that does nothing else), the
-//!   polynomial about 10 vector operations;
-//! * the log adders' 4 096-entry table by gathers, three per 8 pairs.
+//!   the table at **every** entry, checked when the emulator is built);
+//! * the log adders' 4 096-entry table from the adder's own coefficient ROM (40 rows of
+//!   `[c0, c1]`, five `vpermd` and four `blendv` per 8 differences, then the adder's
+//!   interpolation; [`rom_entry`] is the plain twin, compared with every entry of the
+//!   table when the emulator is built).
+//!
+//! So the kernel reads no table from memory: on the development machine (AMD EPYC, Zen 3,
+//! AVX2) one `vpgatherdd ymm` takes about 12 cycles of throughput (3.9 ns per 8 elements
+//! in a C loop doing nothing else), against 1 cycle for a `vpermd` and 0.5 for a shift,
+//! shuffle, `blendv`, conversion or `vpmaddwd` (0.25 for an add or a logical operation).
+//!
+//! # Structure
+//!
+//! The j run in blocks of 4 groups of 8, each block in three passes with their values in
+//! small arrays between them: the differences' logarithms (`ftol`), then the squares and
+//! the three adders, then the rest into the accumulators. The body of one group is a chain
+//! about 150 cycles long, longer than the processor's window, so that one loop over whole
+//! groups ran at the latency of that chain (1.15 times the narrow evaluator instead of
+//! 1.3 - 1.4); the groups of one pass are independent.
+//!
+//! # Measured (development machine, `cargo bench -p pgr --bench emulator`, alternating rows)
+//!
+//! About 1.3 - 1.4 times the narrow evaluator's `gravity_g5` (125 - 145 against 95 - 110
+//! M interactions per second on one thread, the machine's load moving both). Each pass
+//! alone: 1.9 ns per pair (ftol), 2.7 (squares and adders), 3.1 (the rest), about 7.7 in
+//! all: the passes do not overlap, and the loop is bound by the shifts, shuffles,
+//! conversions and multiply-adds that only two of the four vector pipes execute. Gathers
+//! instead of the ROM for the adders (any one, two or all three) ran at the same speed.
 //!
 //! # Scope and twins
 //!
@@ -77,15 +100,12 @@ pub(in crate::emu) struct G5 {
     /// `pg_conv_ltof`: degree 4, slope 1 (`T(i) = base + i + trunc(p(t))`).
     ltof: [f32; 5],
     ltof_base: i32,
-    /// The shared table of the three log adders (`Emulator::shared`).
-    add: usize,
     /// The same table from the adder's coefficient ROM (`[c0, c1]` per row of 64
     /// differences, packed as `c0 | c1 << 16`, rows 0 to 39: the table is zero from
     /// difference `ROM_END` on), read by `vpermd` and interpolated as the adder does
     /// ([`rom_entry`], checked against every entry of the table).
     rom: [[i32; 8]; 5],
-    /// Read the adders' table from `rom` rather than by gathers.
-    use_rom: bool,
+
     /// The result position of the accumulators of `a[0..3]` and `p` (nodes 32, 33, 34,
     /// 38).
     acc: [usize; 4],
@@ -189,9 +209,7 @@ impl G5 {
             ftol_base: pf.base,
             ltof: coeffs(&pl)?,
             ltof_base: pl.base,
-            add,
             rom,
-            use_rom: std::env::var("PGR_G5_ROM").map_or(true, |v| v != "0"),
             acc: [acc[0]?, acc[1]?, acc[2]?, acc[3]?],
         })
     }
@@ -205,37 +223,18 @@ impl G5 {
     #[target_feature(enable = "avx2,fma")]
     pub(in crate::emu) unsafe fn run(
         &self,
-        em: &Emulator,
         ival: &[u128],
         cols: &[Vec<u32>],
         n: usize,
         sums: &mut [u64],
     ) -> bool {
-        if self.use_rom {
-            self.kernel::<true>(em, ival, cols, n, sums)
-        } else {
-            self.kernel::<false>(em, ival, cols, n, sums)
-        }
-    }
-
-    /// [`G5::run`], the adders' table read from the ROM (`ROM`) or by gathers.
-    #[target_feature(enable = "avx2,fma")]
-    fn kernel<const ROM: bool>(
-        &self,
-        em: &Emulator,
-        ival: &[u128],
-        cols: &[Vec<u32>],
-        n: usize,
-        sums: &mut [u64],
-    ) -> bool {
-        let (Some(table), true) = (em.shared.get(self.add), cols.len() == 4 && sums.len() == 4)
-        else {
-            return false;
-        };
-        if table.len() < 1 << 12 || cols.iter().any(|c| c.len() < n) || !n.is_multiple_of(8) {
+        if cols.len() != 4
+            || sums.len() != 4
+            || cols.iter().any(|c| c.len() < n)
+            || !n.is_multiple_of(8)
+        {
             return false;
         }
-        let tab = table.as_ptr() as *const i32;
         let iv = |id: usize| ival.get(id).copied().unwrap_or(0) as u32 as i32;
         let (xi, yi, zi) = (
             _mm256_set1_epi32(iv(4)),
@@ -330,52 +329,39 @@ impl G5 {
         }
         // The log adder's table read and sum (`lanes_avx2::add_step`), from the operands
         // as the adder prepares them (`x1`, `y1`: flag and magnitude where the flag is
-        // set, else 0).
+        // set, else 0). The table entry is [`rom_entry`] on 8 lanes: the row's word by
+        // `vpermd` from each group of 8 rows (its low 3 bits), the group by the row's bits
+        // 3 to 5 (`blendv` reads each lane's top bit: d's bits 9 to 11 moved there), then
+        // the adder's interpolation; 0 from `ROM_END` on (the table's zeros, and every
+        // difference past the table's 2^12 entries, as `add_step`'s range test).
         macro_rules! add_core {
             ($x1:expr, $y1:expr) => {{
                 let (x1, y1): (__m256i, __m256i) = ($x1, $y1);
                 let big = _mm256_max_epu32(x1, y1);
                 let d = _mm256_abs_epi32(_mm256_sub_epi32(x1, y1));
-                let tv = if ROM {
-                    // `rom_entry` on 8 lanes: the row's word by `vpermd` from each group
-                    // of 8 rows (its low 3 bits), the group by the row's bits 3 to 5
-                    // (`blendv` reads each lane's top bit: d's bits 9 to 11 moved there).
-                    let row = _mm256_srli_epi32::<6>(d);
-                    let gw: [__m256i; 5] =
-                        std::array::from_fn(|q| _mm256_permutevar8x32_epi32(rv[q], row));
-                    let b3 = _mm256_castsi256_ps(_mm256_slli_epi32::<22>(d));
-                    let b4 = _mm256_castsi256_ps(_mm256_slli_epi32::<21>(d));
-                    let b5 = _mm256_castsi256_ps(_mm256_slli_epi32::<20>(d));
-                    let ps = _mm256_castsi256_ps;
-                    let p01 = _mm256_blendv_ps(ps(gw[0]), ps(gw[1]), b3);
-                    let p23 = _mm256_blendv_ps(ps(gw[2]), ps(gw[3]), b3);
-                    let p03 = _mm256_blendv_ps(p01, p23, b4);
-                    let w = _mm256_castps_si256(_mm256_blendv_ps(p03, ps(gw[4]), b5));
-                    // c1 * dx by `vpmaddwd`: (c0, c1) . (0, dx).
-                    let prod = _mm256_madd_epi16(
-                        w,
-                        _mm256_slli_epi32::<16>(_mm256_and_si256(d, splat!(63))),
-                    );
-                    let f = _mm256_srai_epi32::<2>(_mm256_sub_epi32(
-                        _mm256_and_si256(w, splat!(0xffff)),
-                        _mm256_srli_epi32::<8>(prod),
-                    ));
-                    let f =
-                        _mm256_and_si256(_mm256_max_epi32(f, _mm256_setzero_si256()), splat!(255));
-                    let z = _mm256_cmpeq_epi32(d, _mm256_setzero_si256());
-                    let f = _mm256_or_si256(
-                        _mm256_andnot_si256(z, f),
-                        _mm256_and_si256(z, splat!(256)),
-                    );
-                    _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), d))
-                } else {
-                    let inside = _mm256_cmpgt_epi32(splat!(1 << 12), d);
-                    let idx = _mm256_and_si256(d, splat!(0xfff));
-                    // SAFETY: every index is `d & 0xfff < 2^12 <= table.len()` (checked
-                    // above); scale 4 = size of u32.
-                    let tv = unsafe { _mm256_i32gather_epi32::<4>(tab, idx) };
-                    _mm256_and_si256(tv, inside)
-                };
+                let row = _mm256_srli_epi32::<6>(d);
+                let gw: [__m256i; 5] =
+                    std::array::from_fn(|q| _mm256_permutevar8x32_epi32(rv[q], row));
+                let b3 = _mm256_castsi256_ps(_mm256_slli_epi32::<22>(d));
+                let b4 = _mm256_castsi256_ps(_mm256_slli_epi32::<21>(d));
+                let b5 = _mm256_castsi256_ps(_mm256_slli_epi32::<20>(d));
+                let ps = _mm256_castsi256_ps;
+                let p01 = _mm256_blendv_ps(ps(gw[0]), ps(gw[1]), b3);
+                let p23 = _mm256_blendv_ps(ps(gw[2]), ps(gw[3]), b3);
+                let p03 = _mm256_blendv_ps(p01, p23, b4);
+                let w = _mm256_castps_si256(_mm256_blendv_ps(p03, ps(gw[4]), b5));
+                // c1 * dx by `vpmaddwd`: (c0, c1) . (0, dx).
+                let prod =
+                    _mm256_madd_epi16(w, _mm256_slli_epi32::<16>(_mm256_and_si256(d, splat!(63))));
+                let f = _mm256_srai_epi32::<2>(_mm256_sub_epi32(
+                    _mm256_and_si256(w, splat!(0xffff)),
+                    _mm256_srli_epi32::<8>(prod),
+                ));
+                let f = _mm256_and_si256(_mm256_max_epi32(f, _mm256_setzero_si256()), splat!(255));
+                let z = _mm256_cmpeq_epi32(d, _mm256_setzero_si256());
+                let f =
+                    _mm256_or_si256(_mm256_andnot_si256(z, f), _mm256_and_si256(z, splat!(256)));
+                let tv = _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), d));
                 _mm256_and_si256(_mm256_add_epi32(big, tv), splat!(0xffff))
             }};
         }
@@ -427,11 +413,8 @@ impl G5 {
             }};
         }
 
-        // The j in blocks of `G` groups of 8, each block in three passes (ftol; the
-        // adders; the rest), their values in small arrays between passes: the body of
-        // one group is a chain about 150 cycles long (two polynomials, two gathers deep),
-        // longer than the processor's window, so that one loop over whole groups ran
-        // at the latency of that chain; the groups of a pass are independent.
+        // The j in blocks of `G` groups of 8, each block in three passes (see the module
+        // docs: Structure). 4, 8 and 16 groups ran at the same speed.
         const G: usize = 4;
         let mut lg = [[_mm256_setzero_si256(); 3]; G];
         let mut r2s = [_mm256_setzero_si256(); G];
@@ -536,8 +519,8 @@ impl G5 {
         let mut k0 = 0;
         while k0 < n {
             let groups = ((n - k0) / 8).min(G);
-            // Pass 1 of a group beside pass 2 of the one before, so that the adders'
-            // gathers overlap the conversions' arithmetic.
+            // Pass 1 of a group beside pass 2 of the one before (measured no slower than
+            // the two passes one after the other).
             for g in 0..=groups {
                 if g < groups {
                     pass1!(k0, g);

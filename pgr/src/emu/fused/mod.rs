@@ -30,7 +30,14 @@
 //! * The j beyond the last full group of 8 run through the narrow evaluator, onto the
 //!   same accumulators (their wrapping sums are associative).
 //!
-//! # Measured: not faster on AVX2 (Zen), so off by default
+//! # The hand-written `gravity_g5` kernel
+//!
+//! [`g5`] is a kernel written by hand for `gravity_g5` as shipped, with its widths as
+//! constants and no table read from memory; it is on by default (`PGR_G5=0` or
+//! [`g5::set_enabled`] turns it off) and runs 1.3 - 1.4 times the narrow evaluator's
+//! speed. The generated kernels below stay opt-in.
+//!
+//! # Measured: the generated kernels not faster on AVX2 (Zen), so off by default
 //!
 //! On the development machine (AMD EPYC, AVX2 only; `cargo bench -p pgr --bench
 //! emulator`, rows `gravity_g5` and `gravity_g5 node by node` of one run) the fused

@@ -77,7 +77,6 @@ pub(super) fn lanes(em: &Emulator) -> Option<Vec<Lanes<'_>>> {
 /// A kernel ready to run over one call's j.
 pub(super) struct Prepared<'a> {
     t: Avx2Token,
-    em: &'a Emulator,
     kernel: super::generated::Kernel,
     /// The hand-written `gravity_g5` kernel, run instead of `kernel` when set.
     g5: Option<&'a super::g5::G5>,
@@ -107,7 +106,6 @@ impl<'a> Prepared<'a> {
             .collect();
         Some(Prepared {
             t,
-            em,
             kernel,
             g5,
             lanes,
@@ -121,7 +119,7 @@ impl<'a> Prepared<'a> {
         let _ = self.t;
         if let Some(g) = self.g5 {
             // SAFETY: `G5::new` found AVX2 and FMA on this processor.
-            let done = unsafe { g.run(self.em, ival, &self.cols, self.n, sums) };
+            let done = unsafe { g.run(ival, &self.cols, self.n, sums) };
             return if done { self.n } else { 0 };
         }
         // SAFETY: the kernel is a `#[target_feature(enable = "avx2")]` function, and an
