@@ -17,7 +17,7 @@
 //!   the table at **every** entry, checked when the emulator is built);
 //! * the log adders' 4 096-entry table from the adder's own coefficient ROM (40 rows of
 //!   `[c0, c1]`, five `vpermd` and four `blendv` per 8 differences, then the adder's
-//!   interpolation; [`rom_entry`] is the plain twin, compared with every entry of the
+//!   interpolation; `rom_entry` is the plain twin, compared with every entry of the
 //!   table when the emulator is built).
 //!
 //! So the kernel reads no table from memory: on the development machine (AMD EPYC, Zen 3,
@@ -27,12 +27,14 @@
 //!
 //! # Structure
 //!
-//! The j run in blocks of 4 groups of 8, each block in three passes with their values in
-//! small arrays between them: the differences' logarithms (`ftol`), then the squares and
-//! the three adders, then the rest into the accumulators. The body of one group is a chain
-//! about 150 cycles long, longer than the processor's window, so that one loop over whole
-//! groups ran at the latency of that chain (1.15 times the narrow evaluator instead of
-//! 1.3 - 1.4); the groups of one pass are independent.
+//! The j run in blocks of 8 groups of 8, each block in five passes with their values in
+//! small arrays between them: the differences' logarithms (`ftol`); the squares and the
+//! adders `x2 + y2`, `z2 + eps2`; the adder `r2`; `m / r^3` times the differences (and
+//! `m / r`); the conversions into the accumulators. The body of one group is a chain about
+//! 150 cycles long, longer than the processor's window, so that one loop over whole groups
+//! ran at the latency of that chain (1.15 times the narrow evaluator); three passes (the
+//! adders together, the conversions with the products) 1.3 - 1.4 times; five about 1.1
+//! times more again. The groups of one pass are independent.
 //!
 //! # Measured (development machine, `cargo bench -p pgr --bench emulator`, alternating rows)
 //!
@@ -46,7 +48,7 @@
 //! # Scope and twins
 //!
 //! The kernel runs when the pipeline's [`signature`](super::signature) is `gravity_g5`'s
-//! and every unit has the parameters it was written for ([`G5::new`], once when the
+//! and every unit has the parameters it was written for (`G5::new`, once when the
 //! emulator is built), the processor has FMA, the run is unchecked and the level is AVX2.
 //! Anything else runs the generated kernel (`PGR_FUSED=1`) or the narrow evaluator, which
 //! stays the reference twin: `tests/emu_fused.rs` compares this kernel with the reference
@@ -220,6 +222,8 @@ impl G5 {
     ///
     /// # Safety
     /// The processor must have AVX2 and FMA ([`G5::new`] checked it).
+    // The passes read and write several per-group arrays by the group's index.
+    #[allow(clippy::needless_range_loop)]
     #[target_feature(enable = "avx2,fma")]
     pub(in crate::emu) unsafe fn run(
         &self,
@@ -413,11 +417,13 @@ impl G5 {
             }};
         }
 
-        // The j in blocks of `G` groups of 8, each block in three passes (see the module
-        // docs: Structure). 4, 8 and 16 groups ran at the same speed.
-        const G: usize = 4;
+        // The j in blocks of `G` groups of 8, each block in five passes (see the module
+        // docs: Structure). 16 groups ran at the same speed.
+        const G: usize = 8;
         let mut lg = [[_mm256_setzero_si256(); 3]; G];
         let mut r2s = [_mm256_setzero_si256(); G];
+        let mut s2s = [[_mm256_setzero_si256(); 2]; G];
+        let mut s3s = [[_mm256_setzero_si256(); 8]; G];
         // Pass 1 of group `g` of the block at `k0`: the differences' logarithms.
         macro_rules! pass1 {
             ($k0:expr, $g:expr) => {{
@@ -436,8 +442,8 @@ impl G5 {
                 ];
             }};
         }
-        // Pass 2: the squares and the three adders.
-        macro_rules! pass2 {
+        // Pass 2: the squares and the adders x2 + y2, z2 + eps2.
+        macro_rules! pass2a {
             ($g:expr) => {{
                 let l = lg[$g];
                 let (x2, y2, z2) = (sq!(l[0]), sq!(l[1]), sq!(l[2]));
@@ -447,6 +453,13 @@ impl G5 {
                 // z2 + eps2: z2 as above; the sign is eps2's where z2's flag is clear.
                 let zflag = _mm256_cmpgt_epi32(z2, splat!(L));
                 let z2e2 = _mm256_or_si256(_mm256_andnot_si256(zflag, esg), add_core!(z2, ey1));
+                s2s[$g] = [x2y2, z2e2];
+            }};
+        }
+        // Pass 3: the adder r2 = (x2 + y2) + (z2 + eps2).
+        macro_rules! pass2b {
+            ($g:expr) => {{
+                let [x2y2, z2e2] = s2s[$g];
                 // r2 = x2y2 + z2e2: x2y2 may carry a field with its flag clear (0 + 0
                 // gives the table's T[0]), so both operands are masked by their flags;
                 // the sign is z2e2's where x2y2's flag is clear and z2e2's is set.
@@ -464,7 +477,8 @@ impl G5 {
                 );
             }};
         }
-        // Pass 3: the rest, into the accumulators.
+        // Pass 4: mass over distance cubed, times the differences (and the potential's
+        // mass over distance).
         macro_rules! pass3 {
             ($k0:expr, $g:expr) => {{
                 let k = $k0 + 8 * $g;
@@ -501,36 +515,45 @@ impl G5 {
                         )
                     }};
                 }
-                negs[0] = _mm256_add_epi32(
-                    negs[0],
-                    ltof_acc!(mul!(l[0]), _mm256_xor_si256(msg, l[0]), 31, 0),
-                );
-                negs[1] = _mm256_add_epi32(
-                    negs[1],
-                    ltof_acc!(mul!(l[1]), _mm256_xor_si256(msg, l[1]), 31, 1),
-                );
-                negs[2] = _mm256_add_epi32(
-                    negs[2],
-                    ltof_acc!(mul!(l[2]), _mm256_xor_si256(msg, l[2]), 31, 2),
-                );
-                negs[3] = _mm256_add_epi32(negs[3], ltof_acc!(mp, mj, 52, 3));
+                s3s[$g] = [
+                    mul!(l[0]),
+                    _mm256_xor_si256(msg, l[0]),
+                    mul!(l[1]),
+                    _mm256_xor_si256(msg, l[1]),
+                    mul!(l[2]),
+                    _mm256_xor_si256(msg, l[2]),
+                    mp,
+                    mj,
+                ];
+            }};
+        }
+        // Pass 5: the conversions into the accumulators.
+        macro_rules! pass4 {
+            ($g:expr) => {{
+                let v = s3s[$g];
+                negs[0] = _mm256_add_epi32(negs[0], ltof_acc!(v[0], v[1], 31, 0));
+                negs[1] = _mm256_add_epi32(negs[1], ltof_acc!(v[2], v[3], 31, 1));
+                negs[2] = _mm256_add_epi32(negs[2], ltof_acc!(v[4], v[5], 31, 2));
+                negs[3] = _mm256_add_epi32(negs[3], ltof_acc!(v[6], v[7], 52, 3));
             }};
         }
         let mut k0 = 0;
         while k0 < n {
             let groups = ((n - k0) / 8).min(G);
-            // Pass 1 of a group beside pass 2 of the one before (measured no slower than
-            // the two passes one after the other).
-            for g in 0..=groups {
-                if g < groups {
-                    pass1!(k0, g);
-                }
-                if g > 0 {
-                    pass2!(g - 1);
-                }
+            for g in 0..groups {
+                pass1!(k0, g);
+            }
+            for g in 0..groups {
+                pass2a!(g);
+            }
+            for g in 0..groups {
+                pass2b!(g);
             }
             for g in 0..groups {
                 pass3!(k0, g);
+            }
+            for g in 0..groups {
+                pass4!(g);
             }
             k0 += 8 * groups;
         }
