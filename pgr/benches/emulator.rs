@@ -20,7 +20,9 @@
 //! the "fast 1T" figure is the narrow evaluator's), measured in the same run, and six
 //! indented rows measured alternately (three rounds, the best of each): the tables read by
 //! gathers (the default), scalar loads and polynomials (`pgr::emu::poly::Lookup`,
-//! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first.
+//! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first;
+//! `gravity_g5` also gets its hand-written kernel's row (`pgr::emu::fused::g5`, the default
+//! "fast 1T" path; the six rows before it run with it off).
 //!
 //! SPH rows get an indented row measured alternately (three rounds, the best of each): the
 //! fast evaluator with the float units' range clamps always on and with them left out where
