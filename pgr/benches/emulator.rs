@@ -17,7 +17,8 @@
 //!
 //! Pipelines with a fused kernel (`pgr::emu::fused`: `gravity_g5`, `gravity_lns17`) get a
 //! second row on the AVX2 level, "fused", with the kernel turned on (it is off by default:
-//! the "fast 1T" figure is the narrow evaluator's), measured in the same run, and six
+//! the "fast 1T" figure is the default path's: the narrow evaluator, or `gravity_g5`'s
+//! hand-written kernel), measured in the same run, and six
 //! indented rows measured alternately (three rounds, the best of each): the tables read by
 //! gathers (the default), scalar loads and polynomials (`pgr::emu::poly::Lookup`,
 //! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first;
