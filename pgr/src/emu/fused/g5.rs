@@ -361,10 +361,8 @@ impl G5 {
                     _mm256_and_si256(w, splat!(0xffff)),
                     _mm256_srli_epi32::<8>(prod),
                 ));
-                let f = _mm256_and_si256(_mm256_max_epi32(f, _mm256_setzero_si256()), splat!(255));
-                let z = _mm256_cmpeq_epi32(d, _mm256_setzero_si256());
-                let f =
-                    _mm256_or_si256(_mm256_andnot_si256(z, f), _mm256_and_si256(z, splat!(256)));
+                // One more at d = 0 (the compare gives -1 there).
+                let f = _mm256_sub_epi32(f, _mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
                 let tv = _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), d));
                 _mm256_and_si256(_mm256_add_epi32(big, tv), splat!(0xffff))
             }};
@@ -622,8 +620,11 @@ fn rom_entry(rom: &[[i32; 8]; 5], d: i32) -> i32 {
     let row = (d >> 6) as usize;
     let w = rom[row / 8][row % 8];
     let (c0, c1) = (w & 0xffff, w >> 16);
-    let f = (((c0 - ((c1 * (d & 63)) >> 8)) >> 2).max(0)) & 255;
-    if d == 0 { 256 } else { f }
+    // The adder's `(c0 - ((c1 dx) >> 8)) >> 2` without its clamp to `[0, 255]` (which
+    // never acts below `ROM_END` in the shipped table: `G5::new` compares the whole
+    // table), and one more at `d = 0` (255 + 1 = 256, the adder's value there).
+    let f = (c0 - ((c1 * (d & 63)) >> 8)) >> 2;
+    f + i32::from(d == 0)
 }
 
 /// Whether `em`'s pipeline runs this kernel (when it is on, in unchecked runs on the AVX2
