@@ -419,24 +419,6 @@ impl G5 {
         let mut r2s = [_mm256_setzero_si256(); G];
         let mut s2s = [[_mm256_setzero_si256(); 2]; G];
         let mut s3s = [[_mm256_setzero_si256(); 8]; G];
-        // Pass 1 of group `g` of the block at `k0`: the differences' logarithms.
-        macro_rules! pass1 {
-            ($k0:expr, $g:expr) => {{
-                let k = $k0 + 8 * $g;
-                macro_rules! ld {
-                    ($c:expr) => {
-                        // SAFETY: `k + 8 <= n`, the length of every column slice.
-                        unsafe { _mm256_loadu_si256($c.as_ptr().add(k) as *const __m256i) }
-                    };
-                }
-                // pg_fix_addsub(SUB, 32): wrapping.
-                lg[$g] = [
-                    ftol!(_mm256_sub_epi32(xi, ld!(c0))),
-                    ftol!(_mm256_sub_epi32(yi, ld!(c1))),
-                    ftol!(_mm256_sub_epi32(zi, ld!(c2))),
-                ];
-            }};
-        }
         // Pass 2: the squares and the adders x2 + y2, z2 + eps2.
         macro_rules! pass2a {
             ($g:expr) => {{
@@ -535,8 +517,15 @@ impl G5 {
         let mut k0 = 0;
         while k0 < n {
             let groups = ((n - k0) / 8).min(G);
-            for g in 0..groups {
-                pass1!(k0, g);
+            // Pass 1: the differences' logarithms (pg_fix_addsub(SUB, 32), wrapping, then
+            // ftol), one component at a time (fewer constants live than all three at once).
+            for (c, (col, xv)) in [(c0, xi), (c1, yi), (c2, zi)].into_iter().enumerate() {
+                for g in 0..groups {
+                    let k = k0 + 8 * g;
+                    // SAFETY: `k + 8 <= n`, the length of every column slice.
+                    let xj = unsafe { _mm256_loadu_si256(col.as_ptr().add(k) as *const __m256i) };
+                    lg[g][c] = ftol!(_mm256_sub_epi32(xv, xj));
+                }
             }
             for g in 0..groups {
                 pass2a!(g);
