@@ -522,8 +522,12 @@ impl G5 {
             for (c, (col, xv)) in [(c0, xi), (c1, yi), (c2, zi)].into_iter().enumerate() {
                 for g in 0..groups {
                     let k = k0 + 8 * g;
-                    // SAFETY: `k + 8 <= n`, the length of every column slice.
-                    let xj = unsafe { _mm256_loadu_si256(col.as_ptr().add(k) as *const __m256i) };
+                    // SAFETY: `k + 8 <= n`, the length of every column slice: the 8 lanes
+                    // lie inside the column.
+                    let p = unsafe { col.as_ptr().add(k) } as *const __m256i;
+                    // SAFETY: `p` points to 8 readable `u32` (above); `loadu` takes any
+                    // alignment.
+                    let xj = unsafe { _mm256_loadu_si256(p) };
                     lg[g][c] = ftol!(_mm256_sub_epi32(xv, xj));
                 }
             }
