@@ -99,9 +99,10 @@ pub(in crate::emu) struct G5 {
     /// part.
     ftol: [f32; 7],
     ftol_base: i32,
-    /// `pg_conv_ltof`: degree 4, slope 1 (`T(i) = base + i + trunc(p(t))`).
+    /// `pg_conv_ltof`: degree 4 in `t = i / 256 - 1/2`, highest first, with the integer
+    /// part `base + i = base + 128 + 256 t` of the fit folded in (`T(i) = trunc(p(t))`,
+    /// [`ltof_entry`]).
     ltof: [f32; 5],
-    ltof_base: i32,
     /// The same table from the adder's coefficient ROM (`[c0, c1]` per row of 64
     /// differences, packed as `c0 | c1 << 16`, rows 0 to 39: the table is zero from
     /// difference `ROM_END` on), read by `vpermd` and interpolated as the adder does
@@ -194,6 +195,17 @@ impl G5 {
         if pf.slope != 0 || pl.slope != 1 || pf.scale != 1.0 / 1024.0 || pl.scale != 1.0 / 256.0 {
             return None;
         }
+        // The ltof fit `base + i + trunc(p(t))` with its integer part folded into the
+        // polynomial (`c1 + 256`, `c0 + 128 + base`, exact in binary32): `p` stays at
+        // least 1, so that truncating the sum is truncating `p` plus the integer, unless
+        // the last rounding crosses an integer: checked at every entry.
+        let mut ltof: [f32; 5] = coeffs(&pl)?;
+        ltof[3] += 256.0;
+        ltof[4] += (128 + pl.base) as f32;
+        let ltab = em.table(29)?;
+        if !(0..256usize).all(|i| ltof_entry(&ltof, i as i32) == ltab[i] as i32) {
+            return None;
+        }
         let Unit::LogAddItp(ad) = &u[17] else {
             return None;
         };
@@ -209,8 +221,7 @@ impl G5 {
         Some(G5 {
             ftol: coeffs(&pf)?,
             ftol_base: pf.base,
-            ltof: coeffs(&pl)?,
-            ltof_base: pl.base,
+            ltof,
             rom,
             acc: [acc[0]?, acc[1]?, acc[2]?, acc[3]?],
         })
@@ -266,7 +277,6 @@ impl G5 {
             *v = _mm256_set1_ps(c);
         }
         let fbase = _mm256_set1_epi32(self.ftol_base - (127 << 8));
-        let lbase = _mm256_set1_epi32(self.ltof_base);
         let mut acc = [_mm256_setzero_si256(); 4];
         // `vpshufb` control: byte 1 of each 32-bit lane into its byte 0, the rest zero
         // (`vpshufb` indexes bytes within each 128-bit half: dword `j` of a half takes
@@ -389,7 +399,7 @@ impl G5 {
                 for c in &lc[1..] {
                     p = _mm256_fmadd_ps(p, t, *c);
                 }
-                let tv = _mm256_add_epi32(_mm256_add_epi32(_mm256_cvttps_epi32(p), lbase), idx);
+                let tv = _mm256_cvttps_epi32(p);
                 let cnt = _mm256_sub_epi32(_mm256_shuffle_epi8(x, byte1), splat!(128 + $k));
                 let neg = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<15>($sg));
                 let lo = _mm256_set1_epi64x(u32::MAX as i64);
@@ -583,6 +593,14 @@ fn sllv64(a: __m256i, c: __m256i) -> __m256i {
         );
     }
     r
+}
+
+/// The ltof table's entry at `i < 256` as the kernel computes it (the plain twin): Horner
+/// by fused multiply-adds in `t = i / 256 - 1/2` on the folded coefficients `c` (highest
+/// degree first), truncated.
+fn ltof_entry(c: &[f32; 5], i: i32) -> i32 {
+    let t = (i as f32).mul_add(1.0 / 256.0, -0.5);
+    c[1..].iter().fold(c[0], |p, &k| p.mul_add(t, k)) as i32
 }
 
 /// The first difference past the ROM rows the kernel holds (5 groups of 8 rows of 64).
