@@ -805,20 +805,36 @@ impl Emulator {
             )));
         }
         let elems = &self.elems[role_idx(role)];
-        for (k, &word) in w.words.iter().enumerate() {
-            let e = &elems[k % per];
+        // The bits each element may not have (those above its width), then one pass over
+        // the words by particle; the message is made only for the first offending word.
+        let above: Vec<u128> = elems
+            .iter()
+            .map(|e| {
+                let width = self.pipeline.interface.vars[e.var].format.width();
+                if width < 128 { !0u128 << width } else { 0 }
+            })
+            .collect();
+        let bad = w
+            .words
+            .chunks_exact(per.max(1))
+            .enumerate()
+            .find_map(|(p, row)| {
+                row.iter()
+                    .zip(&above)
+                    .position(|(&word, &a)| word & a != 0)
+                    .map(|k| (p, k))
+            });
+        if let Some((p, k)) = bad {
+            let (e, word) = (&elems[k], w.words[p * per + k]);
             let v = &self.pipeline.interface.vars[e.var];
             let width = v.format.width();
-            if width < 128 && word >> width != 0 {
-                return Err(EmuError::Shape(format!(
-                    "{} particle {}, `{}[{}]`: word {word:#x} has bits above the {width} bits of {}",
-                    role_name(role),
-                    k / per,
-                    v.name,
-                    e.elem,
-                    v.format
-                )));
-            }
+            return Err(EmuError::Shape(format!(
+                "{} particle {p}, `{}[{}]`: word {word:#x} has bits above the {width} bits of {}",
+                role_name(role),
+                v.name,
+                e.elem,
+                v.format
+            )));
         }
         Ok(())
     }

@@ -470,8 +470,12 @@ impl G5 {
             ($k0:expr, $g:expr) => {{
                 let k = $k0 + 8 * $g;
                 let (l, r2) = (lg[$g], r2s[$g]);
-                // SAFETY: `k + 8 <= n`, the length of the column slice.
-                let mj = unsafe { _mm256_loadu_si256(c3.as_ptr().add(k) as *const __m256i) };
+                // SAFETY: `k + 8 <= n`, the length of the column slice: the 8 lanes lie
+                // inside it.
+                let p = unsafe { c3.as_ptr().add(k) } as *const __m256i;
+                // SAFETY: `p` points to 8 readable `u32` (above); `loadu` takes any
+                // alignment.
+                let mj = unsafe { _mm256_loadu_si256(p) };
                 // r1 = r2 >> 1 (flag kept, sign dropped, truncating); r3 = r2 * r1: flags
                 // r2's (r1's sign is 0, its flag r2's), field wrapping in 15 bits.
                 let r2l = _mm256_and_si256(r2, splat!(L));
