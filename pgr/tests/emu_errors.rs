@@ -159,6 +159,30 @@ fn unknown_parameter_and_bad_words_are_refused() {
         Err(EmuError::Shape(m)) => assert!(m.contains("ieps2") && m.contains("17 bits"), "{m}"),
         other => panic!("{other:?}"),
     }
+    // The first offending word is named: j particle 2's mass (17 bits) with bit 17 set,
+    // and a later position word (32 bits) with bit 40 set.
+    let good_i = DeviceWords {
+        n: 1,
+        per_particle: 4,
+        words: vec![0; 4],
+    };
+    let mut words = vec![0u128; 4 * 5];
+    words[4 * 2 + 3] = 1 << 17;
+    words[4 * 4] = 1 << 40;
+    let j = DeviceWords {
+        n: 5,
+        per_particle: 4,
+        words,
+    };
+    for ev in [Evaluator::Reference, Evaluator::fast()] {
+        match emu.run_words(&good_i, &j, ev) {
+            Err(EmuError::Shape(m)) => assert!(
+                m.contains("particle 2") && m.contains("mj") && m.contains("17 bits"),
+                "{m}"
+            ),
+            other => panic!("{other:?}"),
+        }
+    }
 }
 
 #[test]
