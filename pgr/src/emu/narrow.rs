@@ -705,7 +705,7 @@ pub(super) fn one_i(
 ) -> Option<RangeEvent> {
     let checked = ws.checked;
     let nodes = &em.pipeline.nodes;
-    for &(id, buf) in &plan.per_i {
+    for &(id, _) in &plan.per_i {
         let node = &nodes[id];
         let u = &em.units[id];
         let a = node.inputs.first().map_or(0, |&x| ws.ival[x]);
@@ -716,9 +716,6 @@ pub(super) fn one_i(
             _ => u.eval_ref(a, b),
         };
         ws.ival[id] = v;
-        if let Some(b) = buf.and_then(|k| ws.w.get_mut(k)) {
-            b.fill(v as u32);
-        }
     }
     ws.acc.fill(0);
     ws.shadow.fill(0);
@@ -735,6 +732,16 @@ pub(super) fn one_i(
             }
         }
         ws.sums = sums;
+    }
+    // The per-i values broadcast into their block buffers, for the j the loops below run
+    // (none where a fused kernel took them all).
+    if start < nj {
+        for &(id, buf) in &plan.per_i {
+            let v = ws.ival[id];
+            if let Some(b) = buf.and_then(|k| ws.w.get_mut(k)) {
+                b.fill(v as u32);
+            }
+        }
     }
     let pair = blocks(plan, em, ws, (start, nj), checked);
     let acc_of = |id: &usize| plan.acc_ids.iter().position(|a| a == id);
