@@ -296,9 +296,9 @@ impl G5 {
         // `pg_conv_ftol(32, 17, 8)` of 8 differences (the narrow datapath,
         // `lanes_avx2::ftol_step_f`): leading one and address from the binary32 conversion
         // of the magnitude (low bits cleared from 2^24 so that it is exact), the table
-        // entry by the polynomial of `t = adr / 1024 - 1/2`. Output: sign, flag (the
-        // magnitude non-zero) and `p * 256 + T[adr] <= 7936`; the flag clear implies the
-        // field is `T[0] = 0`.
+        // entry by the polynomial of `t = adr / 1024 - 1/2`. Output: the sign (at bit 31,
+        // not 16: see `lg`), the flag (the magnitude non-zero) and the field `p * 256 +
+        // T[adr] <= 7936`; the flag clear implies the field is `T[0] = 0`.
         macro_rules! ftol {
             ($v:expr) => {{
                 let v: __m256i = $v;
@@ -323,7 +323,9 @@ impl G5 {
                     _mm256_cmpeq_epi32(abs, _mm256_setzero_si256()),
                     splat!(NZ),
                 );
-                let sign = _mm256_and_si256(_mm256_srli_epi32::<15>(v), splat!(SB));
+                // The sign at bit 31 (the difference's own), not at the format's bit 16:
+                // the kernel's readers take it from there (see `lg`).
+                let sign = _mm256_and_si256(v, splat!(i32::MIN));
                 _mm256_or_si256(
                     _mm256_or_si256(sign, nz),
                     _mm256_add_epi32(pm, _mm256_cvttps_epi32(p)),
@@ -379,7 +381,7 @@ impl G5 {
         }
         // 64-bit terms of `pg_conv_ltof` (PGR's truncation) after `pg_log_expadd(-k)` of a
         // logarithm `x` (the split datapath, `lanes_avx2::ltof_acc_split`), added to
-        // `acc[q]`; the sign (bit 16 of `sg`, which is `x`'s sign) spread over the lane is
+        // `acc[q]`; the sign (bit 31 of `sg`, which is `x`'s sign) spread over the lane is
         // returned, for the caller's count of signs. Only bits 0 to 15 of `x` are read.
         // The expadd's exponent field `e - k` (its flag cleared when it underflows)
         // becomes the shift count `b - (128 + k)`, `b = (x >> 8) & 0xff` (flag and `e`,
@@ -401,7 +403,7 @@ impl G5 {
                 }
                 let tv = _mm256_cvttps_epi32(p);
                 let cnt = _mm256_sub_epi32(_mm256_shuffle_epi8(x, byte1), splat!(128 + $k));
-                let neg = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<15>($sg));
+                let neg = _mm256_srai_epi32::<31>($sg);
                 let lo = _mm256_set1_epi64x(u32::MAX as i64);
                 let m0 = _mm256_srli_epi64::<8>(sllv64(
                     _mm256_and_si256(tv, lo),
@@ -425,6 +427,9 @@ impl G5 {
         // The j in blocks of `G` groups of 8, each block in five passes (see the module
         // docs: Structure). 16 groups ran at the same speed.
         const G: usize = 8;
+        // The ftol outputs of the block's differences, each with its sign at bit 31
+        // instead of 16 (bits 16 to 30 clear): their readers (the squares, the products'
+        // flags and fields, the products' signs) read bits 0 to 15 and 31.
         let mut lg = [[_mm256_setzero_si256(); 3]; G];
         let mut r2s = [_mm256_setzero_si256(); G];
         let mut s2s = [[_mm256_setzero_si256(); 2]; G];
@@ -487,7 +492,8 @@ impl G5 {
                 // below 2^15).
                 let mjl = _mm256_and_si256(mj, splat!(L));
                 let mfn = _mm256_and_si256(_mm256_and_si256(mj, r2), splat!(NZ));
-                let msg = _mm256_xor_si256(mj, r2);
+                // The sign of mf (bit 16 of mj ^ r2) at bit 31, where lg keeps its signs.
+                let msg = _mm256_slli_epi32::<15>(_mm256_xor_si256(mj, r2));
                 let df = _mm256_sub_epi32(mjl, r3l);
                 let mfl = _mm256_andnot_si256(_mm256_srai_epi32::<31>(df), df);
                 let dp = _mm256_sub_epi32(mjl, r1l);
@@ -514,7 +520,7 @@ impl G5 {
                     mul!(l[2]),
                     _mm256_xor_si256(msg, l[2]),
                     mp,
-                    mj,
+                    _mm256_slli_epi32::<15>(mj),
                 ];
             }};
         }
