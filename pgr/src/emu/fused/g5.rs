@@ -34,16 +34,19 @@
 //! 150 cycles long, longer than the processor's window, so that one loop over whole groups
 //! ran at the latency of that chain (1.15 times the narrow evaluator); three passes (the
 //! adders together, the conversions with the products) 1.3 - 1.4 times; five about 1.1
-//! times more again. The groups of one pass are independent.
+//! times more again (pass 1 one component at a time). The groups of one pass are
+//! independent.
 //!
-//! # Measured (development machine, `cargo bench -p pgr --bench emulator`, alternating rows)
+//! # Measured (development machine, `cargo bench -p pgr --bench emulator`)
 //!
-//! About 1.3 - 1.4 times the narrow evaluator's `gravity_g5` (125 - 145 against 95 - 110
-//! M interactions per second on one thread, the machine's load moving both). Each pass
-//! alone: 1.9 ns per pair (ftol), 2.7 (squares and adders), 3.1 (the rest), about 7.7 in
-//! all: the passes do not overlap, and the loop is bound by the shifts, shuffles,
-//! conversions and multiply-adds that only two of the four vector pipes execute. Gathers
-//! instead of the ROM for the adders (any one, two or all three) ran at the same speed.
+//! 1.6 - 1.7 times the narrow evaluator's `gravity_g5` (182 - 186 against 105 - 114 M
+//! interactions per second on one thread), 0.049 - 0.052 of the Phantom-GRAPE-class
+//! baseline. About 490 instructions per group of 8 pairs at 3.3 per cycle: the loop is
+//! bound by issue, mostly by the shifts, shuffles, conversions and multiply-adds that only
+//! two of the four vector pipes execute. The three-pass form's costs, each pass alone: 1.9
+//! ns per pair (ftol), 2.7 (squares and adders), 3.1 (the rest). Gathers instead of the ROM
+//! for the adders (any one, two or all three) and for ftol ran no faster
+//! (`docs/host-performance.md`, sixth round).
 //!
 //! # Scope and twins
 //!
