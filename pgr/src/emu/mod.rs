@@ -140,6 +140,7 @@ mod narrow_avx2;
 pub mod pack;
 pub mod poly;
 mod prepared;
+mod switch;
 
 use std::collections::BTreeMap;
 

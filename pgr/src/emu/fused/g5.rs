@@ -58,35 +58,26 @@
 //! interpreter on random device words with field edges and on particle sets, with the
 //! kernel on and off ([`set_enabled`], `PGR_G5=0`).
 
-use std::arch::x86_64::*;
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use crate::emu::Emulator;
 use crate::emu::bind::Unit;
 use crate::emu::poly::PolyTable;
+use crate::emu::switch::Switch;
 use crate::prim::fix::AddSub;
 use crate::prim::log::{LogRound, MulDiv};
+use std::arch::x86_64::*;
 
-/// 0: not read yet, 1: on, 2: off.
-static ENABLED: AtomicU8 = AtomicU8::new(0);
+/// On unless `PGR_G5=0`.
+static ENABLED: Switch = Switch::new("PGR_G5", true);
 
 /// Turns the `gravity_g5` kernel on or off for every later run in this process (on unless
 /// `PGR_G5=0`); for benchmarks and tests that compare it with the other paths.
 pub fn set_enabled(on: bool) {
-    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+    ENABLED.set(on);
 }
 
 /// Whether the `gravity_g5` kernel is on ([`set_enabled`], else unless `PGR_G5=0`).
 pub fn enabled() -> bool {
-    match ENABLED.load(Ordering::Relaxed) {
-        1 => true,
-        2 => false,
-        _ => {
-            let on = std::env::var("PGR_G5").map_or(true, |v| v != "0");
-            set_enabled(on);
-            on
-        }
-    }
+    ENABLED.get()
 }
 
 /// Sign bit, non-zero flag and magnitude field of the 17-bit logarithms.

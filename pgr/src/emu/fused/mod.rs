@@ -56,9 +56,8 @@
 
 #![allow(unsafe_code)]
 
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use super::bind::Unit;
+use super::switch::Switch;
 use super::{DeviceWords, Emulator};
 use crate::prim::fix::AddSub;
 use crate::prim::log::MulDiv;
@@ -71,27 +70,19 @@ mod generated;
 #[cfg(target_arch = "x86_64")]
 mod rt;
 
-/// 0: not read yet, 1: on, 2: off.
-static ENABLED: AtomicU8 = AtomicU8::new(0);
+/// Off unless `PGR_FUSED=1`.
+static ENABLED: Switch = Switch::new("PGR_FUSED", false);
 
 /// Turns the fused path on or off for every later run in this process (it is off unless
 /// `PGR_FUSED=1` is set: see the module docs for why); for benchmarks and tests that
 /// compare it with the narrow evaluator.
 pub fn set_enabled(on: bool) {
-    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+    ENABLED.set(on);
 }
 
 /// Whether the fused path is on ([`set_enabled`], else `PGR_FUSED=1`).
 pub fn enabled() -> bool {
-    match ENABLED.load(Ordering::Relaxed) {
-        1 => true,
-        2 => false,
-        _ => {
-            let on = std::env::var("PGR_FUSED").is_ok_and(|v| v == "1");
-            set_enabled(on);
-            on
-        }
-    }
+    ENABLED.get()
 }
 
 /// The name of the generated kernel this emulator's pipeline matches, if any.
