@@ -456,29 +456,29 @@ pub(super) fn measured(xs: &[f64]) -> Bound {
     let mut lo = [f64::INFINITY; W];
     let mut hi = [0.0f64; W];
     let (mut npos, mut nneg, mut nzero) = ([0u64; W], [0u64; W], [0u64; W]);
-    crate::simd::dispatch!({
-        let mut chunks = xs.chunks_exact(W);
-        for c in &mut chunks {
-            for l in 0..W {
-                let v = c[l];
-                let a = v.abs();
-                // A zero (or NaN: never a format value) leaves `lo` alone.
-                let nz = if a > 0.0 { a } else { f64::INFINITY };
-                lo[l] = if nz < lo[l] { nz } else { lo[l] };
-                hi[l] = if a > hi[l] { a } else { hi[l] };
-                npos[l] += u64::from(v > 0.0);
-                nneg[l] += u64::from(v < 0.0);
-                nzero[l] += u64::from(a == 0.0);
-            }
-        }
-        for (l, &v) in chunks.remainder().iter().enumerate() {
+    // One value into lane `l` (a macro, so that it inlines into each level's loop).
+    macro_rules! take {
+        ($l:expr, $v:expr) => {{
+            let (l, v): (usize, f64) = ($l, $v);
             let a = v.abs();
+            // A zero (or NaN: never a format value) leaves `lo` alone.
             let nz = if a > 0.0 { a } else { f64::INFINITY };
             lo[l] = if nz < lo[l] { nz } else { lo[l] };
             hi[l] = if a > hi[l] { a } else { hi[l] };
             npos[l] += u64::from(v > 0.0);
             nneg[l] += u64::from(v < 0.0);
             nzero[l] += u64::from(a == 0.0);
+        }};
+    }
+    crate::simd::dispatch!({
+        let mut chunks = xs.chunks_exact(W);
+        for c in &mut chunks {
+            for (l, &v) in c.iter().enumerate() {
+                take!(l, v);
+            }
+        }
+        for (l, &v) in chunks.remainder().iter().enumerate() {
+            take!(l, v);
         }
     });
     let sum = |x: &[u64; W]| x.iter().sum::<u64>();

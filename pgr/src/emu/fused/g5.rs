@@ -126,7 +126,9 @@ impl G5 {
         if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
             return None;
         }
-        if super::signature(em)? != super::generated::SIG_GRAVITY_G5 {
+        // The generated kernel found for the pipeline (`fused::find`, by its signature)
+        // is gravity_g5's: the node ids and wiring below are that signature's.
+        if super::generated::KERNELS.get(em.fused?)?.1 != super::generated::SIG_GRAVITY_G5 {
             return None;
         }
         let u = &em.units;
