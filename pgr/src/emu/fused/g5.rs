@@ -98,7 +98,7 @@ pub(in crate::emu) struct G5 {
     /// [`ltof_entry`]).
     ltof: [f32; 5],
     /// The same table from the adder's coefficient ROM (`[c0, c1]` per row of 64
-    /// differences, packed as `c0 | c1 << 16`, rows 0 to 39: the table is zero from
+    /// differences, packed as `-c1` (16 bits) `| c0 << 16`, rows 0 to 39: the table is zero from
     /// difference `ROM_END` on), read by `vpermd` and interpolated as the adder does
     /// ([`rom_entry`], checked against every entry of the table).
     rom: [[i32; 8]; 5],
@@ -315,10 +315,8 @@ impl G5 {
                 }
                 let pm =
                     _mm256_add_epi32(_mm256_slli_epi32::<8>(_mm256_srli_epi32::<23>(f)), fbase);
-                let nz = _mm256_andnot_si256(
-                    _mm256_cmpeq_epi32(abs, _mm256_setzero_si256()),
-                    splat!(NZ),
-                );
+                // The flag, by `vpsignd`: `NZ` where the magnitude is positive, else 0.
+                let nz = _mm256_sign_epi32(splat!(NZ), abs);
                 // The sign at bit 31 (the difference's own), not at the format's bit 16:
                 // the kernel's readers take it from there (see `lg`).
                 let sign = _mm256_and_si256(v, splat!(i32::MIN));
@@ -354,7 +352,7 @@ impl G5 {
                 let row = _mm256_srli_epi32::<6>(d);
                 let gw: [__m256i; 5] =
                     std::array::from_fn(|q| _mm256_permutevar8x32_epi32(rv[q], row));
-                let b3 = _mm256_castsi256_ps(_mm256_slli_epi32::<22>(d));
+                let b3 = _mm256_castsi256_ps(opaque(_mm256_slli_epi32::<22>(d)));
                 let b4 = _mm256_castsi256_ps(_mm256_slli_epi32::<21>(d));
                 let b5 = _mm256_castsi256_ps(_mm256_slli_epi32::<20>(d));
                 let ps = _mm256_castsi256_ps;
@@ -362,16 +360,15 @@ impl G5 {
                 let p23 = _mm256_blendv_ps(ps(gw[2]), ps(gw[3]), b3);
                 let p03 = _mm256_blendv_ps(p01, p23, b4);
                 let w = _mm256_castps_si256(_mm256_blendv_ps(p03, ps(gw[4]), b5));
-                // c1 * dx by `vpmaddwd`: (c0, c1) . (0, dx).
-                let prod =
-                    _mm256_madd_epi16(w, _mm256_slli_epi32::<16>(_mm256_and_si256(d, splat!(63))));
-                let f = _mm256_srai_epi32::<2>(_mm256_sub_epi32(
-                    _mm256_and_si256(w, splat!(0xffff)),
-                    _mm256_srli_epi32::<8>(prod),
-                ));
+                // `256 c0 - c1 dx` by one `vpmaddwd`: (-c1, c0) . (dx, 256); then
+                // `(c0 - ((c1 dx) >> 8)) >> 2 = (256 c0 - c1 dx + 255) >> 10` (see
+                // `rom_entry`).
+                let dx = _mm256_or_si256(_mm256_and_si256(d, splat!(63)), splat!(256 << 16));
+                let prod = _mm256_madd_epi16(w, dx);
+                let f = _mm256_srai_epi32::<10>(_mm256_add_epi32(prod, splat!(255)));
                 // One more at d = 0 (the compare gives -1 there).
                 let f = _mm256_sub_epi32(f, _mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
-                let tv = _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), d));
+                let tv = _mm256_and_si256(f, _mm256_cmpgt_epi32(splat!(ROM_END), opaque(d)));
                 _mm256_and_si256(_mm256_add_epi32(big, tv), splat!(0xffff))
             }};
         }
@@ -601,6 +598,25 @@ fn sllv64(a: __m256i, c: __m256i) -> __m256i {
     r
 }
 
+/// `x` unchanged, through an empty inline assembly block, so that LLVM knows nothing of
+/// its value: where it can see how a value was made it rewrites some steps into longer
+/// ones (a `blendv` on a left shift into an `and` and a compare; a signed compare of a
+/// value it knows is non-negative into a `vpminud` and a compare).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn opaque(x: __m256i) -> __m256i {
+    let mut x = x;
+    // SAFETY: the block is empty: it reads and writes only the register holding `x`.
+    unsafe {
+        std::arch::asm!(
+            "/* {x} */",
+            x = inout(ymm_reg) x,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    x
+}
+
 /// The ltof table's entry at `i < 256` as the kernel computes it (the plain twin): Horner
 /// by fused multiply-adds in `t = i / 256 - 1/2` on the folded coefficients `c` (highest
 /// degree first), truncated.
@@ -612,16 +628,17 @@ fn ltof_entry(c: &[f32; 5], i: i32) -> i32 {
 /// The first difference past the ROM rows the kernel holds (5 groups of 8 rows of 64).
 const ROM_END: i32 = 40 << 6;
 
-/// The adder's first 40 ROM rows packed for the kernel, when every word fits (`c0 <
-/// 2^16`, `c1 < 2^15`, both non-negative). (The rows past them must give zero entries:
-/// [`G5::new`] compares [`rom_entry`] with the whole table.)
+/// The adder's first 40 ROM rows packed for the kernel as two signed 16-bit halves, `-c1`
+/// low and `c0` high (the operands of one `vpmaddwd`), when every coefficient fits (`0 <=
+/// c0, c1 < 2^15`). (The rows past them must give zero entries: [`G5::new`] compares
+/// [`rom_entry`] with the whole table.)
 fn rom_words(rom: &[[i64; 2]]) -> Option<[[i32; 8]; 5]> {
     let mut w = [[0i32; 8]; 5];
     for (r, &[c0, c1]) in rom.iter().enumerate().take(40) {
-        if !(0..1 << 16).contains(&c0) || !(0..1 << 15).contains(&c1) {
+        if !(0..1 << 15).contains(&c0) || !(0..1 << 15).contains(&c1) {
             return None;
         }
-        w[r / 8][r % 8] = (c0 | c1 << 16) as i32;
+        w[r / 8][r % 8] = ((-c1 & 0xffff) | c0 << 16) as i32;
     }
     Some(w)
 }
@@ -636,11 +653,13 @@ fn rom_entry(rom: &[[i32; 8]; 5], d: i32) -> i32 {
     }
     let row = (d >> 6) as usize;
     let w = rom[row / 8][row % 8];
-    let (c0, c1) = (w & 0xffff, w >> 16);
+    let (neg_c1, c0) = (i32::from(w as i16), w >> 16);
     // The adder's `(c0 - ((c1 dx) >> 8)) >> 2` without its clamp to `[0, 255]` (which
     // never acts below `ROM_END` in the shipped table: `G5::new` compares the whole
-    // table), and one more at `d = 0` (255 + 1 = 256, the adder's value there).
-    let f = (c0 - ((c1 * (d & 63)) >> 8)) >> 2;
+    // table), as one sum of products: with `c1 dx = 256 q + r`, `0 <= r < 256`, it is
+    // `floor((c0 - q) / 4) = floor((256 (c0 - q) + 255 - r) / 1024)`. One more at `d = 0`
+    // (255 + 1 = 256, the adder's value there).
+    let f = (neg_c1 * (d & 63) + c0 * 256 + 255) >> 10;
     f + i32::from(d == 0)
 }
 
