@@ -110,7 +110,7 @@ pub(in crate::emu) use horner;
 
 /// [`PolyTable::eval`] on 8 lanes from the indices `i` (each below the table's length),
 /// as a macro so that it is always inlined (a function compiled for AVX2 with
-/// `std::arch::x86_64::*` in scope): `poly_step!(table, i)`. `t = i * 2^-k - 1/2`, Horner's
+/// `std::arch::x86_64::*` in scope): `poly_step!(table, i)`. `t = i * 2^-k - offset`, Horner's
 /// rule, truncation and the integer part: the same binary32 operations in the same order
 /// as the twin, so the same bits (the tests run it over every entry).
 macro_rules! poly_step {
@@ -119,7 +119,7 @@ macro_rules! poly_step {
         let i: __m256i = $i;
         let t = _mm256_sub_ps(
             _mm256_mul_ps(_mm256_cvtepi32_ps(i), _mm256_set1_ps(p.scale)),
-            _mm256_set1_ps(0.5),
+            _mm256_set1_ps(p.offset),
         );
         // Two shapes cover the shipped tables (degrees 4 and 6); anything else runs the
         // padded degree.

@@ -108,8 +108,9 @@ pub(in crate::emu) const MAX_DEG: usize = 8;
 pub(in crate::emu) const MAX_LEN: usize = 4096;
 
 /// A table `T` of `2^k` entries computed as `T(i) = base + slope * i + trunc(p(t))` with
-/// `t = i * 2^-k - 1/2` (exact in binary32) and `p` a binary32 polynomial evaluated by
-/// Horner's rule; equal to the table at every `i` (checked when it is made).
+/// `t = i * 2^-k - offset` (exact in binary32; `offset` is 1/2 but where a caller asks for
+/// another) and `p` a binary32 polynomial evaluated by Horner's rule; equal to the table at
+/// every `i` (checked when it is made).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(in crate::emu) struct PolyTable {
     /// Horner coefficients, highest degree first, padded in front with zeros to
@@ -120,6 +121,9 @@ pub(in crate::emu) struct PolyTable {
     pub(in crate::emu) deg: usize,
     /// `2^-k`.
     pub(in crate::emu) scale: f32,
+    /// `t = i * scale - offset`: 1/2 (`t` in `[-1/2, 1/2)`) from [`PolyTable::fit`] and
+    /// [`PolyTable::fit_fma`].
+    pub(in crate::emu) offset: f32,
     /// The integer part: `base + slope * i`.
     pub(in crate::emu) base: i32,
     pub(in crate::emu) slope: i32,
@@ -133,16 +137,35 @@ impl PolyTable {
     /// real value whose floor is `table[i]` (the unit's value before its rounding), or
     /// `None` when no degree up to [`MAX_DEG`] reproduces every entry.
     pub(in crate::emu) fn fit(table: &[u32], exact: impl Fn(u64) -> f64) -> Option<PolyTable> {
-        PolyTable::fit_by(table, exact, false)
+        PolyTable::fit_by(table, exact, false, 0.5)
     }
 
     /// [`PolyTable::fit`] for Horner's rule by fused multiply-adds (`fma` set): the same
     /// least-squares coefficients, every entry checked in that arithmetic.
     pub(in crate::emu) fn fit_fma(table: &[u32], exact: impl Fn(u64) -> f64) -> Option<PolyTable> {
-        PolyTable::fit_by(table, exact, true)
+        PolyTable::fit_by(table, exact, true, 0.5)
     }
 
-    fn fit_by(table: &[u32], exact: impl Fn(u64) -> f64, fma: bool) -> Option<PolyTable> {
+    /// [`PolyTable::fit_fma`] in `t = i * 2^-k - offset` (`offset` 1/2 or -1: `t` in
+    /// `[-1/2, 1/2)` or `[1, 2)`, exact in binary32 either way), for code that has `t`
+    /// cheaper in the second range (a significand with the exponent of 1).
+    pub(in crate::emu) fn fit_fma_at(
+        table: &[u32],
+        exact: impl Fn(u64) -> f64,
+        offset: f32,
+    ) -> Option<PolyTable> {
+        if offset != 0.5 && offset != -1.0 {
+            return None;
+        }
+        PolyTable::fit_by(table, exact, true, offset)
+    }
+
+    fn fit_by(
+        table: &[u32],
+        exact: impl Fn(u64) -> f64,
+        fma: bool,
+        offset: f32,
+    ) -> Option<PolyTable> {
         let n = table.len();
         if !(2..=MAX_LEN).contains(&n) || !n.is_power_of_two() {
             return None;
@@ -166,7 +189,7 @@ impl PolyTable {
         let mut tk = [0.0f64; 2 * MAX_DEG + 1];
         let mut ty = [0.0f64; MAX_DEG + 1];
         for i in 0..n {
-            let t = f64::from(t_of(i as u32, scale));
+            let t = f64::from(t_of(i as u32, scale, offset));
             let y = exact(i as u64) - f64::from(base) - f64::from(slope) * i as f64;
             let mut p = 1.0;
             for (k, v) in tk.iter_mut().enumerate() {
@@ -190,6 +213,7 @@ impl PolyTable {
                 c,
                 deg,
                 scale,
+                offset,
                 base,
                 slope,
                 fma,
@@ -204,7 +228,7 @@ impl PolyTable {
     /// The entry at `i` (below the table's length), in the vector code's arithmetic: the
     /// plain twin of `lanes_avx2::poly_step`.
     pub(in crate::emu) fn eval(&self, i: u32) -> u32 {
-        let t = t_of(i, self.scale);
+        let t = t_of(i, self.scale, self.offset);
         let mut p = 0f32;
         for &c in &self.c[MAX_DEG - self.deg..] {
             p = if self.fma { p.mul_add(t, c) } else { p * t + c };
@@ -235,16 +259,17 @@ pub(in crate::emu) fn of_unit(u: &Unit) -> Option<PolyTable> {
     }
 }
 
-/// `i * scale - 1/2` in binary32: exact for `i < 2^24` and `scale = 2^-k`, `k <= 12`.
+/// `i * scale - offset` in binary32: exact for `i < 2^k`, `scale = 2^-k`, `k <= 12` and
+/// `offset` 1/2 or -1.
 #[inline]
-fn t_of(i: u32, scale: f32) -> f32 {
-    i as f32 * scale - 0.5
+fn t_of(i: u32, scale: f32, offset: f32) -> f32 {
+    i as f32 * scale - offset
 }
 
 /// The least-squares polynomial of degree `deg` from the moments `tk[k] = sum t^k` and
 /// `ty[k] = sum t^k y`, lowest coefficient first: the normal equations solved in binary64
 /// with partial pivoting (`|t| <= 1/2` keeps them well enough conditioned up to
-/// [`MAX_DEG`]; the result is checked entry by entry anyway).
+/// [`MAX_DEG`], `t` in `[1, 2)` less so: the result is checked entry by entry anyway).
 fn least_squares(tk: &[f64], ty: &[f64], deg: usize) -> Option<Vec<f64>> {
     let m = deg + 1;
     let mut a: Vec<Vec<f64>> = (0..m)

@@ -89,7 +89,7 @@ const L: i32 = (1 << 15) - 1;
 /// (by index into the emulator's shared tables) and where each accumulator's sum goes.
 #[derive(Clone, Copy, Debug)]
 pub(in crate::emu) struct G5 {
-    /// `pg_conv_ftol`: Horner coefficients of degree 6, highest first, and the integer
+    /// `pg_conv_ftol`: Horner coefficients of degree 6 in `t = 1 + adr / 1024`, highest first, and the integer
     /// part.
     ftol: [f32; 7],
     ftol_base: i32,
@@ -186,9 +186,15 @@ impl G5 {
         let (Unit::FtoL(f), Unit::LtoF(l)) = (&u[11], &u[29]) else {
             return None;
         };
-        let pf = PolyTable::fit_fma(em.table(11)?, |a| f.table_target(a))?;
+        let pf = PolyTable::fit_fma_at(em.table(11)?, |a| f.table_target(a), -1.0)?;
         let pl = PolyTable::fit_fma(em.table(29)?, |m| l.table_target(m))?;
-        if pf.slope != 0 || pl.slope != 1 || pf.scale != 1.0 / 1024.0 || pl.scale != 1.0 / 256.0 {
+        if pf.slope != 0
+            || pl.slope != 1
+            || pf.scale != 1.0 / 1024.0
+            || pl.scale != 1.0 / 256.0
+            || pf.offset != -1.0
+            || pl.offset != 0.5
+        {
             return None;
         }
         // The ltof fit `base + i + trunc(p(t))` with its integer part folded into the
@@ -292,7 +298,7 @@ impl G5 {
         // `pg_conv_ftol(32, 17, 8)` of 8 differences (the narrow datapath,
         // `lanes_avx2::ftol_step_f`): leading one and address from the binary32 conversion
         // of the magnitude (low bits cleared from 2^24 so that it is exact), the table
-        // entry by the polynomial of `t = adr / 1024 - 1/2`. Output: the sign (at bit 31,
+        // entry by the polynomial of `t = 1 + adr / 1024`. Output: the sign (at bit 31,
         // not 16: see `lg`), the flag (the magnitude non-zero) and the field `p * 256 +
         // T[adr] <= 7936`; the flag clear implies the field is `T[0] = 0`.
         macro_rules! ftol {
@@ -303,12 +309,12 @@ impl G5 {
                 let big = _mm256_cmpgt_epi32(a, splat!(0x00ff_ffff));
                 let a = _mm256_andnot_si256(_mm256_and_si256(big, splat!(0x7f)), a);
                 let f = _mm256_castps_si256(_mm256_cvtepi32_ps(a));
-                // 1 + adr / 1024 from the top ten fraction bits, then - 3/2: exact.
-                let m1 = _mm256_or_si256(
+                // t = 1 + adr / 1024 from the top ten fraction bits (the polynomial is
+                // fitted in that variable: no subtraction).
+                let t = _mm256_castsi256_ps(_mm256_or_si256(
                     _mm256_and_si256(f, splat!(0x007f_e000)),
                     splat!(0x3f80_0000),
-                );
-                let t = _mm256_sub_ps(_mm256_castsi256_ps(m1), _mm256_set1_ps(1.5));
+                ));
                 let mut p = fc[0];
                 for c in &fc[1..] {
                     p = _mm256_fmadd_ps(p, t, *c);
