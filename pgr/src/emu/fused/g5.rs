@@ -299,7 +299,7 @@ impl G5 {
         // `lanes_avx2::ftol_step_f`): leading one and address from the binary32 conversion
         // of the magnitude (low bits cleared from 2^24 so that it is exact), the table
         // entry by the polynomial of `t = 1 + adr / 1024`. Output: the sign (at bit 31,
-        // not 16: see `lg`), the flag (the magnitude non-zero) and the field `p * 256 +
+        // not 16, with the difference's bits 16 to 30 beside it: see `lg`), the flag (the magnitude non-zero) and the field `p * 256 +
         // T[adr] <= 7936`; the flag clear implies the field is `T[0] = 0`.
         macro_rules! ftol {
             ($v:expr) => {{
@@ -323,12 +323,12 @@ impl G5 {
                     _mm256_add_epi32(_mm256_slli_epi32::<8>(_mm256_srli_epi32::<23>(f)), fbase);
                 // The flag, by `vpsignd`: `NZ` where the magnitude is positive, else 0.
                 let nz = _mm256_sign_epi32(splat!(NZ), abs);
-                // The sign at bit 31 (the difference's own), not at the format's bit 16:
-                // the kernel's readers take it from there (see `lg`).
-                let sign = _mm256_and_si256(v, splat!(i32::MIN));
-                _mm256_or_si256(
-                    _mm256_or_si256(sign, nz),
-                    _mm256_add_epi32(pm, _mm256_cvttps_epi32(p)),
+                // Flag and field in bits 0 to 15, the difference's own bits 16 to 31 above
+                // them (one `vpblendw`): its sign at bit 31, not at the format's bit 16,
+                // where the kernel's readers take it (see `lg`).
+                _mm256_blend_epi16::<0x55>(
+                    v,
+                    _mm256_or_si256(nz, _mm256_add_epi32(pm, _mm256_cvttps_epi32(p))),
                 )
             }};
         }
@@ -427,8 +427,9 @@ impl G5 {
         // docs: Structure). 16 groups ran at the same speed.
         const G: usize = 8;
         // The ftol outputs of the block's differences, each with its sign at bit 31
-        // instead of 16 (bits 16 to 30 clear): their readers (the squares, the products'
-        // flags and fields, the products' signs) read bits 0 to 15 and 31.
+        // instead of 16 (bits 16 to 30 are the difference's, not the format's): their
+        // readers (the squares, the products' flags and fields, the products' signs) read
+        // bits 0 to 15 and 31 only.
         let mut lg = [[_mm256_setzero_si256(); 3]; G];
         let mut r2s = [_mm256_setzero_si256(); G];
         let mut s2s = [[_mm256_setzero_si256(); 2]; G];
@@ -455,16 +456,14 @@ impl G5 {
                 // gives the table's T[0]), so both operands are masked by their flags;
                 // the sign is z2e2's where x2y2's flag is clear and z2e2's is set.
                 let ma = _mm256_cmpgt_epi32(x2y2, splat!(L));
-                let mb = _mm256_srai_epi32::<31>(_mm256_slli_epi32::<16>(z2e2));
+                let zl = _mm256_and_si256(z2e2, splat!(0xffff));
+                let mb = _mm256_cmpgt_epi32(zl, splat!(L));
                 r2s[$g] = _mm256_or_si256(
                     _mm256_andnot_si256(
                         ma,
                         _mm256_and_si256(_mm256_and_si256(mb, z2e2), splat!(SB)),
                     ),
-                    add_core!(
-                        _mm256_and_si256(x2y2, ma),
-                        _mm256_and_si256(_mm256_and_si256(z2e2, splat!(0xffff)), mb)
-                    ),
+                    add_core!(_mm256_and_si256(x2y2, ma), _mm256_and_si256(zl, mb)),
                 );
             }};
         }
