@@ -127,8 +127,11 @@ fn fused_kernels_equal_reference_on_particles() {
 #[test]
 fn the_hand_written_gravity_g5_kernel_applies_to_the_shipped_pipeline() {
     let emu = emulator(&pipeline("gravity_g5", &[]));
-    let avx2_fma = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
-    assert_eq!(fused::g5::applies(&emu), avx2_fma, "gravity_g5 as shipped");
+    assert_eq!(
+        fused::g5::applies(&emu),
+        fused::g5::available(),
+        "gravity_g5 as shipped"
+    );
     // Another width: not the kernel's.
     let other = emulator(&pipeline("gravity_g5", &[("NMAN", "9")]));
     assert!(!fused::g5::applies(&other), "gravity_g5 at NMAN 9");

@@ -57,13 +57,21 @@
 //! stays the reference twin: `tests/emu_fused.rs` compares this kernel with the reference
 //! interpreter on random device words with field edges and on particle sets, with the
 //! kernel on and off ([`set_enabled`], `PGR_G5=0`).
+//!
+//! Off x86-64 the module holds only its switch, [`applies`] (false there) and
+//! [`available`], so that benchmarks and tests name them on every processor.
 
 use crate::emu::Emulator;
+#[cfg(target_arch = "x86_64")]
 use crate::emu::bind::Unit;
+#[cfg(target_arch = "x86_64")]
 use crate::emu::poly::PolyTable;
 use crate::emu::switch::Switch;
+#[cfg(target_arch = "x86_64")]
 use crate::prim::fix::AddSub;
+#[cfg(target_arch = "x86_64")]
 use crate::prim::log::{LogRound, MulDiv};
+#[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
 /// On unless `PGR_G5=0`.
@@ -81,12 +89,16 @@ pub fn enabled() -> bool {
 }
 
 /// Sign bit, non-zero flag and magnitude field of the 17-bit logarithms.
+#[cfg(target_arch = "x86_64")]
 const SB: i32 = 1 << 16;
+#[cfg(target_arch = "x86_64")]
 const NZ: i32 = 1 << 15;
+#[cfg(target_arch = "x86_64")]
 const L: i32 = (1 << 15) - 1;
 
 /// What the kernel needs beyond its constants: the two polynomials, the adders' table
 /// (by index into the emulator's shared tables) and where each accumulator's sum goes.
+#[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy, Debug)]
 pub(in crate::emu) struct G5 {
     /// `pg_conv_ftol`: Horner coefficients of degree 6 in `t = 1 + adr / 1024`, highest first, and the integer
@@ -110,6 +122,7 @@ pub(in crate::emu) struct G5 {
 
 /// The coefficients of `p` as `N` Horner coefficients (its degree at most `N - 1`; the
 /// leading ones zero, which `fma(0, t, c) = c` leaves exact).
+#[cfg(target_arch = "x86_64")]
 fn coeffs<const N: usize>(p: &PolyTable) -> Option<[f32; N]> {
     let c = &p.c[..];
     let k = c.len().checked_sub(N)?;
@@ -119,11 +132,12 @@ fn coeffs<const N: usize>(p: &PolyTable) -> Option<[f32; N]> {
     c[k..].try_into().ok()
 }
 
+#[cfg(target_arch = "x86_64")]
 impl G5 {
     /// The kernel's data for `em`, when its pipeline is `gravity_g5` with the parameters
     /// the kernel is written for and the processor has FMA.
     pub(in crate::emu) fn new(em: &Emulator) -> Option<G5> {
-        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+        if !available() {
             return None;
         }
         // The generated kernel found for the pipeline (`fused::find`, by its signature)
@@ -585,6 +599,7 @@ impl G5 {
 /// shift and then adds a compare and a select per vector for the counts of 64 or more,
 /// which the instruction already zeroes (four instructions more per conversion in this
 /// kernel's loop).
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
 fn sllv64(a: __m256i, c: __m256i) -> __m256i {
@@ -607,6 +622,7 @@ fn sllv64(a: __m256i, c: __m256i) -> __m256i {
 /// its value: where it can see how a value was made it rewrites some steps into longer
 /// ones (a `blendv` on a left shift into an `and` and a compare; a signed compare of a
 /// value it knows is non-negative into a `vpminud` and a compare).
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
 fn opaque(x: __m256i) -> __m256i {
@@ -625,18 +641,21 @@ fn opaque(x: __m256i) -> __m256i {
 /// The ltof table's entry at `i < 256` as the kernel computes it (the plain twin): Horner
 /// by fused multiply-adds in `t = i / 256 - 1/2` on the folded coefficients `c` (highest
 /// degree first), truncated.
+#[cfg(target_arch = "x86_64")]
 fn ltof_entry(c: &[f32; 5], i: i32) -> i32 {
     let t = (i as f32).mul_add(1.0 / 256.0, -0.5);
     c[1..].iter().fold(c[0], |p, &k| p.mul_add(t, k)) as i32
 }
 
 /// The first difference past the ROM rows the kernel holds (5 groups of 8 rows of 64).
+#[cfg(target_arch = "x86_64")]
 const ROM_END: i32 = 40 << 6;
 
 /// The adder's first 40 ROM rows packed for the kernel as two signed 16-bit halves, `-c1`
 /// low and `c0` high (the operands of one `vpmaddwd`), when every coefficient fits (`0 <=
 /// c0, c1 < 2^15`). (The rows past them must give zero entries: [`G5::new`] compares
 /// [`rom_entry`] with the whole table.)
+#[cfg(target_arch = "x86_64")]
 fn rom_words(rom: &[[i64; 2]]) -> Option<[[i32; 8]; 5]> {
     let mut w = [[0i32; 8]; 5];
     for (r, &[c0, c1]) in rom.iter().enumerate().take(40) {
@@ -652,6 +671,7 @@ fn rom_words(rom: &[[i64; 2]]) -> Option<[[i32; 8]; 5]> {
 /// vector steps compute it (the plain twin): `prim::log::add`'s interpolation
 /// `max((c0 - ((c1 dx) >> 8)) >> 2, 0) & 255` (`dx` the low 6 bits), `256` at `d = 0`,
 /// and 0 from [`ROM_END`] on.
+#[cfg(target_arch = "x86_64")]
 fn rom_entry(rom: &[[i32; 8]; 5], d: i32) -> i32 {
     if d >= ROM_END {
         return 0;
@@ -672,5 +692,26 @@ fn rom_entry(rom: &[[i32; 8]; 5], d: i32) -> i32 {
 /// level): it is `gravity_g5` with the parameters the kernel is written for, and the
 /// processor has FMA.
 pub fn applies(em: &Emulator) -> bool {
-    em.g5.is_some()
+    #[cfg(target_arch = "x86_64")]
+    {
+        em.g5.is_some()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = em;
+        false
+    }
+}
+
+/// Whether this processor has what the kernel needs (x86-64 with AVX2 and FMA), whatever
+/// the pipeline.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }

@@ -62,7 +62,6 @@ use super::{DeviceWords, Emulator};
 use crate::prim::fix::AddSub;
 use crate::prim::log::MulDiv;
 
-#[cfg(target_arch = "x86_64")]
 pub mod g5;
 #[cfg(target_arch = "x86_64")]
 #[rustfmt::skip]
