@@ -741,13 +741,9 @@ macro_rules! ltof_acc_step {
             _mm256_srl_epi32(v, sh_man),
             $crate::emu::lanes_avx2::splat(c.emask),
         );
-        // `e >= 64` shifts everything out: such lanes get a zero entry, and the count is
-        // clamped to 63, so that the compiler sees it below 64 and emits the bare
-        // `vpsllvq` (with a count it cannot bound it adds a compare and a select per
-        // half). `e < 2^30` (`nlog <= 32`): a signed compare.
-        let lt64 = _mm256_cmpgt_epi32($crate::emu::lanes_avx2::splat(64), e);
-        let e = _mm256_min_epu32(e, $crate::emu::lanes_avx2::splat(63));
-        let tnz = _mm256_and_si256(_mm256_and_si256(tv, nz), lt64);
+        // `e >= 64` shifts everything out: `vpsllvq` gives 0 for such counts
+        // ([`sllv64`](crate::emu::lanes_avx2::sllv64), which LLVM cannot rewrite).
+        let tnz = _mm256_and_si256(tv, nz);
         let fm = _mm256_set1_epi64x(c.fmask as i64);
         let (t0, m0) = $crate::emu::lanes_avx2::ltof_half(
             _mm256_castsi256_si128(tnz),
@@ -824,11 +820,14 @@ macro_rules! ltof_acc_split {
         ));
         let lo = _mm256_set1_epi64x(u32::MAX as i64);
         let m0 = _mm256_srl_epi64(
-            _mm256_sllv_epi64(_mm256_and_si256(tv, lo), _mm256_and_si256(cnt, lo)),
+            $crate::emu::lanes_avx2::sllv64(_mm256_and_si256(tv, lo), _mm256_and_si256(cnt, lo)),
             sh_man,
         );
         let m1 = _mm256_srl_epi64(
-            _mm256_sllv_epi64(_mm256_srli_epi64::<32>(tv), _mm256_srli_epi64::<32>(cnt)),
+            $crate::emu::lanes_avx2::sllv64(
+                _mm256_srli_epi64::<32>(tv),
+                _mm256_srli_epi64::<32>(cnt),
+            ),
             sh_man,
         );
         // The sign of each lane over its 64 bits: dwords (0, 0, 2, 2) and (1, 1, 3, 3).
@@ -842,6 +841,32 @@ macro_rules! ltof_acc_split {
     }};
 }
 pub(in crate::emu) use ltof_acc_split;
+
+/// `vpsllvq`: each 64-bit lane of `a` shifted left by that of `c`, 0 for a count of 64 or
+/// more. As inline assembly, so that LLVM does not see the shift: where it can bound the
+/// counts below 2^32 (a zero-extended 32-bit count) it rewrites the intrinsic as a plain
+/// shift and then adds a compare and a select per vector for the counts of 64 or more,
+/// which the instruction already zeroes (four instructions more per conversion in the
+/// `gravity_g5` kernel, `fused::g5`; three in [`ltof_acc_split!`]'s odd half).
+/// [`ltof_acc_step!`] and [`ltof_acc_split!`] use it for every count, so that a count of
+/// 64 or more needs no clamp.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(in crate::emu) fn sllv64(a: __m256i, c: __m256i) -> __m256i {
+    let r: __m256i;
+    // SAFETY: `vpsllvq` reads and writes registers only; AVX2 is enabled for this
+    // function (its callers are AVX2 code, run only where AVX2 was detected).
+    unsafe {
+        std::arch::asm!(
+            "vpsllvq {r}, {a}, {c}",
+            r = lateout(ymm_reg) r,
+            a = in(ymm_reg) a,
+            c = in(ymm_reg) c,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    r
+}
 
 /// Four lanes of [`LtoFAccLanes::step`] widened to 64 bits: table entry `t4` (zero where
 /// the input is zero), exponent `e4`, sign mask `n4`; the signed term and the magnitude.
@@ -858,7 +883,7 @@ pub(in crate::emu) fn ltof_half(
     let e64 = _mm256_cvtepu32_epi64(e4);
     let n64 = _mm256_cvtepi32_epi64(n4);
     // `(t << e) >> nman & fmask`; a count of 64 or more shifts everything out.
-    let seed = _mm256_sllv_epi64(t64, e64);
+    let seed = sllv64(t64, e64);
     let mag = _mm256_and_si256(_mm256_srl_epi64(seed, sh_man), fm);
     (_mm256_sub_epi64(_mm256_xor_si256(mag, n64), n64), mag)
 }

@@ -418,11 +418,11 @@ impl G5 {
                 let cnt = _mm256_sub_epi32(_mm256_shuffle_epi8(x, byte1), splat!(128 + $k));
                 let neg = _mm256_srai_epi32::<31>($sg);
                 let lo = _mm256_set1_epi64x(u32::MAX as i64);
-                let m0 = _mm256_srli_epi64::<8>(sllv64(
+                let m0 = _mm256_srli_epi64::<8>(crate::emu::lanes_avx2::sllv64(
                     _mm256_and_si256(tv, lo),
                     _mm256_and_si256(cnt, lo),
                 ));
-                let m1 = _mm256_srli_epi64::<8>(sllv64(
+                let m1 = _mm256_srli_epi64::<8>(crate::emu::lanes_avx2::sllv64(
                     _mm256_srli_epi64::<32>(tv),
                     _mm256_srli_epi64::<32>(cnt),
                 ));
@@ -591,31 +591,6 @@ impl G5 {
         }
         true
     }
-}
-
-/// `vpsllvq`: each 64-bit lane of `a` shifted left by that of `c`, 0 for a count of 64 or
-/// more. As inline assembly, so that LLVM does not see the shift: where it can bound the
-/// counts below 2^32 (a zero-extended 32-bit count) it rewrites the intrinsic as a plain
-/// shift and then adds a compare and a select per vector for the counts of 64 or more,
-/// which the instruction already zeroes (four instructions more per conversion in this
-/// kernel's loop).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-fn sllv64(a: __m256i, c: __m256i) -> __m256i {
-    let r: __m256i;
-    // SAFETY: `vpsllvq` reads and writes registers only; AVX2 is enabled for this
-    // function (and checked by its callers' `G5::new`).
-    unsafe {
-        std::arch::asm!(
-            "vpsllvq {r}, {a}, {c}",
-            r = lateout(ymm_reg) r,
-            a = in(ymm_reg) a,
-            c = in(ymm_reg) c,
-            options(pure, nomem, nostack, preserves_flags)
-        );
-    }
-    r
 }
 
 /// `x` unchanged, through an empty inline assembly block, so that LLVM knows nothing of
