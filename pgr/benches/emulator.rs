@@ -23,7 +23,9 @@
 //! gathers (the default), scalar loads and polynomials (`pgr::emu::poly::Lookup`,
 //! `PGR_TABLES`), each with the fused kernel off and on, with their ratios to the first;
 //! `gravity_g5` also gets its hand-written kernel's row (`pgr::emu::fused::g5`, the default
-//! "fast 1T" path; the six rows before it run with it off).
+//! "fast 1T" path; the six rows before it run with it off). On the AVX-512 level, where
+//! the default is the narrow evaluator's 16-lane code, `gravity_g5` gets one indented row
+//! for the hand-written kernel (AVX2 code, `PGR_G5_AVX512=1`) and a line beside its target.
 //!
 //! SPH rows get an indented row measured alternately (three rounds, the best of each): the
 //! fast evaluator with the float units' range clamps always on and with them left out where
@@ -672,6 +674,9 @@ struct Row {
     /// loads, gathers and polynomials (`PGR_TABLES`), each with the fused kernel off and
     /// on (0 where the pipeline has no fused kernel or no polynomial).
     ab: Option<[f64; 7]>,
+    /// On the AVX-512 level, the hand-written `gravity_g5` kernel (AVX2 code), which runs
+    /// there only when asked (`PGR_G5_AVX512=1`), measured beside the default.
+    g5_avx512: Option<f64>,
     fast_all: Option<f64>,
     reference: Option<f64>,
     /// The fast evaluator's results, flattened like the baselines' outputs.
@@ -716,6 +721,14 @@ fn emu_rates(
         });
         pgr::emu::fused::set_enabled(was);
         pgr::emu::fused::g5::set_enabled(g5_was);
+        r
+    });
+    let g5_avx512 = (pgr::simd::level() == Level::Avx512 && g5 && g5_was).then(|| {
+        pgr::emu::fused::g5::set_on_avx512(true);
+        let r = rate(work, || {
+            black_box(run(one));
+        });
+        pgr::emu::fused::g5::set_on_avx512(false);
         r
     });
     // The ways of reading the tables (scalar loads, gathers, polynomials), with the fused
@@ -783,6 +796,7 @@ fn emu_rates(
         fast1,
         fused,
         ab,
+        g5_avx512,
         fast_all,
         reference,
         got: flatten(&host),
@@ -1167,6 +1181,15 @@ fn main() {
                     u / r.fast1
                 );
             }
+            if let Some(u) = r.g5_avx512 {
+                println!(
+                    "  {:<38} {:>9.2} M/s  /PG {:.4}  / fast 1T {:.2}",
+                    "hand-written kernel (AVX2 code; PGR_G5_AVX512=1)",
+                    u / 1e6,
+                    u / pg.rate,
+                    u / r.fast1
+                );
+            }
             if let Some(ab) = r.ab {
                 let names = [
                     "scalar loads (PGR_TABLES=loads)",
@@ -1201,6 +1224,13 @@ fn main() {
                     exact32.err,
                     vec_err(&r.got, &want, 3)
                 ));
+                if let Some(u) = r.g5_avx512 {
+                    summary.push(format!(
+                        "  [{level:?}] the hand-written kernel (AVX2 code, PGR_G5_AVX512=1) \
+                         / PG-class kernel = {:.4}",
+                        u / pg.rate
+                    ));
+                }
             }
         }
 

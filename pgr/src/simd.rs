@@ -121,6 +121,15 @@ pub(crate) struct Avx2Token(());
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Avx512Token(());
 
+#[cfg(target_arch = "x86_64")]
+impl Avx512Token {
+    /// The AVX2 proof it implies (`detect` finds the AVX-512 level only with the AVX2
+    /// level's features).
+    pub(crate) fn avx2(self) -> Avx2Token {
+        Avx2Token(())
+    }
+}
+
 /// The level of [`level`] with its proof, for [`dispatch!`](crate::simd::dispatch).
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Tokens {

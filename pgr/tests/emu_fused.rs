@@ -52,8 +52,9 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
     // threads see it too; the other test of this file sets the same values, and every
     // way gives the same bits).
     let ways = [Lookup::Gather, Lookup::Loads, Lookup::Poly];
-    // The hand-written gravity_g5 kernel on (the default) and off, then the generated
-    // kernels on and off under each way of reading the tables.
+    // The hand-written gravity_g5 kernel on (the default; on the AVX-512 level too, where
+    // it runs only when asked) and off, then the generated kernels on and off under each
+    // way of reading the tables.
     let runs = [(true, true, Lookup::Gather)].into_iter().chain(
         [true, false]
             .into_iter()
@@ -61,6 +62,7 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
     );
     for (g5, on, way) in runs {
         fused::g5::set_enabled(g5);
+        fused::g5::set_on_avx512(g5);
         fused::set_enabled(on);
         poly::set_lookup(way);
         for &level in &ran {
@@ -79,6 +81,7 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
         }
     }
     fused::g5::set_enabled(true);
+    fused::g5::set_on_avx512(false);
     fused::set_enabled(true);
     poly::set_lookup(Lookup::Gather);
     want.words.iter().filter(|&&w| w != 0).count()

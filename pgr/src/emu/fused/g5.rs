@@ -52,7 +52,8 @@
 //!
 //! The kernel runs when the pipeline's [`signature`](super::signature) is `gravity_g5`'s
 //! and every unit has the parameters it was written for (`G5::new`, once when the
-//! emulator is built), the processor has FMA, the run is unchecked and the level is AVX2.
+//! emulator is built), the processor has FMA, the run is unchecked and the level is AVX2
+//! (or AVX-512 with [`set_on_avx512`], `PGR_G5_AVX512=1`).
 //! Anything else runs the generated kernel (`PGR_FUSED=1`) or the narrow evaluator, which
 //! stays the reference twin: `tests/emu_fused.rs` compares this kernel with the reference
 //! interpreter on random device words with field edges and on particle sets, with the
@@ -86,6 +87,21 @@ pub fn set_enabled(on: bool) {
 /// Whether the `gravity_g5` kernel is on ([`set_enabled`], else unless `PGR_G5=0`).
 pub fn enabled() -> bool {
     ENABLED.get()
+}
+
+/// Off unless `PGR_G5_AVX512=1`.
+static ON_AVX512: Switch = Switch::new("PGR_G5_AVX512", false);
+
+/// Lets the kernel (AVX2 code) run on the AVX-512 level too, where the narrow evaluator's
+/// 16-lane code is the default (not measured against each other yet: no AVX-512 machine
+/// here); off unless `PGR_G5_AVX512=1`. The benchmark measures both on such a machine.
+pub fn set_on_avx512(on: bool) {
+    ON_AVX512.set(on);
+}
+
+/// Whether the kernel may run on the AVX-512 level ([`set_on_avx512`]).
+pub fn on_avx512() -> bool {
+    ON_AVX512.get()
 }
 
 /// Sign bit, non-zero flag and magnitude field of the 17-bit logarithms.

@@ -124,18 +124,21 @@ pub(super) struct Fused<'a> {
 impl<'a> Fused<'a> {
     /// The fused run of `em` on `j`, when the run is unchecked, this thread's level is
     /// AVX2 and either the pipeline is `gravity_g5` with its hand-written kernel on
-    /// ([`g5`]) or it has a generated kernel and the generated kernels are on.
+    /// ([`g5`]) or it has a generated kernel and the generated kernels are on; on the
+    /// AVX-512 level, the hand-written kernel when [`g5::on_avx512`].
     pub(super) fn new(em: &'a Emulator, j: &DeviceWords, checked: bool) -> Option<Fused<'a>> {
         if checked {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
         {
-            let tok = crate::simd::tokens();
-            let crate::simd::Tokens::Avx2(t) = tok else {
-                return None;
-            };
             let g5 = em.g5.as_ref().filter(|_| g5::enabled());
+            let t = match crate::simd::tokens() {
+                crate::simd::Tokens::Avx2(t) => t,
+                // The hand-written kernel (AVX2 code) on the AVX-512 level only when asked.
+                crate::simd::Tokens::Avx512(t) if g5.is_some() && g5::on_avx512() => t.avx2(),
+                _ => return None,
+            };
             if g5.is_none() && !enabled() {
                 return None;
             }
