@@ -121,8 +121,8 @@ pub(in crate::emu) struct PolyTable {
     pub(in crate::emu) deg: usize,
     /// `2^-k`.
     pub(in crate::emu) scale: f32,
-    /// `t = i * scale - offset`: 1/2 (`t` in `[-1/2, 1/2)`) from [`PolyTable::fit`] and
-    /// [`PolyTable::fit_fma`].
+    /// `t = i * scale - offset`: 1/2 (`t` in `[-1/2, 1/2)`) from [`PolyTable::fit`], 1/2
+    /// or -1 from [`PolyTable::fit_fma`].
     pub(in crate::emu) offset: f32,
     /// The integer part: `base + slope * i`.
     pub(in crate::emu) base: i32,
@@ -140,16 +140,12 @@ impl PolyTable {
         PolyTable::fit_by(table, exact, false, 0.5)
     }
 
-    /// [`PolyTable::fit`] for Horner's rule by fused multiply-adds (`fma` set): the same
-    /// least-squares coefficients, every entry checked in that arithmetic.
-    pub(in crate::emu) fn fit_fma(table: &[u32], exact: impl Fn(u64) -> f64) -> Option<PolyTable> {
-        PolyTable::fit_by(table, exact, true, 0.5)
-    }
-
-    /// [`PolyTable::fit_fma`] in `t = i * 2^-k - offset` (`offset` 1/2 or -1: `t` in
-    /// `[-1/2, 1/2)` or `[1, 2)`, exact in binary32 either way), for code that has `t`
-    /// cheaper in the second range (a significand with the exponent of 1).
-    pub(in crate::emu) fn fit_fma_at(
+    /// [`PolyTable::fit`] for Horner's rule by fused multiply-adds (`fma` set), in `t = i *
+    /// 2^-k - offset` (`offset` 1/2 or -1: `t` in `[-1/2, 1/2)` or `[1, 2)`, exact in
+    /// binary32 either way; the second for code that has `t` cheaper there, as a
+    /// significand with the exponent of 1): the least-squares coefficients in that
+    /// variable, every entry checked in that arithmetic.
+    pub(in crate::emu) fn fit_fma(
         table: &[u32],
         exact: impl Fn(u64) -> f64,
         offset: f32,

@@ -13,8 +13,9 @@
 //! inputs leave to do (the invariants are beside each step below). The tables:
 //!
 //! * `pg_conv_ftol` (1 024 entries) and `pg_conv_ltof` (256) by their polynomials
-//!   (`poly::PolyTable::fit_fma`: degree 6 and 4, Horner by fused multiply-adds, equal to
-//!   the table at **every** entry, checked when the emulator is built);
+//!   (`poly::PolyTable::fit_fma`: degree 6 and 4 in `t` from 1 to 2, the input's bits
+//!   as a significand, Horner by fused multiply-adds, equal to the table at **every**
+//!   entry, checked when the emulator is built);
 //! * the log adders' 4 096-entry table from the adder's own coefficient ROM (40 rows of
 //!   `[c0, c1]`, five `vpermd` and four `blendv` per 8 differences, then the adder's
 //!   interpolation; `rom_entry` is the plain twin, compared with every entry of the
@@ -121,8 +122,8 @@ pub(in crate::emu) struct G5 {
     /// part.
     ftol: [f32; 7],
     ftol_base: i32,
-    /// `pg_conv_ltof`: degree 4 in `t = i / 256 - 1/2`, highest first, with the integer
-    /// part `base + i = base + 128 + 256 t` of the fit folded in (`T(i) = trunc(p(t))`,
+    /// `pg_conv_ltof`: degree 4 in `t = 1 + i / 256`, highest first, with the integer
+    /// part `base + i = base - 256 + 256 t` of the fit folded in (`T(i) = trunc(p(t))`,
     /// [`ltof_entry`]).
     ltof: [f32; 5],
     /// The same table from the adder's coefficient ROM (`[c0, c1]` per row of 64
@@ -216,24 +217,24 @@ impl G5 {
         let (Unit::FtoL(f), Unit::LtoF(l)) = (&u[11], &u[29]) else {
             return None;
         };
-        let pf = PolyTable::fit_fma_at(em.table(11)?, |a| f.table_target(a), -1.0)?;
-        let pl = PolyTable::fit_fma(em.table(29)?, |m| l.table_target(m))?;
+        let pf = PolyTable::fit_fma(em.table(11)?, |a| f.table_target(a), -1.0)?;
+        let pl = PolyTable::fit_fma(em.table(29)?, |m| l.table_target(m), -1.0)?;
         if pf.slope != 0
             || pl.slope != 1
             || pf.scale != 1.0 / 1024.0
             || pl.scale != 1.0 / 256.0
             || pf.offset != -1.0
-            || pl.offset != 0.5
+            || pl.offset != -1.0
         {
             return None;
         }
         // The ltof fit `base + i + trunc(p(t))` with its integer part folded into the
-        // polynomial (`c1 + 256`, `c0 + 128 + base`, exact in binary32): `p` stays at
+        // polynomial (`c1 + 256`, `c0 + base - 256`, exact in binary32): `p` stays at
         // least 1, so that truncating the sum is truncating `p` plus the integer, unless
         // the last rounding crosses an integer: checked at every entry.
         let mut ltof: [f32; 5] = coeffs(&pl)?;
         ltof[3] += 256.0;
-        ltof[4] += (128 + pl.base) as f32;
+        ltof[4] += (pl.base - 256) as f32;
         let ltab = em.table(29)?;
         if !(0..256usize).all(|i| ltof_entry(&ltof, i as i32) == ltab[i] as i32) {
             return None;
@@ -420,12 +421,12 @@ impl G5 {
         macro_rules! ltof_acc {
             ($x:expr, $sg:expr, $k:expr, $q:expr) => {{
                 let x: __m256i = $x;
-                let idx = _mm256_and_si256(x, splat!(0xff));
-                let t = _mm256_fmsub_ps(
-                    _mm256_cvtepi32_ps(idx),
-                    _mm256_set1_ps(1.0 / 256.0),
-                    _mm256_set1_ps(0.5),
-                );
+                // t = 1 + i / 256: the index as the top 8 fraction bits of 1.0 (integer
+                // steps only, no conversion).
+                let t = _mm256_castsi256_ps(_mm256_or_si256(
+                    _mm256_slli_epi32::<15>(_mm256_and_si256(x, splat!(0xff))),
+                    splat!(0x3f80_0000),
+                ));
                 let mut p = lc[0];
                 for c in &lc[1..] {
                     p = _mm256_fmadd_ps(p, t, *c);
@@ -630,11 +631,11 @@ fn opaque(x: __m256i) -> __m256i {
 }
 
 /// The ltof table's entry at `i < 256` as the kernel computes it (the plain twin): Horner
-/// by fused multiply-adds in `t = i / 256 - 1/2` on the folded coefficients `c` (highest
+/// by fused multiply-adds in `t = 1 + i / 256` on the folded coefficients `c` (highest
 /// degree first), truncated.
 #[cfg(target_arch = "x86_64")]
 fn ltof_entry(c: &[f32; 5], i: i32) -> i32 {
-    let t = (i as f32).mul_add(1.0 / 256.0, -0.5);
+    let t = f32::from_bits(0x3f80_0000 | (i as u32) << 15);
     c[1..].iter().fold(c[0], |p, &k| p.mul_add(t, k)) as i32
 }
 
