@@ -82,8 +82,8 @@
 //!   in registers, generated from the pipelines and committed), the rest of fewer than 8
 //!   j through the narrow loops; it is off by default because it measured no faster.
 //!   Unchecked AVX2 runs of `gravity_g5` as shipped take a kernel written by hand
-//!   instead ([`fused::g5`]: constant widths, no table read from memory, three passes
-//!   over blocks of j), on by default, 1.6 - 1.7 times the narrow evaluator.
+//!   instead ([`fused::g5`]: constant widths, no table read from memory, five passes
+//!   over blocks of j), on by default, 1.74 - 1.79 times the narrow evaluator.
 //!   In unchecked runs ([`Emulator::run_words`]) of pipelines whose float accumulators all
 //!   take products of a kernel table or mask (the SPH stages), the pairs whose every term
 //!   is an exact `+0` (beyond 2h) are dropped per block before the remaining nodes run

@@ -40,14 +40,14 @@
 //!
 //! # Measured (development machine, `cargo bench -p pgr --bench emulator`)
 //!
-//! 1.6 - 1.7 times the narrow evaluator's `gravity_g5` (182 - 186 against 105 - 114 M
-//! interactions per second on one thread), 0.049 - 0.052 of the Phantom-GRAPE-class
-//! baseline. About 490 instructions per group of 8 pairs at 3.3 per cycle: the loop is
-//! bound by issue, mostly by the shifts, shuffles, conversions and multiply-adds that only
-//! two of the four vector pipes execute. The three-pass form's costs, each pass alone: 1.9
-//! ns per pair (ftol), 2.7 (squares and adders), 3.1 (the rest). Gathers instead of the ROM
-//! for the adders (any one, two or all three) and for ftol ran no faster
-//! (`docs/host-performance.md`, sixth round).
+//! 1.74 - 1.79 times the narrow evaluator's `gravity_g5` (194 - 199 against 110 - 114 M
+//! interactions per second on one thread), 0.051 - 0.054 of the Phantom-GRAPE-class
+//! baseline. About 440 instructions per group of 8 pairs at 3.4 per cycle; removing parts
+//! of the kernel (`docs/host-performance.md`, seventh round) showed a multiply-add costing
+//! about 0.9 cycles, a `vpermd` 0.6 more than a logical operation, a shift or shuffle 0.25
+//! - 0.3. Gathers instead of the ROM for the adders (any one, two or all three) and for
+//! ftol ran no faster (sixth round); nor did Estrin's scheme, memory operands for the
+//! polynomials' coefficients, or a shorter ROM (seventh).
 //!
 //! # Scope and twins
 //!

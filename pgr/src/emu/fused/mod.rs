@@ -34,7 +34,7 @@
 //!
 //! [`g5`] is a kernel written by hand for `gravity_g5` as shipped, with its widths as
 //! constants and no table read from memory; it is on by default (`PGR_G5=0` or
-//! [`g5::set_enabled`] turns it off) and runs 1.6 - 1.7 times the narrow evaluator's
+//! [`g5::set_enabled`] turns it off) and runs 1.74 - 1.79 times the narrow evaluator's
 //! speed. The generated kernels below stay opt-in.
 //!
 //! # Measured: the generated kernels not faster on AVX2 (Zen), so off by default
