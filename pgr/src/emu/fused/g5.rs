@@ -44,9 +44,9 @@
 //! interactions per second on one thread), 0.051 - 0.054 of the Phantom-GRAPE-class
 //! baseline. About 440 instructions per group of 8 pairs at 3.4 per cycle; removing parts
 //! of the kernel (`docs/host-performance.md`, seventh round) showed a multiply-add costing
-//! about 0.9 cycles, a `vpermd` 0.6 more than a logical operation, a shift or shuffle 0.25
-//! - 0.3. Gathers instead of the ROM for the adders (any one, two or all three) and for
-//! ftol ran no faster (sixth round); nor did Estrin's scheme, memory operands for the
+//! about 0.9 cycles, a `vpermd` 0.6 more than a logical operation, a shift or shuffle
+//! about 0.3. Gathers instead of the ROM for the adders (any one, two or all three) and
+//! for ftol ran no faster (sixth round); nor did Estrin's scheme, memory operands for the
 //! polynomials' coefficients, or a shorter ROM (seventh).
 //!
 //! # Scope and twins
