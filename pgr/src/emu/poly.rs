@@ -319,6 +319,32 @@ mod tests {
     }
 
     #[test]
+    fn fused_fits_in_either_variable_equal_every_entry() {
+        // The gravity_g5 kernel's fits: by fused multiply-adds, `t` from 1 to 2.
+        let l = PgConvLtoF::new(17, 8, 57, 1).unwrap();
+        let f = PgConvFtoL::new(32, 17, 8, 1).unwrap();
+        for offset in [0.5, -1.0] {
+            let p =
+                PolyTable::fit_fma(l.table(), |m| l.table_target(m), offset).expect("ltof NMAN 8");
+            assert_eq!((p.deg, p.offset, p.fma), (4, offset, true));
+            assert!((0..256u32).all(|i| p.eval(i) == l.table()[i as usize]));
+            let p =
+                PolyTable::fit_fma(f.table(), |a| f.table_target(a), offset).expect("ftol NMAN 8");
+            assert_eq!((p.deg, p.offset), (6, offset));
+            for (i, &t) in f.table().iter().enumerate() {
+                assert_eq!(p.eval(i as u32), t, "ftol entry {i}, offset {offset}");
+            }
+        }
+        // `t = i / 1024 + 1` is `1 + i / 1024` exactly: the kernel builds it from bits.
+        assert_eq!(
+            t_of(1023, 1.0 / 1024.0, -1.0),
+            f32::from_bits(0x3f80_0000 | 1023 << 13)
+        );
+        // Other offsets are refused (`t` would not be exact, or not where the code has it).
+        assert!(PolyTable::fit_fma(l.table(), |m| l.table_target(m), 0.25).is_none());
+    }
+
+    #[test]
     fn fit_refuses_what_it_cannot_reproduce() {
         // A table with a jump no low-degree polynomial follows.
         let t: Vec<u32> = (0..256u32)
