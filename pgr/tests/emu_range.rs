@@ -215,3 +215,115 @@ fn f32_accumulator_overflow_in_a_mixed_set() {
     let sx = |i| (i, None, "sx[0]".to_string(), RangeKind::AccumulatorOverflow);
     assert_eq!(summary(&emu, &rep), [sx(0), sx(2), sx(4)]);
 }
+
+#[test]
+fn g5_checked_runs_name_the_same_pairs_with_the_hand_written_kernel() {
+    // The checked form of the hand-written gravity_g5 kernel (`pgr::emu::fused::g5`) works
+    // on full groups of 8 j: these sets have 40 and more j-particles, so that it runs, and
+    // the pairs it cannot clear go to the checked loops. The kernel on and off, every
+    // fast configuration, against the reference.
+    let emu = emulator(&pipeline("gravity_g5", &[]));
+    let unit = 2.0 * 2f64.powi(-32);
+    let eps = 2f64.powi(16) * unit;
+    let mut rng = Rng(5);
+    // 39 light j-particles well away, one heavy at the origin (j 21): the pairs of the
+    // mixed set above, now among many (the force term of i 0 and the potential's self
+    // term of i 2 wrap).
+    let mut j = gravity_particles(&mut rng, 40, 0.45, 0.01, 0.1);
+    for k in 0..40 {
+        let x = &mut j.values.get_mut("x").unwrap()[3 * k..3 * k + 3];
+        if k == 21 {
+            x.copy_from_slice(&[0.0; 3]);
+        } else {
+            x[0] = 0.3 + 0.1 * x[0].abs();
+        }
+    }
+    j.values.get_mut("m").unwrap()[21] = 2f64.powi(30) * 1e-2;
+    let xs = [2f64.powf(15.5) * unit, 0.25, 0.0, -0.2];
+    let i = HostArrays::new(xs.len())
+        .with("x", xs.iter().flat_map(|&x| one([x, 0.0, 0.0])).collect())
+        .with("eps2", vec![eps * eps]);
+    // Terms of 2^55.88 force units each at r = xsize 2^-11.75 (`emu_hard_gravity`): 120
+    // of them sum below the 64-bit accumulator's range, 200 beyond it.
+    let r = 2.0 * 2f64.powf(-11.75);
+    let heavy = |n: usize| {
+        let x: Vec<f64> = (0..n).flat_map(|_| [r, 0.0, 0.0]).collect();
+        HostArrays::new(n)
+            .with("x", x)
+            .with("m", vec![2f64.powi(32) * 1e-2; n])
+    };
+    let origin = HostArrays::new(1)
+        .with("x", vec![0.0; 3])
+        .with("eps2", vec![0.0]);
+    // The force term's limit (`emu_hard_gravity`): mass mmin at 18 position units gives
+    // 2^56.04 force units, the first exponent the 57-bit conversion refuses; at 19, 2^55.88.
+    let at_units = |units: f64| {
+        let mut j = gravity_particles(&mut Rng(9), 16, 0.45, 0.01, 0.1);
+        for k in 0..16 {
+            let x = &mut j.values.get_mut("x").unwrap()[3 * k..3 * k + 3];
+            x.copy_from_slice(&[0.3 + 0.01 * k as f64, 0.0, 0.0]);
+        }
+        j.values.get_mut("x").unwrap()[27..30].copy_from_slice(&[units * unit, 0.0, 0.0]);
+        j.values.get_mut("m").unwrap()[9] = 1e-2;
+        j
+    };
+    for g5 in [true, false] {
+        pgr::emu::fused::g5::set_enabled(g5);
+        let rep = reports(
+            &emu,
+            &origin,
+            &at_units(18.0),
+            &format!("g5 kernel {g5}, 18 units"),
+        );
+        assert_eq!(
+            summary(&emu, &rep),
+            [(
+                0,
+                Some(9),
+                "ffx[0]".into(),
+                RangeKind::FixConversionOverflow
+            )],
+            "g5 kernel {g5}, 18 units"
+        );
+        let rep = reports(
+            &emu,
+            &origin,
+            &at_units(19.0),
+            &format!("g5 kernel {g5}, 19 units"),
+        );
+        assert!(rep.is_empty(), "g5 kernel {g5}, 19 units: {rep:?}");
+        let rep = reports(&emu, &i, &j, &format!("g5 kernel {g5}, mixed among 40"));
+        assert_eq!(
+            summary(&emu, &rep),
+            [
+                (
+                    0,
+                    Some(21),
+                    "ffx[0]".into(),
+                    RangeKind::FixConversionOverflow
+                ),
+                (2, Some(21), "fp".into(), RangeKind::FixConversionOverflow),
+            ],
+            "g5 kernel {g5}"
+        );
+        let rep = reports(
+            &emu,
+            &origin,
+            &heavy(120),
+            &format!("g5 kernel {g5}, 120 terms"),
+        );
+        assert!(rep.is_empty(), "g5 kernel {g5}, 120 terms: {rep:?}");
+        let rep = reports(
+            &emu,
+            &origin,
+            &heavy(200),
+            &format!("g5 kernel {g5}, 200 terms"),
+        );
+        assert_eq!(
+            summary(&emu, &rep),
+            [(0, None, "sx[0]".into(), RangeKind::AccumulatorOverflow)],
+            "g5 kernel {g5}, 200 terms"
+        );
+    }
+    pgr::emu::fused::g5::set_enabled(true);
+}

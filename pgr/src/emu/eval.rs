@@ -1509,9 +1509,9 @@ pub(super) fn run_prepared(
             checked,
         } => {
             let (block, checked) = (*block, *checked);
-            // The generated per-pipeline loop where there is one (unchecked AVX2 runs of
-            // the shipped integer pipelines, `super::fused`); its threads use this
-            // thread's level.
+            // The per-pipeline loop where there is one (AVX2 runs of the shipped integer
+            // pipelines, `super::fused`; in checked runs the hand-written `gravity_g5`
+            // kernel only, in its checking form); its threads use this thread's level.
             let fused = super::fused::Fused::new(em, j, checked);
             over_chunks(i.n, nres, threads, &mut out, |first, out| {
                 let mut events = Vec::new();

@@ -689,9 +689,9 @@ fn blocks(
 
 /// The results of i-particle `ip` (device words `iw`) against all `nj` j-particles into
 /// `out` (one word per result), and its first range event (as the reference reports it:
-/// the first pair's, else the first overflowed accumulator's). With `fused` (unchecked
-/// runs only: `Fused::new`), its kernel runs the full groups of 8 j and the ops below the
-/// rest.
+/// the first pair's, else the first overflowed accumulator's). With `fused`
+/// (`Fused::new`), its kernel runs the full groups of 8 j and the ops below the rest (in a
+/// checked run, all of them where the kernel could not rule out an event).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn one_i(
     plan: &Narrow,
@@ -720,15 +720,24 @@ pub(super) fn one_i(
     ws.acc.fill(0);
     ws.shadow.fill(0);
     let mut start = 0;
-    if let Some(f) = fused.filter(|_| !checked) {
+    if let Some(f) = fused {
         // The kernel's sums are in the order of the results (`em.acc_nodes`).
         let mut sums = std::mem::take(&mut ws.sums);
         sums.clear();
         sums.resize(em.acc_nodes.len(), 0);
-        start = f.run(&ws.ival, &mut sums).min(nj);
-        for (r, id) in plan.acc_ids.iter().enumerate() {
-            if let Some(p) = em.acc_nodes.iter().position(|a| a == id) {
-                ws.acc[r] = sums[p];
+        let (done, clean) = f.run(&ws.ival, &mut sums);
+        // In a checked run, only where the kernel found the checks idle on its j: then no
+        // pair of them has an event and each sum is exact as a signed 64-bit value (its
+        // shadow); else the checked loops below run this i-particle from its first j.
+        if clean {
+            start = done.min(nj);
+            for (r, id) in plan.acc_ids.iter().enumerate() {
+                if let Some(p) = em.acc_nodes.iter().position(|a| a == id) {
+                    ws.acc[r] = sums[p];
+                    if checked {
+                        ws.shadow[r] = i128::from(sums[p] as i64);
+                    }
+                }
             }
         }
         ws.sums = sums;

@@ -53,12 +53,24 @@
 //!
 //! The kernel runs when the pipeline's [`signature`](super::signature) is `gravity_g5`'s
 //! and every unit has the parameters it was written for (`G5::new`, once when the
-//! emulator is built), the processor has FMA, the run is unchecked and the level is AVX2
-//! (or AVX-512 with [`set_on_avx512`], `PGR_G5_AVX512=1`).
-//! Anything else runs the generated kernel (`PGR_FUSED=1`) or the narrow evaluator, which
-//! stays the reference twin: `tests/emu_fused.rs` compares this kernel with the reference
-//! interpreter on random device words with field edges and on particle sets, with the
-//! kernel on and off ([`set_enabled`], `PGR_G5=0`).
+//! emulator is built), the processor has FMA and the level is AVX2 (or AVX-512 with
+//! [`set_on_avx512`], `PGR_G5_AVX512=1`). Anything else runs the generated kernel
+//! (`PGR_FUSED=1`) or the narrow evaluator, which stays the reference twin:
+//! `tests/emu_fused.rs` compares this kernel with the reference interpreter on random
+//! device words with field edges and on particle sets, with the kernel on and off
+//! ([`set_enabled`], `PGR_G5=0`).
+//!
+//! # Range-checked runs
+//!
+//! `run_words_checked` (and `Emulator::run`, the host-unit path) takes the kernel in a
+//! checking form: beside the sums it ORs the ltof inputs' range check (`guard`: an
+//! exponent at the conversion's limit, a compare on the shift count) and bounds each
+//! accumulator's sum of term magnitudes. Where neither can fire for an i-particle (the
+//! bound below 2^63: its wrapping sum is the exact one), its sums stand and it has no
+//! event; else the narrow evaluator's checked loops run it from its first j and find the
+//! event as before. Five more instructions per conversion; `tests/emu_range.rs` checks the
+//! reports with the kernel on and off on term-limit pairs (at the limit's exponent and one
+//! below) and accumulator sums (just under and beyond the range) among 16 to 200 j.
 //!
 //! Off x86-64 the module holds only its switch, [`applies`] (false there) and
 //! [`available`], so that benchmarks and tests name them on every processor.
@@ -135,6 +147,11 @@ pub(in crate::emu) struct G5 {
     /// The result position of the accumulators of `a[0..3]` and `p` (nodes 32, 33, 34,
     /// 38).
     acc: [usize; 4],
+    /// The ltof inputs' range check (`guard::Check::LtoF`, the same at the four ltof
+    /// nodes) as a limit on the kernel's shift count: an input fires it where its flag is
+    /// set and its exponent field is at least the limit (`i32::MAX`: never). `None` when
+    /// the checks are not of that shape: checked runs then do not take the kernel.
+    ltof_limit: Option<i32>,
 }
 
 /// The coefficients of `p` as `N` Horner coefficients (its degree at most `N - 1`; the
@@ -257,32 +274,53 @@ impl G5 {
             ltof,
             rom,
             acc: [acc[0]?, acc[1]?, acc[2]?, acc[3]?],
+            ltof_limit: ltof_limit(em),
         })
+    }
+
+    /// Whether range-checked runs can take the kernel (the checks have the shape it
+    /// checks: [`G5::ltof_limit`]).
+    pub(in crate::emu) fn checkable(&self) -> bool {
+        self.ltof_limit.is_some()
     }
 
     /// Runs the kernel for one i-particle (the i-only node values `ival`, by node id) over
     /// the first `n` j of the columns `cols` (`n` a multiple of 8, at most each column's
-    /// length) and adds the sums to `sums` (in the order of the emulator's results).
+    /// length) and adds the sums to `sums` (in the order of the emulator's results);
+    /// `None` (nothing done) if the arguments do not fit.
+    ///
+    /// With `CHECK` (range-checked runs, `run_words_checked`), `Some(true)` only where
+    /// neither of the pipeline's checks can fire on these pairs (`guard`): no ltof input
+    /// reaches [`G5::ltof_limit`], and every accumulator's terms have magnitudes summing
+    /// below 2^63, so that its wrapping sum is the exact one (the bound: the magnitudes
+    /// `m < 2^56` summed as `(m0 + m1) >> 16` per pair of lanes, plus one per term, times
+    /// 2^16). `Some(false)` otherwise: the caller then runs this i-particle through the
+    /// checked loops, which find the event. Without `CHECK`, `Some(true)`.
     ///
     /// # Safety
     /// The processor must have AVX2 and FMA ([`G5::new`] checked it).
     // The passes read and write several per-group arrays by the group's index.
     #[allow(clippy::needless_range_loop)]
     #[target_feature(enable = "avx2,fma")]
-    pub(in crate::emu) unsafe fn run(
+    pub(in crate::emu) unsafe fn run<const CHECK: bool>(
         &self,
         ival: &[u128],
         cols: &[Vec<u32>],
         n: usize,
         sums: &mut [u64],
-    ) -> bool {
+    ) -> Option<bool> {
         if cols.len() != 4
             || sums.len() != 4
             || cols.iter().any(|c| c.len() < n)
             || !n.is_multiple_of(8)
+            || (CHECK && self.ltof_limit.is_none())
         {
-            return false;
+            return None;
         }
+        // The checks' state: any ltof count at the limit; the magnitudes' bound sums.
+        let lim = _mm256_set1_epi32(self.ltof_limit.unwrap_or(i32::MAX).saturating_sub(1));
+        let mut hit = _mm256_setzero_si256();
+        let mut bnd = [_mm256_setzero_si256(); 4];
         let iv = |id: usize| ival.get(id).copied().unwrap_or(0) as u32 as i32;
         let (xi, yi, zi) = (
             _mm256_set1_epi32(iv(4)),
@@ -450,6 +488,16 @@ impl G5 {
                         _mm256_xor_si256(m1, _mm256_shuffle_epi32::<0xf5>(neg)),
                     ),
                 );
+                if CHECK {
+                    // The ltof input's check `x & mask >= at` is `count >= limit` (the
+                    // count is the expadd's exponent where its flag is set, negative
+                    // where it is clear: `G5::new`).
+                    hit = _mm256_or_si256(hit, _mm256_cmpgt_epi32(cnt, lim));
+                    bnd[$q] = _mm256_add_epi64(
+                        bnd[$q],
+                        _mm256_srli_epi64::<16>(_mm256_add_epi64(m0, m1)),
+                    );
+                }
                 neg
             }};
         }
@@ -606,8 +654,46 @@ impl G5 {
             let r = self.acc[q];
             sums[r] = sums[r].wrapping_add(w.wrapping_sub(count as u64));
         }
-        true
+        if !CHECK {
+            return Some(true);
+        }
+        let hits = _mm256_movemask_epi8(hit) != 0;
+        // `n` terms per accumulator, each `m < ((m0 + m1) >> 16) * 2^16 + 2^16` for its
+        // pair: the sum of magnitudes is below `(bound + n) 2^16`.
+        // (Each 64-bit lane sums n / 8 values below 2^41: no wrap for n < 2^26.)
+        let small = n < 1 << 26
+            && bnd.iter().all(|&b| {
+                let mut l = [0u64; 4];
+                // SAFETY: `l` holds 4 u64, 32 bytes.
+                unsafe { _mm256_storeu_si256(l.as_mut_ptr() as *mut __m256i, b) };
+                l.iter()
+                    .try_fold(n as u64, |t, &v| t.checked_add(v))
+                    .is_some_and(|t| t < 1 << 47)
+            });
+        Some(!hits && small)
     }
+}
+
+/// The limit of [`G5::ltof_limit`] from the emulator's checks of the four ltof nodes: each
+/// `x & mask >= at` with `mask` the flag and the 7-bit exponent field (`0xff00`), `at` the
+/// flag with the limit in that field (or `u64::MAX`, never), the same at all four.
+#[cfg(target_arch = "x86_64")]
+fn ltof_limit(em: &Emulator) -> Option<i32> {
+    let one = |id: usize| match em.checks.get(id)? {
+        crate::emu::guard::Check::LtoF {
+            mask: 0xff00,
+            at: u64::MAX,
+        } => Some(i32::MAX),
+        crate::emu::guard::Check::LtoF { mask: 0xff00, at } if at & !0x7f00 == 0x8000 => {
+            Some((at >> 8) as i32 & 0x7f)
+        }
+        _ => None,
+    };
+    let l = one(29)?;
+    [30, 31, 37]
+        .iter()
+        .all(|&id| one(id) == Some(l))
+        .then_some(l)
 }
 
 /// `x` unchanged, through an empty inline assembly block, so that LLVM knows nothing of

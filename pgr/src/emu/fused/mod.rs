@@ -122,17 +122,22 @@ pub(super) struct Fused<'a> {
 }
 
 impl<'a> Fused<'a> {
-    /// The fused run of `em` on `j`, when the run is unchecked, this thread's level is
-    /// AVX2 and either the pipeline is `gravity_g5` with its hand-written kernel on
-    /// ([`g5`]) or it has a generated kernel and the generated kernels are on; on the
-    /// AVX-512 level, the hand-written kernel when [`g5::on_avx512`].
+    /// The fused run of `em` on `j`, when this thread's level is AVX2 and either the
+    /// pipeline is `gravity_g5` with its hand-written kernel on ([`g5`]) or it has a
+    /// generated kernel, the generated kernels are on and the run is unchecked; on the
+    /// AVX-512 level, the hand-written kernel when [`g5::on_avx512`]. A range-checked run
+    /// (`checked`) takes the hand-written kernel only, in its checking form, and only
+    /// where the pipeline's checks have the shape it checks.
     pub(super) fn new(em: &'a Emulator, j: &DeviceWords, checked: bool) -> Option<Fused<'a>> {
-        if checked {
-            return None;
-        }
         #[cfg(target_arch = "x86_64")]
         {
-            let g5 = em.g5.as_ref().filter(|_| g5::enabled());
+            let g5 = em
+                .g5
+                .as_ref()
+                .filter(|g| g5::enabled() && (!checked || g.checkable()));
+            if checked && g5.is_none() {
+                return None;
+            }
             let t = match crate::simd::tokens() {
                 crate::simd::Tokens::Avx2(t) => t,
                 // The hand-written kernel (AVX2 code) on the AVX-512 level only when asked.
@@ -142,11 +147,11 @@ impl<'a> Fused<'a> {
             if g5.is_none() && !enabled() {
                 return None;
             }
-            rt::Prepared::new(t, em, em.fused?, g5, j).map(|inner| Fused { inner })
+            rt::Prepared::new(t, em, em.fused?, g5, j, checked).map(|inner| Fused { inner })
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = j;
+            let _ = (j, checked);
             None
         }
     }
@@ -154,8 +159,10 @@ impl<'a> Fused<'a> {
     /// Runs the kernel for one i-particle (the i-only node values `ival`, by node id)
     /// over the first `nj / 8 * 8` j; adds the accumulators' sums (masked to their
     /// widths) to `sums` (in the order of the emulator's results) and returns the number
-    /// of j done.
-    pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> usize {
+    /// of j done, and whether the range checks are idle on them (always, unchecked;
+    /// in a checked run, where not, the sums are not to be used: the caller runs the
+    /// i-particle through the checked loops instead).
+    pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> (usize, bool) {
         #[cfg(target_arch = "x86_64")]
         {
             self.inner.run(ival, sums)
@@ -163,7 +170,7 @@ impl<'a> Fused<'a> {
         #[cfg(not(target_arch = "x86_64"))]
         {
             let _ = (ival, sums);
-            0
+            (0, true)
         }
     }
 }

@@ -85,6 +85,8 @@ pub(super) struct Prepared<'a> {
     cols: Vec<Vec<u32>>,
     /// The j done by the kernel: the full groups of 8.
     n: usize,
+    /// A range-checked run (the hand-written kernel only: `super::Fused::new`).
+    checked: bool,
 }
 
 impl<'a> Prepared<'a> {
@@ -94,7 +96,11 @@ impl<'a> Prepared<'a> {
         k: usize,
         g5: Option<&'a super::g5::G5>,
         j: &DeviceWords,
+        checked: bool,
     ) -> Option<Prepared<'a>> {
+        if checked && g5.is_none() {
+            return None;
+        }
         let kernel = KERNELS.get(k)?.2;
         let lanes = if g5.is_some() { Vec::new() } else { lanes(em)? };
         let cols = (0..j.per_particle)
@@ -111,22 +117,28 @@ impl<'a> Prepared<'a> {
             lanes,
             cols,
             n: j.n / 8 * 8,
+            checked,
         })
     }
 
     /// See [`super::Fused::run`]; 0 (nothing done) if the kernel refused the lanes.
-    pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> usize {
+    pub(super) fn run(&self, ival: &[u128], sums: &mut [u64]) -> (usize, bool) {
         let _ = self.t;
         if let Some(g) = self.g5 {
-            // SAFETY: `G5::new` found AVX2 and FMA on this processor.
-            let done = unsafe { g.run(ival, &self.cols, self.n, sums) };
-            return if done { self.n } else { 0 };
+            let r = if self.checked {
+                // SAFETY: `G5::new` found AVX2 and FMA on this processor.
+                unsafe { g.run::<true>(ival, &self.cols, self.n, sums) }
+            } else {
+                // SAFETY: as above.
+                unsafe { g.run::<false>(ival, &self.cols, self.n, sums) }
+            };
+            return r.map_or((0, true), |clean| (self.n, clean));
         }
         // SAFETY: the kernel is a `#[target_feature(enable = "avx2")]` function, and an
         // `Avx2Token` exists only when `crate::simd::detect` found avx2 (with bmi1, bmi2
         // and lzcnt) on this processor (`simd::tokens`).
         let done = unsafe { (self.kernel)(&self.lanes, ival, &self.cols, self.n, sums) };
-        if done { self.n } else { 0 }
+        (if done { self.n } else { 0 }, true)
     }
 }
 
