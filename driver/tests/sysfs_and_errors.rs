@@ -269,6 +269,21 @@ fn open_stops_at_the_sysfs_checks() {
         sysfs_root: tmp.path().to_path_buf(),
         ..VfioOptions::default()
     };
+    if cfg!(not(target_arch = "x86_64")) {
+        // Off x86-64 the backend refuses before it reads sysfs (its MMIO barriers are
+        // x86-64's), whatever the device.
+        for a in ["0000:04:00.0", "0000:05:00.0", "0000:0a:00.0"] {
+            let Err(e) = VfioPci::open(addr(a), &opts) else {
+                panic!("{a} opened off x86-64");
+            };
+            assert!(
+                matches!(e, TransportError::UnsupportedPlatform { .. }),
+                "{a}: {e:?}"
+            );
+            assert!(e.to_string().contains("mock"), "{e}");
+        }
+        return;
+    }
     assert!(matches!(
         VfioPci::open(addr("0000:04:00.0"), &opts),
         Err(TransportError::NotBoundToVfio { .. })

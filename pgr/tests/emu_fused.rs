@@ -91,9 +91,11 @@ fn agree(emu: &Emulator, i: &DeviceWords, j: &DeviceWords, what: &str) -> usize 
 fn fused_kernels_equal_reference_on_words_and_edges() {
     for name in fused::SHIPPED {
         let emu = emulator(&pipeline(name, &[]));
+        // The generated kernels are x86-64 code: elsewhere none is found, and the runs
+        // below compare the narrow evaluator with the reference.
         assert_eq!(
             fused::kernel_name(&emu),
-            Some(name),
+            cfg!(target_arch = "x86_64").then_some(name),
             "{name} has its kernel"
         );
         let (wi, wj) = (widths(&emu, Role::I), widths(&emu, Role::J));

@@ -1,6 +1,6 @@
 //! The backends behind one API: mock (one and several boards) and the emulator give the
 //! same bits; j set once serves many i batches without being sent again; native is the
-//! physics (its gravity within f32 ulps of float64).
+//! physics (its gravity within the bound of its f32 rounding of float64).
 
 mod common;
 
@@ -109,27 +109,96 @@ fn mock_boards_and_emulator_give_the_same_bits_for_sph_float_accumulators() {
     }
 }
 
+/// A bound on the native gravity's error (`pgr::native::mixed`: f32 pairs on positions
+/// relative to the j-set's bounding-box centre `o`, f32 sums over blocks of at most `nb`
+/// j, f64 sums of the blocks), first order in the unit roundoff `u = 2^-24`, for i-particle
+/// `xi` with softening `e2`:
+///
+/// * positions: each coordinate of `xi - o`, `xj - o` and `d = xj - xi` rounded once, so
+///   `|δd| <= u (|xi - o| + |xj - o| + |d|)`; the pair force `m d / s^3` (`s^2 = d^2 + e2`)
+///   has a Jacobian of norm at most `2 m / s^3`, its potential `m / s` a gradient of norm
+///   `m |d| / s^3`;
+/// * a pair's arithmetic: `s^2` 4 u (three roundings and e2's), the refined seed `z ~ 2 / s`
+///   8.5 u (Newton's step leaves `1.5 ε^2 < 3.4 u` of the seed's `ε < 1.5 2^-12`, three
+///   roundings, half of `s^2`'s), so `m z` 10.5 u (the mass rounded too) and `m z^3` 30 u;
+/// * the f32 block sums: `nb - 1` roundings, each at most `u` of the sum of magnitudes.
+///
+/// Returns the bounds of `|δa|` and `|δp|`, times 1.05 for the second-order terms.
+fn native_bound(
+    xi: [f64; 3],
+    e2: f64,
+    xj: &[f64],
+    m: &[f64],
+    o: [f64; 3],
+    nb: usize,
+) -> (f64, f64) {
+    let u = f64::powi(2.0, -24);
+    let norm = |v: [f64; 3]| v.iter().map(|c| c * c).sum::<f64>().sqrt();
+    let ri = norm(std::array::from_fn(|c| xi[c] - o[c]));
+    let (mut pos_a, mut pos_p, mut abs_a, mut abs_p) = (0.0, 0.0, 0.0, 0.0);
+    for (x, &mj) in xj.chunks_exact(3).zip(m) {
+        let d: [f64; 3] = std::array::from_fn(|c| x[c] - xi[c]);
+        let rj = norm(std::array::from_fn(|c| x[c] - o[c]));
+        let (dn, s) = (norm(d), (norm(d).powi(2) + e2).sqrt());
+        let dd = u * (ri + rj + dn);
+        pos_a += 2.0 * mj / s.powi(3) * dd;
+        pos_p += mj * dn / s.powi(3) * dd;
+        abs_a += mj * dn / s.powi(3);
+        abs_p += mj / s;
+    }
+    let k = (nb - 1) as f64;
+    (
+        1.05 * (pos_a + (30.0 + k) * u * abs_a),
+        1.05 * (pos_p + (10.5 + k) * u * abs_p),
+    )
+}
+
 #[test]
-fn native_is_the_physics_within_f32_ulps() {
+fn native_is_the_physics_within_its_f32_rounding_bound() {
     let (i, j) = gravity_set(8, 40, 60);
     let params = [("xsize", 2.0), ("mmin", 1e-4)];
     let native = run("native", "gravity_g5", &params, &i, &j);
     let want = progrape::reference::gravity(&i, &j, 1).expect("reference");
-    // The native gravity is f32 pairs with f64 sums (pgr::native::mixed): within a few
-    // f32 ulps of the float64 reference, particle by particle, and not equal to it.
-    for name in ["a", "p"] {
-        let (g, w) = (&native.values[name], &want.values[name]);
-        assert_eq!(g.len(), w.len(), "{name}");
-        let k = if name == "a" { 3 } else { 1 };
-        for (q, (gp, wp)) in g.chunks(k).zip(w.chunks(k)).enumerate() {
-            let e: f64 = gp.iter().zip(wp).map(|(x, y)| (x - y).powi(2)).sum();
-            let n: f64 = wp.iter().map(|y| y * y).sum();
-            assert!(
-                (e / n).sqrt() < 1e-6,
-                "native {name} of i-particle {q}: {gp:?} vs float64 {wp:?}"
-            );
-        }
+    // The native gravity is f32 pairs with f64 sums: within the bound of its rounding
+    // (`native_bound`), particle by particle, and not equal to float64. The bound holds
+    // whatever the rsqrt seed (x86-64's `rsqrtps`, or an exact one elsewhere); a missing
+    // Newton step (errors of 1e-4) or a wrong factor exceeds it.
+    let (xi, xj, m) = (&i.values["x"], &j.values["x"], &j.values["m"]);
+    let e2 = i.values["eps2"][0];
+    let o: [f64; 3] = std::array::from_fn(|c| {
+        let v = xj.iter().skip(c).step_by(3);
+        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+        lo / 2.0 + hi / 2.0
+    });
+    let nb = j.n.min(pgr::native::mixed::JBLOCK);
+    let (mut worst_a, mut worst_p) = (0f64, 0f64);
+    for q in 0..i.n {
+        let x = [xi[3 * q], xi[3 * q + 1], xi[3 * q + 2]];
+        let (ba, bp) = native_bound(x, e2, xj, m, o, nb);
+        let (ga, wa) = (
+            &native.values["a"][3 * q..3 * q + 3],
+            &want.values["a"][3 * q..3 * q + 3],
+        );
+        let ea = ga
+            .iter()
+            .zip(wa)
+            .map(|(g, w)| (g - w).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let ep = (native.values["p"][q] - want.values["p"][q]).abs();
+        assert!(
+            ea <= ba && ep <= bp,
+            "native gravity of i-particle {q}: a {ga:?} vs float64 {wa:?} (|δa| {ea:.3e}, \
+             bound {ba:.3e}); p {} vs {} (|δp| {ep:.3e}, bound {bp:.3e})",
+            native.values["p"][q],
+            want.values["p"][q]
+        );
+        worst_a = worst_a.max(ea / ba);
+        worst_p = worst_p.max(ep / bp);
     }
+    eprintln!("native gravity: largest error / bound: a {worst_a:.3}, p {worst_p:.3}");
     assert_ne!(
         native.values["a"], want.values["a"],
         "native gravity is not float64 pairs"

@@ -2,12 +2,12 @@
 //! shared library exports only `progrape_*` and `g5_*` symbols, and a C program exercises
 //! the error paths (tests/c/errors.c) against the library with the headers.
 //!
-//! The C test needs a C compiler (`cc`); without one it is skipped with a loud note,
-//! except under `CI=true`, where it fails.
+//! The C test needs a C compiler (`$CC`, else `cc`); without one it is skipped with a
+//! loud note, except under `CI=true`, where it fails.
 
 mod common;
 
-use common::{compile_c, crate_dir, lib_dir, require, run_c};
+use common::{cc, compile_c, crate_dir, lib_dir, require, run_c};
 use std::process::Command;
 
 /// The names of the `g5_*` calls (they belong to gp5util.h, not progrape.h).
@@ -138,7 +138,7 @@ fn exported_symbols_carry_the_prefix() {
 
 #[test]
 fn c_error_paths() {
-    if !require("cc") {
+    if !require(&cc()) {
         return;
     }
     let dir = tempfile::tempdir().expect("tmp");

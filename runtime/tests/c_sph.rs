@@ -1,17 +1,17 @@
-//! The SPH calls of the C ABI from C: `tests/c/sph.c` built with `cc` against the
+//! The SPH calls of the C ABI from C: `tests/c/sph.c` built with the C compiler against the
 //! library and `progrape.h`, run on the mock board and on the emulator (each against
 //! float64, plus the error paths; see the C file); the two print the same figures.
 //!
-//! Needs a C compiler (`cc`); without one it is skipped with a loud note, except under
-//! `CI=true`, where it fails.
+//! Needs a C compiler (`$CC`, else `cc`); without one it is skipped with a loud note,
+//! except under `CI=true`, where it fails.
 
 mod common;
 
-use common::{compile_c, require, run_c};
+use common::{cc, compile_c, require, run_c};
 
 #[test]
 fn c_sph_calls_on_the_mock_and_the_emulator() {
-    if !require("cc") {
+    if !require(&cc()) {
         return;
     }
     let dir = tempfile::tempdir().expect("tmp");

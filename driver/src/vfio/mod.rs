@@ -276,10 +276,12 @@ impl VfioPci {
         // write-combining buffers. On aarch64 and others a store to device memory needs
         // the architecture's own barriers (`dsb`/`dmb osh*`) before the doorbell, which
         // are not written yet: refuse rather than misorder.
-        #[cfg(not(target_arch = "x86_64"))]
-        return Err(TransportError::UnsupportedPlatform {
-            arch: std::env::consts::ARCH,
-        });
+        // (`cfg!` rather than `#[cfg]`: the rest stays compiled and checked on every target.)
+        if cfg!(not(target_arch = "x86_64")) {
+            return Err(TransportError::UnsupportedPlatform {
+                arch: std::env::consts::ARCH,
+            });
+        }
         let info = PciDeviceInfo::read(&opts.sysfs_root, address)?;
         let group = preflight(&info)?;
         let bdf = address.to_string();

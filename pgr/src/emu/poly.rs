@@ -144,7 +144,9 @@ impl PolyTable {
     /// 2^-k - offset` (`offset` 1/2 or -1: `t` in `[-1/2, 1/2)` or `[1, 2)`, exact in
     /// binary32 either way; the second for code that has `t` cheaper there, as a
     /// significand with the exponent of 1): the least-squares coefficients in that
-    /// variable, every entry checked in that arithmetic.
+    /// variable, every entry checked in that arithmetic. (Read by the x86-64 kernel and
+    /// the tests.)
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(in crate::emu) fn fit_fma(
         table: &[u32],
         exact: impl Fn(u64) -> f64,

@@ -49,11 +49,20 @@ pub fn require(tool: &str) -> bool {
     ok
 }
 
-/// Compiles `tests/c/<src>` with `cc` against the headers and [`lib_dir`]'s library into
-/// `exe`; whether it compiled.
+/// The C compiler the C tests build with: `$CC` when set (for a cross build, e.g.
+/// `aarch64-linux-gnu-gcc`), else `cc`.
+pub fn cc() -> String {
+    std::env::var("CC")
+        .ok()
+        .filter(|c| !c.trim().is_empty())
+        .unwrap_or_else(|| "cc".to_string())
+}
+
+/// Compiles `tests/c/<src>` with [`cc`] against the headers and [`lib_dir`]'s library
+/// into `exe`; whether it compiled.
 pub fn compile_c(src: &str, exe: &Path) -> bool {
     let lib = lib_dir();
-    Command::new("cc")
+    Command::new(cc())
         .arg(crate_dir().join("tests/c").join(src))
         .arg("-I")
         .arg(crate_dir().join("include"))

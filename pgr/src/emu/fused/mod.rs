@@ -151,7 +151,7 @@ impl<'a> Fused<'a> {
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = (j, checked);
+            let _ = (em, j, checked);
             None
         }
     }
@@ -478,11 +478,12 @@ mod tests {
     }
 
     /// Every shipped pipeline that is fused finds its kernel; the others (and an edited
-    /// pipeline) do not.
+    /// pipeline) do not. Off x86-64 there are no generated kernels: none is found.
     #[test]
     fn shipped_pipelines_find_their_kernels() {
+        let found = |name| cfg!(target_arch = "x86_64").then_some(name);
         for (name, em) in shipped() {
-            assert_eq!(kernel_name(&em), Some(name), "{name}");
+            assert_eq!(kernel_name(&em), found(name), "{name}");
         }
         // gravity_g5u has gravity_g5's wiring, but its rounding `ltof` has no 8-lane
         // step: the kernel is found and then refused when the run is prepared.
@@ -493,7 +494,7 @@ mod tests {
             );
             Emulator::new(&crate::pgdl::parse_file_with(&path, &[]).unwrap()).unwrap()
         };
-        assert_eq!(kernel_name(&g5u), Some("gravity_g5"));
+        assert_eq!(kernel_name(&g5u), found("gravity_g5"));
         #[cfg(target_arch = "x86_64")]
         assert!(rt::lanes(&g5u).is_none());
         for name in ["gravity_f32", "sph_density", "sph_force"] {

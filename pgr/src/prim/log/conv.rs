@@ -130,7 +130,8 @@ impl PgConvFtoL {
 
     /// The unrounded value of table entry `adr`: the entry is its truncation (for the
     /// emulator's in-register tables, which are fitted to such values and then checked
-    /// against every entry).
+    /// against every entry; the x86-64 kernel and the tests read it).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(crate) fn table_target(&self, adr: u64) -> f64 {
         ftol_table_value(adr, self.log.frac())
     }
