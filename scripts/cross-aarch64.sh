@@ -34,6 +34,8 @@ cargo clippy --target "$target" $crates --all-targets -- -D warnings
 [ "${1:-}" = check ] && exit 0
 
 export QEMU_LD_PREFIX=/usr/aarch64-linux-gnu
+# The C ABI tests build their C programs with $CC (no crate of these builds C itself).
+export CC="${CC:-aarch64-linux-gnu-gcc}"
 export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_RUNNER=qemu-aarch64
 if [ ! -e /proc/sys/fs/binfmt_misc/qemu-aarch64 ] && [ "$(id -u)" = 0 ]; then
     [ -e /proc/sys/fs/binfmt_misc/register ] ||
