@@ -165,13 +165,10 @@ fn native_is_the_physics_within_its_f32_rounding_bound() {
     // Newton step (errors of 1e-4) or a wrong factor exceeds it.
     let (xi, xj, m) = (&i.values["x"], &j.values["x"], &j.values["m"]);
     let e2 = i.values["eps2"][0];
-    let o: [f64; 3] = std::array::from_fn(|c| {
-        let v = xj.iter().skip(c).step_by(3);
-        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-            (l.min(x), h.max(x))
-        });
-        lo / 2.0 + hi / 2.0
-    });
+    // The origin the native kernel's f32 positions are relative to.
+    let o = pgr::native::mixed::JSet::new(xj, m)
+        .expect("j-set")
+        .origin();
     let nb = j.n.min(pgr::native::mixed::JBLOCK);
     let (mut worst_a, mut worst_p) = (0f64, 0f64);
     for q in 0..i.n {

@@ -679,14 +679,13 @@ impl G5 {
 /// flag with the limit in that field (or `u64::MAX`, never), the same at all four.
 #[cfg(target_arch = "x86_64")]
 fn ltof_limit(em: &Emulator) -> Option<i32> {
+    use crate::emu::guard::Check;
     let one = |id: usize| match em.checks.get(id)? {
-        crate::emu::guard::Check::LtoF {
+        Check::LtoF {
             mask: 0xff00,
             at: u64::MAX,
         } => Some(i32::MAX),
-        crate::emu::guard::Check::LtoF { mask: 0xff00, at } if at & !0x7f00 == 0x8000 => {
-            Some((at >> 8) as i32 & 0x7f)
-        }
+        Check::LtoF { mask: 0xff00, at } if at & !0x7f00 == 0x8000 => Some((at >> 8) as i32 & 0x7f),
         _ => None,
     };
     let l = one(29)?;

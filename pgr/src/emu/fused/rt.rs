@@ -85,7 +85,8 @@ pub(super) struct Prepared<'a> {
     cols: Vec<Vec<u32>>,
     /// The j done by the kernel: the full groups of 8.
     n: usize,
-    /// A range-checked run (the hand-written kernel only: `super::Fused::new`).
+    /// A range-checked run (`super::Fused::new` prepares one with the hand-written kernel
+    /// only).
     checked: bool,
 }
 
@@ -98,9 +99,6 @@ impl<'a> Prepared<'a> {
         j: &DeviceWords,
         checked: bool,
     ) -> Option<Prepared<'a>> {
-        if checked && g5.is_none() {
-            return None;
-        }
         let kernel = KERNELS.get(k)?.2;
         let lanes = if g5.is_some() { Vec::new() } else { lanes(em)? };
         let cols = (0..j.per_particle)
